@@ -1,0 +1,1 @@
+"""lsdp-studio: sparse, ranked movement primitives from teach-in demonstrations."""
