@@ -1,0 +1,42 @@
+"""Shared fixtures: the real WAM serves (skipped cleanly when absent)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED = Path(os.environ.get("LSDP_SHARED", REPO.parent / "shared"))
+SERVES_DIR = SHARED / "data" / "wam-serves"
+FACTS_DIR = SHARED / "robots-facts"
+SERVE_IDS = (14, 15, 16, 17, 18)
+
+
+def load_serve(i: int) -> tuple[np.ndarray, np.ndarray]:
+    """Return ``(t, q)`` of ``robot_<i>.txt`` with t = 0.002 k (500 Hz)."""
+    raw = np.loadtxt(SERVES_DIR / f"robot_{i}.txt")
+    q = raw[:500, 1:8]
+    return 0.002 * np.arange(q.shape[0]), q
+
+
+@pytest.fixture(scope="session")
+def serves_dir() -> Path:
+    if not SERVES_DIR.is_dir():
+        pytest.skip(f"real WAM serves not found at {SERVES_DIR}")
+    return SERVES_DIR
+
+
+@pytest.fixture(scope="session")
+def serves(serves_dir: Path) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The five benchmark serves robot_14 ... robot_18 as (t, q) pairs."""
+    return [load_serve(i) for i in SERVE_IDS]
+
+
+@pytest.fixture(scope="session")
+def facts_dir() -> Path:
+    if not FACTS_DIR.is_dir():
+        pytest.skip(f"robot facts not found at {FACTS_DIR}")
+    return FACTS_DIR
