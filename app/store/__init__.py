@@ -1,0 +1,38 @@
+"""The session store (SQLite): recordings, demonstrations, runs, primitives.
+
+See :class:`app.store.store.Store`. The default file is
+:func:`default_store_path` (``<user data dir>/lsdp-studio/session.sqlite``).
+"""
+
+from app.store.schema import SCHEMA_VERSION, STATUSES, StoreError, StoreVersionError
+from app.store.store import (
+    INTERRUPTED_QUEUED,
+    INTERRUPTED_RUNNING,
+    TERMINAL_STATUSES,
+    DemoInfo,
+    PrimitiveInfo,
+    RecordingInfo,
+    RunInfo,
+    Store,
+    array_to_blob,
+    blob_to_array,
+    default_store_path,
+)
+
+__all__ = [
+    "INTERRUPTED_QUEUED",
+    "INTERRUPTED_RUNNING",
+    "SCHEMA_VERSION",
+    "STATUSES",
+    "TERMINAL_STATUSES",
+    "DemoInfo",
+    "PrimitiveInfo",
+    "RecordingInfo",
+    "RunInfo",
+    "Store",
+    "StoreError",
+    "StoreVersionError",
+    "array_to_blob",
+    "blob_to_array",
+    "default_store_path",
+]
