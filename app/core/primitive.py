@@ -69,7 +69,8 @@ with keys ``tau`` [s], ``alpha_z``, ``beta_z``, ``alpha_x`` (dimensionless),
 ``basis_centers`` c (b,), ``basis_widths`` h (b,) (phase units, ``> 0``),
 ``weights`` w (b × n, rad), ``start`` y(t_start) (n,), ``start_velocity``
 ẏ(t_start) (n,) [rad/s], ``goal`` g (n,), ``dt`` (> 0, the sample step of the
-rollout grid [s]) and ``substeps`` (integer ≥ 1, integration steps per ``dt``).
+rollout grid [s]), ``substeps`` (integer ≥ 1, integration steps per ``dt``),
+``t_start`` [s] (the time at which x = 1) and ``n_basis`` (= b).
 
 Loading validates everything above and raises :class:`PrimitiveError` (a
 ``ValueError``) naming the offending field: wrong format or basis, a wrong or
@@ -119,7 +120,7 @@ _REQUIRED = (
 )
 
 _DMP_ARRAYS = ("basis_centers", "basis_widths", "weights", "start", "start_velocity", "goal")
-_DMP_SCALARS = ("tau", "alpha_z", "beta_z", "alpha_x", "dt")
+_DMP_SCALARS = ("tau", "alpha_z", "beta_z", "alpha_x", "dt", "t_start")
 
 
 class PrimitiveError(ValueError):

@@ -1,0 +1,493 @@
+"""Baselines of the paper's Table 1: discrete DMPs and l2-regularised RBF regression.
+
+Both follow the estimator conventions of :mod:`app.core.lsdp` (no work in
+``__init__``, ``fit`` returns ``self``, fitted state ends in ``_``,
+``predict(t, derivative=0)``, ``primitive_``).
+
+DMP (discrete, Ijspeert et al. 2013)
+------------------------------------
+Per joint, with goal g, time constant τ (the demonstration's duration) and
+phase x::
+
+    τ² ÿ = α_z (β_z (g − y) − τ ẏ) + f(x)         transformation system
+    τ ẋ  = −α_x x,   x(t_start) = 1                 canonical system
+    f(x) = x · Σ_b w_b φ_b(x) / Σ_b φ_b(x),   φ_b(x) = exp(−h_b (x − c_b)²)
+
+Defaults: α_z = 25, β_z = α_z / 4 (critically damped), α_x = ln(100) so the
+phase has decayed to x = 0.01 at the end of the demonstration, ``n_basis = 10``
+basis functions per joint with centres ``c_b = exp(−α_x · linspace(0, 1, b))``
+(equally spaced in time) and ``h_b = 1 / (c_{b+1} − c_b)²`` (neighbours meet
+at e⁻¹). The forcing term is not scaled by ``(g − y0)`` (a joint that barely
+moves would make that scaling blow up). Imitation (:func:`dmp_imitate`)
+estimates ẏ, ÿ of the demonstration by second-order finite differences
+(``numpy.gradient``), forms the target forcing term
+``f* = τ² ÿ − α_z (β_z (g − y) − τ ẏ)`` and solves a (tiny ridge-regularised)
+least-squares problem for w. The rollout (:func:`dmp_rollout`) is open loop
+from the demonstration's start position and velocity, integrated exactly for
+the linear part (matrix exponential) with the forcing term held at each
+sub-step's midpoint, ``substeps`` sub-steps per sample, and returned at any t
+by quintic Hermite interpolation of (y, ẏ, ÿ) on the sample grid, so
+``derivative=1, 2`` are the exact derivatives of ``derivative=0``.
+
+RidgeRBF
+--------
+``k`` Gaussian RBFs with centres uniformly spaced over the demonstration
+(``numpy.linspace``, both ends included) and one common width σ², fitted in
+closed form::
+
+    min_{c, θ}  ‖q − 1 cᵀ − Ψθ‖²_F + λ2 ‖Ψ̈θ‖²_F
+
+with an unpenalised per-joint intercept c, solved as one least-squares problem
+on the stacked matrix ``[[1, Ψ], [0, √λ2 Ψ̈]]`` (numerically safer than the
+normal equations, same minimiser).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any, Callable
+
+import numpy as np
+import scipy.linalg
+from numpy.typing import ArrayLike, NDArray
+
+from app.core.basis import rbf_design
+from app.core.primitive import Primitive
+
+__all__ = ["DMP", "RidgeRBF", "dmp_imitate", "dmp_rollout", "check_trajectory"]
+
+FloatArray = NDArray[np.float64]
+
+# quintic Hermite basis on s ∈ [0, 1]: rows = (y0, h v0, h² a0, y1, h v1, h² a1), columns = s⁰..s⁵
+_QUINTIC = np.array(
+    [
+        [1, 0, 0, -10, 15, -6],
+        [0, 1, 0, -6, 8, -3],
+        [0, 0, 0.5, -1.5, 1.5, -0.5],
+        [0, 0, 0, 10, -15, 6],
+        [0, 0, 0, -4, 7, -3],
+        [0, 0, 0, 0.5, -1, 0.5],
+    ],
+    dtype=np.float64,
+)
+
+
+def check_trajectory(t: ArrayLike, q: ArrayLike, *, min_samples: int = 3) -> tuple[FloatArray, FloatArray]:
+    """Validate a demonstration and return ``(t (N,), q (N, n))`` as float64.
+
+    Raises
+    ------
+    ValueError
+        If t is not 1-D, strictly increasing and finite, q is not (N, n) and
+        finite, or there are fewer than ``min_samples`` samples.
+    """
+    t = np.asarray(t, dtype=np.float64)
+    q = np.asarray(q, dtype=np.float64)
+    if t.ndim != 1:
+        raise ValueError(f"t: expected a 1-D array of times in seconds, got shape {t.shape}")
+    if q.ndim == 1:
+        q = q[:, None]
+    if q.ndim != 2:
+        raise ValueError(f"q: expected an (N, n) array of joint angles, got shape {q.shape}")
+    if q.shape[0] != t.shape[0]:
+        raise ValueError(f"t and q: t has {t.shape[0]} samples but q has {q.shape[0]} rows")
+    if t.shape[0] < min_samples:
+        raise ValueError(f"t: need at least {min_samples} samples, got {t.shape[0]}")
+    if not np.all(np.isfinite(t)):
+        raise ValueError("t: contains NaN or infinity")
+    if not np.all(np.isfinite(q)):
+        bad = np.argwhere(~np.isfinite(q))[0]
+        raise ValueError(f"q: contains NaN or infinity (first at row {bad[0]}, joint {bad[1]})")
+    if np.any(np.diff(t) <= 0):
+        raise ValueError("t: times must be strictly increasing")
+    return t, q
+
+
+def _default_joint_names(n: int, joint_names: Any) -> tuple[str, ...]:
+    if joint_names is None:
+        return tuple(f"q{i + 1}" for i in range(n))
+    names = tuple(str(s) for s in joint_names)
+    if len(names) != n:
+        raise ValueError(f"joint_names: got {len(names)} names for {n} joints")
+    return names
+
+
+def _provenance(t: FloatArray, demonstration: dict | None) -> list[dict]:
+    rec = {"source": "array", "recording_id": None, "start": 0, "stop": int(t.shape[0]),
+           "n_samples": int(t.shape[0])}
+    if demonstration:
+        rec.update(demonstration)
+    return [rec]
+
+
+# --------------------------------------------------------------------------- DMP core
+
+
+def dmp_imitate(
+    t: ArrayLike,
+    q: ArrayLike,
+    *,
+    n_basis: int = 10,
+    alpha_z: float = 25.0,
+    beta_z: float | None = None,
+    alpha_x: float | None = None,
+    regularization: float = 1e-10,
+    substeps: int = 10,
+) -> dict[str, Any]:
+    """Fit a discrete DMP to one demonstration by regression on the forcing term.
+
+    Parameters
+    ----------
+    t : array_like, shape (N,)
+        Sample times [s], strictly increasing (uniform for a faithful rollout).
+    q : array_like, shape (N, n)
+        Joint angles [rad].
+    n_basis : int
+        Basis functions per joint.
+    alpha_z, beta_z : float
+        Gains of the transformation system (β_z defaults to α_z / 4).
+    alpha_x : float, optional
+        Decay of the canonical system (default ln 100: x = 0.01 at the end).
+    regularization : float
+        Ridge term added to the normal equations of the weight regression,
+        relative to their largest diagonal entry.
+    substeps : int
+        Integration sub-steps per sample used by :func:`dmp_rollout`.
+
+    Returns
+    -------
+    dict
+        The DMP parameters as stored in ``Primitive.dmp`` (see
+        :mod:`app.core.primitive`): ``tau, alpha_z, beta_z, alpha_x,
+        basis_centers (b,), basis_widths (b,), weights (b, n), start (n,),
+        start_velocity (n,), goal (n,), dt, substeps, n_basis, t_start``.
+    """
+    t, q = check_trajectory(t, q)
+    if isinstance(n_basis, bool) or not isinstance(n_basis, (int, np.integer)) or n_basis < 1:
+        raise ValueError(f"n_basis: expected a positive integer, got {n_basis!r}")
+    if not (isinstance(substeps, (int, np.integer)) and substeps >= 1):
+        raise ValueError(f"substeps: expected a positive integer, got {substeps!r}")
+    if not alpha_z > 0:
+        raise ValueError(f"alpha_z: expected > 0, got {alpha_z}")
+    beta_z = alpha_z / 4.0 if beta_z is None else float(beta_z)
+    alpha_x = math.log(100.0) if alpha_x is None else float(alpha_x)
+    if not alpha_x > 0:
+        raise ValueError(f"alpha_x: expected > 0, got {alpha_x}")
+    if regularization < 0:
+        raise ValueError(f"regularization: expected >= 0, got {regularization}")
+    tau = float(t[-1] - t[0])
+    dt = tau / (t.shape[0] - 1)
+
+    yd = np.gradient(q, t, axis=0, edge_order=2)
+    ydd = np.gradient(yd, t, axis=0, edge_order=2)
+    goal = q[-1].copy()
+    centers = np.exp(-alpha_x * np.linspace(0.0, 1.0, n_basis))
+    widths = _phase_widths(centers)
+    x = np.exp(-alpha_x * (t - t[0]) / tau)
+    phi = _forcing_features(x, centers, widths)  # (N, b)
+    target = tau**2 * ydd - alpha_z * (beta_z * (goal - q) - tau * yd)  # (N, n)
+    gram = phi.T @ phi
+    gram[np.diag_indices_from(gram)] += regularization * max(float(np.max(np.diag(gram))), 1e-300)
+    weights = scipy.linalg.solve(gram, phi.T @ target, assume_a="pos")
+    return {
+        "n_basis": int(n_basis),
+        "tau": tau,
+        "alpha_z": float(alpha_z),
+        "beta_z": float(beta_z),
+        "alpha_x": alpha_x,
+        "basis_centers": centers,
+        "basis_widths": widths,
+        "weights": weights,
+        "start": q[0].copy(),
+        "start_velocity": yd[0].copy(),
+        "goal": goal,
+        "dt": dt,
+        "substeps": int(substeps),
+        "t_start": float(t[0]),
+    }
+
+
+def _phase_widths(centers: FloatArray) -> FloatArray:
+    if centers.shape[0] == 1:
+        return np.array([1.0])
+    gaps = np.abs(np.diff(centers))
+    gaps = np.append(gaps, gaps[-1])
+    return 1.0 / gaps**2
+
+
+def _forcing_features(x: FloatArray, centers: FloatArray, widths: FloatArray) -> FloatArray:
+    """``x φ_b(x) / Σ φ(x)``, shape (len(x), b)."""
+    phi = np.exp(-widths * (x[:, None] - centers) ** 2)
+    return x[:, None] * phi / np.maximum(phi.sum(axis=1, keepdims=True), 1e-300)
+
+
+def _rollout_grid(params: dict[str, Any], t_end: float) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Integrate the DMP on its sample grid from t_start up to at least ``t_end``.
+
+    Returns the grid (M,) and y, ẏ, ÿ on it, each (M, n).
+    """
+    tau = float(params["tau"])
+    az, bz, ax = float(params["alpha_z"]), float(params["beta_z"]), float(params["alpha_x"])
+    dt, sub = float(params["dt"]), int(params["substeps"])
+    t0 = float(params.get("t_start", 0.0))
+    centers = np.asarray(params["basis_centers"], dtype=np.float64)
+    widths = np.asarray(params["basis_widths"], dtype=np.float64)
+    w = np.asarray(params["weights"], dtype=np.float64)
+    g = np.asarray(params["goal"], dtype=np.float64)
+    n_steps = max(int(math.ceil((t_end - t0) / dt - 1e-9)), 1)
+    grid = t0 + dt * np.arange(n_steps + 1)
+
+    h = dt / sub
+    a_mat = np.array([[0.0, 1.0], [-az * bz / tau**2, -az / tau]])
+    aug = np.zeros((3, 3))
+    aug[:2, :2] = a_mat
+    aug[1, 2] = 1.0
+    e_h = scipy.linalg.expm(aug * h)
+    phi_h, gamma_h = e_h[:2, :2], e_h[:2, 2]
+    # combine the sub-steps: s_{k+1} = Φ^S s_k + Σ_j Φ^{S-1-j} Γ u_{k,j}
+    powers = [np.eye(2)]
+    for _ in range(sub - 1):
+        powers.append(phi_h @ powers[-1])
+    phi_big = phi_h @ powers[-1]
+    gains = np.stack([powers[sub - 1 - j] @ gamma_h for j in range(sub)])  # (S, 2)
+    mid = grid[:-1, None] + h * (np.arange(sub) + 0.5)  # (M-1, S) sub-step midpoints
+    x_mid = np.exp(-ax * (mid - t0) / tau)
+    f_mid = _forcing_features(x_mid.ravel(), centers, widths) @ w  # ((M-1)·S, n)
+    u = (az * bz * g + f_mid.reshape(mid.shape[0], sub, -1)) / tau**2  # (M-1, S, n)
+    drive = np.einsum("sc,ksn->kcn", gains, u)  # (M-1, 2, n)
+
+    state = np.empty((grid.shape[0], 2, g.shape[0]))
+    state[0, 0] = params["start"]
+    state[0, 1] = params["start_velocity"]
+    for k in range(grid.shape[0] - 1):
+        state[k + 1] = phi_big @ state[k] + drive[k]
+    y, yd = state[:, 0], state[:, 1]
+    x = np.exp(-ax * (grid - t0) / tau)
+    f = _forcing_features(x, centers, widths) @ w
+    ydd = (az * (bz * (g - y) - tau * yd) + f) / tau**2
+    return grid, y, yd, ydd
+
+
+def dmp_rollout(params: dict[str, Any], t: ArrayLike, derivative: int = 0) -> FloatArray:
+    """Open-loop rollout of a DMP at arbitrary times.
+
+    Parameters
+    ----------
+    params : dict
+        DMP parameters from :func:`dmp_imitate` (or ``Primitive.dmp``).
+    t : array_like, shape (N,)
+        Times [s]; values before ``t_start`` are clamped to the start state,
+        values after the training domain continue the rollout.
+    derivative : {0, 1, 2}
+        0 → y [rad], 1 → ẏ [rad/s], 2 → ÿ [rad/s²].
+
+    Returns
+    -------
+    ndarray, shape (N, n)
+    """
+    if derivative not in (0, 1, 2):
+        raise ValueError(f"derivative: expected 0, 1 or 2, got {derivative!r}")
+    tt = np.atleast_1d(np.asarray(t, dtype=np.float64))
+    t0 = float(params.get("t_start", 0.0))
+    tt = np.maximum(tt, t0)
+    t_end = max(float(tt.max()) if tt.size else t0, t0 + float(params["tau"]))
+    grid, y, yd, ydd = _rollout_grid(params, t_end)
+    dt = float(params["dt"])
+    idx = np.clip(((tt - t0) / dt).astype(np.int64), 0, grid.shape[0] - 2)
+    s = ((tt - grid[idx]) / dt)[:, None]  # (N, 1) in [0, 1]
+    # polynomial coefficients in s for each sample: (N, 6 powers, n)
+    nodes = np.stack([y[idx], dt * yd[idx], dt**2 * ydd[idx],
+                      y[idx + 1], dt * yd[idx + 1], dt**2 * ydd[idx + 1]], axis=1)  # (N, 6, n)
+    coef = np.einsum("bp,Nbn->Npn", _QUINTIC, nodes)
+    powers = np.arange(6)
+    if derivative == 0:
+        mono = s ** powers
+    elif derivative == 1:
+        mono = np.where(powers >= 1, powers * s ** np.maximum(powers - 1, 0), 0.0) / dt
+    else:
+        mono = np.where(powers >= 2, powers * (powers - 1) * s ** np.maximum(powers - 2, 0), 0.0) / dt**2
+    return np.einsum("Np,Npn->Nn", mono, coef)
+
+
+# --------------------------------------------------------------------------- estimators
+
+
+class DMP:
+    """Discrete DMP baseline (one demonstration, one DMP per joint).
+
+    Parameters
+    ----------
+    n_basis : int
+        Basis functions per joint (the paper: 10).
+    alpha_z, beta_z, alpha_x, regularization, substeps
+        See :func:`dmp_imitate`.
+
+    Attributes
+    ----------
+    params_ : dict
+        The fitted DMP parameters.
+    n_features_ : int
+        ``n_basis``.
+    primitive_ : Primitive
+        ``method="dmp"``; metrics filled (acceleration/velocity norms by finite
+        differences of the rollout at the sample times).
+    history_ : list of dict
+        One entry (the fit is a single regression).
+    """
+
+    def __init__(
+        self,
+        n_basis: int = 10,
+        *,
+        alpha_z: float = 25.0,
+        beta_z: float | None = None,
+        alpha_x: float | None = None,
+        regularization: float = 1e-10,
+        substeps: int = 10,
+    ) -> None:
+        self.n_basis = n_basis
+        self.alpha_z = alpha_z
+        self.beta_z = beta_z
+        self.alpha_x = alpha_x
+        self.regularization = regularization
+        self.substeps = substeps
+
+    def fit(
+        self,
+        t: ArrayLike,
+        q: ArrayLike,
+        callback: Callable[[dict], Any] | None = None,
+        *,
+        joint_names: Any = None,
+        demonstration: dict | None = None,
+    ) -> DMP:
+        """Imitate one demonstration ``q (N, n)`` sampled at ``t (N,)`` seconds."""
+        from app.core import metrics  # lazy: metrics imports this module's siblings
+
+        start = time.perf_counter()
+        t, q = check_trajectory(t, q)
+        self.params_ = dmp_imitate(
+            t, q, n_basis=self.n_basis, alpha_z=self.alpha_z, beta_z=self.beta_z,
+            alpha_x=self.alpha_x, regularization=self.regularization, substeps=self.substeps,
+        )
+        self.n_features_ = int(self.n_basis)
+        n = q.shape[1]
+        prim = Primitive(
+            method="dmp", joint_names=_default_joint_names(n, joint_names),
+            t_start=float(t[0]), t_end=float(t[-1]), lambda1=0.0, lambda2=0.0,
+            centers=np.zeros((n, 0)), widths=np.zeros((n, 0)), theta=np.zeros((0, n)),
+            intercepts=np.zeros((n, 1)), coupling="joint", ranking=None, metrics={},
+            demonstrations=_provenance(t, demonstration), dmp=self.params_,
+            notes=["velocity and acceleration norms by finite differences of the rollout"],
+        )
+        seconds = time.perf_counter() - start
+        prim.metrics = metrics.table1(prim, t, q)
+        prim.metrics["seconds"] = seconds
+        self.primitive_ = prim
+        info = {"iteration": 1, "cost": prim.metrics["residual_norm"] ** 2,
+                "residual": prim.metrics["residual_norm"], "n_features": self.n_features_,
+                "seconds": seconds, "lambda1": 0.0, "lambda2": 0.0}
+        self.history_ = [info]
+        if callback is not None:
+            callback(dict(info))
+        return self
+
+    def predict(self, t: ArrayLike, derivative: int = 0) -> FloatArray:
+        """Rollout (derivative 0), its velocity (1) or acceleration (2) at ``t``: (N, n)."""
+        if not hasattr(self, "params_"):
+            raise RuntimeError("DMP: call fit before predict")
+        return dmp_rollout(self.params_, t, derivative=derivative)
+
+
+def ridge_solve(
+    t: FloatArray, q: FloatArray, centers: FloatArray, widths: FloatArray, lambda2: float
+) -> tuple[FloatArray, FloatArray]:
+    """Closed-form ``argmin ‖q − 1cᵀ − Ψθ‖² + λ2 ‖Ψ̈θ‖²``: returns ``(c (n,), θ (k, n))``."""
+    psi = rbf_design(t, centers, widths, 0)
+    psi2 = rbf_design(t, centers, widths, 2)
+    n_samples, k = psi.shape
+    a = np.zeros((2 * n_samples, k + 1))
+    a[:n_samples, 0] = 1.0
+    a[:n_samples, 1:] = psi
+    a[n_samples:, 1:] = math.sqrt(lambda2) * psi2
+    b = np.zeros((2 * n_samples, q.shape[1]))
+    b[:n_samples] = q
+    sol, *_ = scipy.linalg.lstsq(a, b, lapack_driver="gelsd")
+    return sol[0], sol[1:]
+
+
+class RidgeRBF:
+    """l2-regularised RBF regression with an acceleration penalty (the paper's baseline).
+
+    Parameters
+    ----------
+    n_features : int
+        Number k of uniformly spaced Gaussian features (the paper: 10).
+    width : float
+        Common width σ² [s²] (default 0.05).
+    lambda2 : float
+        Weight of ``‖Ψ̈θ‖²_F`` (default 1e-4).
+
+    Attributes
+    ----------
+    centers_ (k,), widths_ (k,), theta_ (k, n), intercept_ (n,), n_features_,
+    primitive_ (``method="ridge"``, metrics filled analytically), history_.
+    """
+
+    def __init__(self, n_features: int = 10, width: float = 0.05, lambda2: float = 1e-4) -> None:
+        self.n_features = n_features
+        self.width = width
+        self.lambda2 = lambda2
+
+    def fit(
+        self,
+        t: ArrayLike,
+        q: ArrayLike,
+        callback: Callable[[dict], Any] | None = None,
+        *,
+        joint_names: Any = None,
+        demonstration: dict | None = None,
+    ) -> RidgeRBF:
+        """Fit one demonstration ``q (N, n)`` at ``t (N,)`` seconds in closed form."""
+        from app.core import metrics
+
+        start = time.perf_counter()
+        t, q = check_trajectory(t, q, min_samples=2)
+        k = self.n_features
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
+            raise ValueError(f"n_features: expected a positive integer, got {k!r}")
+        if not (np.isfinite(self.width) and self.width > 0):
+            raise ValueError(f"width: expected σ² > 0 in s², got {self.width!r}")
+        if not (np.isfinite(self.lambda2) and self.lambda2 >= 0):
+            raise ValueError(f"lambda2: expected >= 0, got {self.lambda2!r}")
+        n = q.shape[1]
+        self.centers_ = np.linspace(t[0], t[-1], int(k))
+        self.widths_ = np.full(int(k), float(self.width))
+        self.intercept_, self.theta_ = ridge_solve(t, q, self.centers_, self.widths_, float(self.lambda2))
+        self.n_features_ = int(k)
+        prim = Primitive(
+            method="ridge", joint_names=_default_joint_names(n, joint_names),
+            t_start=float(t[0]), t_end=float(t[-1]), lambda1=0.0, lambda2=float(self.lambda2),
+            centers=np.tile(self.centers_, (n, 1)), widths=np.tile(self.widths_, (n, 1)),
+            theta=self.theta_, intercepts=self.intercept_[:, None], coupling="joint",
+            ranking=None, metrics={}, demonstrations=_provenance(t, demonstration), dmp=None, notes=[],
+        )
+        seconds = time.perf_counter() - start
+        prim.metrics = metrics.table1(prim, t, q)
+        prim.metrics["seconds"] = seconds
+        self.primitive_ = prim
+        info = {"iteration": 1, "cost": float(prim.metrics["residual_norm"] ** 2
+                                              + self.lambda2 * prim.metrics["acceleration_norm"] ** 2),
+                "residual": prim.metrics["residual_norm"], "n_features": self.n_features_,
+                "seconds": seconds, "lambda1": 0.0, "lambda2": float(self.lambda2)}
+        self.history_ = [info]
+        if callback is not None:
+            callback(dict(info))
+        return self
+
+    def predict(self, t: ArrayLike, derivative: int = 0) -> FloatArray:
+        """q̂ (derivative 0), q̇ (1) or q̈ (2) at ``t``: (N, n)."""
+        if not hasattr(self, "primitive_"):
+            raise RuntimeError("RidgeRBF: call fit before predict")
+        return self.primitive_.evaluate(t, derivative=derivative)

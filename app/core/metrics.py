@@ -1,0 +1,472 @@
+"""Table-1 metrics, the smoothness frontier, and joint-limit checks.
+
+Definitions (t in seconds, q in radians, all norms Frobenius over the N × n
+window of samples):
+
+* **parameters** (:func:`n_parameters`) — non-zero parameters as the paper
+  counts them: LSDP ``k × n`` (k non-zero rows of θ; intercepts not counted),
+  cLSDP ``k`` (non-zero rows of θ, independent of the DoF), l2-regularised
+  regression ``(k + 1) × n`` (features plus the intercept) and DMP
+  ``(n_basis + 1) × n`` (weights plus the goal), which is the paper's "11 × 7"
+  for both baselines. :func:`parameter_label` gives the "k × n" text.
+* **velocity norm** ‖q̂̇‖_F = ‖Ψ̇θ‖_F and **acceleration norm** ‖q̂̈‖_F = ‖Ψ̈θ‖_F
+  at the sample times: analytic (``Primitive.evaluate(derivative=1, 2)``) for
+  the RBF models; for a DMP by second-order finite differences of the rollout
+  positions at the sample times (``numpy.gradient``, edge order 2) — the
+  paper's convention for DMPs (its rollouts' accelerations are measured, not
+  modelled). ``derivative_method`` in :func:`table1` says which was used.
+* **residual norm** ‖q − q̂‖_F.
+* **frontier** — for a demonstration and a residual norm r, the least
+  acceleration norm any trajectory within r of the data has. A cubic smoothing
+  spline per joint with one common λ (:func:`scipy.interpolate.make_smoothing_spline`)
+  is Pareto-optimal for ``‖q − g‖² + λ ∫ ‖g̈‖²``, so a sweep of λ traces it
+  (:func:`frontier_curve`); :func:`frontier` finds, for each requested r, the
+  λ whose residual equals r (Brent's method on log λ) and returns that spline's
+  acceleration norm at the sample times. :func:`frontier_ratio` is a method's
+  acceleration norm over the frontier at the method's own residual (1 = on the
+  frontier; < 1 is possible only because the spline optimises the integral,
+  not the sampled sum).
+* **peaks** — max |q̇| and |q̈| per joint; :func:`check_limits` checks a
+  primitive or arrays against position / velocity / acceleration limits.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.interpolate import make_smoothing_spline
+from scipy.optimize import brentq
+
+from app.core.primitive import Primitive
+
+__all__ = [
+    "n_parameters",
+    "parameter_label",
+    "trajectory",
+    "velocity_norm",
+    "acceleration_norm",
+    "residual_norm",
+    "peak_velocity",
+    "peak_acceleration",
+    "table1",
+    "FrontierCurve",
+    "frontier_curve",
+    "frontier",
+    "frontier_ratio",
+    "smoothing_spline_at",
+    "LimitViolation",
+    "LimitReport",
+    "check_limits",
+]
+
+FloatArray = NDArray[np.float64]
+
+
+# --------------------------------------------------------------------------- parameter counts
+
+
+def _nonzero_rows(theta: FloatArray) -> int:
+    if theta.size == 0:
+        return 0
+    return int(np.count_nonzero(np.any(theta != 0, axis=1)))
+
+
+def n_parameters(primitive: Primitive) -> int:
+    """Number of non-zero parameters as counted in the paper's Table 1 (see module doc)."""
+    n = primitive.n_joints
+    if primitive.method == "dmp":
+        return (primitive.n_features + 1) * n
+    k = _nonzero_rows(primitive.theta)
+    if primitive.method == "clsdp":
+        return k
+    if primitive.method == "ridge":
+        return (k + 1) * n
+    return k * n
+
+
+def parameter_label(primitive: Primitive) -> str:
+    """The count as the paper prints it: ``"k × n"`` or ``"p"`` for cLSDP."""
+    n = primitive.n_joints
+    if primitive.method == "clsdp":
+        return str(n_parameters(primitive))
+    return f"{n_parameters(primitive) // n} × {n}"
+
+
+# --------------------------------------------------------------------------- trajectory metrics
+
+
+def _times(t: ArrayLike) -> FloatArray:
+    tt = np.asarray(t, dtype=np.float64)
+    if tt.ndim != 1 or tt.shape[0] < 3:
+        raise ValueError(f"t: expected a 1-D array of at least 3 times, got shape {tt.shape}")
+    if not np.all(np.isfinite(tt)) or np.any(np.diff(tt) <= 0):
+        raise ValueError("t: times must be finite and strictly increasing")
+    return tt
+
+
+def trajectory(primitive: Primitive, t: ArrayLike, demo: int = 0) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """``(q̂, q̇, q̈)`` at the sample times ``t`` as the metrics use them, each (N, n).
+
+    Analytic for RBF models; finite differences of the rollout for a DMP.
+    """
+    tt = _times(t)
+    qh = primitive.evaluate(tt, 0, demo)
+    if primitive.method == "dmp":
+        qd = np.gradient(qh, tt, axis=0, edge_order=2)
+        qdd = np.gradient(qd, tt, axis=0, edge_order=2)
+    else:
+        qd = primitive.evaluate(tt, 1, demo)
+        qdd = primitive.evaluate(tt, 2, demo)
+    return qh, qd, qdd
+
+
+def velocity_norm(primitive: Primitive, t: ArrayLike, demo: int = 0) -> float:
+    """‖q̂̇‖_F at the sample times [rad/s] (analytic; finite differences for a DMP)."""
+    return float(np.linalg.norm(trajectory(primitive, t, demo)[1]))
+
+
+def acceleration_norm(primitive: Primitive, t: ArrayLike, demo: int = 0) -> float:
+    """‖q̂̈‖_F at the sample times [rad/s²] (analytic; finite differences for a DMP)."""
+    return float(np.linalg.norm(trajectory(primitive, t, demo)[2]))
+
+
+def residual_norm(primitive: Primitive, t: ArrayLike, q: ArrayLike, demo: int = 0) -> float:
+    """‖q − q̂‖_F [rad] over the samples ``q (N, n)`` at ``t (N,)``."""
+    tt = _times(t)
+    qq = np.asarray(q, dtype=np.float64)
+    if qq.shape != (tt.shape[0], primitive.n_joints):
+        raise ValueError(f"q: expected shape ({tt.shape[0]}, {primitive.n_joints}), got {qq.shape}")
+    return float(np.linalg.norm(qq - primitive.evaluate(tt, 0, demo)))
+
+
+def peak_velocity(primitive: Primitive, t: ArrayLike, demo: int = 0) -> FloatArray:
+    """max_t |q̂̇_i(t)| per joint [rad/s], shape (n,)."""
+    return np.max(np.abs(trajectory(primitive, t, demo)[1]), axis=0)
+
+
+def peak_acceleration(primitive: Primitive, t: ArrayLike, demo: int = 0) -> FloatArray:
+    """max_t |q̂̈_i(t)| per joint [rad/s²], shape (n,)."""
+    return np.max(np.abs(trajectory(primitive, t, demo)[2]), axis=0)
+
+
+def table1(primitive: Primitive, t: ArrayLike, q: ArrayLike, demo: int = 0) -> dict[str, Any]:
+    """All Table-1 metrics of one primitive on one demonstration.
+
+    Returns
+    -------
+    dict
+        ``n_parameters`` (int), ``parameters`` (label), ``residual_norm``,
+        ``velocity_norm``, ``acceleration_norm``, ``peak_velocity`` (n floats),
+        ``peak_acceleration`` (n floats), ``derivative_method``
+        ("analytic" or "finite differences").
+    """
+    tt = _times(t)
+    qq = np.asarray(q, dtype=np.float64)
+    qh, qd, qdd = trajectory(primitive, tt, demo)
+    if qq.shape != qh.shape:
+        raise ValueError(f"q: expected shape {qh.shape}, got {qq.shape}")
+    return {
+        "n_parameters": n_parameters(primitive),
+        "parameters": parameter_label(primitive),
+        "residual_norm": float(np.linalg.norm(qq - qh)),
+        "velocity_norm": float(np.linalg.norm(qd)),
+        "acceleration_norm": float(np.linalg.norm(qdd)),
+        "peak_velocity": np.max(np.abs(qd), axis=0).tolist(),
+        "peak_acceleration": np.max(np.abs(qdd), axis=0).tolist(),
+        "derivative_method": "finite differences" if primitive.method == "dmp" else "analytic",
+    }
+
+
+# --------------------------------------------------------------------------- the frontier
+
+
+@dataclass(frozen=True)
+class FrontierCurve:
+    """A λ sweep of the common-λ cubic smoothing spline.
+
+    Attributes
+    ----------
+    lam : ndarray, shape (L,)
+        Smoothing parameters (increasing) [rad²/(rad²/s⁴·s) = s³].
+    residual : ndarray, shape (L,)
+        ‖q − g‖_F [rad] (non-decreasing in λ).
+    acceleration : ndarray, shape (L,)
+        ‖g̈‖_F at the sample times [rad/s²] (non-increasing in λ).
+    velocity : ndarray, shape (L,)
+        ‖ġ‖_F at the sample times [rad/s].
+    """
+
+    lam: FloatArray
+    residual: FloatArray
+    acceleration: FloatArray
+    velocity: FloatArray
+
+
+def _spline_norms(t: FloatArray, q: FloatArray, lam: float) -> tuple[float, float, float]:
+    spl = make_smoothing_spline(t, q, lam=lam)
+    res = float(np.linalg.norm(q - spl(t)))
+    vel = float(np.linalg.norm(spl(t, 1)))
+    acc = float(np.linalg.norm(spl(t, 2)))
+    return res, acc, vel
+
+
+def _check_tq(t: ArrayLike, q: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    tt = _times(t)
+    qq = np.asarray(q, dtype=np.float64)
+    if qq.ndim == 1:
+        qq = qq[:, None]
+    if qq.ndim != 2 or qq.shape[0] != tt.shape[0]:
+        raise ValueError(f"q: expected shape ({tt.shape[0]}, n), got {qq.shape}")
+    if not np.all(np.isfinite(qq)):
+        raise ValueError("q: contains NaN or infinity")
+    return tt, qq
+
+
+def frontier_curve(
+    t: ArrayLike, q: ArrayLike, lams: ArrayLike | None = None, *, n_lams: int = 49
+) -> FrontierCurve:
+    """Sweep the common smoothing λ and trace (residual, acceleration) of the spline.
+
+    Parameters
+    ----------
+    t : array_like, shape (N,)
+        Sample times [s].
+    q : array_like, shape (N, n)
+        Demonstration [rad].
+    lams : array_like, optional
+        λ values; default a log grid ``logspace(-14, -2, n_lams)`` scaled by
+        the duration cubed (λ has units of s³ relative to the data term).
+    n_lams : int
+        Grid size when ``lams`` is not given.
+    """
+    tt, qq = _check_tq(t, q)
+    if lams is None:
+        span = float(tt[-1] - tt[0])
+        grid = np.logspace(-14.0, -2.0, n_lams) * span**3
+    else:
+        grid = np.sort(np.asarray(lams, dtype=np.float64))
+        if grid.ndim != 1 or grid.size == 0 or np.any(grid <= 0):
+            raise ValueError("lams: expected a non-empty 1-D array of positive values")
+    out = np.array([_spline_norms(tt, qq, float(lam)) for lam in grid])
+    return FrontierCurve(lam=grid, residual=out[:, 0], acceleration=out[:, 1], velocity=out[:, 2])
+
+
+def smoothing_spline_at(t: ArrayLike, q: ArrayLike, residual: float) -> dict[str, float]:
+    """The common-λ smoothing spline whose residual norm equals ``residual``.
+
+    Brent's method on log λ (the spline's residual grows monotonically with λ).
+
+    Returns
+    -------
+    dict
+        ``lam``, ``residual_norm``, ``acceleration_norm``, ``velocity_norm``.
+        If ``residual`` is at or above the residual of the straight-line fit
+        (λ → ∞), the straight line is returned (acceleration 0).
+    """
+    tt, qq = _check_tq(t, q)
+    r = float(residual)
+    if not np.isfinite(r) or r < 0:
+        raise ValueError(f"residual: expected a finite number >= 0, got {residual!r}")
+    span = float(tt[-1] - tt[0])
+    lo, hi = np.log(1e-16 * span**3), np.log(1e4 * span**3)
+    res_lo, acc_lo, vel_lo = _spline_norms(tt, qq, float(np.exp(lo)))
+    if r <= res_lo:
+        return {"lam": float(np.exp(lo)), "residual_norm": res_lo, "acceleration_norm": acc_lo,
+                "velocity_norm": vel_lo}
+    res_hi, acc_hi, vel_hi = _spline_norms(tt, qq, float(np.exp(hi)))
+    if r >= res_hi:
+        return {"lam": float(np.exp(hi)), "residual_norm": res_hi, "acceleration_norm": acc_hi,
+                "velocity_norm": vel_hi}
+    def gap(x: float) -> float:
+        return _spline_norms(tt, qq, float(np.exp(x)))[0] - r
+
+    x = brentq(gap, lo, hi, xtol=1e-9, rtol=1e-12)
+    res, acc, vel = _spline_norms(tt, qq, float(np.exp(x)))
+    return {"lam": float(np.exp(x)), "residual_norm": res, "acceleration_norm": acc, "velocity_norm": vel}
+
+
+def frontier(t: ArrayLike, q: ArrayLike, residuals: ArrayLike | float) -> FloatArray | float:
+    """The least acceleration norm [rad/s²] at each residual norm [rad].
+
+    Parameters
+    ----------
+    t : array_like, shape (N,)
+    q : array_like, shape (N, n)
+    residuals : float or array_like, shape (R,)
+
+    Returns
+    -------
+    float or ndarray, shape (R,)
+        The frontier's acceleration norm at each residual (0 once the residual
+        reaches the straight-line fit's).
+    """
+    r = np.asarray(residuals, dtype=np.float64)
+    vals = np.array([smoothing_spline_at(t, q, float(x))["acceleration_norm"] for x in r.ravel()])
+    if r.ndim == 0:
+        return float(vals[0])
+    return vals.reshape(r.shape)
+
+
+def frontier_ratio(t: ArrayLike, q: ArrayLike, residual: float, acc: float) -> float:
+    """``acc`` over the frontier's acceleration norm at ``residual`` (inf if the frontier is 0)."""
+    best = float(frontier(t, q, residual))  # type: ignore[arg-type]
+    if best <= 0:
+        return float("inf") if acc > 0 else 1.0
+    return float(acc) / best
+
+
+# --------------------------------------------------------------------------- limit checks
+
+
+@dataclass(frozen=True)
+class LimitViolation:
+    """One joint exceeding one limit.
+
+    Attributes
+    ----------
+    joint : str
+    quantity : {"position", "velocity", "acceleration"}
+    side : {"lower", "upper"}
+        "upper" for |q̇|, |q̈| limits.
+    value : float
+        The worst value reached (signed position; |q̇| or |q̈| for the others).
+    limit : float
+    time : float
+        First time the limit is exceeded [s].
+    time_of_worst : float
+        When ``value`` is reached [s].
+    """
+
+    joint: str
+    quantity: str
+    side: str
+    value: float
+    limit: float
+    time: float
+    time_of_worst: float
+
+    def __str__(self) -> str:
+        units = {"position": "rad", "velocity": "rad/s", "acceleration": "rad/s²"}[self.quantity]
+        rel = "below" if self.side == "lower" else "above"
+        return (f"{self.joint}: {self.quantity} {self.value:.4g} {units} {rel} the limit "
+                f"{self.limit:.4g} {units} (first at t = {self.time:.3f} s)")
+
+
+@dataclass(frozen=True)
+class LimitReport:
+    """Result of :func:`check_limits`: ``ok`` and the violations (empty if ok)."""
+
+    ok: bool
+    violations: list[LimitViolation] = field(default_factory=list)
+    checked: tuple[str, ...] = ()
+
+    def __bool__(self) -> bool:
+        return self.ok
+
+    def summary(self) -> str:
+        """One line per violation, or a pass message."""
+        if self.ok:
+            return "within limits (" + ", ".join(self.checked) + ")" if self.checked else "no limits given"
+        return "\n".join(str(v) for v in self.violations)
+
+
+def _limit_vector(value: Any, n: int, name: str) -> FloatArray | None:
+    if value is None:
+        return None
+    arr = np.broadcast_to(np.asarray(value, dtype=np.float64), (n,)).copy()
+    if np.any(np.isnan(arr)):
+        raise ValueError(f"{name}: contains NaN")
+    return arr
+
+
+def check_limits(
+    source: Primitive | ArrayLike | Sequence[ArrayLike],
+    t: ArrayLike | None = None,
+    lower: ArrayLike | None = None,
+    upper: ArrayLike | None = None,
+    vel_limits: ArrayLike | None = None,
+    acc_limits: ArrayLike | None = None,
+    *,
+    joint_names: Sequence[str] | None = None,
+    demo: int = 0,
+    n_samples: int = 1001,
+) -> LimitReport:
+    """Check positions, velocities and accelerations against limits.
+
+    Parameters
+    ----------
+    source : Primitive, ndarray (N, n), or tuple (q, q̇, q̈)
+        A primitive (evaluated analytically at ``t``), a position array
+        (velocities and accelerations by finite differences), or the three
+        arrays.
+    t : array_like, shape (N,), optional
+        Times [s]; required for arrays; for a primitive defaults to
+        ``n_samples`` points over ``[t_start, t_end]``.
+    lower, upper : array_like (n,) or float, optional
+        Position limits [rad].
+    vel_limits, acc_limits : array_like (n,) or float, optional
+        Limits on |q̇| [rad/s] and |q̈| [rad/s²]. ``None`` skips a check;
+        ``inf`` entries skip a joint.
+    joint_names : sequence of str, optional
+        Names for the report (default the primitive's or "q1"...).
+    demo : int
+        Demonstration index of a cLSDP primitive.
+
+    Returns
+    -------
+    LimitReport
+        ``ok`` and one :class:`LimitViolation` per (joint, quantity, side)
+        exceeded, ordered by first time.
+    """
+    if isinstance(source, Primitive):
+        tt = (np.linspace(source.t_start, source.t_end, n_samples) if t is None
+              else np.atleast_1d(np.asarray(t, dtype=np.float64)))
+        q = source.evaluate(tt, 0, demo)
+        qd = source.evaluate(tt, 1, demo)
+        qdd = source.evaluate(tt, 2, demo)
+        names = tuple(joint_names) if joint_names is not None else source.joint_names
+    else:
+        if t is None:
+            raise ValueError("t: required when checking arrays")
+        tt = np.atleast_1d(np.asarray(t, dtype=np.float64))
+        if isinstance(source, (tuple, list)) and len(source) == 3:
+            q, qd, qdd = (np.asarray(a, dtype=np.float64) for a in source)
+        else:
+            q = np.asarray(source, dtype=np.float64)
+            tt = _times(tt)
+            qd = np.gradient(q, tt, axis=0, edge_order=2)
+            qdd = np.gradient(qd, tt, axis=0, edge_order=2)
+        for name, arr in (("q", q), ("qd", qd), ("qdd", qdd)):
+            if arr.ndim != 2 or arr.shape[0] != tt.shape[0]:
+                raise ValueError(f"{name}: expected shape ({tt.shape[0]}, n), got {arr.shape}")
+        names = (tuple(joint_names) if joint_names is not None
+                 else tuple(f"q{i + 1}" for i in range(q.shape[1])))
+    n = q.shape[1]
+    if len(names) != n:
+        raise ValueError(f"joint_names: got {len(names)} names for {n} joints")
+
+    checks: list[tuple[str, str, FloatArray, FloatArray | None, int]] = [
+        ("position", "lower", q, _limit_vector(lower, n, "lower"), -1),
+        ("position", "upper", q, _limit_vector(upper, n, "upper"), +1),
+        ("velocity", "upper", np.abs(qd), _limit_vector(vel_limits, n, "vel_limits"), +1),
+        ("acceleration", "upper", np.abs(qdd), _limit_vector(acc_limits, n, "acc_limits"), +1),
+    ]
+    violations: list[LimitViolation] = []
+    checked: list[str] = []
+    for quantity, side, values, limit, sign in checks:
+        if limit is None:
+            continue
+        checked.append(f"{quantity} {side}" if quantity == "position" else quantity)
+        over = (values - limit) * sign > 0  # (N, n)
+        for j in np.flatnonzero(over.any(axis=0)):
+            first = int(np.argmax(over[:, j]))
+            worst = int(np.argmax(values[:, j] * sign))
+            violations.append(LimitViolation(
+                joint=names[j], quantity=quantity, side=side, value=float(values[worst, j]),
+                limit=float(limit[j]), time=float(tt[first]), time_of_worst=float(tt[worst]),
+            ))
+    violations.sort(key=lambda v: v.time)
+    return LimitReport(ok=not violations, violations=violations, checked=tuple(dict.fromkeys(checked)))
