@@ -1,0 +1,462 @@
+"""The Ranking tab: the Elastic Net path plot and the ranked feature list.
+
+For the primitive shown, the tab draws
+
+- the **regularisation path** (uPlot): one curve per surviving feature, the
+  norm of its coefficient row ‖θ_k‖₂ (across joints for LSDP, across
+  demonstrations for cLSDP) along the Elastic Net path over the *final*
+  features, against log10 λ1 (large λ1 on the left, where nothing is active;
+  λ1 falls to the right, features enter one after another). A round marker on
+  the axis is where each feature enters. The title says which path it is;
+- the **ranked list** (entry order, entry λ1, centre and width per joint,
+  |θ| = ‖θ_k‖₂ of the fitted primitive);
+- a **feature selector**: choosing a feature highlights its curve and draws
+  its basis function(s), scaled by its coefficients, on part 1's per-joint
+  plots (``dashboard.show_basis``) — "rank by eye".
+
+Which path (METHOD-NOTES #10): the entry order shown is the one stored in
+``primitive.ranking`` (``source`` names how it was computed); the curves come
+from :func:`path_data`, which uses the path stored with the ranking when
+there is one and otherwise recomputes it with :mod:`app.core.ranking` on the
+run's demonstrations. The UI does no numerics of its own beyond evaluating
+the basis functions of one feature for display.
+"""
+
+from __future__ import annotations
+
+import html
+import math
+import threading
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:  # pragma: no cover
+    import viser
+
+    from app.core import Primitive
+
+__all__ = ["PathData", "RankingPanel", "feature_basis_curves", "path_data", "ranked_rows"]
+
+_PALETTE = (
+    "#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2",
+    "#7f7f7f", "#bcbd22", "#17becf",
+)
+_NONE = "— none —"
+
+
+@dataclass
+class PathData:
+    """A regularisation path ready to plot.
+
+    Attributes
+    ----------
+    x : ndarray, shape (P,)
+        Ascending abscissa (log10 λ1 by default).
+    curves : ndarray, shape (k, P)
+        ‖θ_k‖₂ of each feature along the path (0 before it enters).
+    entry_x : ndarray, shape (k,)
+        Abscissa where each feature enters (NaN: never on this grid).
+    x_label : str
+    description : str
+        Which path this is (shown as the plot title).
+    reverse : bool
+        Draw x right-to-left (λ1 decreasing to the right).
+    """
+
+    x: np.ndarray
+    curves: np.ndarray
+    entry_x: np.ndarray
+    x_label: str
+    description: str
+    reverse: bool = True
+
+
+# ---------------------------------------------------------------------------
+# data
+# ---------------------------------------------------------------------------
+
+
+def _row_norms(primitive: Primitive) -> np.ndarray:
+    theta = np.asarray(primitive.theta, dtype=float)
+    if theta.size == 0:
+        return np.zeros(0)
+    return np.linalg.norm(theta, axis=1)
+
+
+def ranked_rows(primitive: Primitive) -> list[dict[str, Any]]:
+    """The ranked list: one dict per feature, in entry order.
+
+    Keys: ``rank`` (1-based), ``feature`` (column index k), ``entry_lambda1``
+    (None when unranked), ``centers`` (n,) s, ``widths`` (n,) s², ``norm``
+    ‖θ_k‖₂ of the primitive.
+    """
+    k = int(primitive.n_features) if primitive.method != "dmp" else 0
+    if k == 0:
+        return []
+    norms = _row_norms(primitive)
+    ranking = primitive.ranking or {}
+    order = [int(i) for i in ranking.get("order", [])]
+    entry = list(ranking.get("entry_lambda1", []))
+    seen = set(order)
+    # features the ranking does not list (should not happen) go last, by |θ|
+    rest = sorted((i for i in range(k) if i not in seen), key=lambda i: -norms[i])
+    rows = []
+    for rank, feat in enumerate(order + rest, start=1):
+        lam = entry[rank - 1] if rank - 1 < len(entry) and rank - 1 < len(order) else None
+        rows.append(
+            {
+                "rank": rank,
+                "feature": feat,
+                "entry_lambda1": None if lam is None else float(lam),
+                "centers": np.asarray(primitive.centers)[:, feat].astype(float),
+                "widths": np.asarray(primitive.widths)[:, feat].astype(float),
+                "norm": float(norms[feat]),
+            }
+        )
+    return rows
+
+
+def _path_from_arrays(lambdas: Any, coefs: Any, primitive: Primitive, source: str) -> PathData | None:
+    """Build :class:`PathData` from λ1 values (P,) and coefficients (P, k[, m])."""
+    lam = np.asarray(lambdas, dtype=float).ravel()
+    c = np.asarray(coefs, dtype=float)
+    if lam.size < 2 or c.shape[0] != lam.size:
+        return None
+    if c.ndim == 3:
+        c = np.linalg.norm(c, axis=2)
+    elif c.ndim != 2:
+        return None
+    ok = np.isfinite(lam) & (lam > 0)
+    lam, c = lam[ok], c[ok]
+    if lam.size < 2:
+        return None
+    x = np.log10(lam)
+    order = np.argsort(x)
+    x, c = x[order], np.abs(c[order])
+    curves = c.T  # (k, P)
+    entry = np.full(curves.shape[0], np.nan)
+    for j in range(curves.shape[0]):
+        nz = np.nonzero(curves[j] > 0)[0]
+        if nz.size:
+            entry[j] = x[nz[-1]]  # largest λ1 at which it is active
+    return PathData(
+        x=x, curves=curves, entry_x=entry, x_label="log10 λ1",
+        description=f"Elastic Net path ({source})", reverse=True,
+    )
+
+
+def _path_from_entries(primitive: Primitive) -> PathData | None:
+    """Fallback when no coefficient path is available: a schematic path.
+
+    Each feature's curve is 0 before its entry λ1 and rises linearly (in
+    log10 λ1) to its final ‖θ_k‖₂ at the primitive's λ1.
+    """
+    rows = ranked_rows(primitive)
+    lams = [r["entry_lambda1"] for r in rows if r["entry_lambda1"]]
+    if not rows or not lams:
+        return None
+    hi = math.log10(max(lams)) + 0.3
+    lo_ref = primitive.lambda1 if primitive.lambda1 > 0 else min(lams)
+    lo = min(math.log10(lo_ref), math.log10(min(lams))) - 0.3
+    x = np.linspace(lo, hi, 200)
+    k = int(primitive.n_features)
+    curves = np.zeros((k, x.size))
+    entry = np.full(k, np.nan)
+    for r in rows:
+        if not r["entry_lambda1"]:
+            continue
+        e = math.log10(r["entry_lambda1"])
+        entry[r["feature"]] = e
+        frac = np.clip((e - x) / max(e - lo, 1e-9), 0.0, 1.0)
+        curves[r["feature"]] = frac * r["norm"]
+    return PathData(
+        x=x, curves=curves, entry_x=entry, x_label="log10 λ1",
+        description="entry λ1 of each feature (schematic: no stored path)", reverse=True,
+    )
+
+
+def path_data(primitive: Primitive, demos: list[tuple[np.ndarray, np.ndarray]] | None = None) -> PathData | None:
+    """The path to draw for ``primitive``; None when it has no features (DMP).
+
+    Parameters
+    ----------
+    primitive : Primitive
+    demos : list of (t (M,), q (M, n)), optional
+        The run's demonstrations, used to recompute the path with
+        :mod:`app.core.ranking` when the ranking stores none.
+    """
+    if primitive.method == "dmp" or primitive.n_features == 0:
+        return None
+    ranking = primitive.ranking or {}
+    source = str(ranking.get("source", "")) or "stored ranking"
+    path = ranking.get("path")
+    if isinstance(path, dict):
+        lam = path.get("lambda1", path.get("lambdas", path.get("alphas")))
+        coefs = path.get("coef_norms", path.get("norms", path.get("coefs")))
+        if lam is not None and coefs is not None:
+            got = _path_from_arrays(lam, coefs, primitive, source)
+            if got is not None:
+                return got
+    for lk, ck in (("path_lambda1", "path_norms"), ("path_lambda1", "path_coefs")):
+        if lk in ranking and ck in ranking:
+            got = _path_from_arrays(ranking[lk], ranking[ck], primitive, source)
+            if got is not None:
+                return got
+    if demos:
+        got = _recompute_path(primitive, demos)
+        if got is not None:
+            return got
+    return _path_from_entries(primitive)
+
+
+def _recompute_path(primitive: Primitive, demos: list[tuple[np.ndarray, np.ndarray]]) -> PathData | None:
+    """Recompute the path over the primitive's features with app.core.ranking."""
+    try:
+        from app.core import ranking as core_ranking  # type: ignore[attr-defined]
+    except ImportError:
+        return None
+    fn = getattr(core_ranking, "primitive_path", None)
+    if fn is None:
+        return None
+    try:
+        res = fn(primitive, demos)
+    except (ValueError, TypeError):
+        return None
+    lam = getattr(res, "lambda1", None)
+    coefs = getattr(res, "coef_norms", getattr(res, "coefs", None))
+    if lam is None or coefs is None:
+        return None
+    return _path_from_arrays(lam, coefs, primitive, str(getattr(res, "source", "recomputed")))
+
+
+def feature_basis_curves(
+    primitive: Primitive, feature: int, t: np.ndarray | None = None, *, demo: int = 0
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Feature ``feature``'s contribution to each joint, for the per-joint plots.
+
+    Returns
+    -------
+    list of (t (N,), y (N,)), one per joint
+        ``y_i(t) = θ[feature, c] · ψ(t; μ_i, σ²_i) + intercept_i`` (c = joint i
+        for LSDP/ridge, the demonstration for cLSDP), so the bump sits on the
+        joint's curve level; radians.
+    """
+    from app.core.basis import rbf_design
+
+    if t is None:
+        t = np.linspace(float(primitive.t_start), float(primitive.t_end), 300)
+    t = np.asarray(t, dtype=float)
+    centers = np.asarray(primitive.centers, dtype=float)[:, feature]
+    widths = np.asarray(primitive.widths, dtype=float)[:, feature]
+    psi = rbf_design(t, centers, widths)  # (N, n): column i = joint i's copy
+    theta = np.asarray(primitive.theta, dtype=float)
+    inter = np.asarray(primitive.intercepts, dtype=float)
+    out = []
+    for i in range(primitive.n_joints):
+        if primitive.coupling == "demo":
+            coef, off = theta[feature, demo], inter[i, demo]
+        else:
+            coef, off = theta[feature, i], inter[i, 0]
+        out.append((t, coef * psi[:, i] + off))
+    return out
+
+
+# ---------------------------------------------------------------------------
+# the panel
+# ---------------------------------------------------------------------------
+
+
+def _esc(x: Any) -> str:
+    return html.escape(str(x), quote=True)
+
+
+def _fmt_vec(v: np.ndarray, fmt: str) -> str:
+    v = np.asarray(v, dtype=float)
+    if v.size and np.allclose(v, v[0], rtol=1e-9, atol=1e-12):
+        return format(float(v[0]), fmt)
+    return ", ".join(format(float(a), fmt) for a in v)
+
+
+def ranked_list_html(rows: list[dict[str, Any]], *, highlight: int | None = None, limit: int = 60) -> str:
+    """The ranked list as an escaped HTML table."""
+    if not rows:
+        return "<p style='font-size:0.85em;opacity:0.7'>No ranked features (DMP or nothing shown).</p>"
+    body = []
+    for r in rows[:limit]:
+        style = " style='background:rgba(250,176,5,0.25);font-weight:600'" if r["feature"] == highlight else ""
+        lam = "–" if r["entry_lambda1"] is None else format(r["entry_lambda1"], ".3g")
+        body.append(
+            f"<tr{style}><td>{r['rank']}</td><td>{r['feature']}</td><td>{_esc(lam)}</td>"
+            f"<td style='text-align:left'>{_esc(_fmt_vec(r['centers'], '.3f'))}</td>"
+            f"<td style='text-align:left'>{_esc(_fmt_vec(r['widths'], '.2e'))}</td>"
+            f"<td>{r['norm']:.3g}</td></tr>"
+        )
+    more = len(rows) - limit
+    tail = f"<p style='font-size:0.75em'>… {more} more</p>" if more > 0 else ""
+    return (
+        "<div style='max-height:300px;overflow-y:auto'>"
+        "<table style='width:100%;font-size:0.72em;border-collapse:collapse;text-align:right'>"
+        "<tr><th>rank</th><th>feat.</th><th>entry λ1</th><th style='text-align:left'>centre μ (s)</th>"
+        "<th style='text-align:left'>width σ² (s²)</th><th>|θ|</th></tr>"
+        f"{''.join(body)}</table></div>{tail}"
+    )
+
+
+class RankingPanel:
+    """Path plot, ranked list and feature selector (tab "Ranking").
+
+    Built inside the tab's context by :class:`app.ui.training.TrainingPanel`.
+    :meth:`show` (from the result thread) fills it for a primitive;
+    :meth:`select_feature` is what the selector does.
+    """
+
+    def __init__(self, dashboard: Any) -> None:
+        self.dashboard = dashboard
+        self._lock = threading.RLock()
+        self.primitive: Primitive | None = None
+        self.run_id: int | None = None
+        self.path: PathData | None = None
+        self.rows: list[dict[str, Any]] = []
+        self.selected: int | None = None
+        self._busy = False
+        gui = dashboard.server.gui
+        self.header = gui.add_markdown("*No primitive shown yet.*")
+        # A placeholder plot; replaced (data/series/title) by show().
+        self.plot = gui.add_uplot(
+            data=(np.array([0.0, 1.0]), np.array([0.0, 0.0])),
+            series=({"label": "log10 λ1"}, {"label": "–", "stroke": "#adb5bd", "width": 1}),
+            title="Elastic Net path",
+            legend={"show": False},
+            aspect=1.4,
+            visible=False,
+        )
+        self.feature = gui.add_dropdown("Feature", (_NONE,), initial_value=_NONE,
+                                        hint="Highlight a feature's path and draw its basis function on the joint plots.")
+        self.feature.on_update(self._on_feature)
+        self.list_html = gui.add_html(ranked_list_html([]))
+
+    # ------------------------------------------------------------------
+    def _demos_for(self, run_id: int | None) -> list[tuple[np.ndarray, np.ndarray]] | None:
+        if run_id is None:
+            return None
+        store = self.dashboard.store
+        try:
+            run = store.get_run(int(run_id))
+            out = []
+            for d in run.demo_ids:
+                demo = store.get_demonstration(int(d))
+                out.append((np.asarray(demo.t), np.asarray(demo.q)))
+            return out or None
+        except Exception:
+            return None
+
+    def show(self, run_id: int | None, primitive: Primitive | None) -> None:
+        """Fill the tab for ``primitive`` (None clears it)."""
+        path = None
+        rows: list[dict[str, Any]] = []
+        if primitive is not None:
+            rows = ranked_rows(primitive)
+            path = path_data(primitive, None)
+            if path is not None and path.description.startswith("entry λ1") :
+                better = path_data(primitive, self._demos_for(run_id))
+                path = better or path
+        with self._lock:
+            self.primitive, self.run_id, self.path, self.rows = primitive, run_id, path, rows
+            self.selected = None
+        try:
+            self.dashboard.show_basis(None)
+        except Exception:
+            pass
+        if primitive is None:
+            self.header.content = "*No primitive shown yet.*"
+            self.plot.visible = False
+        elif path is None:
+            self.header.content = f"Run #{run_id} ({_esc(primitive.method)}): no ranked features (a DMP has none)."
+            self.plot.visible = False
+        else:
+            src = _esc((primitive.ranking or {}).get("source", "–"))
+            self.header.content = (
+                f"Run #{run_id} · {_esc(primitive.method)} · {len(rows)} features · "
+                f"ranking: {src}. Curves: ‖θ_k‖₂ of each feature along the path; "
+                "● = where it enters (λ1 decreasing to the right)."
+            )
+            self._draw(path, None)
+            self.plot.visible = True
+        labels = [_NONE] + [self._label(r) for r in rows]
+        with self._lock:
+            self._busy = True
+            try:
+                self.feature.options = tuple(labels)
+                self.feature.value = _NONE
+            finally:
+                self._busy = False
+        self.list_html.content = ranked_list_html(rows)
+
+    @staticmethod
+    def _label(row: dict[str, Any]) -> str:
+        c = row["centers"]
+        mu = f"{float(np.median(c)):.3f} s"
+        return f"rank {row['rank']}: feature {row['feature']} (μ≈{mu})"
+
+    def _draw(self, path: PathData, highlight: int | None) -> None:
+        k = path.curves.shape[0]
+        data: list[np.ndarray] = [path.x]
+        series: list[dict[str, Any]] = [{"label": path.x_label}]
+        for j in range(k):
+            color = _PALETTE[j % len(_PALETTE)]
+            if highlight is None:
+                s = {"label": f"f{j}", "stroke": color, "width": 1.25}
+            elif j == highlight:
+                s = {"label": f"f{j}", "stroke": "#000000", "width": 3.5}
+            else:
+                s = {"label": f"f{j}", "stroke": color + "40", "width": 1}
+            data.append(path.curves[j])
+            series.append(s)
+        # entry markers: one points-only series, NaN where no feature enters
+        marks = np.full(path.x.size, np.nan)
+        for j in range(k):
+            e = path.entry_x[j]
+            if np.isfinite(e):
+                marks[int(np.argmin(np.abs(path.x - e)))] = 0.0
+        data.append(marks)
+        series.append({
+            "label": "entry", "stroke": "rgba(0,0,0,0)", "width": 0,
+            "points": {"show": True, "size": 7, "stroke": "#495057", "fill": "#ffffff", "width": 1.5},
+        })
+        with self.dashboard.server.atomic():
+            self.plot.title = path.description
+            self.plot.series = tuple(series)  # type: ignore[assignment]
+            self.plot.data = tuple(data)  # type: ignore[assignment]
+            self.plot.scales = {"x": {"time": False, "dir": -1 if path.reverse else 1}}  # type: ignore[assignment]
+            self.plot.axes = ({"label": path.x_label}, {"label": "‖θ_k‖₂"})  # type: ignore[assignment]
+
+    # ------------------------------------------------------------------
+    def select_feature(self, feature: int | None) -> None:
+        """Highlight ``feature`` (column index; None clears) and draw its basis."""
+        with self._lock:
+            primitive, path = self.primitive, self.path
+            if primitive is None or feature is None or not (0 <= int(feature) < max(primitive.n_features, 0)):
+                feature = None
+            self.selected = None if feature is None else int(feature)
+        if path is not None:
+            self._draw(path, self.selected)
+        self.list_html.content = ranked_list_html(self.rows, highlight=self.selected)
+        if primitive is None or self.selected is None:
+            self.dashboard.show_basis(None)
+            return
+        demo = 0
+        self.dashboard.show_basis(feature_basis_curves(primitive, self.selected, demo=demo))
+
+    def _on_feature(self, event: viser.GuiEvent) -> None:
+        if self._busy:
+            return
+        value = str(self.feature.value)
+        feature = None
+        if value != _NONE and "feature " in value:
+            try:
+                feature = int(value.split("feature ")[1].split()[0])
+            except (IndexError, ValueError):
+                feature = None
+        self.select_feature(feature)

@@ -1,0 +1,794 @@
+"""The training panel of the dashboard (issue 6): λ sliders, runs, live tuning.
+
+``attach(dashboard)`` adds three tabs to the dashboard built by
+:mod:`app.ui.server` (part 1):
+
+- **Train** (this module): method (LSDP on the selected demonstration, cLSDP
+  on the selected set, DMP, RidgeRBF), sliders **log10 λ1** and **log10 λ2**
+  (the slider moves log10 λ; the line under them shows λ itself), an
+  "Advanced" folder (initial centres and widths, tolerance, iteration cap,
+  basis functions of the baselines), **Train** and **Cancel**, a viser
+  progress bar and a live line (iteration, features left, cost, residual),
+  "re-fit on release", the runs table (the paper's Table 1, one row per run)
+  and a run selector.
+- **Ranking** (:mod:`app.ui.ranking`): the Elastic Net path and the ranked
+  feature list of the shown primitive.
+- **Export** (:mod:`app.ui.safety`): the limit check, **Download model** and
+  **Upload model**.
+
+Threading
+---------
+No callback fits anything. **Train** writes a run to the store
+(``store.create_run``) and hands its id to the worker process
+(``jobs.submit``); both take milliseconds. The :class:`~app.jobs.JobManager`
+reports progress through ``subscribe``; progress events only set GUI
+properties (viser batches them at 60 Hz). Results ("done", "failed",
+"cancelled") are handled on one private thread, in order, so the JobManager's
+event thread is never held up by loading a primitive or computing a path.
+
+Detecting "slider released"
+---------------------------
+viser 1.1.1's slider sends every value while it is dragged and tells the
+server nothing about the pointer (the browser knows when the drag ends, the
+server does not). "Released" is therefore *no new value for*
+:data:`RELEASE_DEBOUNCE_S` (300 ms): each user update of a λ slider restarts a
+timer; when it fires, the warm-started re-fit is submitted (options
+``{"warm_start_run": <last finished run>}``). A re-fit that is still queued or
+running when the next one starts is cancelled, so dragging never piles up runs.
+Values set from the server (``event.client is None``) never trigger a re-fit.
+"""
+
+from __future__ import annotations
+
+import html
+import math
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Callable
+
+if TYPE_CHECKING:  # pragma: no cover
+    import viser
+
+    from app.core import Primitive
+
+__all__ = [
+    "METHODS",
+    "RELEASE_DEBOUNCE_S",
+    "TrainingPanel",
+    "TrainSettings",
+    "attach",
+    "format_lambda",
+]
+
+#: Dropdown label → method name stored in the run.
+METHODS: dict[str, str] = {
+    "LSDP (selected demonstration)": "lsdp",
+    "cLSDP (selected set)": "clsdp",
+    "DMP (selected demonstration)": "dmp",
+    "RidgeRBF (selected demonstration)": "ridge",
+}
+_METHOD_LABEL = {v: k for k, v in METHODS.items()}
+
+#: Quiet time after the last slider value that counts as "released" (s).
+RELEASE_DEBOUNCE_S = 0.3
+
+#: Slider ranges (log10 of the eq. (1) penalties).
+LOG_L1_RANGE = (-3.0, 3.0)
+LOG_L2_RANGE = (-10.0, 0.0)
+DEFAULT_LOG_L1 = 0.0  # λ1 = 1
+DEFAULT_LOG_L2 = -6.0  # λ2 = 1e-6
+
+#: Estimator keyword names for the initial centres / widths (LSDP, cLSDP).
+OPT_N_CENTERS = "n_centers"
+OPT_INIT_WIDTH = "initial_width"
+
+#: Runs shown in the table (newest first).
+TABLE_ROWS = 30
+
+_FINAL = ("done", "failed", "cancelled")
+
+
+def format_lambda(value: float) -> str:
+    """λ for display: ``3.16``, ``1e-06``, ``0.001``."""
+    if value == 0 or not math.isfinite(value):
+        return f"{value:g}"
+    if 1e-3 <= abs(value) < 1e4:
+        return f"{value:.3g}"
+    return f"{value:.2g}"
+
+
+@dataclass
+class TrainSettings:
+    """What the Train panel currently asks for.
+
+    Attributes
+    ----------
+    method : str
+        ``"lsdp" | "clsdp" | "dmp" | "ridge"``.
+    lambda1, lambda2 : float
+        Penalties of eq. (1) (10 ** slider value).
+    options : dict
+        Passed to the worker through ``store.create_run(..., options)``.
+    """
+
+    method: str
+    lambda1: float
+    lambda2: float
+    options: dict[str, Any] = field(default_factory=dict)
+
+
+def _esc(x: Any) -> str:
+    return html.escape(str(x), quote=True)
+
+
+def _num(x: Any, fmt: str = ".3g") -> str:
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        return "–"
+    if not math.isfinite(v):
+        return "–"
+    return format(v, fmt)
+
+
+def _run_seconds(run: Any) -> float | None:
+    """Fit time of a run from its timings (s), or None."""
+    timings = getattr(run, "timings", None) or {}
+    for key in ("fit", "fit_seconds", "total", "seconds", "wall", "elapsed"):
+        v = timings.get(key)
+        if isinstance(v, (int, float)) and math.isfinite(v):
+            return float(v)
+    started, finished = getattr(run, "started", None), getattr(run, "finished", None)
+    if isinstance(started, (int, float)) and isinstance(finished, (int, float)):
+        return float(finished - started)
+    hist = getattr(run, "history", None) or []
+    if hist and isinstance(hist[-1], dict) and isinstance(hist[-1].get("seconds"), (int, float)):
+        return float(hist[-1]["seconds"])
+    return None
+
+
+class TrainingPanel:
+    """The Train tab plus the Ranking and Export tabs it owns.
+
+    Parameters
+    ----------
+    dashboard : Dashboard
+        Part 1's dashboard (``server``, ``store``, ``jobs``, ``robot``,
+        ``add_tab``, ``selected_demo_ids``, ``on_selection``,
+        ``show_primitive``, ``show_basis``, ``notify``, ``lock``).
+
+    Notes
+    -----
+    The public methods are what the GUI callbacks call; tests call them
+    directly: :meth:`train`, :meth:`cancel`, :meth:`lambda_changed`,
+    :meth:`refit`, :meth:`show_run`, :meth:`refresh_runs`.
+    """
+
+    def __init__(self, dashboard: Any) -> None:
+        from app.ui.ranking import RankingPanel
+        from app.ui.safety import SafetyPanel
+
+        self.dashboard = dashboard
+        self.server: viser.ViserServer = dashboard.server
+        self.store = dashboard.store
+        self.jobs = dashboard.jobs
+        self._lock = threading.RLock()
+        self._results = ThreadPoolExecutor(max_workers=1, thread_name_prefix="lsdp-train-results")
+        self._closed = False
+
+        #: run id → last status seen (from events or the store).
+        self._status: dict[int, str] = {}
+        #: run ids submitted from this panel, oldest first.
+        self.submitted: list[int] = []
+        #: the run whose result is shown when it finishes (latest Train / re-fit).
+        self.follow_run: int | None = None
+        #: the run whose progress the bar shows.
+        self.active_run: int | None = None
+        #: the re-fit in flight (cancelled by the next re-fit).
+        self.refit_run: int | None = None
+        #: last run that finished with a primitive (warm start source).
+        self.last_done_run: int | None = None
+        #: run currently shown (ghost, plots, ranking, export).
+        self.shown_run: int | None = None
+        #: per run: monotonic times of "submitted", "done_event", "shown".
+        self.timeline: dict[int, dict[str, float]] = {}
+        #: metrics cache: run id → (n_parameters, acc. norm, res. norm).
+        self._metrics: dict[int, tuple[Any, Any, Any]] = {}
+        self._refit_timer: threading.Timer | None = None
+        self._selector_busy = False
+        self._shown_event = threading.Condition()
+
+        server = self.server
+        gui = server.gui
+
+        # ---------------------------------------------------------- Train tab
+        self.tab = dashboard.add_tab("Train")
+        with self.tab:
+            self.method = gui.add_dropdown(
+                "Method", tuple(METHODS), initial_value="LSDP (selected demonstration)"
+            )
+            self.data_line = gui.add_markdown("")
+            self.log_l1 = gui.add_slider(
+                "log10 λ1", min=LOG_L1_RANGE[0], max=LOG_L1_RANGE[1], step=0.05,
+                initial_value=DEFAULT_LOG_L1,
+                hint="Sparsity penalty ‖θ‖₂₁ of eq. (1); the slider moves log10 λ1.",
+            )
+            self.log_l2 = gui.add_slider(
+                "log10 λ2", min=LOG_L2_RANGE[0], max=LOG_L2_RANGE[1], step=0.1,
+                initial_value=DEFAULT_LOG_L2,
+                hint="Acceleration penalty ‖Ψ̈θ‖² of eq. (1); the slider moves log10 λ2.",
+            )
+            self.lambda_line = gui.add_markdown(self._lambda_text())
+            with gui.add_folder("Advanced", expand_by_default=False):
+                self.n_centers = gui.add_number(
+                    "initial centres", 0, min=0, max=5000, step=1,
+                    hint="LSDP/cLSDP start: number of initial centres (0 = one per sample).",
+                )
+                self.init_width = gui.add_number(
+                    "initial width σ² (s²)", 0.0, min=0.0, max=10.0, step=1e-5,
+                    hint="LSDP/cLSDP start: σ² of every initial feature (0 = automatic).",
+                )
+                self.tol = gui.add_number(
+                    "tolerance", 1e-4, min=0.0, max=1.0, step=1e-6,
+                    hint="Stop when the relative cost change is below this.",
+                )
+                self.max_iter = gui.add_number(
+                    "iteration cap", 30, min=1, max=10000, step=1,
+                    hint="Outer iterations (Elastic Net + prune + BFGS) at most.",
+                )
+                self.n_basis = gui.add_number(
+                    "basis functions (DMP/ridge)", 10, min=1, max=200, step=1,
+                    hint="Number of basis functions of the DMP and RidgeRBF baselines.",
+                )
+            self.refit_box = gui.add_checkbox(
+                "re-fit on release", False,
+                hint="When a λ slider is released (no change for 300 ms), re-fit warm-started from the last run.",
+            )
+            self.train_button = gui.add_button("Train", icon=None)
+            self.cancel_button = gui.add_button("Cancel", color="red", disabled=True)
+            self.progress = gui.add_progress_bar(0.0, animated=False)
+            self.live_line = gui.add_markdown("No run yet.")
+            gui.add_markdown("**Runs** (the paper's Table 1)")
+            self.runs_html = gui.add_html("")
+            self.run_selector = gui.add_dropdown("Show run", ("—",), initial_value="—")
+
+        # ---------------------------------------------------------- other tabs
+        self.ranking_tab = dashboard.add_tab("Ranking")
+        with self.ranking_tab:
+            self.ranking = RankingPanel(dashboard)
+        self.export_tab = dashboard.add_tab("Export")
+        with self.export_tab:
+            self.safety = SafetyPanel(dashboard, on_uploaded=self._on_uploaded)
+
+        # ---------------------------------------------------------- callbacks
+        self.train_button.on_click(self._on_train_click)
+        self.cancel_button.on_click(self._on_cancel_click)
+        self.log_l1.on_update(self._on_slider)
+        self.log_l2.on_update(self._on_slider)
+        self.method.on_update(lambda _e: self._update_data_line())
+        self.run_selector.on_update(self._on_selector)
+        try:
+            dashboard.on_selection(self._update_data_line)
+        except AttributeError:  # pragma: no cover - older dashboards
+            pass
+        self._unsubscribe: Callable[[], None] | None = self.jobs.subscribe(self._on_event)
+
+        self._update_data_line()
+        self.refresh_runs()
+        self._restore_last_run()
+
+    # ================================================================== settings
+    @property
+    def lambda1(self) -> float:
+        """λ1 = 10 ** (log10 λ1 slider)."""
+        return float(10.0 ** float(self.log_l1.value))
+
+    @property
+    def lambda2(self) -> float:
+        """λ2 = 10 ** (log10 λ2 slider)."""
+        return float(10.0 ** float(self.log_l2.value))
+
+    def _lambda_text(self) -> str:
+        return (
+            f"λ1 = **{format_lambda(self.lambda1)}**  ·  λ2 = **{format_lambda(self.lambda2)}**"
+        )
+
+    def settings(self) -> TrainSettings:
+        """The current settings of the panel."""
+        method = METHODS[self.method.value]
+        options: dict[str, Any] = {}
+        if method in ("lsdp", "clsdp"):
+            options["tol"] = float(self.tol.value)
+            options["max_iter"] = int(self.max_iter.value)
+            if int(self.n_centers.value) > 0:
+                options[OPT_N_CENTERS] = int(self.n_centers.value)
+            if float(self.init_width.value) > 0:
+                options[OPT_INIT_WIDTH] = float(self.init_width.value)
+        elif method == "dmp":
+            options["n_basis"] = int(self.n_basis.value)
+        elif method == "ridge":
+            options["n_features"] = int(self.n_basis.value)
+        l1 = self.lambda1 if method in ("lsdp", "clsdp") else 0.0
+        l2 = self.lambda2 if method in ("lsdp", "clsdp", "ridge") else 0.0
+        return TrainSettings(method, l1, l2, options)
+
+    def demo_ids_for(self, method: str) -> list[int]:
+        """Demonstrations a run of ``method`` uses: the set for cLSDP, else the first selected."""
+        ids = [int(i) for i in self.dashboard.selected_demo_ids()]
+        if method == "clsdp":
+            return ids
+        return ids[:1]
+
+    def _update_data_line(self, *_: Any) -> None:
+        try:
+            method = METHODS[self.method.value]
+            ids = self.demo_ids_for(method)
+        except Exception:  # selection not ready yet
+            return
+        if not ids:
+            text = "*No demonstration selected — pick one in the Recordings tab.*"
+        elif method == "clsdp":
+            text = f"Trains on {len(ids)} demonstration(s): " + ", ".join(f"#{i}" for i in ids)
+            if len(ids) < 2:
+                text += " *(select several for cLSDP)*"
+        else:
+            text = f"Trains on demonstration #{ids[0]}"
+        self.data_line.content = text
+
+    # ================================================================== actions
+    def train(
+        self,
+        *,
+        warm_start_run: int | None = None,
+        client: Any | None = None,
+        settings: TrainSettings | None = None,
+    ) -> int | None:
+        """Queue a run with the panel's settings (what **Train** does).
+
+        Parameters
+        ----------
+        warm_start_run : int, optional
+            Start from this run's primitive (``options["warm_start_run"]``).
+        client : viser.ClientHandle, optional
+            Who clicked (for notifications); None = everybody.
+        settings : TrainSettings, optional
+            Override the panel's settings (tests, benchmarks).
+
+        Returns
+        -------
+        int or None
+            The new run id, or None when nothing could be started (a
+            notification says why).
+        """
+        s = settings or self.settings()
+        demo_ids = self.demo_ids_for(s.method)
+        if not demo_ids:
+            self.dashboard.notify(
+                "Nothing to train on", "Select a demonstration first (Recordings tab).",
+                color="yellow", client=client,
+            )
+            return None
+        options = dict(s.options)
+        if warm_start_run is not None:
+            options["warm_start_run"] = int(warm_start_run)
+        t0 = time.monotonic()
+        run_id = int(self.store.create_run(s.method, float(s.lambda1), float(s.lambda2), demo_ids, options))
+        with self._lock:
+            self._status[run_id] = "queued"
+            self.submitted.append(run_id)
+            self.follow_run = run_id
+            self.timeline[run_id] = {"submitted": t0}
+            if self.active_run is None or self._status.get(self.active_run) in _FINAL:
+                self.active_run = run_id
+        self.jobs.submit(run_id)
+        self.cancel_button.disabled = False
+        self._show_progress(run_id, 0.0, f"run #{run_id} queued ({s.method}, λ1 = "
+                            f"{format_lambda(s.lambda1)}, λ2 = {format_lambda(s.lambda2)})")
+        self._submit_result_work(self.refresh_runs)
+        return run_id
+
+    def cancel(self, run_id: int | None = None) -> int | None:
+        """Cancel ``run_id`` (default: the running one, else the newest queued). Returns it."""
+        with self._lock:
+            if run_id is None:
+                live = [r for r in self.submitted if self._status.get(r) not in _FINAL]
+                running = [r for r in live if self._status.get(r) == "running"]
+                run_id = running[-1] if running else (live[-1] if live else None)
+        if run_id is None:
+            return None
+        self.jobs.cancel(int(run_id))
+        return int(run_id)
+
+    def lambda_changed(self, *, from_user: bool = True) -> None:
+        """A λ slider moved: update the λ line; schedule a re-fit if enabled.
+
+        The re-fit fires :data:`RELEASE_DEBOUNCE_S` after the last change
+        ("released"); see the module docstring.
+        """
+        self.lambda_line.content = self._lambda_text()
+        if not from_user or not self.refit_box.value:
+            return
+        with self._lock:
+            if self._refit_timer is not None:
+                self._refit_timer.cancel()
+            timer = threading.Timer(RELEASE_DEBOUNCE_S, self._refit_from_timer)
+            timer.daemon = True
+            self._refit_timer = timer
+        timer.start()
+
+    def _refit_from_timer(self) -> None:
+        with self._lock:
+            self._refit_timer = None
+        if not self._closed:
+            self.refit()
+
+    def refit(self, client: Any | None = None) -> int | None:
+        """Warm-started re-fit with the current λ's (what "release" does).
+
+        Starts from :attr:`last_done_run` when it is an LSDP/cLSDP run of the
+        same method; cancels a previous re-fit still queued or running.
+        """
+        s = self.settings()
+        with self._lock:
+            prev = self.refit_run
+            base = self.last_done_run
+        if prev is not None and self._status.get(prev) not in _FINAL:
+            try:
+                self.jobs.cancel(prev)
+            except Exception:  # already finished
+                pass
+        warm = None
+        if base is not None and s.method in ("lsdp", "clsdp"):
+            try:
+                base_run = self.store.get_run(base)
+                if base_run.method == s.method and list(base_run.demo_ids) == self.demo_ids_for(s.method):
+                    warm = base
+            except Exception:
+                warm = None
+        run_id = self.train(warm_start_run=warm, client=client, settings=s)
+        with self._lock:
+            self.refit_run = run_id
+        return run_id
+
+    # ================================================================== GUI callbacks
+    def _on_train_click(self, event: viser.GuiEvent) -> None:
+        self.train(client=event.client)
+
+    def _on_cancel_click(self, event: viser.GuiEvent) -> None:
+        if self.cancel() is None:
+            self.dashboard.notify("Nothing to cancel", "No run is queued or running.", color="yellow",
+                                  client=event.client)
+
+    def _on_slider(self, event: viser.GuiEvent) -> None:
+        self.lambda_changed(from_user=event.client is not None)
+
+    def _on_selector(self, event: viser.GuiEvent) -> None:
+        if self._selector_busy:
+            return
+        value = str(self.run_selector.value)
+        if not value.startswith("#"):
+            return
+        try:
+            run_id = int(value[1:].split()[0])
+        except ValueError:
+            return
+        self._submit_result_work(lambda: self.show_run(run_id, client=event.client))
+
+    # ================================================================== events
+    def _on_event(self, event: dict[str, Any]) -> None:
+        """JobManager subscriber: cheap GUI updates now, results on our thread."""
+        if self._closed:
+            return
+        try:
+            run_id = int(event["run_id"])
+        except (KeyError, TypeError, ValueError):
+            return
+        kind = str(event.get("kind", ""))
+        with self._lock:
+            if kind == "progress":
+                self._status[run_id] = "running"
+            elif kind == "started":
+                self._status[run_id] = "running"
+                self.active_run = run_id
+            elif kind in _FINAL:
+                self._status[run_id] = kind
+                self.timeline.setdefault(run_id, {})["done_event"] = time.monotonic()
+            active = self.active_run
+        if kind in ("started", "progress") and run_id == active:
+            p = event.get("progress")
+            pct = float(p) if isinstance(p, (int, float)) and math.isfinite(p) else None
+            self._show_progress(run_id, pct, self._live_text(run_id, event))
+            if kind == "started":
+                self._submit_result_work(self.refresh_runs)
+        elif kind in _FINAL:
+            self._submit_result_work(lambda: self._on_final(run_id, kind, event))
+
+    def _live_text(self, run_id: int, event: dict[str, Any]) -> str:
+        parts = [f"run #{run_id} running"]
+        it = event.get("iteration")
+        if it is not None:
+            parts.append(f"iteration {it}")
+        nf = event.get("n_features")
+        if nf is not None:
+            parts.append(f"features left {nf}")
+        if event.get("cost") is not None:
+            parts.append(f"cost {_num(event.get('cost'), '.5g')}")
+        if event.get("residual") is not None:
+            parts.append(f"residual {_num(event.get('residual'), '.4g')}")
+        msg = event.get("message")
+        if msg and len(parts) == 1:
+            parts.append(_esc(msg))
+        return " · ".join(parts)
+
+    def _show_progress(self, run_id: int, pct: float | None, text: str) -> None:
+        if pct is not None:
+            self.progress.value = float(min(100.0, max(0.0, pct)))
+        self.live_line.content = text
+
+    def _on_final(self, run_id: int, kind: str, event: dict[str, Any]) -> None:
+        with self._lock:
+            is_active = run_id == self.active_run
+            follow = run_id == self.follow_run
+            live = [r for r in self.submitted if self._status.get(r) not in _FINAL]
+            if is_active and live:
+                self.active_run = live[0]
+        if kind == "done":
+            if is_active:
+                self._show_progress(run_id, 100.0, f"run #{run_id} done")
+            primitive = self.store.primitive_for_run(run_id)
+            if primitive is not None:
+                with self._lock:
+                    self.last_done_run = run_id
+                if follow or self.follow_run is None:
+                    self._show(run_id, primitive)
+                summary = self._result_line(run_id, primitive)
+                if is_active:
+                    self._show_progress(run_id, 100.0, summary)
+        elif kind == "failed":
+            reason = event.get("message") or self._stored_error(run_id) or "unknown reason"
+            if is_active:
+                self._show_progress(run_id, None, f"run #{run_id} failed: {_esc(reason)}")
+            self.dashboard.notify(f"Run #{run_id} failed", str(reason), color="red")
+        elif kind == "cancelled":
+            if is_active:
+                self._show_progress(run_id, 0.0, f"run #{run_id} cancelled")
+        with self._lock:
+            any_live = any(self._status.get(r) not in _FINAL for r in self.submitted)
+        self.cancel_button.disabled = not any_live
+        self.refresh_runs()
+
+    def _stored_error(self, run_id: int) -> str | None:
+        try:
+            return self.store.get_run(run_id).error
+        except Exception:
+            return None
+
+    def _result_line(self, run_id: int, primitive: Primitive) -> str:
+        m = primitive.metrics or {}
+        return (
+            f"run #{run_id} done · {primitive.method} · parameters {_num(m.get('n_parameters'), '.0f')}"
+            f" · res. norm {_num(m.get('residual_norm'))} · acc. norm {_num(m.get('acceleration_norm'))}"
+        )
+
+    # ================================================================== showing results
+    def show_run(self, run_id: int, client: Any | None = None) -> bool:
+        """Show a stored run's primitive (ghost, plots, ranking, export). False if it has none."""
+        primitive = self.store.primitive_for_run(int(run_id))
+        if primitive is None:
+            try:
+                run = self.store.get_run(int(run_id))
+                why = f"status {run.status}" + (f": {run.error}" if run.error else "")
+            except Exception:
+                why = "no such run"
+            self.dashboard.notify(f"Run #{run_id} has no result", why, color="yellow", client=client)
+            return False
+        self._show(int(run_id), primitive)
+        return True
+
+    def _show(self, run_id: int, primitive: Primitive) -> None:
+        self.dashboard.show_primitive(primitive, run_id=run_id)
+        with self._lock:
+            self.shown_run = run_id
+            self.timeline.setdefault(run_id, {})["shown"] = time.monotonic()
+        with self._shown_event:
+            self._shown_event.notify_all()
+        self._select_in_selector(run_id)
+        try:
+            self.safety.show(run_id, primitive)
+        except Exception as exc:  # a broken check must not hide the result
+            self.dashboard.notify("Safety check failed", str(exc), color="red")
+        try:
+            self.ranking.show(run_id, primitive)
+        except Exception as exc:
+            self.dashboard.notify("Ranking not shown", str(exc), color="yellow")
+
+    def wait_shown(self, run_id: int, timeout: float = 30.0) -> bool:
+        """Block until ``run_id`` has been shown (tests, benchmarks). True if it was."""
+        deadline = time.monotonic() + timeout
+        with self._shown_event:
+            while self.shown_run != run_id or "shown" not in self.timeline.get(run_id, {}):
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return False
+                self._shown_event.wait(min(left, 0.1))
+        return True
+
+    def wait_idle(self, timeout: float = 30.0) -> bool:
+        """Block until queued result work is handled (tests)."""
+        fut = self._results.submit(lambda: None)
+        try:
+            fut.result(timeout=timeout)
+        except Exception:
+            return False
+        return True
+
+    def _on_uploaded(self, run_id: int, primitive: Primitive) -> None:
+        with self._lock:
+            self._status[run_id] = "done"
+        self._show(run_id, primitive)
+        self.refresh_runs()
+
+    def _restore_last_run(self) -> None:
+        """After a restart: remember the newest finished run as the warm-start source."""
+        try:
+            runs = self.store.list_runs()
+        except Exception:
+            return
+        done = [r for r in runs if r.status == "done"]
+        if done:
+            newest = max(done, key=lambda r: r.id)
+            with self._lock:
+                self.last_done_run = int(newest.id)
+
+    # ================================================================== runs table
+    def _row_metrics(self, run: Any) -> tuple[Any, Any, Any]:
+        rid = int(run.id)
+        cached = self._metrics.get(rid)
+        if cached is not None:
+            return cached
+        if run.status != "done":
+            return ("–", "–", "–")
+        try:
+            p = self.store.primitive_for_run(rid)
+        except Exception:
+            p = None
+        if p is None:
+            return ("–", "–", "–")
+        m = p.metrics or {}
+        out = (m.get("n_parameters"), m.get("acceleration_norm"), m.get("residual_norm"))
+        self._metrics[rid] = out
+        return out
+
+    def runs_table_html(self, runs: list[Any]) -> str:
+        """The runs table (paper's Table 1 columns + status), all text escaped."""
+        if not runs:
+            return "<p style='font-size:0.85em;opacity:0.7'>No runs yet.</p>"
+        colors = {"done": "#2b8a3e", "failed": "#c92a2a", "cancelled": "#868e96",
+                  "running": "#1971c2", "queued": "#e67700"}
+        head = ("<tr><th>#</th><th>method</th><th>λ1</th><th>λ2</th><th>param.</th>"
+                "<th>acc. norm</th><th>res. norm</th><th>time (s)</th><th>status</th></tr>")
+        rows = []
+        for r in runs:
+            n_par, acc, res = self._row_metrics(r)
+            secs = _run_seconds(r) if r.status in _FINAL else None
+            status = str(r.status)
+            if status == "running":
+                try:
+                    status = f"running {float(r.progress):.0f}%"
+                except (TypeError, ValueError):
+                    pass
+            title = f" title='{_esc(r.error)}'" if getattr(r, "error", None) else ""
+            opts = getattr(r, "options", None) or {}
+            method = str(r.method) + (" (upload)" if opts.get("source") == "upload" else "")
+            if opts.get("warm_start_run") is not None:
+                method += f" ← #{opts['warm_start_run']}"
+            shown = " style='font-weight:700'" if int(r.id) == self.shown_run else ""
+            rows.append(
+                f"<tr{shown}><td>{int(r.id)}</td><td>{_esc(method)}</td>"
+                f"<td>{_esc(format_lambda(float(r.lambda1)))}</td><td>{_esc(format_lambda(float(r.lambda2)))}</td>"
+                f"<td>{_num(n_par, '.0f')}</td><td>{_num(acc)}</td><td>{_num(res)}</td>"
+                f"<td>{_num(secs, '.2f') if secs is not None else '–'}</td>"
+                f"<td style='color:{colors.get(str(r.status), 'inherit')}'{title}>{_esc(status)}</td></tr>"
+            )
+        return (
+            "<div style='max-height:260px;overflow-y:auto'>"
+            "<table style='width:100%;font-size:0.72em;border-collapse:collapse;text-align:right'>"
+            f"{head}{''.join(rows)}</table></div>"
+        )
+
+    def _selector_label(self, run: Any) -> str:
+        return (
+            f"#{int(run.id)} {run.method} λ1={format_lambda(float(run.lambda1))} "
+            f"λ2={format_lambda(float(run.lambda2))}"
+        )
+
+    def refresh_runs(self) -> None:
+        """Re-read the runs from the store into the table and the selector."""
+        try:
+            runs = sorted(self.store.list_runs(), key=lambda r: -int(r.id))
+        except Exception:
+            return
+        with self._lock:
+            for r in runs:
+                # the store is the truth for runs this panel has no newer word on
+                if self._status.get(int(r.id)) not in _FINAL:
+                    self._status[int(r.id)] = str(r.status)
+        self.runs_html.content = self.runs_table_html(runs[:TABLE_ROWS])
+        done = [r for r in runs if r.status == "done"]
+        labels = tuple(self._selector_label(r) for r in done[:200]) or ("—",)
+        with self._lock:
+            self._selector_busy = True
+            try:
+                current = self.run_selector.value
+                if tuple(self.run_selector.options) != labels:
+                    self.run_selector.options = labels
+                if current in labels and self.run_selector.value != current:
+                    self.run_selector.value = current
+            finally:
+                self._selector_busy = False
+
+    def _select_in_selector(self, run_id: int) -> None:
+        try:
+            run = self.store.get_run(run_id)
+        except Exception:
+            return
+        label = self._selector_label(run)
+        with self._lock:
+            self._selector_busy = True
+            try:
+                if label not in self.run_selector.options:
+                    self.run_selector.options = (label,) + tuple(
+                        o for o in self.run_selector.options if o != "—"
+                    )
+                self.run_selector.value = label
+            finally:
+                self._selector_busy = False
+
+    # ================================================================== plumbing
+    def _submit_result_work(self, fn: Callable[[], Any]) -> None:
+        if self._closed:
+            return
+
+        def run() -> None:
+            try:
+                fn()
+            except Exception as exc:  # keep the thread alive; tell the user
+                try:
+                    self.dashboard.notify("Dashboard error", f"{type(exc).__name__}: {exc}", color="red")
+                except Exception:
+                    pass
+
+        try:
+            self._results.submit(run)
+        except RuntimeError:  # executor shut down
+            pass
+
+    def close(self) -> None:
+        """Unsubscribe from the JobManager and stop the result thread."""
+        self._closed = True
+        with self._lock:
+            if self._refit_timer is not None:
+                self._refit_timer.cancel()
+        if self._unsubscribe is not None:
+            try:
+                self._unsubscribe()
+            except Exception:
+                pass
+            self._unsubscribe = None
+        self._results.shutdown(wait=True, cancel_futures=True)
+
+
+def attach(dashboard: Any) -> TrainingPanel:
+    """Add the Train, Ranking and Export tabs to ``dashboard``; return the panel.
+
+    The panel is also kept as ``dashboard.training_panel`` (tests and the
+    benchmark reach it there when the server built the dashboard).
+    """
+    panel = TrainingPanel(dashboard)
+    try:
+        dashboard.training_panel = panel
+    except AttributeError:  # pragma: no cover - slotted dashboard
+        pass
+    return panel
