@@ -174,7 +174,10 @@ def compile_chain(urdf: yourdfpy.URDF, frame: str) -> FrameChain:
         norm = float(np.linalg.norm(axis))
         if norm == 0.0:
             raise ValueError(f"robot {urdf.robot.name!r}: joint {joint.name!r} has a zero axis")
-        axis = axis / norm
+        if joint.type != "prismatic":
+            # rotations use the unit axis; a prismatic joint moves q * axis as
+            # written (yourdfpy does not normalise it, and the viewer follows yourdfpy)
+            axis = axis / norm
         if joint.mimic is not None:
             if joint.mimic.joint not in column_of:
                 # yourdfpy: a mimic of a non-actuated joint sits at its offset
