@@ -322,6 +322,8 @@ class DMP:
         Basis functions per joint (the paper: 10).
     alpha_z, beta_z, alpha_x, regularization, substeps
         See :func:`dmp_imitate`.
+    joint_names : sequence of str, optional
+        Names for the primitive (default q1 … qn; ``fit(joint_names=...)`` overrides).
 
     Attributes
     ----------
@@ -345,8 +347,10 @@ class DMP:
         alpha_x: float | None = None,
         regularization: float = 1e-10,
         substeps: int = 10,
+        joint_names: Any = None,
     ) -> None:
         self.n_basis = n_basis
+        self.joint_names = joint_names
         self.alpha_z = alpha_z
         self.beta_z = beta_z
         self.alpha_x = alpha_x
@@ -374,7 +378,7 @@ class DMP:
         self.n_features_ = int(self.n_basis)
         n = q.shape[1]
         prim = Primitive(
-            method="dmp", joint_names=_default_joint_names(n, joint_names),
+            method="dmp", joint_names=_default_joint_names(n, self.joint_names if joint_names is None else joint_names),
             t_start=float(t[0]), t_end=float(t[-1]), lambda1=0.0, lambda2=0.0,
             centers=np.zeros((n, 0)), widths=np.zeros((n, 0)), theta=np.zeros((0, n)),
             intercepts=np.zeros((n, 1)), coupling="joint", ranking=None, metrics={},
@@ -427,7 +431,9 @@ class RidgeRBF:
     width : float
         Common width σ² [s²] (default 0.05).
     lambda2 : float
-        Weight of ``‖Ψ̈θ‖²_F`` (default 1e-4).
+        Weight of ``‖Ψ̈θ‖²_F`` [s⁴] (default 1e-4).
+    joint_names : sequence of str, optional
+        Names for the primitive (default q1 … qn; ``fit(joint_names=...)`` overrides).
 
     Attributes
     ----------
@@ -435,8 +441,10 @@ class RidgeRBF:
     primitive_ (``method="ridge"``, metrics filled analytically), history_.
     """
 
-    def __init__(self, n_features: int = 10, width: float = 0.05, lambda2: float = 1e-4) -> None:
+    def __init__(self, n_features: int = 10, width: float = 0.05, lambda2: float = 1e-4, *,
+                 joint_names: Any = None) -> None:
         self.n_features = n_features
+        self.joint_names = joint_names
         self.width = width
         self.lambda2 = lambda2
 
@@ -467,7 +475,7 @@ class RidgeRBF:
         self.intercept_, self.theta_ = ridge_solve(t, q, self.centers_, self.widths_, float(self.lambda2))
         self.n_features_ = int(k)
         prim = Primitive(
-            method="ridge", joint_names=_default_joint_names(n, joint_names),
+            method="ridge", joint_names=_default_joint_names(n, self.joint_names if joint_names is None else joint_names),
             t_start=float(t[0]), t_end=float(t[-1]), lambda1=0.0, lambda2=float(self.lambda2),
             centers=np.tile(self.centers_, (n, 1)), widths=np.tile(self.widths_, (n, 1)),
             theta=self.theta_, intercepts=self.intercept_[:, None], coupling="joint",

@@ -12,7 +12,9 @@ Rows
 ``clsdp``
     :class:`~app.core.lsdp.CoupledLSDP` on all demonstrations jointly; the
     parameter count is that of the one joint model, the norms are per
-    demonstration (mean ± std), the time is the one joint fit.
+    demonstration (mean ± std), the time is the one joint fit. Demonstrations
+    of different lengths are measured on the model's common grid against their
+    data resampled the same way (normalised time).
 ``dmp``, ``ridge``
     :class:`~app.core.baselines.DMP` and :class:`~app.core.baselines.RidgeRBF`
     per demonstration.
@@ -196,7 +198,15 @@ def compare(
         model = CoupledLSDP(**kwargs).fit([t for t, _ in data], [q for _, q in data])
         seconds = time.perf_counter() - start
         prim = model.primitive_
-        per = [_metrics_entry(prim, t, q, seconds, demo=j) for j, (t, q) in enumerate(data)]
+        targets = data
+        if getattr(model, "resampled_", False):
+            # demonstrations of different lengths were fitted on one grid in normalised time:
+            # measure each against its own data resampled the same way
+            grid = np.asarray(model.t_, dtype=np.float64)
+            u_grid = (grid - grid[0]) / (grid[-1] - grid[0])
+            targets = [(grid, np.column_stack([np.interp(u_grid, (t - t[0]) / (t[-1] - t[0]), q[:, i])
+                                               for i in range(n)])) for t, q in data]
+        per = [_metrics_entry(prim, t, q, seconds, demo=j) for j, (t, q) in enumerate(targets)]
         rows["clsdp"] = _row("clsdp", per, n_joints=n, lambda1=prim.lambda1, lambda2=prim.lambda2,
                              shared_params=True, total_time=seconds)
 

@@ -188,7 +188,7 @@ def _integer(value: Any, name: str, *, minimum: int | None = None) -> int:
 def _array(value: Any, name: str, shape: tuple[int | None, ...]) -> FloatArray:
     """Parse ``value`` as a float array of ``shape`` (None = any length)."""
     try:
-        arr = np.array(value, dtype=np.float64)
+        arr = np.array(value, dtype=np.float64, order="C")
     except (TypeError, ValueError) as exc:
         raise PrimitiveError(f"field '{name}': expected a numeric array of shape "
                              f"{_shape_str(shape)} ({exc})") from None
