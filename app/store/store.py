@@ -45,7 +45,7 @@ from app.store.schema import (
 )
 
 if TYPE_CHECKING:  # app.core is imported lazily: the store must open without it
-    from app.core import Primitive
+    from app.core.primitive import Primitive
 
 #: Statuses a run cannot leave.
 TERMINAL_STATUSES = ("done", "failed", "cancelled")
@@ -837,13 +837,13 @@ class Store:
         Returns the primitive id. ``run_id`` may be None for an uploaded model.
         """
         if isinstance(primitive, str):
+            from app.core.primitive import Primitive
+
             text = primitive
             try:
-                method = str(json.loads(text).get("method", ""))
-            except (json.JSONDecodeError, AttributeError):
-                raise ValueError(
-                    f"primitive for run {run_id}: not a JSON object"
-                ) from None
+                method = Primitive.from_json(text).method  # validates
+            except ValueError as exc:
+                raise ValueError(f"primitive for run {run_id}: {exc}") from None
         else:
             text = primitive.to_json()
             method = str(primitive.method)
@@ -868,7 +868,7 @@ class Store:
 
     def get_primitive(self, prim_id: int) -> Primitive:
         """Return primitive ``prim_id`` (``Primitive.from_json`` of the stored text)."""
-        from app.core import Primitive
+        from app.core.primitive import Primitive
 
         return Primitive.from_json(self.get_primitive_json(prim_id))
 
@@ -881,6 +881,15 @@ class Store:
         if row is None or row[0] is None:
             return None
         return self.get_primitive(int(row[0]))
+
+    def primitive_json_for_run(self, run_id: int) -> str | None:
+        """JSON text of the (latest) primitive of run ``run_id``, or None."""
+        with self._read() as conn:
+            row = conn.execute(
+                "SELECT json FROM primitives WHERE run_id = ? ORDER BY id DESC LIMIT 1",
+                (int(run_id),),
+            ).fetchone()
+        return None if row is None else str(row[0])
 
     def list_primitives(self) -> list[PrimitiveInfo]:
         """All primitives (not decoded), oldest first."""

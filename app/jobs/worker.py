@@ -1,0 +1,168 @@
+"""The worker process: runs training jobs one at a time, reports over a pipe.
+
+:func:`worker_main` is the spawn target. Importing this module has no side
+effects and imports no numpy (thread limits are set first). Protocol, one
+pickled dict per message on ``events`` (worker to parent):
+
+- ``{"kind": "ready", "pid", "startup_seconds", "warmup_seconds"}`` once warm;
+- ``{"kind": "started", "run_id", "pid"}``;
+- ``{"kind": "progress", "run_id", "info"}`` at most every ``progress_interval``
+  seconds (info: iteration, cost, residual, n_features, seconds, progress, ...);
+- ``{"kind": "done", "run_id", "primitive_json", "history", "fit_seconds", "notes"}``;
+- ``{"kind": "cancelled", "run_id", "history", "fit_seconds"}``;
+- ``{"kind": "failed", "run_id", "message", "traceback", "history", "fit_seconds"}``.
+
+``tasks`` (parent to worker) carries a :class:`~app.jobs.spec.JobSpec` per job
+and ``None`` to stop. ``cancel`` is a shared integer: when it equals the
+running job's ``run_id`` the fit callback returns False.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+import traceback
+from typing import Any
+
+_T0 = time.perf_counter()
+
+
+def _warm_up() -> None:
+    """Import the numerics and run tiny fits so the first real job starts hot."""
+    import numpy as np
+
+    from app.jobs.methods import _core
+
+    t = np.linspace(0.0, 0.2, 40)
+    q = np.stack([np.sin(6 * t), np.cos(4 * t)], axis=1)
+    for name, kwargs in (("RidgeRBF", {}), ("DMP", {}),
+                         ("LSDP", {"lambda1": 1e-2, "lambda2": 1e-8, "max_iter": 2})):
+        try:
+            cls = _core(name)
+            try:
+                cls(**kwargs).fit(t, q)
+            except TypeError:
+                cls().fit(t, q)
+        except Exception:  # noqa: BLE001 - warm-up is best effort
+            pass
+
+
+def _send(conn: Any, msg: dict[str, Any]) -> None:
+    conn.send(msg)
+
+
+def run_job(spec: Any, events: Any, cancel: Any, progress_interval: float) -> None:
+    """Run one job and report its outcome on ``events``."""
+    from app.jobs.spec import resolve_target
+
+    run_id = int(spec.run_id)
+    history: list[dict[str, Any]] = []
+    last_sent = [0.0]
+    start = time.perf_counter()
+    _send(events, {"kind": "started", "run_id": run_id, "pid": os.getpid()})
+
+    def callback(info: dict[str, Any]) -> bool:
+        entry = {k: _plain(v) for k, v in dict(info).items()}
+        history.append(entry)
+        now = time.perf_counter()
+        if now - last_sent[0] >= progress_interval:
+            last_sent[0] = now
+            _send(events, {"kind": "progress", "run_id": run_id, "info": entry})
+        return cancel.value != run_id
+
+    try:
+        fn = resolve_target(spec.target)
+        result = fn(spec, callback)
+        fit_seconds = time.perf_counter() - start
+        if cancel.value == run_id:
+            _send(events, {"kind": "cancelled", "run_id": run_id, "history": history,
+                           "fit_seconds": fit_seconds})
+            return
+        text = result if isinstance(result, str) else result.to_json()
+        _send(events, {"kind": "done", "run_id": run_id, "primitive_json": text,
+                       "history": history, "fit_seconds": fit_seconds,
+                       "notes": list(getattr(spec, "notes", []))})
+    except Exception as exc:  # noqa: BLE001 - every failure is reported, the worker lives on
+        fit_seconds = time.perf_counter() - start
+        if cancel.value == run_id:
+            _send(events, {"kind": "cancelled", "run_id": run_id, "history": history,
+                           "fit_seconds": fit_seconds})
+            return
+        _send(events, {"kind": "failed", "run_id": run_id,
+                       "message": f"{type(exc).__name__}: {exc}",
+                       "traceback": traceback.format_exc(limit=20),
+                       "history": history, "fit_seconds": fit_seconds})
+
+
+def _plain(v: Any) -> Any:
+    """numpy scalars to Python numbers (for pickling and JSON)."""
+    item = getattr(v, "item", None)
+    if item is not None and getattr(v, "ndim", 1) == 0:
+        return item()
+    return v
+
+
+def worker_main(
+    tasks: Any,
+    events: Any,
+    cancel: Any,
+    *,
+    threads: int | None = 1,
+    nice: int = 5,
+    progress_interval: float = 0.05,
+    warm_up: bool = True,
+) -> None:
+    """Entry point of a worker process (the spawn target).
+
+    Parameters
+    ----------
+    tasks : multiprocessing.connection.Connection
+        Receives JobSpec objects, ``None`` to stop.
+    events : multiprocessing.connection.Connection
+        Sends the messages described in the module docstring.
+    cancel : multiprocessing shared ``ctypes`` int
+        Run id to cancel (0: none).
+    threads : int or None
+        BLAS / OpenMP thread limit inside the worker (None: no limit).
+    nice : int
+        Added niceness, so the dashboard stays responsive while a fit runs.
+    progress_interval : float
+        Minimum seconds between progress messages.
+    warm_up : bool
+        Import the numerics and run a tiny fit before reporting ready.
+    """
+    if threads is not None:
+        for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+            os.environ[var] = str(threads)
+    if nice:
+        try:
+            os.nice(nice)
+        except OSError:  # pragma: no cover - not permitted
+            pass
+    t_warm = time.perf_counter()
+    if warm_up:
+        try:
+            _warm_up()
+        except Exception:  # noqa: BLE001 - a missing core shows up in the jobs instead
+            pass
+    if threads is not None:
+        try:
+            from threadpoolctl import threadpool_limits
+
+            threadpool_limits(limits=threads)
+        except Exception:  # noqa: BLE001 - best effort
+            pass
+    now = time.perf_counter()
+    try:
+        _send(events, {"kind": "ready", "pid": os.getpid(),
+                       "startup_seconds": now - _T0, "warmup_seconds": now - t_warm})
+        while True:
+            try:
+                spec = tasks.recv()
+            except (EOFError, OSError):
+                break  # the parent has gone
+            if spec is None:
+                break
+            run_job(spec, events, cancel, progress_interval)
+    except (BrokenPipeError, EOFError, OSError):
+        pass  # the parent has gone: nothing to report to
