@@ -1,0 +1,433 @@
+"""The Recordings panel: list and select recordings and demonstrations,
+upload a file, preview and accept a segmentation, rename and delete (with a
+confirmation).
+
+Every action writes through the :class:`~app.store.Store`; the panel only
+holds widget handles and the preview it is showing. The functions behind
+the buttons (:meth:`RecordingsPanel.handle_upload`,
+:meth:`RecordingsPanel.preview`, :meth:`RecordingsPanel.accept`,
+:meth:`RecordingsPanel.rename`, :meth:`RecordingsPanel.delete`) are the same
+code paths the tests call.
+"""
+
+from __future__ import annotations
+
+import html
+import threading
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+if TYPE_CHECKING:
+    from app.ui.server import Dashboard
+
+FloatArray = NDArray[np.float64]
+
+WHOLE = "(whole recording)"
+TRAIN_ONE = "the selected demonstration"
+TRAIN_REC = "all demonstrations of this recording"
+DEFAULT_D = 5
+DEFAULT_WINDOW = 1.0
+
+
+class UploadError(ValueError):
+    """An uploaded file that is refused; the message says what is wrong."""
+
+
+def escape_md(text: str) -> str:
+    """Text safe to put into viser markdown (no HTML, no markdown syntax)."""
+    out = html.escape(str(text), quote=True)
+    for ch in "\\`*_[]()#|~>!{}":
+        out = out.replace(ch, "\\" + ch)
+    return out
+
+
+def parse_upload(name: str, content: bytes, robot: Any, *, limit_bytes: int) -> Any:
+    """Validate and read an uploaded recording.
+
+    Parameters
+    ----------
+    name : str
+        The file name as uploaded (its extension picks the format).
+    content : bytes
+        The file.
+    robot : app.robots.Robot
+        The joint count and names the recording must match.
+    limit_bytes : int
+        Largest accepted upload.
+
+    Returns
+    -------
+    Recording
+        With its columns in the robot's joint order.
+
+    Raises
+    ------
+    UploadError
+        Naming the file and what is wrong (size, format, NaN, ragged rows,
+        too few samples, wrong joint count ...).
+    """
+    from app.data import formats
+    from app.data.recording import Recording
+
+    label = Path(name or "upload").name or "upload"
+    size = len(content)
+    if size > limit_bytes:
+        raise UploadError(
+            f"{label}: {size / 1e6:.1f} MB is larger than the upload limit of "
+            f"{limit_bytes / 1e6:.0f} MB"
+        )
+    if size == 0:
+        raise UploadError(f"{label}: the file is empty")
+    try:
+        rec = formats.read_bytes(label, bytes(content), n_joints=robot.n_joints)
+    except ValueError as err:
+        raise UploadError(str(err)) from None
+    if rec.n_samples < 2:
+        raise UploadError(f"{label}: has {rec.n_samples} sample(s), expected at least 2")
+    if not np.all(np.isfinite(rec.q)):
+        raise UploadError(f"{label}: joint values contain NaN or inf")
+    try:
+        order = robot.column_order(rec.joint_names, label)
+    except ValueError:
+        # Generic column names (q1..q7, unnamed): take the columns as given.
+        robot.check_joint_count(rec.n_joints, label)
+        order = np.arange(rec.n_joints)
+    return Recording(
+        t=rec.t, q=np.ascontiguousarray(rec.q[:, order]), joint_names=tuple(robot.joint_names),
+        sample_rate=rec.sample_rate, source=rec.source or label, name=rec.name or Path(label).stem,
+        notes=rec.notes, balls=rec.balls,
+    )
+
+
+def joint_speed(rec: Any) -> FloatArray:
+    """Joint-space speed ‖q̇‖ (N,) of a recording, from :mod:`app.data.segment`."""
+    from app.data import segment
+
+    fn = getattr(segment, "joint_speed", None)
+    if fn is not None:
+        try:
+            return np.asarray(fn(rec), dtype=np.float64)
+        except TypeError:
+            return np.asarray(fn(rec.t, rec.q), dtype=np.float64)
+    dq = np.gradient(rec.q, rec.t, axis=0)  # display-only fallback
+    return np.sqrt(np.sum(dq * dq, axis=1))
+
+
+def segment_windows(rec: Any, d: int, window: float) -> list[tuple[int, int]]:
+    """The ``d`` fastest movements of ``rec`` as windows of ``window`` seconds."""
+    from app.data import segment
+
+    demos = segment.segment(rec, int(d), duration=float(window))
+    return [(int(x.start), int(x.stop)) for x in demos]
+
+
+def _set_options(dropdown: Any, options: tuple[str, ...]) -> None:
+    """Assign dropdown options only when they changed (no message churn)."""
+    if tuple(dropdown.options) != options:
+        dropdown.options = options
+
+
+class RecordingsPanel:
+    """Widgets of the Recordings tab. Build inside the tab's context."""
+
+    def __init__(self, dash: Dashboard) -> None:
+        self.dash = dash
+        gui = dash.server.gui
+        self._lock = threading.RLock()
+        self._rec_labels: dict[str, int] = {}
+        self._demo_labels: dict[str, int | None] = {}
+        self._preview: tuple[int, list[tuple[int, int]]] | None = None
+        self._shown_rec: tuple[int, str] | None = None
+
+        self.recording = gui.add_dropdown("Recording", ("(none)",), hint="Recordings in the session store")
+        self.demo = gui.add_dropdown("Demonstration", (WHOLE,), hint="The movement played and trained on")
+        self.train_set = gui.add_dropdown(
+            "Train on", (TRAIN_ONE, TRAIN_REC), initial_value=TRAIN_REC,
+            hint="Which demonstrations the Training panel uses (cLSDP couples several)",
+        )
+        self.info = gui.add_markdown("")
+        self.upload = gui.add_upload_button(
+            "Upload recording", icon=None, hint="SL text dump, CSV or NPZ (max "
+            f"{dash.upload_limit_bytes / 1e6:.0f} MB)",
+        )
+        with gui.add_folder("Segmentation", expand_by_default=True):
+            self.seg_d = gui.add_number("Demonstrations d", DEFAULT_D, min=1, max=100, step=1)
+            self.seg_window = gui.add_number("Window [s]", DEFAULT_WINDOW, min=0.05, max=30.0, step=0.05)
+            self.seg_plot = gui.add_uplot(
+                data=(np.array([0.0, 1.0]), np.zeros(2), np.zeros(2)),
+                series=(
+                    {"label": "t [s]"},
+                    {"label": "‖q̇‖ [rad/s]", "stroke": "rgb(60,60,60)", "width": 1.2,
+                     "points": {"show": False}},
+                    {"label": "windows", "stroke": "rgba(235,120,30,0.9)",
+                     "fill": "rgba(235,120,30,0.25)", "width": 1.0, "points": {"show": False}},
+                ),
+                title="joint speed and detected windows",
+                scales={"x": {"time": False}},
+                height=150,
+            )
+            self.seg_status = gui.add_markdown("")
+            self.seg_preview = gui.add_button("Preview segmentation")
+            self.seg_accept = gui.add_button("Accept segmentation", color="green", disabled=True)
+        with gui.add_folder("Manage", expand_by_default=False):
+            self.new_name = gui.add_text("Name", "")
+            self.rename_button = gui.add_button("Rename recording")
+            self.delete_button = gui.add_button("Delete recording", color="red")
+
+        self.recording.on_update(self._on_recording)
+        self.demo.on_update(self._on_demo)
+        self.train_set.on_update(lambda e: e.client is not None and self.dash._fire_selection())
+        self.upload.on_upload(self._on_upload)
+        self.seg_d.on_update(self._on_seg_param)
+        self.seg_window.on_update(self._on_seg_param)
+        self.seg_preview.on_click(lambda e: self._safe(self.preview, e.client))
+        self.seg_accept.on_click(lambda e: self._safe(self.accept, e.client))
+        self.rename_button.on_click(lambda e: self._safe(lambda: self.rename(self.new_name.value), e.client))
+        self.delete_button.on_click(self._on_delete)
+
+    # --- helpers ------------------------------------------------------------
+    def _safe(self, fn: Any, client: Any = None) -> Any:
+        """Run ``fn``; a ValueError becomes a notification to ``client``."""
+        try:
+            return fn()
+        except ValueError as err:
+            self.dash.notify("Not done", str(err), color="red", client=client)
+            return None
+
+    def train_on_recording(self) -> bool:
+        return self.train_set.value == TRAIN_REC
+
+    # --- lists --------------------------------------------------------------
+    def refresh(self) -> None:
+        """Re-read recordings and demonstrations from the store and show the
+        dashboard's selection (never fires selection changes itself)."""
+        store = self.dash.store
+        with self._lock:
+            recs = store.list_recordings()
+            labels: dict[str, int] = {}
+            for r in recs:
+                labels[f"{r.id}: {r.name} ({r.duration:.1f} s, {r.n_demonstrations} demos)"] = r.id
+            self._rec_labels = labels
+            rec_id = self.dash.selected_recording_id()
+            _set_options(self.recording, tuple(labels) or ("(none)",))
+            if rec_id is not None:
+                for lab, rid in labels.items():
+                    if rid == rec_id and self.recording.value != lab:
+                        self.recording.value = lab
+            demo_labels: dict[str, int | None] = {WHOLE: None}
+            info = next((r for r in recs if r.id == rec_id), None)
+            if rec_id is not None:
+                for k, dm in enumerate(store.list_demonstrations(rec_id)):
+                    rate = info.sample_rate if info else 1.0
+                    demo_labels[
+                        f"#{k + 1} {dm.name + ' ' if dm.name else ''}"
+                        f"{dm.start / rate:.2f}–{dm.stop / rate:.2f} s (id {dm.id})"
+                    ] = dm.id
+            self._demo_labels = demo_labels
+            _set_options(self.demo, tuple(demo_labels))
+            demo_id = self.dash.current_demo_id()
+            for lab, did in demo_labels.items():
+                if did == demo_id and self.demo.value != lab:
+                    self.demo.value = lab
+            if info is None:
+                self.info.content = "*No recording yet: upload one.*"
+            else:
+                notes = "".join(f"\n- {escape_md(n)}" for n in info.notes[:4])
+                self.info.content = (
+                    f"**{escape_md(info.name)}** · {info.n_samples} samples · "
+                    f"{info.sample_rate:g} Hz · {info.n_joints} joints"
+                    f"{' · balls' if info.has_balls else ''}  \n"
+                    f"source: `{escape_md(info.source)[:80]}`{notes}"
+                )
+                if self._shown_rec != (info.id, info.name):
+                    self._shown_rec = (info.id, info.name)
+                    self.new_name.value = info.name
+
+    def _on_recording(self, event: Any) -> None:
+        if event.client is None:
+            return
+        rid = self._rec_labels.get(self.recording.value)
+        if rid is not None and rid != self.dash.selected_recording_id():
+            self.dash.select(rid, None, first_demo=True)
+            self.show_speed(rid)
+
+    def _on_demo(self, event: Any) -> None:
+        if event.client is None:
+            return
+        if self.demo.value in self._demo_labels:
+            did = self._demo_labels[self.demo.value]
+            if did != self.dash.current_demo_id():
+                self.dash.select(self.dash.selected_recording_id(), did)
+
+    # --- upload ---------------------------------------------------------------
+    def _on_upload(self, event: Any) -> None:
+        f = self.upload.value
+        self.handle_upload(f.name, f.content, client=event.client)
+
+    def handle_upload(self, name: str, content: bytes, client: Any = None) -> int | None:
+        """Store an uploaded recording; refuse bad files with a notification.
+
+        Parameters
+        ----------
+        name : str
+            File name as uploaded.
+        content : bytes
+            File content.
+        client : viser.ClientHandle, optional
+            Who uploaded (gets the error message); None: everyone.
+
+        Returns
+        -------
+        int or None
+            The new recording id, or None when the file was refused (the
+            store is then unchanged).
+        """
+        try:
+            rec = parse_upload(name, content, self.dash.robot, limit_bytes=self.dash.upload_limit_bytes)
+        except ValueError as err:
+            self.dash.notify("Upload refused", str(err), color="red", client=client)
+            return None
+        store = self.dash.store
+        rec_id = store.add_recording(rec, name=rec.name or Path(name).stem)
+        window = float(self.seg_window.value)
+        note = ""
+        if rec.duration <= 2.0 * window:
+            # One movement: the whole file is the demonstration.
+            store.add_demonstrations(rec_id, [(0, rec.n_samples)])
+            note = "stored as one demonstration"
+        self.dash.select(rec_id, None, first_demo=True)
+        self.show_speed(rec_id)
+        if not note:
+            try:
+                self.preview()
+                note = "check the segmentation preview and Accept it"
+            except ValueError as err:
+                note = f"no segmentation yet ({err})"
+        self.dash.notify(
+            "Recording uploaded",
+            f"{rec.name or name}: {rec.n_samples} samples at {rec.sample_rate:g} Hz; {note}"
+            + ("".join(f"; {n}" for n in rec.notes[:2])),
+            color="green", client=None,
+        )
+        return rec_id
+
+    # --- segmentation -----------------------------------------------------------
+    def show_speed(self, rec_id: int | None, windows: list[tuple[int, int]] | None = None) -> None:
+        """Plot the joint speed of a recording with ``windows`` shaded."""
+        if rec_id is None:
+            return
+        rec = self.dash.get_recording(rec_id)
+        speed = joint_speed(rec)
+        t = rec.t - rec.t[0]
+        shade = np.zeros_like(speed)
+        top = float(np.max(speed)) if speed.size else 1.0
+        if windows is None:
+            windows = [(d.start, d.stop) for d in self.dash.store.list_demonstrations(rec_id)]
+        for a, b in windows:
+            shade[a:b] = top
+        n = t.size
+        if n > 1500:
+            # keep the window edges visible when decimating: max over blocks
+            k = int(np.ceil(n / 1500))
+            m = (n // k) * k
+            t_d = t[:m:k]
+            speed_d = speed[:m].reshape(-1, k).max(axis=1)
+            shade_d = shade[:m].reshape(-1, k).max(axis=1)
+        else:
+            t_d, speed_d, shade_d = t, speed, shade
+        self.seg_plot.data = (t_d, speed_d, shade_d)
+
+    def _on_seg_param(self, event: Any) -> None:
+        if event.client is None:
+            return
+        self._safe(self.preview, event.client)
+
+    def preview(self, d: int | None = None, window: float | None = None) -> list[tuple[int, int]]:
+        """Segment the selected recording (not stored until :meth:`accept`).
+
+        Returns
+        -------
+        list of (start, stop)
+            Sample windows of the ``d`` fastest movements.
+        """
+        rec_id = self.dash.selected_recording_id()
+        if rec_id is None:
+            raise ValueError("no recording selected")
+        d = int(self.seg_d.value if d is None else d)
+        window = float(self.seg_window.value if window is None else window)
+        rec = self.dash.get_recording(rec_id)
+        windows = segment_windows(rec, d, window)
+        with self._lock:
+            self._preview = (rec_id, windows)
+        self.show_speed(rec_id, windows)
+        self.seg_status.content = (
+            f"Preview: {len(windows)} window(s) of {window:g} s. **Accept** replaces the "
+            f"recording's demonstrations."
+        )
+        self.seg_accept.disabled = False
+        return windows
+
+    def accept(self) -> list[int]:
+        """Store the previewed windows as the recording's demonstrations."""
+        with self._lock:
+            preview = self._preview
+            self._preview = None
+        if preview is None:
+            raise ValueError("no segmentation preview to accept: press Preview first")
+        rec_id, windows = preview
+        ids = self.dash.store.replace_demonstrations(rec_id, windows)
+        self.seg_accept.disabled = True
+        self.seg_status.content = f"Accepted: {len(ids)} demonstration(s)."
+        self.dash.select(rec_id, ids[0] if ids else None)
+        self.show_speed(rec_id)
+        self.dash.notify("Segmentation accepted", f"{len(ids)} demonstration(s) stored", color="green")
+        return ids
+
+    # --- rename / delete ------------------------------------------------------------
+    def rename(self, name: str) -> None:
+        rec_id = self.dash.selected_recording_id()
+        if rec_id is None:
+            raise ValueError("no recording selected")
+        name = str(name).strip()
+        if not name:
+            raise ValueError("the new name is empty")
+        if len(name) > 200:
+            raise ValueError(f"the new name has {len(name)} characters, at most 200 allowed")
+        self.dash.store.rename_recording(rec_id, name)
+        self.dash.refresh()
+
+    def delete(self, rec_id: int) -> None:
+        """Delete a recording and its demonstrations (after confirmation)."""
+        self.dash.store.delete_recording(rec_id)
+        with self._lock:
+            if self._preview is not None and self._preview[0] == rec_id:
+                self._preview = None
+        self.dash.refresh(reselect=True)
+        self.show_speed(self.dash.selected_recording_id())
+
+    def _on_delete(self, event: Any) -> None:
+        rec_id = self.dash.selected_recording_id()
+        client = event.client
+        if rec_id is None or client is None:
+            return
+        info = next((r for r in self.dash.store.list_recordings() if r.id == rec_id), None)
+        if info is None:
+            return
+        with client.gui.add_modal("Delete recording?") as modal:
+            client.gui.add_markdown(
+                f"Delete **{escape_md(info.name)}** and its {info.n_demonstrations} "
+                "demonstration(s) from the session store? This cannot be undone."
+            )
+            yes = client.gui.add_button("Delete", color="red")
+            no = client.gui.add_button("Cancel")
+
+        def _yes(_e: Any) -> None:
+            modal.close()
+            self._safe(lambda: self.delete(rec_id), client)
+            self.dash.notify("Deleted", f"recording {info.name}", client=None)
+
+        yes.on_click(_yes)
+        no.on_click(lambda _e: modal.close())

@@ -1,0 +1,226 @@
+"""The 3D scene: the robot, its ghost, racket-centre traces, balls, the table,
+lights and the starting camera.
+
+:class:`RobotScene` holds handles only. Per-frame updates
+(:meth:`RobotScene.set_pose`) are made by the player thread alone; static
+content (traces, balls) is replaced when the selection changes.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import viser
+from numpy.typing import NDArray
+from viser.extras import ViserUrdf
+
+FloatArray = NDArray[np.float64]
+
+DEMO_COLOR = (235, 120, 30)  # orange: the demonstration and its trace
+GHOST_COLOR = (40, 120, 255)  # blue: the learned primitive
+GHOST_RGBA = (0.25, 0.5, 1.0, 0.35)
+ALL_COLOR = (150, 150, 160)  # faint grey: every other demonstration
+BALL_COLOR = (250, 210, 40)
+MAX_TRACE_POINTS = 400
+
+
+def _segments(path: FloatArray, max_points: int = MAX_TRACE_POINTS) -> FloatArray:
+    """Polyline (M, 3) -> line segments (S, 2, 3), decimated to ``max_points``."""
+    path = np.asarray(path, dtype=np.float64)
+    if path.shape[0] > max_points:
+        idx = np.unique(np.linspace(0, path.shape[0] - 1, max_points).round().astype(int))
+        path = path[idx]
+    return np.stack([path[:-1], path[1:]], axis=1)
+
+
+class _Body:
+    """One ViserUrdf under its own frame, fed in robot (recording) joint order."""
+
+    def __init__(
+        self,
+        server: viser.ViserServer,
+        robot: Any,
+        root: str,
+        color: tuple[float, float, float, float] | None,
+        *,
+        own_model: bool,
+    ) -> None:
+        self.robot = robot
+        self.frame = server.scene.add_frame(root, show_axes=False)
+        # ViserUrdf.update_cfg mutates its model: the ghost gets its own copy.
+        model = robot.fresh_urdf() if own_model else robot.urdf
+        self.urdf = ViserUrdf(server, model, root_node_name=root, mesh_color_override=color)
+
+    def update(self, q: FloatArray) -> None:
+        """Set the joint angles ``q`` (n,) in robot/recording order (rad)."""
+        self.urdf.update_cfg(self.robot.urdf_cfg(q))
+
+
+class RobotScene:
+    """Everything in the 3D view.
+
+    Parameters
+    ----------
+    server : viser.ViserServer
+    robot : app.robots.Robot
+        The robot model (joint names in recording order, URDF, ``fk_path``).
+    table : bool
+        Add the lab table (from :mod:`app.robots.table`) when available.
+    """
+
+    def __init__(self, server: viser.ViserServer, robot: Any, *, table: bool = True) -> None:
+        self.server = server
+        self.robot = robot
+        scene = server.scene
+        # Software WebGL freezes for seconds with the default HDRI: use lights.
+        scene.configure_environment_map(None)
+        scene.configure_default_lights(False)
+        scene.add_light_ambient("/lights/ambient", intensity=0.55)
+        scene.add_light_hemisphere("/lights/sky", intensity=0.6)
+        # viser's directional lights shine from their position to the origin.
+        scene.add_light_directional("/lights/key", intensity=1.6, position=(2.0, -2.0, 4.0))
+        scene.add_light_directional("/lights/fill", intensity=0.6, position=(-2.0, 2.0, 3.0))
+        self.table_handles: list[Any] = []
+        self.floor_z = None
+        if table:
+            self._add_table()
+        self.body = _Body(server, robot, "/robot", None, own_model=False)
+        self.ghost = _Body(server, robot, "/ghost", GHOST_RGBA, own_model=True)
+        self.ghost.frame.visible = False
+        self.demo_trace = scene.add_line_segments(
+            "/traces/demo", np.zeros((1, 2, 3)), DEMO_COLOR, thickness=0.006, visible=False
+        )
+        self.ghost_trace = scene.add_line_segments(
+            "/traces/ghost", np.zeros((1, 2, 3)), GHOST_COLOR, thickness=0.006, visible=False
+        )
+        self.all_traces = scene.add_line_segments(
+            "/traces/all", np.zeros((1, 2, 3)), ALL_COLOR, thickness=0.002, visible=False
+        )
+        self.demo_marker = scene.add_icosphere(
+            "/markers/demo", radius=0.02, color=DEMO_COLOR, visible=False
+        )
+        self.ghost_marker = scene.add_icosphere(
+            "/markers/ghost", radius=0.02, color=GHOST_COLOR, visible=False
+        )
+        self.balls = scene.add_point_cloud(
+            "/balls/all", np.zeros((1, 3)), BALL_COLOR, point_size=0.015,
+            point_shape="circle", visible=False,
+        )
+        self.ball = scene.add_icosphere(
+            "/balls/current", radius=0.02, color=BALL_COLOR, visible=False
+        )
+        home = np.asarray(getattr(robot, "home", np.zeros(len(robot.joint_names))), float)
+        self.body.update(home)
+        self.ghost.update(home)
+        self.frame_camera(home)
+
+    # --- static content ----------------------------------------------------
+    def _add_table(self) -> None:
+        """The lab's table-tennis table (only for the project's own robots,
+        whose world frame it is placed in)."""
+        self.floor_z: float | None = None
+        mount = getattr(self.robot, "mount", None)
+        if mount is None:
+            return
+        try:
+            from app.robots.table import Table, add_table
+        except ModuleNotFoundError:
+            return
+        table = Table.for_mount(mount)
+        self.floor_z = float(table.floor_z)
+        self.table_handles = add_table(self.server.scene, table, "/table")
+
+    def frame_camera(self, q_home: FloatArray) -> None:
+        """Point the initial camera (and "reset view") at the robot."""
+        pts: list[FloatArray] = []
+        try:
+            scene = self.body.urdf._urdf.scene
+            if scene is not None:
+                b = np.asarray(scene.bounds, dtype=np.float64)
+                pts.extend([b[0], b[1]])
+        except Exception:
+            pass
+        try:
+            pts.append(np.asarray(self.robot.fk_path(np.asarray(q_home)[None, :]))[0])
+        except Exception:
+            pass
+        if not pts:
+            pts = [np.zeros(3), np.array([0.0, 0.0, 1.0])]
+        p = np.vstack(pts)
+        lo, hi = p.min(axis=0), p.max(axis=0)
+        centre = 0.5 * (lo + hi)
+        size = float(max(np.linalg.norm(hi - lo), 0.8))
+        direction = np.array([1.0, -1.3, 0.55])
+        direction /= np.linalg.norm(direction)
+        self.camera_look_at = centre
+        self.camera_position = centre + 1.6 * size * direction
+        self.server.initial_camera.look_at = tuple(centre)
+        self.server.initial_camera.position = tuple(self.camera_position)
+        self.server.scene.add_grid(
+            "/floor", width=4.0, height=4.0, cell_size=0.25, section_size=1.0,
+            position=(float(centre[0]), float(centre[1]),
+                      float(self.floor_z if self.floor_z is not None else min(lo[2], 0.0))),
+        )
+
+    def set_traces(self, path: FloatArray | None, ghost_path: FloatArray | None) -> None:
+        """Racket-centre paths (M, 3) of the demonstration and of the primitive."""
+        for handle, p in ((self.demo_trace, path), (self.ghost_trace, ghost_path)):
+            if p is None or len(p) < 2:
+                handle.visible = False
+            else:
+                handle.points = _segments(p)
+                handle.visible = True
+
+    def set_all_traces(self, paths: list[FloatArray] | None) -> None:
+        """Faint traces of all demonstrations (None or [] hides them)."""
+        segs = [_segments(p, 150) for p in (paths or []) if p is not None and len(p) >= 2]
+        if not segs:
+            self.all_traces.visible = False
+            return
+        self.all_traces.points = np.concatenate(segs, axis=0)
+        self.all_traces.visible = True
+
+    def set_balls(self, balls: FloatArray | None) -> None:
+        """Ball observations (K, 4) ``(t, x, y, z)``; None hides them."""
+        if balls is None or len(balls) == 0:
+            self.balls.visible = False
+            self.ball.visible = False
+            return
+        self.balls.points = np.asarray(balls[:, 1:4], dtype=np.float32)
+        self.balls.visible = True
+
+    def show_ghost(self, visible: bool) -> None:
+        self.ghost.frame.visible = visible
+        self.ghost_marker.visible = visible
+
+    # --- per frame (player thread only) -------------------------------------
+    def set_pose(
+        self,
+        q: FloatArray,
+        q_ghost: FloatArray | None,
+        *,
+        marker: FloatArray | None = None,
+        ghost_marker: FloatArray | None = None,
+        ball: FloatArray | None = None,
+    ) -> None:
+        """Move robot and ghost (and markers) in one frame (``server.atomic``)."""
+        with self.server.atomic():
+            self.body.update(q)
+            if q_ghost is not None:
+                self.ghost.update(q_ghost)
+            if marker is not None:
+                self.demo_marker.position = tuple(float(x) for x in marker)
+                self.demo_marker.visible = True
+            else:
+                self.demo_marker.visible = False
+            if ghost_marker is not None and q_ghost is not None:
+                self.ghost_marker.position = tuple(float(x) for x in ghost_marker)
+                self.ghost_marker.visible = True
+            else:
+                self.ghost_marker.visible = False
+            if ball is not None:
+                self.ball.position = tuple(float(x) for x in ball)
+                self.ball.visible = True
+            else:
+                self.ball.visible = False
