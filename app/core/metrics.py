@@ -21,7 +21,7 @@ window of samples):
   spline per joint with one common λ (:func:`scipy.interpolate.make_smoothing_spline`)
   is Pareto-optimal for ``‖q − g‖² + λ ∫ ‖g̈‖²``, so a sweep of λ traces it
   (:func:`frontier_curve`); :func:`frontier` finds, for each requested r, the
-  λ whose residual equals r (Brent's method on log λ) and returns that spline's
+  λ whose residual equals r (bracketing, then regula falsi on log λ) and returns that spline's
   acceleration norm at the sample times. :func:`frontier_ratio` is a method's
   acceleration norm over the frontier at the method's own residual (1 = on the
   frontier; < 1 is possible only because the spline optimises the integral,
@@ -32,13 +32,13 @@ window of samples):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.interpolate import make_smoothing_spline
-from scipy.optimize import brentq
 
 from app.core.primitive import Primitive
 
@@ -254,38 +254,86 @@ def frontier_curve(
     return FrontierCurve(lam=grid, residual=out[:, 0], acceleration=out[:, 1], velocity=out[:, 2])
 
 
+def _line_fit(t: FloatArray, q: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Least-squares straight line per joint (the λ → ∞ limit of the spline): values, slopes."""
+    a = np.column_stack([np.ones_like(t), t - t.mean()])
+    coef, *_ = np.linalg.lstsq(a, q, rcond=None)
+    return a @ coef, coef[1]
+
+
+def _illinois(f: Any, a: float, fa: float, b: float, fb: float, *, ftol: float, max_iter: int = 100) -> float:
+    """Root of ``f`` in the bracket [a, b] by regula falsi with the Illinois modification."""
+    side = 0
+    x = a
+    for _ in range(max_iter):
+        x = (a * fb - b * fa) / (fb - fa)
+        fx = f(x)
+        if abs(fx) <= ftol:
+            return x
+        if (fx >= 0) == (fb >= 0):
+            b, fb = x, fx
+            if side == -1:
+                fa *= 0.5
+            side = -1
+        else:
+            a, fa = x, fx
+            if side == 1:
+                fb *= 0.5
+            side = 1
+        if abs(b - a) <= 1e-14 * max(1.0, abs(a)):
+            break
+    return x
+
+
 def smoothing_spline_at(t: ArrayLike, q: ArrayLike, residual: float) -> dict[str, float]:
     """The common-λ smoothing spline whose residual norm equals ``residual``.
 
-    Brent's method on log λ (the spline's residual grows monotonically with λ).
+    The spline's residual grows monotonically with λ: a bracket is found by
+    steps of a factor e³ in λ from a scale-aware guess (λ ∝ N T³), then refined
+    by regula falsi (Illinois) on log residual vs log λ, which is nearly linear
+    (typically 5–10 spline fits; relative residual error < 1e-9).
 
     Returns
     -------
     dict
         ``lam``, ``residual_norm``, ``acceleration_norm``, ``velocity_norm``.
         If ``residual`` is at or above the residual of the straight-line fit
-        (λ → ∞), the straight line is returned (acceleration 0).
+        (λ → ∞), the straight line is returned (``lam`` = inf, acceleration 0).
+        If it is below what λ = 1e-16·T³ reaches, that spline is returned.
     """
     tt, qq = _check_tq(t, q)
     r = float(residual)
     if not np.isfinite(r) or r < 0:
         raise ValueError(f"residual: expected a finite number >= 0, got {residual!r}")
-    span = float(tt[-1] - tt[0])
-    lo, hi = np.log(1e-16 * span**3), np.log(1e4 * span**3)
-    res_lo, acc_lo, vel_lo = _spline_norms(tt, qq, float(np.exp(lo)))
-    if r <= res_lo:
-        return {"lam": float(np.exp(lo)), "residual_norm": res_lo, "acceleration_norm": acc_lo,
-                "velocity_norm": vel_lo}
-    res_hi, acc_hi, vel_hi = _spline_norms(tt, qq, float(np.exp(hi)))
-    if r >= res_hi:
-        return {"lam": float(np.exp(hi)), "residual_norm": res_hi, "acceleration_norm": acc_hi,
-                "velocity_norm": vel_hi}
-    def gap(x: float) -> float:
-        return _spline_norms(tt, qq, float(np.exp(x)))[0] - r
+    line, slopes = _line_fit(tt, qq)
+    res_line = float(np.linalg.norm(qq - line))
+    if r >= res_line:
+        return {"lam": float("inf"), "residual_norm": res_line, "acceleration_norm": 0.0,
+                "velocity_norm": float(np.linalg.norm(slopes) * math.sqrt(tt.shape[0]))}
 
-    x = brentq(gap, lo, hi, xtol=1e-9, rtol=1e-12)
-    res, acc, vel = _spline_norms(tt, qq, float(np.exp(x)))
-    return {"lam": float(np.exp(x)), "residual_norm": res, "acceleration_norm": acc, "velocity_norm": vel}
+    span = float(tt[-1] - tt[0])
+    x_min, x_max = math.log(1e-16 * span**3), math.log(1e8 * span**3)
+
+    def gap(x: float) -> float:  # log residual mismatch, nearly linear in log λ
+        spl = make_smoothing_spline(tt, qq, lam=math.exp(x))
+        return math.log(max(float(np.linalg.norm(qq - spl(tt))), 1e-300)) - math.log(max(r, 1e-300))
+
+    x = min(max(math.log(2e-6 * tt.shape[0] * span**3), x_min), x_max)
+    fx = gap(x)
+    step = 3.0 if fx < 0 else -3.0
+    while True:
+        x_next = min(max(x + step, x_min), x_max)
+        f_next = gap(x_next)
+        if (f_next >= 0) != (fx >= 0) or x_next in (x_min, x_max):
+            break
+        x, fx = x_next, f_next
+    if (f_next >= 0) == (fx >= 0):  # ran into the end of the λ range
+        x_best = x_next
+    else:
+        x_best = _illinois(gap, x, fx, x_next, f_next, ftol=1e-9)
+    lam = math.exp(x_best)
+    res, acc, vel = _spline_norms(tt, qq, lam)
+    return {"lam": lam, "residual_norm": res, "acceleration_norm": acc, "velocity_norm": vel}
 
 
 def frontier(t: ArrayLike, q: ArrayLike, residuals: ArrayLike | float) -> FloatArray | float:
