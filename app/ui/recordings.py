@@ -223,8 +223,7 @@ class RecordingsPanel:
                 for k, dm in enumerate(store.list_demonstrations(rec_id)):
                     rate = info.sample_rate if info else 1.0
                     demo_labels[
-                        f"#{k + 1} {dm.name + ' ' if dm.name else ''}"
-                        f"{dm.start / rate:.2f}–{dm.stop / rate:.2f} s (id {dm.id})"
+                        f"#{k + 1} · {dm.start / rate:.2f}–{dm.stop / rate:.2f} s (id {dm.id})"
                     ] = dm.id
             self._demo_labels = demo_labels
             _set_options(self.demo, tuple(demo_labels))
@@ -243,8 +242,18 @@ class RecordingsPanel:
                     f"source: `{escape_md(info.source)[:80]}`{notes}"
                 )
                 if self._shown_rec != (info.id, info.name):
+                    first = self._shown_rec is None or self._shown_rec[0] != info.id
                     self._shown_rec = (info.id, info.name)
                     self.new_name.value = info.name
+                    if first:
+                        if info.n_demonstrations:
+                            self.seg_d.value = min(info.n_demonstrations, 100)
+                        with self._lock:
+                            if self._preview is not None and self._preview[0] != info.id:
+                                self._preview = None
+                                self.seg_accept.disabled = True
+                                self.seg_status.content = ""
+                        self.show_speed(info.id)
 
     def _on_recording(self, event: Any) -> None:
         if event.client is None:
@@ -252,7 +261,6 @@ class RecordingsPanel:
         rid = self._rec_labels.get(self.recording.value)
         if rid is not None and rid != self.dash.selected_recording_id():
             self.dash.select(rid, None, first_demo=True)
-            self.show_speed(rid)
 
     def _on_demo(self, event: Any) -> None:
         if event.client is None:
@@ -299,7 +307,6 @@ class RecordingsPanel:
             store.add_demonstrations(rec_id, [(0, rec.n_samples)])
             note = "stored as one demonstration"
         self.dash.select(rec_id, None, first_demo=True)
-        self.show_speed(rec_id)
         if not note:
             try:
                 self.preview()

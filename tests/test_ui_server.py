@@ -1,0 +1,275 @@
+"""The dashboard with a real viser server on a free port and a temporary store."""
+
+from __future__ import annotations
+
+import io
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests.ui_helpers import make_dashboard, wait_for
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def csv_bytes(t: np.ndarray, q: np.ndarray, names: tuple[str, ...]) -> bytes:
+    buf = io.StringIO()
+    buf.write(",".join(("t", *names)) + "\n")
+    np.savetxt(buf, np.column_stack([t, q]), delimiter=",", fmt="%.8g")
+    return buf.getvalue().encode()
+
+
+def one_serve(robot, seconds: float = 1.0, rate: float = 500.0) -> tuple[np.ndarray, np.ndarray]:
+    t = np.arange(int(seconds * rate)) / rate
+    s = 0.5 - 0.5 * np.cos(np.pi * t / t[-1])
+    q = robot.home[None, :] + np.outer(s, np.linspace(0.3, -0.3, robot.n_joints))
+    return t, q
+
+
+def ridge_primitive(t: np.ndarray, q: np.ndarray, names: tuple[str, ...]):
+    from app.core.baselines import RidgeRBF
+
+    model = RidgeRBF(n_features=10).fit(t, q)
+    prim = model.primitive_
+    if tuple(prim.joint_names) != tuple(names):
+        from dataclasses import replace
+
+        prim = replace(prim, joint_names=tuple(names))
+    return prim
+
+
+def test_first_start_loads_builtin_session(tmp_path: Path) -> None:
+    with make_dashboard(tmp_path / "s.sqlite") as ds:
+        recs = ds.store.list_recordings()
+        assert len(recs) == 1 and recs[0].n_demonstrations >= 1
+        dash = ds.dash
+        assert dash.selected_recording_id() == recs[0].id
+        demo_ids = [d.id for d in ds.store.list_demonstrations(recs[0].id)]
+        assert dash.current_demo_id() == demo_ids[0]
+        assert dash.selected_demo_ids() == sorted(demo_ids)
+        clip = dash._clip
+        assert clip.q.shape[1] == ds.robot.n_joints and clip.path is not None
+        assert dash.time_slider.max == pytest.approx(round(clip.duration, 2))
+    # A second start does not add it again.
+    with make_dashboard(tmp_path / "s.sqlite") as ds:
+        assert len(ds.store.list_recordings()) == 1
+
+
+def test_playback_play_pause_seek_step(tmp_path: Path) -> None:
+    with make_dashboard(tmp_path / "s.sqlite") as ds:
+        dash, player = ds.dash, ds.dash.player
+        player.loop = False
+        dash.speed.value = 2.0  # server-side set runs the same callback
+        assert wait_for(lambda: player.speed == 2.0)
+        player.play()
+        assert dash.play_button.label == "Pause"
+        assert wait_for(lambda: dash.time_slider.value > 0.1, 5)
+        # no loop: it stops at the end and the button reads Play again
+        assert wait_for(lambda: not player.playing, 5)
+        assert dash.play_button.label == "Play"
+        assert player.time == pytest.approx(player.duration)
+        player.seek(0.5)
+        player.step(1)
+        assert player.time == pytest.approx(0.5 + 1 / player.rate_hz)
+        assert wait_for(lambda: dash.time_slider.value == round(player.time, 2), 3)
+        frames = player.frames
+        player.play()
+        assert wait_for(lambda: player.frames > frames + 5, 5)
+        player.pause()
+        assert player.alive
+
+
+def test_good_upload_adds_recording_and_selects_it(tmp_path: Path) -> None:
+    with make_dashboard(tmp_path / "s.sqlite") as ds:
+        t, q = one_serve(ds.robot)
+        rid = ds.dash.recordings.handle_upload("serve.csv", csv_bytes(t, q, ds.robot.joint_names))
+        assert rid is not None
+        info = {r.id: r for r in ds.store.list_recordings()}[rid]
+        assert info.n_samples == t.size and info.n_demonstrations == 1
+        assert ds.dash.selected_recording_id() == rid
+        assert ds.dash.current_demo_id() is not None
+        assert np.allclose(ds.dash._clip.q, q, atol=1e-6)
+        assert any(label.startswith(f"{rid}:") for label in ds.dash.recordings.recording.options)
+
+
+BAD_FILES = {
+    "empty": ("empty.csv", b""),
+    "one sample": ("one.csv", b"t,a,b,c,d,e,f,g\n0,1,2,3,4,5,6,7\n"),
+    "text": ("notes.csv", b"t,a,b,c,d,e,f,g\nhello,world,this,is,not,numbers,at,all\n0.1,1,2,3,4,5,6,7\n"),
+    "nan": ("nan.csv", b"t,a,b,c,d,e,f,g\n0,1,2,3,4,5,6,7\n0.002,1,nan,3,4,5,6,7\n0.004,1,2,3,4,5,6,7\n"),
+    "ragged": ("ragged.txt", b"0 1 2 3 4 5 6 7\n0.002 1 2 3\n0.004 1 2 3 4 5 6 7\n"),
+    "wrong joints": ("three.csv", b"t,a,b,c\n0,1,2,3\n0.002,1,2,3\n0.004,1,2,3\n"),
+    "binary": ("blob.npz", os.urandom(4096)),
+}
+
+
+def test_bad_uploads_are_refused_and_change_nothing(tmp_path: Path) -> None:
+    with make_dashboard(tmp_path / "s.sqlite") as ds:
+        dash = ds.dash
+        before = [(r.id, r.name, r.n_demonstrations) for r in ds.store.list_recordings()]
+        version = ds.store.data_version
+        selection = (dash.selected_recording_id(), dash.current_demo_id())
+        huge = b"0" * (dash.upload_limit_bytes + 1)
+        for kind, (name, content) in {**BAD_FILES, "huge": ("huge.csv", huge)}.items():
+            n_msgs = len(dash.messages)
+            assert dash.recordings.handle_upload(name, content) is None, kind
+            title, body, color = dash.messages[-1]
+            assert len(dash.messages) == n_msgs + 1, kind
+            assert title == "Upload refused" and color == "red", kind
+            assert name in body, (kind, body)
+            if kind == "huge":
+                assert "50 MB" in body and "limit" in body
+        assert [(r.id, r.name, r.n_demonstrations) for r in ds.store.list_recordings()] == before
+        assert ds.store.data_version == version
+        assert (dash.selected_recording_id(), dash.current_demo_id()) == selection
+
+
+def test_upload_limit_is_configurable(tmp_path: Path) -> None:
+    with make_dashboard(tmp_path / "s.sqlite", upload_limit_mb=0.01) as ds:
+        t, q = one_serve(ds.robot)
+        content = csv_bytes(t, q, ds.robot.joint_names)
+        assert len(content) > 10_000
+        assert ds.dash.recordings.handle_upload("serve.csv", content) is None
+        assert "limit of 0 MB" in ds.dash.messages[-1][1] or "limit" in ds.dash.messages[-1][1]
+
+
+def test_segmentation_preview_accept_rename_delete(tmp_path: Path) -> None:
+    with make_dashboard(tmp_path / "s.sqlite") as ds:
+        dash, panel = ds.dash, ds.dash.recordings
+        rid = dash.selected_recording_id()
+        windows = panel.preview(d=3, window=0.8)
+        assert len(windows) == 3
+        assert all(b - a == 400 for a, b in windows)
+        # nothing stored until Accept
+        assert len(ds.store.list_demonstrations(rid)) == 8
+        ids = panel.accept()
+        assert [(d.start, d.stop) for d in ds.store.list_demonstrations(rid)] == windows
+        assert dash.current_demo_id() == ids[0]
+        with pytest.raises(ValueError, match="no segmentation preview"):
+            panel.accept()
+        with pytest.raises(ValueError):
+            panel.preview(d=500)
+        panel.rename("Monday session")
+        assert ds.store.list_recordings()[0].name == "Monday session"
+        with pytest.raises(ValueError, match="empty"):
+            panel.rename("   ")
+        # a second recording, then delete the first: selection moves on
+        t, q = one_serve(ds.robot)
+        rid2 = panel.handle_upload("b.csv", csv_bytes(t, q, ds.robot.joint_names))
+        dash.select(rid, None, first_demo=True)
+        panel.delete(rid)
+        assert [r.id for r in ds.store.list_recordings()] == [rid2]
+        assert ds.store.list_demonstrations(rid) == []
+        assert dash.selected_recording_id() == rid2
+
+
+def test_store_survives_restart_and_ghost_shows_stored_primitive(tmp_path: Path) -> None:
+    path = tmp_path / "s.sqlite"
+    with make_dashboard(path) as ds:
+        t, q = one_serve(ds.robot)
+        rid = ds.dash.recordings.handle_upload("serve.csv", csv_bytes(t, q, ds.robot.joint_names))
+        ds.dash.recordings.rename("my serve")
+        demo_id = ds.dash.current_demo_id()
+        demo = ds.store.get_demonstration(demo_id)
+        prim = ridge_primitive(demo.t, demo.q, ds.robot.joint_names)
+        run_id = ds.store.create_run("ridge", 0.0, 1e-4, [demo_id], {})
+        ds.store.save_primitive(run_id, prim)
+        ds.store.update_run(run_id, status="done", progress=100.0)
+        # the player thread notices the store change and shows the ghost
+        assert wait_for(lambda: ds.dash._clip.q_ghost is not None, 5)
+        assert ds.dash.scene.ghost.frame.visible
+        before = {
+            "recordings": [(r.id, r.name, r.n_samples) for r in ds.store.list_recordings()],
+            "demos": [(d.id, d.recording_id, d.start, d.stop) for d in ds.store.list_demonstrations()],
+            "runs": [(r.id, r.status, r.demo_ids) for r in ds.store.list_runs()],
+        }
+        q_before = ds.store.get_recording(rid).q
+    with make_dashboard(path) as ds:
+        after = {
+            "recordings": [(r.id, r.name, r.n_samples) for r in ds.store.list_recordings()],
+            "demos": [(d.id, d.recording_id, d.start, d.stop) for d in ds.store.list_demonstrations()],
+            "runs": [(r.id, r.status, r.demo_ids) for r in ds.store.list_runs()],
+        }
+        assert after == before
+        assert np.array_equal(ds.store.get_recording(rid).q, q_before)
+        assert ds.store.primitive_for_run(run_id) == prim
+        ds.dash.select(rid, demo_id)
+        clip = ds.dash._clip
+        assert clip.q_ghost is not None and clip.ghost_path is not None
+        assert np.allclose(clip.q_ghost, prim.evaluate(clip.t), atol=1e-9)
+
+
+def test_show_primitive_and_basis_contract(tmp_path: Path) -> None:
+    with make_dashboard(tmp_path / "s.sqlite") as ds:
+        dash = ds.dash
+        seen: list[int | None] = []
+        dash.on_selection(lambda: seen.append(dash.current_demo_id()))
+        demo = ds.store.get_demonstration(dash.current_demo_id())
+        prim = ridge_primitive(demo.t, demo.q, ds.robot.joint_names)
+        dash.show_primitive(prim)
+        assert dash._clip.q_ghost is not None and ds.dash.scene.ghost.frame.visible
+        dash.show_basis([(demo.t, np.exp(-((demo.t - 0.5) ** 2) / 0.01))])
+        assert np.isfinite(dash.plots._basis).any()
+        dash.show_basis(None)
+        assert not np.isfinite(dash.plots._basis).any()
+        dash.show_primitive(None)
+        assert dash._clip.q_ghost is None and not dash.scene.ghost.frame.visible
+        other = ds.store.list_demonstrations(dash.selected_recording_id())[1].id
+        dash.select(dash.selected_recording_id(), other)
+        assert seen == [other]
+        assert isinstance(dash.playback_time(), float)
+        dash.notify("hello", "world")
+        assert dash.messages[-1] == ("hello", "world", "blue")
+        tab = dash.add_tab("Extra")
+        with tab:
+            ds.server.gui.add_markdown("extra")
+
+
+def test_second_store_writer_is_seen_by_the_dashboard(tmp_path: Path) -> None:
+    from app.store import Store
+
+    path = tmp_path / "s.sqlite"
+    with make_dashboard(path) as ds:
+        other = Store(path)  # another process/tab writing to the same store
+        t, q = one_serve(ds.robot)
+        from app.data.recording import Recording
+
+        rid = other.add_recording(
+            Recording(t=t, q=q, joint_names=ds.robot.joint_names, sample_rate=500.0, name="from elsewhere")
+        )
+        other.close()
+        assert wait_for(
+            lambda: any(o.startswith(f"{rid}: from elsewhere") for o in ds.dash.recordings.recording.options), 5
+        )
+
+
+def test_main_binds_localhost_reports_port_and_stops_on_ctrl_c(tmp_path: Path) -> None:
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "app.ui.server", "--port", "0", "--store", str(tmp_path / "s.sqlite")],
+        cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+    )
+    try:
+        line = ""
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            line = proc.stdout.readline()
+            if "dashboard: http://" in line or not line:
+                break
+        assert "dashboard: http://127.0.0.1:" in line, line
+        port = int(line.split("127.0.0.1:")[1].split("/")[0])
+        assert port > 0
+        import urllib.request
+
+        assert urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=10).status == 200
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=20) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
