@@ -53,6 +53,8 @@ def make_estimator(cls: type, spec: JobSpec) -> Any:
                 f"(accepted: {', '.join(sorted(names))})"
             )
         kwargs[key] = value
+    if "joint_names" in names and "joint_names" not in kwargs and spec.demos:
+        kwargs["joint_names"] = spec.demos[0].joint_names
     return cls(**kwargs)
 
 

@@ -28,21 +28,30 @@ _T0 = time.perf_counter()
 
 
 def _warm_up() -> None:
-    """Import the numerics and run tiny fits so the first real job starts hot."""
+    """Import the numerics and run the cheap closed-form fits once.
+
+    LSDP itself is not fitted here (its cost depends on the data); importing
+    its modules, scipy.optimize and scikit-learn's linear models is what
+    makes the first job slow otherwise.
+    """
+    import importlib
+
     import numpy as np
 
+    for module in ("scipy.optimize", "scipy.linalg", "sklearn.linear_model", "app.core",
+                   "app.core.primitive", "app.core.basis", "app.core.enet", "app.core.lsdp",
+                   "app.core.baselines", "app.core.metrics", "app.core.ranking"):
+        try:
+            importlib.import_module(module)
+        except Exception:  # noqa: BLE001 - best effort: a module may not exist yet
+            pass
     from app.jobs.methods import _core
 
     t = np.linspace(0.0, 0.2, 40)
     q = np.stack([np.sin(6 * t), np.cos(4 * t)], axis=1)
-    for name, kwargs in (("RidgeRBF", {}), ("DMP", {}),
-                         ("LSDP", {"lambda1": 1e-2, "lambda2": 1e-8, "max_iter": 2})):
+    for name in ("RidgeRBF", "DMP"):
         try:
-            cls = _core(name)
-            try:
-                cls(**kwargs).fit(t, q)
-            except TypeError:
-                cls().fit(t, q)
+            _core(name)().fit(t, q)
         except Exception:  # noqa: BLE001 - warm-up is best effort
             pass
 
