@@ -423,3 +423,28 @@ def test_table_is_configurable() -> None:
         Table(length=-1)
     with pytest.raises(ValueError, match="unknown mount"):
         Table.for_mount("wall")
+
+
+# ------------------------------------------------------------ viser (no browser)
+def test_robot_and_table_load_into_viser() -> None:
+    """What the dashboard does: ViserUrdf on Robot.urdf, update_cfg in URDF order, table meshes."""
+    import viser
+    from viser.extras import ViserUrdf
+
+    from app.robots import add_table
+
+    robot = get_robot("wam7", mount="lab")
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    try:
+        viz = ViserUrdf(server, robot.urdf, root_node_name="/robot")
+        assert viz.get_actuated_joint_names() == robot.urdf_joint_names
+        viz.update_cfg(robot.urdf_cfg(robot.home))
+        ghost = ViserUrdf(server, robot.fresh_urdf(), root_node_name="/ghost", mesh_color_override=(0.3, 0.6, 1.0, 0.4))
+        ghost.update_cfg(robot.urdf_cfg(robot.postures["rest_centre"]))
+        # the two models are independent: the first still sits at home
+        robot.urdf.update_cfg(robot.urdf_cfg(robot.home))
+        np.testing.assert_allclose(robot.urdf.get_transform("racket")[:3, 3], robot.fk_path(robot.home), atol=1e-12)
+        handles = add_table(server.scene, Table.for_mount("lab"))
+        assert len(handles) == 5
+    finally:
+        server.stop()

@@ -14,6 +14,10 @@ import argparse
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import viser
 
 REPO = Path(__file__).resolve().parents[2]
 if str(REPO) not in sys.path:
@@ -25,7 +29,12 @@ ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
         "--disable-sync", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"]
 
 
-def build_scene(server, posture: str = "rest_right", camera=(-1.9, 1.25, -0.25), look_at=(-0.3, -0.75, -0.62)) -> None:  # type: ignore[no-untyped-def]
+def build_scene(
+    server: viser.ViserServer,
+    posture: str = "rest_right",
+    camera: tuple[float, float, float] = (-1.9, 1.25, -0.25),
+    look_at: tuple[float, float, float] = (-0.3, -0.75, -0.62),
+) -> None:
     """Robot (lab mount) + table + floor grid + lights, camera framed on the arm."""
     import numpy as np
     from viser.extras import ViserUrdf
@@ -40,10 +49,11 @@ def build_scene(server, posture: str = "rest_right", camera=(-1.9, 1.25, -0.25),
                                        ("top", 0.8, (0.0, 0.0, 3.0))):
         server.scene.add_light_directional(f"/lights/{light}", intensity=intensity, position=position,
                                            wxyz=_look_wxyz(position))
-    frame = server.scene.add_frame("/robot", show_axes=False)
-    del frame
+    server.scene.add_frame("/robot", show_axes=False)
     viz = ViserUrdf(server, robot.urdf, root_node_name="/robot")
-    q = robot.postures.get(posture, robot.home)
+    if posture not in robot.postures:
+        raise SystemExit(f"unknown posture {posture!r}; choose from {', '.join(robot.postures)}")
+    q = robot.postures[posture]
     viz.update_cfg(robot.urdf_cfg(q))
     table = Table.for_mount("lab")
     add_table(server.scene, table)
@@ -62,7 +72,7 @@ def build_scene(server, posture: str = "rest_right", camera=(-1.9, 1.25, -0.25),
 
 
 def _look_wxyz(position: tuple[float, float, float]) -> tuple[float, float, float, float]:
-    """Orientation of a directional light at ``position`` shining at the origin (its -z... along +z)."""
+    """Orientation whose local +z points from ``position`` to the origin (for a directional light)."""
     import numpy as np
     import viser.transforms as tf
 
