@@ -1,0 +1,65 @@
+"""The dashboard in headless Chromium (skipped without /usr/bin/chromium)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests.test_ui_server import csv_bytes, one_serve
+from tests.ui_helpers import (
+    canvas_is_not_uniform,
+    chromium,
+    make_dashboard,
+    open_page,
+    require_chromium,
+    row,
+    slider_value,
+    wait_for,
+)
+
+pytestmark = [pytest.mark.browser, pytest.mark.timeout(120)]
+
+
+def file_input(page, dash):
+    """The hidden <input type=file> of the "Upload recording" button."""
+    inputs = page.locator('input[type="file"]')
+    uuid = dash.recordings.upload._impl.uuid
+    own = page.locator(f'[id="{uuid}"] input[type="file"], input[type="file"][id="{uuid}"]')
+    return own.first if own.count() else inputs.first
+
+
+def test_dashboard_in_browser_play_upload_second_tab(tmp_path: Path) -> None:
+    require_chromium()
+    with make_dashboard(tmp_path / "s.sqlite") as ds, chromium() as ctx:
+        page = open_page(ctx, ds.url)
+        # the robot is drawn: the canvas is not one colour
+        assert wait_for(lambda: canvas_is_not_uniform(page), 15)
+
+        # Play advances the Time slider, the button reads Pause, then Play again
+        before = slider_value(page, "Time")
+        page.get_by_role("button", name="Play").first.click()
+        page.get_by_role("button", name="Pause").first.wait_for(timeout=5000)
+        assert wait_for(lambda: slider_value(page, "Time") > before + 0.05, 5)
+        page.get_by_role("button", name="Pause").first.click()
+        page.get_by_role("button", name="Play").first.wait_for(timeout=5000)
+        assert not ds.dash.player.playing
+
+        # a second tab, then an upload from the first
+        page2 = open_page(ctx, ds.url)
+        t, q = one_serve(ds.robot)
+        path = tmp_path / "my_serve.csv"
+        path.write_bytes(csv_bytes(t, q, ds.robot.joint_names))
+        n_before = len(ds.store.list_recordings())
+        file_input(page, ds.dash).set_input_files(str(path))
+        assert wait_for(lambda: len(ds.store.list_recordings()) == n_before + 1, 15)
+        rec = ds.store.list_recordings()[-1]
+        assert rec.name == "my_serve" and rec.n_samples == t.size
+        assert np.allclose(ds.store.get_recording(rec.id).q, q, atol=1e-6)
+        # the uploader sees the notification; both tabs show the new recording selected
+        page.get_by_text("Recording uploaded").first.wait_for(timeout=10000)
+        label = f"{rec.id}: my_serve"
+        for p in (page, page2):
+            selected = row(p, "Recording").locator("input").first
+            assert wait_for(lambda s=selected: label in s.input_value(), 10), p.url
