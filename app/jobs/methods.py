@@ -115,16 +115,6 @@ def _fit(est: Any, spec: JobSpec, callback: Callback, t: Any, q: Any) -> Primiti
         kwargs["demonstrations"] = [dict(p) for p in provenance]
     est.fit(t, q, **kwargs)
     prim: Primitive = est.primitive_
-    # Provenance: make sure the store ids are in the model file.
-    if len(prim.demonstrations) == len(provenance):
-        for rec, prov in zip(prim.demonstrations, provenance, strict=True):
-            for key, value in prov.items():
-                if rec.get(key) in (None, "", "array"):
-                    rec[key] = value
-    else:
-        prim.demonstrations = [dict(p) for p in provenance]
-    if spec.notes:
-        prim.notes = list(prim.notes) + [n for n in spec.notes if n not in prim.notes]
     return prim
 
 

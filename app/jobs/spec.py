@@ -170,6 +170,26 @@ class JobSpec:
         return Primitive.from_json(self.warm_start_json)
 
 
+def finish_primitive(prim: Primitive, spec: JobSpec) -> Primitive:
+    """Complete a method's primitive in place: store provenance and the spec's notes.
+
+    Fills ``demo_id``, ``recording_id``, ``start``, ``stop``, ``n_samples``
+    and ``source`` of each demonstration entry the estimator left empty (it
+    does not know the store), or replaces the list when its length differs.
+    """
+    provenance = [d.provenance for d in spec.demos]
+    if len(prim.demonstrations) == len(provenance):
+        for rec, prov in zip(prim.demonstrations, provenance, strict=True):
+            for key, value in prov.items():
+                if rec.get(key) in (None, "", "array"):
+                    rec[key] = value
+    else:
+        prim.demonstrations = [dict(p) for p in provenance]
+    if spec.notes:
+        prim.notes = list(prim.notes) + [n for n in spec.notes if n not in prim.notes]
+    return prim
+
+
 def build_spec(store: Store, run: RunInfo) -> JobSpec:
     """Build the job spec of ``run`` from ``store``.
 

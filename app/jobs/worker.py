@@ -62,7 +62,7 @@ def _send(conn: Any, msg: dict[str, Any]) -> None:
 
 def run_job(spec: Any, events: Any, cancel: Any, progress_interval: float) -> None:
     """Run one job and report its outcome on ``events``."""
-    from app.jobs.spec import resolve_target
+    from app.jobs.spec import finish_primitive, resolve_target
 
     run_id = int(spec.run_id)
     history: list[dict[str, Any]] = []
@@ -87,7 +87,10 @@ def run_job(spec: Any, events: Any, cancel: Any, progress_interval: float) -> No
             _send(events, {"kind": "cancelled", "run_id": run_id, "history": history,
                            "fit_seconds": fit_seconds})
             return
-        text = result if isinstance(result, str) else result.to_json()
+        if isinstance(result, str):
+            text = result
+        else:
+            text = finish_primitive(result, spec).to_json()
         _send(events, {"kind": "done", "run_id": run_id, "primitive_json": text,
                        "history": history, "fit_seconds": fit_seconds,
                        "notes": list(getattr(spec, "notes", []))})
