@@ -9,7 +9,7 @@ numeric text)
     The lab's dumps print the time with five significant digits
     (``1.5351e+09``), so it is constant or repeats for several rows and cannot
     serve as a time axis. Such *degenerate* time stamps (the column never
-    decreases but repeats on at least 10 % of the rows) are replaced by
+    decreases but repeats on at least half of the rows) are replaced by
     ``t = k / rate`` with ``rate`` from the caller (default
     :data:`DEFAULT_RATE` = 500 Hz); the recording's ``notes`` say so and a
     :class:`RecordingWarning` is emitted (and logged).
@@ -89,7 +89,7 @@ _SL_EXT = {".txt", ".dat", ".log", ".tsv", ".sl"}
 #: relative deviation of a time step from the median that still counts as uniform
 _UNIFORM_TOL = 1e-3
 #: share of repeated time stamps above which an SL time column counts as degenerate
-_DEGENERATE_SHARE = 0.10
+_DEGENERATE_SHARE = 0.5
 
 
 class RecordingError(ValueError):
@@ -377,12 +377,13 @@ def _read(
     n = q.shape[1]
     expected = n_joints if n_joints is not None else (len(names) if names is not None else None)
     if expected is not None and n != expected:
+        why = "for the robot" if n_joints is not None else f"for the {expected} joint names given"
         if fmt == "sl":
             raise RecordingError(
                 f"{label}, line {lines[0]}: {n + 1} columns (time + {n} joints); "
-                f"expected {expected + 1} (time + {expected} joints) for the robot"
+                f"expected {expected + 1} columns (time + {expected} joints) {why}"
             )
-        raise RecordingError(f"{label}: {n} joint columns; expected {expected} for the robot")
+        raise RecordingError(f"{label}: {n} joint columns; expected {expected} {why}")
     if file_names is not None:
         final_names = tuple(file_names)
         if names is not None and fmt == "npz" and final_names != names:

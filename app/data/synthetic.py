@@ -149,8 +149,11 @@ def quantise(values: FloatArray) -> FloatArray:
     v = np.asarray(values, dtype=float)
     mag = np.abs(v)
     exp = np.floor(np.log10(np.where(mag > 0, mag, 1.0)))
-    scale = 10.0 ** (exp - 4)
-    return np.round(v / scale) * scale
+    k = 4.0 - exp  # decimals to keep
+    # divide by an exact power of ten (not multiply by its inexact inverse) so the
+    # result equals float(f"{v:.4e}") bit for bit
+    up = 10.0 ** np.abs(k)
+    return np.where(k >= 0, np.round(v * up) / up, np.round(v / up) * up)
 
 
 def teach_in_session(seed: int = 0) -> Recording:
