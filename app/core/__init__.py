@@ -1,0 +1,61 @@
+"""Numerics of lsdp-studio: sparse, ranked movement primitives (Koç & Peters 2019).
+
+Everything here is pure numerics (no files, GUI or processes):
+
+- :mod:`~app.core.basis` — Gaussian RBF design matrices Ψ, Ψ̇, Ψ̈ (:func:`rbf_design`).
+- :mod:`~app.core.baselines` — :class:`DMP` and :class:`RidgeRBF`.
+- :mod:`~app.core.primitive` — :class:`Primitive`, the learned model and its JSON file.
+- :mod:`~app.core.metrics` — Table-1 metrics, the smoothness :func:`frontier`, :func:`check_limits`.
+- :mod:`~app.core.compare` — :func:`compare` (Table 1 rows) and :func:`format_table`.
+"""
+
+from app.core.baselines import DMP, RidgeRBF, dmp_imitate, dmp_rollout
+from app.core.basis import rbf_design
+from app.core.compare import compare, format_table
+from app.core.metrics import (
+    FrontierCurve,
+    LimitReport,
+    LimitViolation,
+    acceleration_norm,
+    check_limits,
+    frontier,
+    frontier_curve,
+    frontier_ratio,
+    n_parameters,
+    parameter_label,
+    peak_acceleration,
+    peak_velocity,
+    residual_norm,
+    smoothing_spline_at,
+    table1,
+    velocity_norm,
+)
+from app.core.primitive import Primitive, PrimitiveError
+
+__all__ = [
+    "DMP",
+    "RidgeRBF",
+    "dmp_imitate",
+    "dmp_rollout",
+    "rbf_design",
+    "compare",
+    "format_table",
+    "FrontierCurve",
+    "LimitReport",
+    "LimitViolation",
+    "acceleration_norm",
+    "check_limits",
+    "frontier",
+    "frontier_curve",
+    "frontier_ratio",
+    "n_parameters",
+    "parameter_label",
+    "peak_acceleration",
+    "peak_velocity",
+    "residual_norm",
+    "smoothing_spline_at",
+    "table1",
+    "velocity_norm",
+    "Primitive",
+    "PrimitiveError",
+]
