@@ -222,6 +222,25 @@ def _forcing_features(x: FloatArray, centers: FloatArray, widths: FloatArray) ->
     return x[:, None] * phi / np.maximum(phi.sum(axis=1, keepdims=True), 1e-300)
 
 
+def _expm_small(m: FloatArray) -> FloatArray:
+    """Matrix exponential of a small matrix: scaling and squaring with an 18-term Taylor series.
+
+    (For the 3 × 3 ZOH matrix this is ~100× faster than ``scipy.linalg.expm`` and exact to
+    rounding: after scaling ‖m‖ ≤ 0.5, the truncation error is below 0.5¹⁸/18! ≈ 6e-22.)
+    """
+    norm = float(np.max(np.sum(np.abs(m), axis=1)))
+    squarings = max(0, int(math.ceil(math.log2(norm / 0.5)))) if norm > 0.5 else 0
+    a = m / 2.0**squarings
+    term = np.eye(m.shape[0])
+    out = term.copy()
+    for k in range(1, 19):
+        term = term @ a / k
+        out = out + term
+    for _ in range(squarings):
+        out = out @ out
+    return out
+
+
 def _rollout_grid(params: dict[str, Any], t_end: float) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """Integrate the DMP on its sample grid from t_start up to at least ``t_end``.
 
@@ -243,7 +262,7 @@ def _rollout_grid(params: dict[str, Any], t_end: float) -> tuple[FloatArray, Flo
     aug = np.zeros((3, 3))
     aug[:2, :2] = a_mat
     aug[1, 2] = 1.0
-    e_h = scipy.linalg.expm(aug * h)
+    e_h = _expm_small(aug * h)
     phi_h, gamma_h = e_h[:2, :2], e_h[:2, 2]
     # combine the sub-steps: s_{k+1} = Φ^S s_k + Σ_j Φ^{S-1-j} Γ u_{k,j}
     powers = [np.eye(2)]
