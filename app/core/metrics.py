@@ -237,15 +237,17 @@ def frontier_curve(
     q : array_like, shape (N, n)
         Demonstration [rad].
     lams : array_like, optional
-        λ values; default a log grid ``logspace(-14, -2, n_lams)`` scaled by
-        the duration cubed (λ has units of s³ relative to the data term).
+        λ values; default ``2e-6 · N · T³ · logspace(-6, 5, n_lams)`` (T the
+        duration): the data term grows with N and λ carries units of s³, and
+        on a 1 s, 500-sample serve this spans residuals from ~0 to beyond the
+        straight line's (λ ≈ 1e-3 gives a residual of about 0.6 rad).
     n_lams : int
         Grid size when ``lams`` is not given.
     """
     tt, qq = _check_tq(t, q)
     if lams is None:
         span = float(tt[-1] - tt[0])
-        grid = np.logspace(-14.0, -2.0, n_lams) * span**3
+        grid = 2e-6 * tt.shape[0] * span**3 * np.logspace(-6.0, 5.0, n_lams)
     else:
         grid = np.sort(np.asarray(lams, dtype=np.float64))
         if grid.ndim != 1 or grid.size == 0 or np.any(grid <= 0):
