@@ -273,3 +273,23 @@ def test_main_binds_localhost_reports_port_and_stops_on_ctrl_c(tmp_path: Path) -
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+def test_precomputed_pose_track_matches_viser_urdf(tmp_path: Path) -> None:
+    with make_dashboard(tmp_path / "s.sqlite", start_player=False) as ds:
+        body = ds.dash.scene.body
+        rng = np.random.default_rng(0)
+        q = ds.robot.home[None, :] + rng.uniform(-1.0, 1.0, size=(5, ds.robot.n_joints))
+        track = body.track(q)
+        assert len(track.rotations) == ds.robot.n_joints
+        frames = body.urdf._joint_frames
+        for i in range(q.shape[0]):
+            body.update(q[i])
+            ref = [(np.array(f.wxyz), np.array(f.position)) for f in frames]
+            body.update(ds.robot.home)
+            for f, (w, p) in zip(frames, ref):  # fixed joints keep their pose
+                f.wxyz, f.position = w, p
+            track.apply(i)
+            for f, (w, p) in zip(frames, ref):
+                assert abs(float(np.dot(np.array(f.wxyz), w))) == pytest.approx(1.0, abs=1e-9)
+                assert np.allclose(np.array(f.position), p, atol=1e-12)

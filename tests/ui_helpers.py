@@ -38,7 +38,12 @@ def require_chromium() -> None:
 class DashboardServer:
     """A running dashboard: ``server``, ``store``, ``robot``, ``dash``, ``url``."""
 
-    def __init__(self, store_path: Path, *, jobs: Any = None, attach: bool = False, **kw: Any) -> None:
+    def __init__(
+        self, store_path: Path, *, jobs: Any = None, attach: bool = False, with_jobs: bool | None = None,
+        **kw: Any,
+    ) -> None:
+        """``with_jobs`` (default: ``attach``) starts a real JobManager on the
+        store (shut down in :meth:`close`); ``attach`` adds the part-2 panels."""
         import viser
 
         from app.robots import get_robot
@@ -49,6 +54,12 @@ class DashboardServer:
         self.store = Store(self.store_path)
         self.robot = get_robot()
         self.server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+        self._own_jobs = False
+        if jobs is None and (attach if with_jobs is None else with_jobs):
+            from app.ui.server import make_jobs
+
+            jobs = make_jobs(self.store_path)
+            self._own_jobs = jobs is not None
         self.jobs = jobs
         self.dash = Dashboard(self.server, self.store, self.robot, jobs, **kw)
         if attach:
@@ -57,6 +68,9 @@ class DashboardServer:
 
     def close(self) -> None:
         self.dash.close()
+        if self._own_jobs:
+            with contextlib.suppress(Exception):
+                self.jobs.shutdown()
         self.server.stop()
         with contextlib.suppress(Exception):
             self.store.close()

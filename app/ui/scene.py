@@ -34,6 +34,48 @@ def _segments(path: FloatArray, max_points: int = MAX_TRACE_POINTS) -> FloatArra
     return np.stack([path[:-1], path[1:]], axis=1)
 
 
+def _quat_mul(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Hamilton product of quaternions (wxyz), broadcasting over leading axes."""
+    aw, ax, ay, az = np.moveaxis(a, -1, 0)
+    bw, bx, by, bz = np.moveaxis(b, -1, 0)
+    return np.stack(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ],
+        axis=-1,
+    )
+
+
+class PoseTrack:
+    """Precomputed joint-frame poses of one ViserUrdf over a whole clip.
+
+    ViserUrdf.update_cfg walks the URDF's scene graph and converts rotation
+    matrices for every joint on every frame (about 5 ms for the WAM). The
+    clip is known in advance, so its joint-frame rotations (revolute) and
+    positions (prismatic) are computed once, vectorised; a frame then only
+    assigns the moving joints' ``wxyz``/``position``.
+
+    Attributes
+    ----------
+    rotations : list of (handle, ndarray (N, 4))
+    translations : list of (handle, ndarray (N, 3))
+    """
+
+    def __init__(self, rotations: list[tuple[Any, FloatArray]], translations: list[tuple[Any, FloatArray]]) -> None:
+        self.rotations = rotations
+        self.translations = translations
+
+    def apply(self, i: int) -> None:
+        """Put the robot into the clip's sample ``i``."""
+        for handle, wxyz in self.rotations:
+            handle.wxyz = wxyz[i]
+        for handle, pos in self.translations:
+            handle.position = pos[i]
+
+
 class _Body:
     """One ViserUrdf under its own frame, fed in robot (recording) joint order."""
 
@@ -50,11 +92,48 @@ class _Body:
         self.frame = server.scene.add_frame(root, show_axes=False)
         # ViserUrdf.update_cfg mutates its model: the ghost gets its own copy.
         model = robot.fresh_urdf() if own_model else robot.urdf
+        self.model = model
         self.urdf = ViserUrdf(server, model, root_node_name=root, mesh_color_override=color)
 
     def update(self, q: FloatArray) -> None:
         """Set the joint angles ``q`` (n,) in robot/recording order (rad)."""
         self.urdf.update_cfg(self.robot.urdf_cfg(q))
+
+    def track(self, q: FloatArray) -> PoseTrack:
+        """Joint-frame poses for a trajectory ``q`` (N, n) in robot order (rad)."""
+        from viser import transforms as vtf
+
+        model = self.model
+        cfg = np.atleast_2d(self.robot.urdf_cfg(np.atleast_2d(q)))  # (N, n_cfg)
+        names = list(model.actuated_joint_names)
+        dof = [int(ix[0]) for ix in model.actuated_dof_indices]
+        col = {n: dof[k] for k, n in enumerate(names)}
+        rotations: list[tuple[Any, FloatArray]] = []
+        translations: list[tuple[Any, FloatArray]] = []
+        scale = float(getattr(self.urdf, "_scale", 1.0))
+        # ViserUrdf keeps the visual joint frames first, in joint_map order.
+        joints = list(model.joint_map.values())
+        for joint, handle in zip(joints, self.urdf._joint_frames[: len(joints)], strict=True):
+            if joint.type not in ("revolute", "continuous", "prismatic"):
+                continue
+            if joint.mimic is not None:
+                src = col.get(joint.mimic.joint)
+                value = (cfg[:, src] if src is not None else 0.0) * joint.mimic.multiplier + joint.mimic.offset
+                value = np.broadcast_to(value, cfg.shape[:1])
+            else:
+                value = cfg[:, col[joint.name]]
+            origin = np.eye(4) if joint.origin is None else np.asarray(joint.origin, float)
+            axis = np.asarray(joint.axis if joint.axis is not None else (1.0, 0.0, 0.0), float)
+            axis = axis / np.linalg.norm(axis)
+            q0 = vtf.SO3.from_matrix(origin[:3, :3]).wxyz
+            if joint.type == "prismatic":
+                pos = origin[:3, 3][None, :] + (value[:, None] * axis[None, :]) @ origin[:3, :3].T
+                translations.append((handle, scale * pos))
+            else:
+                half = 0.5 * value
+                qa = np.column_stack([np.cos(half), np.sin(half)[:, None] * axis[None, :]])
+                rotations.append((handle, _quat_mul(q0[None, :], qa)))
+        return PoseTrack(rotations, translations)
 
 
 class RobotScene:
@@ -196,6 +275,37 @@ class RobotScene:
         self.ghost_marker.visible = visible
 
     # --- per frame (player thread only) -------------------------------------
+    def tracks(self, q: FloatArray, q_ghost: FloatArray | None) -> tuple[PoseTrack, PoseTrack | None]:
+        """Precompute robot (and ghost) joint-frame poses for a clip."""
+        return self.body.track(q), None if q_ghost is None else self.ghost.track(q_ghost)
+
+    def set_frame(
+        self,
+        tracks: tuple[PoseTrack, PoseTrack | None],
+        i: int,
+        *,
+        marker: FloatArray | None = None,
+        ghost_marker: FloatArray | None = None,
+        ball: FloatArray | None = None,
+    ) -> None:
+        """Show sample ``i`` of precomputed tracks (robot and ghost in one frame)."""
+        with self.server.atomic():
+            tracks[0].apply(i)
+            if tracks[1] is not None:
+                tracks[1].apply(i)
+            self._markers(marker, ghost_marker if tracks[1] is not None else None, ball)
+
+    def _markers(self, marker: FloatArray | None, ghost_marker: FloatArray | None,
+                 ball: FloatArray | None) -> None:
+        for handle, p in ((self.demo_marker, marker), (self.ghost_marker, ghost_marker), (self.ball, ball)):
+            if p is None:
+                if handle.visible:
+                    handle.visible = False
+            else:
+                handle.position = p
+                if not handle.visible:
+                    handle.visible = True
+
     def set_pose(
         self,
         q: FloatArray,
@@ -210,18 +320,4 @@ class RobotScene:
             self.body.update(q)
             if q_ghost is not None:
                 self.ghost.update(q_ghost)
-            if marker is not None:
-                self.demo_marker.position = tuple(float(x) for x in marker)
-                self.demo_marker.visible = True
-            else:
-                self.demo_marker.visible = False
-            if ghost_marker is not None and q_ghost is not None:
-                self.ghost_marker.position = tuple(float(x) for x in ghost_marker)
-                self.ghost_marker.visible = True
-            else:
-                self.ghost_marker.visible = False
-            if ball is not None:
-                self.ball.position = tuple(float(x) for x in ball)
-                self.ball.visible = True
-            else:
-                self.ball.visible = False
+            self._markers(marker, ghost_marker if q_ghost is not None else None, ball)

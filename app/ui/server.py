@@ -435,6 +435,7 @@ class Dashboard:
         clip = Clip(
             t=t, q=q, q_ghost=q_ghost, path=path, ghost_path=ghost_path, balls=balls,
             label=label + prim_label, recording_id=rec_id, demo_id=demo_id,
+            extras={"tracks": self.scene.tracks(q, q_ghost)},
         )
         acc_demo = None
         if t.size >= 3:
@@ -474,11 +475,20 @@ class Dashboard:
 
     # ----------------------------------------------------------------- player
     def _render(self, time_s: float) -> None:
+        """Draw the frame at ``time_s`` (player thread)."""
         clip = self._clip
         i = clip.index_at(time_s)
-        self.scene.set_pose(
-            clip.q[i],
-            None if clip.q_ghost is None else clip.q_ghost[i],
+        tracks = clip.extras.get("tracks")
+        if tracks is None:
+            self.scene.set_pose(
+                clip.q[i], None if clip.q_ghost is None else clip.q_ghost[i],
+                marker=None if clip.path is None else clip.path[i],
+                ghost_marker=None if clip.ghost_path is None else clip.ghost_path[i],
+                ball=clip.ball_at(time_s),
+            )
+            return
+        self.scene.set_frame(
+            tracks, i,  # type: ignore[arg-type]
             marker=None if clip.path is None else clip.path[i],
             ghost_marker=None if clip.ghost_path is None else clip.ghost_path[i],
             ball=clip.ball_at(time_s),
