@@ -231,10 +231,10 @@ class RobotScene:
         centre = 0.5 * (lo + hi)
         size = float(max(np.linalg.norm(hi - lo), 0.8))
         # From the table side (-y), a little from the right and above.
-        direction = np.array([0.75, -1.5, 0.45])
+        direction = np.array([1.5, -0.9, 0.45])
         direction /= np.linalg.norm(direction)
         self.camera_look_at = centre
-        self.camera_position = centre + 1.25 * size * direction
+        self.camera_position = centre + 1.15 * size * direction
         self.server.initial_camera.look_at = tuple(centre)
         self.server.initial_camera.position = tuple(self.camera_position)
         self.server.scene.add_grid(

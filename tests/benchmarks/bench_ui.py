@@ -112,13 +112,15 @@ def test_startup_and_cpu_in_browser(tmp_path: Path) -> None:
             if shot:
                 out = (REPO / shot) if not Path(shot).is_absolute() else Path(shot)
                 out.parent.mkdir(parents=True, exist_ok=True)
-                for b in page.locator(".mantine-Notification-closeButton").all():
-                    try:
-                        b.click(timeout=1000)
-                    except Exception:
-                        pass
+                toast = page.locator(".mantine-Notification-root", has_text="Software WebGL")
+                try:
+                    toast.first.wait_for(timeout=5000)
+                    toast.first.locator("button").first.click(timeout=2000)
+                except Exception:
+                    pass
+                page.get_by_role("tab", name="Plots").click()
                 ds.dash.player.seek(0.45)
-                time.sleep(1.0)
+                time.sleep(1.5)
                 page.screenshot(path=str(out))
                 print(f"[ui] screenshot: {out}")
 
