@@ -138,6 +138,22 @@ def _demos(recs: Sequence[Recording], args: argparse.Namespace) -> list[Demonstr
     return out
 
 
+def _one_blas_thread() -> Any:
+    """Limit BLAS to one thread for the fits.
+
+    Measured on the 2-core CI machine under load: scipy's L-BFGS-B spends
+    7 ms per iteration in multi-threaded BLAS calls on tiny vectors, 50x more
+    than single-threaded (an LSDP fit of 100 samples: 75 s -> 4 s).
+    """
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - comes with scikit-learn
+        import contextlib
+
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1, user_api="blas")
+
+
 def _provenance(demo: Demonstration) -> dict[str, Any]:
     return {
         "source": demo.source,
@@ -248,6 +264,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--lambda2", type=_nonneg_float, metavar="L2", help="LSDP λ2 (default: the estimator's)")
     p.add_argument("--clsdp-lambda1", type=_nonneg_float, metavar="L1", help="cLSDP λ1")
     p.add_argument("--clsdp-lambda2", type=_nonneg_float, metavar="L2", help="cLSDP λ2")
+    p.add_argument("--max-iter", type=_positive_int, metavar="N",
+                   help="outer iterations of LSDP and cLSDP (default: the estimator's)")
     p.add_argument("--methods", default="lsdp,clsdp,dmp,ridge,frontier", metavar="LIST",
                    help="comma-separated rows (default lsdp,clsdp,dmp,ridge,frontier)")
     _add_input_options(p)
@@ -423,7 +441,7 @@ def cmd_train(args: argparse.Namespace) -> int:
 
     show = _progress_printer(args.quiet, getattr(est, "max_iter", None) if method in ("lsdp", "clsdp") else None)
     started = time.perf_counter()
-    with _Interrupt() as stop:
+    with _Interrupt() as stop, _one_blas_thread():
         def callback(info: dict[str, Any]) -> bool:
             show(info)
             return not stop.requested
@@ -466,15 +484,19 @@ def cmd_compare(args: argparse.Namespace) -> int:
     demos = _demos(recs, args)
     if "clsdp" in methods and len(demos) < 2:
         _warn("cLSDP on a single demonstration is the same problem as LSDP with shared features")
-    rows = compare(
-        [(d.t, d.q) for d in demos],
-        lambda1=args.lambda1,
-        lambda2=args.lambda2,
-        clsdp_lambda1=args.clsdp_lambda1,
-        clsdp_lambda2=args.clsdp_lambda2,
-        methods=methods,
-        joint_names=demos[0].joint_names,
-    )
+    opts = {"max_iter": args.max_iter} if args.max_iter is not None else None
+    with _one_blas_thread():
+        rows = compare(
+            [(d.t, d.q) for d in demos],
+            lambda1=args.lambda1,
+            lambda2=args.lambda2,
+            clsdp_lambda1=args.clsdp_lambda1,
+            clsdp_lambda2=args.clsdp_lambda2,
+            methods=methods,
+            joint_names=demos[0].joint_names,
+            lsdp_options=opts,
+            clsdp_options=opts,
+        )
     if args.json:
         print(json.dumps(_jsonable(rows), indent=2))
     else:

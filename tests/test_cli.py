@@ -1,0 +1,276 @@
+"""The ``lsdp`` command line, end to end in subprocesses."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from app.data.formats import write_npz
+from app.data.recording import Demonstration
+from app.data.synthetic import SESSION_MOVES, teach_in_session
+from test_formats import BAD_CASES
+
+REPO = Path(__file__).resolve().parents[1]
+LSDP = [sys.executable, "-m", "app.cli"]
+ENV = {**os.environ, "PYTHONPATH": str(REPO), "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
+
+
+def run(*args: str, cwd: Path, timeout: float = 120) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([*LSDP, *args], cwd=cwd, env=ENV, capture_output=True, text=True, timeout=timeout)
+
+
+def assert_user_error(res: subprocess.CompletedProcess[str], *fragments: str) -> None:
+    assert res.returncode == 1, (res.returncode, res.stdout, res.stderr)
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    errors = [ln for ln in lines if ln.startswith("lsdp: error:")]
+    assert len(errors) == 1, res.stderr
+    assert "Traceback" not in res.stderr
+    for frag in fragments:
+        assert frag in errors[0], (frag, errors[0])
+
+
+@pytest.fixture(scope="module")
+def short_demo(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The first serve of the built-in session at 100 Hz (100 samples): a fast fit."""
+    rec = teach_in_session(0)
+    m = SESSION_MOVES[0]
+    sl = slice(m.start_index - 25, m.start_index + 475, 5)
+    q = rec.q[sl]
+    demo = Demonstration(t=0.01 * np.arange(q.shape[0]), q=q, joint_names=rec.joint_names,
+                         start=m.start_index - 25, stop=m.start_index + 475, source="synthetic")
+    return write_npz(tmp_path_factory.mktemp("demo") / "serve1.npz", demo)
+
+
+@pytest.fixture(scope="module")
+def lsdp_model(short_demo: Path) -> Path:
+    out = short_demo.parent / "model.json"
+    res = run("train", str(short_demo), "--method", "lsdp", "--max-iter", "2", "-o", str(out), cwd=short_demo.parent)
+    assert res.returncode == 0, res.stderr
+    assert "iteration 1/2" in res.stderr and "features" in res.stderr and "cost" in res.stderr
+    assert f"wrote {out}" in res.stdout
+    return out
+
+
+# --------------------------------------------------------------------------- usage
+
+
+@pytest.mark.parametrize("command", ["train", "compare", "segment", "export", "demo-data", "serve"])
+def test_help_on_every_command(command: str, tmp_path: Path) -> None:
+    res = run(command, "--help", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert "usage:" in res.stdout.lower()
+
+
+def test_usage_errors_exit_2(tmp_path: Path) -> None:
+    res = run(cwd=tmp_path)
+    assert res.returncode == 2 and "usage:" in res.stderr
+    res = run("train", "x.txt", "--method", "nope", "-o", "m.json", cwd=tmp_path)
+    assert res.returncode == 2 and "invalid choice" in res.stderr
+    res = run("segment", "x.txt", "-d", "0", "-o", "out", cwd=tmp_path)
+    assert res.returncode == 2
+    top = run("--help", cwd=tmp_path)
+    assert top.returncode == 0
+    for command in ("train", "compare", "segment", "export", "demo-data", "serve"):
+        assert command in top.stdout
+
+
+# --------------------------------------------------------------------------- demo-data and segment
+
+
+@pytest.mark.parametrize("ext", ["npz", "csv", "txt"])
+def test_demo_data_then_segment_finds_the_moves(ext: str, tmp_path: Path) -> None:
+    res = run("demo-data", f"session.{ext}", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert (tmp_path / f"session.{ext}").is_file()
+    res = run("segment", f"session.{ext}", "-d", str(len(SESSION_MOVES)), "-o", "demos", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    files = sorted((tmp_path / "demos").glob("session_*.npz"))
+    assert len(files) == len(SESSION_MOVES)
+    for path, put in zip(files, SESSION_MOVES, strict=True):
+        with np.load(path) as z:
+            assert set(z.files) >= {"t", "q", "joint_names", "start", "stop"}
+            start, stop = int(z["start"]), int(z["stop"])
+            assert stop - start == 500 and z["q"].shape == (500, 7) and z["t"][0] == 0.0
+            assert start <= put.start_index and stop >= put.stop_index - 20
+            assert len(z["joint_names"]) == 7
+
+
+def test_demo_data_bad_extension(tmp_path: Path) -> None:
+    assert_user_error(run("demo-data", "session.json", cwd=tmp_path), "session.json", "expected .npz, .csv or .txt")
+
+
+def test_segment_too_few_movements(tmp_path: Path) -> None:
+    assert run("demo-data", "s.npz", cwd=tmp_path).returncode == 0
+    assert_user_error(run("segment", "s.npz", "-d", "30", "-o", "out", cwd=tmp_path), "s.npz", "asked for 30")
+
+
+# --------------------------------------------------------------------------- train and export
+
+
+def test_train_lsdp_writes_a_valid_model(lsdp_model: Path) -> None:
+    from app.core.primitive import Primitive
+
+    prim = Primitive.from_json(lsdp_model.read_text())
+    assert prim.method == "lsdp" and prim.n_joints == 7
+    assert prim.joint_names[0] == "j1_base_yaw"
+    assert prim.demonstrations[0]["n_samples"] == 100
+    assert prim.demonstrations[0]["source"].endswith("serve1.npz")
+
+
+@pytest.mark.parametrize("method", ["dmp", "ridge"])
+def test_train_baselines(method: str, short_demo: Path, tmp_path: Path) -> None:
+    out = tmp_path / f"{method}.json"
+    res = run("train", str(short_demo), "--method", method, "-o", str(out), cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert json.loads(out.read_text())["method"] == method
+
+
+def test_train_needs_one_demo_for_lsdp(short_demo: Path, tmp_path: Path) -> None:
+    res = run("train", str(short_demo), str(short_demo), "--method", "lsdp", "-o", "m.json", cwd=tmp_path)
+    assert_user_error(res, "fits one demonstration, got 2", "--demo K", "clsdp")
+    assert not (tmp_path / "m.json").exists()
+
+
+def test_train_segment_pick_one(tmp_path: Path) -> None:
+    assert run("demo-data", "s.npz", cwd=tmp_path).returncode == 0
+    res = run("train", "s.npz", "--segment", "8", "--demo", "3", "--method", "ridge", "-o", "m.json", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    prov = json.loads((tmp_path / "m.json").read_text())["demonstrations"][0]
+    assert prov["n_samples"] == 500 and abs(prov["start"] - SESSION_MOVES[2].start_index) < 50
+    res = run("train", "s.npz", "--segment", "8", "--demo", "9", "--method", "ridge", "-o", "m.json", cwd=tmp_path)
+    assert_user_error(res, "--demo 9", "only 8")
+
+
+def test_train_ctrl_c_keeps_partial_model(short_demo: Path, tmp_path: Path) -> None:
+    out = tmp_path / "partial.json"
+    proc = subprocess.Popen(
+        [*LSDP, "train", str(short_demo), "--max-iter", "200", "--tol", "1e-300", "--keep-partial", "-o", str(out)],
+        cwd=tmp_path, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    assert proc.stderr is not None
+    line = proc.stderr.readline()  # the first progress line
+    assert line.startswith("iteration 1/200"), line
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 0, stderr
+    assert "stopping after this iteration" in stderr and "Traceback" not in stderr
+    assert "kept partial model" in stdout
+    doc = json.loads(out.read_text())
+    assert any("interrupted" in n for n in doc["notes"])
+
+
+def test_export_pass_and_violation(lsdp_model: Path, tmp_path: Path) -> None:
+    out = tmp_path / "exported.json"
+    res = run("export", str(lsdp_model), "--robot", "wam7", "-o", str(out), cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert "PASS" in res.stdout and out.is_file()
+    # shift the elbow by 4 rad: far outside its limits
+    doc = json.loads(lsdp_model.read_text())
+    doc["intercepts"][3] = [v + 4.0 for v in doc["intercepts"][3]]
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(doc))
+    res = run("export", str(bad), "-o", str(tmp_path / "no.json"), cwd=tmp_path)
+    assert_user_error(res, "bad.json", "limit violation", "--force")
+    assert "VIOLATION j4_elbow: position" in res.stdout
+    assert not (tmp_path / "no.json").exists()
+    res = run("export", str(bad), "--force", "-o", str(tmp_path / "forced.json"), cwd=tmp_path)
+    assert res.returncode == 0 and (tmp_path / "forced.json").is_file()
+
+
+def test_export_bad_model_files(tmp_path: Path) -> None:
+    (tmp_path / "junk.json").write_text("{not json")
+    assert_user_error(run("export", "junk.json", cwd=tmp_path), "junk.json")
+    (tmp_path / "empty.json").write_text("{}")
+    assert_user_error(run("export", "empty.json", cwd=tmp_path), "empty.json")
+    assert_user_error(run("export", "missing.json", cwd=tmp_path), "missing.json", "no such file")
+
+
+# --------------------------------------------------------------------------- compare
+
+
+def test_compare_on_real_serves(serves: list[tuple[np.ndarray, np.ndarray]], tmp_path: Path) -> None:
+    files = []
+    for i, (t, q) in enumerate(serves[:2]):  # 100 Hz copies keep the fits short
+        demo = Demonstration(t=t[::5], q=q[::5], joint_names=tuple(f"q{k + 1}" for k in range(7)),
+                             start=0, stop=500, source=f"serve{i}")
+        files.append(str(write_npz(tmp_path / f"serve{i}.npz", demo)))
+    res = run("compare", *files, "--json", "--max-iter", "2", cwd=tmp_path, timeout=300)
+    assert res.returncode == 0, res.stderr
+    rows = json.loads(res.stdout)
+    assert [r["method"] for r in rows] == ["lsdp", "clsdp", "dmp", "ridge", "frontier"]
+    assert all(r["n_demos"] == 2 for r in rows)
+    res = run("compare", files[0], "--methods", "dmp,ridge", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert "DMP" in res.stdout and "res. norm" in res.stdout
+
+
+# --------------------------------------------------------------------------- bad files
+
+
+# one of each kind of problem, as separate processes; all cases in-process below
+SUBPROCESS_CASES = ("empty.txt", "one.csv", "text.txt", "nan.npz", "ragged.csv", "backwards.txt",
+                    "repeated.csv", "six.txt", "garbage.npz")
+
+
+def test_bad_files_one_line_exit_1_in_subprocesses(tmp_path: Path) -> None:
+    procs = []
+    for name, content, n_joints, fragments in BAD_CASES:
+        if name not in SUBPROCESS_CASES:
+            continue
+        folder = tmp_path / name.replace(".", "_")
+        folder.mkdir()
+        (folder / name).write_bytes(content)
+        robot = ["--robot", "wam7"] if n_joints == 7 else ["--robot", "none"]
+        procs.append((name, fragments, subprocess.Popen(
+            [*LSDP, "train", name, "-o", "m.json", *robot], cwd=folder, env=ENV,
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)))
+    assert len(procs) == len(SUBPROCESS_CASES)
+    for name, fragments, proc in procs:
+        stdout, stderr = proc.communicate(timeout=120)
+        assert_user_error(subprocess.CompletedProcess(proc.args, proc.returncode, stdout, stderr), name, *fragments)
+    assert_user_error(run("train", "nope.txt", "-o", "m.json", cwd=tmp_path), "nope.txt", "no such file")
+
+
+@pytest.mark.parametrize("command", ["train", "compare", "segment"])
+def test_every_bad_file_is_one_line_exit_1(command: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Every bad-file case of test_formats through ``main()`` (the code path of the console script)."""
+    from app.cli import main
+
+    for name, content, n_joints, fragments in BAD_CASES:
+        path = tmp_path / name
+        path.write_bytes(content)
+        robot = ["--robot", "wam7"] if n_joints == 7 else ["--robot", "none"]
+        argv = {"train": ["train", str(path), "-o", str(tmp_path / "m.json")],
+                "compare": ["compare", str(path)],
+                "segment": ["segment", str(path), "-d", "1", "-o", str(tmp_path / "out")]}[command]
+        code = main([*argv, *robot])
+        err = capsys.readouterr().err
+        assert_user_error(subprocess.CompletedProcess(argv, code, "", err), name, *fragments)
+    assert not (tmp_path / "m.json").exists()
+
+
+def test_serve_without_dashboard_or_with(tmp_path: Path) -> None:
+    try:
+        import app.ui.server  # noqa: F401
+    except ModuleNotFoundError:
+        assert_user_error(run("serve", "--port", "0", cwd=tmp_path), "dashboard")
+    else:
+        res = run("serve", "--help", cwd=tmp_path)
+        assert res.returncode == 0
+
+
+def test_main_in_process_returns_codes(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from app.cli import main
+
+    assert main(["demo-data", str(tmp_path / "s.npz")]) == 0
+    assert main(["segment", str(tmp_path / "nope.npz"), "-d", "1", "-o", str(tmp_path)]) == 1
+    assert "no such file" in capsys.readouterr().err
+    assert main(["train"]) == 2
