@@ -46,6 +46,15 @@ def test_dashboard_in_browser_play_upload_second_tab(tmp_path: Path) -> None:
         page.get_by_role("button", name="Play").first.wait_for(timeout=5000)
         assert not ds.dash.player.playing
 
+        # scrubbing the Time slider moves the playback clock (server side)
+        t_paused = ds.dash.player.time
+        thumb = row(page, "Time").locator('[role="slider"]').first
+        thumb.focus()
+        for _ in range(5):
+            thumb.press("ArrowRight")
+        assert wait_for(lambda: abs(ds.dash.player.time - (round(t_paused, 2) + 0.05)) < 0.011, 5), (
+            t_paused, ds.dash.player.time)
+
         # a second tab, then an upload from the first
         page2 = open_page(ctx, ds.url)
         t, q = one_serve(ds.robot)
@@ -63,3 +72,11 @@ def test_dashboard_in_browser_play_upload_second_tab(tmp_path: Path) -> None:
         for p in (page, page2):
             selected = row(p, "Recording").locator("input").first
             assert wait_for(lambda s=selected: label in s.input_value(), 10), p.url
+
+        # delete it again, with the confirmation dialog
+        page.get_by_text("Manage", exact=True).first.click()
+        page.get_by_role("button", name="Delete recording").first.click()
+        page.get_by_text("This cannot be undone").first.wait_for(timeout=5000)
+        page.get_by_role("button", name="Delete", exact=True).first.click()
+        assert wait_for(lambda: len(ds.store.list_recordings()) == n_before, 10)
+        assert ds.dash.selected_recording_id() != rec.id

@@ -293,3 +293,25 @@ def test_precomputed_pose_track_matches_viser_urdf(tmp_path: Path) -> None:
             for f, (w, p) in zip(frames, ref):
                 assert abs(float(np.dot(np.array(f.wxyz), w))) == pytest.approx(1.0, abs=1e-9)
                 assert np.allclose(np.array(f.position), p, atol=1e-12)
+
+
+def test_recording_with_balls_shows_them(tmp_path: Path) -> None:
+    from app.data.recording import Recording
+
+    with make_dashboard(tmp_path / "s.sqlite", start_player=False) as ds:
+        t, q = one_serve(ds.robot, seconds=2.0)
+        tb = np.arange(0.0, 2.0, 0.01)
+        balls = np.column_stack([tb, 0.1 * tb, -1.0 + tb, 0.2 * np.ones_like(tb)])
+        rid = ds.store.add_recording(
+            Recording(t=t, q=q, joint_names=ds.robot.joint_names, sample_rate=500.0, name="b", balls=balls)
+        )
+        (did,) = ds.store.add_demonstrations(rid, [(250, 750)])  # 0.5 s .. 1.5 s
+        ds.dash.select(rid, did)
+        clip = ds.dash._clip
+        assert clip.balls is not None
+        assert clip.balls[:, 0].min() >= 0 and clip.balls[:, 0].max() <= 1.0 + 1e-9
+        assert np.allclose(clip.balls[0, 1:], balls[50, 1:])  # the ball at t = 0.5 s
+        assert ds.dash.scene.balls.visible
+        ds.dash._render(0.3)
+        assert ds.dash.scene.ball.visible
+        assert np.allclose(ds.dash.scene.ball.position, clip.ball_at(0.3), atol=1e-6)
