@@ -315,3 +315,18 @@ def test_recording_with_balls_shows_them(tmp_path: Path) -> None:
         ds.dash._render(0.3)
         assert ds.dash.scene.ball.visible
         assert np.allclose(ds.dash.scene.ball.position, clip.ball_at(0.3), atol=1e-6)
+
+
+def test_selected_demo_ids_put_the_playing_demo_first(tmp_path: Path) -> None:
+    from app.ui.recordings import TRAIN_ONE, TRAIN_REC
+
+    with make_dashboard(tmp_path / "s.sqlite", start_player=False) as ds:
+        dash = ds.dash
+        ids = [d.id for d in ds.store.list_demonstrations(dash.selected_recording_id())]
+        dash.select(dash.selected_recording_id(), ids[3])
+        dash.recordings.train_set.value = TRAIN_REC
+        assert dash.selected_demo_ids() == [ids[3]] + [i for i in ids if i != ids[3]]
+        dash.recordings.train_set.value = TRAIN_ONE
+        assert dash.selected_demo_ids() == [ids[3]]
+        dash.select(dash.selected_recording_id(), None)  # whole recording: nothing to train on
+        assert dash.selected_demo_ids() == []

@@ -205,19 +205,23 @@ class Dashboard:
             return self._demo_id
 
     def selected_demo_ids(self) -> list[int]:
-        """Demonstrations to train on, ascending ids.
+        """Demonstrations to train on: the playing one first, then the rest.
 
-        With "Train on: all demonstrations of this recording" these are all
-        of the selected recording's demonstrations; otherwise the one
-        playing. Empty when no demonstration exists.
+        With "Train on: all demonstrations of this recording" these are the
+        playing demonstration followed by the recording's other
+        demonstrations (ascending ids); otherwise only the playing one. So
+        ``ids[:1]`` is always what the robot plays. Empty when the selection
+        has no demonstration.
         """
         with self.lock:
             rec_id, demo_id = self._rec_id, self._demo_id
         if rec_id is None:
             return []
+        first = [] if demo_id is None else [demo_id]
         if self.recordings.train_on_recording():
-            return sorted(d.id for d in self.store.list_demonstrations(rec_id))
-        return [] if demo_id is None else [demo_id]
+            rest = sorted(d.id for d in self.store.list_demonstrations(rec_id) if d.id != demo_id)
+            return first + rest
+        return first
 
     def on_selection(self, callback: Callable[[], None]) -> Callable[[], None]:
         """Call ``callback()`` after every selection change; returns it."""
