@@ -27,6 +27,24 @@ def run(*args: str, cwd: Path, timeout: float = 120) -> subprocess.CompletedProc
     return subprocess.run([*LSDP, *args], cwd=cwd, env=ENV, capture_output=True, text=True, timeout=timeout)
 
 
+def run_here(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
+    """``lsdp ARGS`` through ``app.cli.main`` in this process (same code path, no start-up cost)."""
+    import contextlib
+    import io
+
+    from app.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    old = Path.cwd()
+    os.chdir(cwd)
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            code = main(list(args))
+    finally:
+        os.chdir(old)
+    return subprocess.CompletedProcess(list(args), code, out.getvalue(), err.getvalue())
+
+
 def assert_user_error(res: subprocess.CompletedProcess[str], *fragments: str) -> None:
     assert res.returncode == 1, (res.returncode, res.stdout, res.stderr)
     lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
@@ -62,21 +80,31 @@ def lsdp_model(short_demo: Path) -> Path:
 # --------------------------------------------------------------------------- usage
 
 
-@pytest.mark.parametrize("command", ["train", "compare", "segment", "export", "demo-data", "serve"])
-def test_help_on_every_command(command: str, tmp_path: Path) -> None:
-    res = run(command, "--help", cwd=tmp_path)
-    assert res.returncode == 0, res.stderr
-    assert "usage:" in res.stdout.lower()
+def run_many(argvs: list[list[str]], cwd: Path) -> list[subprocess.CompletedProcess[str]]:
+    """Run several ``lsdp`` processes at once (their start-up dominates)."""
+    procs = [subprocess.Popen([*LSDP, *a], cwd=cwd, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                              text=True) for a in argvs]
+    out = []
+    for a, p in zip(argvs, procs, strict=True):
+        stdout, stderr = p.communicate(timeout=120)
+        out.append(subprocess.CompletedProcess(a, p.returncode, stdout, stderr))
+    return out
+
+
+def test_help_on_every_command(tmp_path: Path) -> None:
+    commands = ["train", "compare", "segment", "export", "demo-data", "serve"]
+    for command, res in zip(commands, run_many([[c, "--help"] for c in commands], tmp_path), strict=True):
+        assert res.returncode == 0, (command, res.stderr)
+        assert "usage:" in res.stdout.lower(), command
 
 
 def test_usage_errors_exit_2(tmp_path: Path) -> None:
-    res = run(cwd=tmp_path)
-    assert res.returncode == 2 and "usage:" in res.stderr
-    res = run("train", "x.txt", "--method", "nope", "-o", "m.json", cwd=tmp_path)
-    assert res.returncode == 2 and "invalid choice" in res.stderr
-    res = run("segment", "x.txt", "-d", "0", "-o", "out", cwd=tmp_path)
-    assert res.returncode == 2
-    top = run("--help", cwd=tmp_path)
+    none, choice, zero, top = run_many(
+        [[], ["train", "x.txt", "--method", "nope", "-o", "m.json"], ["segment", "x.txt", "-d", "0", "-o", "out"],
+         ["--help"]], tmp_path)
+    assert none.returncode == 2 and "usage:" in none.stderr
+    assert choice.returncode == 2 and "invalid choice" in choice.stderr
+    assert zero.returncode == 2 and "expected a whole number >= 1" in zero.stderr
     assert top.returncode == 0
     for command in ("train", "compare", "segment", "export", "demo-data", "serve"):
         assert command in top.stdout
@@ -86,12 +114,19 @@ def test_usage_errors_exit_2(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("ext", ["npz", "csv", "txt"])
-def test_demo_data_then_segment_finds_the_moves(ext: str, tmp_path: Path) -> None:
-    res = run("demo-data", f"session.{ext}", cwd=tmp_path)
-    assert res.returncode == 0, res.stderr
+def test_demo_data_then_segment_finds_the_moves(ext: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    argvs = [["demo-data", f"session.{ext}"], ["segment", f"session.{ext}", "-d", str(len(SESSION_MOVES)), "-o", "demos"]]
+    if ext == "npz":  # as separate processes
+        for argv in argvs:
+            res = run(*argv, cwd=tmp_path)
+            assert res.returncode == 0, res.stderr
+    else:  # the same through main() in this process (faster)
+        from app.cli import main
+
+        monkeypatch.chdir(tmp_path)
+        for argv in argvs:
+            assert main(argv) == 0
     assert (tmp_path / f"session.{ext}").is_file()
-    res = run("segment", f"session.{ext}", "-d", str(len(SESSION_MOVES)), "-o", "demos", cwd=tmp_path)
-    assert res.returncode == 0, res.stderr
     files = sorted((tmp_path / "demos").glob("session_*.npz"))
     assert len(files) == len(SESSION_MOVES)
     for path, put in zip(files, SESSION_MOVES, strict=True):
@@ -108,8 +143,8 @@ def test_demo_data_bad_extension(tmp_path: Path) -> None:
 
 
 def test_segment_too_few_movements(tmp_path: Path) -> None:
-    assert run("demo-data", "s.npz", cwd=tmp_path).returncode == 0
-    assert_user_error(run("segment", "s.npz", "-d", "30", "-o", "out", cwd=tmp_path), "s.npz", "asked for 30")
+    assert run_here("demo-data", "s.npz", cwd=tmp_path).returncode == 0
+    assert_user_error(run_here("segment", "s.npz", "-d", "30", "-o", "out", cwd=tmp_path), "s.npz", "asked for 30")
 
 
 # --------------------------------------------------------------------------- train and export
@@ -128,24 +163,25 @@ def test_train_lsdp_writes_a_valid_model(lsdp_model: Path) -> None:
 @pytest.mark.parametrize("method", ["dmp", "ridge"])
 def test_train_baselines(method: str, short_demo: Path, tmp_path: Path) -> None:
     out = tmp_path / f"{method}.json"
-    res = run("train", str(short_demo), "--method", method, "-o", str(out), cwd=tmp_path)
+    res = run_here("train", str(short_demo), "--method", method, "-o", str(out), cwd=tmp_path)
     assert res.returncode == 0, res.stderr
     assert json.loads(out.read_text())["method"] == method
 
 
 def test_train_needs_one_demo_for_lsdp(short_demo: Path, tmp_path: Path) -> None:
-    res = run("train", str(short_demo), str(short_demo), "--method", "lsdp", "-o", "m.json", cwd=tmp_path)
+    res = run_here("train", str(short_demo), str(short_demo), "--method", "lsdp", "-o", "m.json", cwd=tmp_path)
     assert_user_error(res, "fits one demonstration, got 2", "--demo K", "clsdp")
     assert not (tmp_path / "m.json").exists()
 
 
 def test_train_segment_pick_one(tmp_path: Path) -> None:
-    assert run("demo-data", "s.npz", cwd=tmp_path).returncode == 0
-    res = run("train", "s.npz", "--segment", "8", "--demo", "3", "--method", "ridge", "-o", "m.json", cwd=tmp_path)
+    assert run_here("demo-data", "s.npz", cwd=tmp_path).returncode == 0
+    res = run_here("train", "s.npz", "--segment", "8", "--demo", "3", "--method", "ridge", "-o", "m.json",
+                   cwd=tmp_path)
     assert res.returncode == 0, res.stderr
     prov = json.loads((tmp_path / "m.json").read_text())["demonstrations"][0]
     assert prov["n_samples"] == 500 and abs(prov["start"] - SESSION_MOVES[2].start_index) < 50
-    res = run("train", "s.npz", "--segment", "8", "--demo", "9", "--method", "ridge", "-o", "m.json", cwd=tmp_path)
+    res = run_here("train", "s.npz", "--segment", "8", "--demo", "9", "--method", "ridge", "-o", "m.json", cwd=tmp_path)
     assert_user_error(res, "--demo 9", "only 8")
 
 
@@ -167,30 +203,51 @@ def test_train_ctrl_c_keeps_partial_model(short_demo: Path, tmp_path: Path) -> N
     assert any("interrupted" in n for n in doc["notes"])
 
 
-def test_export_pass_and_violation(lsdp_model: Path, tmp_path: Path) -> None:
+@pytest.fixture(scope="module")
+def ridge_model(short_demo: Path) -> Path:
+    out = short_demo.parent / "ridge.json"
+    res = run_here("train", str(short_demo), "--method", "ridge", "-o", str(out), cwd=short_demo.parent)
+    assert res.returncode == 0, res.stderr
+    return out
+
+
+@pytest.mark.parametrize("which", ["ridge", "lsdp"])
+def test_export_pass(which: str, request: pytest.FixtureRequest, tmp_path: Path) -> None:
+    model = request.getfixturevalue(f"{which}_model")
     out = tmp_path / "exported.json"
-    res = run("export", str(lsdp_model), "--robot", "wam7", "-o", str(out), cwd=tmp_path)
+    res = (run if which == "lsdp" else run_here)("export", str(model), "--robot", "wam7", "-o", str(out), cwd=tmp_path)
     assert res.returncode == 0, res.stderr
     assert "PASS" in res.stdout and out.is_file()
+    assert "position" in res.stdout and "velocity" in res.stdout
+
+
+def test_export_violation(ridge_model: Path, tmp_path: Path) -> None:
+    lsdp_model = ridge_model
     # shift the elbow by 4 rad: far outside its limits
     doc = json.loads(lsdp_model.read_text())
     doc["intercepts"][3] = [v + 4.0 for v in doc["intercepts"][3]]
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps(doc))
-    res = run("export", str(bad), "-o", str(tmp_path / "no.json"), cwd=tmp_path)
+    res, forced = run_many([["export", str(bad), "-o", str(tmp_path / "no.json")],
+                            ["export", str(bad), "--force", "-o", str(tmp_path / "forced.json")]], tmp_path)
     assert_user_error(res, "bad.json", "limit violation", "--force")
     assert "VIOLATION j4_elbow: position" in res.stdout
     assert not (tmp_path / "no.json").exists()
-    res = run("export", str(bad), "--force", "-o", str(tmp_path / "forced.json"), cwd=tmp_path)
-    assert res.returncode == 0 and (tmp_path / "forced.json").is_file()
+    assert forced.returncode == 0 and (tmp_path / "forced.json").is_file()
+    assert "--force" in json.loads((tmp_path / "forced.json").read_text())["notes"][-1]
 
 
-def test_export_bad_model_files(tmp_path: Path) -> None:
+def test_export_bad_model_files(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from app.cli import main
+
     (tmp_path / "junk.json").write_text("{not json")
-    assert_user_error(run("export", "junk.json", cwd=tmp_path), "junk.json")
     (tmp_path / "empty.json").write_text("{}")
-    assert_user_error(run("export", "empty.json", cwd=tmp_path), "empty.json")
-    assert_user_error(run("export", "missing.json", cwd=tmp_path), "missing.json", "no such file")
+    (tmp_path / "binary.json").write_bytes(b"\xff\xfe\x00")
+    for name, frag in [("junk.json", "junk.json"), ("empty.json", "empty.json"),
+                       ("missing.json", "no such file"), ("binary.json", "not a text file")]:
+        code = main(["export", str(tmp_path / name)])
+        err = capsys.readouterr().err
+        assert_user_error(subprocess.CompletedProcess([], code, "", err), name, frag)
 
 
 # --------------------------------------------------------------------------- compare
@@ -207,7 +264,7 @@ def test_compare_on_real_serves(serves: list[tuple[np.ndarray, np.ndarray]], tmp
     rows = json.loads(res.stdout)
     assert [r["method"] for r in rows] == ["lsdp", "clsdp", "dmp", "ridge", "frontier"]
     assert all(r["n_demos"] == 2 for r in rows)
-    res = run("compare", files[0], "--methods", "dmp,ridge", cwd=tmp_path)
+    res = run_here("compare", files[0], "--methods", "dmp,ridge", cwd=tmp_path)
     assert res.returncode == 0, res.stderr
     assert "DMP" in res.stdout and "res. norm" in res.stdout
 
