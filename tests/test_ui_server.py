@@ -330,3 +330,13 @@ def test_selected_demo_ids_put_the_playing_demo_first(tmp_path: Path) -> None:
         assert dash.selected_demo_ids() == [ids[3]]
         dash.select(dash.selected_recording_id(), None)  # whole recording: nothing to train on
         assert dash.selected_demo_ids() == []
+
+
+def test_serve_options_default_to_localhost_8080() -> None:
+    from app.ui.server import build_parser
+
+    args = build_parser().parse_args([])
+    assert (args.host, args.port, args.max_upload_mb) == ("127.0.0.1", 8080, 50.0)
+    args = build_parser().parse_args(["--host", "0.0.0.0", "--port", "0", "--urdf", "x.urdf",
+                                      "--joint-map", "a=b", "--store", "s.sqlite"])
+    assert (args.host, args.port, str(args.urdf), args.joint_map) == ("0.0.0.0", 0, "x.urdf", "a=b")

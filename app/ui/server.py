@@ -612,15 +612,25 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ValueError, OSError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    store = Store(store_path)
-    jobs = make_jobs(store_path, args.workers)
-    server = viser.ViserServer(host=args.host, port=args.port, label="lsdp-studio", verbose=False)
     stop = threading.Event()
-    dashboard: Dashboard | None = None
+
+    def _term(_sig: int, _frame: Any) -> None:
+        if stop.is_set():  # a second Ctrl-C: stop waiting for a clean shutdown
+            raise KeyboardInterrupt
+        stop.set()
+
+    previous: dict[int, Any] = {}
+    if threading.current_thread() is threading.main_thread():
+        # Explicit handlers: a shell's background job inherits an ignored
+        # SIGINT, and Ctrl-C must still stop the server cleanly.
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            previous[sig] = signal.signal(sig, _term)
+    store = jobs = server = dashboard = None
     try:
-        dashboard = Dashboard(
-            server, store, robot, jobs, upload_limit_mb=args.max_upload_mb
-        )
+        store = Store(store_path)
+        jobs = make_jobs(store_path, args.workers)
+        server = viser.ViserServer(host=args.host, port=args.port, label="lsdp-studio", verbose=False)
+        dashboard = Dashboard(server, store, robot, jobs, upload_limit_mb=args.max_upload_mb)
         attach_part2(dashboard)
         host = "127.0.0.1" if args.host in ("0.0.0.0", "::") else args.host
         url = f"http://{host}:{server.get_port()}/"
@@ -629,12 +639,6 @@ def main(argv: Sequence[str] | None = None) -> int:
             import webbrowser
 
             threading.Thread(target=webbrowser.open, args=(url,), daemon=True).start()
-
-        def _term(_sig: int, _frame: Any) -> None:
-            stop.set()
-
-        if threading.current_thread() is threading.main_thread():
-            signal.signal(signal.SIGTERM, _term)
         while not stop.wait(0.5):
             pass
     except KeyboardInterrupt:
@@ -648,11 +652,15 @@ def main(argv: Sequence[str] | None = None) -> int:
                 jobs.shutdown()
             except Exception:
                 traceback.print_exc()
-        server.stop()
-        try:
-            store.close()
-        except Exception:
-            pass
+        if server is not None:
+            server.stop()
+        if store is not None:
+            try:
+                store.close()
+            except Exception:
+                pass
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     return 0
 
 
