@@ -77,12 +77,8 @@ RELEASE_DEBOUNCE_S = 0.3
 #: Slider ranges (log10 of the eq. (1) penalties).
 LOG_L1_RANGE = (-3.0, 3.0)
 LOG_L2_RANGE = (-10.0, 0.0)
-DEFAULT_LOG_L1 = 0.0  # λ1 = 1
-DEFAULT_LOG_L2 = -6.0  # λ2 = 1e-6
-
-#: Estimator keyword names for the initial centres / widths (LSDP, cLSDP).
-OPT_N_CENTERS = "n_centers"
-OPT_INIT_WIDTH = "initial_width"
+DEFAULT_LOG_L1 = -0.5  # λ1 ≈ 0.32 (LSDP's default 0.3)
+DEFAULT_LOG_L2 = -5.5  # λ2 ≈ 3.2e-6 (the core's default 3e-6)
 
 #: Runs shown in the table (newest first).
 TABLE_ROWS = 30
@@ -117,6 +113,12 @@ class TrainSettings:
     lambda1: float
     lambda2: float
     options: dict[str, Any] = field(default_factory=dict)
+
+
+def _icon(name: str) -> Any:
+    import viser
+
+    return getattr(viser.Icon, name, None)
 
 
 def _esc(x: Any) -> str:
@@ -192,7 +194,8 @@ class TrainingPanel:
         self.last_done_run: int | None = None
         #: run currently shown (ghost, plots, ranking, export).
         self.shown_run: int | None = None
-        #: per run: monotonic times of "submitted", "done_event", "shown".
+        #: per run: monotonic times of "submitted", "done_event" (JobManager's
+        #: "done"), "ghost" (show_primitive returned), "shown" (all tabs filled).
         self.timeline: dict[int, dict[str, float]] = {}
         #: metrics cache: run id → (n_parameters, acc. norm, res. norm).
         self._metrics: dict[int, tuple[Any, Any, Any]] = {}
@@ -204,7 +207,7 @@ class TrainingPanel:
         gui = server.gui
 
         # ---------------------------------------------------------- Train tab
-        self.tab = dashboard.add_tab("Train")
+        self.tab = dashboard.add_tab("Train", _icon("BARBELL"))
         with self.tab:
             self.method = gui.add_dropdown(
                 "Method", tuple(METHODS), initial_value="LSDP (selected demonstration)"
@@ -222,17 +225,17 @@ class TrainingPanel:
             )
             self.lambda_line = gui.add_markdown(self._lambda_text())
             with gui.add_folder("Advanced", expand_by_default=False):
-                self.n_centers = gui.add_number(
-                    "initial centres", 0, min=0, max=5000, step=1,
-                    hint="LSDP/cLSDP start: number of initial centres (0 = one per sample).",
+                self.n_init = gui.add_number(
+                    "initial centres", 40, min=0, max=5000, step=1,
+                    hint="LSDP/cLSDP start: a uniform grid of this many centres (0 = one per sample).",
                 )
                 self.init_width = gui.add_number(
-                    "initial width σ² (s²)", 0.0, min=0.0, max=10.0, step=1e-5,
-                    hint="LSDP/cLSDP start: σ² of every initial feature (0 = automatic).",
+                    "initial width factor", 1.0, min=0.01, max=100.0, step=0.01,
+                    hint="LSDP/cLSDP start: initial σ = factor × centre spacing (× 10 spacings for one per sample).",
                 )
                 self.tol = gui.add_number(
                     "tolerance", 1e-4, min=0.0, max=1.0, step=1e-6,
-                    hint="Stop when the relative cost change is below this.",
+                    hint="Stop when the change of the cost of eq. (1) is below this.",
                 )
                 self.max_iter = gui.add_number(
                     "iteration cap", 30, min=1, max=10000, step=1,
@@ -255,10 +258,10 @@ class TrainingPanel:
             self.run_selector = gui.add_dropdown("Show run", ("—",), initial_value="—")
 
         # ---------------------------------------------------------- other tabs
-        self.ranking_tab = dashboard.add_tab("Ranking")
+        self.ranking_tab = dashboard.add_tab("Ranking", _icon("LIST_NUMBERS"))
         with self.ranking_tab:
             self.ranking = RankingPanel(dashboard)
-        self.export_tab = dashboard.add_tab("Export")
+        self.export_tab = dashboard.add_tab("Export", _icon("SHIELD_CHECK"))
         with self.export_tab:
             self.safety = SafetyPanel(dashboard, on_uploaded=self._on_uploaded)
 
@@ -302,10 +305,12 @@ class TrainingPanel:
         if method in ("lsdp", "clsdp"):
             options["tol"] = float(self.tol.value)
             options["max_iter"] = int(self.max_iter.value)
-            if int(self.n_centers.value) > 0:
-                options[OPT_N_CENTERS] = int(self.n_centers.value)
-            if float(self.init_width.value) > 0:
-                options[OPT_INIT_WIDTH] = float(self.init_width.value)
+            n_init = int(self.n_init.value)
+            if n_init > 0:
+                options["init"], options["n_init"] = "grid", n_init
+            else:
+                options["init"] = "per-sample"
+            options["init_width_factor"] = float(self.init_width.value)
         elif method == "dmp":
             options["n_basis"] = int(self.n_basis.value)
         elif method == "ridge":
@@ -315,11 +320,26 @@ class TrainingPanel:
         return TrainSettings(method, l1, l2, options)
 
     def demo_ids_for(self, method: str) -> list[int]:
-        """Demonstrations a run of ``method`` uses: the set for cLSDP, else the first selected."""
+        """Demonstrations a run of ``method`` uses.
+
+        LSDP, DMP, RidgeRBF: the playing demonstration (``selected_demo_ids()[0]``).
+        cLSDP: the selected set; when only one demonstration is selected, all
+        demonstrations of the selected recording (the playing one first).
+        """
         ids = [int(i) for i in self.dashboard.selected_demo_ids()]
-        if method == "clsdp":
+        if method != "clsdp":
+            return ids[:1]
+        if len(ids) > 1:
             return ids
-        return ids[:1]
+        # one demonstration selected: cLSDP takes the whole recording's set
+        rec_id = self.dashboard.selected_recording_id()
+        if rec_id is None:
+            return ids
+        try:
+            rest = sorted(int(d.id) for d in self.store.list_demonstrations(rec_id) if int(d.id) not in ids)
+        except Exception:
+            rest = []
+        return ids + rest
 
     def _update_data_line(self, *_: Any) -> None:
         try:
@@ -534,18 +554,15 @@ class TrainingPanel:
             live = [r for r in self.submitted if self._status.get(r) not in _FINAL]
             if is_active and live:
                 self.active_run = live[0]
+        primitive = None
         if kind == "done":
-            if is_active:
-                self._show_progress(run_id, 100.0, f"run #{run_id} done")
             primitive = self.store.primitive_for_run(run_id)
             if primitive is not None:
                 with self._lock:
                     self.last_done_run = run_id
-                if follow or self.follow_run is None:
-                    self._show(run_id, primitive)
-                summary = self._result_line(run_id, primitive)
-                if is_active:
-                    self._show_progress(run_id, 100.0, summary)
+            if is_active:
+                line = self._result_line(run_id, primitive) if primitive is not None else f"run #{run_id} done"
+                self._show_progress(run_id, 100.0, line)
         elif kind == "failed":
             reason = event.get("message") or self._stored_error(run_id) or "unknown reason"
             if is_active:
@@ -558,6 +575,8 @@ class TrainingPanel:
             any_live = any(self._status.get(r) not in _FINAL for r in self.submitted)
         self.cancel_button.disabled = not any_live
         self.refresh_runs()
+        if primitive is not None and (follow or self.follow_run is None):
+            self._show(run_id, primitive)
 
     def _stored_error(self, run_id: int) -> str | None:
         try:
@@ -591,9 +610,7 @@ class TrainingPanel:
         self.dashboard.show_primitive(primitive, run_id=run_id)
         with self._lock:
             self.shown_run = run_id
-            self.timeline.setdefault(run_id, {})["shown"] = time.monotonic()
-        with self._shown_event:
-            self._shown_event.notify_all()
+            self.timeline.setdefault(run_id, {})["ghost"] = time.monotonic()
         self._select_in_selector(run_id)
         try:
             self.safety.show(run_id, primitive)
@@ -603,6 +620,9 @@ class TrainingPanel:
             self.ranking.show(run_id, primitive)
         except Exception as exc:
             self.dashboard.notify("Ranking not shown", str(exc), color="yellow")
+        with self._shown_event:
+            self.timeline.setdefault(run_id, {})["shown"] = time.monotonic()
+            self._shown_event.notify_all()
 
     def wait_shown(self, run_id: int, timeout: float = 30.0) -> bool:
         """Block until ``run_id`` has been shown (tests, benchmarks). True if it was."""
