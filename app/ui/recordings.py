@@ -168,6 +168,7 @@ class RecordingsPanel:
                 title="joint speed and detected windows",
                 scales={"x": {"time": False}},
                 height=150,
+                padding=(10, 16, 0, 0),
             )
             self.seg_status = gui.add_markdown("")
             self.seg_preview = gui.add_button("Preview segmentation")
@@ -367,6 +368,10 @@ class RecordingsPanel:
         window = float(self.seg_window.value if window is None else window)
         rec = self.dash.get_recording(rec_id)
         windows = segment_windows(rec, d, window)
+        if int(self.seg_d.value) != d:
+            self.seg_d.value = d
+        if float(self.seg_window.value) != window:
+            self.seg_window.value = window
         with self._lock:
             self._preview = (rec_id, windows)
         self.show_speed(rec_id, windows)
