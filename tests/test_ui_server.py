@@ -340,3 +340,33 @@ def test_serve_options_default_to_localhost_8080() -> None:
     args = build_parser().parse_args(["--host", "0.0.0.0", "--port", "0", "--urdf", "x.urdf",
                                       "--joint-map", "a=b", "--store", "s.sqlite"])
     assert (args.host, args.port, str(args.urdf), args.joint_map) == ("0.0.0.0", 0, "x.urdf", "a=b")
+
+
+def test_empty_store_without_builtin_session(tmp_path: Path) -> None:
+    with make_dashboard(tmp_path / "s.sqlite", load_builtin=False) as ds:
+        dash = ds.dash
+        assert ds.store.list_recordings() == []
+        assert dash.selected_recording_id() is None and dash.selected_demo_ids() == []
+        dash.player.play()
+        assert wait_for(lambda: dash.player.frames > 0, 3)
+        dash.player.pause()
+        with pytest.raises(ValueError, match="no recording"):
+            dash.recordings.preview()
+        t, q = one_serve(ds.robot)
+        rid = dash.recordings.handle_upload("first.csv", csv_bytes(t, q, ds.robot.joint_names))
+        assert dash.selected_recording_id() == rid and len(dash.selected_demo_ids()) == 1
+
+
+def test_long_upload_gets_a_segmentation_preview_to_accept(tmp_path: Path) -> None:
+    from app.data import formats, synthetic
+
+    with make_dashboard(tmp_path / "s.sqlite", load_builtin=False) as ds:
+        panel = ds.dash.recordings
+        path = formats.write_npz(tmp_path / "session.npz", synthetic.teach_in_session(seed=1))
+        panel.seg_d.value = 8
+        rid = panel.handle_upload("session.npz", path.read_bytes())
+        assert rid is not None and ds.store.list_demonstrations(rid) == []
+        assert "Accept" in ds.dash.messages[-1][1]
+        assert not panel.seg_accept.disabled
+        ids = panel.accept()
+        assert len(ids) == 8 and ds.dash.current_demo_id() == ids[0]
