@@ -32,6 +32,7 @@ __all__ = [
     "rbf_param_derivatives",
     "rbf_design_blocks",
     "rbf_param_derivatives_blocks",
+    "rbf_features",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -169,3 +170,40 @@ def rbf_param_derivatives_blocks(
     c = np.atleast_2d(np.asarray(centers, dtype=float))
     w = np.atleast_2d(np.asarray(widths, dtype=float))
     return rbf_param_derivatives(t, c, w, derivative)
+
+
+def rbf_features(
+    t: ArrayLike, centers: ArrayLike, widths: ArrayLike, gradients: bool = False
+) -> tuple[FloatArray, ...]:
+    """Ψ, Ψ̈ and (optionally) their μ- and σ²-derivatives in one pass.
+
+    Parameters
+    ----------
+    t : array_like, shape (N,)
+        Sample times in seconds.
+    centers, widths : array_like, shape (k,) or (n, k)
+        Centres μ (s) and widths σ² (s²).
+    gradients : bool
+        Also return the parameter derivatives.
+
+    Returns
+    -------
+    tuple of ndarray, each of shape (N, k) (or (n, N, k))
+        ``(Ψ, Ψ̈)`` or ``(Ψ, Ψ̈, ∂Ψ/∂μ, ∂Ψ/∂σ², ∂Ψ̈/∂μ, ∂Ψ̈/∂σ²)``; shares the
+        exponentials between all of them (the fit's inner loop).
+    """
+    t, c, w = _prepare(t, centers, widths)
+    d, inv, psi = _terms(t, c, w)
+    u = d * inv
+    u2 = u * u
+    psi_dd = (u2 - inv) * psi
+    if not gradients:
+        return psi, psi_dd
+    return (
+        psi,
+        psi_dd,
+        u * psi,
+        0.5 * u2 * psi,
+        (u2 - 3.0 * inv) * u * psi,
+        (0.5 * u2 * u2 - 2.5 * u2 * inv + inv * inv) * psi,
+    )

@@ -1,0 +1,754 @@
+"""LSDP and CoupledLSDP: learning sparse, ranked movement primitives.
+
+Koç & Peters, *Learning to Serve*, RA-L 2019, Algorithms 1 and 2. Both
+estimators minimise eq. (1)
+
+    f(θ, β) = ‖Q − Ψ(β)θ‖²_F + λ1 ‖θ‖_21 + λ2 ‖Ψ̈(β)θ‖²_F
+
+over the coefficients θ and the Gaussian features β = (μ, σ²), with the data
+centred first (the intercepts are the per-joint means, METHOD-NOTES #7).
+
+- :class:`LSDP` (one demonstration): Q is N × n (columns = joints), one set of
+  k features is shared by all joints, θ is k × n and a row of θ is a feature
+  (‖θ‖_21 groups the rows, METHOD-NOTES #5).
+- :class:`CoupledLSDP` (d demonstrations): every joint i has its own
+  (μ_i, σ²_i) for each of p features; the joints are stacked vertically
+  (Q is Nn × d) and θ (p × d) is shared by all joints, so the number of
+  parameters p does not depend on the number of joints.
+
+The algorithm (one *iteration* of ``history_``)
+-----------------------------------------------
+Start: an over-parameterised set of features (``init="grid"``: a uniform grid
+of ``n_init`` centres with width σ = ``init_width_factor`` × spacing, the
+default; ``init="per-sample"``: one centre at every sample, as in the paper),
+then one Elastic Net (:func:`app.core.enet.elastic_net`, solved to its
+optimality conditions) and Prune. Each iteration then
+
+1. optimises the survivors' (μ, log σ²) — and, with ``optimize_theta=True``
+   (default), their θ rows as well, on which eq. (1) is smooth — with
+   ``scipy.optimize.minimize`` and the analytic gradient, capped at 100·P
+   iterations for P optimised numbers (the paper's cap);
+2. solves the Elastic Net for θ at the new features (warm-started) and prunes
+   the rows that are zero at the optimum;
+3. optionally rescales λ_i ← λ_i · r_k² / r_{k−1}² (``rescale=True``);
+4. stops when |f_k − f_{k−1}| < ``tol`` or after ``max_iter`` iterations.
+
+Every recorded state therefore has θ optimal for its features (so the feature
+count is meaningful, METHOD-NOTES #1) and, with fixed λ's, f never increases.
+
+Design choices (measured on the WAM serves, see tests/benchmarks/bench_lsdp.py)
+-------------------------------------------------------------------------------
+- **L-BFGS-B, not BFGS.** scipy's BFGS keeps a dense P × P inverse Hessian and
+  its update is O(P³) per iteration in practice (METHOD-NOTES #2: 59 ms at
+  P = 840, 880 ms at P = 2268); L-BFGS-B stores a few vectors (O(P) memory,
+  O(mP) work) and also takes bounds. ``optimizer="bfgs"`` runs the dense one.
+- **log σ²**, so widths stay positive without the line search stalling
+  (METHOD-NOTES #3); L-BFGS-B additionally bounds log σ² to a sane range.
+- **Coarse start.** One centre per sample gives ~500 nearly identical columns
+  (condition number ~1e20); a 40-centre grid spans the same smooth functions
+  for these data, reaches a lower final cost (see the benchmark) and is ~50×
+  faster. ``init="per-sample"`` is kept for the paper's variant.
+- **θ in the quasi-Newton step.** Moving a centre with its amplitude fixed is
+  a poor direction; optimising the surviving rows of θ with (μ, log σ²)
+  converges in far fewer outer iterations and the following Elastic Net
+  restores exact optimality in θ (and prunes rows that went to zero).
+- **Fixed penalties by default** (``rescale=False``): the rescaling of
+  Algorithm 1, line 12, is unstable both ways on real data (METHOD-NOTES #4).
+
+Default λ's
+-----------
+``lambda1 = 0.3`` and ``lambda2 = 3e-6`` (eq. (1) scale, t in seconds, q in
+rad, 500 samples of ~1 s). λ2 = 3e-6 is where uniform wide RBFs sit on the
+residual/acceleration frontier at residual ≈ 0.5 on these serves; λ1 is the
+smallest value that still prunes to ≤ 10 features on every serve, so the
+lasso's shrinkage (which moves a fit off the frontier) stays small. λ1 scales
+with the number of samples N (the squared residual grows ∝ N); λ2 does not
+(METHOD-NOTES #6). For cLSDP ``lambda1 = 1.0`` (the ‖·‖_21 rows then span d = 5
+demonstrations, and a row must pay for itself over 7 joints).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import minimize
+from threadpoolctl import threadpool_limits
+
+from .basis import rbf_design, rbf_features
+from .enet import _newton_polish, elastic_net
+
+__all__ = ["LSDP", "CoupledLSDP"]
+
+FloatArray = NDArray[np.float64]
+Callback = Callable[[dict], Any]
+
+
+# --------------------------------------------------------------------------- validation
+def _check_lambdas(lambda1: float, lambda2: float, tol: float, max_iter: int) -> None:
+    for name, v in (("lambda1", lambda1), ("lambda2", lambda2)):
+        if not np.isfinite(v) or v < 0:
+            raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
+    if not (np.isfinite(tol) and tol > 0):
+        raise ValueError(f"tol must be > 0, got {tol!r}")
+    if int(max_iter) < 1:
+        raise ValueError(f"max_iter must be >= 1, got {max_iter!r}")
+
+
+def _check_tq(t: ArrayLike, q: ArrayLike, what: str = "q") -> tuple[FloatArray, FloatArray]:
+    t = np.asarray(t, dtype=float)
+    q = np.asarray(q, dtype=float)
+    if t.ndim != 1:
+        raise ValueError(f"t must be a 1-D array of times in seconds, got shape {t.shape}")
+    if q.ndim == 1:
+        q = q[:, None]
+    if q.ndim != 2:
+        raise ValueError(f"{what} must be a 2-D array (N samples, n joints), got shape {q.shape}")
+    if q.shape[0] != t.shape[0]:
+        raise ValueError(f"t and {what} do not match: t has {t.shape[0]} samples, "
+                         f"{what} has {q.shape[0]} rows")
+    if t.shape[0] < 2:
+        raise ValueError(f"{what} needs at least 2 samples, got {t.shape[0]}")
+    if not np.all(np.isfinite(t)):
+        bad = int(np.flatnonzero(~np.isfinite(t))[0])
+        raise ValueError(f"t contains a non-finite value (NaN/inf) at row {bad}")
+    if not np.all(np.isfinite(q)):
+        r, c = np.argwhere(~np.isfinite(q))[0]
+        raise ValueError(f"{what} contains a non-finite value (NaN/inf) at row {r}, column {c}")
+    if np.any(np.diff(t) <= 0):
+        bad = int(np.flatnonzero(np.diff(t) <= 0)[0]) + 1
+        raise ValueError(f"t must be strictly increasing; it is not at row {bad}")
+    return t, q
+
+
+# --------------------------------------------------------------------------- the engine
+@dataclass
+class _State:
+    """Features and coefficients of a (blocked) model.
+
+    ``C``, ``S`` have shape (B, k): B = 1 block for LSDP, B = n joints for
+    cLSDP. ``theta`` is (k, m) with m = n joints (LSDP) or d demos (cLSDP).
+    """
+
+    C: FloatArray
+    S: FloatArray
+    theta: FloatArray
+
+    def select(self, keep: NDArray[np.bool_]) -> "_State":
+        return _State(self.C[:, keep].copy(), self.S[:, keep].copy(), self.theta[keep].copy())
+
+
+def _stack(t: FloatArray, st: _State) -> tuple[FloatArray, FloatArray]:
+    psi, pdd = rbf_features(t, st.C, st.S)
+    B, N, k = psi.shape
+    return psi.reshape(B * N, k), pdd.reshape(B * N, k)
+
+
+def _cost_parts(t: FloatArray, Yb: FloatArray, st: _State, lambda1: float, lambda2: float
+                ) -> tuple[float, float, float]:
+    """Return (cost of eq. (1), residual norm, acceleration norm)."""
+    psi, pdd = rbf_features(t, st.C, st.S)
+    R = Yb - psi @ st.theta
+    A = pdd @ st.theta
+    rr = float(np.sum(R * R))
+    aa = float(np.sum(A * A))
+    l1 = float(np.sum(np.linalg.norm(st.theta, axis=1)))
+    return rr + lambda1 * l1 + lambda2 * aa, float(np.sqrt(rr)), float(np.sqrt(aa))
+
+
+def _grads_beta(t: FloatArray, Yb: FloatArray, C: FloatArray, S: FloatArray,
+                lambda1: float, lambda2: float, theta_of) -> tuple[float, FloatArray, FloatArray, FloatArray]:
+    """Eq. (1) and its gradient w.r.t. μ, log σ² (and θ) at the given features.
+
+    ``theta_of(psi, pdd)`` returns the θ to use (fixed, or the Elastic Net
+    optimum for these features, i.e. variable projection).
+    """
+    psi, pdd, pm, ps, dm, ds = rbf_features(t, C, S, gradients=True)
+    theta = theta_of(psi, pdd)
+    R = Yb - psi @ theta          # (B, N, m)
+    A = pdd @ theta               # (B, N, m)
+    nrm = np.linalg.norm(theta, axis=1)
+    f = float(np.sum(R * R) + lambda2 * np.sum(A * A) + lambda1 * np.sum(nrm))
+    RT = R @ theta.T              # (B, N, k)
+    AT = (2.0 * lambda2) * (A @ theta.T)
+    RT *= -2.0
+    gC = np.sum(pm * RT, axis=1) + np.sum(dm * AT, axis=1)
+    gS = (np.sum(ps * RT, axis=1) + np.sum(ds * AT, axis=1)) * S
+    B = psi.shape[0]
+    gT = (psi.reshape(-1, psi.shape[2]).T @ (-2.0 * R.reshape(-1, R.shape[2]))
+          + pdd.reshape(-1, psi.shape[2]).T @ ((2.0 * lambda2) * A.reshape(-1, A.shape[2])))
+    safe = np.where(nrm > 0, nrm, 1.0)
+    gT += lambda1 * np.where(nrm[:, None] > 0, theta / safe[:, None], 0.0)
+    return f, gC, gS, gT
+
+
+def _objective(t: FloatArray, Yb: FloatArray, lambda1: float, lambda2: float,
+               B: int, k: int, m: int, mode: str, theta0: FloatArray):
+    """Eq. (1) and its analytic gradient as a function of the optimised vector x.
+
+    ``mode="joint"``: x = [μ (B·k), log σ² (B·k), θ (k·m)];
+    ``mode="fixed"``: x = [μ, log σ²] with θ = ``theta0`` held fixed (the paper);
+    ``mode="varpro"``: x = [μ, log σ²] with θ = θ*(μ, σ²), the exact Elastic Net
+    optimum for those features (variable projection; by the envelope theorem
+    the gradient is the partial gradient at θ*).
+    """
+    nb = B * k
+    Y2 = Yb.reshape(-1, m)
+    yy = float(np.sum(Y2 * Y2))
+    warm = {"theta": theta0.copy()}
+    ones = np.ones(k)
+
+    def project(psi: FloatArray, pdd: FloatArray) -> FloatArray:
+        X = psi.reshape(-1, k)
+        Xdd = pdd.reshape(-1, k)
+        G = X.T @ X + lambda2 * (Xdd.T @ Xdd)
+        b = X.T @ Y2
+        th, _ = _newton_polish(G, b, yy, warm["theta"], lambda1, ones, tol=1e-10, max_steps=30)
+        warm["theta"] = th
+        return th
+
+    def fun(x: FloatArray) -> tuple[float, FloatArray]:
+        C = x[:nb].reshape(B, k)
+        S = np.exp(x[nb:2 * nb].reshape(B, k))
+        if mode == "joint":
+            th = x[2 * nb:].reshape(k, m)
+            f, gC, gS, gT = _grads_beta(t, Yb, C, S, lambda1, lambda2, lambda p, d: th)
+            return f, np.concatenate([gC.ravel(), gS.ravel(), gT.ravel()])
+        if mode == "fixed":
+            f, gC, gS, _ = _grads_beta(t, Yb, C, S, lambda1, lambda2, lambda p, d: theta0)
+        else:
+            f, gC, gS, _ = _grads_beta(t, Yb, C, S, lambda1, lambda2, project)
+        return f, np.concatenate([gC.ravel(), gS.ravel()])
+
+    fun.warm = warm  # type: ignore[attr-defined]
+    return fun
+
+
+class _Engine:
+    """Algorithm 1/2 on blocked data Yb (B, N, m); shared by both estimators."""
+
+    def __init__(self, est: "_BaseLSDP", t: FloatArray, Yb: FloatArray) -> None:
+        self.est = est
+        self.t = t
+        self.Yb = Yb
+        self.B, self.N, self.m = Yb.shape
+        self.Y2 = Yb.reshape(self.B * self.N, self.m)
+        self.n_fev = 0
+        T = float(t[-1] - t[0])
+        dt = float(np.min(np.diff(t)))
+        self.logS_bounds = (np.log((0.5 * dt) ** 2), np.log((2.0 * T) ** 2))
+
+    def enet(self, st: _State, lambda1: float, lambda2: float, warm: bool) -> tuple[_State, Any]:
+        X, Xdd = _stack(self.t, st)
+        res = elastic_net(X, Xdd, self.Y2, lambda1, lambda2,
+                          theta0=st.theta if warm else None,
+                          max_iter=self.est.enet_max_iter, tol=self.est.enet_tol)
+        st = _State(st.C, st.S, res.theta)
+        return st.select(res.active), res
+
+    def beta_step(self, st: _State, lambda1: float, lambda2: float) -> _State:
+        B, k = st.C.shape
+        if k == 0:
+            return st
+        m = self.m
+        mode = self.est.theta_step
+        if mode not in ("varpro", "joint", "fixed"):
+            raise ValueError(f"theta_step must be 'varpro', 'joint' or 'fixed', got {mode!r}")
+        joint = mode == "joint"
+        fun = _objective(self.t, self.Yb, lambda1, lambda2, B, k, m, mode, st.theta)
+        logS = np.clip(np.log(st.S), *self.logS_bounds)
+        x0 = np.concatenate([st.C.ravel(), logS.ravel()] + ([st.theta.ravel()] if joint else []))
+        P = x0.size
+        maxiter = 100 * P
+        if self.est.beta_max_iter is not None:
+            maxiter = min(maxiter, int(self.est.beta_max_iter))
+        opt = self.est.optimizer.lower()
+        f0 = fun(x0)[0]
+        if opt == "l-bfgs-b":
+            bounds = ([(None, None)] * (B * k) + [self.logS_bounds] * (B * k)
+                      + ([(None, None)] * (k * m) if joint else []))
+            r = minimize(fun, x0, jac=True, method="L-BFGS-B", bounds=bounds,
+                         options={"maxiter": maxiter, "maxfun": 2 * maxiter,
+                                  "ftol": self.est.beta_ftol, "gtol": 1e-12, "maxcor": 20})
+        elif opt == "bfgs":
+            r = minimize(fun, x0, jac=True, method="BFGS",
+                         options={"maxiter": maxiter, "gtol": 1e-8})
+        else:
+            raise ValueError(f"optimizer must be 'l-bfgs-b' or 'bfgs', got {self.est.optimizer!r}")
+        x = r.x if np.isfinite(r.fun) and r.fun <= f0 else x0
+        self.n_fev += int(r.nfev)
+        nb = B * k
+        C = x[:nb].reshape(B, k)
+        S = np.exp(np.clip(x[nb:2 * nb], *self.logS_bounds)).reshape(B, k)
+        if joint:
+            theta = x[2 * nb:].reshape(k, m)
+        elif mode == "varpro":
+            theta = fun.warm["theta"] if x is r.x else st.theta  # type: ignore[attr-defined]
+            fun(x)  # make sure θ belongs to x (the last call may have been a trial point)
+            theta = fun.warm["theta"]  # type: ignore[attr-defined]
+        else:
+            theta = st.theta
+        return _State(C, S, np.array(theta, copy=True))
+
+    def run(self, st: _State, callback: Callback | None, warm: bool) -> tuple[_State, list[dict], float, float]:
+        est = self.est
+        lambda1, lambda2 = float(est.lambda1), float(est.lambda2)
+        t0 = time.perf_counter()
+        history: list[dict] = []
+        st, _ = self.enet(st, lambda1, lambda2, warm=warm)
+        f_prev, r_prev, _ = _cost_parts(self.t, self.Yb, st, lambda1, lambda2)
+        for it in range(1, int(est.max_iter) + 1):
+            if st.C.shape[1] == 0:
+                break
+            cand = self.beta_step(st, lambda1, lambda2)
+            cand, _ = self.enet(cand, lambda1, lambda2, warm=True)
+            f, r, _ = _cost_parts(self.t, self.Yb, cand, lambda1, lambda2)
+            if not est.rescale and f > f_prev:  # never accept an increase with fixed λ's
+                f, r = f_prev, r_prev
+            else:
+                st = cand
+            info = {"iteration": it, "cost": f, "residual": r,
+                    "n_features": int(st.C.shape[1]),
+                    "seconds": time.perf_counter() - t0,
+                    "lambda1": lambda1, "lambda2": lambda2}
+            history.append(info)
+            stop = abs(f - f_prev) < est.tol
+            if callback is not None and callback(dict(info)) is False:
+                break
+            if est.rescale and r_prev > 0:
+                ratio = (r / r_prev) ** 2
+                lambda1 *= ratio
+                lambda2 *= ratio
+                f, _, _ = _cost_parts(self.t, self.Yb, st, lambda1, lambda2)
+            f_prev, r_prev = f, r
+            if stop:
+                break
+        return st, history, lambda1, lambda2
+
+
+# --------------------------------------------------------------------------- estimators
+class _BaseLSDP:
+    """Shared options and helpers of :class:`LSDP` and :class:`CoupledLSDP`."""
+
+    _method = "lsdp"
+
+    def __init__(
+        self,
+        lambda1: float = 0.3,
+        lambda2: float = 3e-6,
+        *,
+        tol: float = 1e-4,
+        max_iter: int = 30,
+        rescale: bool = False,
+        init: str = "grid",
+        n_init: int = 40,
+        init_width_factor: float = 1.0,
+        init_jitter: float = 0.0,
+        optimizer: str = "l-bfgs-b",
+        theta_step: str = "varpro",
+        beta_max_iter: int | None = None,
+        beta_ftol: float = 1e-10,
+        enet_max_iter: int = 2000,
+        enet_tol: float = 1e-7,
+        compute_ranking: bool = True,
+        random_state: int | np.random.Generator | None = None,
+        joint_names: Sequence[str] | None = None,
+    ) -> None:
+        self.lambda1 = lambda1
+        self.lambda2 = lambda2
+        self.tol = tol
+        self.max_iter = max_iter
+        self.rescale = rescale
+        self.init = init
+        self.n_init = n_init
+        self.init_width_factor = init_width_factor
+        self.init_jitter = init_jitter
+        self.optimizer = optimizer
+        self.theta_step = theta_step
+        self.beta_max_iter = beta_max_iter
+        self.beta_ftol = beta_ftol
+        self.enet_max_iter = enet_max_iter
+        self.enet_tol = enet_tol
+        self.compute_ranking = compute_ranking
+        self.random_state = random_state
+        self.joint_names = joint_names
+
+    # ------------------------------------------------------------------ helpers
+    def _validate_params(self) -> None:
+        _check_lambdas(float(self.lambda1), float(self.lambda2), float(self.tol), int(self.max_iter))
+        if self.init not in ("grid", "per-sample"):
+            raise ValueError(f"init must be 'grid' or 'per-sample', got {self.init!r}")
+        if self.init == "grid" and int(self.n_init) < 1:
+            raise ValueError(f"n_init must be >= 1, got {self.n_init!r}")
+        if not self.init_width_factor > 0:
+            raise ValueError(f"init_width_factor must be > 0, got {self.init_width_factor!r}")
+
+    def _initial_features(self, t: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Initial centres (k,) [s] and widths σ² (k,) [s²]."""
+        t0, t1 = float(t[0]), float(t[-1])
+        if self.init == "per-sample":
+            c = t.copy()
+            spacing = float(np.median(np.diff(t)))
+            # one centre per sample; σ = 10 sample spacings (paper-style start)
+            s = np.full(c.shape, (10.0 * spacing * self.init_width_factor) ** 2)
+        else:
+            k = int(self.n_init)
+            c = np.linspace(t0, t1, k) if k > 1 else np.array([(t0 + t1) / 2])
+            spacing = (t1 - t0) / max(k - 1, 1)
+            s = np.full(k, (spacing * self.init_width_factor) ** 2)
+        if self.init_jitter > 0:
+            rng = np.random.default_rng(self.random_state)
+            spacing = (t1 - t0) / max(c.size - 1, 1)
+            c = c + rng.uniform(-1, 1, c.shape) * self.init_jitter * spacing
+        return c, s
+
+    def _names(self, n: int) -> tuple[str, ...]:
+        if self.joint_names is not None:
+            names = tuple(str(s) for s in self.joint_names)
+            if len(names) != n:
+                raise ValueError(f"joint_names has {len(names)} names but q has {n} columns")
+            return names
+        return tuple(f"q{i + 1}" for i in range(n))
+
+    def _ranking(self, X: FloatArray, Xdd: FloatArray, Y: FloatArray, lambda1: float, lambda2: float):
+        if not self.compute_ranking or X.shape[1] == 0:
+            return None
+        from .ranking import regularisation_path
+
+        return regularisation_path(X, Xdd, Y, lambda1=lambda1, lambda2=lambda2)
+
+    def _check_fitted(self) -> None:
+        if not hasattr(self, "state_"):
+            raise ValueError(f"this {type(self).__name__} is not fitted yet; call fit(t, q) first")
+
+    def _warm_state(self, warm_start_from: Any, n: int, m: int, coupled: bool) -> _State:
+        src = getattr(warm_start_from, "primitive_", warm_start_from)
+        try:
+            C = np.asarray(src.centers, float)
+            S = np.asarray(src.widths, float)
+            theta = np.asarray(src.theta, float)
+        except AttributeError as exc:
+            raise ValueError("warm_start_from must be a Primitive or a fitted LSDP/CoupledLSDP") from exc
+        if C.ndim != 2 or C.shape[0] != n:
+            raise ValueError(f"warm_start_from has centres for {C.shape[0] if C.ndim == 2 else '?'} "
+                             f"joints, the data has {n}")
+        if theta.shape != (C.shape[1], m):
+            raise ValueError(f"warm_start_from has theta of shape {theta.shape}, expected "
+                             f"({C.shape[1]}, {m}) for these data")
+        if not coupled:
+            C, S = C[:1], S[:1]
+        return _State(C.copy(), S.copy(), theta.copy())
+
+
+class LSDP(_BaseLSDP):
+    """Learning Sparse Demonstration Primitives (Algorithm 1), one demonstration.
+
+    Parameters
+    ----------
+    lambda1 : float, default 0.3
+        Group-sparsity penalty of eq. (1) (rad² scale; grows with N).
+    lambda2 : float, default 3e-6
+        Acceleration penalty of eq. (1) (s⁴; independent of N).
+    tol : float, default 1e-4
+        Stop when |f_k − f_{k−1}| < tol (absolute change of eq. (1)).
+    max_iter : int, default 30
+        Maximum number of outer iterations.
+    rescale : bool, default False
+        Algorithm 1 line 12: λ_i ← λ_i r_k²/r_{k−1}² (unstable, METHOD-NOTES #4).
+    init : {"grid", "per-sample"}, default "grid"
+        Over-parameterised start: ``n_init`` uniform centres, or one per sample.
+    n_init : int, default 40
+        Grid size for ``init="grid"``.
+    init_width_factor : float, default 1.0
+        Initial σ = factor × grid spacing (for "per-sample": × 10 spacings).
+    init_jitter : float, default 0.0
+        Uniform perturbation of the initial centres (fraction of the spacing),
+        drawn from ``random_state``.
+    optimizer : {"l-bfgs-b", "bfgs"}, default "l-bfgs-b"
+        Quasi-Newton method for the feature step (see module docstring).
+    theta_step : {"varpro", "joint", "fixed"}, default "varpro"
+        What θ does while (μ, log σ²) are optimised: follows its exact Elastic
+        Net optimum (variable projection), is optimised jointly, or is held
+        fixed (the paper).
+    beta_max_iter : int or None
+        Extra cap on quasi-Newton iterations (the paper's 100·P always applies).
+    beta_ftol, enet_max_iter, enet_tol : float, int, float
+        Inner tolerances.
+    compute_ranking : bool, default True
+        Compute the regularisation-path ranking after the fit.
+    random_state : int, Generator or None
+        Seed for ``init_jitter``.
+    joint_names : sequence of str, optional
+        Names for the Primitive (default q1 … qn).
+
+    Attributes
+    ----------
+    n_features_ : int
+        Surviving features k (the model has k × n parameters).
+    centers_, widths_ : ndarray, shape (k,)
+        μ [s] and σ² [s²] of the features.
+    theta_ : ndarray, shape (k, n)
+    intercepts_ : ndarray, shape (n,)
+        Per-joint means removed before fitting [rad].
+    history_ : list of dict
+        One dict per iteration: iteration, cost, residual, n_features,
+        seconds, lambda1, lambda2.
+    primitive_ : Primitive
+    ranking_ : Ranking or None
+    """
+
+    _method = "lsdp"
+
+    def fit(self, t: ArrayLike, q: ArrayLike, callback: Callback | None = None,
+            warm_start_from: Any = None) -> "LSDP":
+        # The matrices are small (k ≲ 50): multi-threaded BLAS only adds
+        # synchronisation overhead (measured 30x slower L-BFGS-B steps), so the
+        # whole fit runs single-threaded.
+        with threadpool_limits(limits=1, user_api="blas"):
+            return self._fit(t, q, callback, warm_start_from)
+
+    def _fit(self, t: ArrayLike, q: ArrayLike, callback: Callback | None,
+             warm_start_from: Any) -> "LSDP":
+        """Fit to one demonstration.
+
+        Parameters
+        ----------
+        t : array_like, shape (N,)
+            Sample times [s], strictly increasing, N ≥ 2.
+        q : array_like, shape (N, n)
+            Joint positions [rad].
+        callback : callable, optional
+            Called after every iteration with the ``history_`` dict; returning
+            False stops the fit (the model is then the last completed state).
+        warm_start_from : Primitive or fitted LSDP, optional
+            Start from its centres, widths and θ instead of the grid (used to
+            re-fit quickly after a change of λ1/λ2).
+
+        Returns
+        -------
+        self
+        """
+        self._validate_params()
+        t, q = _check_tq(t, q)
+        N, n = q.shape
+        names = self._names(n)
+        t_start = time.perf_counter()
+        mean = q.mean(axis=0)
+        Y = q - mean
+        eng = _Engine(self, t, Y[None])
+        if warm_start_from is not None:
+            st = self._warm_state(warm_start_from, n, n, coupled=False)
+            warm = True
+        else:
+            c, s = self._initial_features(t)
+            st = _State(c[None], s[None], np.zeros((c.size, n)))
+            warm = False
+        st, history, lam1, lam2 = eng.run(st, callback, warm)
+        self.state_ = st
+        self.history_ = history
+        self.intercepts_ = mean
+        self.centers_ = st.C[0].copy()
+        self.widths_ = st.S[0].copy()
+        self.theta_ = st.theta.copy()
+        self.n_features_ = int(st.C.shape[1])
+        self.lambda1_, self.lambda2_ = lam1, lam2
+        X, Xdd = _stack(t, st)
+        self.ranking_ = self._ranking(X, Xdd, Y, lam1, lam2)
+        cost, res, acc = _cost_parts(t, Y[None], st, lam1, lam2)
+        vel = float(np.linalg.norm(rbf_design(t, self.centers_, self.widths_, 1) @ self.theta_))
+        self.fit_seconds_ = time.perf_counter() - t_start
+        from .primitive import Primitive
+
+        k = self.n_features_
+        self.primitive_ = Primitive(
+            method="lsdp", joint_names=names, t_start=float(t[0]), t_end=float(t[-1]),
+            lambda1=lam1, lambda2=lam2,
+            centers=np.tile(self.centers_, (n, 1)).reshape(n, k),
+            widths=np.tile(self.widths_, (n, 1)).reshape(n, k),
+            theta=self.theta_, intercepts=mean[:, None], coupling="joint",
+            ranking=None if self.ranking_ is None else self.ranking_.to_dict(),
+            metrics={"n_parameters": k * n, "n_features": k, "residual_norm": res,
+                     "velocity_norm": vel, "acceleration_norm": acc, "cost": cost,
+                     "n_iterations": len(history), "fit_seconds": self.fit_seconds_},
+            demonstrations=[{"source": "array", "recording_id": None, "start": 0,
+                             "stop": int(N), "n_samples": int(N)}],
+            notes=[] if not self.rescale else ["penalties rescaled during the fit (rescale=True)"],
+        )
+        return self
+
+    def predict(self, t: ArrayLike, derivative: int = 0) -> FloatArray:
+        """q̂ (``derivative=0``), q̇ or q̈ at times ``t``; shape (N, n)."""
+        self._check_fitted()
+        t = np.asarray(t, dtype=float)
+        if t.ndim != 1:
+            raise ValueError(f"t must be 1-D, got shape {t.shape}")
+        out = rbf_design(t, self.centers_, self.widths_, derivative) @ self.theta_
+        if derivative == 0:
+            out = out + self.intercepts_
+        return out
+
+
+class CoupledLSDP(_BaseLSDP):
+    """Coupled LSDP (Algorithm 2): d demonstrations, θ shared by all joints.
+
+    Same parameters as :class:`LSDP` (defaults ``lambda1 = 1.0``,
+    ``lambda2 = 3e-6``). Every joint i has its own centres and widths for each
+    of the p features; θ (p × d) has one column per demonstration, and the
+    parameter count p is independent of the number of joints.
+
+    Attributes
+    ----------
+    n_features_ : int
+        p, the rows of θ (the parameter count of the paper's Table 1).
+    centers_, widths_ : ndarray, shape (n, p)
+    theta_ : ndarray, shape (p, d)
+    intercepts_ : ndarray, shape (n, d)
+    t_ : ndarray, shape (N,)
+        The common time grid the demonstrations were fitted on.
+    resampled_ : bool
+        Whether the demonstrations had to be resampled to one grid.
+    history_, primitive_, ranking_ : as for :class:`LSDP`.
+    """
+
+    _method = "clsdp"
+
+    def __init__(self, lambda1: float = 1.0, lambda2: float = 3e-6, **kwargs: Any) -> None:
+        super().__init__(lambda1, lambda2, **kwargs)
+
+    @staticmethod
+    def _common_grid(t: Any, qs: Sequence[ArrayLike]) -> tuple[FloatArray, list[FloatArray], list[str], list[int]]:
+        if isinstance(qs, np.ndarray) and qs.ndim == 2:
+            raise ValueError("CoupledLSDP.fit expects a list of demonstrations [q1, q2, ...], "
+                             "each (N_j, n); got one 2-D array")
+        qs = list(qs)
+        if len(qs) == 0:
+            raise ValueError("CoupledLSDP.fit needs at least one demonstration")
+        if isinstance(t, (list, tuple)):
+            ts = list(t)
+            if len(ts) != len(qs):
+                raise ValueError(f"got {len(ts)} time arrays for {len(qs)} demonstrations")
+        else:
+            ts = [t] * len(qs)
+        pairs = [_check_tq(tj, qj, what=f"q[{j}]") for j, (tj, qj) in enumerate(zip(ts, qs))]
+        n = pairs[0][1].shape[1]
+        for j, (_, qj) in enumerate(pairs):
+            if qj.shape[1] != n:
+                raise ValueError(f"q[{j}] has {qj.shape[1]} joints, q[0] has {n}")
+        lengths = [p[1].shape[0] for p in pairs]
+        ref = int(np.argmax(lengths))
+        t_ref = pairs[ref][0] - pairs[ref][0][0]
+        same = all(p[0].shape == t_ref.shape and np.allclose(p[0] - p[0][0], t_ref) for p in pairs)
+        notes: list[str] = []
+        if same:
+            return t_ref + pairs[ref][0][0], [p[1] for p in pairs], notes, lengths
+        out = []
+        u_ref = t_ref / t_ref[-1]
+        for tj, qj in pairs:
+            u = (tj - tj[0]) / (tj[-1] - tj[0])
+            out.append(np.column_stack([np.interp(u_ref, u, qj[:, i]) for i in range(n)]))
+        notes.append(
+            f"demonstrations resampled to {t_ref.size} samples on [0, {t_ref[-1]:.6g}] s "
+            f"(time-normalised, linear interpolation; original lengths {lengths})")
+        return t_ref, out, notes, lengths
+
+    def fit(self, t: Any, qs: Sequence[ArrayLike], callback: Callback | None = None,
+            warm_start_from: Any = None) -> "CoupledLSDP":
+        with threadpool_limits(limits=1, user_api="blas"):
+            return self._fit(t, qs, callback, warm_start_from)
+
+    def _fit(self, t: Any, qs: Sequence[ArrayLike], callback: Callback | None,
+             warm_start_from: Any) -> "CoupledLSDP":
+        """Fit d demonstrations jointly.
+
+        Parameters
+        ----------
+        t : array_like (N,) or list of arrays (N_j,)
+            One time axis for all demonstrations, or one per demonstration [s].
+            Demonstrations of different lengths/durations are resampled (in
+            normalised time) to the grid of the longest one; ``primitive_.notes``
+            says so.
+        qs : list of array_like, each (N_j, n)
+            Joint positions [rad].
+        callback, warm_start_from
+            As for :meth:`LSDP.fit`.
+
+        Returns
+        -------
+        self
+        """
+        self._validate_params()
+        tg, Q, notes, lengths = self._common_grid(t, qs)
+        d = len(Q)
+        N, n = Q[0].shape
+        names = self._names(n)
+        t_start = time.perf_counter()
+        Qa = np.stack(Q, axis=2)                     # (N, n, d)
+        means = Qa.mean(axis=0)                      # (n, d)
+        Yb = np.transpose(Qa - means[None], (1, 0, 2)).copy()   # (n, N, d)
+        eng = _Engine(self, tg, Yb)
+        if warm_start_from is not None:
+            st = self._warm_state(warm_start_from, n, d, coupled=True)
+            warm = True
+        else:
+            c, s = self._initial_features(tg)
+            st = _State(np.tile(c, (n, 1)), np.tile(s, (n, 1)), np.zeros((c.size, d)))
+            warm = False
+        st, history, lam1, lam2 = eng.run(st, callback, warm)
+        self.state_ = st
+        self.history_ = history
+        self.t_ = tg
+        self.resampled_ = bool(notes)
+        self.intercepts_ = means
+        self.centers_ = st.C.copy()
+        self.widths_ = st.S.copy()
+        self.theta_ = st.theta.copy()
+        self.n_features_ = int(st.C.shape[1])
+        self.lambda1_, self.lambda2_ = lam1, lam2
+        X, Xdd = _stack(tg, st)
+        self.ranking_ = self._ranking(X, Xdd, Yb.reshape(n * N, d), lam1, lam2)
+        cost, _, _ = _cost_parts(tg, Yb, st, lam1, lam2)
+        psi, pdd = rbf_features(tg, st.C, st.S)
+        pd1 = rbf_design(tg, st.C, st.S, 1)
+        res_d = np.sqrt(np.sum((Yb - psi @ st.theta) ** 2, axis=(0, 1)))
+        acc_d = np.sqrt(np.sum((pdd @ st.theta) ** 2, axis=(0, 1)))
+        vel_d = np.sqrt(np.sum((pd1 @ st.theta) ** 2, axis=(0, 1)))
+        self.fit_seconds_ = time.perf_counter() - t_start
+        from .primitive import Primitive
+
+        self.primitive_ = Primitive(
+            method="clsdp", joint_names=names, t_start=float(tg[0]), t_end=float(tg[-1]),
+            lambda1=lam1, lambda2=lam2, centers=self.centers_, widths=self.widths_,
+            theta=self.theta_, intercepts=means, coupling="demo",
+            ranking=None if self.ranking_ is None else self.ranking_.to_dict(),
+            metrics={"n_parameters": self.n_features_, "n_features": self.n_features_,
+                     "residual_norm": float(np.mean(res_d)),
+                     "velocity_norm": float(np.mean(vel_d)),
+                     "acceleration_norm": float(np.mean(acc_d)),
+                     "residual_norm_per_demo": res_d.tolist(),
+                     "velocity_norm_per_demo": vel_d.tolist(),
+                     "acceleration_norm_per_demo": acc_d.tolist(),
+                     "cost": cost, "n_iterations": len(history),
+                     "fit_seconds": self.fit_seconds_},
+            demonstrations=[{"source": "array", "recording_id": None, "start": 0,
+                             "stop": int(L), "n_samples": int(L)} for L in lengths],
+            notes=notes + ([] if not self.rescale else ["penalties rescaled during the fit (rescale=True)"]),
+        )
+        return self
+
+    def predict(self, t: ArrayLike, demo: int = 0, derivative: int = 0) -> FloatArray:
+        """Demonstration ``demo``'s q̂ (or q̇, q̈) at times ``t``; shape (N, n)."""
+        self._check_fitted()
+        t = np.asarray(t, dtype=float)
+        if t.ndim != 1:
+            raise ValueError(f"t must be 1-D, got shape {t.shape}")
+        d = self.theta_.shape[1]
+        if not (0 <= int(demo) < d):
+            raise ValueError(f"demo must be in 0..{d - 1}, got {demo}")
+        blocks = rbf_design(t, self.centers_, self.widths_, derivative)   # (n, N, p)
+        out = (blocks @ self.theta_[:, int(demo)]).T                       # (N, n)
+        if derivative == 0:
+            out = out + self.intercepts_[:, int(demo)]
+        return out

@@ -1,0 +1,214 @@
+"""Ranking the learned features by the regularisation path of eq. (1).
+
+For the final features (Ψ, Ψ̈ fixed) the Elastic Net of eq. (1) is solved for
+a decreasing sequence of λ1 at the fitted λ2 (Lasso transform, see
+:mod:`app.core.enet`). A feature's *entry λ1* is the largest λ1 at which its
+row of θ becomes non-zero; the rank order sorts the features by entry λ1
+(first to enter = most important).
+
+Which path
+----------
+- One output column (an LSDP of one joint, a cLSDP of one demonstration):
+  the exact piecewise-linear LARS-Lasso path, ``sklearn.linear_model.lars_path
+  (method="lasso")``; ``source = "lars_path"``.
+- Several output columns (the usual case: 7 joints for LSDP, d demos for
+  cLSDP): the *multi-task* (group) Lasso path over a log grid of λ1 from λ1_max
+  (where the first feature enters) down to half the fitted λ1, solved with
+  warm starts by ``sklearn.linear_model.lasso_path`` (multi-output coordinate
+  descent); entry points are refined between grid points by interpolating
+  the optimality measure ‖g_j(λ)‖ − λ in log λ; ``source =
+  "multitask_lasso_path"``.
+
+**The dashboard shows the multi-task path** (the ``Ranking`` stored in
+``Primitive.ranking``), because it is the path of eq. (1) itself: its group
+penalty makes a feature enter for all joints (or demonstrations) at once,
+exactly as the fit prunes it. Per-column LARS paths (METHOD-NOTES #10) rank
+per joint and their orders differ (8 of the top 10 shared); neither equals
+the order of ‖θ_k‖.
+
+To keep the path cheap, the 2N × k augmented problem is replaced by the
+equivalent k × k problem with the same XᵀX and XᵀY (see
+:func:`app.core.enet.elastic_net`, ``compress=True``); scikit-learn's alpha is
+then λ1 / (2k).
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+from sklearn.exceptions import ConvergenceWarning
+from sklearn.linear_model import lars_path, lasso_path
+from threadpoolctl import threadpool_limits
+
+__all__ = ["Ranking", "regularisation_path"]
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass
+class Ranking:
+    """Entry order of the features along the regularisation path.
+
+    Attributes
+    ----------
+    order : list of int
+        Feature indices, first to enter first.
+    entry_lambda1 : list of float
+        Entry λ1 (eq. (1) scale) of each feature, in the order of ``order``.
+    source : str
+        ``"multitask_lasso_path"`` or ``"lars_path"``.
+    lambda1_grid : ndarray, shape (L,)
+        λ1 at the path's points (decreasing).
+    x_norm : ndarray, shape (L,)
+        ‖θ(λ1)‖_21 / max ‖θ‖_21 — the usual x axis of a path plot, in [0, 1].
+    curves : ndarray, shape (k, L)
+        ‖θ_j(λ1)‖_2 per feature j (a coefficient-norm curve per feature).
+    entry_x_norm : ndarray, shape (k,)
+        x_norm at each feature's entry (per feature index, not per rank).
+    fitted_lambda1 : float
+        The λ1 the model was fitted with.
+    """
+
+    order: list[int]
+    entry_lambda1: list[float]
+    source: str
+    lambda1_grid: FloatArray
+    x_norm: FloatArray
+    curves: FloatArray
+    entry_x_norm: FloatArray
+    fitted_lambda1: float
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def rank(self) -> NDArray[np.int_]:
+        """rank[j] = position of feature j in ``order`` (0 = first)."""
+        r = np.empty(len(self.order), dtype=int)
+        r[np.asarray(self.order, dtype=int)] = np.arange(len(self.order))
+        return r
+
+    def to_dict(self) -> dict:
+        """JSON-ready dict for ``Primitive.ranking`` (plot data included)."""
+        return {
+            "order": [int(i) for i in self.order],
+            "entry_lambda1": [float(v) for v in self.entry_lambda1],
+            "source": self.source,
+            "fitted_lambda1": float(self.fitted_lambda1),
+            "lambda1_grid": [float(v) for v in self.lambda1_grid],
+            "x_norm": [float(v) for v in self.x_norm],
+            "curves": [[float(v) for v in row] for row in self.curves],
+            "entry_x_norm": [float(v) for v in self.entry_x_norm],
+        }
+
+
+def _compress(G: FloatArray, b: FloatArray) -> tuple[FloatArray, FloatArray]:
+    e, V = np.linalg.eigh(G)
+    keep = e > e.max() * 1e-13
+    e, V = e[keep], V[:, keep]
+    return np.sqrt(e)[:, None] * V.T, (V.T @ b) / np.sqrt(e)[:, None]
+
+
+def regularisation_path(
+    Psi: FloatArray,
+    Psi_dd: FloatArray,
+    Y: FloatArray,
+    *,
+    lambda1: float,
+    lambda2: float,
+    n_grid: int = 60,
+    low: float = 0.5,
+) -> Ranking:
+    """Regularisation path of eq. (1) over fixed features and the entry order.
+
+    Parameters
+    ----------
+    Psi : ndarray, shape (N, k)
+        Final features Ψ (for cLSDP the stacked Nn × p matrix).
+    Psi_dd : ndarray, shape (N, k)
+        Their second time derivatives Ψ̈ [1/s²].
+    Y : ndarray, shape (N, m) or (N,)
+        Centred targets.
+    lambda1, lambda2 : float
+        The fitted penalties (eq. (1) scale); λ2 is held fixed along the path.
+    n_grid : int
+        Points of the log λ1 grid (multi-output case).
+    low : float
+        The grid ends at ``low * lambda1``.
+
+    Returns
+    -------
+    Ranking
+    """
+    Psi = np.asarray(Psi, float)
+    Psi_dd = np.asarray(Psi_dd, float)
+    Y = np.asarray(Y, float)
+    if Y.ndim == 1:
+        Y = Y[:, None]
+    k = Psi.shape[1]
+    m = Y.shape[1]
+    with threadpool_limits(limits=1, user_api="blas"):
+        G = Psi.T @ Psi + lambda2 * (Psi_dd.T @ Psi_dd)
+        b = Psi.T @ Y
+        Xc, Yc = _compress(G, b)
+        n_rows = Xc.shape[0]
+        lam_max = float(np.max(np.linalg.norm(2.0 * b, axis=1)))
+        if m == 1:
+            alphas, _, coefs = lars_path(Xc, Yc[:, 0], method="lasso")
+            lam = 2.0 * n_rows * alphas
+            coefs = coefs[:, :, None]                       # (k, L, 1)
+            source = "lars_path"
+            norms = np.abs(coefs[:, :, 0])                  # (k, L)
+            entry = np.zeros(k)
+            for j in range(k):
+                nz = np.flatnonzero(norms[j] > 0)
+                if nz.size:
+                    # LARS knots are exact: the feature enters at the knot before
+                    # its first non-zero point
+                    entry[j] = lam[max(nz[0] - 1, 0)] if nz[0] > 0 else lam[0]
+        else:
+            lo = max(min(low * lambda1, lam_max * 0.999), lam_max * 1e-6)
+            lam = np.geomspace(lam_max, lo, n_grid)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", ConvergenceWarning)
+                _, coefs, _ = lasso_path(Xc, Yc, alphas=lam / (2.0 * n_rows),
+                                         max_iter=5000, tol=1e-8)
+            coefs = np.transpose(coefs, (1, 2, 0))          # (m, k, L) -> (k, L, m)
+            source = "multitask_lasso_path"
+            norms = np.linalg.norm(coefs, axis=2)           # (k, L)
+            entry = np.zeros(k)
+            tiny = 1e-9 * max(float(norms.max()), 1e-300)
+            for j in range(k):
+                nz = np.flatnonzero(norms[j] > tiny)
+                if nz.size == 0:
+                    continue
+                i = nz[0]
+                hi = lam[i - 1] if i > 0 else lam[0]
+                # Near its entry a row's norm grows about linearly in (λ_e − λ):
+                # extrapolate the first two non-zero points to norm 0, clipped
+                # to the bracket [lam[i], lam[i-1]].
+                if i + 1 < lam.size and norms[j, i + 1] > norms[j, i]:
+                    slope = (norms[j, i + 1] - norms[j, i]) / (lam[i] - lam[i + 1])
+                    est = lam[i] + norms[j, i] / slope
+                    entry[j] = float(np.clip(est, lam[i], hi))
+                else:
+                    entry[j] = float(lam[i])
+    order = sorted(range(k), key=lambda j: (-entry[j], -float(norms[j, -1])))
+    tot = norms.sum(axis=0)
+    x_norm = tot / max(float(tot.max()), 1e-300)
+    # x_norm at entry: interpolate along the (increasing) path
+    if lam.size > 1:
+        entry_x = np.interp(-np.log(np.maximum(entry, lam.min())), -np.log(lam), x_norm)
+    else:
+        entry_x = np.zeros(k)
+    return Ranking(
+        order=[int(j) for j in order],
+        entry_lambda1=[float(entry[j]) for j in order],
+        source=source,
+        lambda1_grid=lam,
+        x_norm=x_norm,
+        curves=norms,
+        entry_x_norm=entry_x,
+        fitted_lambda1=float(lambda1),
+    )
