@@ -4,22 +4,27 @@ For the primitive shown, the tab draws
 
 - the **regularisation path** (uPlot): one curve per surviving feature, the
   norm of its coefficient row ‖θ_k‖₂ (across joints for LSDP, across
-  demonstrations for cLSDP) along the Elastic Net path over the *final*
-  features, against log10 λ1 (large λ1 on the left, where nothing is active;
-  λ1 falls to the right, features enter one after another). A round marker on
-  the axis is where each feature enters. The title says which path it is;
-- the **ranked list** (entry order, entry λ1, centre and width per joint,
-  |θ| = ‖θ_k‖₂ of the fitted primitive);
+  demonstrations for cLSDP) along the Elastic Net path of eq. (1) over the
+  *final* features, against the normalised ‖θ‖₂₁ / max ‖θ‖₂₁ (0 on the left,
+  where λ1 is large and nothing is active; features enter one after another
+  as λ1 falls to the right). A round marker on the axis is where each feature
+  enters;
+- the **ranked list** (entry order, entry λ1, centre μ and width σ² per
+  joint, |θ| = ‖θ_k‖₂ of the fitted primitive);
 - a **feature selector**: choosing a feature highlights its curve and draws
-  its basis function(s), scaled by its coefficients, on part 1's per-joint
-  plots (``dashboard.show_basis``) — "rank by eye".
+  its basis function(s), scaled by its coefficients and offset by the
+  intercepts, on part 1's per-joint plots (``dashboard.show_basis``) — "rank
+  by eye".
 
-Which path (METHOD-NOTES #10): the entry order shown is the one stored in
-``primitive.ranking`` (``source`` names how it was computed); the curves come
-from :func:`path_data`, which uses the path stored with the ranking when
-there is one and otherwise recomputes it with :mod:`app.core.ranking` on the
-run's demonstrations. The UI does no numerics of its own beyond evaluating
-the basis functions of one feature for display.
+Which path (METHOD-NOTES #10): the **multi-task (group) Lasso path** stored in
+``Primitive.ranking`` by :func:`app.core.ranking.regularisation_path`
+(``source = "multitask_lasso_path"``; ``"lars_path"`` when there is a single
+output column). It is the path of eq. (1) itself: a feature enters for all
+joints (or demonstrations) at once, as the fit prunes it. The per-joint LARS
+orders are not shown. The plot title names the source. Primitives whose
+ranking has no stored path get a schematic plot from the entry λ1's, titled
+as such. The UI does no numerics beyond evaluating one feature's basis for
+display.
 """
 
 from __future__ import annotations
@@ -118,7 +123,7 @@ def ranked_rows(primitive: Primitive) -> list[dict[str, Any]]:
     return rows
 
 
-def _path_from_arrays(lambdas: Any, coefs: Any, primitive: Primitive, source: str) -> PathData | None:
+def _path_from_arrays(lambdas: Any, coefs: Any, primitive: Primitive | None, source: str) -> PathData | None:
     """Build :class:`PathData` from λ1 values (P,) and coefficients (P, k[, m])."""
     lam = np.asarray(lambdas, dtype=float).ravel()
     c = np.asarray(coefs, dtype=float)
@@ -177,58 +182,61 @@ def _path_from_entries(primitive: Primitive) -> PathData | None:
     )
 
 
+def _path_from_ranking(ranking: dict) -> PathData | None:
+    """The path stored by :func:`app.core.ranking.regularisation_path` (``Ranking.to_dict``)."""
+    try:
+        x = np.asarray(ranking["x_norm"], dtype=float).ravel()
+        curves = np.abs(np.asarray(ranking["curves"], dtype=float))
+        entry = np.asarray(ranking.get("entry_x_norm", []), dtype=float).ravel()
+    except (KeyError, TypeError, ValueError):
+        return None
+    if curves.ndim != 2 or curves.shape[1] != x.size or x.size < 2:
+        return None
+    k = curves.shape[0]
+    if entry.size != k:
+        entry = np.full(k, np.nan)
+    source = str(ranking.get("source", "")) or "stored path"
+    what = {"multitask_lasso_path": "multi-task Lasso path of eq. (1), λ2 fixed",
+            "lars_path": "LARS-Lasso path"}.get(source, source)
+    if np.all(np.diff(x) >= -1e-12) and np.isfinite(x).all():
+        # ‖θ‖₂₁/max grows as λ1 falls: plot against it, entry points inserted exactly
+        extra = entry[np.isfinite(entry)]
+        xs = np.unique(np.concatenate([np.maximum.accumulate(x), extra]))
+        xm = np.maximum.accumulate(x)
+        keep = np.concatenate([[True], np.diff(xm) > 0])
+        cur = np.vstack([np.interp(xs, xm[keep], c[keep]) for c in curves])
+        return PathData(x=xs, curves=cur, entry_x=entry, x_label="‖θ‖₂₁ / max ‖θ‖₂₁",
+                        description=f"Elastic Net path ({what})", reverse=False)
+    lam = ranking.get("lambda1_grid")
+    if lam is not None:
+        return _path_from_arrays(lam, curves.T, None, what)
+    return None
+
+
 def path_data(primitive: Primitive, demos: list[tuple[np.ndarray, np.ndarray]] | None = None) -> PathData | None:
     """The path to draw for ``primitive``; None when it has no features (DMP).
 
     Parameters
     ----------
     primitive : Primitive
-    demos : list of (t (M,), q (M, n)), optional
-        The run's demonstrations, used to recompute the path with
-        :mod:`app.core.ranking` when the ranking stores none.
+    demos : unused
+        Kept for callers that pass the run's demonstrations.
+
+    Notes
+    -----
+    Uses the path stored with the ranking (``x_norm``, ``curves``,
+    ``entry_x_norm`` from :class:`app.core.ranking.Ranking`); primitives
+    without one (older files, other tools) get a schematic path drawn from
+    the entry λ1's alone, and the title says so.
     """
+    del demos
     if primitive.method == "dmp" or primitive.n_features == 0:
         return None
     ranking = primitive.ranking or {}
-    source = str(ranking.get("source", "")) or "stored ranking"
-    path = ranking.get("path")
-    if isinstance(path, dict):
-        lam = path.get("lambda1", path.get("lambdas", path.get("alphas")))
-        coefs = path.get("coef_norms", path.get("norms", path.get("coefs")))
-        if lam is not None and coefs is not None:
-            got = _path_from_arrays(lam, coefs, primitive, source)
-            if got is not None:
-                return got
-    for lk, ck in (("path_lambda1", "path_norms"), ("path_lambda1", "path_coefs")):
-        if lk in ranking and ck in ranking:
-            got = _path_from_arrays(ranking[lk], ranking[ck], primitive, source)
-            if got is not None:
-                return got
-    if demos:
-        got = _recompute_path(primitive, demos)
-        if got is not None:
-            return got
+    got = _path_from_ranking(ranking) if ranking else None
+    if got is not None and got.curves.shape[0] == primitive.n_features:
+        return got
     return _path_from_entries(primitive)
-
-
-def _recompute_path(primitive: Primitive, demos: list[tuple[np.ndarray, np.ndarray]]) -> PathData | None:
-    """Recompute the path over the primitive's features with app.core.ranking."""
-    try:
-        from app.core import ranking as core_ranking  # type: ignore[attr-defined]
-    except ImportError:
-        return None
-    fn = getattr(core_ranking, "primitive_path", None)
-    if fn is None:
-        return None
-    try:
-        res = fn(primitive, demos)
-    except (ValueError, TypeError):
-        return None
-    lam = getattr(res, "lambda1", None)
-    coefs = getattr(res, "coef_norms", getattr(res, "coefs", None))
-    if lam is None or coefs is None:
-        return None
-    return _path_from_arrays(lam, coefs, primitive, str(getattr(res, "source", "recomputed")))
 
 
 def feature_basis_curves(
@@ -338,30 +346,13 @@ class RankingPanel:
         self.list_html = gui.add_html(ranked_list_html([]))
 
     # ------------------------------------------------------------------
-    def _demos_for(self, run_id: int | None) -> list[tuple[np.ndarray, np.ndarray]] | None:
-        if run_id is None:
-            return None
-        store = self.dashboard.store
-        try:
-            run = store.get_run(int(run_id))
-            out = []
-            for d in run.demo_ids:
-                demo = store.get_demonstration(int(d))
-                out.append((np.asarray(demo.t), np.asarray(demo.q)))
-            return out or None
-        except Exception:
-            return None
-
     def show(self, run_id: int | None, primitive: Primitive | None) -> None:
         """Fill the tab for ``primitive`` (None clears it)."""
         path = None
         rows: list[dict[str, Any]] = []
         if primitive is not None:
             rows = ranked_rows(primitive)
-            path = path_data(primitive, None)
-            if path is not None and path.description.startswith("entry λ1") :
-                better = path_data(primitive, self._demos_for(run_id))
-                path = better or path
+            path = path_data(primitive)
         with self._lock:
             self.primitive, self.run_id, self.path, self.rows = primitive, run_id, path, rows
             self.selected = None
@@ -379,8 +370,8 @@ class RankingPanel:
             src = _esc((primitive.ranking or {}).get("source", "–"))
             self.header.content = (
                 f"Run #{run_id} · {_esc(primitive.method)} · {len(rows)} features · "
-                f"ranking: {src}. Curves: ‖θ_k‖₂ of each feature along the path; "
-                "● = where it enters (λ1 decreasing to the right)."
+                f"ranking: {src}. Curves: ‖θ_k‖₂ of each feature along the path against "
+                f"{_esc(path.x_label)} (λ1 falls to the right); ● = where a feature enters."
             )
             self._draw(path, None)
             self.plot.visible = True
