@@ -212,6 +212,7 @@ class Player:
         period = 1.0 / self.rate_hz
         last = time.monotonic()
         next_poll = last
+        deadline = last
         was_playing = False
         while not self._stop.is_set():
             now = time.monotonic()
@@ -238,11 +239,16 @@ class Player:
                     self._poll()
                 except Exception:
                     traceback.print_exc()
-            # Sleep to the next frame; wake early on a state change.
-            remaining = period - (time.monotonic() - now)
+            # Sleep to the next frame on a fixed schedule (sleep overshoot does
+            # not accumulate); while paused, wake early on a state change.
             if playing:
-                if remaining > 0:
-                    self._stop.wait(remaining)
+                deadline += period
+                late = time.monotonic()
+                if deadline < late - period:  # fell behind: do not try to catch up
+                    deadline = late
+                if deadline > late:
+                    self._stop.wait(deadline - late)
             else:
-                self._wake.wait(max(remaining, 0.0) if draw else min(self.poll_period, 0.1))
+                self._wake.wait(period if draw else min(self.poll_period, 0.1))
                 self._wake.clear()
+                deadline = time.monotonic()
