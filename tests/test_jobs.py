@@ -143,7 +143,7 @@ class Events:
 @pytest.fixture(scope="module")
 def manager(store_path: Path) -> Iterator[JobManager]:
     with JobManager(store_path) as m:
-        assert m.wait_ready(60)
+        assert m.wait_ready(90, spares=True)
         yield m
 
 
@@ -212,7 +212,7 @@ def test_cancel_a_running_run(manager: JobManager, events: Events) -> None:
     run = manager.store.get_run(run_id)
     assert run.status == "cancelled" and "cancelled" in (run.error or "")
     assert manager.store.primitive_for_run(run_id) is None
-    assert manager.worker_pids == [pid]  # cooperative: the same worker lives on
+    assert pid in manager.worker_pids  # cooperative: the same worker lives on
     nxt = manager.train("toy", 0.0, 0.0, demo_ids(manager)[:1], {"iterations": 1})
     assert manager.wait(nxt, 30).status == "done"
 
@@ -256,7 +256,7 @@ def test_sigkill_of_the_worker_fails_the_run_and_a_new_worker_takes_over(
     assert run.status == "failed" and "killed by SIGKILL" in (run.error or "")
     nxt = manager.train("toy", 0.0, 0.0, demo_ids(manager)[:1], {"iterations": 2})
     assert manager.wait(nxt, 60).status == "done"
-    assert pid not in manager.worker_pids and len(manager.worker_pids) == 1
+    assert pid not in manager.worker_pids
 
 
 def test_a_method_that_raises_fails_the_run_with_its_message(manager: JobManager) -> None:
@@ -336,7 +336,7 @@ def test_runs_survive_a_restart_and_crashed_runs_are_marked_failed(tmp_path: Pat
         # what a server that crashed mid-run leaves behind
         crashed = s.create_run("toy", 0.0, 0.0, [d], {})
         s.update_run(crashed, status="running", progress=30)
-    with JobManager(path, warm_up=False) as m:
+    with JobManager(path, warm_up=False, spare_workers=0) as m:
         assert m.store.get_run(crashed).status == "failed"
         assert m.store.get_run(crashed).error == INTERRUPTED_RUNNING
         done = m.wait(m.train("toy", 0.0, 0.0, [d], {"iterations": 3}), 60)

@@ -11,6 +11,11 @@ Design
   dispatches queued runs FIFO to idle workers, writes every state change to
   the store (the parent is the store's only writer for runs) and then calls
   the subscribers.
+- ``spare_workers`` more warm processes wait idle (started once the first
+  worker is warm), so after a worker is killed (a cancel that did not stop in
+  time, SIGKILL, out of memory) the next run starts at once instead of
+  waiting seconds for a new interpreter; at most ``n_workers`` runs train at
+  the same time.
 - Cancel is cooperative first (the fit callback returns False); a worker that
   has not answered within ``cancel_grace`` seconds is killed, the run marked
   cancelled and a fresh worker started.
@@ -113,7 +118,10 @@ class JobManager:
         The session store file (the manager opens its own connection) or an
         open :class:`Store` to share.
     n_workers : int
-        Number of worker processes (each runs one job at a time).
+        Number of runs trained at the same time (one per worker process).
+    spare_workers : int
+        Extra warm worker processes kept idle so a killed worker is replaced
+        at once (0 to save memory).
     cancel_grace : float
         Seconds a worker gets to stop cooperatively before it is killed.
     threads : int or None
@@ -135,6 +143,7 @@ class JobManager:
         store_path: str | Path | Store,
         *,
         n_workers: int = 1,
+        spare_workers: int = 1,
         cancel_grace: float = 0.6,
         threads: int | None = None,
         warm_up: bool = True,
@@ -150,6 +159,7 @@ class JobManager:
             self._own_store = True
         self.store_path = self._store.path
         self.n_workers = int(n_workers)
+        self.spare_workers = max(0, int(spare_workers))
         self.cancel_grace = float(cancel_grace)
         if threads is None:
             threads = max(1, ((os.cpu_count() or 2) - 1) // self.n_workers)
@@ -162,7 +172,7 @@ class JobManager:
         self._wake_r, self._wake_w = self._ctx.Pipe(duplex=False)
         self._pending: collections.deque[_Job] = collections.deque()
         self._jobs: dict[int, _Job] = {}  # pending or running
-        self._workers: list[_Worker | None] = [None] * self.n_workers
+        self._workers: list[_Worker | None] = [None] * (self.n_workers + self.spare_workers)
         self._startup_failures = 0
         self._finished = threading.Condition(self._lock)
         self._ready = threading.Condition(self._lock)
@@ -172,7 +182,8 @@ class JobManager:
         if recover:
             for run_id in self._store.fail_interrupted_runs():
                 log.warning("run %d was left unfinished by a previous server: marked failed", run_id)
-        for i in range(self.n_workers):
+        self._preload = self._preload_modules()
+        for i in range(self.n_workers):  # spares follow once one worker is warm
             self._spawn(i)
         self._thread = threading.Thread(target=self._loop, name="lsdp-jobs", daemon=True)
         self._thread.start()
@@ -262,12 +273,17 @@ class JobManager:
                     return run
                 self._finished.wait(0.5 if remaining is None else min(0.5, remaining))
 
-    def wait_ready(self, timeout: float | None = None) -> bool:
-        """Block until every worker is warm and idle; True if they are."""
+    def wait_ready(self, timeout: float | None = None, *, spares: bool = False) -> bool:
+        """Block until ``n_workers`` workers (plus the spares) are warm and idle.
+
+        Returns True when they are, False after ``timeout`` seconds.
+        """
         deadline = None if timeout is None else time.monotonic() + timeout
+        wanted = self.n_workers + (self.spare_workers if spares else 0)
         with self._ready:
             while True:
-                if all(w is not None and w.state == "idle" for w in self._workers):
+                idle = sum(1 for w in self._workers if w is not None and w.state == "idle")
+                if idle >= wanted:
                     return True
                 remaining = None if deadline is None else deadline - time.monotonic()
                 if remaining is not None and remaining <= 0:
@@ -336,6 +352,13 @@ class JobManager:
         except OSError:  # pragma: no cover - closing
             pass
 
+    @staticmethod
+    def _preload_modules() -> list[str]:
+        """Modules of the registered methods, imported by workers while warming up."""
+        from app.jobs.spec import registered_methods
+
+        return sorted({path.partition(":")[0] for path in registered_methods().values()})
+
     def _spawn(self, index: int) -> _Worker:
         from app.jobs.worker import worker_main
 
@@ -345,7 +368,8 @@ class JobManager:
         proc = self._ctx.Process(
             target=worker_main,
             args=(task_r, event_w, cancel),
-            kwargs={"threads": self._threads, "warm_up": self._warm_up},
+            kwargs={"threads": self._threads, "warm_up": self._warm_up,
+                    "preload": self._preload},
             name=f"lsdp-worker-{index}",
             daemon=True,
         )
@@ -510,6 +534,10 @@ class JobManager:
             w.startup_seconds = time.perf_counter() - w.spawned
             self.startup_times.append(w.startup_seconds)
             self._startup_failures = 0
+            if not self._stopping:
+                for i, other in enumerate(self._workers):
+                    if other is None:  # the spares start once one worker is warm
+                        self._spawn(i)
             with self._ready:
                 self._ready.notify_all()
             return
@@ -588,7 +616,7 @@ class JobManager:
         if was_starting:
             self._startup_failures += 1
             log.error("worker %s could not start: %s", w.pid, reason)
-        if self._startup_failures >= 3 * self.n_workers:
+        if self._startup_failures >= 3 * len(self._workers):
             # Do not spin: fail what waits; the next submit tries again.
             while self._pending:
                 job = self._pending.popleft()
@@ -609,7 +637,8 @@ class JobManager:
     def _dispatch(self) -> None:
         while self._pending:
             idle = [w for w in self._workers if w is not None and w.state == "idle"]
-            if not idle:
+            busy = sum(1 for w in self._workers if w is not None and w.state == "busy")
+            if not idle or busy >= self.n_workers:
                 return
             w = idle[0]
             with self._lock:

@@ -27,7 +27,7 @@ from typing import Any
 _T0 = time.perf_counter()
 
 
-def _warm_up() -> None:
+def _warm_up(preload: tuple[str, ...] | list[str] = ()) -> None:
     """Import the numerics and run the cheap closed-form fits once.
 
     LSDP itself is not fitted here (its cost depends on the data); importing
@@ -40,7 +40,8 @@ def _warm_up() -> None:
 
     for module in ("scipy.optimize", "scipy.linalg", "sklearn.linear_model", "app.core",
                    "app.core.primitive", "app.core.basis", "app.core.enet", "app.core.lsdp",
-                   "app.core.baselines", "app.core.metrics", "app.core.ranking"):
+                   "app.core.baselines", "app.core.metrics", "app.core.ranking",
+                   *preload):
         try:
             importlib.import_module(module)
         except Exception:  # noqa: BLE001 - best effort: a module may not exist yet
@@ -123,6 +124,7 @@ def worker_main(
     nice: int = 5,
     progress_interval: float = 0.05,
     warm_up: bool = True,
+    preload: tuple[str, ...] | list[str] = (),
 ) -> None:
     """Entry point of a worker process (the spawn target).
 
@@ -142,6 +144,8 @@ def worker_main(
         Minimum seconds between progress messages.
     warm_up : bool
         Import the numerics and run a tiny fit before reporting ready.
+    preload : sequence of str
+        Further modules to import while warming up (those of registered methods).
     """
     if threads is not None:
         for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -154,7 +158,7 @@ def worker_main(
     t_warm = time.perf_counter()
     if warm_up:
         try:
-            _warm_up()
+            _warm_up(preload)
         except Exception:  # noqa: BLE001 - a missing core shows up in the jobs instead
             pass
     if threads is not None:
