@@ -370,3 +370,44 @@ def test_long_upload_gets_a_segmentation_preview_to_accept(tmp_path: Path) -> No
         assert not panel.seg_accept.disabled
         ids = panel.accept()
         assert len(ids) == 8 and ds.dash.current_demo_id() == ids[0]
+
+
+def test_player_clock_loop_speed_and_pause_without_jumps() -> None:
+    from app.ui.playback import Player
+
+    seen: list[float] = []
+    states: list[bool] = []
+    player = Player(seen.append, on_state=states.append, rate_hz=60.0)
+    with pytest.raises(ValueError):
+        player.speed = 3.0
+    with pytest.raises(ValueError):
+        Player(seen.append, rate_hz=500.0)
+    player.set_duration(0.3)
+    player.start()
+    try:
+        player.speed = 2.0
+        player.loop = True
+        player.play()
+        time.sleep(0.5)  # 1 s of clip time at 2x: wrapped around at least once
+        assert player.playing and any(b < a for a, b in zip(seen, seen[1:]))
+        assert all(0.0 <= x <= 0.3 for x in seen)
+        player.pause()
+        player.set_duration(10.0, rewind=True)
+        player.speed = 1.0
+        paused_at = player.time
+        time.sleep(1.0)
+        assert player.time == paused_at  # the clock stands still while paused
+        player.play()
+        time.sleep(0.1)
+        player.pause()
+        assert 0 < player.time - paused_at < 0.6  # no jump by the 1 s paused interval
+        player.set_duration(0.3)
+        player.speed = 2.0
+        player.play()
+        player.loop = False
+        assert wait_for(lambda: not player.playing, 3)
+        assert player.time == pytest.approx(0.3)
+        assert states[:2] == [True, False] and states[-1] is False
+    finally:
+        player.stop()
+    assert not player.alive
