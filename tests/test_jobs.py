@@ -73,7 +73,13 @@ def failing_fit(spec: JobSpec, callback: Any) -> Primitive:
     raise RuntimeError("boom: the fit diverged at iteration 1")
 
 
-METHODS = {"toy": toy_fit, "stubborn": stubborn_fit, "failing": failing_fit}
+def hog_fit(spec: JobSpec, callback: Any) -> Primitive:
+    """Allocates ``options["bytes"]`` bytes (more than the worker's memory limit)."""
+    block = np.ones(int(spec.options["bytes"]) // 8)
+    raise AssertionError(f"allocated {block.nbytes} bytes")
+
+
+METHODS = {"toy": toy_fit, "stubborn": stubborn_fit, "failing": failing_fit, "hog": hog_fit}
 
 
 # --------------------------------------------------------------------------- fixtures
@@ -229,6 +235,7 @@ def test_cancel_a_queued_run(manager: JobManager, events: Events) -> None:
 
 
 def test_cancel_kills_a_worker_that_does_not_listen(manager: JobManager, events: Events) -> None:
+    assert manager.wait_ready(90, spares=True)
     run_id = manager.train("stubborn", 0.0, 0.0, demo_ids(manager)[:1], {})
     events.wait_for(run_id, "started")
     old_pid = manager.worker_pid(run_id)
@@ -244,6 +251,7 @@ def test_cancel_kills_a_worker_that_does_not_listen(manager: JobManager, events:
 def test_sigkill_of_the_worker_fails_the_run_and_a_new_worker_takes_over(
     manager: JobManager, events: Events
 ) -> None:
+    assert manager.wait_ready(90, spares=True)
     run_id = manager.train("toy", 0.0, 0.0, demo_ids(manager)[:1],
                            {"iterations": 1000, "sleep": 0.05})
     events.wait_for(run_id, "progress")
@@ -336,11 +344,15 @@ def test_runs_survive_a_restart_and_crashed_runs_are_marked_failed(tmp_path: Pat
         # what a server that crashed mid-run leaves behind
         crashed = s.create_run("toy", 0.0, 0.0, [d], {})
         s.update_run(crashed, status="running", progress=30)
-    with JobManager(path, warm_up=False, spare_workers=0) as m:
+    with JobManager(path, warm_up=False, spare_workers=0, memory_limit=1 << 30) as m:
         assert m.store.get_run(crashed).status == "failed"
         assert m.store.get_run(crashed).error == INTERRUPTED_RUNNING
         done = m.wait(m.train("toy", 0.0, 0.0, [d], {"iterations": 3}), 60)
         assert done.status == "done"
+        # beyond the worker's memory limit: MemoryError, the worker lives on
+        hog = m.wait(m.train("hog", 0.0, 0.0, [d], {"bytes": 2 << 30}), 60)
+        assert hog.status == "failed" and hog.error.startswith("MemoryError"), hog.error
+        assert m.wait(m.train("toy", 0.0, 0.0, [d], {}), 60).status == "done"
         long = m.train("toy", 0.0, 0.0, [d], {"iterations": 1000, "sleep": 0.05})
         queued = m.train("toy", 0.0, 0.0, [d], {})
         deadline = time.monotonic() + 30

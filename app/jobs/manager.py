@@ -129,6 +129,10 @@ class JobManager:
         divided among the workers, so the dashboard keeps a core.
     warm_up : bool
         Let workers run a tiny fit on start (faster first job).
+    memory_limit : int or None
+        Address-space limit per worker in bytes (``RLIMIT_AS``): a fit that
+        needs more fails with ``MemoryError`` instead of inviting the kernel's
+        OOM killer. None: no limit.
     recover : bool
         Mark runs a previous server left running / queued as failed.
 
@@ -148,6 +152,7 @@ class JobManager:
         threads: int | None = None,
         warm_up: bool = True,
         recover: bool = True,
+        memory_limit: int | None = None,
     ) -> None:
         if n_workers < 1:
             raise ValueError(f"n_workers must be >= 1, got {n_workers}")
@@ -165,6 +170,7 @@ class JobManager:
             threads = max(1, ((os.cpu_count() or 2) - 1) // self.n_workers)
         self._threads = threads
         self._warm_up = warm_up
+        self._memory_limit = memory_limit
         self._ctx = mp.get_context("spawn")
         self._lock = threading.RLock()
         self._subscribers: list[Subscriber] = []
@@ -369,7 +375,7 @@ class JobManager:
             target=worker_main,
             args=(task_r, event_w, cancel),
             kwargs={"threads": self._threads, "warm_up": self._warm_up,
-                    "preload": self._preload},
+                    "preload": self._preload, "memory_limit": self._memory_limit},
             name=f"lsdp-worker-{index}",
             daemon=True,
         )
@@ -615,6 +621,9 @@ class JobManager:
             return
         if was_starting:
             self._startup_failures += 1
+            if w.process.exitcode == 1:
+                reason += (" while starting; see its traceback on stderr (a script that starts "
+                           "a JobManager needs an `if __name__ == '__main__':` guard)")
             log.error("worker %s could not start: %s", w.pid, reason)
         if self._startup_failures >= 3 * len(self._workers):
             # Do not spin: fail what waits; the next submit tries again.

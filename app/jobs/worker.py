@@ -125,6 +125,7 @@ def worker_main(
     progress_interval: float = 0.05,
     warm_up: bool = True,
     preload: tuple[str, ...] | list[str] = (),
+    memory_limit: int | None = None,
 ) -> None:
     """Entry point of a worker process (the spawn target).
 
@@ -146,6 +147,8 @@ def worker_main(
         Import the numerics and run a tiny fit before reporting ready.
     preload : sequence of str
         Further modules to import while warming up (those of registered methods).
+    memory_limit : int or None
+        ``RLIMIT_AS`` in bytes, set after warming up (None: unchanged).
     """
     if threads is not None:
         for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -168,6 +171,12 @@ def worker_main(
             threadpool_limits(limits=threads)
         except Exception:  # noqa: BLE001 - best effort
             pass
+    if memory_limit is not None:
+        import resource
+
+        soft, hard = resource.getrlimit(resource.RLIMIT_AS)
+        limit = int(memory_limit) if hard == resource.RLIM_INFINITY else min(int(memory_limit), hard)
+        resource.setrlimit(resource.RLIMIT_AS, (limit, hard))
     now = time.perf_counter()
     try:
         _send(events, {"kind": "ready", "pid": os.getpid(),
