@@ -57,6 +57,21 @@ def _warm_up(preload: tuple[str, ...] | list[str] = ()) -> None:
             pass
 
 
+def _watch_parent(interval: float = 0.5) -> None:
+    """Exit when the parent process has gone (a crashed server leaves no orphan fits)."""
+    import threading
+
+    parent = os.getppid()
+
+    def watch() -> None:
+        while True:
+            time.sleep(interval)
+            if os.getppid() != parent:
+                os._exit(3)
+
+    threading.Thread(target=watch, name="lsdp-worker-watchdog", daemon=True).start()
+
+
 def _send(conn: Any, msg: dict[str, Any]) -> None:
     conn.send(msg)
 
@@ -150,6 +165,7 @@ def worker_main(
     memory_limit : int or None
         ``RLIMIT_AS`` in bytes, set after warming up (None: unchanged).
     """
+    _watch_parent()
     if threads is not None:
         for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
             os.environ[var] = str(threads)
