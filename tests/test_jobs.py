@@ -367,3 +367,28 @@ def test_runs_survive_a_restart_and_crashed_runs_are_marked_failed(tmp_path: Pat
         assert after[long].status == "cancelled" and "shut down" in (after[long].error or "")
         assert after[queued].status == "cancelled"
         assert [r_.id for r_ in before] == list(after)
+
+
+FAST_LSDP = {"n_init": 10, "max_iter": 2, "beta_max_iter": 5}
+
+
+def test_lsdp_and_clsdp_train_in_the_worker_with_warm_refit(manager: JobManager,
+                                                            events: Events) -> None:
+    d = demo_ids(manager)
+    run = manager.wait(manager.train("lsdp", 0.3, 3e-6, d[:1], dict(FAST_LSDP)), 60)
+    assert run.status == "done", run.error
+    assert run.history and {"iteration", "cost", "residual", "n_features"} <= set(run.history[0])
+    prim = manager.store.primitive_for_run(run.id)
+    assert prim.method == "lsdp" and prim.lambda1 == 0.3
+    assert prim.demonstrations[0]["demo_id"] == d[0]
+    progress = [e for e in events.drain() if e["run_id"] == run.id and e["kind"] == "progress"]
+    assert all(0 <= e["progress"] <= 100 for e in progress)
+    warm = manager.wait(manager.train("lsdp", 0.4, 3e-6, d[:1],
+                                      {**FAST_LSDP, "warm_start_run": run.id}), 60)
+    assert warm.status == "done", warm.error
+    assert warm.timings["warm_start_run"] == run.id
+    coupled = manager.wait(manager.train("clsdp", 0.3, 3e-6, d, dict(FAST_LSDP)), 60)
+    assert coupled.status == "done", coupled.error
+    cprim = manager.store.primitive_for_run(coupled.id)
+    assert cprim.method == "clsdp" and cprim.n_demos == 2
+    assert [p["demo_id"] for p in cprim.demonstrations] == d
