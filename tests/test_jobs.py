@@ -168,6 +168,17 @@ def demo_ids(manager: JobManager) -> list[int]:
 # --------------------------------------------------------------------------- tests
 
 
+def test_the_spawn_target_imports_without_side_effects() -> None:
+    import subprocess
+    import sys
+
+    code = ("import sys, app.jobs.worker, app.jobs.spec\n"
+            "assert 'numpy' not in sys.modules and 'sqlite3' not in sys.modules, 'heavy import'\n"
+            "import threading; assert threading.active_count() == 1\n")
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=60,
+                   cwd=Path(__file__).resolve().parents[1])
+
+
 def test_a_run_completes_and_its_primitive_is_stored(manager: JobManager, events: Events) -> None:
     d = demo_ids(manager)
     run_id = manager.train("toy", 0.0, 1e-6, d[:1], {"iterations": 4})

@@ -215,6 +215,26 @@ def test_data_version_is_bumped_by_every_write_and_seen_by_other_connections(
         assert len(b.list_demonstrations()) == 1
 
 
+def test_writes_from_another_process_are_seen(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    path = tmp_path / "s.sqlite"
+    with Store(path) as s:
+        r = s.add_recording(make_recording(n=20))
+        v0 = s.data_version
+        code = (
+            "import sys; from app.store import Store\n"
+            "with Store(sys.argv[1]) as s:\n"
+            "    s.add_demonstrations(int(sys.argv[2]), [(0, 10)]); s.rename_recording(int(sys.argv[2]), 'other')\n"
+        )
+        subprocess.run([sys.executable, "-c", code, str(path), str(r)], check=True,
+                       cwd=Path(__file__).resolve().parents[1], timeout=60)
+        assert s.data_version == v0 + 2
+        assert s.list_recordings()[0].name == "other"
+        assert len(s.list_demonstrations(r)) == 1
+
+
 def test_read_only_store_reads_and_refuses_writes(tmp_path: Path) -> None:
     path = tmp_path / "s.sqlite"
     with Store(path) as s:

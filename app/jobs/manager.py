@@ -107,6 +107,7 @@ class _Job:
     spec_seconds: float = 0.0
     warm_start_run: int | None = None
     notes: list[str] = field(default_factory=list)
+    last_write: float = 0.0  # perf_counter of the last progress write to the store
 
 
 class JobManager:
@@ -166,6 +167,8 @@ class JobManager:
         self.n_workers = int(n_workers)
         self.spare_workers = max(0, int(spare_workers))
         self.cancel_grace = float(cancel_grace)
+        #: Minimum seconds between progress writes to the store (events are not throttled).
+        self.progress_write_interval = 0.25
         if threads is None:
             threads = max(1, ((os.cpu_count() or 2) - 1) // self.n_workers)
         self._threads = threads
@@ -557,7 +560,11 @@ class JobManager:
             info = msg.get("info", {})
             job.history.append(info)
             progress = info.get("progress")
-            self._safe_update(run_id, progress=progress, history=job.history)
+            now = time.perf_counter()
+            if now - job.last_write >= self.progress_write_interval:
+                # the store (and data_version) at a few Hz; subscribers get every event
+                job.last_write = now
+                self._safe_update(run_id, progress=progress, history=job.history)
             self._emit(run_id, "progress", **self._info_fields(info), status="running",
                        message=self._live_line(info))
             return
