@@ -72,7 +72,7 @@ def test_playback_play_pause_seek_step(tmp_path: Path) -> None:
         assert wait_for(lambda: dash.time_slider.value > 0.1, 5)
         # no loop: it stops at the end and the button reads Play again
         assert wait_for(lambda: not player.playing, 5)
-        assert dash.play_button.label == "Play"
+        assert wait_for(lambda: dash.play_button.label == "Play", 2)
         assert player.time == pytest.approx(player.duration)
         player.seek(0.5)
         player.step(1)
@@ -136,7 +136,7 @@ def test_upload_limit_is_configurable(tmp_path: Path) -> None:
         content = csv_bytes(t, q, ds.robot.joint_names)
         assert len(content) > 10_000
         assert ds.dash.recordings.handle_upload("serve.csv", content) is None
-        assert "limit of 0 MB" in ds.dash.messages[-1][1] or "limit" in ds.dash.messages[-1][1]
+        assert "upload limit of 10 kB" in ds.dash.messages[-1][1]
 
 
 def test_segmentation_preview_accept_rename_delete(tmp_path: Path) -> None:
@@ -411,3 +411,27 @@ def test_player_clock_loop_speed_and_pause_without_jumps() -> None:
     finally:
         player.stop()
     assert not player.alive
+
+
+def test_oversized_upload_is_refused_when_it_starts(tmp_path: Path) -> None:
+    """viser's start-of-transfer message carries the size: the guard drops
+    the transfer before its bytes are buffered."""
+    from viser import _messages
+
+    with make_dashboard(tmp_path / "s.sqlite", upload_limit_mb=1.0) as ds:
+        panel = ds.dash.recordings
+        gui = ds.server.gui
+        assert panel.early_guard is not None
+        uuid = panel.upload._impl.uuid
+        n = len(ds.store.list_recordings())
+        for size, refused in ((2_000_000, True), (10_000, False)):
+            msg = _messages.FileTransferStartUpload(
+                source_component_uuid=uuid, transfer_uuid=f"t{size}", filename="big.csv",
+                mime_type="text/csv", part_count=max(1, size // 524288), size_bytes=size,
+            )
+            gui._handle_file_transfer_start(0, msg)  # viser's own handler, then ours
+            panel.early_guard(0, msg)
+            assert (f"t{size}" not in gui._current_file_upload_states) == refused
+        title, body, color = ds.dash.messages[-1]
+        assert title == "Upload refused" and "big.csv" in body and "2 MB" in body and "limit of 1 MB" in body
+        assert len(ds.store.list_recordings()) == n

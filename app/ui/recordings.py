@@ -32,6 +32,16 @@ DEFAULT_D = 5
 DEFAULT_WINDOW = 1.0
 
 
+def format_size(n_bytes: int | float) -> str:
+    """``51.2 MB`` / ``40.1 kB`` / ``12 bytes`` (decimal units)."""
+    n = float(n_bytes)
+    if n >= 1e6:
+        return f"{n / 1e6:.3g} MB"
+    if n >= 1e3:
+        return f"{n / 1e3:.3g} kB"
+    return f"{int(n)} bytes"
+
+
 class UploadError(ValueError):
     """An uploaded file that is refused; the message says what is wrong."""
 
@@ -76,8 +86,7 @@ def parse_upload(name: str, content: bytes, robot: Any, *, limit_bytes: int) -> 
     size = len(content)
     if size > limit_bytes:
         raise UploadError(
-            f"{label}: {size / 1e6:.1f} MB is larger than the upload limit of "
-            f"{limit_bytes / 1e6:.0f} MB"
+            f"{label}: {format_size(size)} is larger than the upload limit of {format_size(limit_bytes)}"
         )
     if size == 0:
         raise UploadError(f"{label}: the file is empty")
@@ -124,6 +133,49 @@ def segment_windows(rec: Any, d: int, window: float) -> list[tuple[int, int]]:
     return [(int(x.start), int(x.stop)) for x in demos]
 
 
+def install_upload_guard(server: Any, button: Any, refuse: Any) -> Any:
+    """Refuse an over-large upload as soon as it starts.
+
+    viser buffers an upload whole in memory before ``on_upload`` fires, with
+    no size limit. This handler runs after viser's own for the start message
+    (it knows the declared size): when ``refuse(client_id, filename, size)``
+    returns True it drops viser's buffer for that transfer, so the parts that
+    follow are discarded, and acknowledges the transfer so the browser's
+    progress spinner ends. The size is checked again on arrival
+    (:func:`parse_upload`), so this is an optimisation, never the only check.
+
+    Returns
+    -------
+    callable or None
+        The registered handler (None if viser's internals differ).
+    """
+    try:
+        from viser import _messages
+
+        gui = server.gui
+        states = gui._current_file_upload_states
+        ws = gui._websock_interface
+        uuid = button._impl.uuid
+    except AttributeError:
+        return None
+
+    def _on_start(client_id: int, message: Any) -> None:
+        if message.source_component_uuid != uuid:
+            return
+        if not refuse(client_id, message.filename, int(message.size_bytes)):
+            return
+        states.pop(message.transfer_uuid, None)
+        ws.queue_message(
+            _messages.FileTransferPartAck(
+                source_component_uuid=uuid, transfer_uuid=message.transfer_uuid,
+                transferred_bytes=int(message.size_bytes), total_bytes=int(message.size_bytes),
+            )
+        )
+
+    ws.register_handler(_messages.FileTransferStartUpload, _on_start)
+    return _on_start
+
+
 def _set_options(dropdown: Any, options: tuple[str, ...]) -> None:
     """Assign dropdown options only when they changed (no message churn)."""
     if tuple(dropdown.options) != options:
@@ -150,8 +202,8 @@ class RecordingsPanel:
         )
         self.info = gui.add_markdown("")
         self.upload = gui.add_upload_button(
-            "Upload recording", icon=None, hint="SL text dump, CSV or NPZ (max "
-            f"{dash.upload_limit_bytes / 1e6:.0f} MB)",
+            "Upload recording", icon=None,
+            hint=f"SL text dump, CSV or NPZ (at most {format_size(dash.upload_limit_bytes)})",
         )
         with gui.add_folder("Segmentation", expand_by_default=True):
             self.seg_d = gui.add_number("Demonstrations d", DEFAULT_D, min=1, max=100, step=1)
@@ -182,6 +234,7 @@ class RecordingsPanel:
         self.demo.on_update(self._on_demo)
         self.train_set.on_update(lambda e: e.client is not None and self.dash._fire_selection())
         self.upload.on_upload(self._on_upload)
+        self.early_guard = install_upload_guard(dash.server, self.upload, self._refuse_early)
         self.seg_d.on_update(self._on_seg_param)
         self.seg_window.on_update(self._on_seg_param)
         self.seg_preview.on_click(lambda e: self._safe(self.preview, e.client))
@@ -272,6 +325,23 @@ class RecordingsPanel:
                 self.dash.select(self.dash.selected_recording_id(), did)
 
     # --- upload ---------------------------------------------------------------
+    def _refuse_early(self, client_id: int, filename: str, size: int) -> bool:
+        """Size check when an upload starts (before its bytes arrive).
+
+        Returns True when the upload is refused (and says so to its client).
+        """
+        if size <= self.dash.upload_limit_bytes:
+            return False
+        client = self.dash.server.get_clients().get(client_id)
+        label = Path(filename or "upload").name or "upload"
+        self.dash.notify(
+            "Upload refused",
+            f"{label}: {format_size(size)} is larger than the upload limit of "
+            f"{format_size(self.dash.upload_limit_bytes)}",
+            color="red", client=client,
+        )
+        return True
+
     def _on_upload(self, event: Any) -> None:
         f = self.upload.value
         self.handle_upload(f.name, f.content, client=event.client)

@@ -447,7 +447,8 @@ class Dashboard:
         self._install(clip, (acc_demo, acc_prim), rewind=rewind)
 
     def _install(self, clip: Clip, acc: tuple[Any, Any] | None, *, rewind: bool) -> None:
-        self._clip = clip
+        """Show a new clip: static scene content and plots first, then swap
+        it in for the player (so an installed clip is fully shown)."""
         self.scene.set_traces(clip.path, clip.ghost_path)
         self.scene.set_balls(clip.balls)
         self.scene.show_ghost(clip.q_ghost is not None)
@@ -457,6 +458,7 @@ class Dashboard:
         self.time_slider.max = max(round(duration, 2), 0.01)
         self.player.set_duration(duration, rewind=rewind)
         self.status.content = f"{_md(clip.label)} · {duration:.2f} s"
+        self._clip = clip
         self.player.request_render()
 
     def _update_all_traces(self) -> None:
