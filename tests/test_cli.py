@@ -253,20 +253,35 @@ def test_export_bad_model_files(tmp_path: Path, capsys: pytest.CaptureFixture[st
 # --------------------------------------------------------------------------- compare
 
 
-def test_compare_on_real_serves(serves: list[tuple[np.ndarray, np.ndarray]], tmp_path: Path) -> None:
+def test_compare_on_real_serves(serves_dir: Path, tmp_path: Path) -> None:
+    """``lsdp compare`` on the five benchmark serves (the baselines and the frontier: seconds)."""
+    files = [str(serves_dir / f"robot_{i}.txt") for i in (14, 15, 16, 17, 18)]
+    res = run("compare", *files, "--json", "--methods", "dmp,ridge,frontier", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    rows = json.loads(res.stdout)
+    assert [r["method"] for r in rows] == ["dmp", "ridge", "frontier"]
+    assert all(r["n_demos"] == 5 for r in rows)
+    assert rows[0]["parameters"].endswith("× 7")
+    assert "assumed a sample rate of 500 Hz" in res.stderr  # the dumps' degenerate time stamps, said once a file
+    assert res.stderr.count("lsdp: warning:") == 5 and "Traceback" not in res.stderr
+    table = run_here("compare", files[0], "--methods", "dmp,ridge", cwd=tmp_path)
+    assert table.returncode == 0, table.stderr
+    assert "DMP" in table.stdout and "res. norm" in table.stdout
+
+
+@pytest.mark.skipif(not os.environ.get("LSDP_FULL_CLI_TESTS"),
+                    reason="all-method compare fits LSDP and cLSDP (minutes on 2 cores); set LSDP_FULL_CLI_TESTS=1")
+def test_compare_all_methods(serves: list[tuple[np.ndarray, np.ndarray]], tmp_path: Path) -> None:
     files = []
     for i, (t, q) in enumerate(serves[:2]):  # 100 Hz copies keep the fits short
         demo = Demonstration(t=t[::5], q=q[::5], joint_names=tuple(f"q{k + 1}" for k in range(7)),
                              start=0, stop=500, source=f"serve{i}")
         files.append(str(write_npz(tmp_path / f"serve{i}.npz", demo)))
-    res = run("compare", *files, "--json", "--max-iter", "2", cwd=tmp_path, timeout=300)
+    res = run("compare", *files, "--json", "--max-iter", "2", cwd=tmp_path, timeout=900)
     assert res.returncode == 0, res.stderr
     rows = json.loads(res.stdout)
     assert [r["method"] for r in rows] == ["lsdp", "clsdp", "dmp", "ridge", "frontier"]
     assert all(r["n_demos"] == 2 for r in rows)
-    res = run_here("compare", files[0], "--methods", "dmp,ridge", cwd=tmp_path)
-    assert res.returncode == 0, res.stderr
-    assert "DMP" in res.stdout and "res. norm" in res.stdout
 
 
 # --------------------------------------------------------------------------- bad files
