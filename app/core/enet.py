@@ -168,72 +168,124 @@ def _block_update(G: FloatArray, grad: FloatArray, theta: FloatArray, j: int,
     return -gj * (1.0 - lambda1 * w[j] / gn) / (2.0 * G[j, j])
 
 
+def newton_active(G: FloatArray, b: FloatArray, theta: FloatArray, lambda1: float,
+                  w: FloatArray, *, tol: float = 1e-10, max_steps: int = 20
+                  ) -> tuple[FloatArray, int, bool]:
+    """Damped Newton on the non-zero rows of θ for eq. (1) (smooth there).
+
+    Rows whose norm collapses (below 1e-10 of the largest) are set to zero.
+    Returns ``(theta, steps, converged)``; zero rows are left untouched, so
+    this is exact only together with the checks of :func:`_newton_polish`.
+    """
+    theta = theta.copy()
+    m = theta.shape[1]
+    eye = np.eye(m)
+    steps = 0
+    act = np.flatnonzero(np.any(theta != 0, axis=1))
+    Ga = G[np.ix_(act, act)]
+    ba = b[act]
+    wa = w[act]
+    Ta = theta[act]
+    kron = np.kron(2.0 * Ga, eye)
+    idx = np.arange(act.size * m).reshape(act.size, m)
+
+    def fval(T: FloatArray) -> float:
+        return float(np.sum(T * (Ga @ T - 2.0 * ba)) + lambda1 * np.sum(wa * np.linalg.norm(T, axis=1)))
+
+    converged = act.size == 0
+    f0 = fval(Ta) if act.size else 0.0
+    gscale = max(float(np.max(np.abs(ba))) if act.size else 0.0, lambda1, 1e-300)
+    while steps < max_steps and act.size:
+        na = np.linalg.norm(Ta, axis=1)
+        U = Ta / na[:, None]
+        g = 2.0 * (Ga @ Ta - ba) + lambda1 * wa[:, None] * U
+        if float(np.max(np.abs(g))) <= tol * gscale:
+            converged = True
+            break
+        steps += 1
+        H = kron.copy()
+        H[idx[:, :, None], idx[:, None, :]] += (lambda1 * wa / na)[:, None, None] * (
+            eye[None] - U[:, :, None] * U[:, None, :])
+        try:
+            step = np.linalg.solve(H, g.ravel()).reshape(Ta.shape)
+        except np.linalg.LinAlgError:
+            step = np.linalg.lstsq(H, g.ravel(), rcond=None)[0].reshape(Ta.shape)
+        a = 1.0
+        slack = 1e-13 * max(abs(f0), 1.0)
+        while True:
+            trial = Ta - a * step
+            f1 = fval(trial)
+            if f1 <= f0 + slack or a < 1e-6:
+                break
+            a *= 0.25
+        if f1 > f0 + slack:
+            converged = True  # no progress possible: at the optimum to roundoff
+            break
+        Ta, f0 = trial, f1
+        nn = np.linalg.norm(Ta, axis=1)
+        dead = nn <= 1e-10 * max(float(nn.max()), 1e-300)
+        if np.any(dead):  # a row collapsed: drop it and restart on the rest
+            Ta[dead] = 0.0
+            keep = ~dead
+            act, Ta, wa = act[keep], Ta[keep], wa[keep]
+            Ga = G[np.ix_(act, act)]
+            ba = b[act]
+            kron = np.kron(2.0 * Ga, eye)
+            idx = np.arange(act.size * m).reshape(act.size, m)
+            f0 = fval(Ta)
+        if a * float(np.max(np.abs(step))) <= tol * max(float(np.max(np.abs(Ta))) if Ta.size else 0.0, 1e-300):
+            converged = True
+            break
+    theta[:] = 0.0
+    if act.size:
+        theta[act] = Ta
+    return theta, steps, converged
+
+
 def _newton_polish(G: FloatArray, b: FloatArray, yy: float, theta: FloatArray,
                    lambda1: float, w: FloatArray, *, tol: float, max_steps: int
                    ) -> tuple[FloatArray, int]:
-    """Active-set Newton on the smooth restriction of eq. (1) to non-zero rows.
+    """Exact solution of eq. (1) from a near-optimal start (active-set Newton).
 
     Alternates (i) exact block updates that zero rows whose optimum given the
-    others is zero, (ii) damped Newton steps on the non-zero rows (eq. (1) is
-    smooth there), and once Newton has converged (iii) exact block updates of
-    zero rows that violate ``‖g_j‖ ≤ λ1 w_j``. Stops when no row changes.
+    others is zero, (ii) damped Newton on the non-zero rows (eq. (1) is smooth
+    there, :func:`newton_active`), and (iii) exact block updates of zero rows
+    that violate ``‖g_j‖ ≤ λ1 w_j``, until no row changes.
     """
-    k, m = theta.shape
     theta = theta.copy()
-    eye = np.eye(m)
     steps = 0
     thr = 1e-10 * max(lambda1 * float(np.max(w)), float(np.max(np.abs(2.0 * b))), 1e-300)
-    while steps < max_steps:
+    for _ in range(100):
         grad = 2.0 * (G @ theta - b)
-        # (i) rows whose block optimum is zero
+        # (i) rows whose block optimum is zero (one at a time, exact)
         for j in np.flatnonzero(np.any(theta != 0, axis=1)):
             gj = grad[j] - 2.0 * G[j, j] * theta[j]
             if np.linalg.norm(gj) <= lambda1 * w[j]:
                 grad -= 2.0 * np.outer(G[:, j], theta[j])
                 theta[j] = 0.0
-        act = np.flatnonzero(np.any(theta != 0, axis=1))
-        converged = True
-        if act.size:
-            steps += 1
-            Ta = theta[act]
-            na = np.linalg.norm(Ta, axis=1)
-            U = Ta / na[:, None]
-            g = grad[act] + lambda1 * w[act, None] * U
-            ka = act.size
-            H = np.kron(2.0 * G[np.ix_(act, act)], eye)
-            blk = (lambda1 * w[act] / na)[:, None, None] * (eye[None] - U[:, :, None] * U[:, None, :])
-            idx = np.arange(ka * m).reshape(ka, m)
-            H[idx[:, :, None], idx[:, None, :]] += blk
-            try:
-                step = np.linalg.solve(H, g.ravel()).reshape(ka, m)
-            except np.linalg.LinAlgError:
-                step = np.linalg.lstsq(H, g.ravel(), rcond=None)[0].reshape(ka, m)
-            f0 = _cost_g(G, b, yy, theta, lambda1, w)
-            dec = float(np.sum(g * step))
-            a = 1.0
-            while a > 1e-10:
-                trial = theta.copy()
-                trial[act] = Ta - a * step
-                if _cost_g(G, b, yy, trial, lambda1, w) <= f0 - 1e-4 * a * max(dec, 0.0):
-                    theta = trial
-                    break
-                a *= 0.5
-            rel = a * float(np.max(np.abs(step))) / max(float(np.max(np.abs(Ta))), 1e-300)
-            converged = rel <= tol or a <= 1e-10
-            if not converged:
-                continue
+        # (ii) Newton on the rest
+        theta, s, _ = newton_active(G, b, theta, lambda1, w, tol=tol,
+                                    max_steps=max(max_steps - steps, 1))
+        steps += s
         # (iii) zero rows violating the optimality condition enter
         grad = 2.0 * (G @ theta - b)
         zero = np.flatnonzero(~np.any(theta != 0, axis=1))
-        if zero.size == 0:
+        changed = False
+        if zero.size:
+            viol = np.linalg.norm(grad[zero], axis=1) - lambda1 * w[zero]
+            bad = zero[viol > thr]
+            for j in bad[np.argsort(-viol[viol > thr])][:10]:
+                grad = 2.0 * (G @ theta - b)
+                theta[j] = _block_update(G, grad, theta, j, lambda1, w)
+                changed = True
+        # rows the Newton step left that should be zero
+        grad = 2.0 * (G @ theta - b)
+        for j in np.flatnonzero(np.any(theta != 0, axis=1)):
+            if np.linalg.norm(grad[j] - 2.0 * G[j, j] * theta[j]) <= lambda1 * w[j]:
+                changed = True
+                break
+        if not changed or steps >= max_steps:
             break
-        viol = np.linalg.norm(grad[zero], axis=1) - lambda1 * w[zero]
-        bad = zero[viol > thr]
-        if bad.size == 0:
-            break
-        for j in bad[np.argsort(-viol[viol > thr])][:10]:
-            grad = 2.0 * (G @ theta - b)
-            theta[j] = _block_update(G, grad, theta, j, lambda1, w)
     return theta, steps
 
 

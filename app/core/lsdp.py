@@ -79,7 +79,7 @@ from scipy.optimize import minimize
 from threadpoolctl import threadpool_limits
 
 from .basis import rbf_design, rbf_features
-from .enet import _newton_polish, elastic_net
+from .enet import elastic_net, newton_active
 
 __all__ = ["LSDP", "CoupledLSDP"]
 
@@ -141,16 +141,32 @@ class _State:
         return _State(self.C[:, keep].copy(), self.S[:, keep].copy(), self.theta[keep].copy())
 
 
-def _stack(t: FloatArray, st: _State) -> tuple[FloatArray, FloatArray]:
-    psi, pdd = rbf_features(t, st.C, st.S)
+def _feat(t: FloatArray, C: FloatArray, S: FloatArray, center: bool, gradients: bool = False):
+    """rbf_features with Ψ centred over time per block when ``center``.
+
+    Centring Ψ's columns (and the data) is the exact elimination of an
+    unpenalised intercept per output column and block: min_c ‖Y − Ψθ − 1c‖²
+    = ‖Y_c − Ψ_c θ‖². Ψ̈ is not centred (a constant has no acceleration), and
+    the parameter derivatives need no centring because the residual is
+    centred already.
+    """
+    out = rbf_features(t, C, S, gradients=gradients)
+    if not center:
+        return out
+    psi = out[0] - out[0].mean(axis=-2, keepdims=True)
+    return (psi,) + tuple(out[1:])
+
+
+def _stack(t: FloatArray, st: _State, center: bool = True) -> tuple[FloatArray, FloatArray]:
+    psi, pdd = _feat(t, st.C, st.S, center)
     B, N, k = psi.shape
     return psi.reshape(B * N, k), pdd.reshape(B * N, k)
 
 
-def _cost_parts(t: FloatArray, Yb: FloatArray, st: _State, lambda1: float, lambda2: float
-                ) -> tuple[float, float, float]:
+def _cost_parts(t: FloatArray, Yb: FloatArray, st: _State, lambda1: float, lambda2: float,
+                center: bool = True) -> tuple[float, float, float]:
     """Return (cost of eq. (1), residual norm, acceleration norm)."""
-    psi, pdd = rbf_features(t, st.C, st.S)
+    psi, pdd = _feat(t, st.C, st.S, center)
     R = Yb - psi @ st.theta
     A = pdd @ st.theta
     rr = float(np.sum(R * R))
@@ -160,13 +176,14 @@ def _cost_parts(t: FloatArray, Yb: FloatArray, st: _State, lambda1: float, lambd
 
 
 def _grads_beta(t: FloatArray, Yb: FloatArray, C: FloatArray, S: FloatArray,
-                lambda1: float, lambda2: float, theta_of) -> tuple[float, FloatArray, FloatArray, FloatArray]:
+                lambda1: float, lambda2: float, theta_of, center: bool = True
+                ) -> tuple[float, FloatArray, FloatArray, FloatArray]:
     """Eq. (1) and its gradient w.r.t. μ, log σ² (and θ) at the given features.
 
     ``theta_of(psi, pdd)`` returns the θ to use (fixed, or the Elastic Net
     optimum for these features, i.e. variable projection).
     """
-    psi, pdd, pm, ps, dm, ds = rbf_features(t, C, S, gradients=True)
+    psi, pdd, pm, ps, dm, ds = _feat(t, C, S, center, gradients=True)
     theta = theta_of(psi, pdd)
     R = Yb - psi @ theta          # (B, N, m)
     A = pdd @ theta               # (B, N, m)
@@ -186,7 +203,7 @@ def _grads_beta(t: FloatArray, Yb: FloatArray, C: FloatArray, S: FloatArray,
 
 
 def _objective(t: FloatArray, Yb: FloatArray, lambda1: float, lambda2: float,
-               B: int, k: int, m: int, mode: str, theta0: FloatArray):
+               B: int, k: int, m: int, mode: str, theta0: FloatArray, center: bool = True):
     """Eq. (1) and its analytic gradient as a function of the optimised vector x.
 
     ``mode="joint"``: x = [μ (B·k), log σ² (B·k), θ (k·m)];
@@ -206,7 +223,7 @@ def _objective(t: FloatArray, Yb: FloatArray, lambda1: float, lambda2: float,
         Xdd = pdd.reshape(-1, k)
         G = X.T @ X + lambda2 * (Xdd.T @ Xdd)
         b = X.T @ Y2
-        th, _ = _newton_polish(G, b, yy, warm["theta"], lambda1, ones, tol=1e-10, max_steps=30)
+        th, _, _ = newton_active(G, b, warm["theta"], lambda1, ones, tol=1e-10, max_steps=8)
         warm["theta"] = th
         return th
 
@@ -215,12 +232,12 @@ def _objective(t: FloatArray, Yb: FloatArray, lambda1: float, lambda2: float,
         S = np.exp(x[nb:2 * nb].reshape(B, k))
         if mode == "joint":
             th = x[2 * nb:].reshape(k, m)
-            f, gC, gS, gT = _grads_beta(t, Yb, C, S, lambda1, lambda2, lambda p, d: th)
+            f, gC, gS, gT = _grads_beta(t, Yb, C, S, lambda1, lambda2, lambda p, d: th, center)
             return f, np.concatenate([gC.ravel(), gS.ravel(), gT.ravel()])
         if mode == "fixed":
-            f, gC, gS, _ = _grads_beta(t, Yb, C, S, lambda1, lambda2, lambda p, d: theta0)
+            f, gC, gS, _ = _grads_beta(t, Yb, C, S, lambda1, lambda2, lambda p, d: theta0, center)
         else:
-            f, gC, gS, _ = _grads_beta(t, Yb, C, S, lambda1, lambda2, project)
+            f, gC, gS, _ = _grads_beta(t, Yb, C, S, lambda1, lambda2, project, center)
         return f, np.concatenate([gC.ravel(), gS.ravel()])
 
     fun.warm = warm  # type: ignore[attr-defined]
@@ -237,12 +254,13 @@ class _Engine:
         self.B, self.N, self.m = Yb.shape
         self.Y2 = Yb.reshape(self.B * self.N, self.m)
         self.n_fev = 0
+        self.center = est.intercept == "fit"
         T = float(t[-1] - t[0])
         dt = float(np.min(np.diff(t)))
         self.logS_bounds = (np.log((0.5 * dt) ** 2), np.log((2.0 * T) ** 2))
 
     def enet(self, st: _State, lambda1: float, lambda2: float, warm: bool) -> tuple[_State, Any]:
-        X, Xdd = _stack(self.t, st)
+        X, Xdd = _stack(self.t, st, self.center)
         res = elastic_net(X, Xdd, self.Y2, lambda1, lambda2,
                           theta0=st.theta if warm else None,
                           max_iter=self.est.enet_max_iter, tol=self.est.enet_tol)
@@ -258,7 +276,7 @@ class _Engine:
         if mode not in ("varpro", "joint", "fixed"):
             raise ValueError(f"theta_step must be 'varpro', 'joint' or 'fixed', got {mode!r}")
         joint = mode == "joint"
-        fun = _objective(self.t, self.Yb, lambda1, lambda2, B, k, m, mode, st.theta)
+        fun = _objective(self.t, self.Yb, lambda1, lambda2, B, k, m, mode, st.theta, self.center)
         logS = np.clip(np.log(st.S), *self.logS_bounds)
         x0 = np.concatenate([st.C.ravel(), logS.ravel()] + ([st.theta.ravel()] if joint else []))
         P = x0.size
@@ -299,13 +317,13 @@ class _Engine:
         t0 = time.perf_counter()
         history: list[dict] = []
         st, _ = self.enet(st, lambda1, lambda2, warm=warm)
-        f_prev, r_prev, _ = _cost_parts(self.t, self.Yb, st, lambda1, lambda2)
+        f_prev, r_prev, _ = _cost_parts(self.t, self.Yb, st, lambda1, lambda2, self.center)
         for it in range(1, int(est.max_iter) + 1):
             if st.C.shape[1] == 0:
                 break
             cand = self.beta_step(st, lambda1, lambda2)
             cand, _ = self.enet(cand, lambda1, lambda2, warm=True)
-            f, r, _ = _cost_parts(self.t, self.Yb, cand, lambda1, lambda2)
+            f, r, _ = _cost_parts(self.t, self.Yb, cand, lambda1, lambda2, self.center)
             if not est.rescale and f > f_prev:  # never accept an increase with fixed λ's
                 f, r = f_prev, r_prev
             else:
@@ -322,7 +340,7 @@ class _Engine:
                 ratio = (r / r_prev) ** 2
                 lambda1 *= ratio
                 lambda2 *= ratio
-                f, _, _ = _cost_parts(self.t, self.Yb, st, lambda1, lambda2)
+                f, _, _ = _cost_parts(self.t, self.Yb, st, lambda1, lambda2, self.center)
             f_prev, r_prev = f, r
             if stop:
                 break
@@ -337,23 +355,24 @@ class _BaseLSDP:
 
     def __init__(
         self,
-        lambda1: float = 0.3,
-        lambda2: float = 3e-6,
+        lambda1: float = 0.1,
+        lambda2: float = 2.7e-6,
         *,
         tol: float = 1e-4,
         max_iter: int = 30,
         rescale: bool = False,
         init: str = "grid",
-        n_init: int = 40,
-        init_width_factor: float = 1.0,
+        n_init: int = 11,
+        init_width_factor: float = 1.5,
         init_jitter: float = 0.0,
         optimizer: str = "l-bfgs-b",
         theta_step: str = "varpro",
-        beta_max_iter: int | None = None,
+        beta_max_iter: int | None = 100,
         beta_ftol: float = 1e-10,
         enet_max_iter: int = 2000,
         enet_tol: float = 1e-7,
         compute_ranking: bool = True,
+        intercept: str = "fit",
         random_state: int | np.random.Generator | None = None,
         joint_names: Sequence[str] | None = None,
     ) -> None:
@@ -373,12 +392,15 @@ class _BaseLSDP:
         self.enet_max_iter = enet_max_iter
         self.enet_tol = enet_tol
         self.compute_ranking = compute_ranking
+        self.intercept = intercept
         self.random_state = random_state
         self.joint_names = joint_names
 
     # ------------------------------------------------------------------ helpers
     def _validate_params(self) -> None:
         _check_lambdas(float(self.lambda1), float(self.lambda2), float(self.tol), int(self.max_iter))
+        if self.intercept not in ("fit", "mean"):
+            raise ValueError(f"intercept must be 'fit' or 'mean', got {self.intercept!r}")
         if self.init not in ("grid", "per-sample"):
             raise ValueError(f"init must be 'grid' or 'per-sample', got {self.init!r}")
         if self.init == "grid" and int(self.n_init) < 1:
@@ -479,6 +501,9 @@ class LSDP(_BaseLSDP):
         Inner tolerances.
     compute_ranking : bool, default True
         Compute the regularisation-path ranking after the fit.
+    intercept : {"fit", "mean"}, default "fit"
+        "fit": an unpenalised intercept per joint, eliminated exactly by
+        centring Ψ's columns too; "mean": the paper's per-joint mean of q.
     random_state : int, Generator or None
         Seed for ``init_jitter``.
     joint_names : sequence of str, optional
@@ -549,15 +574,19 @@ class LSDP(_BaseLSDP):
         st, history, lam1, lam2 = eng.run(st, callback, warm)
         self.state_ = st
         self.history_ = history
+        center = self.intercept == "fit"
+        # intercept = mean(q) − mean_t(Ψ)θ  (the exact unpenalised intercept)
+        if center and st.C.shape[1]:
+            mean = mean - rbf_design(t, st.C[0], st.S[0]).mean(axis=0) @ st.theta
         self.intercepts_ = mean
         self.centers_ = st.C[0].copy()
         self.widths_ = st.S[0].copy()
         self.theta_ = st.theta.copy()
         self.n_features_ = int(st.C.shape[1])
         self.lambda1_, self.lambda2_ = lam1, lam2
-        X, Xdd = _stack(t, st)
+        X, Xdd = _stack(t, st, center)
         self.ranking_ = self._ranking(X, Xdd, Y, lam1, lam2)
-        cost, res, acc = _cost_parts(t, Y[None], st, lam1, lam2)
+        cost, res, acc = _cost_parts(t, Y[None], st, lam1, lam2, center)
         vel = float(np.linalg.norm(rbf_design(t, self.centers_, self.widths_, 1) @ self.theta_))
         self.fit_seconds_ = time.perf_counter() - t_start
         from .primitive import Primitive
@@ -701,16 +730,20 @@ class CoupledLSDP(_BaseLSDP):
         self.history_ = history
         self.t_ = tg
         self.resampled_ = bool(notes)
+        center = self.intercept == "fit"
+        if center and st.C.shape[1]:
+            # (n, p) mean over time of each joint's features, times θ (p, d)
+            means = means - rbf_design(tg, st.C, st.S).mean(axis=1) @ st.theta
         self.intercepts_ = means
         self.centers_ = st.C.copy()
         self.widths_ = st.S.copy()
         self.theta_ = st.theta.copy()
         self.n_features_ = int(st.C.shape[1])
         self.lambda1_, self.lambda2_ = lam1, lam2
-        X, Xdd = _stack(tg, st)
+        X, Xdd = _stack(tg, st, center)
         self.ranking_ = self._ranking(X, Xdd, Yb.reshape(n * N, d), lam1, lam2)
-        cost, _, _ = _cost_parts(tg, Yb, st, lam1, lam2)
-        psi, pdd = rbf_features(tg, st.C, st.S)
+        cost, _, _ = _cost_parts(tg, Yb, st, lam1, lam2, center)
+        psi, pdd = _feat(tg, st.C, st.S, center)
         pd1 = rbf_design(tg, st.C, st.S, 1)
         res_d = np.sqrt(np.sum((Yb - psi @ st.theta) ** 2, axis=(0, 1)))
         acc_d = np.sqrt(np.sum((pdd @ st.theta) ** 2, axis=(0, 1)))

@@ -1,0 +1,199 @@
+"""LSDP / CoupledLSDP: gradients, recovery, callbacks, warm starts, input checks, real serves."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from app.core.basis import rbf_design
+from app.core.lsdp import LSDP, CoupledLSDP, _grads_beta
+from app.core.primitive import Primitive
+
+
+def _fd_check(B: int, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0.0, 1.0, 80)
+    k, m = 4, 3
+    C = rng.uniform(0.1, 0.9, (B, k))
+    S = rng.uniform(0.005, 0.03, (B, k))
+    theta = rng.normal(size=(k, m))
+    Yb = rng.normal(size=(B, t.size, m))
+    lam1, lam2 = 0.3, 1e-5
+
+    def f(C_, S_, th_=theta):
+        return _grads_beta(t, Yb, C_, S_, lam1, lam2, lambda p, d: th_)[0]
+
+    _, gC, gS, gT = _grads_beta(t, Yb, C, S, lam1, lam2, lambda p, d: theta)
+    gS_raw = gS / S  # the returned gradient is w.r.t. log σ²
+    hC = 1e-6
+    fdC = np.zeros_like(C)
+    fdS = np.zeros_like(S)
+    for idx in np.ndindex(C.shape):
+        e = np.zeros_like(C)
+        e[idx] = hC
+        fdC[idx] = (f(C + e, S) - f(C - e, S)) / (2 * hC)
+        e = np.zeros_like(S)
+        e[idx] = 1e-5 * S[idx]
+        fdS[idx] = (f(C, S + e) - f(C, S - e)) / (2 * e[idx])
+    assert np.max(np.abs(gC - fdC)) / np.max(np.abs(fdC)) < 1e-6
+    assert np.max(np.abs(gS_raw - fdS)) / np.max(np.abs(fdS)) < 1e-6
+    fdT = np.zeros_like(theta)
+    for idx in np.ndindex(theta.shape):
+        e = np.zeros_like(theta)
+        e[idx] = 1e-6
+        fdT[idx] = (f(C, S, theta + e) - f(C, S, theta - e)) / 2e-6
+    assert np.max(np.abs(gT - fdT)) / np.max(np.abs(fdT)) < 1e-6
+
+
+def test_cost_gradient_lsdp_matches_finite_differences() -> None:
+    _fd_check(B=1, seed=0)
+
+
+def test_cost_gradient_clsdp_blocks_match_finite_differences() -> None:
+    _fd_check(B=3, seed=1)
+
+
+def _sparse_signal(seed: int = 0, noise: float = 0.005):
+    rng = np.random.default_rng(seed)
+    t = 0.004 * np.arange(250)
+    c = np.array([0.2, 0.5, 0.8])
+    s = np.array([0.01, 0.015, 0.008])
+    theta = np.array([[0.8, -0.4], [-0.6, 0.9], [0.5, 0.3]])
+    clean = rbf_design(t, c, s) @ theta + np.array([0.1, -0.2])
+    return t, clean + noise * rng.normal(size=clean.shape), clean
+
+
+def test_recovers_known_sparse_signal() -> None:
+    noise = 0.005
+    t, q, clean = _sparse_signal(noise=noise)
+    model = LSDP(lambda1=0.05, lambda2=1e-8, n_init=15).fit(t, q)
+    assert 3 <= model.n_features_ <= 5
+    res = np.linalg.norm(q - model.predict(t))
+    noise_norm = noise * np.sqrt(q.size)
+    assert res < 1.3 * noise_norm
+    assert np.linalg.norm(clean - model.predict(t)) < 0.5 * noise_norm
+    # the history is monotone with fixed penalties
+    costs = [h["cost"] for h in model.history_]
+    assert all(b <= a + 1e-12 for a, b in zip(costs, costs[1:]))
+    assert set(model.history_[0]) == {"iteration", "cost", "residual", "n_features", "seconds",
+                                      "lambda1", "lambda2"}
+
+
+def test_predict_matches_primitive_and_json_roundtrip() -> None:
+    t, q, _ = _sparse_signal()
+    model = LSDP(lambda1=0.05, lambda2=1e-8, n_init=15).fit(t, q)
+    prim = model.primitive_
+    assert prim.method == "lsdp" and prim.coupling == "joint"
+    assert prim.ranking is not None and sorted(prim.ranking["order"]) == list(range(model.n_features_))
+    tt = np.linspace(0, t[-1], 77)
+    back = Primitive.from_json(prim.to_json())
+    for d in (0, 1, 2):
+        np.testing.assert_allclose(back.evaluate(tt, derivative=d), model.predict(tt, derivative=d),
+                                   rtol=1e-10, atol=1e-10)
+    # analytic derivatives of the prediction
+    h = 1e-5
+    fd = (model.predict(tt + h) - model.predict(tt - h)) / (2 * h)
+    np.testing.assert_allclose(model.predict(tt, derivative=1), fd, rtol=1e-6, atol=1e-6)
+
+
+def test_callback_false_stops_with_usable_model() -> None:
+    t, q, _ = _sparse_signal()
+    seen = []
+
+    def cb(info):
+        seen.append(info)
+        return False
+
+    model = LSDP(lambda1=0.05, lambda2=1e-8, n_init=15, tol=1e-12).fit(t, q, callback=cb)
+    assert len(seen) == 1 and len(model.history_) == 1
+    assert model.predict(t).shape == q.shape
+    assert np.isfinite(model.predict(t)).all()
+    assert model.primitive_.n_features == model.n_features_
+
+
+def test_warm_start_refit() -> None:
+    t, q, _ = _sparse_signal()
+    base = LSDP(lambda1=0.05, lambda2=1e-8, n_init=15).fit(t, q)
+    cold = LSDP(lambda1=0.1, lambda2=1e-8, n_init=15).fit(t, q)
+    warm = LSDP(lambda1=0.1, lambda2=1e-8).fit(t, q, warm_start_from=base)
+    warm2 = LSDP(lambda1=0.1, lambda2=1e-8).fit(t, q, warm_start_from=base.primitive_)
+    c_cold = cold.primitive_.metrics["cost"]
+    assert warm.primitive_.metrics["cost"] <= c_cold * 1.01
+    assert warm2.primitive_.metrics["cost"] == pytest.approx(warm.primitive_.metrics["cost"], rel=1e-9)
+    assert warm.n_features_ <= base.n_features_
+
+
+@pytest.mark.parametrize(
+    "t, q, kwargs, match",
+    [
+        (np.linspace(0, 1, 5), np.array([[0.0], [1.0], [np.nan], [0.0], [1.0]]), {}, "non-finite"),
+        (np.array([0.0]), np.zeros((1, 2)), {}, "at least 2 samples"),
+        (np.linspace(0, 1, 5), np.zeros((6, 2)), {}, "do not match"),
+        (np.linspace(0, 1, 5), np.zeros((5, 2)), {"lambda1": -1.0}, "lambda1"),
+        (np.linspace(0, 1, 5), np.zeros((5, 2)), {"lambda2": -1e-6}, "lambda2"),
+        (np.array([0.0, 0.2, 0.1, 0.3]), np.zeros((4, 2)), {}, "increasing"),
+    ],
+)
+def test_bad_input_raises_value_error(t, q, kwargs, match) -> None:
+    with pytest.raises(ValueError, match=match):
+        LSDP(**kwargs).fit(t, q)
+
+
+def test_clsdp_bad_input() -> None:
+    t = np.linspace(0, 1, 20)
+    with pytest.raises(ValueError, match="joints"):
+        CoupledLSDP().fit(t, [np.zeros((20, 2)), np.zeros((20, 3))])
+    with pytest.raises(ValueError, match=r"q\[1\]"):
+        CoupledLSDP().fit(t, [np.zeros((20, 2)), np.full((20, 2), np.nan)])
+    with pytest.raises(ValueError, match="list of demonstrations"):
+        CoupledLSDP().fit(t, np.zeros((20, 2)))
+
+
+def _demos(n_joints: int, d: int = 3, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    t = 0.004 * np.arange(200)
+    c = np.array([0.2, 0.45, 0.7])
+    qs = []
+    for j in range(d):
+        amp = rng.normal(size=(3, 1))
+        cols = [rbf_design(t, c + 0.02 * i, np.full(3, 0.01)) @ amp for i in range(n_joints)]
+        qs.append(np.hstack(cols) + 0.002 * rng.normal(size=(t.size, n_joints)))
+    return t, qs
+
+
+def test_clsdp_parameter_count_independent_of_joints() -> None:
+    t, qs2 = _demos(2)
+    m2 = CoupledLSDP(lambda1=0.05, lambda2=1e-8, n_init=12).fit(t, qs2)
+    # the same demonstrations with every joint duplicated: eq. (1) doubles
+    # exactly when λ1 doubles, so the optimum has the same p
+    qs4 = [np.hstack([q, q]) for q in qs2]
+    m4 = CoupledLSDP(lambda1=0.1, lambda2=1e-8, n_init=12).fit(t, qs4)
+    assert m4.n_features_ == m2.n_features_
+    assert m4.theta_.shape == m2.theta_.shape == (m2.n_features_, 3)
+    assert m4.primitive_.metrics["n_parameters"] == m2.n_features_
+    assert m4.centers_.shape == (4, m2.n_features_)
+    for j in range(3):
+        pred = m2.predict(t, demo=j)
+        assert np.linalg.norm(pred - qs2[j]) < 0.1
+        np.testing.assert_allclose(m2.primitive_.evaluate(t, demo=j), pred, atol=1e-10)
+
+
+def test_clsdp_resamples_different_lengths() -> None:
+    t, qs = _demos(2)
+    t_short = t[:150] * (t[-1] / t[149])
+    qs_in = [qs[0], np.column_stack([np.interp(t_short, t, qs[1][:, i]) for i in range(2)])[:150]]
+    model = CoupledLSDP(lambda1=0.05, lambda2=1e-8, n_init=12).fit([t, t_short], qs_in)
+    assert model.resampled_
+    assert any("resampled" in note for note in model.primitive_.notes)
+    assert model.primitive_.coupling == "demo" and model.primitive_.method == "clsdp"
+    assert model.predict(t, demo=1).shape == (t.size, 2)
+
+
+def test_real_serve_reaches_targets(serves) -> None:
+    """Default λ's on a real serve: residual ≤ 0.6 with at most 10 features."""
+    t, q = serves[0]
+    model = LSDP().fit(t, q)
+    m = model.primitive_.metrics
+    assert m["residual_norm"] <= 0.6
+    assert model.n_features_ <= 10
+    assert m["n_parameters"] == 7 * model.n_features_
