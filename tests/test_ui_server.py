@@ -79,6 +79,7 @@ def test_playback_play_pause_seek_step(tmp_path: Path) -> None:
         assert player.time == pytest.approx(0.5 + 1 / player.rate_hz)
         assert wait_for(lambda: dash.time_slider.value == round(player.time, 2), 3)
         frames = player.frames
+        player.loop = True  # keeps drawing frames however slow the machine is
         player.play()
         assert wait_for(lambda: player.frames > frames + 5, 5)
         player.pause()
