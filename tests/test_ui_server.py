@@ -436,3 +436,29 @@ def test_oversized_upload_is_refused_when_it_starts(tmp_path: Path) -> None:
         title, body, color = ds.dash.messages[-1]
         assert title == "Upload refused" and "big.csv" in body and "2 MB" in body and "limit of 1 MB" in body
         assert len(ds.store.list_recordings()) == n
+
+
+def test_coupled_primitive_ghost_uses_the_playing_demos_column(tmp_path: Path) -> None:
+    from app.core.primitive import Primitive
+
+    with make_dashboard(tmp_path / "s.sqlite", start_player=False) as ds:
+        dash = ds.dash
+        rid = dash.selected_recording_id()
+        a, b = [d.id for d in ds.store.list_demonstrations(rid)][:2]
+        n, k = ds.robot.n_joints, 4
+        prim = Primitive(
+            method="clsdp", joint_names=tuple(ds.robot.joint_names), t_start=0.0, t_end=1.0,
+            lambda1=0.1, lambda2=0.0, centers=np.tile(np.linspace(0, 1, k), (n, 1)),
+            widths=np.full((n, k), 0.02), theta=np.array([[0.1, -0.1]] * k),
+            intercepts=np.column_stack([ds.robot.home, ds.robot.home + 0.2]), coupling="demo",
+        )
+        run_id = ds.store.create_run("clsdp", 0.1, 0.0, [a, b], {})
+        ds.store.save_primitive(run_id, prim)
+        ds.store.update_run(run_id, status="done", progress=100.0)
+        for demo_id, column in ((a, 0), (b, 1)):
+            dash.select(rid, demo_id)
+            clip = dash._clip
+            assert clip.q_ghost is not None
+            span = clip.t[-1] - clip.t[0]
+            expected = prim.evaluate(clip.t / span, demo=column)
+            assert np.allclose(clip.q_ghost, expected, atol=1e-12)

@@ -158,12 +158,21 @@ class Dashboard:
         gui = server.gui
         self.title = gui.add_markdown("**lsdp-studio** · teach-in dashboard")
         with gui.add_folder("Playback", expand_by_default=True):
-            self.play_button = gui.add_button("Play", icon=viser.Icon.PLAYER_PLAY)
-            self.time_slider = gui.add_slider("Time", min=0.0, max=1.0, step=0.01, initial_value=0.0)
-            self.speed = gui.add_slider("Speed ×", min=0.25, max=2.0, step=0.25, initial_value=1.0)
-            self.loop = gui.add_checkbox("Loop", True)
+            self.play_button = gui.add_button(
+                "Play", icon=viser.Icon.PLAYER_PLAY, hint="Play / pause the demonstration and its primitive"
+            )
+            self.time_slider = gui.add_slider(
+                "Time", min=0.0, max=1.0, step=0.01, initial_value=0.0,
+                hint="Playback time in seconds; drag to scrub",
+            )
+            self.speed = gui.add_slider(
+                "Speed ×", min=0.25, max=2.0, step=0.25, initial_value=1.0, hint="Playback speed, 0.25× to 2×"
+            )
+            self.loop = gui.add_checkbox("Loop", True, hint="Start again at the end")
             self.step_buttons = gui.add_button_group("Step one frame", ("◀ back", "forward ▶"))
-            self.show_all = gui.add_checkbox("Show all demonstrations", False)
+            self.show_all = gui.add_checkbox(
+                "Show all demonstrations", False, hint="Faint racket paths of every demonstration"
+            )
             self.status = gui.add_markdown("")
         self.tabs = gui.add_tab_group()
         with self.tabs.add_tab("Recordings", viser.Icon.DATABASE):
