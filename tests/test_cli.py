@@ -228,8 +228,8 @@ def test_export_violation(ridge_model: Path, tmp_path: Path) -> None:
     doc["intercepts"][3] = [v + 4.0 for v in doc["intercepts"][3]]
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps(doc))
-    res, forced = run_many([["export", str(bad), "-o", str(tmp_path / "no.json")],
-                            ["export", str(bad), "--force", "-o", str(tmp_path / "forced.json")]], tmp_path)
+    res = run_here("export", str(bad), "-o", str(tmp_path / "no.json"), cwd=tmp_path)
+    forced = run_here("export", str(bad), "--force", "-o", str(tmp_path / "forced.json"), cwd=tmp_path)
     assert_user_error(res, "bad.json", "limit violation", "--force")
     assert "VIOLATION j4_elbow: position" in res.stdout
     assert not (tmp_path / "no.json").exists()
@@ -288,8 +288,7 @@ def test_compare_all_methods(serves: list[tuple[np.ndarray, np.ndarray]], tmp_pa
 
 
 # one of each kind of problem, as separate processes; all cases in-process below
-SUBPROCESS_CASES = ("empty.txt", "one.csv", "text.txt", "nan.npz", "ragged.csv", "backwards.txt",
-                    "repeated.csv", "six.txt", "garbage.npz")
+SUBPROCESS_CASES = ("empty.txt", "text.txt", "nan.npz", "repeated.csv", "six.txt")
 
 
 def test_bad_files_one_line_exit_1_in_subprocesses(tmp_path: Path) -> None:
