@@ -462,3 +462,18 @@ def test_coupled_primitive_ghost_uses_the_playing_demos_column(tmp_path: Path) -
             span = clip.t[-1] - clip.t[0]
             expected = prim.evaluate(clip.t / span, demo=column)
             assert np.allclose(clip.q_ghost, expected, atol=1e-12)
+
+
+@pytest.mark.realdata
+def test_upload_real_sl_dump(tmp_path: Path, serves_dir: Path) -> None:
+    with make_dashboard(tmp_path / "s.sqlite", load_builtin=False) as ds:
+        content = (serves_dir / "robot_14.txt").read_bytes()
+        rid = ds.dash.recordings.handle_upload("robot_14.txt", content)
+        assert rid is not None, ds.dash.messages[-1]
+        info = ds.store.list_recordings()[0]
+        assert info.n_samples == 501 and info.sample_rate == pytest.approx(500.0)
+        assert info.n_demonstrations == 1 and ds.dash._clip.path is not None
+        raw = np.loadtxt(serves_dir / "robot_14.txt")[:, 1:8]
+        assert np.allclose(ds.dash._clip.q, raw)
+        # the SL timestamps are degenerate: the reader says it assumed a rate
+        assert any("500" in note for note in info.notes)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import html
 import threading
+import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -91,7 +92,11 @@ def parse_upload(name: str, content: bytes, robot: Any, *, limit_bytes: int) -> 
     if size == 0:
         raise UploadError(f"{label}: the file is empty")
     try:
-        rec = formats.read_bytes(label, bytes(content), n_joints=robot.n_joints)
+        # What the reader assumed (rate, resampling) is in rec.notes and
+        # shown to the user; do not also print it as a Python warning.
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", getattr(formats, "RecordingWarning", UserWarning))
+            rec = formats.read_bytes(label, bytes(content), n_joints=robot.n_joints)
     except ValueError as err:
         raise UploadError(str(err)) from None
     if rec.n_samples < 2:
