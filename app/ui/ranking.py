@@ -305,7 +305,8 @@ def ranked_list_html(rows: list[dict[str, Any]], *, highlight: int | None = None
     tail = f"<p style='font-size:0.75em'>… {more} more</p>" if more > 0 else ""
     return (
         "<div style='max-height:300px;overflow-y:auto'>"
-        "<table style='width:100%;font-size:0.72em;border-collapse:collapse;text-align:right'>"
+        "<style>.lsdp-rank td,.lsdp-rank th{padding:1px 4px}</style>"
+        "<table class='lsdp-rank' style='width:100%;font-size:0.72em;border-collapse:collapse;text-align:right'>"
         "<tr><th>rank</th><th>feat.</th><th>entry λ1</th><th style='text-align:left'>centre μ (s)</th>"
         "<th style='text-align:left'>width σ² (s²)</th><th>|θ|</th></tr>"
         f"{''.join(body)}</table></div>{tail}"
@@ -413,7 +414,8 @@ class RankingPanel:
                 marks[int(np.argmin(np.abs(path.x - e)))] = 0.0
         data.append(marks)
         series.append({
-            "label": "entry", "stroke": "rgba(0,0,0,0)", "width": 0,
+            # not scanned for the y range (its NaNs would blank the plot)
+            "label": "entry", "stroke": "rgba(0,0,0,0)", "width": 0, "auto": False,
             "points": {"show": True, "size": 7, "stroke": "#495057", "fill": "#ffffff", "width": 1.5},
         })
         with self.dashboard.server.atomic():
@@ -433,6 +435,16 @@ class RankingPanel:
             self.selected = None if feature is None else int(feature)
         if path is not None:
             self._draw(path, self.selected)
+        label = _NONE
+        if self.selected is not None:
+            label = next((self._label(r) for r in self.rows if r["feature"] == self.selected), _NONE)
+        with self._lock:
+            if self.feature.value != label and label in self.feature.options:
+                self._busy = True
+                try:
+                    self.feature.value = label
+                finally:
+                    self._busy = False
         self.list_html.content = ranked_list_html(self.rows, highlight=self.selected)
         if primitive is None or self.selected is None:
             self.dashboard.show_basis(None)

@@ -714,7 +714,8 @@ class TrainingPanel:
             )
         return (
             "<div style='max-height:260px;overflow-y:auto'>"
-            "<table style='width:100%;font-size:0.72em;border-collapse:collapse;text-align:right'>"
+            "<style>.lsdp-runs td,.lsdp-runs th{padding:1px 3px}</style>"
+            "<table class='lsdp-runs' style='width:100%;font-size:0.72em;border-collapse:collapse;text-align:right'>"
             f"{head}{''.join(rows)}</table></div>"
         )
 
