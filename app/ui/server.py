@@ -561,7 +561,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="session store file (default: the user data directory's session.sqlite)")
     p.add_argument("--urdf", type=Path, default=None, help="use this robot URDF instead of the WAM")
     p.add_argument("--joint-map", default=None,
-                   help="with --urdf: recording joint names -> URDF joints (e.g. 'J1=shoulder,...')")
+                   help="with --urdf: which URDF joint each recording column drives: "
+                        "'rec_a=urdf_a,rec_b=urdf_b,...', URDF names in recording order "
+                        "'urdf_a,urdf_b,...', or a JSON file with either")
     p.add_argument("--mount", default="lab", choices=("lab", "upright"),
                    help="how the built-in WAM is mounted (default lab)")
     p.add_argument("--max-upload-mb", type=float, default=DEFAULT_UPLOAD_MB,
