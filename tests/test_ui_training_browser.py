@@ -10,10 +10,17 @@ from pathlib import Path
 
 import pytest
 
-from tests.test_ui_training import RUN_TIMEOUT, add_small_demo, fast_lsdp_settings, panel_of
+from tests.test_ui_training import RUN_TIMEOUT, add_small_demo, exceeding_primitive, fast_lsdp_settings, panel_of
 from tests.ui_helpers import by_uuid, chromium, make_dashboard, open_page, require_chromium, row, wait_for
 
 pytestmark = [pytest.mark.browser, pytest.mark.timeout(180)]
+
+
+def upload_input(page, handle):
+    """The hidden <input type=file> of a viser upload button."""
+    uuid = handle._impl.uuid
+    own = page.locator(f'[id="{uuid}"] input[type="file"], input[type="file"][id="{uuid}"]')
+    return own.first if own.count() else page.locator('input[type="file"]').last
 
 
 def open_tab(page, name: str) -> None:
@@ -84,3 +91,22 @@ def test_train_rank_and_download_in_browser(tmp_path: Path) -> None:
         assert dl.value.suggested_filename.endswith(".json")
         loaded = Primitive.from_json(Path(path).read_text())
         assert loaded == ds.store.primitive_for_run(run_id)
+
+        # Upload a model that exceeds a limit: stored as a run, played, and its
+        # download needs the explicit confirmation in a modal
+        bad = exceeding_primitive(ds.robot)
+        model = tmp_path / "too-fast.json"
+        model.write_text(bad.to_json())
+        n_runs = len(ds.store.list_runs())
+        upload_input(page, panel.safety.upload_button).set_input_files(str(model))
+        assert wait_for(lambda: len(ds.store.list_runs()) == n_runs + 1, 20)
+        up = max(r.id for r in ds.store.list_runs())
+        assert ds.store.primitive_for_run(up) == bad
+        assert wait_for(lambda: panel.safety.run_id == up, 10)
+        page.get_by_text("FAIL").first.wait_for(timeout=10_000)
+        page.get_by_role("button", name="Download model").first.click()
+        confirm = page.get_by_role("button", name="Download anyway").first
+        confirm.wait_for(timeout=10_000)
+        with page.expect_download(timeout=20_000) as dl2:
+            confirm.click()
+        assert Primitive.from_json(Path(dl2.value.path()).read_text()) == bad

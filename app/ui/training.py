@@ -276,7 +276,12 @@ class TrainingPanel:
             dashboard.on_selection(self._update_data_line)
         except AttributeError:  # pragma: no cover - older dashboards
             pass
-        self._unsubscribe: Callable[[], None] | None = self.jobs.subscribe(self._on_event)
+        self._unsubscribe: Callable[[], None] | None = None
+        if self.jobs is not None:
+            self._unsubscribe = self.jobs.subscribe(self._on_event)
+        else:  # a dashboard without a worker: everything but training works
+            self.train_button.disabled = True
+            self.live_line.content = "*Training is unavailable: no worker process (app.jobs) is running.*"
 
         self._update_data_line()
         self.refresh_runs()
@@ -383,6 +388,10 @@ class TrainingPanel:
             notification says why).
         """
         s = settings or self.settings()
+        if self.jobs is None:
+            self.dashboard.notify("Training unavailable", "No worker process is running.", color="red",
+                                  client=client)
+            return None
         demo_ids = self.demo_ids_for(s.method)
         if not demo_ids:
             self.dashboard.notify(
