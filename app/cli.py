@@ -129,6 +129,10 @@ def _whole(rec: Recording) -> Demonstration:
 
 def _demos(recs: Sequence[Recording], args: argparse.Namespace) -> list[Demonstration]:
     if args.segment is None:
+        for r in recs:
+            if r.duration > 5.0:
+                _warn(f"{r.source}: {r.duration:.3g} s long, used whole as one demonstration; "
+                      "for a stream of movements use --segment D")
         return [_whole(r) for r in recs]
     from app.data.segment import segment
 
