@@ -477,3 +477,13 @@ def test_upload_real_sl_dump(tmp_path: Path, serves_dir: Path) -> None:
         assert np.allclose(ds.dash._clip.q, raw)
         # the SL timestamps are degenerate: the reader says it assumed a rate
         assert any("500" in note for note in info.notes)
+
+
+def test_whole_recording_plots_keep_detail_and_slow_the_cursor(tmp_path: Path) -> None:
+    with make_dashboard(tmp_path / "s.sqlite", start_player=False) as ds:
+        dash = ds.dash
+        assert dash.plots._x.size <= 250 and dash.plots.cursor_period == pytest.approx(0.1)
+        dash.select(dash.selected_recording_id(), None)  # the whole 60 s session
+        assert dash._clip.duration == pytest.approx(60.0, abs=0.01)
+        assert dash.plots._x.size == 1200 and dash.plots.cursor_period == pytest.approx(0.48)
+        assert len(dash.plots.joint_plots[0].data[0]) == 1202  # + the cursor's two points

@@ -86,14 +86,20 @@ class JointPlots:
     joint_names : sequence of str
         Joint names in column order (titles show ``q1 name`` …).
     max_points : int
-        Samples per curve sent to the browser.
+        Samples per curve sent to the browser for a short clip; long clips
+        (a whole recording) get up to ``long_points`` (25 per second) so the
+        movements stay visible, and a slower cursor (:attr:`cursor_period`).
     """
 
-    def __init__(self, gui: Any, joint_names: tuple[str, ...], *, max_points: int = 250) -> None:
+    def __init__(
+        self, gui: Any, joint_names: tuple[str, ...], *, max_points: int = 250, long_points: int = 1200
+    ) -> None:
         self.gui = gui
         self.joint_names = tuple(joint_names)
         self.n = len(self.joint_names)
         self.max_points = int(max_points)
+        self.long_points = int(long_points)
+        self.cursor_period = 0.1
         self._x = np.array([0.0, 1.0])
         self._demo = np.full((self.n, 2), np.nan)
         self._prim = np.full((self.n, 2), np.nan)
@@ -169,7 +175,11 @@ class JointPlots:
             t = np.array([0.0, 1e-3])
             q_demo = np.repeat(np.asarray(q_demo, float)[:1], 2, axis=0)
             q_prim = acc_demo = acc_prim = None
-        idx = decimate_index(t.size, self.max_points)
+        duration = float(t[-1] - t[0])
+        n_points = int(np.clip(25.0 * duration, self.max_points, max(self.long_points, self.max_points)))
+        idx = decimate_index(t.size, n_points)
+        # keep the cursor's traffic near 8 plots x 250 points x 10 Hz
+        self.cursor_period = float(np.clip(0.1 * idx.size / self.max_points, 0.1, 0.5))
         with self._lock:
             self._set_curves_locked(t, idx, q_demo, q_prim, acc_demo, acc_prim)
 

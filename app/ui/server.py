@@ -40,7 +40,6 @@ DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8080
 DEFAULT_UPLOAD_MB = 50.0
 BUILTIN_NAME = "Built-in teach-in session"
-PLOT_PERIOD = 0.1  # s between plot-cursor updates while playing
 
 
 def _to_robot_order(q: np.ndarray, names: Sequence[str], robot: Any, source: str) -> np.ndarray:
@@ -514,7 +513,7 @@ class Dashboard:
         if self.time_slider.value != value:
             self.time_slider.value = min(value, self.time_slider.max)
         now = time.monotonic()
-        if not playing or now - self._last_plot >= PLOT_PERIOD:
+        if not playing or now - self._last_plot >= self.plots.cursor_period:
             self._last_plot = now
             self.plots.set_cursor(time_s)
 
