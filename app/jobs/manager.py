@@ -167,6 +167,8 @@ class JobManager:
         self.n_workers = int(n_workers)
         self.spare_workers = max(0, int(spare_workers))
         self.cancel_grace = float(cancel_grace)
+        #: Seconds a new worker may take to become ready before it is killed.
+        self.startup_timeout = 120.0
         #: Minimum seconds between progress writes to the store (events are not throttled).
         self.progress_write_interval = 0.25
         if threads is None:
@@ -248,10 +250,13 @@ class JobManager:
     def cancel(self, run_id: int) -> None:
         """Cancel run ``run_id``: a queued run at once, a running one within ~1 s.
 
-        The run ends ``"cancelled"``. Cancelling a finished or unknown run does
-        nothing.
+        The run ends ``"cancelled"``. Cancelling a finished or unknown run, or
+        cancelling after :meth:`shutdown`, does nothing.
         """
-        self._command("cancel", int(run_id))
+        try:
+            self._command("cancel", int(run_id))
+        except RuntimeError:
+            pass  # shut down: every run is finished already
 
     def subscribe(self, callback: Subscriber) -> Callable[[], None]:
         """Call ``callback(event)`` on every job event; returns an unsubscribe function.
@@ -482,6 +487,10 @@ class JobManager:
                 self._on_death(w)
             elif w.cancel_deadline is not None and now >= w.cancel_deadline:
                 self._kill_for_cancel(w)
+            elif w.state == "starting" and now - w.spawned > self.startup_timeout:
+                log.error("worker %s did not become ready within %.0f s: killed", w.pid,
+                          self.startup_timeout)
+                w.process.kill()  # its death is handled on the next round
         # 4. dispatch
         self._dispatch()
         return False
