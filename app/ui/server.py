@@ -52,6 +52,36 @@ def _to_robot_order(q: np.ndarray, names: Sequence[str], robot: Any, source: str
     return np.asarray(q, dtype=np.float64)[:, order]
 
 
+def display_acceleration(t: np.ndarray, q: np.ndarray, smooth: float = 0.05) -> np.ndarray | None:
+    """Joint accelerations of a recorded movement, for the plots only.
+
+    Second derivative by a quadratic Savitzky-Golay filter over ``smooth``
+    seconds (raw second differences of 500 Hz encoder data are mostly
+    quantisation noise); plain differences for short clips.
+
+    Parameters
+    ----------
+    t : ndarray, shape (M,)
+        Uniform times (s).
+    q : ndarray, shape (M, n)
+        Joint angles (rad).
+
+    Returns
+    -------
+    ndarray, shape (M, n), or None for fewer than 3 samples
+        rad/s².
+    """
+    if t.size < 3:
+        return None
+    dt = float(t[1] - t[0])
+    window = int(round(smooth / dt)) | 1
+    if window >= 5 and t.size >= window:
+        from scipy.signal import savgol_filter
+
+        return savgol_filter(q, window, 2, deriv=2, delta=dt, axis=0, mode="interp")
+    return np.gradient(np.gradient(q, t, axis=0), t, axis=0)
+
+
 def ensure_builtin_session(store: Any) -> int | None:
     """Load the built-in teach-in session into an empty store.
 
@@ -449,9 +479,7 @@ class Dashboard:
             label=label + prim_label, recording_id=rec_id, demo_id=demo_id,
             extras={"tracks": self.scene.tracks(q, q_ghost)},
         )
-        acc_demo = None
-        if t.size >= 3:
-            acc_demo = np.gradient(np.gradient(q, t, axis=0), t, axis=0)  # display only
+        acc_demo = display_acceleration(t, q)
         self._install(clip, (acc_demo, acc_prim), rewind=rewind)
 
     def _install(self, clip: Clip, acc: tuple[Any, Any] | None, *, rewind: bool) -> None:
