@@ -139,7 +139,7 @@ def test_submit_to_done(session: tuple[Path, list[int]]) -> None:
 def test_cancel_and_kill_latency(session: tuple[Path, list[int]]) -> None:
     path, ids = session
     with JobManager(path) as m:
-        assert m.wait_ready(120)
+        assert m.wait_ready(120, spares=True)
         events: queue.Queue[dict[str, Any]] = queue.Queue()
         m.subscribe(events.put)
 
@@ -172,8 +172,12 @@ def test_cancel_and_kill_latency(session: tuple[Path, list[int]]) -> None:
               f"{m.cancel_grace:.2f} s grace): {killed * 1000:.0f} ms")
         t1 = time.perf_counter()
         assert m.wait(m.train("bench_noop", 0, 0, ids[:1], {}), 60).status == "done"
-        print(f"[jobs] next run after the kill (includes starting a new worker), submit to "
-              f"done: {(time.perf_counter() - t1) * 1000:.0f} ms")
+        print(f"[jobs] next run after the kill (the spare worker takes it while a new one "
+              f"starts), submit to done: {(time.perf_counter() - t1) * 1000:.0f} ms")
+        t2 = time.perf_counter()
+        assert m.wait_ready(120, spares=True)
+        print(f"[jobs] replacement worker warm again, since the kill: "
+              f"{(time.perf_counter() - t1) * 1000:.0f} ms")
         r = m.train("bench_noop", 0, 0, ids[:1], {"spin": True})
         wait_event(r, "progress")
         pid = m.worker_pid(r)
@@ -184,4 +188,16 @@ def test_cancel_and_kill_latency(session: tuple[Path, list[int]]) -> None:
         t1 = time.perf_counter()
         assert m.wait(m.train("bench_noop", 0, 0, ids[:1], {}), 60).status == "done"
         print(f"[jobs] SIGKILL -> 'failed' event: {failed * 1000:.0f} ms; next run done "
-              f"{(time.perf_counter() - t1) * 1000:.0f} ms later (new worker)")
+              f"{(time.perf_counter() - t1) * 1000:.0f} ms later (on the spare)")
+    with JobManager(path, spare_workers=0) as m:
+        assert m.wait_ready(120)
+        r = m.train("bench_noop", 0, 0, ids[:1], {"deaf": True})
+        wait_deadline = time.monotonic() + 30
+        while m.worker_pid(r) is None and time.monotonic() < wait_deadline:
+            time.sleep(0.01)
+        m.cancel(r)
+        t1 = time.perf_counter()
+        assert m.wait(r, 30).status == "cancelled"
+        assert m.wait(m.train("bench_noop", 0, 0, ids[:1], {}), 60).status == "done"
+        print(f"[jobs] without a spare (spare_workers=0): next run after a killed cancel, "
+              f"done {(time.perf_counter() - t1) * 1000:.0f} ms after the cancel")
