@@ -302,7 +302,9 @@ class Dashboard:
         clients = [client] if client is not None else list(self.server.get_clients().values())
         for c in clients:
             try:
-                c.add_notification(title, body, color=color, auto_close_seconds=8.0)
+                c.add_notification(
+                    title, body, color=color, auto_close_seconds=20.0 if color == "red" else 8.0
+                )
             except Exception:
                 pass
 
