@@ -3,6 +3,9 @@
 Everything here is pure numerics (no files, GUI or processes):
 
 - :mod:`~app.core.basis` — Gaussian RBF design matrices Ψ, Ψ̇, Ψ̈ (:func:`rbf_design`).
+- :mod:`~app.core.enet` — the multi-task Elastic Net of eq. (1) (:func:`elastic_net`).
+- :mod:`~app.core.lsdp` — :class:`LSDP` (Algorithm 1) and :class:`CoupledLSDP` (Algorithm 2).
+- :mod:`~app.core.ranking` — :func:`regularisation_path` → :class:`Ranking` of the features.
 - :mod:`~app.core.baselines` — :class:`DMP` and :class:`RidgeRBF`.
 - :mod:`~app.core.primitive` — :class:`Primitive`, the learned model and its JSON file.
 - :mod:`~app.core.metrics` — Table-1 metrics, the smoothness :func:`frontier`, :func:`check_limits`.
@@ -12,6 +15,8 @@ Everything here is pure numerics (no files, GUI or processes):
 from app.core.baselines import DMP, RidgeRBF, dmp_imitate, dmp_rollout
 from app.core.basis import rbf_design
 from app.core.compare import compare, format_table
+from app.core.enet import elastic_net
+from app.core.lsdp import LSDP, CoupledLSDP
 from app.core.metrics import (
     FrontierCurve,
     LimitReport,
@@ -31,8 +36,14 @@ from app.core.metrics import (
     velocity_norm,
 )
 from app.core.primitive import Primitive, PrimitiveError
+from app.core.ranking import Ranking, regularisation_path
 
 __all__ = [
+    "LSDP",
+    "CoupledLSDP",
+    "elastic_net",
+    "Ranking",
+    "regularisation_path",
     "DMP",
     "RidgeRBF",
     "dmp_imitate",
