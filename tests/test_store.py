@@ -255,6 +255,10 @@ def test_not_a_database_names_the_file(tmp_path: Path) -> None:
     assert path.read_text().startswith("this is a text file")  # left untouched
     with pytest.raises(StoreError, match="is a directory"):
         Store(tmp_path)
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    with pytest.raises(StoreError, match=r"file/s\.sqlite: cannot open the store file"):
+        Store(blocker / "s.sqlite")  # its directory cannot be created
 
 
 def test_foreign_sqlite_database_is_refused(tmp_path: Path) -> None:

@@ -269,18 +269,23 @@ class Store:
         where = str(self.path)
         if self.path.is_dir():
             raise StoreError(f"{where}: is a directory, expected a store file (.sqlite)")
-        if read_only:
-            if not self.path.exists():
-                raise StoreError(f"{where}: no such store file")
-            uri = f"{self.path.resolve().as_uri()}?mode=ro"
-            conn = sqlite3.connect(
-                uri, uri=True, timeout=timeout, isolation_level=None, check_same_thread=False
-            )
-        else:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            conn = sqlite3.connect(
-                str(self.path), timeout=timeout, isolation_level=None, check_same_thread=False
-            )
+        try:
+            if read_only:
+                if not self.path.exists():
+                    raise StoreError(f"{where}: no such store file")
+                uri = f"{self.path.resolve().as_uri()}?mode=ro"
+                conn = sqlite3.connect(
+                    uri, uri=True, timeout=timeout, isolation_level=None,
+                    check_same_thread=False,
+                )
+            else:
+                self.path.parent.mkdir(parents=True, exist_ok=True)
+                conn = sqlite3.connect(
+                    str(self.path), timeout=timeout, isolation_level=None,
+                    check_same_thread=False,
+                )
+        except (OSError, sqlite3.Error) as exc:
+            raise StoreError(f"{where}: cannot open the store file ({exc})") from exc
         self._conn = conn
         try:
             conn.execute(f"PRAGMA busy_timeout = {int(timeout * 1000)}")
