@@ -200,13 +200,52 @@ def test_lsdp_run_completes_is_stored_shown_ranked_and_exported(live: Any) -> No
     assert name.endswith(".json") and Primitive.from_json(data.decode()) == prim
 
 
+def test_clsdp_trains_on_the_selected_set(live: Any) -> None:
+    from app.data.recording import Recording
+
+    ds, panel = live, panel_of(live)
+    t, q = small_movement(ds.robot, 100)
+    # cLSDP's first pass fits the joints' average (METHOD-NOTES #8): give it one
+    q = q + 0.3 * np.sin(np.pi * t / t[-1])[:, None]
+    q2 = ds.robot.home[None, :] + 0.8 * (q - ds.robot.home[None, :])
+    rec_id = ds.store.add_recording(Recording(
+        t=np.arange(200) / 100.0, q=np.vstack([q, q2]), joint_names=tuple(ds.robot.joint_names),
+        sample_rate=100.0, name="two moves"))
+    demo_ids = ds.store.add_demonstrations(rec_id, [(0, 100), (100, 200)])
+    ds.dash.select(rec_id, demo_ids[0])
+    fast_lsdp_settings(panel)
+    panel.method.value = "cLSDP (selected set)"
+    panel.log_l1.value = -2.0
+    try:
+        assert panel.demo_ids_for("clsdp") == list(demo_ids)
+        assert "2 demonstration(s)" in panel.data_line.content
+        run_id = panel.train()
+        assert run_id is not None and panel.wait_shown(run_id, RUN_TIMEOUT), ds.store.get_run(run_id)
+    finally:
+        panel.method.value = "LSDP (selected demonstration)"
+    prim = ds.store.primitive_for_run(run_id)
+    assert prim.method == "clsdp" and prim.coupling == "demo" and prim.n_demos == 2
+    assert prim.n_features > 0, prim.metrics
+    assert list(ds.store.get_run(run_id).demo_ids) == list(demo_ids)
+    assert panel.safety.report is not None and panel.safety.report.n_movements == 2
+    rk = panel.ranking
+    assert rk.run_id == run_id and len(rk.rows) == prim.n_features and rk.path is not None
+    rk.select_feature(rk.rows[0]["feature"])
+    assert np.isfinite(ds.dash.plots._basis).any()
+    rk.select_feature(None)
+    assert not np.isfinite(ds.dash.plots._basis).any()
+
+
 def test_warm_refit_on_release_is_debounced(live: Any) -> None:
     ds, panel = live, panel_of(live)
-    if panel.last_done_run is None:
-        pytest.skip("needs the finished run of the previous test")
-    base = panel.last_done_run
-    base_run = ds.store.get_run(base)
+    lsdp_runs = [r for r in ds.store.list_runs() if r.method == "lsdp" and r.status == "done"]
+    if not lsdp_runs:
+        pytest.skip("needs the finished LSDP run of test_lsdp_run_completes_...")
+    base_run = max(lsdp_runs, key=lambda r: r.id)
+    base = base_run.id
     ds.dash.select(ds.store.get_demonstration(base_run.demo_ids[0]).recording_id, base_run.demo_ids[0])
+    panel.method.value = "LSDP (selected demonstration)"
+    assert panel.warm_base() == base
     n_before = len(ds.store.list_runs())
     panel.refit_box.value = True
     try:

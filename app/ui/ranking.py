@@ -449,8 +449,19 @@ class RankingPanel:
         if primitive is None or self.selected is None:
             self.dashboard.show_basis(None)
             return
-        demo = 0
-        self.dashboard.show_basis(feature_basis_curves(primitive, self.selected, demo=demo))
+        self.dashboard.show_basis(feature_basis_curves(primitive, self.selected, demo=self._demo_column(primitive)))
+
+    def _demo_column(self, primitive: Primitive) -> int:
+        """θ column of the playing demonstration (cLSDP), else 0."""
+        if primitive.coupling != "demo" or primitive.n_demos <= 1 or self.run_id is None:
+            return 0
+        try:
+            ids = list(self.dashboard.store.get_run(int(self.run_id)).demo_ids)
+            playing = self.dashboard.selected_demo_ids()[:1]
+            col = ids.index(playing[0]) if playing and playing[0] in ids else 0
+        except Exception:
+            return 0
+        return col if col < primitive.n_demos else 0
 
     def _on_feature(self, event: viser.GuiEvent) -> None:
         if self._busy:

@@ -83,6 +83,9 @@ DEFAULT_LOG_L2 = -5.5  # λ2 ≈ 3.2e-6 (the core's default 3e-6)
 #: Runs shown in the table (newest first).
 TABLE_ROWS = 30
 
+#: While a run trains, the runs table (its "running n %") is refreshed at most this often (s).
+TABLE_REFRESH_S = 1.0
+
 _FINAL = ("done", "failed", "cancelled")
 
 
@@ -200,6 +203,7 @@ class TrainingPanel:
         #: metrics cache: run id → (n_parameters, acc. norm, res. norm).
         self._metrics: dict[int, tuple[Any, Any, Any]] = {}
         self._refit_timer: threading.Timer | None = None
+        self._table_stamp = 0.0
         self._selector_busy = False
         self._shown_event = threading.Condition()
 
@@ -456,30 +460,40 @@ class TrainingPanel:
     def refit(self, client: Any | None = None) -> int | None:
         """Warm-started re-fit with the current λ's (what "release" does).
 
-        Starts from :attr:`last_done_run` when it is an LSDP/cLSDP run of the
-        same method; cancels a previous re-fit still queued or running.
+        Starts from :meth:`warm_base` (the newest finished run of the same
+        method on the same demonstrations); cancels a previous re-fit still
+        queued or running.
         """
         s = self.settings()
         with self._lock:
             prev = self.refit_run
-            base = self.last_done_run
         if prev is not None and self._status.get(prev) not in _FINAL:
             try:
                 self.jobs.cancel(prev)
             except Exception:  # already finished
                 pass
-        warm = None
-        if base is not None and s.method in ("lsdp", "clsdp"):
-            try:
-                base_run = self.store.get_run(base)
-                if base_run.method == s.method and list(base_run.demo_ids) == self.demo_ids_for(s.method):
-                    warm = base
-            except Exception:
-                warm = None
+        warm = self.warm_base(s)
         run_id = self.train(warm_start_run=warm, client=client, settings=s)
         with self._lock:
             self.refit_run = run_id
         return run_id
+
+    def warm_base(self, settings: TrainSettings | None = None) -> int | None:
+        """The run a re-fit warm-starts from: the newest finished run with a
+        primitive of the same method (LSDP/cLSDP) on the same demonstrations."""
+        s = settings or self.settings()
+        if s.method not in ("lsdp", "clsdp"):
+            return None
+        ids = self.demo_ids_for(s.method)
+        try:
+            runs = self.store.list_runs()
+        except Exception:
+            return None
+        for r in sorted(runs, key=lambda r: -int(r.id)):
+            if (r.status == "done" and r.method == s.method and list(r.demo_ids) == ids
+                    and getattr(r, "primitive_id", 1) is not None):
+                return int(r.id)
+        return None
 
     # ================================================================== GUI callbacks
     def _on_train_click(self, event: viser.GuiEvent) -> None:
@@ -529,8 +543,9 @@ class TrainingPanel:
             p = event.get("progress")
             pct = float(p) if isinstance(p, (int, float)) and math.isfinite(p) else None
             self._show_progress(run_id, pct, self._live_text(run_id, event))
-            if kind == "started":
-                self._submit_result_work(self.refresh_runs)
+        if kind == "started" or (kind == "progress" and time.monotonic() - self._table_stamp > TABLE_REFRESH_S):
+            self._table_stamp = time.monotonic()
+            self._submit_result_work(self.refresh_runs)
         elif kind in _FINAL:
             self._submit_result_work(lambda: self._on_final(run_id, kind, event))
 
