@@ -205,3 +205,21 @@ def test_constructor_validates_too() -> None:
         Primitive(method="ridge", joint_names=("a",), t_start=0, t_end=1, lambda1=0, lambda2=0,
                   centers=[[0.5]], widths=[[0.1]], theta=[[1.0, 2.0]], intercepts=[[0.0]],
                   coupling="joint")
+
+
+@pytest.mark.parametrize("coupled", [False, True])
+def test_fitted_lsdp_primitives_round_trip(coupled: bool) -> None:
+    from app.core.lsdp import LSDP, CoupledLSDP
+
+    t, q = _smooth()
+    model = CoupledLSDP().fit(t, [q, 0.9 * q + 0.05]) if coupled else LSDP().fit(t, q)
+    prim = model.primitive_
+    text = prim.to_json()
+    back = Primitive.from_json(text)
+    assert back == prim and back.to_json() == text
+    assert back.ranking is not None and back.ranking["order"] == prim.ranking["order"]
+    for demo in range(prim.n_demos):
+        for der in (0, 1, 2):
+            np.testing.assert_array_equal(back.evaluate(t, der, demo), prim.evaluate(t, der, demo))
+        kwargs = {"demo": demo} if coupled else {}
+        np.testing.assert_allclose(back.evaluate(t, 0, demo), model.predict(t, **kwargs), atol=1e-12)
