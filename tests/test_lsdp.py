@@ -10,7 +10,7 @@ from app.core.lsdp import LSDP, CoupledLSDP, _grads_beta
 from app.core.primitive import Primitive
 
 
-def _fd_check(B: int, seed: int) -> None:
+def _fd_check(B: int, seed: int, center: bool = True) -> None:
     rng = np.random.default_rng(seed)
     t = np.linspace(0.0, 1.0, 80)
     k, m = 4, 3
@@ -18,12 +18,13 @@ def _fd_check(B: int, seed: int) -> None:
     S = rng.uniform(0.005, 0.03, (B, k))
     theta = rng.normal(size=(k, m))
     Yb = rng.normal(size=(B, t.size, m))
+    Yb -= Yb.mean(axis=1, keepdims=True)  # the fit always works on centred data
     lam1, lam2 = 0.3, 1e-5
 
     def f(C_, S_, th_=theta):
-        return _grads_beta(t, Yb, C_, S_, lam1, lam2, lambda p, d: th_)[0]
+        return _grads_beta(t, Yb, C_, S_, lam1, lam2, lambda p, d: th_, center)[0]
 
-    _, gC, gS, gT = _grads_beta(t, Yb, C, S, lam1, lam2, lambda p, d: theta)
+    _, gC, gS, gT = _grads_beta(t, Yb, C, S, lam1, lam2, lambda p, d: theta, center)
     gS_raw = gS / S  # the returned gradient is w.r.t. log σ²
     hC = 1e-6
     fdC = np.zeros_like(C)
@@ -45,12 +46,14 @@ def _fd_check(B: int, seed: int) -> None:
     assert np.max(np.abs(gT - fdT)) / np.max(np.abs(fdT)) < 1e-6
 
 
-def test_cost_gradient_lsdp_matches_finite_differences() -> None:
-    _fd_check(B=1, seed=0)
+@pytest.mark.parametrize("center", [True, False])
+def test_cost_gradient_lsdp_matches_finite_differences(center: bool) -> None:
+    _fd_check(B=1, seed=0, center=center)
 
 
-def test_cost_gradient_clsdp_blocks_match_finite_differences() -> None:
-    _fd_check(B=3, seed=1)
+@pytest.mark.parametrize("center", [True, False])
+def test_cost_gradient_clsdp_blocks_match_finite_differences(center: bool) -> None:
+    _fd_check(B=3, seed=1, center=center)
 
 
 def _sparse_signal(seed: int = 0, noise: float = 0.005):
@@ -66,7 +69,7 @@ def _sparse_signal(seed: int = 0, noise: float = 0.005):
 def test_recovers_known_sparse_signal() -> None:
     noise = 0.005
     t, q, clean = _sparse_signal(noise=noise)
-    model = LSDP(lambda1=0.05, lambda2=1e-8, n_init=15).fit(t, q)
+    model = LSDP(lambda1=0.05, lambda2=1e-8).fit(t, q)
     assert 3 <= model.n_features_ <= 5
     res = np.linalg.norm(q - model.predict(t))
     noise_norm = noise * np.sqrt(q.size)
@@ -81,7 +84,7 @@ def test_recovers_known_sparse_signal() -> None:
 
 def test_predict_matches_primitive_and_json_roundtrip() -> None:
     t, q, _ = _sparse_signal()
-    model = LSDP(lambda1=0.05, lambda2=1e-8, n_init=15).fit(t, q)
+    model = LSDP(lambda1=0.05, lambda2=1e-8).fit(t, q)
     prim = model.primitive_
     assert prim.method == "lsdp" and prim.coupling == "joint"
     assert prim.ranking is not None and sorted(prim.ranking["order"]) == list(range(model.n_features_))
@@ -104,7 +107,7 @@ def test_callback_false_stops_with_usable_model() -> None:
         seen.append(info)
         return False
 
-    model = LSDP(lambda1=0.05, lambda2=1e-8, n_init=15, tol=1e-12).fit(t, q, callback=cb)
+    model = LSDP(lambda1=0.05, lambda2=1e-8, tol=1e-12).fit(t, q, callback=cb)
     assert len(seen) == 1 and len(model.history_) == 1
     assert model.predict(t).shape == q.shape
     assert np.isfinite(model.predict(t)).all()
@@ -113,12 +116,12 @@ def test_callback_false_stops_with_usable_model() -> None:
 
 def test_warm_start_refit() -> None:
     t, q, _ = _sparse_signal()
-    base = LSDP(lambda1=0.05, lambda2=1e-8, n_init=15).fit(t, q)
-    cold = LSDP(lambda1=0.1, lambda2=1e-8, n_init=15).fit(t, q)
+    base = LSDP(lambda1=0.05, lambda2=1e-8).fit(t, q)
+    cold = LSDP(lambda1=0.1, lambda2=1e-8).fit(t, q)
     warm = LSDP(lambda1=0.1, lambda2=1e-8).fit(t, q, warm_start_from=base)
     warm2 = LSDP(lambda1=0.1, lambda2=1e-8).fit(t, q, warm_start_from=base.primitive_)
     c_cold = cold.primitive_.metrics["cost"]
-    assert warm.primitive_.metrics["cost"] <= c_cold * 1.01
+    assert warm.primitive_.metrics["cost"] <= c_cold * 1.05
     assert warm2.primitive_.metrics["cost"] == pytest.approx(warm.primitive_.metrics["cost"], rel=1e-9)
     assert warm.n_features_ <= base.n_features_
 

@@ -318,7 +318,9 @@ class _Engine:
         history: list[dict] = []
         st, _ = self.enet(st, lambda1, lambda2, warm=warm)
         f_prev, r_prev, _ = _cost_parts(self.t, self.Yb, st, lambda1, lambda2, self.center)
-        for it in range(1, int(est.max_iter) + 1):
+        n_iter = int(est.max_iter) if not warm or est.warm_max_iter is None else min(
+            int(est.max_iter), int(est.warm_max_iter))
+        for it in range(1, n_iter + 1):
             if st.C.shape[1] == 0:
                 break
             cand = self.beta_step(st, lambda1, lambda2)
@@ -368,6 +370,7 @@ class _BaseLSDP:
         optimizer: str = "l-bfgs-b",
         theta_step: str = "varpro",
         beta_max_iter: int | None = 100,
+        warm_max_iter: int | None = 2,
         beta_ftol: float = 1e-10,
         enet_max_iter: int = 2000,
         enet_tol: float = 1e-7,
@@ -388,6 +391,7 @@ class _BaseLSDP:
         self.optimizer = optimizer
         self.theta_step = theta_step
         self.beta_max_iter = beta_max_iter
+        self.warm_max_iter = warm_max_iter
         self.beta_ftol = beta_ftol
         self.enet_max_iter = enet_max_iter
         self.enet_tol = enet_tol
@@ -495,8 +499,13 @@ class LSDP(_BaseLSDP):
         What θ does while (μ, log σ²) are optimised: follows its exact Elastic
         Net optimum (variable projection), is optimised jointly, or is held
         fixed (the paper).
-    beta_max_iter : int or None
-        Extra cap on quasi-Newton iterations (the paper's 100·P always applies).
+    beta_max_iter : int or None, default 100
+        Cap on quasi-Newton iterations per outer iteration (the paper's 100·P
+        always applies as well; the outer loop continues where it stopped).
+    warm_max_iter : int or None, default 2
+        Outer iterations of a warm-started re-fit (``warm_start_from``): the
+        start is already adapted, so a re-fit after a λ change only needs the
+        Elastic Net at the new λ's and a short polish of the features.
     beta_ftol, enet_max_iter, enet_tol : float, int, float
         Inner tolerances.
     compute_ranking : bool, default True
@@ -645,6 +654,9 @@ class CoupledLSDP(_BaseLSDP):
     _method = "clsdp"
 
     def __init__(self, lambda1: float = 1.0, lambda2: float = 3e-6, **kwargs: Any) -> None:
+        kwargs.setdefault("n_init", 30)
+        kwargs.setdefault("theta_step", "joint")
+        kwargs.setdefault("max_iter", 10)
         super().__init__(lambda1, lambda2, **kwargs)
 
     @staticmethod

@@ -199,7 +199,8 @@ def regularisation_path(
     x_norm = tot / max(float(tot.max()), 1e-300)
     # x_norm at entry: interpolate along the (increasing) path
     if lam.size > 1:
-        entry_x = np.interp(-np.log(np.maximum(entry, lam.min())), -np.log(lam), x_norm)
+        floor = max(float(lam[lam > 0].min()) if np.any(lam > 0) else 1.0, 1e-300) * 1e-3
+        entry_x = np.interp(-np.log(np.maximum(entry, floor)), -np.log(np.maximum(lam, floor)), x_norm)
     else:
         entry_x = np.zeros(k)
     return Ranking(
