@@ -419,9 +419,14 @@ def test_runs_and_results_survive_a_restart(tmp_path: Path) -> None:
         assert panel.runs_html.content.count("<tr") == table_before.count("<tr")
         assert any(o.startswith(f"#{run_id} ") for o in panel.run_selector.options)
         assert panel.last_done_run == up  # the newest finished run is the warm-start source
-        # selecting the run in the selector shows it again
-        label = next(o for o in panel.run_selector.options if o.startswith(f"#{run_id} "))
+        # the Ranking/Export tabs follow the playing demonstration's stored result
         ds.dash.select(ds.store.get_demonstration(demo_id).recording_id, demo_id)
+        assert panel.wait_idle(10)
+        assert panel.safety.run_id == run_id and panel.ranking.run_id == run_id
+        # selecting the run in the selector shows it again
+        panel.show_run(up)
+        assert panel.safety.run_id == up
+        label = next(o for o in panel.run_selector.options if o.startswith(f"#{run_id} "))
         panel.run_selector.value = label
         assert wait_for(lambda: panel.shown_run == run_id, 10)
         assert panel.wait_idle(10)

@@ -205,6 +205,12 @@ def check_primitive(primitive: Primitive, robot: Any) -> SafetyReport:
 
     t = _grid(primitive)
     lim = _robot_limits(robot, primitive.n_joints)
+    # Columns are in recording order = the robot's order (contracts.md); name
+    # them as the robot does when the primitive carries generic names (q1...).
+    names = tuple(primitive.joint_names)
+    robot_names = tuple(getattr(robot, "joint_names", ()) or ())
+    if len(robot_names) == len(names) and set(names) != set(robot_names):
+        names = robot_names
     n_demos = int(primitive.n_demos) if primitive.coupling == "demo" else 1
     out: list[LimitViolation] = []
     for demo in range(n_demos):
@@ -212,7 +218,7 @@ def check_primitive(primitive: Primitive, robot: Any) -> SafetyReport:
             primitive, t,
             lower=lim["position"][0], upper=lim["position"][1],
             vel_limits=lim["velocity"][1], acc_limits=lim["acceleration"][1],
-            demo=demo,
+            joint_names=names, demo=demo,
         )
         for v in rep.violations:
             out.append(LimitViolation(

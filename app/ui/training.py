@@ -277,7 +277,7 @@ class TrainingPanel:
         self.method.on_update(lambda _e: self._update_data_line())
         self.run_selector.on_update(self._on_selector)
         try:
-            dashboard.on_selection(self._update_data_line)
+            dashboard.on_selection(self._on_selection)
         except AttributeError:  # pragma: no cover - older dashboards
             pass
         self._unsubscribe: Callable[[], None] | None = None
@@ -290,6 +290,7 @@ class TrainingPanel:
         self._update_data_line()
         self.refresh_runs()
         self._restore_last_run()
+        self._submit_result_work(self.follow_selection)  # after a restart: the stored result
 
     # ================================================================== settings
     @property
@@ -518,6 +519,34 @@ class TrainingPanel:
         except ValueError:
             return
         self._submit_result_work(lambda: self.show_run(run_id, client=event.client))
+
+    def _on_selection(self) -> None:
+        """Another demonstration plays: follow it in the Ranking and Export tabs."""
+        self._update_data_line()
+        self._submit_result_work(self.follow_selection)
+
+    def follow_selection(self) -> int | None:
+        """Show (in Ranking/Export) the newest finished run trained on the playing
+        demonstration — the one part 1's ghost plays; clear them if there is none."""
+        playing = self.dashboard.selected_demo_ids()[:1]
+        run_id = None
+        if playing:
+            try:
+                runs = [r for r in self.store.list_runs()
+                        if r.status == "done" and playing[0] in r.demo_ids and r.primitive_id is not None]
+            except Exception:
+                runs = []
+            if runs:
+                run_id = int(max(runs, key=lambda r: r.id).id)
+        primitive = self.store.primitive_for_run(run_id) if run_id is not None else None
+        with self._lock:
+            self.shown_run = run_id if primitive is not None else None
+        self.safety.show(run_id, primitive)
+        self.ranking.show(run_id, primitive)
+        if run_id is not None and primitive is not None:
+            self._select_in_selector(run_id)
+        self.refresh_runs()
+        return run_id
 
     # ================================================================== events
     def _on_event(self, event: dict[str, Any]) -> None:
