@@ -65,3 +65,13 @@ def test_compare_rejects_bad_input() -> None:
     bad[3, 0] = np.nan
     with pytest.raises(ValueError, match=r"demos\[1\]"):
         compare([(t, q), (t, bad)], methods=("ridge",))
+
+
+def test_compare_clsdp_on_demonstrations_of_different_lengths() -> None:
+    t1, t2 = np.linspace(0, 1, 150), np.linspace(0, 1.2, 180)
+    q1 = np.column_stack([np.sin(3 * t1), np.cos(2 * t1)])
+    q2 = 1.1 * np.column_stack([np.sin(3 * t2 / 1.2), np.cos(2 * t2 / 1.2)])
+    (row,) = compare([(t1, q1), (t2, q2)], methods=("clsdp",))
+    assert row["n_demos"] == 2
+    # measured against each demonstration resampled to the model's common grid
+    assert row["residual_norm_mean"] < 0.5 and np.isfinite(row["frontier_ratio_mean"])
