@@ -13,12 +13,13 @@ KEYS = {"method", "label", "parameters", "n_demos", "lambda1", "lambda2", "per_d
 
 
 def test_compare_all_methods_on_serves(serves) -> None:
-    rows = compare(serves)
+    # three serves keep this test fast; the benchmark runs all five
+    rows = compare(serves[:3])
     assert [r["method"] for r in rows] == ["lsdp", "clsdp", "dmp", "ridge", "frontier"]
     by = {r["method"]: r for r in rows}
     for r in rows:
         assert KEYS <= set(r), r["method"]
-        assert r["n_demos"] == 5 and len(r["per_demo"]) == 5
+        assert r["n_demos"] == 3 and len(r["per_demo"]) == 3
         for k in KEYS:
             if k.endswith(("_mean", "_std")):
                 assert np.isfinite(r[k]), (r["method"], k)
