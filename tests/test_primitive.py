@@ -112,6 +112,8 @@ BAD = {
     "lambda2 string": (lambda d: d.update(lambda2="big"), "lambda2"),
     "zero width": (lambda d: d["widths"][0].__setitem__(0, 0.0), "widths"),
     "joint names": (lambda d: d.update(joint_names=["a", "a", "b"]), "joint_names"),
+    "ranking not an object": (lambda d: d.update(ranking=[1, 2]), "ranking"),
+    "metrics not an object": (lambda d: d.update(metrics=[1, 2]), "metrics"),
     "ranking order": (lambda d: d["ranking"].update(order=[0, 9, 1, 2, 3]), "ranking.order"),
     "ranking entries": (lambda d: d["ranking"].update(entry_lambda1=[1.0]), "ranking.entry_lambda1"),
     "metric NaN": (lambda d: d["metrics"].update(residual_norm=float("nan")), "metrics"),

@@ -532,7 +532,7 @@ class Primitive:
             theta=data["theta"],
             intercepts=data["intercepts"],
             coupling=data["coupling"],
-            ranking=None if data["ranking"] is None else dict(data["ranking"]),
+            ranking=dict(data["ranking"]) if isinstance(data["ranking"], dict) else data["ranking"],
             metrics=data["metrics"] if not isinstance(data["metrics"], dict) else dict(data["metrics"]),
             demonstrations=data["demonstrations"],
             dmp=data["dmp"],
