@@ -307,6 +307,12 @@ def test_failed_run_and_sigkilled_worker_leave_a_live_server(live: Any) -> None:
     assert wait_for(lambda: ds.store.get_run(bad).status == "failed", RUN_TIMEOUT)
     assert panel.wait_idle(10)
     assert any(t == f"Run #{bad} failed" and "too short" in b for t, b, _ in ds.dash.messages)
+    # a run whose spec the worker refuses at once (unknown option): failed, said so
+    refused = panel.train(settings=TrainSettings("lsdp", 1.0, 1e-6, {"bogus_option": 1}))
+    assert wait_for(lambda: ds.store.get_run(refused).status == "failed", RUN_TIMEOUT)
+    assert panel.wait_idle(10)
+    assert f"run #{refused} failed" in panel.live_line.content and "bogus_option" in panel.live_line.content
+    assert panel.cancel_button.disabled
     # a worker killed with SIGKILL: failed run, new worker, the server keeps serving
     run_id = panel.train(settings=TrainSettings("slowtest", 1.0, 1e-6, {}))
     assert wait_for(lambda: ds.jobs.worker_pid(run_id) is not None, RUN_TIMEOUT)

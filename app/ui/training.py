@@ -416,10 +416,16 @@ class TrainingPanel:
             self.timeline[run_id] = {"submitted": t0}
             if self.active_run is None or self._status.get(self.active_run) in _FINAL:
                 self.active_run = run_id
-        self.jobs.submit(run_id)
+        # GUI first: the worker's events (even an immediate "failed") come after
         self.cancel_button.disabled = False
-        self._show_progress(run_id, 0.0, f"run #{run_id} queued ({s.method}, λ1 = "
-                            f"{format_lambda(s.lambda1)}, λ2 = {format_lambda(s.lambda2)})")
+        if self.active_run == run_id:
+            self._show_progress(run_id, 0.0, f"run #{run_id} queued ({s.method}, λ1 = "
+                                f"{format_lambda(s.lambda1)}, λ2 = {format_lambda(s.lambda2)})")
+        try:
+            self.jobs.submit(run_id)
+        except (KeyError, ValueError) as exc:
+            self.store.update_run(run_id, status="failed", error=str(exc))
+            self._on_event({"run_id": run_id, "kind": "failed", "message": str(exc)})
         self._submit_result_work(self.refresh_runs)
         return run_id
 
@@ -593,6 +599,10 @@ class TrainingPanel:
         msg = event.get("message")
         if msg and len(parts) == 1:
             parts.append(_esc(msg))
+        with self._lock:
+            waiting = sum(1 for r in self.submitted if self._status.get(r) == "queued")
+        if waiting:
+            parts.append(f"{waiting} queued")
         return " · ".join(parts)
 
     def _show_progress(self, run_id: int, pct: float | None, text: str) -> None:
