@@ -165,17 +165,23 @@ def install_upload_guard(server: Any, button: Any, refuse: Any) -> Any:
         return None
 
     def _on_start(client_id: int, message: Any) -> None:
-        if message.source_component_uuid != uuid:
-            return
-        if not refuse(client_id, message.filename, int(message.size_bytes)):
-            return
-        states.pop(message.transfer_uuid, None)
-        ws.queue_message(
-            _messages.FileTransferPartAck(
-                source_component_uuid=uuid, transfer_uuid=message.transfer_uuid,
-                transferred_bytes=int(message.size_bytes), total_bytes=int(message.size_bytes),
+        # Runs on viser's event loop: never let an exception escape into it.
+        try:
+            if message.source_component_uuid != uuid:
+                return
+            if not refuse(client_id, message.filename, int(message.size_bytes)):
+                return
+            states.pop(message.transfer_uuid, None)
+            ws.queue_message(
+                _messages.FileTransferPartAck(
+                    source_component_uuid=uuid, transfer_uuid=message.transfer_uuid,
+                    transferred_bytes=int(message.size_bytes), total_bytes=int(message.size_bytes),
+                )
             )
-        )
+        except Exception:  # the size is checked again when the upload completes
+            import traceback
+
+            traceback.print_exc()
 
     ws.register_handler(_messages.FileTransferStartUpload, _on_start)
     return _on_start

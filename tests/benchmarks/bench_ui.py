@@ -68,8 +68,29 @@ def test_frame_cost(tmp_path: Path) -> None:
               f"({100 * at30:.1f} % of one core)")
 
 
+def _bare_viser_page_ready() -> float:
+    """Seconds from browser launch to a bare viser page with one Play button
+    and a box on the canvas (no environment map, like the dashboard): the
+    floor set by viser and software WebGL."""
+    import viser
+
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    try:
+        server.scene.configure_environment_map(None)  # as the dashboard (the HDRI stalls software GL)
+        server.scene.add_box("/box", dimensions=(1.0, 1.0, 1.0), color=(200, 80, 30))
+        server.gui.add_button("Play")
+        with chromium() as ctx:
+            t0 = time.perf_counter()
+            page = open_page(ctx, f"http://127.0.0.1:{server.get_port()}/")
+            assert wait_for(lambda: canvas_is_not_uniform(page), 30, period=0.1)
+            return time.perf_counter() - t0
+    finally:
+        server.stop()
+
+
 def test_startup_and_cpu_in_browser(tmp_path: Path) -> None:
     require_chromium()
+    print()
     t_start = time.perf_counter()
     with make_dashboard(tmp_path / "s.sqlite") as ds:
         t_built = time.perf_counter()
@@ -79,9 +100,9 @@ def test_startup_and_cpu_in_browser(tmp_path: Path) -> None:
             t_controls = time.perf_counter()
             assert wait_for(lambda: canvas_is_not_uniform(page), 30, period=0.1)
             t_ready = time.perf_counter()
-            print(f"\n[ui] server start -> dashboard built (robot, store, built-in session): "
+            print(f"[ui] server start -> dashboard built (robot, store, built-in session): "
                   f"{t_built - t_start:.2f} s")
-            print(f"[ui] browser launched -> controls shown: {t_controls - t_browser:.2f} s; "
+            print(f"[ui] page opened -> controls shown: {t_controls - t_browser:.2f} s; "
                   f"-> robot on the canvas: {t_ready - t_browser:.2f} s")
             print(f"[ui] server start -> page ready (excluding the {t_browser - t_built:.2f} s "
                   f"browser launch): {t_ready - t_start - (t_browser - t_built):.2f} s")
@@ -123,6 +144,8 @@ def test_startup_and_cpu_in_browser(tmp_path: Path) -> None:
                 time.sleep(1.5)
                 page.screenshot(path=str(out))
                 print(f"[ui] screenshot: {out}")
+    bare = _bare_viser_page_ready()
+    print(f"[ui] baseline: a bare viser page (one button, one box) is ready {bare:.2f} s after it is opened")
 
 
 if __name__ == "__main__":
