@@ -232,6 +232,19 @@ def check_primitive(primitive: Primitive, robot: Any) -> SafetyReport:
     )
 
 
+def _fingerprint(primitive: Primitive) -> str:
+    """A cheap identity of a primitive's numbers (cache key)."""
+    import hashlib
+
+    h = hashlib.sha1(str(primitive.method).encode())
+    for a in (primitive.centers, primitive.widths, primitive.theta, primitive.intercepts):
+        h.update(np.ascontiguousarray(a, dtype=float).tobytes())
+    h.update(repr((primitive.t_start, primitive.t_end)).encode())
+    if primitive.dmp is not None:
+        h.update(primitive.to_json().encode())
+    return h.hexdigest()
+
+
 def model_filename(primitive: Primitive, run_id: int | None) -> str:
     """File name for a downloaded model: ``lsdp-run12.json`` (safe characters only)."""
     method = re.sub(r"[^a-z0-9]+", "", str(primitive.method).lower()) or "model"
@@ -396,6 +409,7 @@ class SafetyPanel:
         self.run_id: int | None = None
         self.report: SafetyReport | None = None
         self._modals: dict[int, Any] = {}
+        self._cache: dict[tuple[int, str], SafetyReport] = {}  # (run id, fingerprint) -> report
         #: (filename, bytes) of the last file sent (for tests and the log).
         self.last_download: tuple[str, bytes] | None = None
         #: report of the last export that needed a confirmation.
@@ -423,7 +437,15 @@ class SafetyPanel:
         what = ""
         if primitive is not None:
             try:
-                report = check_primitive(primitive, self.dashboard.robot)
+                # a run's primitive never changes once stored: check it once
+                key = (int(run_id), _fingerprint(primitive)) if run_id is not None else None
+                report = self._cache.get(key) if key is not None else None
+                if report is None:
+                    report = check_primitive(primitive, self.dashboard.robot)
+                    if key is not None:
+                        self._cache[key] = report
+                        while len(self._cache) > 32:
+                            self._cache.pop(next(iter(self._cache)))
             except ValueError as exc:
                 report = None
                 what = f"check impossible: {exc}"
