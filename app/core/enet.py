@@ -169,8 +169,8 @@ def _block_update(G: FloatArray, grad: FloatArray, theta: FloatArray, j: int,
 
 
 def newton_active(G: FloatArray, b: FloatArray, theta: FloatArray, lambda1: float,
-                  w: FloatArray, *, tol: float = 1e-10, max_steps: int = 20
-                  ) -> tuple[FloatArray, int, bool]:
+                  w: FloatArray, *, tol: float = 1e-10, max_steps: int = 20,
+                  max_newton_size: int = 1500) -> tuple[FloatArray, int, bool]:
     """Damped Newton on the non-zero rows of θ for eq. (1) (smooth there).
 
     Rows whose norm collapses (below 1e-10 of the largest) are set to zero.
@@ -193,6 +193,10 @@ def newton_active(G: FloatArray, b: FloatArray, theta: FloatArray, lambda1: floa
         return float(np.sum(T * (Ga @ T - 2.0 * ba)) + lambda1 * np.sum(wa * np.linalg.norm(T, axis=1)))
 
     converged = act.size == 0
+    if act.size * m > max_newton_size:
+        # dense Newton would cost O((k m)^3); leave such (unpruned, early)
+        # problems to coordinate descent and the block checks
+        return theta, 0, False
     f0 = fval(Ta) if act.size else 0.0
     gscale = max(float(np.max(np.abs(ba))) if act.size else 0.0, lambda1, 1e-300)
     while steps < max_steps and act.size:

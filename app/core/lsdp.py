@@ -183,17 +183,31 @@ def _grads_beta(t: FloatArray, Yb: FloatArray, C: FloatArray, S: FloatArray,
     ``theta_of(psi, pdd)`` returns the θ to use (fixed, or the Elastic Net
     optimum for these features, i.e. variable projection).
     """
-    psi, pdd, pm, ps, dm, ds = _feat(t, C, S, center, gradients=True)
-    theta = theta_of(psi, pdd)
-    R = Yb - psi @ theta          # (B, N, m)
+    # fused evaluation: the six derivative arrays of basis.rbf_features are
+    # never formed, only their contractions with the residual terms
+    d = t[:, None] - C[:, None, :]                 # (B, N, k)
+    inv = 1.0 / S[:, None, :]
+    u = d * inv
+    psi = np.exp(-0.5 * d * u)
+    u2 = u * u
+    pdd = (u2 - inv) * psi
+    psi_c = psi - psi.mean(axis=1, keepdims=True) if center else psi
+    theta = theta_of(psi_c, pdd)
+    R = Yb - psi_c @ theta        # (B, N, m)
     A = pdd @ theta               # (B, N, m)
     nrm = np.linalg.norm(theta, axis=1)
     f = float(np.sum(R * R) + lambda2 * np.sum(A * A) + lambda1 * np.sum(nrm))
-    RT = R @ theta.T              # (B, N, k)
-    AT = (2.0 * lambda2) * (A @ theta.T)
-    RT *= -2.0
-    gC = np.sum(pm * RT, axis=1) + np.sum(dm * AT, axis=1)
-    gS = (np.sum(ps * RT, axis=1) + np.sum(ds * AT, axis=1)) * S
+    P = psi * (R @ (-2.0 * theta.T))             # ψ ∘ (−2 R θᵀ)
+    Qm = psi * (A @ ((2.0 * lambda2) * theta.T))  # ψ ∘ (2λ2 A θᵀ)
+    uP = u * P
+    W = u * Qm
+    inv2 = inv[:, 0, :]
+    # ∂ψ/∂μ = uψ, ∂ψ̈/∂μ = (u² − 3/s) uψ
+    gC = uP.sum(axis=1) + (u2 * W).sum(axis=1) - 3.0 * inv2 * W.sum(axis=1)
+    # ∂ψ/∂s = ½u²ψ, ∂ψ̈/∂s = (½u⁴ − 5/2 u²/s + 1/s²) ψ
+    gS = (0.5 * (u * uP).sum(axis=1) + ((0.5 * u2 - 2.5 * inv) * u2 * Qm).sum(axis=1)
+          + inv2 * inv2 * Qm.sum(axis=1)) * S
+    psi = psi_c
     B = psi.shape[0]
     gT = (psi.reshape(-1, psi.shape[2]).T @ (-2.0 * R.reshape(-1, R.shape[2]))
           + pdd.reshape(-1, psi.shape[2]).T @ ((2.0 * lambda2) * A.reshape(-1, A.shape[2])))
@@ -267,6 +281,21 @@ class _Engine:
         st = _State(st.C, st.S, res.theta)
         return st.select(res.active), res
 
+    def _scaling(self, st: _State, lambda2: float, joint: bool) -> FloatArray:
+        """sqrt of the Gauss–Newton Hessian diagonal of eq. (1) at ``st``."""
+        psi, pdd, pm, ps, dm, ds = rbf_features(self.t, st.C, st.S, gradients=True)
+        th2 = np.sum(st.theta * st.theta, axis=1)                 # (k,)
+        hC = 2.0 * th2 * (np.sum(pm * pm, axis=1) + lambda2 * np.sum(dm * dm, axis=1))
+        hS = 2.0 * th2 * st.S ** 2 * (np.sum(ps * ps, axis=1) + lambda2 * np.sum(ds * ds, axis=1))
+        parts = [hC.ravel(), hS.ravel()]
+        if joint:
+            g = 2.0 * (np.sum(psi * psi, axis=(0, 1)) + lambda2 * np.sum(pdd * pdd, axis=(0, 1)))
+            parts.append(np.repeat(g, self.m))
+        h = np.concatenate(parts)
+        pos = h[h > 0]
+        floor = float(np.median(pos)) * 1e-6 if pos.size else 1.0
+        return np.sqrt(np.maximum(h, floor))
+
     def beta_step(self, st: _State, lambda1: float, lambda2: float) -> _State:
         B, k = st.C.shape
         if k == 0:
@@ -285,17 +314,32 @@ class _Engine:
             maxiter = min(maxiter, int(self.est.beta_max_iter))
         opt = self.est.optimizer.lower()
         f0 = fun(x0)[0]
+        # Diagonal (Gauss–Newton) preconditioning: optimise y = D·x with D² the
+        # GN Hessian diagonal at the start, so μ (s), log σ² and θ (rad) are on
+        # comparable scales; quasi-Newton methods are not scale invariant in
+        # their first steps and this cuts the evaluations substantially.
+        D = self._scaling(st, lambda2, joint) if self.est.precondition else np.ones(P)
+        lo, hi = self.logS_bounds
+
+        def fun_y(y: FloatArray) -> tuple[float, FloatArray]:
+            fv, g = fun(y / D)
+            return fv, g / D
+
+        y0 = x0 * D
         if opt == "l-bfgs-b":
-            bounds = ([(None, None)] * (B * k) + [self.logS_bounds] * (B * k)
+            nb = B * k
+            bounds = ([(None, None)] * nb
+                      + [(lo * D[nb + i], hi * D[nb + i]) for i in range(nb)]
                       + ([(None, None)] * (k * m) if joint else []))
-            r = minimize(fun, x0, jac=True, method="L-BFGS-B", bounds=bounds,
+            r = minimize(fun_y, y0, jac=True, method="L-BFGS-B", bounds=bounds,
                          options={"maxiter": maxiter, "maxfun": 2 * maxiter,
                                   "ftol": self.est.beta_ftol, "gtol": 1e-12, "maxcor": 20})
         elif opt == "bfgs":
-            r = minimize(fun, x0, jac=True, method="BFGS",
+            r = minimize(fun_y, y0, jac=True, method="BFGS",
                          options={"maxiter": maxiter, "gtol": 1e-8})
         else:
             raise ValueError(f"optimizer must be 'l-bfgs-b' or 'bfgs', got {self.est.optimizer!r}")
+        r.x = r.x / D
         x = r.x if np.isfinite(r.fun) and r.fun <= f0 else x0
         self.n_fev += int(r.nfev)
         nb = B * k
@@ -371,6 +415,7 @@ class _BaseLSDP:
         theta_step: str = "varpro",
         beta_max_iter: int | None = 100,
         warm_max_iter: int | None = 2,
+        precondition: bool = False,
         beta_ftol: float = 1e-10,
         enet_max_iter: int = 2000,
         enet_tol: float = 1e-7,
@@ -392,6 +437,7 @@ class _BaseLSDP:
         self.theta_step = theta_step
         self.beta_max_iter = beta_max_iter
         self.warm_max_iter = warm_max_iter
+        self.precondition = precondition
         self.beta_ftol = beta_ftol
         self.enet_max_iter = enet_max_iter
         self.enet_tol = enet_tol
@@ -506,6 +552,8 @@ class LSDP(_BaseLSDP):
         Outer iterations of a warm-started re-fit (``warm_start_from``): the
         start is already adapted, so a re-fit after a λ change only needs the
         Elastic Net at the new λ's and a short polish of the features.
+    precondition : bool, default False (True for CoupledLSDP)
+        Scale the quasi-Newton variables by the Gauss–Newton Hessian diagonal.
     beta_ftol, enet_max_iter, enet_tol : float, int, float
         Inner tolerances.
     compute_ranking : bool, default True
@@ -538,14 +586,6 @@ class LSDP(_BaseLSDP):
 
     def fit(self, t: ArrayLike, q: ArrayLike, callback: Callback | None = None,
             warm_start_from: Any = None) -> "LSDP":
-        # The matrices are small (k ≲ 50): multi-threaded BLAS only adds
-        # synchronisation overhead (measured 30x slower L-BFGS-B steps), so the
-        # whole fit runs single-threaded.
-        with threadpool_limits(limits=1, user_api="blas"):
-            return self._fit(t, q, callback, warm_start_from)
-
-    def _fit(self, t: ArrayLike, q: ArrayLike, callback: Callback | None,
-             warm_start_from: Any) -> "LSDP":
         """Fit to one demonstration.
 
         Parameters
@@ -565,6 +605,15 @@ class LSDP(_BaseLSDP):
         -------
         self
         """
+        # The matrices are small (k ≲ 50): multi-threaded BLAS only adds
+        # synchronisation overhead (measured 30x slower L-BFGS-B steps), so the
+        # whole fit runs single-threaded.
+        with threadpool_limits(limits=1, user_api="blas"):
+            return self._fit(t, q, callback, warm_start_from)
+
+    def _fit(self, t: ArrayLike, q: ArrayLike, callback: Callback | None,
+             warm_start_from: Any) -> "LSDP":
+        """Implementation of :meth:`fit`."""
         self._validate_params()
         t, q = _check_tq(t, q)
         N, n = q.shape
@@ -656,7 +705,9 @@ class CoupledLSDP(_BaseLSDP):
     def __init__(self, lambda1: float = 1.0, lambda2: float = 3e-6, **kwargs: Any) -> None:
         kwargs.setdefault("n_init", 30)
         kwargs.setdefault("theta_step", "joint")
-        kwargs.setdefault("max_iter", 10)
+        kwargs.setdefault("max_iter", 4)
+        kwargs.setdefault("precondition", True)
+        kwargs.setdefault("warm_max_iter", 1)
         super().__init__(lambda1, lambda2, **kwargs)
 
     @staticmethod
@@ -697,11 +748,6 @@ class CoupledLSDP(_BaseLSDP):
 
     def fit(self, t: Any, qs: Sequence[ArrayLike], callback: Callback | None = None,
             warm_start_from: Any = None) -> "CoupledLSDP":
-        with threadpool_limits(limits=1, user_api="blas"):
-            return self._fit(t, qs, callback, warm_start_from)
-
-    def _fit(self, t: Any, qs: Sequence[ArrayLike], callback: Callback | None,
-             warm_start_from: Any) -> "CoupledLSDP":
         """Fit d demonstrations jointly.
 
         Parameters
@@ -720,6 +766,12 @@ class CoupledLSDP(_BaseLSDP):
         -------
         self
         """
+        with threadpool_limits(limits=1, user_api="blas"):
+            return self._fit(t, qs, callback, warm_start_from)
+
+    def _fit(self, t: Any, qs: Sequence[ArrayLike], callback: Callback | None,
+             warm_start_from: Any) -> "CoupledLSDP":
+        """Implementation of :meth:`fit`."""
         self._validate_params()
         tg, Q, notes, lengths = self._common_grid(t, qs)
         d = len(Q)
