@@ -183,13 +183,18 @@ def test_lsdp_run_completes_is_stored_shown_ranked_and_exported(live: Any) -> No
     rk = panel.ranking
     assert rk.run_id == run_id and len(rk.rows) == prim.n_features
     assert rk.path is not None and rk.plot.visible
-    assert len(rk.plot.data) == 1 + prim.n_features + 1  # x, one curve per feature, entry markers
+    entered = int(np.isfinite(rk.path.entry_x).sum())
+    assert entered >= 1
+    # x, one curve per feature, one dashed entry marker per feature that enters
+    assert len(rk.plot.data) == len(rk.plot.series) == 1 + prim.n_features + entered
+    marker = np.asarray(rk.plot.data[-1])
+    assert np.isfinite(marker).sum() == 2 and rk.plot.series[-1]["dash"]
     top = rk.rows[0]["feature"]
     label = next(o for o in rk.feature.options if f"feature {top} " in o)
     rk.feature.value = label  # the dropdown's own callback
     assert wait_for(lambda: rk.selected == top, 5)
     assert np.isfinite(ds.dash.plots._basis).any()
-    assert rk.plot.series[1 + top]["width"] > rk.plot.series[1 + (top + 1) % prim.n_features]["width"] or prim.n_features == 1
+    assert rk.plot.series[1 + top]["width"] == max(s.get("width", 0) for s in rk.plot.series[1:])
     # export: the check ran; the JSON sent loads back to the same primitive
     assert panel.safety.report is not None and panel.safety.run_id == run_id
     result = panel.safety.request_download(None)

@@ -7,8 +7,8 @@ For the primitive shown, the tab draws
   demonstrations for cLSDP) along the Elastic Net path of eq. (1) over the
   *final* features, against the normalised ‖θ‖₂₁ / max ‖θ‖₂₁ (0 on the left,
   where λ1 is large and nothing is active; features enter one after another
-  as λ1 falls to the right). A round marker on the axis is where each feature
-  enters;
+  as λ1 falls to the right). A dashed vertical line, in the feature's
+  colour, marks where each feature enters;
 - the **ranked list** (entry order, entry λ1, centre μ and width σ² per
   joint, |θ| = ‖θ_k‖₂ of the fitted primitive);
 - a **feature selector**: choosing a feature highlights its curve and draws
@@ -271,6 +271,68 @@ def feature_basis_curves(
     return out
 
 
+def plot_arrays(path: PathData, highlight: int | None = None) -> tuple[list[np.ndarray], list[dict[str, Any]]]:
+    """uPlot data and series for a path: x, one curve per feature, one dashed
+    vertical entry marker per feature that enters.
+
+    A marker is a series that is NaN except at two samples with the same x
+    (the entry point, duplicated in the x grid): 0 and the top of the plot,
+    so uPlot draws exactly one vertical dashed segment. Marker series are
+    excluded from auto-ranging (``auto: False``), so their NaNs never reach
+    the y range. ``highlight`` (a feature index) is drawn thick and black,
+    the others faded.
+    """
+    x = np.asarray(path.x, dtype=float)
+    curves = np.asarray(path.curves, dtype=float)
+    k = curves.shape[0]
+    entries = [(j, float(path.entry_x[j])) for j in range(k) if np.isfinite(path.entry_x[j])]
+    base = [int(np.argmin(np.abs(x - e))) for _, e in entries]
+    # new grid: each base sample, followed by one copy per feature entering there
+    extra: dict[int, list[int]] = {}
+    for (j, _), i in zip(entries, base):
+        extra.setdefault(i, []).append(j)
+    src: list[int] = []
+    bottom: dict[int, int] = {}
+    top: dict[int, int] = {}
+    for i in range(x.size):
+        src.append(i)
+        pos = len(src) - 1
+        for j in extra.get(i, []):
+            bottom[j] = pos
+            src.append(i)
+            top[j] = len(src) - 1
+    idx = np.asarray(src, dtype=int)
+    xs = x[idx]
+    ymax = float(np.nanmax(curves)) if curves.size else 1.0
+    ymax = ymax if np.isfinite(ymax) and ymax > 0 else 1.0
+    data: list[np.ndarray] = [xs]
+    series: list[dict[str, Any]] = [{"label": path.x_label}]
+    for j in range(k):
+        color = _PALETTE[j % len(_PALETTE)]
+        if highlight is None:
+            s = {"label": f"f{j}", "stroke": color, "width": 1.25}
+        elif j == highlight:
+            s = {"label": f"f{j}", "stroke": "#000000", "width": 3.5}
+        else:
+            s = {"label": f"f{j}", "stroke": color + "40", "width": 1}
+        data.append(curves[j][idx])
+        series.append(s)
+    for j, _ in entries:
+        y = np.full(xs.size, np.nan)
+        y[bottom[j]], y[top[j]] = 0.0, ymax
+        color = _PALETTE[j % len(_PALETTE)]
+        if highlight is None:
+            stroke, width = color + "99", 1.0
+        elif j == highlight:
+            stroke, width = "#000000", 2.0
+        else:
+            stroke, width = color + "30", 1.0
+        data.append(y)
+        series.append({"label": f"entry f{j}", "stroke": stroke, "width": width, "dash": (4.0, 3.0),
+                       "auto": False, "points": {"show": False}})
+    return data, series
+
+
 # ---------------------------------------------------------------------------
 # the panel
 # ---------------------------------------------------------------------------
@@ -372,7 +434,7 @@ class RankingPanel:
             self.header.content = (
                 f"Run #{run_id} · {_esc(primitive.method)} · {len(rows)} features · "
                 f"ranking: {src}. Curves: ‖θ_k‖₂ of each feature along the path against "
-                f"{_esc(path.x_label)} (λ1 falls to the right); ● = where a feature enters."
+                f"{_esc(path.x_label)} (λ1 falls to the right); dashed line = where a feature enters."
             )
             self._draw(path, None)
             self.plot.visible = True
@@ -393,31 +455,7 @@ class RankingPanel:
         return f"rank {row['rank']}: feature {row['feature']} (μ≈{mu})"
 
     def _draw(self, path: PathData, highlight: int | None) -> None:
-        k = path.curves.shape[0]
-        data: list[np.ndarray] = [path.x]
-        series: list[dict[str, Any]] = [{"label": path.x_label}]
-        for j in range(k):
-            color = _PALETTE[j % len(_PALETTE)]
-            if highlight is None:
-                s = {"label": f"f{j}", "stroke": color, "width": 1.25}
-            elif j == highlight:
-                s = {"label": f"f{j}", "stroke": "#000000", "width": 3.5}
-            else:
-                s = {"label": f"f{j}", "stroke": color + "40", "width": 1}
-            data.append(path.curves[j])
-            series.append(s)
-        # entry markers: one points-only series, NaN where no feature enters
-        marks = np.full(path.x.size, np.nan)
-        for j in range(k):
-            e = path.entry_x[j]
-            if np.isfinite(e):
-                marks[int(np.argmin(np.abs(path.x - e)))] = 0.0
-        data.append(marks)
-        series.append({
-            # not scanned for the y range (its NaNs would blank the plot)
-            "label": "entry", "stroke": "rgba(0,0,0,0)", "width": 0, "auto": False,
-            "points": {"show": True, "size": 7, "stroke": "#495057", "fill": "#ffffff", "width": 1.5},
-        })
+        data, series = plot_arrays(path, highlight)
         with self.dashboard.server.atomic():
             self.plot.title = path.description
             self.plot.series = tuple(series)  # type: ignore[assignment]
