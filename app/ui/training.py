@@ -408,7 +408,11 @@ class TrainingPanel:
         if warm_start_run is not None:
             options["warm_start_run"] = int(warm_start_run)
         t0 = time.monotonic()
-        run_id = int(self.store.create_run(s.method, float(s.lambda1), float(s.lambda2), demo_ids, options))
+        try:
+            run_id = int(self.store.create_run(s.method, float(s.lambda1), float(s.lambda2), demo_ids, options))
+        except ValueError as exc:  # e.g. a demonstration deleted meanwhile, a bad λ
+            self.dashboard.notify("Run not started", str(exc), color="red", client=client)
+            return None
         with self._lock:
             self._status[run_id] = "queued"
             self.submitted.append(run_id)
