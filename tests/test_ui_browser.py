@@ -39,21 +39,27 @@ def test_dashboard_in_browser_play_upload_second_tab(tmp_path: Path) -> None:
 
         # Play advances the Time slider, the button reads Pause, then Play again
         before = slider_value(page, "Time")
-        page.get_by_role("button", name="Play").first.click()
-        page.get_by_role("button", name="Pause").first.wait_for(timeout=5000)
+        page.get_by_role("button", name="Play", exact=True).first.click()
+        page.get_by_role("button", name="Pause", exact=True).first.wait_for(timeout=5000)
         assert wait_for(lambda: slider_value(page, "Time") > before + 0.05, 5)
-        page.get_by_role("button", name="Pause").first.click()
-        page.get_by_role("button", name="Play").first.wait_for(timeout=5000)
+        page.get_by_role("button", name="Pause", exact=True).first.click()
+        page.get_by_role("button", name="Play", exact=True).first.wait_for(timeout=5000)
         assert not ds.dash.player.playing
 
         # scrubbing the Time slider moves the playback clock (server side)
-        t_paused = ds.dash.player.time
+        player = ds.dash.player
+        assert wait_for(lambda: abs(slider_value(page, "Time") - round(player.time, 2)) < 0.006, 5)
+        start = slider_value(page, "Time")
         thumb = row(page, "Time").locator('[role="slider"]').first
         thumb.focus()
         for _ in range(5):
             thumb.press("ArrowRight")
-        assert wait_for(lambda: abs(ds.dash.player.time - (round(t_paused, 2) + 0.05)) < 0.011, 5), (
-            t_paused, ds.dash.player.time)
+        assert wait_for(
+            lambda: slider_value(page, "Time") > start + 0.045
+            and abs(player.time - slider_value(page, "Time")) < 0.006,
+            5,
+        ), (start, slider_value(page, "Time"), player.time)
+        assert not player.playing
 
         # a second tab, then an upload from the first
         page2 = open_page(ctx, ds.url)

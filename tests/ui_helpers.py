@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -107,7 +108,8 @@ def open_page(context: Any, url: str, timeout_s: float = 30.0) -> Any:
     """Open the dashboard and wait until its controls are there."""
     page = context.new_page()
     page.goto(url)
-    page.get_by_role("button", name="Play").first.wait_for(timeout=timeout_s * 1000)
+    # the playback button reads Play, or Pause when another tab is playing
+    page.get_by_role("button", name=re.compile(r"^(Play|Pause)$")).first.wait_for(timeout=timeout_s * 1000)
     page.locator("canvas").first.wait_for(timeout=timeout_s * 1000)
     return page
 
