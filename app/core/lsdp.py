@@ -3,10 +3,14 @@
 Koç & Peters, *Learning to Serve*, RA-L 2019, Algorithms 1 and 2. Both
 estimators minimise eq. (1)
 
-    f(θ, β) = ‖Q − Ψ(β)θ‖²_F + λ1 ‖θ‖_21 + λ2 ‖Ψ̈(β)θ‖²_F
+    f(θ, β) = ‖Q − Ψ(β)θ − 1c‖²_F + λ1 ‖θ‖_21 + λ2 ‖Ψ̈(β)θ‖²_F
 
-over the coefficients θ and the Gaussian features β = (μ, σ²), with the data
-centred first (the intercepts are the per-joint means, METHOD-NOTES #7).
+over the coefficients θ, the Gaussian features β = (μ, σ²) and unpenalised
+intercepts c. ``intercept="fit"`` (default) eliminates c exactly by centring
+both the data and Ψ's columns; ``intercept="mean"`` uses the paper's per-joint
+means of q (METHOD-NOTES #7: nearly the same fit on the serves, but the fitted
+intercept is what lets a sparse signal be recovered with its true number of
+features, see tests/test_lsdp.py).
 
 - :class:`LSDP` (one demonstration): Q is N × n (columns = joints), one set of
   k features is shared by all joints, θ is k × n and a row of θ is a feature
@@ -24,47 +28,59 @@ default; ``init="per-sample"``: one centre at every sample, as in the paper),
 then one Elastic Net (:func:`app.core.enet.elastic_net`, solved to its
 optimality conditions) and Prune. Each iteration then
 
-1. optimises the survivors' (μ, log σ²) — and, with ``optimize_theta=True``
-   (default), their θ rows as well, on which eq. (1) is smooth — with
-   ``scipy.optimize.minimize`` and the analytic gradient, capped at 100·P
-   iterations for P optimised numbers (the paper's cap);
+1. optimises the survivors' (μ, log σ²) with ``scipy.optimize.minimize`` and
+   the analytic gradient, capped at 100·P iterations for P optimised numbers
+   (the paper's cap) and at ``beta_max_iter`` per outer iteration. What θ does
+   meanwhile is ``theta_step``: ``"varpro"`` (LSDP default) keeps θ at its
+   exact Elastic Net optimum for the current features (variable projection;
+   the gradient is the partial one by the envelope theorem), ``"joint"``
+   (cLSDP default) optimises the surviving θ rows together with (μ, log σ²)
+   (eq. (1) is smooth there), ``"fixed"`` holds θ (the paper);
 2. solves the Elastic Net for θ at the new features (warm-started) and prunes
    the rows that are zero at the optimum;
 3. optionally rescales λ_i ← λ_i · r_k² / r_{k−1}² (``rescale=True``);
 4. stops when |f_k − f_{k−1}| < ``tol`` or after ``max_iter`` iterations.
 
 Every recorded state therefore has θ optimal for its features (so the feature
-count is meaningful, METHOD-NOTES #1) and, with fixed λ's, f never increases.
+count is meaningful, METHOD-NOTES #1) and, with fixed λ's, f never increases
+(a step that would increase it is rejected).
 
 Design choices (measured on the WAM serves, see tests/benchmarks/bench_lsdp.py)
 -------------------------------------------------------------------------------
 - **L-BFGS-B, not BFGS.** scipy's BFGS keeps a dense P × P inverse Hessian and
   its update is O(P³) per iteration in practice (METHOD-NOTES #2: 59 ms at
   P = 840, 880 ms at P = 2268); L-BFGS-B stores a few vectors (O(P) memory,
-  O(mP) work) and also takes bounds. ``optimizer="bfgs"`` runs the dense one.
+  O(mP) work per iteration) and also takes bounds. ``optimizer="bfgs"`` runs
+  the dense one (used by the benchmark's "plain pipeline").
 - **log σ²**, so widths stay positive without the line search stalling
-  (METHOD-NOTES #3); L-BFGS-B additionally bounds log σ² to a sane range.
+  (METHOD-NOTES #3); L-BFGS-B additionally bounds σ to [dt/2, 2T].
 - **Coarse start.** One centre per sample gives ~500 nearly identical columns
-  (condition number ~1e20); a 40-centre grid spans the same smooth functions
-  for these data, reaches a lower final cost (see the benchmark) and is ~50×
-  faster. ``init="per-sample"`` is kept for the paper's variant.
-- **θ in the quasi-Newton step.** Moving a centre with its amplitude fixed is
-  a poor direction; optimising the surviving rows of θ with (μ, log σ²)
-  converges in far fewer outer iterations and the following Elastic Net
-  restores exact optimality in θ (and prunes rows that went to zero).
+  (condition number ~1e20). For LSDP the default start is a grid of 11 wide
+  features (σ = 1.5 × spacing ≈ 0.15 s): the sparsity of a fit depends on its
+  start (METHOD-NOTES #9), and starting just above the target count with wide
+  features lets a *small* λ1 (little shrinkage, so the fit stays on the
+  residual/acceleration frontier) give ≤ 10 features. cLSDP starts from 30.
+- **Single-threaded BLAS** inside ``fit`` (threadpoolctl): the matrices are
+  small and multi-threaded OpenBLAS made L-BFGS-B steps ~30× slower.
+- **Preconditioning** (``precondition``, cLSDP default): the quasi-Newton
+  variables are scaled by the Gauss–Newton Hessian diagonal; for cLSDP's
+  ~400 mixed-unit variables this halves the cost reached per iteration.
 - **Fixed penalties by default** (``rescale=False``): the rescaling of
   Algorithm 1, line 12, is unstable both ways on real data (METHOD-NOTES #4).
 
 Default λ's
 -----------
-``lambda1 = 0.3`` and ``lambda2 = 3e-6`` (eq. (1) scale, t in seconds, q in
-rad, 500 samples of ~1 s). λ2 = 3e-6 is where uniform wide RBFs sit on the
-residual/acceleration frontier at residual ≈ 0.5 on these serves; λ1 is the
-smallest value that still prunes to ≤ 10 features on every serve, so the
-lasso's shrinkage (which moves a fit off the frontier) stays small. λ1 scales
-with the number of samples N (the squared residual grows ∝ N); λ2 does not
-(METHOD-NOTES #6). For cLSDP ``lambda1 = 1.0`` (the ‖·‖_21 rows then span d = 5
-demonstrations, and a row must pay for itself over 7 joints).
+LSDP: ``lambda1 = 0.1``, ``lambda2 = 2.7e-6`` (eq. (1) scale: t in s, q in
+rad, N = 500 samples over 1 s). λ2 sets where on the residual/acceleration
+frontier the fit lands: uniform wide RBFs with λ2 ≈ 3e-6 sit on the frontier
+at residual ≈ 0.5 on these serves, and 2.7e-6 keeps the roughest serve
+(robot_14) below residual 0.6. λ1 is kept small because the group-lasso
+shrinkage is what pushes a fit off the frontier (λ1 = 1 gave ratios up to
+1.15, λ1 = 0.1 gives ≤ 1.03); sparsity (8–10 features) comes from the
+11-feature start plus pruning. λ1 grows with N (the squared residual does);
+λ2 does not (METHOD-NOTES #6). cLSDP: ``lambda1 = 1.0``, ``lambda2 = 3e-6``:
+a row of θ must now pay for itself across 5 demonstrations and 7 joints, and
+this gives ~26 parameters at mean residual ~0.53.
 """
 
 from __future__ import annotations
