@@ -389,19 +389,20 @@ def test_player_clock_loop_speed_and_pause_without_jumps() -> None:
         player.speed = 2.0
         player.loop = True
         player.play()
-        time.sleep(0.5)  # 1 s of clip time at 2x: wrapped around at least once
-        assert player.playing and any(b < a for a, b in zip(seen, seen[1:]))
+        # the 0.3 s clip at 2x wraps around within 0.15 s
+        assert wait_for(lambda: any(b < a for a, b in zip(seen, seen[1:])), 5)
+        assert player.playing
         assert all(0.0 <= x <= 0.3 for x in seen)
         player.pause()
         player.set_duration(10.0, rewind=True)
         player.speed = 1.0
         paused_at = player.time
-        time.sleep(1.0)
+        time.sleep(2.0)
         assert player.time == paused_at  # the clock stands still while paused
         player.play()
         time.sleep(0.1)
         player.pause()
-        assert 0 < player.time - paused_at < 0.6  # no jump by the 1 s paused interval
+        assert 0 < player.time - paused_at < 1.5  # no jump by the 2 s paused interval
         player.set_duration(0.3)
         player.speed = 2.0
         player.play()
