@@ -28,7 +28,7 @@ import traceback
 import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import viser
@@ -36,13 +36,18 @@ import viser
 from app.ui.playback import Player
 from app.ui.state import Clip, empty_clip
 
+if TYPE_CHECKING:
+    from app.jobs import JobManager
+    from app.robots import Robot
+    from app.store import Store
+
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8080
 DEFAULT_UPLOAD_MB = 50.0
 BUILTIN_NAME = "Built-in teach-in session"
 
 
-def _to_robot_order(q: np.ndarray, names: Sequence[str], robot: Any, source: str) -> np.ndarray:
+def _to_robot_order(q: np.ndarray, names: Sequence[str], robot: Robot, source: str) -> np.ndarray:
     """Columns of ``q`` reordered to the robot's joint order (names or position)."""
     try:
         order = robot.column_order(tuple(names), source)
@@ -82,7 +87,7 @@ def display_acceleration(t: np.ndarray, q: np.ndarray, smooth: float = 0.05) -> 
     return np.gradient(np.gradient(q, t, axis=0), t, axis=0)
 
 
-def ensure_builtin_session(store: Any) -> int | None:
+def ensure_builtin_session(store: Store) -> int | None:
     """Load the built-in teach-in session into an empty store.
 
     Returns
@@ -140,9 +145,9 @@ class Dashboard:
     def __init__(
         self,
         server: viser.ViserServer,
-        store: Any,
-        robot: Any,
-        jobs: Any = None,
+        store: Store,
+        robot: Robot,
+        jobs: JobManager | None = None,
         *,
         load_builtin: bool = True,
         upload_limit_mb: float = DEFAULT_UPLOAD_MB,
