@@ -420,7 +420,7 @@ class _BaseLSDP:
         lambda1: float = 0.1,
         lambda2: float = 2.7e-6,
         *,
-        tol: float = 1e-4,
+        tol: float = 1e-3,
         max_iter: int = 30,
         rescale: bool = False,
         init: str = "grid",
@@ -540,7 +540,7 @@ class LSDP(_BaseLSDP):
         Group-sparsity penalty of eq. (1) (rad² scale; grows with N).
     lambda2 : float, default 3e-6
         Acceleration penalty of eq. (1) (s⁴; independent of N).
-    tol : float, default 1e-4
+    tol : float, default 1e-3
         Stop when |f_k − f_{k−1}| < tol (absolute change of eq. (1)).
     max_iter : int, default 30
         Maximum number of outer iterations.
