@@ -601,7 +601,7 @@ class LSDP(_BaseLSDP):
     _method = "lsdp"
 
     def fit(self, t: ArrayLike, q: ArrayLike, callback: Callback | None = None,
-            warm_start_from: Any = None) -> "LSDP":
+            warm_start_from: Any = None, demonstration: dict | None = None) -> "LSDP":
         """Fit to one demonstration.
 
         Parameters
@@ -616,6 +616,9 @@ class LSDP(_BaseLSDP):
         warm_start_from : Primitive or fitted LSDP, optional
             Start from its centres, widths and θ instead of the grid (used to
             re-fit quickly after a change of λ1/λ2).
+        demonstration : dict, optional
+            Provenance stored in ``primitive_.demonstrations`` (keys source,
+            recording_id, start, stop, n_samples).
 
         Returns
         -------
@@ -625,10 +628,10 @@ class LSDP(_BaseLSDP):
         # synchronisation overhead (measured 30x slower L-BFGS-B steps), so the
         # whole fit runs single-threaded.
         with threadpool_limits(limits=1, user_api="blas"):
-            return self._fit(t, q, callback, warm_start_from)
+            return self._fit(t, q, callback, warm_start_from, demonstration)
 
     def _fit(self, t: ArrayLike, q: ArrayLike, callback: Callback | None,
-             warm_start_from: Any) -> "LSDP":
+             warm_start_from: Any, demonstration: dict | None = None) -> "LSDP":
         """Implementation of :meth:`fit`."""
         self._validate_params()
         t, q = _check_tq(t, q)
@@ -676,7 +679,8 @@ class LSDP(_BaseLSDP):
             metrics={"n_parameters": k * n, "n_features": k, "residual_norm": res,
                      "velocity_norm": vel, "acceleration_norm": acc, "cost": cost,
                      "n_iterations": len(history), "fit_seconds": self.fit_seconds_},
-            demonstrations=[{"source": "array", "recording_id": None, "start": 0,
+            demonstrations=[dict(demonstration) if demonstration is not None else
+                            {"source": "array", "recording_id": None, "start": 0,
                              "stop": int(N), "n_samples": int(N)}],
             notes=[] if not self.rescale else ["penalties rescaled during the fit (rescale=True)"],
         )
@@ -763,7 +767,7 @@ class CoupledLSDP(_BaseLSDP):
         return t_ref, out, notes, lengths
 
     def fit(self, t: Any, qs: Sequence[ArrayLike], callback: Callback | None = None,
-            warm_start_from: Any = None) -> "CoupledLSDP":
+            warm_start_from: Any = None, demonstrations: list[dict] | None = None) -> "CoupledLSDP":
         """Fit d demonstrations jointly.
 
         Parameters
@@ -777,20 +781,24 @@ class CoupledLSDP(_BaseLSDP):
             Joint positions [rad].
         callback, warm_start_from
             As for :meth:`LSDP.fit`.
+        demonstrations : list of dict, optional
+            Provenance per demonstration for ``primitive_.demonstrations``.
 
         Returns
         -------
         self
         """
         with threadpool_limits(limits=1, user_api="blas"):
-            return self._fit(t, qs, callback, warm_start_from)
+            return self._fit(t, qs, callback, warm_start_from, demonstrations)
 
     def _fit(self, t: Any, qs: Sequence[ArrayLike], callback: Callback | None,
-             warm_start_from: Any) -> "CoupledLSDP":
+             warm_start_from: Any, demonstrations: list[dict] | None = None) -> "CoupledLSDP":
         """Implementation of :meth:`fit`."""
         self._validate_params()
         tg, Q, notes, lengths = self._common_grid(t, qs)
         d = len(Q)
+        if demonstrations is not None and len(demonstrations) != d:
+            raise ValueError(f"demonstrations has {len(demonstrations)} entries for {d} demonstrations")
         N, n = Q[0].shape
         names = self._names(n)
         t_start = time.perf_counter()
@@ -845,8 +853,9 @@ class CoupledLSDP(_BaseLSDP):
                      "acceleration_norm_per_demo": acc_d.tolist(),
                      "cost": cost, "n_iterations": len(history),
                      "fit_seconds": self.fit_seconds_},
-            demonstrations=[{"source": "array", "recording_id": None, "start": 0,
-                             "stop": int(L), "n_samples": int(L)} for L in lengths],
+            demonstrations=[dict(p) for p in demonstrations] if demonstrations is not None else
+            [{"source": "array", "recording_id": None, "start": 0,
+              "stop": int(L), "n_samples": int(L)} for L in lengths],
             notes=notes + ([] if not self.rescale else ["penalties rescaled during the fit (rescale=True)"]),
         )
         return self
