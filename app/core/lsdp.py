@@ -430,7 +430,7 @@ class _BaseLSDP:
         optimizer: str = "l-bfgs-b",
         theta_step: str = "varpro",
         beta_max_iter: int | None = 100,
-        warm_max_iter: int | None = 2,
+        warm_max_iter: int | None = 1,
         precondition: bool = False,
         beta_ftol: float = 1e-10,
         enet_max_iter: int = 2000,
@@ -564,7 +564,7 @@ class LSDP(_BaseLSDP):
     beta_max_iter : int or None, default 100
         Cap on quasi-Newton iterations per outer iteration (the paper's 100·P
         always applies as well; the outer loop continues where it stopped).
-    warm_max_iter : int or None, default 2
+    warm_max_iter : int or None, default 1
         Outer iterations of a warm-started re-fit (``warm_start_from``): the
         start is already adapted, so a re-fit after a λ change only needs the
         Elastic Net at the new λ's and a short polish of the features.
