@@ -581,7 +581,7 @@ class TrainingPanel:
         if kind in ("started", "progress") and run_id == active:
             p = event.get("progress")
             pct = float(p) if isinstance(p, (int, float)) and math.isfinite(p) else None
-            self._show_progress(run_id, pct, self._live_text(run_id, event))
+            self._show_progress(run_id, pct, self._live_text(run_id, event), running=True)
         if kind == "started" or (kind == "progress" and time.monotonic() - self._table_stamp > TABLE_REFRESH_S):
             self._table_stamp = time.monotonic()
             self._submit_result_work(self.refresh_runs)
@@ -609,9 +609,11 @@ class TrainingPanel:
             parts.append(f"{waiting} queued")
         return " · ".join(parts)
 
-    def _show_progress(self, run_id: int, pct: float | None, text: str) -> None:
+    def _show_progress(self, run_id: int, pct: float | None, text: str, *, running: bool = False) -> None:
         if pct is not None:
             self.progress.value = float(min(100.0, max(0.0, pct)))
+        if self.progress.animated != running:
+            self.progress.animated = running  # striped while a fit runs
         self.live_line.content = text
 
     def _on_final(self, run_id: int, kind: str, event: dict[str, Any]) -> None:
