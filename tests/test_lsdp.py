@@ -208,3 +208,20 @@ def test_real_serve_reaches_targets(serves) -> None:
     assert m["residual_norm"] <= 0.6
     assert model.n_features_ <= 10
     assert m["n_parameters"] == 7 * model.n_features_
+
+
+def test_everything_pruned_gives_constant_model() -> None:
+    t, q, _ = _sparse_signal()
+    seen = []
+    model = LSDP(lambda1=1e6).fit(t, q, callback=seen.append)
+    assert model.n_features_ == 0 and len(seen) == 1 and seen[0]["n_features"] == 0
+    np.testing.assert_allclose(model.predict(t), np.broadcast_to(q.mean(0), q.shape))
+    assert Primitive.from_json(model.primitive_.to_json()).evaluate(t).shape == q.shape
+
+
+def test_random_state_makes_jittered_start_reproducible() -> None:
+    t, q, _ = _sparse_signal()
+    a = LSDP(lambda1=0.05, lambda2=1e-8, init_jitter=0.3, random_state=7).fit(t, q)
+    b = LSDP(lambda1=0.05, lambda2=1e-8, init_jitter=0.3, random_state=7).fit(t, q)
+    np.testing.assert_array_equal(a.centers_, b.centers_)
+    np.testing.assert_array_equal(a.theta_, b.theta_)

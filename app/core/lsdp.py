@@ -86,7 +86,7 @@ this gives ~26 parameters at mean residual ~0.53.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
 import numpy as np
@@ -381,7 +381,12 @@ class _Engine:
         n_iter = int(est.max_iter) if not warm or est.warm_max_iter is None else min(
             int(est.max_iter), int(est.warm_max_iter))
         for it in range(1, n_iter + 1):
-            if st.C.shape[1] == 0:
+            if st.C.shape[1] == 0:  # everything pruned: report the (constant) model once
+                info = {"iteration": it, "cost": f_prev, "residual": r_prev, "n_features": 0,
+                        "seconds": time.perf_counter() - t0, "lambda1": lambda1, "lambda2": lambda2}
+                history.append(info)
+                if callback is not None:
+                    callback(dict(info))
                 break
             cand = self.beta_step(st, lambda1, lambda2)
             cand, _ = self.enet(cand, lambda1, lambda2, warm=True)
