@@ -97,8 +97,8 @@ def test_clsdp_five_jointly(serves) -> None:
           f"residual {warm.primitive_.metrics['residual_norm']:.3f}; ranking path {s_rank:.3f} s")
 
 
-@pytest.mark.parametrize("idx", [0])
-def test_cost_vs_plain_pipeline(serves, idx: int) -> None:
+@pytest.mark.parametrize("idx, lam", [(0, None), (0, (1.0, 1e-6)), (2, (3.0, 3e-6))])
+def test_cost_vs_plain_pipeline(serves, idx: int, lam) -> None:
     """Final eq. (1) cost at the same λ's: ours vs the paper's straightforward pipeline.
 
     The plain variant: one centre per sample, per-joint means as intercepts,
@@ -108,12 +108,13 @@ def test_cost_vs_plain_pipeline(serves, idx: int) -> None:
     variant at P ≈ 840 does not finish in reasonable time).
     """
     t, q = serves[idx]
-    ours, s_ours = _timed(lambda: LSDP(intercept="mean").fit(t, q))
-    plain, s_plain = _timed(lambda: LSDP(init="per-sample", optimizer="bfgs", theta_step="fixed",
+    kw = {} if lam is None else {"lambda1": lam[0], "lambda2": lam[1]}
+    ours, s_ours = _timed(lambda: LSDP(intercept="mean", **kw).fit(t, q))
+    plain, s_plain = _timed(lambda: LSDP(init="per-sample", optimizer="bfgs", theta_step="fixed", **kw,
                                          intercept="mean", beta_max_iter=200, max_iter=5,
                                          enet_max_iter=5000, compute_ranking=False).fit(t, q))
-    ours_fit = LSDP().fit(t, q)
-    print(f"\nserve {14 + idx}: eq.(1) cost ours (mean intercept) {ours.primitive_.metrics['cost']:.4f} "
+    ours_fit = LSDP(**kw).fit(t, q)
+    print(f"\nserve {14 + idx}, lambda1={ours.lambda1} lambda2={ours.lambda2}: eq.(1) cost ours (mean intercept) {ours.primitive_.metrics['cost']:.4f} "
           f"[{ours.n_features_} features, {s_ours:.2f} s]; ours (fitted intercept) "
           f"{ours_fit.primitive_.metrics['cost']:.4f}; plain pipeline {plain.primitive_.metrics['cost']:.4f} "
           f"[{plain.n_features_} features, {s_plain:.1f} s, res {plain.primitive_.metrics['residual_norm']:.3f}]")
