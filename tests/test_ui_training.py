@@ -154,6 +154,25 @@ def test_panel_controls_and_lambda_display(live: Any) -> None:
     panel.method.value = "LSDP (selected demonstration)"
 
 
+def test_panel_starts_with_and_reloads_the_estimators_defaults(live: Any) -> None:
+    from app.core import LSDP, CoupledLSDP
+
+    panel = panel_of(live)
+    panel.load_defaults("lsdp")
+    lsdp = LSDP()
+    assert panel.lambda1 == pytest.approx(lsdp.lambda1, rel=0.03)
+    assert panel.lambda2 == pytest.approx(lsdp.lambda2, rel=0.03)
+    opts = panel.settings().options
+    assert opts["n_init"] == lsdp.n_init and opts["tol"] == lsdp.tol
+    assert opts["init_width_factor"] == lsdp.init_width_factor and opts["max_iter"] == lsdp.max_iter
+    panel.load_defaults("clsdp")
+    clsdp = CoupledLSDP()
+    assert panel.lambda1 == pytest.approx(clsdp.lambda1, rel=0.03)
+    assert panel.settings().options["n_init"] == clsdp.n_init
+    panel.load_defaults("lsdp")
+    assert panel.lambda1 == pytest.approx(lsdp.lambda1, rel=0.03)
+
+
 def test_lsdp_run_completes_is_stored_shown_ranked_and_exported(live: Any) -> None:
     from app.core import Primitive
 

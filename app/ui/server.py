@@ -574,6 +574,9 @@ class Dashboard:
             return
         self._closed = True
         self.player.stop()
+        panel = getattr(self, "training_panel", None)
+        if panel is not None:
+            panel.close()
 
 
 def _md(text: str) -> str:

@@ -77,8 +77,32 @@ RELEASE_DEBOUNCE_S = 0.3
 #: Slider ranges (log10 of the eq. (1) penalties).
 LOG_L1_RANGE = (-3.0, 3.0)
 LOG_L2_RANGE = (-10.0, 0.0)
-DEFAULT_LOG_L1 = -0.5  # λ1 ≈ 0.32 (LSDP's default 0.3)
-DEFAULT_LOG_L2 = -5.5  # λ2 ≈ 3.2e-6 (the core's default 3e-6)
+
+
+def method_defaults(method: str) -> dict[str, float]:
+    """The estimator's own defaults for ``method``, in the panel's terms.
+
+    The panel never keeps numbers of its own: what a newcomer trains with is
+    what ``LSDP()``, ``CoupledLSDP()``, ``DMP()`` and ``RidgeRBF()`` choose
+    (see their docstrings for why). Keys: ``log_l1``, ``log_l2`` (log10 of the
+    penalties; absent where the method has none), ``n_init``,
+    ``init_width_factor``, ``tol``, ``max_iter``, ``n_basis``.
+    """
+    from app.core import DMP, LSDP, CoupledLSDP, RidgeRBF
+
+    est = {"lsdp": LSDP, "clsdp": CoupledLSDP, "dmp": DMP, "ridge": RidgeRBF}[method]()
+    out: dict[str, float] = {}
+    for key, attr in (("n_init", "n_init"), ("init_width_factor", "init_width_factor"),
+                      ("tol", "tol"), ("max_iter", "max_iter"),
+                      ("n_basis", "n_basis"), ("n_basis", "n_features")):
+        value = getattr(est, attr, None)
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            out[key] = value
+    for key, attr in (("log_l1", "lambda1"), ("log_l2", "lambda2")):
+        value = getattr(est, attr, None)
+        if isinstance(value, (int, float)) and value > 0:
+            out[key] = round(math.log10(value), 2)
+    return out
 
 #: Runs shown in the table (newest first).
 TABLE_ROWS = 30
@@ -217,32 +241,33 @@ class TrainingPanel:
                 "Method", tuple(METHODS), initial_value="LSDP (selected demonstration)"
             )
             self.data_line = gui.add_markdown("")
+            lsdp_defaults = method_defaults("lsdp")
             self.log_l1 = gui.add_slider(
-                "log10 λ1", min=LOG_L1_RANGE[0], max=LOG_L1_RANGE[1], step=0.05,
-                initial_value=DEFAULT_LOG_L1,
+                "log10 λ1", min=LOG_L1_RANGE[0], max=LOG_L1_RANGE[1], step=0.01,
+                initial_value=lsdp_defaults["log_l1"],
                 hint="Sparsity penalty ‖θ‖₂₁ of eq. (1); the slider moves log10 λ1.",
             )
             self.log_l2 = gui.add_slider(
-                "log10 λ2", min=LOG_L2_RANGE[0], max=LOG_L2_RANGE[1], step=0.1,
-                initial_value=DEFAULT_LOG_L2,
+                "log10 λ2", min=LOG_L2_RANGE[0], max=LOG_L2_RANGE[1], step=0.01,
+                initial_value=lsdp_defaults["log_l2"],
                 hint="Acceleration penalty ‖Ψ̈θ‖² of eq. (1); the slider moves log10 λ2.",
             )
             self.lambda_line = gui.add_markdown(self._lambda_text())
             with gui.add_folder("Advanced", expand_by_default=False):
                 self.n_init = gui.add_number(
-                    "initial centres", 40, min=0, max=5000, step=1,
+                    "initial centres", int(lsdp_defaults["n_init"]), min=0, max=5000, step=1,
                     hint="LSDP/cLSDP start: a uniform grid of this many centres (0 = one per sample).",
                 )
                 self.init_width = gui.add_number(
-                    "initial width factor", 1.0, min=0.01, max=100.0, step=0.01,
+                    "initial width factor", float(lsdp_defaults["init_width_factor"]), min=0.01, max=100.0, step=0.01,
                     hint="LSDP/cLSDP start: initial σ = factor × centre spacing (× 10 spacings for one per sample).",
                 )
                 self.tol = gui.add_number(
-                    "tolerance", 1e-4, min=0.0, max=1.0, step=1e-6,
+                    "tolerance", float(lsdp_defaults["tol"]), min=0.0, max=1.0, step=1e-6,
                     hint="Stop when the change of the cost of eq. (1) is below this.",
                 )
                 self.max_iter = gui.add_number(
-                    "iteration cap", 30, min=1, max=10000, step=1,
+                    "iteration cap", int(lsdp_defaults["max_iter"]), min=1, max=10000, step=1,
                     hint="Outer iterations (Elastic Net + prune + BFGS) at most.",
                 )
                 self.n_basis = gui.add_number(
@@ -274,7 +299,7 @@ class TrainingPanel:
         self.cancel_button.on_click(self._on_cancel_click)
         self.log_l1.on_update(self._on_slider)
         self.log_l2.on_update(self._on_slider)
-        self.method.on_update(lambda _e: self._update_data_line())
+        self.method.on_update(self._on_method)
         self.run_selector.on_update(self._on_selector)
         try:
             dashboard.on_selection(self._on_selection)
@@ -514,6 +539,30 @@ class TrainingPanel:
         if self.cancel() is None:
             self.dashboard.notify("Nothing to cancel", "No run is queued or running.", color="yellow",
                                   client=event.client)
+
+    def _on_method(self, event: viser.GuiEvent) -> None:
+        """A user picked another method: load that estimator's defaults."""
+        if event.client is not None:
+            self.load_defaults(METHODS[self.method.value])
+        self._update_data_line()
+
+    def load_defaults(self, method: str) -> None:
+        """Set the λ sliders and advanced options to ``method``'s defaults
+        (:func:`method_defaults`); other controls keep their values."""
+        d = method_defaults(method)
+        with self.server.atomic():
+            if "log_l1" in d:
+                self.log_l1.value = d["log_l1"]
+            if "log_l2" in d:
+                self.log_l2.value = d["log_l2"]
+            if method in ("lsdp", "clsdp"):
+                self.n_init.value = int(d["n_init"])
+                self.init_width.value = float(d["init_width_factor"])
+                self.tol.value = float(d["tol"])
+                self.max_iter.value = int(d["max_iter"])
+            elif "n_basis" in d:
+                self.n_basis.value = int(d["n_basis"])
+        self.lambda_line.content = self._lambda_text()
 
     def _on_slider(self, event: viser.GuiEvent) -> None:
         self.lambda_changed(from_user=event.client is not None)
