@@ -114,7 +114,8 @@ def test_train_to_ghost_and_warm_refit(tmp_path: Path) -> None:
         total, fit = _train_to_ghost(panel, rid)
         prim = ds.store.primitive_for_run(rid)
         print(f"[ui-train] Train -> ghost, LSDP, built-in demo (500 samples, λ1={panel.lambda1:.3g}, "
-              f"λ2={panel.lambda2:.2g}, 40-centre grid, ≤30 iterations): {total:.2f} s "
+              f"λ2={panel.lambda2:.2g}, {int(panel.n_init.value)}-centre grid, "
+              f"≤{int(panel.max_iter.value)} iterations): {total:.2f} s "
               f"(worker fit {fit:.2f} s, {prim.n_features} features)")
         # warm re-fit after a λ1 change, as "re-fit on release" submits it
         panel.log_l1.value = panel.log_l1.value + 0.1
