@@ -268,6 +268,19 @@ def test_main_binds_localhost_reports_port_and_stops_on_ctrl_c(tmp_path: Path) -
         import urllib.request
 
         assert urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=10).status == 200
+        # first start: the built-in session is there and a primitive is being learned for it
+        from app.store import Store
+
+        with Store(tmp_path / "s.sqlite") as store:
+            assert store.list_recordings() and store.list_demonstrations()
+            deadline = time.monotonic() + 120
+            while time.monotonic() < deadline:
+                runs = store.list_runs()
+                if runs and runs[0].status in ("done", "failed", "cancelled"):
+                    break
+                time.sleep(0.2)
+            assert len(runs) == 1 and runs[0].status == "done", runs
+            assert store.primitive_for_run(runs[0].id) is not None
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=20) == 0
     finally:

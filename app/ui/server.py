@@ -178,10 +178,12 @@ class Dashboard:
         self._seen_version = -1
         self._last_plot = 0.0
         self._closed = False
+        #: id of the built-in recording when this start loaded it (first start), else None
+        self.builtin_recording_id: int | None = None
 
         if load_builtin:
             try:
-                ensure_builtin_session(store)
+                self.builtin_recording_id = ensure_builtin_session(store)
             except Exception as err:  # the dashboard still starts without it
                 warnings.warn(f"could not load the built-in session: {err}")
 
@@ -641,6 +643,20 @@ def attach_part2(dashboard: Dashboard) -> None:
     training.attach(dashboard)
 
 
+def train_builtin(dashboard: Dashboard) -> int | None:
+    """On the first start (the built-in session was just loaded), queue one run
+    with the Train panel's defaults on the playing demonstration, so that a
+    newcomer sees a learned primitive on the ghost without touching anything.
+
+    Returns the run id, or None when nothing was queued (not a first start,
+    no worker, no training panel).
+    """
+    panel = getattr(dashboard, "training_panel", None)
+    if dashboard.builtin_recording_id is None or dashboard.jobs is None or panel is None:
+        return None
+    return panel.train()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """``lsdp serve``: run the dashboard until Ctrl-C. Returns the exit code."""
     args = build_parser().parse_args(list(argv) if argv is not None else None)
@@ -682,6 +698,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         server = viser.ViserServer(host=args.host, port=args.port, label="lsdp-studio", verbose=False)
         dashboard = Dashboard(server, store, robot, jobs, upload_limit_mb=args.max_upload_mb)
         attach_part2(dashboard)
+        train_builtin(dashboard)
         host = "127.0.0.1" if args.host in ("0.0.0.0", "::") else args.host
         url = f"http://{host}:{server.get_port()}/"
         print(f"lsdp-studio dashboard: {url}   (store: {store_path}; Ctrl-C to stop)", flush=True)
