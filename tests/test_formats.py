@@ -14,6 +14,7 @@ from app.data.formats import (
     RecordingError,
     RecordingWarning,
     read_balls,
+    read_balls_bytes,
     read_bytes,
     read_recording,
     write_csv,
@@ -230,6 +231,79 @@ def test_read_balls_errors(tmp_path: Path) -> None:
     p.write_text("0.0 1 2\n")
     with pytest.raises(RecordingError, match="expected 4 columns"):
         read_balls(p)
+
+
+def test_read_balls_bytes_matches_file(serves_dir: Path) -> None:
+    path = serves_dir / "ball_0.txt"
+    np.testing.assert_array_equal(read_balls_bytes("ball_0.txt", path.read_bytes()), read_balls(path))
+
+
+BAD_BALLS = [
+    ("empty", b"", "no ball observations"),
+    ("comments only", b"# t x y z\n\n", "no ball observations"),
+    ("three columns", b"0.0 1 2\n0.1 1 2\n", "line 1: expected 4 columns (time, x, y, z), found 3"),
+    ("joint dump", b"0 1 2 3 4 5 6 7\n0.002 1 2 3 4 5 6 7\n", "expected 4 columns (time, x, y, z), found 8"),
+    ("ragged", b"0.0 1 2 3\n0.1 1 2\n", "line 2: 3 columns; expected 4"),
+    ("text", b"0.0 1 2 3\n0.1 a 2 3\n", "line 2, column 2: 'a' is not a number"),
+    ("nan", b"0.0 1 2 3\n0.1 1 nan 3\n", "line 2, column 3: NaN; expected a finite number"),
+    ("backwards", b"0.0 1 2 3\n0.1 1 2 3\n0.05 1 2 4\n", "line 3: time goes backwards"),
+    ("binary", b"PK\x03\x04\xff\xfe", "not a text file"),
+]
+
+
+@pytest.mark.parametrize(("kind", "content", "fragment"), BAD_BALLS, ids=[c[0] for c in BAD_BALLS])
+def test_bad_ball_files_name_file_and_place(tmp_path: Path, kind: str, content: bytes, fragment: str) -> None:
+    with pytest.raises(RecordingError) as info:
+        read_balls_bytes("ball_x.txt", content)
+    assert str(info.value).startswith("ball_x.txt") and fragment in str(info.value), str(info.value)
+    path = tmp_path / "ball_x.txt"
+    path.write_bytes(content)
+    with pytest.raises(RecordingError, match=str(path)):
+        read_balls(path)
+    with pytest.raises(RecordingError, match="is a directory, expected a ball file"):
+        read_balls(tmp_path)
+
+
+def test_npz_balls_round_trip(tmp_path: Path, serves_dir: Path) -> None:
+    balls = read_balls(serves_dir / "ball_0.txt")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RecordingWarning)
+        serve = read_recording(serves_dir / "robot_14.txt")
+    assert serve.balls is None  # an SL dump has no ball positions
+    from dataclasses import replace
+
+    rec = replace(serve, balls=balls)
+    back = read_recording(write_npz(tmp_path / "serve.npz", rec))
+    assert back.balls is not None
+    np.testing.assert_array_equal(back.balls, balls)
+    np.testing.assert_array_equal(back.q, serve.q)
+    from_memory = read_bytes("serve.npz", (tmp_path / "serve.npz").read_bytes())
+    np.testing.assert_array_equal(from_memory.balls, balls)
+    # without balls, none are written and none come back
+    plain = read_recording(write_npz(tmp_path / "plain.npz", serve))
+    assert plain.balls is None
+    with np.load(tmp_path / "plain.npz") as z:
+        assert "balls" not in z.files
+
+
+BAD_NPZ_BALLS = [
+    ("three columns", np.zeros((5, 3)), "array 'balls' has shape (5, 3); expected (M, 4)"),
+    ("flat", np.zeros(8), "array 'balls' has shape (8,); expected (M, 4)"),
+    ("text", np.array([["a", "b", "c", "d"]]), "array 'balls' is <U1; expected numbers"),
+    ("inf", np.array([[0.0, 1, 2, 3], [0.1, np.inf, 2, 3]]), "array 'balls', row 1, column 2: inf"),
+    ("backwards", np.array([[0.2, 1, 2, 3], [0.1, 1, 2, 3]]), "array 'balls', row 1: time goes backwards"),
+]
+
+
+@pytest.mark.parametrize(("kind", "balls", "fragment"), BAD_NPZ_BALLS, ids=[c[0] for c in BAD_NPZ_BALLS])
+def test_npz_bad_balls_are_refused(kind: str, balls: np.ndarray, fragment: str) -> None:
+    with pytest.raises(RecordingError) as info:
+        read_bytes("rec.npz", write_bytes_npz(T10, Q10, balls=balls))
+    assert str(info.value).startswith("rec.npz") and fragment in str(info.value), str(info.value)
+
+
+def test_npz_empty_balls_mean_none() -> None:
+    assert read_bytes("rec.npz", write_bytes_npz(T10, Q10, balls=np.zeros((0, 4)))).balls is None
 
 
 # --------------------------------------------------------------------------- writers

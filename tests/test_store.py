@@ -129,6 +129,33 @@ def test_list_rename_delete_recordings_and_demonstrations(store: Store) -> None:
         store.get_recording(r1)
 
 
+def test_set_balls_round_trip_is_transactional(store: Store) -> None:
+    rec_id = store.add_recording(make_recording(balls=False))
+    assert not store.list_recordings()[0].has_balls
+    tb = np.linspace(7.3, 8.5, 40)
+    balls = np.column_stack([tb, -0.7 + 0.01 * tb, -2.0 + tb, -0.4 * np.ones_like(tb)])
+    version = store.data_version
+    store.set_balls(rec_id, balls)
+    assert store.data_version > version
+    back = store.get_recording(rec_id)
+    assert back.balls is not None and back.balls.tobytes() == balls.tobytes()
+    assert store.list_recordings()[0].has_balls
+    # bad balls: refused, nothing written
+    version = store.data_version
+    for bad, match in ((np.zeros((5, 3)), r"shape \(5, 3\); expected \(M, 4\)"),
+                       (np.array([[0.0, 1.0, np.nan, 2.0]]), "NaN or inf"),
+                       (np.array([["a", "b", "c", "d"]]), "must be numbers")):
+        with pytest.raises(ValueError, match=match):
+            store.set_balls(rec_id, bad)
+    with pytest.raises(KeyError, match="no recording with id 999"):
+        store.set_balls(999, balls)
+    assert store.data_version == version
+    assert store.get_recording(rec_id).balls.tobytes() == balls.tobytes()
+    # None removes them
+    store.set_balls(rec_id, None)
+    assert store.get_recording(rec_id).balls is None and not store.list_recordings()[0].has_balls
+
+
 def test_bad_input_names_the_field(store: Store) -> None:
     r = store.add_recording(make_recording())
     with pytest.raises(ValueError, match="window 0"):

@@ -44,6 +44,11 @@ def test_train_rank_and_download_in_browser(tmp_path: Path) -> None:
         box.fill("-1")
         box.press("Enter")
         assert wait_for(lambda: abs(panel.log_l1.value - (-1.0)) < 1e-9, 10), panel.log_l1.value
+        # the slider starts at the estimator's default: put it 5 steps above -6 first
+        box2 = row(page, "log10 λ2").locator("input.mantine-NumberInput-input").first
+        box2.fill("-5.95")
+        box2.press("Enter")
+        assert wait_for(lambda: abs(panel.log_l2.value - (-5.95)) < 1e-9, 10), panel.log_l2.value
         thumb = row(page, "log10 λ2").locator('[role="slider"]').first
         thumb.focus()
         for _ in range(5):

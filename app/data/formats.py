@@ -19,7 +19,9 @@ numeric text)
     starting with ``#`` are comments.
 **NumPy archives** (``.npz``)
     Arrays ``t`` (N,) in seconds and ``q`` (N, n) in radians, optionally
-    ``joint_names`` (n,) of str. Files written by ``lsdp segment`` also carry
+    ``joint_names`` (n,) of str and ``balls`` (M, 4): ball observations
+    (t [s] on the clock of ``t``, x, y, z [m]) that go into
+    ``Recording.balls``. Files written by ``lsdp segment`` also carry
     ``start``/``stop``; they are ignored here.
 
 Time stamps that are strictly increasing but not uniform (more than 0.1 % of
@@ -31,7 +33,8 @@ Every problem with a file raises :class:`RecordingError` (a
 it) or column, and what was expected.
 
 Ball observations (``ball_*.txt``: time, x, y, z) are read by
-:func:`read_balls`; they are irregular by nature and are not resampled.
+:func:`read_balls` (a file) and :func:`read_balls_bytes` (an upload); they are
+irregular by nature and are not resampled.
 """
 
 from __future__ import annotations
@@ -44,6 +47,7 @@ import warnings
 import zipfile
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -58,6 +62,7 @@ __all__ = [
     "read_recording",
     "read_bytes",
     "read_balls",
+    "read_balls_bytes",
     "write_npz",
     "write_csv",
     "write_sl",
@@ -150,14 +155,7 @@ def read_recording(
     """
     p = Path(path)
     label = str(path)
-    try:
-        data = p.read_bytes()
-    except FileNotFoundError:
-        raise RecordingError(f"{label}: no such file") from None
-    except IsADirectoryError:
-        raise RecordingError(f"{label}: is a directory, expected a recording file") from None
-    except OSError as exc:
-        raise RecordingError(f"{label}: cannot read ({exc.strerror or exc})") from None
+    data = _read_file(label, p, "a recording file")
     return _read(label, p.name, data, rate=rate, joint_names=joint_names, n_joints=n_joints, format=format)
 
 
@@ -214,46 +212,42 @@ def read_balls(path: str | os.PathLike[str]) -> FloatArray:
         Bad content (naming file and line), or time going backwards.
     """
     label = str(path)
-    try:
-        text = _decode(label, Path(path).read_bytes())
-    except FileNotFoundError:
-        raise RecordingError(f"{label}: no such file") from None
-    except OSError as exc:
-        raise RecordingError(f"{label}: cannot read ({exc.strerror or exc})") from None
-    lines, arr = _parse_table(label, text, None)
-    if arr.shape[1] != 4:
-        raise RecordingError(
-            f"{label}, line {lines[0]}: expected 4 columns (time, x, y, z), found {arr.shape[1]}"
-        )
-    if arr.shape[0] < 1:
-        raise RecordingError(f"{label}: no ball observations")
-    # the vision buffer is padded with copies of an earlier row: drop exact duplicates
-    _, first = np.unique(arr, axis=0, return_index=True)
-    keep = np.sort(first)
-    lines = [lines[i] for i in keep]
-    arr = arr[keep]
-    bad = ~np.isfinite(arr)
-    if bad.any():
-        r, c = (int(x[0]) for x in np.nonzero(bad))
-        raise RecordingError(f"{label}, line {lines[r]}, column {c + 1}: {_fmt_value(arr[r, c])}; "
-                             "expected a finite number")
-    dt = np.diff(arr[:, 0])
-    back = np.flatnonzero(dt < 0)
-    if back.size:
-        k = int(back[0]) + 1
-        raise RecordingError(
-            f"{label}, line {lines[k]}: time goes backwards ({arr[k, 0]:g} s after {arr[k - 1, 0]:g} s); "
-            "expected non-decreasing time stamps"
-        )
-    return arr
+    return _parse_balls(label, _read_file(label, Path(path), "a ball file"))
+
+
+def read_balls_bytes(name: str, data: bytes) -> FloatArray:
+    """Read ball observations from memory (a browser upload), like :func:`read_balls`.
+
+    Parameters
+    ----------
+    name : str
+        The uploaded file's name, used in error messages.
+    data : bytes
+        The file content: whitespace-separated text, four columns
+        (time [s], x, y, z [m]), one observation a row.
+
+    Returns
+    -------
+    ndarray, shape (M, 4)
+
+    Raises
+    ------
+    RecordingError
+        As for :func:`read_balls`.
+    """
+    if not isinstance(data, bytes | bytearray | memoryview):
+        raise RecordingError(f"{name}: expected the file content as bytes, got {type(data).__name__}")
+    return _parse_balls(name, bytes(data))
 
 
 def write_npz(path: str | os.PathLike[str], item: Recording | Demonstration) -> Path:
     """Write a recording or demonstration as ``.npz``.
 
     The archive holds ``t`` (N,) [s], ``q`` (N, n) [rad], ``joint_names`` (n,),
-    ``sample_rate`` [Hz] and ``source``; for a demonstration also ``start`` and
-    ``stop`` (sample indices of the window in its recording, stop exclusive).
+    ``sample_rate`` [Hz] and ``source``; for a recording with ball
+    observations also ``balls`` (M, 4) (t [s], x, y, z [m]); for a
+    demonstration also ``start`` and ``stop`` (sample indices of the window in
+    its recording, stop exclusive).
 
     Returns
     -------
@@ -267,6 +261,9 @@ def write_npz(path: str | os.PathLike[str], item: Recording | Demonstration) -> 
         "joint_names": np.asarray(item.joint_names, dtype=str),
         "source": np.asarray(item.source, dtype=str),
     }
+    balls = getattr(item, "balls", None)
+    if balls is not None:
+        arrays["balls"] = np.asarray(balls, dtype=float)
     if isinstance(item, Demonstration):
         arrays["start"] = np.int64(item.start)
         arrays["stop"] = np.int64(item.stop)
@@ -333,6 +330,19 @@ def write_recording(path: str | os.PathLike[str], item: Recording | Demonstratio
 # --------------------------------------------------------------------------- dispatch
 
 
+def _read_file(label: str, path: Path, what: str) -> bytes:
+    """The bytes of ``path``; a RecordingError naming ``label`` when it cannot be read."""
+    try:
+        return path.read_bytes()
+    except FileNotFoundError:
+        raise RecordingError(f"{label}: no such file") from None
+    except IsADirectoryError:
+        raise RecordingError(f"{label}: is a directory, expected {what}") from None
+    except OSError as exc:
+        raise RecordingError(f"{label}: cannot read ({exc.strerror or exc})") from None
+
+
+
 def _read(
     label: str,
     filename: str,
@@ -354,8 +364,9 @@ def _read(
         if n_joints is not None and len(names) != n_joints:
             raise RecordingError(f"{label}: {len(names)} joint names given for a robot with {n_joints} joints")
     fmt = (format or _guess_format(filename, data)).lower()
+    balls: FloatArray | None = None
     if fmt == "npz":
-        t, q, file_names, notes, ts_ok = _read_npz(label, data)
+        t, q, file_names, notes, ts_ok, balls = _read_npz(label, data)
         lines: list[int] = []
     elif fmt == "csv":
         t, q, file_names, notes, lines = _read_csv(label, data, names)
@@ -434,6 +445,7 @@ def _read(
         source=label,
         name=Path(filename).stem,
         notes=tuple(notes),
+        balls=balls,
     )
 
 
@@ -584,10 +596,56 @@ def _read_csv(
     return arr[:, it].copy(), arr[:, idx].copy(), joint_names, notes, numbers_d
 
 
+# --------------------------------------------------------------------------- balls
+
+
+def _parse_balls(label: str, data: bytes) -> FloatArray:
+    """Ball observations (M, 4) from a text file's bytes; exact duplicate rows dropped."""
+    lines, arr = _parse_table(label, _decode(label, data), None)
+    if arr.shape[0] < 1:
+        raise RecordingError(f"{label}: no ball observations; expected one row a line: time [s], x, y, z [m]")
+    if arr.shape[1] != 4:
+        raise RecordingError(
+            f"{label}, line {lines[0]}: expected 4 columns (time, x, y, z), found {arr.shape[1]}"
+        )
+    # the vision buffer is padded with copies of an earlier row: drop exact duplicates
+    _, first = np.unique(arr, axis=0, return_index=True)
+    keep = np.sort(first)
+    lines = [lines[i] for i in keep]
+    arr = arr[keep]
+    _check_balls(label, arr, lines)
+    return arr
+
+
+def _check_balls(label: str, arr: FloatArray, lines: list[int] | None) -> None:
+    """Finite values and non-decreasing time in ball observations (M, 4).
+
+    ``lines`` are the file's line numbers of the rows (None: an array's rows).
+    """
+
+    def where(r: int) -> str:
+        return f"line {lines[r]}" if lines is not None else f"array 'balls', row {r}"
+
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        r, c = (int(x[0]) for x in np.nonzero(bad))
+        raise RecordingError(f"{label}, {where(r)}, column {c + 1}: {_fmt_value(arr[r, c])}; "
+                             "expected a finite number")
+    back = np.flatnonzero(np.diff(arr[:, 0]) < 0)
+    if back.size:
+        k = int(back[0]) + 1
+        raise RecordingError(
+            f"{label}, {where(k)}: time goes backwards ({arr[k, 0]:g} s after {arr[k - 1, 0]:g} s); "
+            "expected non-decreasing time stamps"
+        )
+
+
 # --------------------------------------------------------------------------- npz
 
 
-def _read_npz(label: str, data: bytes) -> tuple[FloatArray, FloatArray, tuple[str, ...] | None, list[str], bool]:
+def _read_npz(
+    label: str, data: bytes
+) -> tuple[FloatArray, FloatArray, tuple[str, ...] | None, list[str], bool, FloatArray | None]:
     if not data:
         raise RecordingError(f"{label}: empty file; expected a NumPy .npz archive with arrays 't' and 'q'")
     try:
@@ -607,6 +665,7 @@ def _read_npz(label: str, data: bytes) -> tuple[FloatArray, FloatArray, tuple[st
             t_raw = archive["t"]
             q_raw = archive["q"]
             names_raw = archive["joint_names"] if "joint_names" in keys else None
+            balls_raw = archive["balls"] if "balls" in keys else None
         except ValueError as exc:
             raise RecordingError(f"{label}: cannot load arrays ({exc}); expected plain numeric arrays") from None
     try:
@@ -632,7 +691,23 @@ def _read_npz(label: str, data: bytes) -> tuple[FloatArray, FloatArray, tuple[st
             raise RecordingError(f"{label}: array 'joint_names' has shape {flat.shape} ({flat.dtype}); "
                                  f"expected {q.shape[1]} strings, one per column of 'q'")
         names = tuple(str(x) for x in flat)
-    return t, q, names, [], True
+    balls = None if balls_raw is None else _npz_balls(label, balls_raw)
+    return t, q, names, [], True, balls
+
+
+def _npz_balls(label: str, raw: NDArray[Any]) -> FloatArray | None:
+    """The optional ``balls`` array of an archive, checked; None when it has no rows."""
+    try:
+        arr = np.asarray(raw, dtype=float)
+    except (TypeError, ValueError):
+        raise RecordingError(f"{label}: array 'balls' is {raw.dtype}; expected numbers "
+                             "(M, 4): t [s], x, y, z [m]") from None
+    if arr.ndim != 2 or arr.shape[1] != 4:
+        raise RecordingError(f"{label}: array 'balls' has shape {arr.shape}; expected (M, 4): t [s], x, y, z [m]")
+    if arr.shape[0] == 0:
+        return None
+    _check_balls(label, arr, None)
+    return np.ascontiguousarray(arr)
 
 
 # --------------------------------------------------------------------------- time axis

@@ -209,6 +209,24 @@ def blob_to_array(b: bytes) -> NDArray[Any]:
     return np.load(io.BytesIO(b), allow_pickle=False)
 
 
+def _balls_blob(balls: NDArray[Any] | None, where: str) -> bytes | None:
+    """``.npy`` bytes of ball observations (M, 4), None for none; ValueError when malformed."""
+    if balls is None:
+        return None
+    raw = np.asarray(balls)
+    try:
+        arr = raw.astype(np.float64, copy=False)
+    except (TypeError, ValueError):
+        raise ValueError(f"{where}: balls must be numbers (M, 4): t [s], x, y, z [m]") from None
+    if arr.ndim != 2 or arr.shape[1] != 4:
+        raise ValueError(f"{where}: balls have shape {arr.shape}; expected (M, 4): t [s], x, y, z [m]")
+    if arr.shape[0] == 0:
+        return None
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{where}: balls contain NaN or inf; expected finite numbers")
+    return array_to_blob(raw if raw.dtype.kind == "f" else arr)  # floats stored bit for bit
+
+
 def _dumps(obj: Any) -> str:
     return json.dumps(obj, default=_json_default)
 
@@ -412,7 +430,7 @@ class Store:
                 f"recording {rec.name or rec.source!r}: {len(rec.joint_names)} joint "
                 f"names for {q.shape[1]} columns of q"
             )
-        balls = None if rec.balls is None else array_to_blob(np.asarray(rec.balls))
+        balls = _balls_blob(rec.balls, f"recording {rec.name or rec.source!r}")
         with self._write() as conn:
             cur = conn.execute(
                 "INSERT INTO recordings (name, source, sample_rate, n_samples, n_joints, "
@@ -495,6 +513,29 @@ class Store:
             cur = conn.execute(
                 "UPDATE recordings SET name = ? WHERE id = ?", (str(name).strip(), int(rec_id))
             )
+            if cur.rowcount == 0:
+                raise KeyError(f"no recording with id {rec_id} in {self.path}")
+
+    def set_balls(self, rec_id: int, balls: NDArray[Any] | None) -> None:
+        """Attach ball observations to recording ``rec_id`` (replacing any it had).
+
+        Parameters
+        ----------
+        rec_id : int
+        balls : ndarray, shape (M, 4), or None
+            Rows ``(t [s] on the recording's clock, x, y, z [m])``, finite.
+            None (or no rows) removes the recording's balls.
+
+        Raises
+        ------
+        ValueError
+            ``balls`` is not a finite (M, 4) array (nothing is written).
+        KeyError
+            No such recording.
+        """
+        blob = _balls_blob(balls, f"recording {rec_id}")
+        with self._write() as conn:
+            cur = conn.execute("UPDATE recordings SET balls = ? WHERE id = ?", (blob, int(rec_id)))
             if cur.rowcount == 0:
                 raise KeyError(f"no recording with id {rec_id} in {self.path}")
 
