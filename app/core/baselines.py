@@ -53,9 +53,11 @@ import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
 from app.core.basis import rbf_design
+from app.core.metrics import table1
 from app.core.primitive import Primitive
+from app.core.validation import array_provenance, check_joint_names, check_trajectory
 
-__all__ = ["DMP", "RidgeRBF", "dmp_imitate", "dmp_rollout", "check_trajectory"]
+__all__ = ["DMP", "RidgeRBF", "dmp_imitate", "dmp_rollout", "ridge_solve"]
 
 FloatArray = NDArray[np.float64]
 
@@ -73,52 +75,39 @@ _QUINTIC = np.array(
 )
 
 
-def check_trajectory(t: ArrayLike, q: ArrayLike, *, min_samples: int = 3) -> tuple[FloatArray, FloatArray]:
-    """Validate a demonstration and return ``(t (N,), q (N, n))`` as float64.
-
-    Raises
-    ------
-    ValueError
-        If t is not 1-D, strictly increasing and finite, q is not (N, n) and
-        finite, or there are fewer than ``min_samples`` samples.
-    """
-    t = np.asarray(t, dtype=np.float64)
-    q = np.asarray(q, dtype=np.float64)
-    if t.ndim != 1:
-        raise ValueError(f"t: expected a 1-D array of times in seconds, got shape {t.shape}")
-    if q.ndim == 1:
-        q = q[:, None]
-    if q.ndim != 2:
-        raise ValueError(f"q: expected an (N, n) array of joint angles, got shape {q.shape}")
-    if q.shape[0] != t.shape[0]:
-        raise ValueError(f"t and q: t has {t.shape[0]} samples but q has {q.shape[0]} rows")
-    if t.shape[0] < min_samples:
-        raise ValueError(f"t: need at least {min_samples} samples, got {t.shape[0]}")
-    if not np.all(np.isfinite(t)):
-        raise ValueError("t: contains NaN or infinity")
-    if not np.all(np.isfinite(q)):
-        bad = np.argwhere(~np.isfinite(q))[0]
-        raise ValueError(f"q: contains NaN or infinity (first at row {bad[0]}, joint {bad[1]})")
-    if np.any(np.diff(t) <= 0):
-        raise ValueError("t: times must be strictly increasing")
-    return t, q
-
-
-def _default_joint_names(n: int, joint_names: Any) -> tuple[str, ...]:
-    if joint_names is None:
-        return tuple(f"q{i + 1}" for i in range(n))
-    names = tuple(str(s) for s in joint_names)
-    if len(names) != n:
-        raise ValueError(f"joint_names: got {len(names)} names for {n} joints")
-    return names
-
-
 def _provenance(t: FloatArray, demonstration: dict | None) -> list[dict]:
-    rec = {"source": "array", "recording_id": None, "start": 0, "stop": int(t.shape[0]),
-           "n_samples": int(t.shape[0])}
+    """``Primitive.demonstrations`` of a one-demonstration fit: the array default updated by ``demonstration``."""
+    rec = array_provenance(t.shape[0])
     if demonstration:
         rec.update(demonstration)
     return [rec]
+
+
+def _finish_fit(
+    est: DMP | RidgeRBF, prim: Primitive, t: FloatArray, q: FloatArray, start: float,
+    lambda2: float | None, callback: Callable[[dict], Any] | None,
+) -> None:
+    """Fill ``prim.metrics`` (Table 1 on the training data), set ``est.primitive_`` and
+    the one-entry ``est.history_``, then call ``callback`` with a copy of that entry.
+
+    ``start`` is ``time.perf_counter()`` at the start of the fit. The cost is
+    the squared residual norm, plus ``lambda2`` × the squared acceleration
+    norm when ``lambda2`` is given (ridge; None for the DMP).
+    """
+    seconds = time.perf_counter() - start
+    prim.metrics = table1(prim, t, q)
+    prim.metrics["seconds"] = seconds
+    est.primitive_ = prim
+    residual = prim.metrics["residual_norm"]
+    if lambda2 is None:
+        cost = residual**2
+    else:
+        cost = float(residual**2 + lambda2 * prim.metrics["acceleration_norm"] ** 2)
+    info = {"iteration": 1, "cost": cost, "residual": residual, "n_features": est.n_features_,
+            "seconds": seconds, "lambda1": 0.0, "lambda2": 0.0 if lambda2 is None else lambda2}
+    est.history_ = [info]
+    if callback is not None:
+        callback(dict(info))
 
 
 # --------------------------------------------------------------------------- DMP core
@@ -163,7 +152,7 @@ def dmp_imitate(
         basis_centers (b,), basis_widths (b,), weights (b, n), start (n,),
         start_velocity (n,), goal (n,), dt, substeps, n_basis, t_start``.
     """
-    t, q = check_trajectory(t, q)
+    t, q = check_trajectory(t, q, min_samples=3)
     if isinstance(n_basis, bool) or not isinstance(n_basis, (int, np.integer)) or n_basis < 1:
         raise ValueError(f"n_basis: expected a positive integer, got {n_basis!r}")
     if not (isinstance(substeps, (int, np.integer)) and substeps >= 1):
@@ -385,11 +374,9 @@ class DMP:
         joint_names: Any = None,
         demonstration: dict | None = None,
     ) -> DMP:
-        """Imitate one demonstration ``q (N, n)`` sampled at ``t (N,)`` seconds."""
-        from app.core import metrics  # lazy: metrics imports this module's siblings
-
+        """Imitate one demonstration ``q (N, n)`` [rad] sampled at ``t (N,)`` [s] (N ≥ 3)."""
         start = time.perf_counter()
-        t, q = check_trajectory(t, q)
+        t, q = check_trajectory(t, q, min_samples=3)
         self.params_ = dmp_imitate(
             t, q, n_basis=self.n_basis, alpha_z=self.alpha_z, beta_z=self.beta_z,
             alpha_x=self.alpha_x, regularization=self.regularization, substeps=self.substeps,
@@ -397,23 +384,14 @@ class DMP:
         self.n_features_ = int(self.n_basis)
         n = q.shape[1]
         prim = Primitive(
-            method="dmp", joint_names=_default_joint_names(n, self.joint_names if joint_names is None else joint_names),
+            method="dmp", joint_names=check_joint_names(self.joint_names if joint_names is None else joint_names, n),
             t_start=float(t[0]), t_end=float(t[-1]), lambda1=0.0, lambda2=0.0,
             centers=np.zeros((n, 0)), widths=np.zeros((n, 0)), theta=np.zeros((0, n)),
             intercepts=np.zeros((n, 1)), coupling="joint", ranking=None, metrics={},
             demonstrations=_provenance(t, demonstration), dmp=self.params_,
             notes=["velocity and acceleration norms by finite differences of the rollout"],
         )
-        seconds = time.perf_counter() - start
-        prim.metrics = metrics.table1(prim, t, q)
-        prim.metrics["seconds"] = seconds
-        self.primitive_ = prim
-        info = {"iteration": 1, "cost": prim.metrics["residual_norm"] ** 2,
-                "residual": prim.metrics["residual_norm"], "n_features": self.n_features_,
-                "seconds": seconds, "lambda1": 0.0, "lambda2": 0.0}
-        self.history_ = [info]
-        if callback is not None:
-            callback(dict(info))
+        _finish_fit(self, prim, t, q, start, None, callback)
         return self
 
     def predict(self, t: ArrayLike, derivative: int = 0) -> FloatArray:
@@ -476,9 +454,7 @@ class RidgeRBF:
         joint_names: Any = None,
         demonstration: dict | None = None,
     ) -> RidgeRBF:
-        """Fit one demonstration ``q (N, n)`` at ``t (N,)`` seconds in closed form."""
-        from app.core import metrics
-
+        """Fit one demonstration ``q (N, n)`` [rad] at ``t (N,)`` [s] in closed form (N ≥ 2)."""
         start = time.perf_counter()
         t, q = check_trajectory(t, q, min_samples=2)
         k = self.n_features
@@ -494,23 +470,13 @@ class RidgeRBF:
         self.intercept_, self.theta_ = ridge_solve(t, q, self.centers_, self.widths_, float(self.lambda2))
         self.n_features_ = int(k)
         prim = Primitive(
-            method="ridge", joint_names=_default_joint_names(n, self.joint_names if joint_names is None else joint_names),
+            method="ridge", joint_names=check_joint_names(self.joint_names if joint_names is None else joint_names, n),
             t_start=float(t[0]), t_end=float(t[-1]), lambda1=0.0, lambda2=float(self.lambda2),
             centers=np.tile(self.centers_, (n, 1)), widths=np.tile(self.widths_, (n, 1)),
             theta=self.theta_, intercepts=self.intercept_[:, None], coupling="joint",
             ranking=None, metrics={}, demonstrations=_provenance(t, demonstration), dmp=None, notes=[],
         )
-        seconds = time.perf_counter() - start
-        prim.metrics = metrics.table1(prim, t, q)
-        prim.metrics["seconds"] = seconds
-        self.primitive_ = prim
-        info = {"iteration": 1, "cost": float(prim.metrics["residual_norm"] ** 2
-                                              + self.lambda2 * prim.metrics["acceleration_norm"] ** 2),
-                "residual": prim.metrics["residual_norm"], "n_features": self.n_features_,
-                "seconds": seconds, "lambda1": 0.0, "lambda2": float(self.lambda2)}
-        self.history_ = [info]
-        if callback is not None:
-            callback(dict(info))
+        _finish_fit(self, prim, t, q, start, float(self.lambda2), callback)
         return self
 
     def predict(self, t: ArrayLike, derivative: int = 0) -> FloatArray:

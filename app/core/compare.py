@@ -46,7 +46,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from app.core import metrics
-from app.core.baselines import DMP, RidgeRBF, check_trajectory
+from app.core.baselines import DMP, RidgeRBF
+from app.core.validation import check_trajectory
 
 __all__ = ["compare", "format_table", "METHOD_LABELS"]
 
@@ -84,6 +85,17 @@ def _row(method: str, per_demo: list[dict[str, Any]], *, n_joints: int, lambda1:
         else:
             row["parameters"] = f"({per_joint_mean:.1f} ± {per_joint_std:.1f}) × {n_joints}"
     return row
+
+
+def _estimator_kwargs(options: dict[str, Any] | None, lambda1: float | None,
+                      lambda2: float | None) -> dict[str, Any]:
+    """Constructor arguments of an LSDP estimator: ``options`` plus the λ's that are given."""
+    kwargs = dict(options or {})
+    if lambda1 is not None:
+        kwargs["lambda1"] = lambda1
+    if lambda2 is not None:
+        kwargs["lambda2"] = lambda2
+    return kwargs
 
 
 def _metrics_entry(prim: Any, t: np.ndarray, q: np.ndarray, seconds: float, demo: int = 0) -> dict[str, Any]:
@@ -157,7 +169,7 @@ def compare(
         except (TypeError, ValueError):
             raise ValueError(f"demos[{j}]: expected a (t, q) pair") from None
         try:
-            data.append(check_trajectory(t, q))
+            data.append(check_trajectory(t, q, min_samples=3))
         except ValueError as exc:
             raise ValueError(f"demos[{j}]: {exc}") from None
     n = data[0][1].shape[1]
@@ -170,11 +182,7 @@ def compare(
     if "lsdp" in methods:
         from app.core.lsdp import LSDP
 
-        kwargs = dict(lsdp_options or {})
-        if lambda1 is not None:
-            kwargs["lambda1"] = lambda1
-        if lambda2 is not None:
-            kwargs["lambda2"] = lambda2
+        kwargs = _estimator_kwargs(lsdp_options, lambda1, lambda2)
         per = []
         used: tuple[Any, Any] = (None, None)
         for t, q in data:
@@ -187,13 +195,9 @@ def compare(
         lsdp_residuals = [d["residual_norm"] for d in per]
 
     if "clsdp" in methods:
-        from app.core.lsdp import CoupledLSDP
+        from app.core.lsdp import CoupledLSDP, resample_normalised
 
-        kwargs = dict(clsdp_options or {})
-        if clsdp_lambda1 is not None:
-            kwargs["lambda1"] = clsdp_lambda1
-        if clsdp_lambda2 is not None:
-            kwargs["lambda2"] = clsdp_lambda2
+        kwargs = _estimator_kwargs(clsdp_options, clsdp_lambda1, clsdp_lambda2)
         start = time.perf_counter()
         model = CoupledLSDP(**kwargs).fit([t for t, _ in data], [q for _, q in data])
         seconds = time.perf_counter() - start
@@ -203,9 +207,7 @@ def compare(
             # demonstrations of different lengths were fitted on one grid in normalised time:
             # measure each against its own data resampled the same way
             grid = np.asarray(model.t_, dtype=np.float64)
-            u_grid = (grid - grid[0]) / (grid[-1] - grid[0])
-            targets = [(grid, np.column_stack([np.interp(u_grid, (t - t[0]) / (t[-1] - t[0]), q[:, i])
-                                               for i in range(n)])) for t, q in data]
+            targets = [(grid, resample_normalised(grid, t, q)) for t, q in data]
         per = [_metrics_entry(prim, t, q, seconds, demo=j) for j, (t, q) in enumerate(targets)]
         rows["clsdp"] = _row("clsdp", per, n_joints=n, lambda1=prim.lambda1, lambda2=prim.lambda2,
                              shared_params=True, total_time=seconds)

@@ -48,7 +48,7 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.linear_model import MultiTaskLasso
 
@@ -59,6 +59,9 @@ __all__ = [
     "kkt_violation",
     "sklearn_alpha",
     "gram",
+    "compress_gram",
+    "as_problem",
+    "newton_active",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -110,6 +113,28 @@ def gram(
     """``G = ΨᵀΨ + λ2 Ψ̈ᵀΨ̈`` (k × k), ``b = ΨᵀY`` (k × m) and ``‖Y‖²_F``."""
     G = Psi.T @ Psi + lambda2 * (Psi_dd.T @ Psi_dd)
     return G, Psi.T @ Y, float(np.sum(Y * Y))
+
+
+def as_problem(Psi: ArrayLike, Psi_dd: ArrayLike, Y: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """``(Ψ (N, k), Ψ̈ (N, k), Y (N, m))`` as float arrays; a 1-D Y becomes one column."""
+    Psi = np.asarray(Psi, float)
+    Psi_dd = np.asarray(Psi_dd, float)
+    Y = np.asarray(Y, float)
+    if Y.ndim == 1:
+        Y = Y[:, None]
+    return Psi, Psi_dd, Y
+
+
+def compress_gram(G: FloatArray, b: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """The k × k problem with the same ``XᵀX = G`` and ``XᵀỸ = b`` (module docstring).
+
+    With ``G = V diag(e) Vᵀ`` (eigenvalues below 1e-13 of the largest
+    dropped): ``X̃ = diag(√e) Vᵀ`` and ``Ỹ = diag(1/√e) Vᵀ b``.
+    """
+    e, V = np.linalg.eigh(G)
+    keep = e > e.max() * 1e-13
+    e, V = e[keep], V[:, keep]
+    return np.sqrt(e)[:, None] * V.T, (V.T @ b) / np.sqrt(e)[:, None]
 
 
 def _cost_g(G: FloatArray, b: FloatArray, yy: float, theta: FloatArray,
@@ -337,11 +362,7 @@ def elastic_net(
     -------
     ENetResult
     """
-    Psi = np.asarray(Psi, float)
-    Psi_dd = np.asarray(Psi_dd, float)
-    Y = np.asarray(Y, float)
-    if Y.ndim == 1:
-        Y = Y[:, None]
+    Psi, Psi_dd, Y = as_problem(Psi, Psi_dd, Y)
     if lambda1 < 0 or lambda2 < 0:
         raise ValueError(f"lambda1 and lambda2 must be >= 0, got {lambda1}, {lambda2}")
     k = Psi.shape[1]
@@ -359,11 +380,7 @@ def elastic_net(
         theta_s = np.linalg.lstsq(Gs, bs, rcond=None)[0]
     else:
         if compress:
-            e, V = np.linalg.eigh(Gs)
-            keep = e > e.max() * 1e-13
-            e, V = e[keep], V[:, keep]
-            Xs = (np.sqrt(e)[:, None] * V.T)
-            Ys = (V.T @ bs) / np.sqrt(e)[:, None]
+            Xs, Ys = compress_gram(Gs, bs)
         else:
             Xs = np.vstack([Psi, np.sqrt(lambda2) * Psi_dd]) / w[None, :]
             Ys = np.vstack([Y, np.zeros_like(Y)])

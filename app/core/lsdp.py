@@ -96,8 +96,9 @@ from threadpoolctl import threadpool_limits
 
 from .basis import rbf_design, rbf_features
 from .enet import elastic_net, newton_active
+from .validation import array_provenance, check_joint_names, check_trajectory
 
-__all__ = ["LSDP", "CoupledLSDP"]
+__all__ = ["LSDP", "CoupledLSDP", "resample_normalised"]
 
 FloatArray = NDArray[np.float64]
 Callback = Callable[[dict], Any]
@@ -114,30 +115,29 @@ def _check_lambdas(lambda1: float, lambda2: float, tol: float, max_iter: int) ->
         raise ValueError(f"max_iter must be >= 1, got {max_iter!r}")
 
 
-def _check_tq(t: ArrayLike, q: ArrayLike, what: str = "q") -> tuple[FloatArray, FloatArray]:
-    t = np.asarray(t, dtype=float)
-    q = np.asarray(q, dtype=float)
-    if t.ndim != 1:
-        raise ValueError(f"t must be a 1-D array of times in seconds, got shape {t.shape}")
-    if q.ndim == 1:
-        q = q[:, None]
-    if q.ndim != 2:
-        raise ValueError(f"{what} must be a 2-D array (N samples, n joints), got shape {q.shape}")
-    if q.shape[0] != t.shape[0]:
-        raise ValueError(f"t and {what} do not match: t has {t.shape[0]} samples, "
-                         f"{what} has {q.shape[0]} rows")
-    if t.shape[0] < 2:
-        raise ValueError(f"{what} needs at least 2 samples, got {t.shape[0]}")
-    if not np.all(np.isfinite(t)):
-        bad = int(np.flatnonzero(~np.isfinite(t))[0])
-        raise ValueError(f"t contains a non-finite value (NaN/inf) at row {bad}")
-    if not np.all(np.isfinite(q)):
-        r, c = np.argwhere(~np.isfinite(q))[0]
-        raise ValueError(f"{what} contains a non-finite value (NaN/inf) at row {r}, column {c}")
-    if np.any(np.diff(t) <= 0):
-        bad = int(np.flatnonzero(np.diff(t) <= 0)[0]) + 1
-        raise ValueError(f"t must be strictly increasing; it is not at row {bad}")
-    return t, q
+def resample_normalised(grid: FloatArray, t: FloatArray, q: FloatArray) -> FloatArray:
+    """Resample a demonstration onto ``grid`` in normalised time (linear interpolation).
+
+    Both time axes are mapped to [0, 1] (first sample → 0, last → 1), so a
+    demonstration of another length or duration is stretched onto the grid;
+    this is how :class:`CoupledLSDP` puts demonstrations on one grid.
+
+    Parameters
+    ----------
+    grid : ndarray, shape (M,)
+        Target times [s], increasing.
+    t : ndarray, shape (N,)
+        The demonstration's times [s], strictly increasing.
+    q : ndarray, shape (N, n)
+        Its joint angles [rad].
+
+    Returns
+    -------
+    ndarray, shape (M, n)
+    """
+    u_grid = (grid - grid[0]) / (grid[-1] - grid[0])
+    u = (t - t[0]) / (t[-1] - t[0])
+    return np.column_stack([np.interp(u_grid, u, q[:, i]) for i in range(q.shape[1])])
 
 
 # --------------------------------------------------------------------------- the engine
@@ -157,7 +157,8 @@ class _State:
         return _State(self.C[:, keep].copy(), self.S[:, keep].copy(), self.theta[keep].copy())
 
 
-def _feat(t: FloatArray, C: FloatArray, S: FloatArray, center: bool, gradients: bool = False):
+def _feat(t: FloatArray, C: FloatArray, S: FloatArray, center: bool,
+          gradients: bool = False) -> tuple[FloatArray, ...]:
     """rbf_features with Ψ centred over time per block when ``center``.
 
     Centring Ψ's columns (and the data) is the exact elimination of an
@@ -192,8 +193,8 @@ def _cost_parts(t: FloatArray, Yb: FloatArray, st: _State, lambda1: float, lambd
 
 
 def _grads_beta(t: FloatArray, Yb: FloatArray, C: FloatArray, S: FloatArray,
-                lambda1: float, lambda2: float, theta_of, center: bool = True
-                ) -> tuple[float, FloatArray, FloatArray, FloatArray]:
+                lambda1: float, lambda2: float, theta_of: Callable[[FloatArray, FloatArray], FloatArray],
+                center: bool = True) -> tuple[float, FloatArray, FloatArray, FloatArray]:
     """Eq. (1) and its gradient w.r.t. μ, log σ² (and θ) at the given features.
 
     ``theta_of(psi, pdd)`` returns the θ to use (fixed, or the Elastic Net
@@ -223,17 +224,17 @@ def _grads_beta(t: FloatArray, Yb: FloatArray, C: FloatArray, S: FloatArray,
     # ∂ψ/∂s = ½u²ψ, ∂ψ̈/∂s = (½u⁴ − 5/2 u²/s + 1/s²) ψ
     gS = (0.5 * (u * uP).sum(axis=1) + ((0.5 * u2 - 2.5 * inv) * u2 * Qm).sum(axis=1)
           + inv2 * inv2 * Qm.sum(axis=1)) * S
-    psi = psi_c
-    B = psi.shape[0]
-    gT = (psi.reshape(-1, psi.shape[2]).T @ (-2.0 * R.reshape(-1, R.shape[2]))
-          + pdd.reshape(-1, psi.shape[2]).T @ ((2.0 * lambda2) * A.reshape(-1, A.shape[2])))
+    k = psi_c.shape[2]
+    gT = (psi_c.reshape(-1, k).T @ (-2.0 * R.reshape(-1, R.shape[2]))
+          + pdd.reshape(-1, k).T @ ((2.0 * lambda2) * A.reshape(-1, A.shape[2])))
     safe = np.where(nrm > 0, nrm, 1.0)
     gT += lambda1 * np.where(nrm[:, None] > 0, theta / safe[:, None], 0.0)
     return f, gC, gS, gT
 
 
 def _objective(t: FloatArray, Yb: FloatArray, lambda1: float, lambda2: float,
-               B: int, k: int, m: int, mode: str, theta0: FloatArray, center: bool = True):
+               B: int, k: int, m: int, mode: str, theta0: FloatArray, center: bool = True
+               ) -> tuple[Callable[[FloatArray], tuple[float, FloatArray]], dict[str, FloatArray]]:
     """Eq. (1) and its analytic gradient as a function of the optimised vector x.
 
     ``mode="joint"``: x = [μ (B·k), log σ² (B·k), θ (k·m)];
@@ -241,10 +242,13 @@ def _objective(t: FloatArray, Yb: FloatArray, lambda1: float, lambda2: float,
     ``mode="varpro"``: x = [μ, log σ²] with θ = θ*(μ, σ²), the exact Elastic Net
     optimum for those features (variable projection; by the envelope theorem
     the gradient is the partial gradient at θ*).
+
+    Returns ``(fun, warm)``: ``fun(x) -> (f, ∂f/∂x)``, and the dict whose
+    ``"theta"`` is the θ of the last ``fun`` call in ``"varpro"`` mode (the
+    warm start of the next projection).
     """
     nb = B * k
     Y2 = Yb.reshape(-1, m)
-    yy = float(np.sum(Y2 * Y2))
     warm = {"theta": theta0.copy()}
     ones = np.ones(k)
 
@@ -270,8 +274,7 @@ def _objective(t: FloatArray, Yb: FloatArray, lambda1: float, lambda2: float,
             f, gC, gS, _ = _grads_beta(t, Yb, C, S, lambda1, lambda2, project, center)
         return f, np.concatenate([gC.ravel(), gS.ravel()])
 
-    fun.warm = warm  # type: ignore[attr-defined]
-    return fun
+    return fun, warm
 
 
 class _Engine:
@@ -283,7 +286,6 @@ class _Engine:
         self.Yb = Yb
         self.B, self.N, self.m = Yb.shape
         self.Y2 = Yb.reshape(self.B * self.N, self.m)
-        self.n_fev = 0
         self.center = est.intercept == "fit"
         T = float(t[-1] - t[0])
         dt = float(np.min(np.diff(t)))
@@ -317,11 +319,12 @@ class _Engine:
         if k == 0:
             return st
         m = self.m
+        nb = B * k
         mode = self.est.theta_step
         if mode not in ("varpro", "joint", "fixed"):
             raise ValueError(f"theta_step must be 'varpro', 'joint' or 'fixed', got {mode!r}")
         joint = mode == "joint"
-        fun = _objective(self.t, self.Yb, lambda1, lambda2, B, k, m, mode, st.theta, self.center)
+        fun, warm = _objective(self.t, self.Yb, lambda1, lambda2, B, k, m, mode, st.theta, self.center)
         logS = np.clip(np.log(st.S), *self.logS_bounds)
         x0 = np.concatenate([st.C.ravel(), logS.ravel()] + ([st.theta.ravel()] if joint else []))
         P = x0.size
@@ -343,9 +346,9 @@ class _Engine:
 
         y0 = x0 * D
         if opt == "l-bfgs-b":
-            nb = B * k
+            # bounds only on the log σ² block (scaled like the variables)
             bounds = ([(None, None)] * nb
-                      + [(lo * D[nb + i], hi * D[nb + i]) for i in range(nb)]
+                      + list(zip(lo * D[nb:2 * nb], hi * D[nb:2 * nb]))
                       + ([(None, None)] * (k * m) if joint else []))
             r = minimize(fun_y, y0, jac=True, method="L-BFGS-B", bounds=bounds,
                          options={"maxiter": maxiter, "maxfun": 2 * maxiter,
@@ -357,16 +360,13 @@ class _Engine:
             raise ValueError(f"optimizer must be 'l-bfgs-b' or 'bfgs', got {self.est.optimizer!r}")
         r.x = r.x / D
         x = r.x if np.isfinite(r.fun) and r.fun <= f0 else x0
-        self.n_fev += int(r.nfev)
-        nb = B * k
         C = x[:nb].reshape(B, k)
         S = np.exp(np.clip(x[nb:2 * nb], *self.logS_bounds)).reshape(B, k)
         if joint:
             theta = x[2 * nb:].reshape(k, m)
         elif mode == "varpro":
-            theta = fun.warm["theta"] if x is r.x else st.theta  # type: ignore[attr-defined]
             fun(x)  # make sure θ belongs to x (the last call may have been a trial point)
-            theta = fun.warm["theta"]  # type: ignore[attr-defined]
+            theta = warm["theta"]
         else:
             theta = st.theta
         return _State(C, S, np.array(theta, copy=True))
@@ -417,8 +417,6 @@ class _Engine:
 # --------------------------------------------------------------------------- estimators
 class _BaseLSDP:
     """Shared options and helpers of :class:`LSDP` and :class:`CoupledLSDP`."""
-
-    _method = "lsdp"
 
     def __init__(
         self,
@@ -498,14 +496,6 @@ class _BaseLSDP:
             c = c + rng.uniform(-1, 1, c.shape) * self.init_jitter * spacing
         return c, s
 
-    def _names(self, n: int) -> tuple[str, ...]:
-        if self.joint_names is not None:
-            names = tuple(str(s) for s in self.joint_names)
-            if len(names) != n:
-                raise ValueError(f"joint_names has {len(names)} names but q has {n} columns")
-            return names
-        return tuple(f"q{i + 1}" for i in range(n))
-
     def _ranking(self, X: FloatArray, Xdd: FloatArray, Y: FloatArray, lambda1: float, lambda2: float):
         if not self.compute_ranking or X.shape[1] == 0:
             return None
@@ -541,9 +531,9 @@ class LSDP(_BaseLSDP):
 
     Parameters
     ----------
-    lambda1 : float, default 0.3
+    lambda1 : float, default 0.1
         Group-sparsity penalty of eq. (1) (rad² scale; grows with N).
-    lambda2 : float, default 3e-6
+    lambda2 : float, default 2.7e-6
         Acceleration penalty of eq. (1) (s⁴; independent of N).
     tol : float, default 1e-3
         Stop when |f_k − f_{k−1}| < tol (absolute change of eq. (1)).
@@ -553,9 +543,9 @@ class LSDP(_BaseLSDP):
         Algorithm 1 line 12: λ_i ← λ_i r_k²/r_{k−1}² (unstable, METHOD-NOTES #4).
     init : {"grid", "per-sample"}, default "grid"
         Over-parameterised start: ``n_init`` uniform centres, or one per sample.
-    n_init : int, default 40
+    n_init : int, default 11
         Grid size for ``init="grid"``.
-    init_width_factor : float, default 1.0
+    init_width_factor : float, default 1.5
         Initial σ = factor × grid spacing (for "per-sample": × 10 spacings).
     init_jitter : float, default 0.0
         Uniform perturbation of the initial centres (fraction of the spacing),
@@ -595,15 +585,14 @@ class LSDP(_BaseLSDP):
         μ [s] and σ² [s²] of the features.
     theta_ : ndarray, shape (k, n)
     intercepts_ : ndarray, shape (n,)
-        Per-joint means removed before fitting [rad].
+        Per-joint offsets [rad]: the fitted unpenalised intercept
+        (``intercept="fit"``) or the per-joint mean of q (``"mean"``).
     history_ : list of dict
         One dict per iteration: iteration, cost, residual, n_features,
         seconds, lambda1, lambda2.
     primitive_ : Primitive
     ranking_ : Ranking or None
     """
-
-    _method = "lsdp"
 
     def fit(self, t: ArrayLike, q: ArrayLike, callback: Callback | None = None,
             warm_start_from: Any = None, demonstration: dict | None = None) -> "LSDP":
@@ -639,9 +628,9 @@ class LSDP(_BaseLSDP):
              warm_start_from: Any, demonstration: dict | None = None) -> "LSDP":
         """Implementation of :meth:`fit`."""
         self._validate_params()
-        t, q = _check_tq(t, q)
+        t, q = check_trajectory(t, q)
         N, n = q.shape
-        names = self._names(n)
+        names = check_joint_names(self.joint_names, n)
         t_start = time.perf_counter()
         mean = q.mean(axis=0)
         Y = q - mean
@@ -684,9 +673,7 @@ class LSDP(_BaseLSDP):
             metrics={"n_parameters": k * n, "n_features": k, "residual_norm": res,
                      "velocity_norm": vel, "acceleration_norm": acc, "cost": cost,
                      "n_iterations": len(history), "fit_seconds": self.fit_seconds_},
-            demonstrations=[dict(demonstration) if demonstration is not None else
-                            {"source": "array", "recording_id": None, "start": 0,
-                             "stop": int(N), "n_samples": int(N)}],
+            demonstrations=[dict(demonstration) if demonstration is not None else array_provenance(N)],
             notes=[] if not self.rescale else ["penalties rescaled during the fit (rescale=True)"],
         )
         return self
@@ -706,10 +693,12 @@ class LSDP(_BaseLSDP):
 class CoupledLSDP(_BaseLSDP):
     """Coupled LSDP (Algorithm 2): d demonstrations, θ shared by all joints.
 
-    Same parameters as :class:`LSDP` (defaults ``lambda1 = 1.0``,
-    ``lambda2 = 3e-6``). Every joint i has its own centres and widths for each
-    of the p features; θ (p × d) has one column per demonstration, and the
-    parameter count p is independent of the number of joints.
+    Same parameters as :class:`LSDP`, with other defaults: ``lambda1 = 1.0``,
+    ``lambda2 = 3e-6``, ``n_init = 30``, ``theta_step = "joint"``,
+    ``max_iter = 4``, ``precondition = True``. Every joint i has its own
+    centres and widths for each of the p features; θ (p × d) has one column
+    per demonstration, and the parameter count p is independent of the
+    number of joints.
 
     Attributes
     ----------
@@ -724,8 +713,6 @@ class CoupledLSDP(_BaseLSDP):
         Whether the demonstrations had to be resampled to one grid.
     history_, primitive_, ranking_ : as for :class:`LSDP`.
     """
-
-    _method = "clsdp"
 
     def __init__(self, lambda1: float = 1.0, lambda2: float = 3e-6, **kwargs: Any) -> None:
         kwargs.setdefault("n_init", 30)
@@ -743,13 +730,15 @@ class CoupledLSDP(_BaseLSDP):
         qs = list(qs)
         if len(qs) == 0:
             raise ValueError("CoupledLSDP.fit needs at least one demonstration")
-        if isinstance(t, (list, tuple)):
+        per_demo_t = isinstance(t, (list, tuple))
+        if per_demo_t:
             ts = list(t)
             if len(ts) != len(qs):
                 raise ValueError(f"got {len(ts)} time arrays for {len(qs)} demonstrations")
         else:
             ts = [t] * len(qs)
-        pairs = [_check_tq(tj, qj, what=f"q[{j}]") for j, (tj, qj) in enumerate(zip(ts, qs))]
+        pairs = [check_trajectory(tj, qj, name=f"q[{j}]", t_name=f"t[{j}]" if per_demo_t else "t")
+                 for j, (tj, qj) in enumerate(zip(ts, qs))]
         n = pairs[0][1].shape[1]
         for j, (_, qj) in enumerate(pairs):
             if qj.shape[1] != n:
@@ -761,11 +750,7 @@ class CoupledLSDP(_BaseLSDP):
         notes: list[str] = []
         if same:
             return t_ref + pairs[ref][0][0], [p[1] for p in pairs], notes, lengths
-        out = []
-        u_ref = t_ref / t_ref[-1]
-        for tj, qj in pairs:
-            u = (tj - tj[0]) / (tj[-1] - tj[0])
-            out.append(np.column_stack([np.interp(u_ref, u, qj[:, i]) for i in range(n)]))
+        out = [resample_normalised(t_ref, tj, qj) for tj, qj in pairs]
         notes.append(
             f"demonstrations resampled to {t_ref.size} samples on [0, {t_ref[-1]:.6g}] s "
             f"(time-normalised, linear interpolation; original lengths {lengths})")
@@ -805,7 +790,7 @@ class CoupledLSDP(_BaseLSDP):
         if demonstrations is not None and len(demonstrations) != d:
             raise ValueError(f"demonstrations has {len(demonstrations)} entries for {d} demonstrations")
         N, n = Q[0].shape
-        names = self._names(n)
+        names = check_joint_names(self.joint_names, n)
         t_start = time.perf_counter()
         Qa = np.stack(Q, axis=2)                     # (N, n, d)
         means = Qa.mean(axis=0)                      # (n, d)
@@ -859,8 +844,7 @@ class CoupledLSDP(_BaseLSDP):
                      "cost": cost, "n_iterations": len(history),
                      "fit_seconds": self.fit_seconds_},
             demonstrations=[dict(p) for p in demonstrations] if demonstrations is not None else
-            [{"source": "array", "recording_id": None, "start": 0,
-              "stop": int(L), "n_samples": int(L)} for L in lengths],
+            [array_provenance(L) for L in lengths],
             notes=notes + ([] if not self.rescale else ["penalties rescaled during the fit (rescale=True)"]),
         )
         return self

@@ -41,6 +41,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.interpolate import make_smoothing_spline
 
 from app.core.primitive import Primitive
+from app.core.validation import check_trajectory
 
 __all__ = [
     "n_parameters",
@@ -213,18 +214,6 @@ def _spline_norms(t: FloatArray, q: FloatArray, lam: float) -> tuple[float, floa
     return res, acc, vel
 
 
-def _check_tq(t: ArrayLike, q: ArrayLike) -> tuple[FloatArray, FloatArray]:
-    tt = _times(t)
-    qq = np.asarray(q, dtype=np.float64)
-    if qq.ndim == 1:
-        qq = qq[:, None]
-    if qq.ndim != 2 or qq.shape[0] != tt.shape[0]:
-        raise ValueError(f"q: expected shape ({tt.shape[0]}, n), got {qq.shape}")
-    if not np.all(np.isfinite(qq)):
-        raise ValueError("q: contains NaN or infinity")
-    return tt, qq
-
-
 def frontier_curve(
     t: ArrayLike, q: ArrayLike, lams: ArrayLike | None = None, *, n_lams: int = 49
 ) -> FrontierCurve:
@@ -244,7 +233,7 @@ def frontier_curve(
     n_lams : int
         Grid size when ``lams`` is not given.
     """
-    tt, qq = _check_tq(t, q)
+    tt, qq = check_trajectory(t, q, min_samples=3)
     if lams is None:
         span = float(tt[-1] - tt[0])
         grid = 2e-6 * tt.shape[0] * span**3 * np.logspace(-6.0, 5.0, n_lams)
@@ -303,7 +292,7 @@ def smoothing_spline_at(t: ArrayLike, q: ArrayLike, residual: float) -> dict[str
         (λ → ∞), the straight line is returned (``lam`` = inf, acceleration 0).
         If it is below what λ = 1e-16·T³ reaches, that spline is returned.
     """
-    tt, qq = _check_tq(t, q)
+    tt, qq = check_trajectory(t, q, min_samples=3)
     r = float(residual)
     if not np.isfinite(r) or r < 0:
         raise ValueError(f"residual: expected a finite number >= 0, got {residual!r}")

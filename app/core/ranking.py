@@ -43,6 +43,8 @@ from sklearn.exceptions import ConvergenceWarning
 from sklearn.linear_model import lars_path, lasso_path
 from threadpoolctl import threadpool_limits
 
+from app.core.enet import as_problem, compress_gram, gram
+
 __all__ = ["Ranking", "regularisation_path"]
 
 FloatArray = NDArray[np.float64]
@@ -103,13 +105,6 @@ class Ranking:
         }
 
 
-def _compress(G: FloatArray, b: FloatArray) -> tuple[FloatArray, FloatArray]:
-    e, V = np.linalg.eigh(G)
-    keep = e > e.max() * 1e-13
-    e, V = e[keep], V[:, keep]
-    return np.sqrt(e)[:, None] * V.T, (V.T @ b) / np.sqrt(e)[:, None]
-
-
 def regularisation_path(
     Psi: FloatArray,
     Psi_dd: FloatArray,
@@ -141,17 +136,12 @@ def regularisation_path(
     -------
     Ranking
     """
-    Psi = np.asarray(Psi, float)
-    Psi_dd = np.asarray(Psi_dd, float)
-    Y = np.asarray(Y, float)
-    if Y.ndim == 1:
-        Y = Y[:, None]
+    Psi, Psi_dd, Y = as_problem(Psi, Psi_dd, Y)
     k = Psi.shape[1]
     m = Y.shape[1]
     with threadpool_limits(limits=1, user_api="blas"):
-        G = Psi.T @ Psi + lambda2 * (Psi_dd.T @ Psi_dd)
-        b = Psi.T @ Y
-        Xc, Yc = _compress(G, b)
+        G, b, _ = gram(Psi, Psi_dd, Y, lambda2)
+        Xc, Yc = compress_gram(G, b)
         n_rows = Xc.shape[0]
         lam_max = float(np.max(np.linalg.norm(2.0 * b, axis=1)))
         if m == 1:
