@@ -22,12 +22,13 @@ from tests.ui_helpers import (
 pytestmark = [pytest.mark.browser, pytest.mark.timeout(120)]
 
 
-def file_input(page, dash):
-    """The hidden <input type=file> of the "Upload recording" button."""
+def file_input(page, dash, handle=None, index: int = 0):
+    """The hidden <input type=file> of an upload button (default "Upload recording";
+    ``index`` is its place among the page's file inputs, the fallback)."""
     inputs = page.locator('input[type="file"]')
-    uuid = dash.recordings.upload._impl.uuid
+    uuid = (handle or dash.recordings.upload)._impl.uuid
     own = page.locator(f'[id="{uuid}"] input[type="file"], input[type="file"][id="{uuid}"]')
-    return own.first if own.count() else inputs.first
+    return own.first if own.count() else inputs.nth(index)
 
 
 def test_dashboard_in_browser_play_upload_second_tab(tmp_path: Path) -> None:
@@ -79,8 +80,24 @@ def test_dashboard_in_browser_play_upload_second_tab(tmp_path: Path) -> None:
             selected = row(p, "Recording").locator("input").first
             assert wait_for(lambda s=selected: label in s.input_value(), 10), p.url
 
-        # delete it again, with the confirmation dialog
+        # attach a ball file to it: the scene shows the balls
+        tb = np.linspace(0.05, 0.9, 30)
+        ball_path = tmp_path / "ball_9.txt"
+        np.savetxt(ball_path, np.column_stack([tb, -0.7 + 0 * tb, -2.0 + tb, -0.4 + 0.2 * tb]), fmt="%.4e")
+        file_input(page, ds.dash, ds.dash.recordings.ball_upload, 1).set_input_files(str(ball_path))
+        assert wait_for(lambda: ds.store.list_recordings()[-1].has_balls, 15)
+        assert wait_for(lambda: ds.dash._clip.balls is not None and ds.dash.scene.balls.visible, 10)
+        page.get_by_text("Ball file attached").first.wait_for(timeout=10000)
+
+        # delete its demonstration, then the recording, each with the confirmation dialog
         page.get_by_text("Manage", exact=True).first.click()
+        (demo_id,) = [d.id for d in ds.store.list_demonstrations(rec.id)]
+        page.get_by_role("button", name="Delete demonstration").first.click()
+        page.get_by_text("Its recording stays").first.wait_for(timeout=5000)
+        page.get_by_role("button", name="Delete", exact=True).first.click()
+        assert wait_for(lambda: ds.store.list_demonstrations(rec.id) == [], 10)
+        assert ds.dash.current_demo_id() is None and ds.dash.selected_recording_id() == rec.id
+        assert len(ds.store.list_recordings()) == n_before + 1 and demo_id not in ds.dash.selected_demo_ids()
         page.get_by_role("button", name="Delete recording").first.click()
         page.get_by_text("This cannot be undone").first.wait_for(timeout=5000)
         page.get_by_role("button", name="Delete", exact=True).first.click()

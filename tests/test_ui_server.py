@@ -501,3 +501,94 @@ def test_whole_recording_plots_keep_detail_and_slow_the_cursor(tmp_path: Path) -
         assert dash._clip.duration == pytest.approx(60.0, abs=0.01)
         assert dash.plots._x.size == 1200 and dash.plots.cursor_period == pytest.approx(0.48)
         assert len(dash.plots.joint_plots[0].data[0]) == 1202  # + the cursor's two points
+
+
+BAD_BALL_FILES = {
+    "empty": ("ball_e.txt", b"", "the file is empty"),
+    "three columns": ("ball_3.txt", b"7.3 1 2\n7.4 1 2\n", "expected 4 columns"),
+    "a joint dump": ("ball_j.txt", b"0 1 2 3 4 5 6 7\n0.002 1 2 3 4 5 6 7\n", "expected 4 columns"),
+    "text": ("ball_t.txt", b"7.3 1 2 3\n7.4 x 2 3\n", "not a number"),
+    "nan": ("ball_n.txt", b"7.3 1 2 3\n7.4 1 nan 3\n", "NaN"),
+    "backwards": ("ball_b.txt", b"7.3 1 2 3\n7.4 1 2 3\n7.35 1 2 3\n", "time goes backwards"),
+    "binary": ("ball_x.txt", os.urandom(512), "not a text file"),
+}
+
+
+@pytest.mark.realdata
+def test_attach_real_ball_file_to_real_serve(tmp_path: Path, serves_dir: Path) -> None:
+    from app.data.formats import read_balls
+
+    path = tmp_path / "s.sqlite"
+    with make_dashboard(path, load_builtin=False, start_player=False) as ds:
+        dash, panel = ds.dash, ds.dash.recordings
+        # nothing selected yet: refused
+        assert not panel.handle_ball_upload("ball_0.txt", (serves_dir / "ball_0.txt").read_bytes())
+        assert dash.messages[-1][0] == "Ball file refused" and "no recording selected" in dash.messages[-1][1]
+        rid = panel.handle_upload("robot_14.txt", (serves_dir / "robot_14.txt").read_bytes())
+        assert rid is not None and dash._clip.balls is None and not ds.dash.scene.balls.visible
+        # bad ball files: a red notification naming the file, nothing changes
+        version = ds.store.data_version
+        for kind, (name, content, fragment) in BAD_BALL_FILES.items():
+            assert not panel.handle_ball_upload(name, content), kind
+            title, body, color = dash.messages[-1]
+            assert (title, color) == ("Ball file refused", "red"), kind
+            assert name in body and fragment in body, (kind, body)
+        huge = b"0" * (dash.upload_limit_bytes + 1)
+        assert not panel.handle_ball_upload("ball_h.txt", huge)
+        assert "upload limit" in dash.messages[-1][1]
+        assert ds.store.data_version == version and ds.store.get_recording(rid).balls is None
+        # the real ball file: stored on the recording, shown in the scene
+        assert panel.handle_ball_upload("ball_0.txt", (serves_dir / "ball_0.txt").read_bytes())
+        title, body, _ = dash.messages[-1]
+        assert title == "Ball file attached" and "shifted by" in body  # vision clock: 7.36 s .. 8.54 s
+        raw = read_balls(serves_dir / "ball_0.txt")
+        stored = ds.store.get_recording(rid).balls
+        assert stored is not None and stored.shape == raw.shape
+        assert np.allclose(stored[:, 1:], raw[:, 1:]) and stored[0, 0] == pytest.approx(0.0)
+        assert np.allclose(np.diff(stored[:, 0]), np.diff(raw[:, 0]))
+        assert ds.store.list_recordings()[0].has_balls and "balls" in panel.info.content
+        clip = dash._clip
+        assert clip.balls is not None and 10 < clip.balls.shape[0] <= raw.shape[0]
+        assert clip.balls[:, 0].max() <= clip.duration + 1e-9  # those seen while the serve plays
+        assert ds.dash.scene.balls.visible
+        assert np.allclose(ds.dash.scene.balls.points, clip.balls[:, 1:], atol=1e-6)
+        dash._render(float(clip.balls[0, 0]))
+        assert ds.dash.scene.ball.visible
+        assert np.allclose(ds.dash.scene.ball.position, clip.balls[0, 1:], atol=1e-6)
+    # a restart shows them again
+    with make_dashboard(path, start_player=False) as ds:
+        assert ds.dash._clip.balls is not None and ds.dash.scene.balls.visible
+
+
+def test_rename_and_delete_a_demonstration(tmp_path: Path) -> None:
+    from app.ui.recordings import WHOLE
+
+    with make_dashboard(tmp_path / "s.sqlite", start_player=False) as ds:
+        dash, panel = ds.dash, ds.dash.recordings
+        rid = dash.selected_recording_id()
+        demos = ds.store.list_demonstrations(rid)
+        first, second = demos[0].id, demos[1].id
+        dash.select(rid, second)
+        assert panel.demo_name.value == demos[1].name and not panel.delete_demo_button.disabled
+        panel.rename_demo("  fast backhand ")
+        assert {d.id: d.name for d in ds.store.list_demonstrations(rid)}[second] == "fast backhand"
+        assert "fast backhand" in panel.demo.value and panel.demo_name.value == "fast backhand"
+        assert [o for o in panel.demo.options if "fast backhand" in o] == [panel.demo.value]
+        for bad, match in (("   ", "empty"), ("x" * 201, "at most 200")):
+            with pytest.raises(ValueError, match=match):
+                panel.rename_demo(bad)
+        # deleting the playing demonstration: the recording stays, the first one plays
+        panel.delete_demo(second)
+        assert [d.id for d in ds.store.list_demonstrations(rid)] == [d.id for d in demos if d.id != second]
+        assert [r.id for r in ds.store.list_recordings()] == [rid]
+        assert dash.current_demo_id() == first
+        assert not any("fast backhand" in o for o in panel.demo.options)
+        # a demonstration deleted meanwhile (another tab): a notification, no exception
+        n = len(dash.messages)
+        panel._safe(lambda: panel.delete_demo(second))
+        assert len(dash.messages) == n + 1 and dash.messages[-1][2] == "red"
+        # the whole recording playing: no demonstration to rename or delete
+        dash.select(rid, None)
+        assert panel.demo.value == WHOLE and panel.delete_demo_button.disabled
+        with pytest.raises(ValueError, match="no demonstration selected"):
+            panel.rename_demo("x")

@@ -1,19 +1,23 @@
 """The Recordings panel: list and select recordings and demonstrations,
-upload a file, preview and accept a segmentation, rename and delete (with a
-confirmation).
+upload a file, attach ball positions to a recording, preview and accept a
+segmentation, rename and delete recordings and demonstrations (deleting
+asks for a confirmation).
 
 Every action writes through the :class:`~app.store.Store`; the panel only
 holds widget handles and the preview it is showing. The functions behind
 the buttons (:meth:`RecordingsPanel.handle_upload`,
-:meth:`RecordingsPanel.preview`, :meth:`RecordingsPanel.accept`,
-:meth:`RecordingsPanel.rename`, :meth:`RecordingsPanel.delete`) are the same
-code paths the tests call.
+:meth:`RecordingsPanel.handle_ball_upload`, :meth:`RecordingsPanel.preview`,
+:meth:`RecordingsPanel.accept`, :meth:`RecordingsPanel.rename`,
+:meth:`RecordingsPanel.delete`, :meth:`RecordingsPanel.rename_demo`,
+:meth:`RecordingsPanel.delete_demo`) are the same code paths the tests call.
 """
 
 from __future__ import annotations
 
 import html
+import re
 import threading
+import traceback
 import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -83,14 +87,7 @@ def parse_upload(name: str, content: bytes, robot: Any, *, limit_bytes: int) -> 
     from app.data import formats
     from app.data.recording import Recording
 
-    label = Path(name or "upload").name or "upload"
-    size = len(content)
-    if size > limit_bytes:
-        raise UploadError(
-            f"{label}: {format_size(size)} is larger than the upload limit of {format_size(limit_bytes)}"
-        )
-    if size == 0:
-        raise UploadError(f"{label}: the file is empty")
+    label = _check_size(name, content, limit_bytes)
     try:
         # What the reader assumed (rate, resampling) is in rec.notes and
         # shown to the user; do not also print it as a Python warning.
@@ -114,6 +111,81 @@ def parse_upload(name: str, content: bytes, robot: Any, *, limit_bytes: int) -> 
         sample_rate=rec.sample_rate, source=rec.source or label, name=rec.name or Path(label).stem,
         notes=rec.notes, balls=rec.balls,
     )
+
+
+def _check_size(name: str, content: bytes, limit_bytes: int) -> str:
+    """The upload's display name; UploadError when it is empty or over the limit."""
+    label = Path(name or "upload").name or "upload"
+    size = len(content)
+    if size > limit_bytes:
+        raise UploadError(
+            f"{label}: {format_size(size)} is larger than the upload limit of {format_size(limit_bytes)}"
+        )
+    if size == 0:
+        raise UploadError(f"{label}: the file is empty")
+    return label
+
+
+def parse_ball_upload(name: str, content: bytes, rec: Any, *, limit_bytes: int) -> tuple[FloatArray, str]:
+    """Validate and read an uploaded ball file for recording ``rec``.
+
+    Ball files (``ball_*.txt``) are stamped by the vision system's clock.
+    When their times do not overlap the recording's at all (the lab's serve
+    dumps restart the robot clock at 0 while the vision clock runs on), they
+    are shifted so that the first observation falls on the recording's
+    first sample; the returned note says so. Overlapping times are kept.
+
+    Parameters
+    ----------
+    name : str
+        File name as uploaded.
+    content : bytes
+        Whitespace-separated text, four columns: time [s], x, y, z [m].
+    rec : Recording
+        The recording the balls are attached to (its ``t`` (N,) in s).
+    limit_bytes : int
+        Largest accepted upload.
+
+    Returns
+    -------
+    balls : ndarray, shape (M, 4)
+        ``(t [s] on the recording's clock, x, y, z [m])``.
+    note : str
+        What was done to the times ("" when nothing).
+
+    Raises
+    ------
+    UploadError
+        Naming the file and what is wrong (size, columns, text, NaN, time
+        going backwards ...).
+    """
+    from app.data import formats
+
+    label = _check_size(name, content, limit_bytes)
+    try:
+        balls = formats.read_balls_bytes(label, bytes(content))
+    except ValueError as err:
+        raise UploadError(str(err)) from None
+    t0, t1 = float(rec.t[0]), float(rec.t[-1])
+    b0, b1 = float(balls[0, 0]), float(balls[-1, 0])
+    if b1 < t0 or b0 > t1:
+        shift = t0 - b0
+        balls = balls.copy()
+        balls[:, 0] += shift
+        note = (f"ball times {b0:g}–{b1:g} s do not overlap the recording's {t0:g}–{t1:g} s: "
+                f"shifted by {shift:+g} s to start with it")
+        return balls, note
+    return balls, ""
+
+
+def demo_label(k: int, name: str, start_s: float, stop_s: float, demo_id: int) -> str:
+    """Dropdown label of the ``k``-th (0-based) demonstration of a recording.
+
+    Automatic names (``"<recording> #<n>"``, given by the store) are left out
+    of the label; a name the user gave is shown.
+    """
+    shown = "" if re.fullmatch(r".* #\d+", name) else f"{name} · "
+    return f"#{k + 1} · {shown}{start_s:.2f}–{stop_s:.2f} s (id {demo_id})"
 
 
 def joint_speed(rec: Any) -> FloatArray:
@@ -204,6 +276,7 @@ class RecordingsPanel:
         self._demo_labels: dict[str, int | None] = {}
         self._preview: tuple[int, list[tuple[int, int]]] | None = None
         self._shown_rec: tuple[int, str] | None = None
+        self._shown_demo: tuple[int | None, str] | None = None
 
         self.recording = gui.add_dropdown("Recording", ("(none)",), hint="Recordings in the session store")
         self.demo = gui.add_dropdown("Demonstration", (WHOLE,), hint="The movement played and trained on")
@@ -215,6 +288,11 @@ class RecordingsPanel:
         self.upload = gui.add_upload_button(
             "Upload recording", icon=None,
             hint=f"SL text dump, CSV or NPZ (at most {format_size(dash.upload_limit_bytes)})",
+        )
+        self.ball_upload = gui.add_upload_button(
+            "Attach ball file", icon=None,
+            hint="Ball positions for the selected recording: text, 4 columns t [s], x, y, z [m] "
+                 "(like ball_0.txt)",
         )
         with gui.add_folder("Segmentation", expand_by_default=True):
             self.seg_d = gui.add_number("Demonstrations d", DEFAULT_D, min=1, max=100, step=1)
@@ -240,27 +318,49 @@ class RecordingsPanel:
             self.new_name = gui.add_text("Name", "")
             self.rename_button = gui.add_button("Rename recording")
             self.delete_button = gui.add_button("Delete recording", color="red")
+            self.demo_name = gui.add_text("Demonstration name", "", disabled=True)
+            self.rename_demo_button = gui.add_button("Rename demonstration", disabled=True)
+            self.delete_demo_button = gui.add_button("Delete demonstration", color="red", disabled=True)
 
         self.recording.on_update(self._on_recording)
         self.demo.on_update(self._on_demo)
         self.train_set.on_update(lambda e: e.client is not None and self.dash._fire_selection())
         self.upload.on_upload(self._on_upload)
         self.early_guard = install_upload_guard(dash.server, self.upload, self._refuse_early)
+        self.ball_upload.on_upload(self._on_ball_upload)
+        self.ball_guard = install_upload_guard(dash.server, self.ball_upload, self._refuse_early)
         self.seg_d.on_update(self._on_seg_param)
         self.seg_window.on_update(self._on_seg_param)
         self.seg_preview.on_click(lambda e: self._safe(self.preview, e.client))
         self.seg_accept.on_click(lambda e: self._safe(self.accept, e.client))
         self.rename_button.on_click(lambda e: self._safe(lambda: self.rename(self.new_name.value), e.client))
-        self.delete_button.on_click(self._on_delete)
+        self.delete_button.on_click(lambda e: self._safe(lambda: self._on_delete(e), e.client))
+        self.rename_demo_button.on_click(
+            lambda e: self._safe(lambda: self.rename_demo(self.demo_name.value), e.client)
+        )
+        self.delete_demo_button.on_click(lambda e: self._safe(lambda: self._on_delete_demo(e), e.client))
 
     # --- helpers ------------------------------------------------------------
     def _safe(self, fn: Any, client: Any = None) -> Any:
-        """Run ``fn``; a ValueError becomes a notification to ``client``."""
+        """Run ``fn`` for a GUI callback; never raise into viser's thread.
+
+        A ValueError (bad input) or KeyError (the item was deleted
+        meanwhile, e.g. from another tab) becomes a notification to
+        ``client``; anything else is printed and reported as an internal
+        error.
+        """
         try:
             return fn()
         except ValueError as err:
             self.dash.notify("Not done", str(err), color="red", client=client)
-            return None
+        except KeyError as err:
+            self.dash.notify("Not done", f"{err.args[0] if err.args else err} (deleted meanwhile?)",
+                             color="red", client=client)
+            self.dash.refresh()
+        except Exception as err:
+            traceback.print_exc()
+            self.dash.notify("Internal error", f"{type(err).__name__}: {err}", color="red", client=client)
+        return None
 
     def train_on_recording(self) -> bool:
         return self.train_set.value == TRAIN_REC
@@ -284,18 +384,25 @@ class RecordingsPanel:
                         self.recording.value = lab
             demo_labels: dict[str, int | None] = {WHOLE: None}
             info = next((r for r in recs if r.id == rec_id), None)
+            demo_names: dict[int, str] = {}
             if rec_id is not None:
+                rate = info.sample_rate if info else 1.0
                 for k, dm in enumerate(store.list_demonstrations(rec_id)):
-                    rate = info.sample_rate if info else 1.0
-                    demo_labels[
-                        f"#{k + 1} · {dm.start / rate:.2f}–{dm.stop / rate:.2f} s (id {dm.id})"
-                    ] = dm.id
+                    demo_labels[demo_label(k, dm.name, dm.start / rate, dm.stop / rate, dm.id)] = dm.id
+                    demo_names[dm.id] = dm.name
             self._demo_labels = demo_labels
             _set_options(self.demo, tuple(demo_labels))
             demo_id = self.dash.current_demo_id()
             for lab, did in demo_labels.items():
                 if did == demo_id and self.demo.value != lab:
                     self.demo.value = lab
+            shown_demo = (demo_id, demo_names.get(demo_id, "") if demo_id is not None else "")
+            if self._shown_demo != shown_demo:
+                self._shown_demo = shown_demo
+                self.demo_name.value = shown_demo[1]
+                none = demo_id is None
+                for handle in (self.demo_name, self.rename_demo_button, self.delete_demo_button):
+                    handle.disabled = none
             if info is None:
                 self.info.content = "*No recording yet: upload one.*"
             else:
@@ -323,17 +430,25 @@ class RecordingsPanel:
     def _on_recording(self, event: Any) -> None:
         if event.client is None:
             return
-        rid = self._rec_labels.get(self.recording.value)
-        if rid is not None and rid != self.dash.selected_recording_id():
-            self.dash.select(rid, None, first_demo=True)
+
+        def _select() -> None:
+            rid = self._rec_labels.get(self.recording.value)
+            if rid is not None and rid != self.dash.selected_recording_id():
+                self.dash.select(rid, None, first_demo=True)
+
+        self._safe(_select, event.client)
 
     def _on_demo(self, event: Any) -> None:
         if event.client is None:
             return
-        if self.demo.value in self._demo_labels:
-            did = self._demo_labels[self.demo.value]
-            if did != self.dash.current_demo_id():
-                self.dash.select(self.dash.selected_recording_id(), did)
+
+        def _select() -> None:
+            if self.demo.value in self._demo_labels:
+                did = self._demo_labels[self.demo.value]
+                if did != self.dash.current_demo_id():
+                    self.dash.select(self.dash.selected_recording_id(), did)
+
+        self._safe(_select, event.client)
 
     # --- upload ---------------------------------------------------------------
     def _refuse_early(self, client_id: int, filename: str, size: int) -> bool:
@@ -355,7 +470,52 @@ class RecordingsPanel:
 
     def _on_upload(self, event: Any) -> None:
         f = self.upload.value
-        self.handle_upload(f.name, f.content, client=event.client)
+        self._safe(lambda: self.handle_upload(f.name, f.content, client=event.client), event.client)
+
+    def _on_ball_upload(self, event: Any) -> None:
+        f = self.ball_upload.value
+        self._safe(lambda: self.handle_ball_upload(f.name, f.content, client=event.client), event.client)
+
+    def handle_ball_upload(self, name: str, content: bytes, client: Any = None) -> bool:
+        """Attach an uploaded ball file to the selected recording.
+
+        Parameters
+        ----------
+        name : str
+            File name as uploaded.
+        content : bytes
+            File content (see :func:`parse_ball_upload`).
+        client : viser.ClientHandle, optional
+            Who uploaded (gets the error message); None: everyone.
+
+        Returns
+        -------
+        bool
+            True when the balls were stored (replacing any the recording
+            had); False when the file was refused (the store is then
+            unchanged).
+        """
+        rec_id = self.dash.selected_recording_id()
+        label = Path(name or "upload").name or "upload"
+        if rec_id is None:
+            self.dash.notify("Ball file refused", f"{label}: no recording selected to attach it to",
+                             color="red", client=client)
+            return False
+        try:
+            rec = self.dash.get_recording(rec_id)
+            balls, note = parse_ball_upload(name, content, rec, limit_bytes=self.dash.upload_limit_bytes)
+        except ValueError as err:
+            self.dash.notify("Ball file refused", str(err), color="red", client=client)
+            return False
+        self.dash.store.set_balls(rec_id, balls)
+        self.dash.reload_recording(rec_id)
+        self.dash.notify(
+            "Ball file attached",
+            f"{label}: {balls.shape[0]} ball positions on {rec.name or f'recording {rec_id}'}"
+            + (f"; {note}" if note else ""),
+            color="green", client=None,
+        )
+        return True
 
     def handle_upload(self, name: str, content: bytes, client: Any = None) -> int | None:
         """Store an uploaded recording; refuse bad files with a notification.
@@ -484,11 +644,7 @@ class RecordingsPanel:
         rec_id = self.dash.selected_recording_id()
         if rec_id is None:
             raise ValueError("no recording selected")
-        name = str(name).strip()
-        if not name:
-            raise ValueError("the new name is empty")
-        if len(name) > 200:
-            raise ValueError(f"the new name has {len(name)} characters, at most 200 allowed")
+        name = _check_name(name)
         self.dash.store.rename_recording(rec_id, name)
         self.dash.refresh()
 
@@ -501,6 +657,35 @@ class RecordingsPanel:
         self.dash.refresh(reselect=True)
         self.show_speed(self.dash.selected_recording_id())
 
+    def rename_demo(self, name: str) -> None:
+        """Rename the playing demonstration."""
+        demo_id = self.dash.current_demo_id()
+        if demo_id is None:
+            raise ValueError("no demonstration selected (the whole recording is playing)")
+        name = _check_name(name)
+        self.dash.store.rename_demonstration(demo_id, name)
+        self.dash.refresh()
+
+    def delete_demo(self, demo_id: int) -> None:
+        """Delete a demonstration (after confirmation); its recording stays."""
+        self.dash.store.delete_demonstration(demo_id)
+        self.dash.refresh()
+        self.show_speed(self.dash.selected_recording_id())
+
+    def _confirm(self, client: Any, title: str, text_md: str, on_yes: Any) -> None:
+        """A modal asking ``client`` to confirm; ``on_yes()`` runs on Delete."""
+        with client.gui.add_modal(title) as modal:
+            client.gui.add_markdown(text_md)
+            yes = client.gui.add_button("Delete", color="red")
+            no = client.gui.add_button("Cancel")
+
+        def _yes(_e: Any) -> None:
+            modal.close()
+            self._safe(on_yes, client)
+
+        yes.on_click(_yes)
+        no.on_click(lambda _e: modal.close())
+
     def _on_delete(self, event: Any) -> None:
         rec_id = self.dash.selected_recording_id()
         client = event.client
@@ -509,18 +694,45 @@ class RecordingsPanel:
         info = next((r for r in self.dash.store.list_recordings() if r.id == rec_id), None)
         if info is None:
             return
-        with client.gui.add_modal("Delete recording?") as modal:
-            client.gui.add_markdown(
-                f"Delete **{escape_md(info.name)}** and its {info.n_demonstrations} "
-                "demonstration(s) from the session store? This cannot be undone."
-            )
-            yes = client.gui.add_button("Delete", color="red")
-            no = client.gui.add_button("Cancel")
 
-        def _yes(_e: Any) -> None:
-            modal.close()
-            self._safe(lambda: self.delete(rec_id), client)
+        def _delete() -> None:
+            self.delete(rec_id)
             self.dash.notify("Deleted", f"recording {info.name}", client=None)
 
-        yes.on_click(_yes)
-        no.on_click(lambda _e: modal.close())
+        self._confirm(
+            client, "Delete recording?",
+            f"Delete **{escape_md(info.name)}** and its {info.n_demonstrations} "
+            "demonstration(s) from the session store? This cannot be undone.",
+            _delete,
+        )
+
+    def _on_delete_demo(self, event: Any) -> None:
+        demo_id = self.dash.current_demo_id()
+        client = event.client
+        if demo_id is None or client is None:
+            return
+        demo = next((d for d in self.dash.store.list_demonstrations() if d.id == demo_id), None)
+        if demo is None:
+            return
+
+        def _delete() -> None:
+            self.delete_demo(demo_id)
+            self.dash.notify("Deleted", f"demonstration {demo.name}", client=None)
+
+        self._confirm(
+            client, "Delete demonstration?",
+            f"Delete demonstration **{escape_md(demo.name)}** ({demo.duration:.2f} s) from the "
+            "session store? Its recording stays; runs trained on it keep their results. "
+            "This cannot be undone.",
+            _delete,
+        )
+
+
+def _check_name(name: str) -> str:
+    """A new name, stripped; ValueError when empty or longer than 200 characters."""
+    name = str(name).strip()
+    if not name:
+        raise ValueError("the new name is empty")
+    if len(name) > 200:
+        raise ValueError(f"the new name has {len(name)} characters, at most 200 allowed")
+    return name

@@ -184,7 +184,7 @@ class RobotScene:
         )
         self.balls = scene.add_point_cloud(
             "/balls/all", np.zeros((1, 3)), BALL_COLOR, point_size=0.015,
-            point_shape="circle", visible=False,
+            point_shape="circle", precision="float32", visible=False,  # float16: mm steps at 2 m
         )
         self.ball = scene.add_icosphere(
             "/balls/current", radius=0.02, color=BALL_COLOR, visible=False

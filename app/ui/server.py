@@ -317,7 +317,8 @@ class Dashboard:
 
     # ------------------------------------------------------------- selection
     def get_recording(self, rec_id: int) -> Any:
-        """A stored recording (cached; recordings never change once stored)."""
+        """A stored recording (cached: its arrays never change once stored; when
+        its balls do, :meth:`reload_recording` or :meth:`refresh` drops the copy)."""
         with self.lock:
             rec = self._recordings_cache.get(rec_id)
             if rec is None:
@@ -326,6 +327,15 @@ class Dashboard:
                 while len(self._recordings_cache) > 8:
                     self._recordings_cache.popitem(last=False)
             return rec
+
+    def reload_recording(self, rec_id: int) -> None:
+        """Forget the cached copy of recording ``rec_id`` (its balls changed in
+        the store) and redraw the selection when it is the one shown."""
+        with self.lock:
+            self._recordings_cache.pop(rec_id, None)
+            if self._rec_id == rec_id:
+                self._rebuild_clip(rewind=False)
+        self.recordings.refresh()
 
     def select(self, rec_id: int | None, demo_id: int | None = None, *, first_demo: bool = False) -> None:
         """Select a recording and demonstration (None: the whole recording;
@@ -350,6 +360,13 @@ class Dashboard:
         recs = self.store.list_recordings()
         ids = [r.id for r in recs]
         with self.lock:
+            # balls attached or removed elsewhere (another process): drop stale copies
+            for r in recs:
+                cached = self._recordings_cache.get(r.id)
+                if cached is not None and (cached.balls is not None) != r.has_balls:
+                    del self._recordings_cache[r.id]
+                    if r.id == self._rec_id:
+                        reselect = True
             rec_id, demo_id = self._rec_id, self._demo_id
             if rec_id not in ids:
                 rec_id = ids[0] if ids else None
