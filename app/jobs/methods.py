@@ -138,12 +138,17 @@ def _core(name: str) -> Callable[..., Any]:
     raise ValueError(f"app.core has no {name} estimator (is the core installed?)")
 
 
-def fit_lsdp(spec: JobSpec, callback: Callback) -> Primitive:
-    """LSDP on one demonstration (features shared across joints)."""
+def _fit_one_demo(estimator: str, spec: JobSpec, callback: Callback) -> Primitive:
+    """Fit the ``app.core`` estimator named ``estimator`` on the run's one demonstration."""
     _one_demo(spec)
-    est = make_estimator(_core("LSDP"), spec)
+    est = make_estimator(_core(estimator), spec)
     d = spec.demos[0]
     return _fit(est, spec, callback, d.t, d.q)
+
+
+def fit_lsdp(spec: JobSpec, callback: Callback) -> Primitive:
+    """LSDP on one demonstration (features shared across joints)."""
+    return _fit_one_demo("LSDP", spec, callback)
 
 
 def fit_clsdp(spec: JobSpec, callback: Callback) -> Primitive:
@@ -164,15 +169,9 @@ def fit_clsdp(spec: JobSpec, callback: Callback) -> Primitive:
 
 def fit_dmp(spec: JobSpec, callback: Callback) -> Primitive:
     """DMP baseline on one demonstration (λ's unused)."""
-    _one_demo(spec)
-    est = make_estimator(_core("DMP"), spec)
-    d = spec.demos[0]
-    return _fit(est, spec, callback, d.t, d.q)
+    return _fit_one_demo("DMP", spec, callback)
 
 
 def fit_ridge(spec: JobSpec, callback: Callback) -> Primitive:
     """l2-regularised RBF regression on one demonstration (λ2 only)."""
-    _one_demo(spec)
-    est = make_estimator(_core("RidgeRBF"), spec)
-    d = spec.demos[0]
-    return _fit(est, spec, callback, d.t, d.q)
+    return _fit_one_demo("RidgeRBF", spec, callback)
