@@ -25,10 +25,10 @@ import signal
 import sys
 import time
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from types import FrameType
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -38,6 +38,7 @@ from app.data.recording import Demonstration, Recording
 __all__ = ["main", "build_parser"]
 
 PROG = "lsdp"
+_N = TypeVar("_N", int, float)
 METHODS = ("lsdp", "clsdp", "dmp", "ridge")
 
 
@@ -56,34 +57,27 @@ def _warn(msg: str) -> None:
     print(f"{PROG}: warning: {' '.join(str(msg).split())}", file=sys.stderr)
 
 
-def _positive_float(text: str) -> float:
+def _parse_number(text: str, cast: Callable[[str], _N], kind: str, ok: Callable[[_N], bool], expected: str) -> _N:
+    """``cast(text)`` if it parses and passes ``ok``; else an argparse error "expected <kind|expected>"."""
     try:
-        v = float(text)
+        v = cast(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected {kind}, got {text!r}") from None
+    if not ok(v):
+        raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}")
     return v
+
+
+def _positive_float(text: str) -> float:
+    return _parse_number(text, float, "a number", lambda v: math.isfinite(v) and v > 0, "a positive number")
 
 
 def _nonneg_float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not (math.isfinite(v) and v >= 0):
-        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}")
-    return v
+    return _parse_number(text, float, "a number", lambda v: math.isfinite(v) and v >= 0, "a number >= 0")
 
 
 def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}")
-    return v
+    return _parse_number(text, int, "a whole number", lambda v: v >= 1, "a whole number >= 1")
 
 
 def _robot(name: str | None, mount: str = "lab") -> Any:
@@ -121,20 +115,16 @@ def _read(paths: Sequence[str], rate: float | None, robot: str | None) -> list[R
     return [read_recording(p, rate=rate, n_joints=n) for p in paths]
 
 
-def _whole(rec: Recording) -> Demonstration:
-    return Demonstration(
-        t=rec.t - rec.t[0], q=rec.q, joint_names=rec.joint_names, start=0, stop=rec.n_samples, source=rec.source
-    )
-
-
 def _demos(recs: Sequence[Recording], args: argparse.Namespace) -> list[Demonstration]:
+    """The demonstrations of the input files: each file whole, or its ``--segment D`` movements."""
+    from app.data.segment import cut, segment
+
     if args.segment is None:
         for r in recs:
             if r.duration > 5.0:
                 _warn(f"{r.source}: {r.duration:.3g} s long, used whole as one demonstration; "
                       "for a stream of movements use --segment D")
-        return [_whole(r) for r in recs]
-    from app.data.segment import segment
+        return [cut(r, 0, r.n_samples) for r in recs]
 
     out: list[Demonstration] = []
     for r in recs:
@@ -143,18 +133,14 @@ def _demos(recs: Sequence[Recording], args: argparse.Namespace) -> list[Demonstr
 
 
 def _one_blas_thread() -> Any:
-    """Limit BLAS to one thread for the fits.
+    """Limit BLAS to one thread for the fits (a context manager).
 
     Measured on the 2-core CI machine under load: scipy's L-BFGS-B spends
     7 ms per iteration in multi-threaded BLAS calls on tiny vectors, 50x more
     than single-threaded (an LSDP fit of 100 samples: 75 s -> 4 s).
     """
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # pragma: no cover - comes with scikit-learn
-        import contextlib
+    from threadpoolctl import threadpool_limits  # a declared dependency (pyproject.toml)
 
-        return contextlib.nullcontext()
     return threadpool_limits(limits=1, user_api="blas")
 
 
@@ -368,9 +354,9 @@ class _Interrupt:
             signal.signal(signal.SIGINT, self._old)
 
 
-def _progress_printer(quiet: bool, max_iter: int | None) -> Any:
+def _progress_printer(quiet: bool, max_iter: int | None) -> Callable[[dict[str, Any]], None]:
+    """The fit callback's printer: one progress line per iteration on stderr (rewritten in place on a tty)."""
     tty = sys.stderr.isatty()
-    state = {"last": 0.0}
 
     def show(info: dict[str, Any]) -> None:
         if quiet:
@@ -385,7 +371,6 @@ def _progress_printer(quiet: bool, max_iter: int | None) -> Any:
             print("\r" + line.ljust(78), end="", file=sys.stderr, flush=True)
         else:
             print(line, file=sys.stderr, flush=True)
-        state["last"] = time.monotonic()
 
     return show
 
@@ -509,7 +494,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 
 def cmd_segment(args: argparse.Namespace) -> int:
-    from app.data.segment import find_movements
+    from app.data.segment import cut, find_movements
 
     rec = _read([args.stream], args.rate, args.robot)[0]
     moves = find_movements(
@@ -522,10 +507,7 @@ def cmd_segment(args: argparse.Namespace) -> int:
     stem = Path(args.stream).stem
     width = max(2, len(str(len(moves))))
     for k, mv in enumerate(moves, start=1):
-        t = rec.t[mv.start : mv.stop]
-        demo = Demonstration(t=t - t[0], q=rec.q[mv.start : mv.stop], joint_names=rec.joint_names,
-                             start=mv.start, stop=mv.stop, source=rec.source)
-        path = write_npz(out / f"{stem}_{k:0{width}d}.npz", demo)
+        path = write_npz(out / f"{stem}_{k:0{width}d}.npz", cut(rec, mv.start, mv.stop))
         print(f"{k:>{width}}  samples {mv.start}-{mv.stop}  t {rec.t[mv.start]:.3f}-{rec.t[mv.stop - 1]:.3f} s  "
               f"motion {rec.t[mv.onset]:.3f}-{rec.t[mv.offset - 1]:.3f} s  peak {mv.peak_speed:.2f} rad/s  -> {path}")
     return 0

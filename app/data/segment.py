@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 
 from app.data.recording import Demonstration, Recording
 
-__all__ = ["SegmentationError", "Movement", "joint_speed", "find_movements", "segment"]
+__all__ = ["SegmentationError", "Movement", "joint_speed", "find_movements", "segment", "cut"]
 
 FloatArray = NDArray[np.float64]
 
@@ -214,21 +214,37 @@ def segment(
     moves = find_movements(
         recording, d, duration=duration, min_gap=min_gap, min_speed=min_speed, threshold=threshold, smooth=smooth
     )
-    out = []
-    for m in moves:
-        t = np.asarray(recording.t[m.start : m.stop], dtype=float)
-        out.append(
-            Demonstration(
-                t=t - t[0],
-                q=np.array(recording.q[m.start : m.stop], dtype=float),
-                joint_names=tuple(recording.joint_names),
-                start=m.start,
-                stop=m.stop,
-                recording_id=recording_id,
-                source=recording.source,
-            )
-        )
-    return out
+    return [cut(recording, m.start, m.stop, recording_id=recording_id) for m in moves]
+
+
+def cut(recording: Recording, start: int, stop: int, *, recording_id: int | None = None) -> Demonstration:
+    """The window ``[start, stop)`` (sample indices) of a recording as a demonstration.
+
+    Parameters
+    ----------
+    recording : Recording
+        The stream, ``t`` (N,) s and ``q`` (N, n) rad.
+    start, stop : int
+        Sample indices, ``0 <= start < stop <= N`` (``stop`` exclusive).
+    recording_id : int, optional
+        Store id, copied into the demonstration.
+
+    Returns
+    -------
+    Demonstration
+        ``t`` (stop − start,) shifted to start at 0 s, ``q`` a copy of the
+        window's rows, the recording's joint names and source.
+    """
+    t = np.asarray(recording.t[start:stop], dtype=float)
+    return Demonstration(
+        t=t - t[0],
+        q=np.array(recording.q[start:stop], dtype=float),
+        joint_names=tuple(recording.joint_names),
+        start=int(start),
+        stop=int(stop),
+        recording_id=recording_id,
+        source=recording.source,
+    )
 
 
 def _name(recording: Recording) -> str:
