@@ -150,13 +150,11 @@ def regularisation_path(
             coefs = coefs[:, :, None]                       # (k, L, 1)
             source = "lars_path"
             norms = np.abs(coefs[:, :, 0])                  # (k, L)
-            entry = np.zeros(k)
-            for j in range(k):
-                nz = np.flatnonzero(norms[j] > 0)
-                if nz.size:
-                    # LARS knots are exact: the feature enters at the knot before
-                    # its first non-zero point
-                    entry[j] = lam[max(nz[0] - 1, 0)] if nz[0] > 0 else lam[0]
+            # LARS knots are exact: a feature enters at the knot before its
+            # first non-zero point (0 for a feature that never enters)
+            nonzero = norms > 0
+            first = np.argmax(nonzero, axis=1)
+            entry = np.where(nonzero.any(axis=1), lam[np.maximum(first - 1, 0)], 0.0)
         else:
             lo = max(min(low * lambda1, lam_max * 0.999), lam_max * 1e-6)
             lam = np.geomspace(lam_max, lo, n_grid)
@@ -167,23 +165,22 @@ def regularisation_path(
             coefs = np.transpose(coefs, (1, 2, 0))          # (m, k, L) -> (k, L, m)
             source = "multitask_lasso_path"
             norms = np.linalg.norm(coefs, axis=2)           # (k, L)
-            entry = np.zeros(k)
             tiny = 1e-9 * max(float(norms.max()), 1e-300)
-            for j in range(k):
-                nz = np.flatnonzero(norms[j] > tiny)
-                if nz.size == 0:
-                    continue
-                i = nz[0]
-                hi = lam[i - 1] if i > 0 else lam[0]
-                # Near its entry a row's norm grows about linearly in (λ_e − λ):
-                # extrapolate the first two non-zero points to norm 0, clipped
-                # to the bracket [lam[i], lam[i-1]].
-                if i + 1 < lam.size and norms[j, i + 1] > norms[j, i]:
-                    slope = (norms[j, i + 1] - norms[j, i]) / (lam[i] - lam[i + 1])
-                    est = lam[i] + norms[j, i] / slope
-                    entry[j] = float(np.clip(est, lam[i], hi))
-                else:
-                    entry[j] = float(lam[i])
+            # per feature j: i = first grid point where it is non-zero
+            entered = norms > tiny
+            i = np.argmax(entered, axis=1)
+            rows = np.arange(k)
+            i_next = np.minimum(i + 1, lam.size - 1)
+            n_i, n_next = norms[rows, i], norms[rows, i_next]
+            hi = lam[np.maximum(i - 1, 0)]
+            # Near its entry a row's norm grows about linearly in (λ_e − λ):
+            # extrapolate the first two non-zero points to norm 0, clipped
+            # to the bracket [lam[i], lam[i-1]].
+            rising = (i + 1 < lam.size) & (n_next > n_i)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                slope = (n_next - n_i) / (lam[i] - lam[i_next])
+                est = np.clip(lam[i] + n_i / slope, lam[i], hi)
+            entry = np.where(entered.any(axis=1), np.where(rising, est, lam[i]), 0.0)
     order = sorted(range(k), key=lambda j: (-entry[j], -float(norms[j, -1])))
     tot = norms.sum(axis=0)
     x_norm = tot / max(float(tot.max()), 1e-300)
