@@ -376,6 +376,7 @@ def _progress_printer(quiet: bool, max_iter: int | None) -> Callable[[dict[str, 
 
 
 def cmd_train(args: argparse.Namespace) -> int:
+    """``lsdp train``: fit one primitive and write its model file."""
     recs = _read(args.files, args.rate, args.robot)
     demos = _demos(recs, args)
     if args.demo is not None:
@@ -466,6 +467,7 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
+    """``lsdp compare``: print the paper's Table 1 on the demonstrations."""
     from app.core.compare import compare, format_table
 
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
@@ -494,6 +496,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 
 def cmd_segment(args: argparse.Namespace) -> int:
+    """``lsdp segment``: write the D fastest movements of a stream as NPZ demonstrations."""
     from app.data.segment import cut, find_movements
 
     rec = _read([args.stream], args.rate, args.robot)[0]
@@ -514,6 +517,7 @@ def cmd_segment(args: argparse.Namespace) -> int:
 
 
 def cmd_export(args: argparse.Namespace) -> int:
+    """``lsdp export``: check a model file against a robot's limits, optionally write it."""
     from app.core.metrics import check_limits
     from app.core.primitive import Primitive
 
@@ -567,6 +571,7 @@ def cmd_export(args: argparse.Namespace) -> int:
 
 
 def cmd_demo_data(args: argparse.Namespace) -> int:
+    """``lsdp demo-data``: write the built-in teach-in session to a file."""
     from app.data.synthetic import SESSION_MOVES, teach_in_session
 
     out = Path(args.out)
@@ -582,6 +587,7 @@ def cmd_demo_data(args: argparse.Namespace) -> int:
 
 
 def cmd_serve(argv: list[str]) -> int:
+    """``lsdp serve``: hand the remaining arguments to the dashboard (app.ui.server.main)."""
     try:
         from app.ui import server
     except ModuleNotFoundError as exc:

@@ -103,7 +103,7 @@ def rbf_design(
 def rbf_param_derivatives(
     t: ArrayLike, centers: ArrayLike, widths: ArrayLike, derivative: int = 0
 ) -> tuple[FloatArray, FloatArray]:
-    """Derivatives of Ψ (``derivative=0``) or Ψ̈ (``derivative=2``) w.r.t. μ and σ².
+    """Derivatives of Ψ, Ψ̇ or Ψ̈ (``derivative=0, 1, 2``) w.r.t. μ and σ².
 
     Parameters
     ----------
@@ -149,8 +149,9 @@ def rbf_design_blocks(
     t : array_like, shape (N,)
         Sample times in seconds.
     centers, widths : array_like, shape (n, k)
-        Centres μ (s) and widths σ² (s²) of feature k for joint i.
+        Centres μ (s) and widths σ² (s²): row i holds joint i's features.
     derivative : {0, 1, 2}
+        0 gives Ψ, 1 gives Ψ̇ (1/s), 2 gives Ψ̈ (1/s²).
 
     Returns
     -------

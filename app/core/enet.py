@@ -104,6 +104,7 @@ class ENetResult:
 
     @property
     def n_features(self) -> int:
+        """Number of non-zero rows (surviving features)."""
         return int(self.active.sum())
 
 

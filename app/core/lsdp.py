@@ -87,15 +87,18 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import Any, Callable, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import minimize
 from threadpoolctl import threadpool_limits
 
+if TYPE_CHECKING:
+    from .ranking import Ranking
+
 from .basis import rbf_design, rbf_features
-from .enet import elastic_net, newton_active
+from .enet import ENetResult, elastic_net, newton_active
 from .validation import array_provenance, check_joint_names, check_trajectory
 
 __all__ = ["LSDP", "CoupledLSDP", "resample_normalised"]
@@ -154,6 +157,7 @@ class _State:
     theta: FloatArray
 
     def select(self, keep: NDArray[np.bool_]) -> "_State":
+        """The features (columns of C, S; rows of θ) where ``keep`` (k,) is True, copied."""
         return _State(self.C[:, keep].copy(), self.S[:, keep].copy(), self.theta[keep].copy())
 
 
@@ -291,7 +295,8 @@ class _Engine:
         dt = float(np.min(np.diff(t)))
         self.logS_bounds = (np.log((0.5 * dt) ** 2), np.log((2.0 * T) ** 2))
 
-    def enet(self, st: _State, lambda1: float, lambda2: float, warm: bool) -> tuple[_State, Any]:
+    def enet(self, st: _State, lambda1: float, lambda2: float, warm: bool) -> tuple[_State, ENetResult]:
+        """Elastic Net for θ at ``st``'s features (warm-started from ``st.theta`` if ``warm``), then prune."""
         X, Xdd = _stack(self.t, st, self.center)
         res = elastic_net(X, Xdd, self.Y2, lambda1, lambda2,
                           theta0=st.theta if warm else None,
@@ -315,6 +320,11 @@ class _Engine:
         return np.sqrt(np.maximum(h, floor))
 
     def beta_step(self, st: _State, lambda1: float, lambda2: float) -> _State:
+        """Quasi-Newton step on the features (μ, log σ²) (and θ for ``theta_step="joint"``).
+
+        A result whose cost is not finite or above the start's is rejected
+        (the start is returned, with θ re-projected for ``"varpro"``).
+        """
         B, k = st.C.shape
         if k == 0:
             return st
@@ -372,6 +382,7 @@ class _Engine:
         return _State(C, S, np.array(theta, copy=True))
 
     def run(self, st: _State, callback: Callback | None, warm: bool) -> tuple[_State, list[dict], float, float]:
+        """The outer loop from ``st``: returns (final state, history, final λ1, final λ2)."""
         est = self.est
         lambda1, lambda2 = float(est.lambda1), float(est.lambda2)
         t0 = time.perf_counter()
@@ -496,7 +507,9 @@ class _BaseLSDP:
             c = c + rng.uniform(-1, 1, c.shape) * self.init_jitter * spacing
         return c, s
 
-    def _ranking(self, X: FloatArray, Xdd: FloatArray, Y: FloatArray, lambda1: float, lambda2: float):
+    def _ranking(self, X: FloatArray, Xdd: FloatArray, Y: FloatArray, lambda1: float,
+                 lambda2: float) -> Ranking | None:
+        """Regularisation-path ranking of the final features (None if disabled or k = 0)."""
         if not self.compute_ranking or X.shape[1] == 0:
             return None
         from .ranking import regularisation_path

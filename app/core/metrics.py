@@ -111,7 +111,9 @@ def _times(t: ArrayLike) -> FloatArray:
 def trajectory(primitive: Primitive, t: ArrayLike, demo: int = 0) -> tuple[FloatArray, FloatArray, FloatArray]:
     """``(q̂, q̇, q̈)`` at the sample times ``t`` as the metrics use them, each (N, n).
 
-    Analytic for RBF models; finite differences of the rollout for a DMP.
+    ``t`` (N,) [s], strictly increasing, N ≥ 3; ``demo`` selects a cLSDP
+    primitive's demonstration. Units rad, rad/s, rad/s². Analytic for RBF
+    models; finite differences of the rollout for a DMP.
     """
     tt = _times(t)
     qh = primitive.evaluate(tt, 0, demo)
@@ -333,8 +335,11 @@ def frontier(t: ArrayLike, q: ArrayLike, residuals: ArrayLike | float) -> FloatA
     Parameters
     ----------
     t : array_like, shape (N,)
+        Sample times [s], strictly increasing, N ≥ 3.
     q : array_like, shape (N, n)
+        Demonstration [rad].
     residuals : float or array_like, shape (R,)
+        Residual norms ‖q − g‖_F [rad] at which to read the frontier.
 
     Returns
     -------
@@ -453,6 +458,9 @@ def check_limits(
         Names for the report (default the primitive's or "q1"...).
     demo : int
         Demonstration index of a cLSDP primitive.
+    n_samples : int, default 1001
+        Time samples over ``[t_start, t_end]`` when ``source`` is a primitive
+        and ``t`` is None.
 
     Returns
     -------

@@ -13,6 +13,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+__all__ = ["Recording", "Demonstration"]
+
 FloatArray = NDArray[np.float64]
 
 
