@@ -178,22 +178,31 @@ def _feat(t: FloatArray, C: FloatArray, S: FloatArray, center: bool,
     return (psi,) + tuple(out[1:])
 
 
-def _stack(t: FloatArray, st: _State, center: bool = True) -> tuple[FloatArray, FloatArray]:
-    psi, pdd = _feat(t, st.C, st.S, center)
+def _flatten(psi: FloatArray, pdd: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Blocked Ψ, Ψ̈ (B, N, k) stacked vertically to (B·N, k) (Algorithm 2's matrices)."""
     B, N, k = psi.shape
     return psi.reshape(B * N, k), pdd.reshape(B * N, k)
 
 
-def _cost_parts(t: FloatArray, Yb: FloatArray, st: _State, lambda1: float, lambda2: float,
-                center: bool = True) -> tuple[float, float, float]:
-    """Return (cost of eq. (1), residual norm, acceleration norm)."""
-    psi, pdd = _feat(t, st.C, st.S, center)
-    R = Yb - psi @ st.theta
-    A = pdd @ st.theta
+def _stack(t: FloatArray, st: _State, center: bool = True) -> tuple[FloatArray, FloatArray]:
+    """Stacked (B·N, k) Ψ (centred if ``center``) and Ψ̈ of ``st``'s features."""
+    return _flatten(*_feat(t, st.C, st.S, center))
+
+
+def _cost_of(R: FloatArray, A: FloatArray, theta: FloatArray, lambda1: float,
+             lambda2: float) -> tuple[float, float, float]:
+    """(cost of eq. (1), residual norm, acceleration norm) from R = Y − Ψθ and A = Ψ̈θ."""
     rr = float(np.sum(R * R))
     aa = float(np.sum(A * A))
-    l1 = float(np.sum(np.linalg.norm(st.theta, axis=1)))
+    l1 = float(np.sum(np.linalg.norm(theta, axis=1)))
     return rr + lambda1 * l1 + lambda2 * aa, float(np.sqrt(rr)), float(np.sqrt(aa))
+
+
+def _cost_parts(t: FloatArray, Yb: FloatArray, st: _State, lambda1: float, lambda2: float,
+                center: bool = True) -> tuple[float, float, float]:
+    """Return (cost of eq. (1), residual norm, acceleration norm) at ``st``."""
+    psi, pdd = _feat(t, st.C, st.S, center)
+    return _cost_of(Yb - psi @ st.theta, pdd @ st.theta, st.theta, lambda1, lambda2)
 
 
 def _grads_beta(t: FloatArray, Yb: FloatArray, C: FloatArray, S: FloatArray,
@@ -668,9 +677,9 @@ class LSDP(_BaseLSDP):
         self.theta_ = st.theta.copy()
         self.n_features_ = int(st.C.shape[1])
         self.lambda1_, self.lambda2_ = lam1, lam2
-        X, Xdd = _stack(t, st, center)
-        self.ranking_ = self._ranking(X, Xdd, Y, lam1, lam2)
-        cost, res, acc = _cost_parts(t, Y[None], st, lam1, lam2, center)
+        psi, pdd = _feat(t, st.C, st.S, center)
+        self.ranking_ = self._ranking(*_flatten(psi, pdd), Y, lam1, lam2)
+        cost, res, acc = _cost_of(Y[None] - psi @ st.theta, pdd @ st.theta, st.theta, lam1, lam2)
         vel = float(np.linalg.norm(rbf_design(t, self.centers_, self.widths_, 1) @ self.theta_))
         self.fit_seconds_ = time.perf_counter() - t_start
         from .primitive import Primitive
@@ -831,13 +840,14 @@ class CoupledLSDP(_BaseLSDP):
         self.theta_ = st.theta.copy()
         self.n_features_ = int(st.C.shape[1])
         self.lambda1_, self.lambda2_ = lam1, lam2
-        X, Xdd = _stack(tg, st, center)
-        self.ranking_ = self._ranking(X, Xdd, Yb.reshape(n * N, d), lam1, lam2)
-        cost, _, _ = _cost_parts(tg, Yb, st, lam1, lam2, center)
         psi, pdd = _feat(tg, st.C, st.S, center)
+        self.ranking_ = self._ranking(*_flatten(psi, pdd), Yb.reshape(n * N, d), lam1, lam2)
+        R = Yb - psi @ st.theta         # (n, N, d)
+        A = pdd @ st.theta
+        cost, _, _ = _cost_of(R, A, st.theta, lam1, lam2)
         pd1 = rbf_design(tg, st.C, st.S, 1)
-        res_d = np.sqrt(np.sum((Yb - psi @ st.theta) ** 2, axis=(0, 1)))
-        acc_d = np.sqrt(np.sum((pdd @ st.theta) ** 2, axis=(0, 1)))
+        res_d = np.sqrt(np.sum(R ** 2, axis=(0, 1)))
+        acc_d = np.sqrt(np.sum(A ** 2, axis=(0, 1)))
         vel_d = np.sqrt(np.sum((pd1 @ st.theta) ** 2, axis=(0, 1)))
         self.fit_seconds_ = time.perf_counter() - t_start
         from .primitive import Primitive
