@@ -178,12 +178,16 @@ def _add_input_options(p: argparse.ArgumentParser, *, segment: bool = True) -> N
         p.add_argument("--segment", type=_positive_int, metavar="D",
                        help="cut the D fastest movements out of each file (a continuous stream) "
                             "instead of using every file whole")
-        p.add_argument("--duration", type=_positive_float, default=1.0, metavar="S",
-                       help="window length of a segmented demonstration, seconds (default 1.0)")
-        p.add_argument("--min-gap", type=_nonneg_float, default=None, metavar="S",
-                       help="minimum time between two movement peaks, seconds (default: --duration)")
-        p.add_argument("--min-speed", type=_positive_float, default=0.5, metavar="V",
-                       help="minimum peak joint-space speed of a movement, rad/s (default 0.5)")
+        _add_movement_options(p, "window length of a segmented demonstration, seconds (default 1.0)")
+
+
+def _add_movement_options(p: argparse.ArgumentParser, duration_help: str) -> None:
+    """--duration, --min-gap and --min-speed of the segmentation (app.data.segment)."""
+    p.add_argument("--duration", type=_positive_float, default=1.0, metavar="S", help=duration_help)
+    p.add_argument("--min-gap", type=_nonneg_float, default=None, metavar="S",
+                   help="minimum time between two movement peaks, seconds (default: --duration)")
+    p.add_argument("--min-speed", type=_positive_float, default=0.5, metavar="V",
+                   help="minimum peak joint-space speed of a movement, rad/s (default 0.5)")
 
 
 # --------------------------------------------------------------------------- parser
@@ -274,12 +278,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("stream", metavar="STREAM", help="a recording: SL .txt dump, .csv or .npz")
     p.add_argument("-d", type=_positive_int, required=True, metavar="D", dest="d", help="number of movements")
     p.add_argument("-o", "--output", required=True, metavar="DIR", help="directory for the NPZ files")
-    p.add_argument("--duration", type=_positive_float, default=1.0, metavar="S",
-                   help="window length, seconds (default 1.0, as in the paper)")
-    p.add_argument("--min-gap", type=_nonneg_float, default=None, metavar="S",
-                   help="minimum time between two movement peaks, seconds (default: --duration)")
-    p.add_argument("--min-speed", type=_positive_float, default=0.5, metavar="V",
-                   help="minimum peak joint-space speed of a movement, rad/s (default 0.5)")
+    _add_movement_options(p, "window length, seconds (default 1.0, as in the paper)")
     p.add_argument("--threshold", type=_positive_float, default=0.03, metavar="F",
                    help="a movement starts/stops where its speed falls below F x its peak (default 0.03)")
     _add_input_options(p, segment=False)
