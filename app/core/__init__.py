@@ -10,6 +10,7 @@ Everything here is pure numerics (no files, GUI or processes):
 - :mod:`~app.core.primitive` — :class:`Primitive`, the learned model and its JSON file.
 - :mod:`~app.core.metrics` — Table-1 metrics, the smoothness :func:`frontier`, :func:`check_limits`.
 - :mod:`~app.core.compare` — :func:`compare` (Table 1 rows) and :func:`format_table`.
+- :mod:`~app.core.validation` — the one ``(t, q)`` input check all estimators use.
 """
 
 from app.core.baselines import DMP, RidgeRBF, dmp_imitate, dmp_rollout
