@@ -450,6 +450,22 @@ def test_oversized_upload_is_refused_when_it_starts(tmp_path: Path) -> None:
         title, body, color = ds.dash.messages[-1]
         assert title == "Upload refused" and "big.csv" in body and "2 MB" in body and "limit of 1 MB" in body
         assert len(ds.store.list_recordings()) == n
+        # the ball file and model uploads have the same guard
+        from app.ui.training import attach
+
+        attach(ds.dash)
+        safety = ds.dash.training_panel.safety
+        for button, guard, limit in ((panel.ball_upload, panel.ball_guard, 1_000_000),
+                                     (safety.upload_button, safety.early_guard, safety.max_bytes)):
+            assert guard is not None
+            msg = _messages.FileTransferStartUpload(
+                source_component_uuid=button._impl.uuid, transfer_uuid=f"b{limit}", filename="big.txt",
+                mime_type="text/plain", part_count=8, size_bytes=limit + 1,
+            )
+            gui._handle_file_transfer_start(0, msg)
+            guard(0, msg)
+            assert f"b{limit}" not in gui._current_file_upload_states
+            assert ds.dash.messages[-1][2] == "red" and "big.txt" in ds.dash.messages[-1][1]
 
 
 def test_coupled_primitive_ghost_uses_the_playing_demos_column(tmp_path: Path) -> None:
@@ -592,3 +608,74 @@ def test_rename_and_delete_a_demonstration(tmp_path: Path) -> None:
         assert panel.demo.value == WHOLE and panel.delete_demo_button.disabled
         with pytest.raises(ValueError, match="no demonstration selected"):
             panel.rename_demo("x")
+
+
+class _FakeClient:
+    """Stands in for a browser tab in callbacks: takes notifications, has no GUI."""
+
+    def __init__(self) -> None:
+        self.notes: list[tuple[str, str]] = []
+
+    def add_notification(self, title: str, body: str, **_: object) -> None:
+        self.notes.append((title, body))
+
+
+def _gui_callbacks(*owners: object) -> list[tuple[object, object]]:
+    """(handle, callback) of every GUI handle held as an attribute of ``owners``."""
+    out = []
+    for owner in owners:
+        for value in vars(owner).values():
+            impl = getattr(value, "_impl", None)
+            for cb in getattr(impl, "update_cb", None) or ():
+                out.append((value, cb))
+    return out
+
+
+def test_gui_callbacks_never_raise(tmp_path: Path) -> None:
+    from viser import GuiEvent
+
+    with make_dashboard(tmp_path / "s.sqlite", start_player=False, attach=True, with_jobs=False) as ds:
+        dash = ds.dash
+        # the guard: bad input and vanished items are red notifications, other errors too
+        for exc, title, text in ((ValueError("λ1 must be > 0"), "Not done", "λ1 must be > 0"),
+                                 (KeyError("no run with id 9"), "Not done", "no run with id 9"),
+                                 (RuntimeError("boom"), "Internal error", "RuntimeError: boom")):
+            def cb(_event: object, exc: Exception = exc) -> None:
+                raise exc
+
+            client = _FakeClient()
+            assert dash.guard(cb)(GuiEvent(client=client, client_id=1, target=None)) is None
+            assert client.notes[-1] == (title, text) and dash.messages[-1][2] == "red"
+        panel = dash.training_panel
+        callbacks = _gui_callbacks(dash, dash.recordings, panel, panel.ranking, panel.safety, dash.plots)
+        assert len(callbacks) >= 20
+        # every callback, with the store working and then with it gone (each read fails)
+        for phase in ("store open", "store closed"):
+            if phase == "store closed":
+                ds.store.close()
+            for handle, cb in callbacks:
+                client = _FakeClient()
+                cb(GuiEvent(client=client, client_id=1, target=handle))  # must not raise
+        assert any(title == "Not done" and "closed" in body for title, body, _ in dash.messages)
+
+
+def test_balls_attached_by_another_writer_are_shown(tmp_path: Path) -> None:
+    from app.store import Store
+
+    path = tmp_path / "s.sqlite"
+    with make_dashboard(path, start_player=False) as ds:
+        dash = ds.dash
+        rid = dash.selected_recording_id()
+        dash.select(rid, None)  # the whole recording plays
+        assert dash._clip.balls is None
+        tb = np.linspace(1.0, 3.0, 50)
+        with Store(path) as other:
+            other.set_balls(rid, np.column_stack([tb, 0 * tb - 0.7, tb - 3.0, 0 * tb - 0.4]))
+        dash.poll_store()
+        assert dash._clip.balls is not None and dash._clip.balls.shape == (50, 4)
+        assert (dash.selected_recording_id(), dash.current_demo_id()) == (rid, None)  # selection kept
+        assert dash.scene.balls.visible
+        with Store(path) as other:
+            other.set_balls(rid, None)
+        dash.poll_store()
+        assert dash._clip.balls is None and not dash.scene.balls.visible

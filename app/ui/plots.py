@@ -230,7 +230,7 @@ class JointPlots:
     # --- sending ------------------------------------------------------------
     def _acc_series(self) -> tuple[FloatArray, FloatArray]:
         choice = self.acc_choice.value
-        if choice == ACC_ALL:
+        if choice == ACC_ALL or choice not in self.acc_choice.options:  # (a forged value: all)
             def norm(a: FloatArray) -> FloatArray:
                 return np.sqrt(np.sum(a * a, axis=0))
             return norm(self._acc_demo), norm(self._acc_prim)

@@ -405,7 +405,7 @@ class RankingPanel:
         )
         self.feature = gui.add_dropdown("Feature", (_NONE,), initial_value=_NONE,
                                         hint="Highlight a feature's path and draw its basis function on the joint plots.")
-        self.feature.on_update(self._on_feature)
+        self.feature.on_update(dashboard.guard(self._on_feature))
         self.list_html = gui.add_html(ranked_list_html([]))
 
     # ------------------------------------------------------------------

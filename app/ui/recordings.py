@@ -17,7 +17,6 @@ from __future__ import annotations
 import html
 import re
 import threading
-import traceback
 import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -324,7 +323,7 @@ class RecordingsPanel:
 
         self.recording.on_update(self._on_recording)
         self.demo.on_update(self._on_demo)
-        self.train_set.on_update(lambda e: e.client is not None and self.dash._fire_selection())
+        self.train_set.on_update(self.dash.guard(lambda e: e.client is not None and self.dash._fire_selection()))
         self.upload.on_upload(self._on_upload)
         self.early_guard = install_upload_guard(dash.server, self.upload, self._refuse_early)
         self.ball_upload.on_upload(self._on_ball_upload)
@@ -342,25 +341,9 @@ class RecordingsPanel:
 
     # --- helpers ------------------------------------------------------------
     def _safe(self, fn: Any, client: Any = None) -> Any:
-        """Run ``fn`` for a GUI callback; never raise into viser's thread.
-
-        A ValueError (bad input) or KeyError (the item was deleted
-        meanwhile, e.g. from another tab) becomes a notification to
-        ``client``; anything else is printed and reported as an internal
-        error.
-        """
-        try:
-            return fn()
-        except ValueError as err:
-            self.dash.notify("Not done", str(err), color="red", client=client)
-        except KeyError as err:
-            self.dash.notify("Not done", f"{err.args[0] if err.args else err} (deleted meanwhile?)",
-                             color="red", client=client)
-            self.dash.refresh()
-        except Exception as err:
-            traceback.print_exc()
-            self.dash.notify("Internal error", f"{type(err).__name__}: {err}", color="red", client=client)
-        return None
+        """Run ``fn`` for a GUI callback; errors become a notification to
+        ``client`` (:meth:`Dashboard.run_guarded <app.ui.server.Dashboard.run_guarded>`)."""
+        return self.dash.run_guarded(fn, client)
 
     def train_on_recording(self) -> bool:
         return self.train_set.value == TRAIN_REC

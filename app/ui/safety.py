@@ -422,13 +422,17 @@ class SafetyPanel:
         )
         self.result_html = gui.add_html(report_html(None))
         self.download_button = gui.add_button("Download model", icon=None, disabled=True)
-        self.download_button.on_click(self._on_download_click)
+        self.download_button.on_click(dashboard.guard(self._on_download_click, title="Not exported"))
         gui.add_divider()
         gui.add_markdown(
             f"Load a model JSON back (at most {self.max_bytes / 1e6:.0f} MB); it is stored as a run and played."
         )
         self.upload_button = gui.add_upload_button("Upload model", mime_type="application/json")
-        self.upload_button.on_upload(self._on_upload)
+        self.upload_button.on_upload(dashboard.guard(self._on_upload, title="Model not loaded"))
+        from app.ui.recordings import install_upload_guard
+
+        # an over-large model is refused when its upload starts, before viser buffers it
+        self.early_guard = install_upload_guard(dashboard.server, self.upload_button, self._refuse_early)
 
     # -- state -------------------------------------------------------------
     def show(self, run_id: int | None, primitive: Primitive | None) -> SafetyReport | None:
@@ -534,6 +538,7 @@ class SafetyPanel:
             no = client.gui.add_button("Cancel export")
 
         @yes.on_click
+        @self.dashboard.guard
         def _(event: viser.GuiEvent) -> None:
             self.confirm_download(event.client)
 
@@ -569,6 +574,18 @@ class SafetyPanel:
             self.show(run_id, primitive)
         self.dashboard.notify("Model loaded", f"{name} stored as run #{run_id}.", color="green", client=client)
         return run_id
+
+    def _refuse_early(self, client_id: int, filename: str, size: int) -> bool:
+        """Size check when a model upload starts; True (and a notification) when refused."""
+        if size <= self.max_bytes:
+            return False
+        self.dashboard.notify(
+            "Model not loaded",
+            f"{filename or 'upload'}: {size / 1e6:.1f} MB is larger than the {self.max_bytes / 1e6:.1f} MB "
+            "limit for a model file",
+            color="red", client=self.dashboard.server.get_clients().get(client_id),
+        )
+        return True
 
     def _on_upload(self, event: viser.GuiEvent) -> None:
         f = event.target.value

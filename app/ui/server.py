@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+import functools
 import signal
 import sys
 import threading
@@ -220,14 +221,15 @@ class Dashboard:
             self._render, on_tick=self._on_tick, on_state=self._on_play_state,
             poll=self.poll_store, rate_hz=rate_hz,
         )
-        self.play_button.on_click(lambda _e: self.player.toggle())
-        self.time_slider.on_update(self._on_time_slider)
-        self.speed.on_update(lambda e: self._set_speed(e))
-        self.loop.on_update(lambda _e: setattr(self.player, "loop", bool(self.loop.value)))
+        guard = self.guard
+        self.play_button.on_click(guard(lambda _e: self.player.toggle()))
+        self.time_slider.on_update(guard(self._on_time_slider))
+        self.speed.on_update(guard(self._set_speed, title="Speed"))
+        self.loop.on_update(guard(lambda _e: setattr(self.player, "loop", bool(self.loop.value))))
         self.step_buttons.on_click(
-            lambda _e: self.player.step(-1 if self.step_buttons.value.startswith("◀") else 1)
+            guard(lambda _e: self.player.step(-1 if self.step_buttons.value.startswith("◀") else 1))
         )
-        self.show_all.on_update(lambda _e: self._update_all_traces())
+        self.show_all.on_update(guard(lambda _e: self._update_all_traces()))
 
         self._seen_version = self._version()
         self.refresh(reselect=True)
@@ -315,6 +317,46 @@ class Dashboard:
             except Exception:
                 pass
 
+    def run_guarded(self, fn: Callable[[], Any], client: Any = None, *, title: str = "Not done") -> Any:
+        """Run ``fn()`` for a GUI callback; never raise into viser's thread.
+
+        A ValueError (bad input) or KeyError (something was deleted
+        meanwhile, e.g. from another tab) becomes a red notification
+        ``title`` to ``client`` and the lists are re-read; any other
+        exception is printed and reported as an internal error.
+
+        Returns
+        -------
+        object or None
+            What ``fn`` returned, None when it raised.
+        """
+        try:
+            return fn()
+        except (ValueError, KeyError) as err:
+            text = str(err.args[0]) if isinstance(err, KeyError) and err.args else str(err)
+            self.notify(title, text, color="red", client=client)
+            if isinstance(err, KeyError):
+                try:
+                    self.refresh()
+                except Exception:
+                    traceback.print_exc()
+        except Exception as err:
+            traceback.print_exc()
+            self.notify("Internal error", f"{type(err).__name__}: {err}", color="red", client=client)
+        return None
+
+    def guard(self, callback: Callable[[Any], Any], *, title: str = "Not done") -> Callable[[Any], Any]:
+        """``callback(event)`` wrapped by :meth:`run_guarded` (errors go to ``event.client``).
+
+        Register GUI callbacks through it: ``button.on_click(dash.guard(fn))``.
+        """
+
+        @functools.wraps(callback)
+        def guarded(event: Any) -> Any:
+            return self.run_guarded(lambda: callback(event), getattr(event, "client", None), title=title)
+
+        return guarded
+
     # ------------------------------------------------------------- selection
     def get_recording(self, rec_id: int) -> Any:
         """A stored recording (cached: its arrays never change once stored; when
@@ -359,14 +401,14 @@ class Dashboard:
         """Re-read the store: lists, a vanished selection, new primitives."""
         recs = self.store.list_recordings()
         ids = [r.id for r in recs]
+        stale = False
         with self.lock:
             # balls attached or removed elsewhere (another process): drop stale copies
             for r in recs:
                 cached = self._recordings_cache.get(r.id)
                 if cached is not None and (cached.balls is not None) != r.has_balls:
                     del self._recordings_cache[r.id]
-                    if r.id == self._rec_id:
-                        reselect = True
+                    stale = stale or r.id == self._rec_id
             rec_id, demo_id = self._rec_id, self._demo_id
             if rec_id not in ids:
                 rec_id = ids[0] if ids else None
@@ -381,7 +423,7 @@ class Dashboard:
             self.select(rec_id, demo_id, first_demo=demo_id is None)
             return
         with self.lock:
-            if self._pinned is None and self._find_run() != self._shown_run:
+            if stale or (self._pinned is None and self._find_run() != self._shown_run):
                 self._rebuild_clip(rewind=False)
         self.recordings.refresh()
 
@@ -581,10 +623,7 @@ class Dashboard:
         self.player.seek(float(self.time_slider.value))
 
     def _set_speed(self, event: Any) -> None:
-        try:
-            self.player.speed = float(self.speed.value)
-        except ValueError as err:
-            self.notify("Speed", str(err), color="red", client=event.client)
+        self.player.speed = float(self.speed.value)  # ValueError: a notification (guard)
 
     # ------------------------------------------------------------------ close
     def close(self) -> None:

@@ -295,12 +295,13 @@ class TrainingPanel:
             self.safety = SafetyPanel(dashboard, on_uploaded=self._on_uploaded)
 
         # ---------------------------------------------------------- callbacks
-        self.train_button.on_click(self._on_train_click)
-        self.cancel_button.on_click(self._on_cancel_click)
-        self.log_l1.on_update(self._on_slider)
-        self.log_l2.on_update(self._on_slider)
-        self.method.on_update(self._on_method)
-        self.run_selector.on_update(self._on_selector)
+        guard = dashboard.guard  # a bad input or a failure is a notification, never a traceback
+        self.train_button.on_click(guard(self._on_train_click, title="Run not started"))
+        self.cancel_button.on_click(guard(self._on_cancel_click))
+        self.log_l1.on_update(guard(self._on_slider))
+        self.log_l2.on_update(guard(self._on_slider))
+        self.method.on_update(guard(self._on_method))
+        self.run_selector.on_update(guard(self._on_selector))
         try:
             dashboard.on_selection(self._on_selection)
         except AttributeError:  # pragma: no cover - older dashboards
