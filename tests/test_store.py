@@ -135,10 +135,11 @@ def test_set_balls_round_trip_is_transactional(store: Store) -> None:
     tb = np.linspace(7.3, 8.5, 40)
     balls = np.column_stack([tb, -0.7 + 0.01 * tb, -2.0 + tb, -0.4 * np.ones_like(tb)])
     version = store.data_version
-    store.set_balls(rec_id, balls)
+    store.set_balls(rec_id, balls, note="balls from ball_0.txt")
     assert store.data_version > version
     back = store.get_recording(rec_id)
     assert back.balls is not None and back.balls.tobytes() == balls.tobytes()
+    assert back.notes == ("assumed 500 Hz", "balls from ball_0.txt")
     assert store.list_recordings()[0].has_balls
     # bad balls: refused, nothing written
     version = store.data_version

@@ -562,7 +562,9 @@ def test_attach_real_ball_file_to_real_serve(tmp_path: Path, serves_dir: Path) -
         assert stored is not None and stored.shape == raw.shape
         assert np.allclose(stored[:, 1:], raw[:, 1:]) and stored[0, 0] == pytest.approx(0.0)
         assert np.allclose(np.diff(stored[:, 0]), np.diff(raw[:, 0]))
-        assert ds.store.list_recordings()[0].has_balls and "balls" in panel.info.content
+        info = ds.store.list_recordings()[0]
+        assert info.has_balls and "balls" in panel.info.content
+        assert any("ball_0.txt" in n and "shifted by" in n for n in info.notes)  # kept with the recording
         clip = dash._clip
         assert clip.balls is not None and 10 < clip.balls.shape[0] <= raw.shape[0]
         assert clip.balls[:, 0].max() <= clip.duration + 1e-9  # those seen while the serve plays

@@ -516,7 +516,7 @@ class Store:
             if cur.rowcount == 0:
                 raise KeyError(f"no recording with id {rec_id} in {self.path}")
 
-    def set_balls(self, rec_id: int, balls: NDArray[Any] | None) -> None:
+    def set_balls(self, rec_id: int, balls: NDArray[Any] | None, note: str | None = None) -> None:
         """Attach ball observations to recording ``rec_id`` (replacing any it had).
 
         Parameters
@@ -525,6 +525,9 @@ class Store:
         balls : ndarray, shape (M, 4), or None
             Rows ``(t [s] on the recording's clock, x, y, z [m])``, finite.
             None (or no rows) removes the recording's balls.
+        note : str, optional
+            Appended to the recording's notes in the same transaction (where
+            the balls came from, what was done to their times).
 
         Raises
         ------
@@ -535,9 +538,12 @@ class Store:
         """
         blob = _balls_blob(balls, f"recording {rec_id}")
         with self._write() as conn:
-            cur = conn.execute("UPDATE recordings SET balls = ? WHERE id = ?", (blob, int(rec_id)))
-            if cur.rowcount == 0:
+            row = conn.execute("SELECT notes FROM recordings WHERE id = ?", (int(rec_id),)).fetchone()
+            if row is None:
                 raise KeyError(f"no recording with id {rec_id} in {self.path}")
+            notes = json.loads(row[0]) + ([str(note)] if note else [])
+            conn.execute("UPDATE recordings SET balls = ?, notes = ? WHERE id = ?",
+                         (blob, _dumps(notes), int(rec_id)))
 
     def delete_recording(self, rec_id: int) -> None:
         """Delete recording ``rec_id`` and its demonstrations (runs stay)."""

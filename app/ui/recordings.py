@@ -490,7 +490,9 @@ class RecordingsPanel:
         except ValueError as err:
             self.dash.notify("Ball file refused", str(err), color="red", client=client)
             return False
-        self.dash.store.set_balls(rec_id, balls)
+        self.dash.store.set_balls(
+            rec_id, balls, note=f"ball positions from {label} ({balls.shape[0]})" + (f"; {note}" if note else "")
+        )
         self.dash.reload_recording(rec_id)
         self.dash.notify(
             "Ball file attached",
@@ -694,7 +696,8 @@ class RecordingsPanel:
         client = event.client
         if demo_id is None or client is None:
             return
-        demo = next((d for d in self.dash.store.list_demonstrations() if d.id == demo_id), None)
+        rec_id = self.dash.selected_recording_id()
+        demo = next((d for d in self.dash.store.list_demonstrations(rec_id) if d.id == demo_id), None)
         if demo is None:
             return
 
