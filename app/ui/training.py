@@ -490,9 +490,10 @@ class TrainingPanel:
 
     def _refit_from_timer(self) -> None:
         with self._lock:
-            self._refit_timer = None
-        if not self._closed:
-            self.refit()
+            if self._refit_timer is threading.current_thread():  # not a newer timer
+                self._refit_timer = None
+        if not self._closed:  # on the timer's thread: errors become a notification
+            self.dashboard.run_guarded(self.refit, title="Re-fit not started")
 
     def refit(self, client: Any | None = None) -> int | None:
         """Warm-started re-fit with the current λ's (what "release" does).
