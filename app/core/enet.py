@@ -272,7 +272,7 @@ def newton_active(G: FloatArray, b: FloatArray, theta: FloatArray, lambda1: floa
     return theta, steps, converged
 
 
-def _newton_polish(G: FloatArray, b: FloatArray, yy: float, theta: FloatArray,
+def _newton_polish(G: FloatArray, b: FloatArray, theta: FloatArray,
                    lambda1: float, w: FloatArray, *, tol: float, max_steps: int
                    ) -> tuple[FloatArray, int]:
     """Exact solution of eq. (1) from a near-optimal start (active-set Newton).
@@ -398,7 +398,7 @@ def elastic_net(
     n_newton = 0
     ones = np.ones(k)
     if polish and lambda1 > 0:
-        theta_s, n_newton = _newton_polish(Gs, bs, yy, theta_s, lambda1, ones,
+        theta_s, n_newton = _newton_polish(Gs, bs, theta_s, lambda1, ones,
                                            tol=1e-12, max_steps=200)
     theta = theta_s / w[:, None]
     active = np.linalg.norm(theta, axis=1) > 0
