@@ -142,6 +142,28 @@ def test_bad_input_raises_value_error(t, q, kwargs, match) -> None:
         LSDP(**kwargs).fit(t, q)
 
 
+@pytest.mark.parametrize(
+    "t, q, message",
+    [
+        (np.linspace(0, 1, 6), np.array([[0.0], [1.0], [np.inf], [0.0], [1.0], [0.5]]),
+         "{q}: contains NaN or infinity (a non-finite value at row 2, joint 0)"),
+        (np.array([0.0, 0.2, 0.2, 0.3, 0.4, 0.5]), np.zeros((6, 2)),
+         "{t}: times must be strictly increasing; they are not at row 2"),
+        (np.linspace(0, 1, 6), np.zeros((5, 2)), "{t} and {q} do not match: {t} has 6 samples, {q} has 5 rows"),
+    ],
+)
+def test_all_estimators_reject_bad_input_with_the_same_message(t, q, message) -> None:
+    from app.core.baselines import DMP, RidgeRBF
+
+    for est in (LSDP(), DMP(), RidgeRBF()):
+        with pytest.raises(ValueError) as info:
+            est.fit(t, q)
+        assert str(info.value) == message.format(t="t", q="q"), type(est).__name__
+    with pytest.raises(ValueError) as info:  # per-demonstration arrays are named by their index
+        CoupledLSDP().fit([t, t], [q, q])
+    assert str(info.value) == message.format(t="t[0]", q="q[0]")
+
+
 def test_clsdp_bad_input() -> None:
     t = np.linspace(0, 1, 20)
     with pytest.raises(ValueError, match="joints"):
