@@ -94,12 +94,12 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import minimize
 from threadpoolctl import threadpool_limits
 
-if TYPE_CHECKING:
-    from .ranking import Ranking
-
 from .basis import rbf_design, rbf_features
 from .enet import ENetResult, elastic_net, newton_active
 from .validation import array_provenance, check_joint_names, check_trajectory
+
+if TYPE_CHECKING:
+    from .ranking import Ranking
 
 __all__ = ["LSDP", "CoupledLSDP", "resample_normalised"]
 
