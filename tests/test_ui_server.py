@@ -681,3 +681,20 @@ def test_balls_attached_by_another_writer_are_shown(tmp_path: Path) -> None:
             other.set_balls(rid, None)
         dash.poll_store()
         assert dash._clip.balls is None and not dash.scene.balls.visible
+
+
+def test_npz_upload_with_balls_shows_them(tmp_path: Path) -> None:
+    from app.data.formats import write_npz
+    from app.data.recording import Recording
+
+    with make_dashboard(tmp_path / "s.sqlite", load_builtin=False, start_player=False) as ds:
+        t, q = one_serve(ds.robot)
+        tb = np.linspace(0.1, 0.9, 20)
+        balls = np.column_stack([tb, 0 * tb - 0.7, tb - 2.0, 0 * tb - 0.4])
+        rec = Recording(t=t, q=q, joint_names=ds.robot.joint_names, sample_rate=500.0, balls=balls)
+        content = write_npz(tmp_path / "serve.npz", rec).read_bytes()
+        rid = ds.dash.recordings.handle_upload("serve.npz", content)
+        assert rid is not None, ds.dash.messages[-1]
+        assert np.array_equal(ds.store.get_recording(rid).balls, balls)
+        assert ds.dash._clip.balls is not None and ds.dash._clip.balls.shape == (20, 4)
+        assert ds.dash.scene.balls.visible
