@@ -96,10 +96,12 @@ def test_dashboard_in_browser_play_upload_second_tab(tmp_path: Path) -> None:
         page.get_by_text("Its recording stays").first.wait_for(timeout=5000)
         page.get_by_role("button", name="Delete", exact=True).first.click()
         assert wait_for(lambda: ds.store.list_demonstrations(rec.id) == [], 10)
-        assert ds.dash.current_demo_id() is None and ds.dash.selected_recording_id() == rec.id
+        # the store changes first, the dashboard's selection right after it
+        assert wait_for(lambda: ds.dash.current_demo_id() is None
+                        and ds.dash.selected_recording_id() == rec.id, 10)
         assert len(ds.store.list_recordings()) == n_before + 1 and demo_id not in ds.dash.selected_demo_ids()
         page.get_by_role("button", name="Delete recording").first.click()
         page.get_by_text("This cannot be undone").first.wait_for(timeout=5000)
         page.get_by_role("button", name="Delete", exact=True).first.click()
         assert wait_for(lambda: len(ds.store.list_recordings()) == n_before, 10)
-        assert ds.dash.selected_recording_id() != rec.id
+        assert wait_for(lambda: ds.dash.selected_recording_id() != rec.id, 10)
