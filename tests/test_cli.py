@@ -268,19 +268,21 @@ def test_compare_on_real_serves(serves_dir: Path, tmp_path: Path) -> None:
     assert "DMP" in table.stdout and "res. norm" in table.stdout
 
 
-@pytest.mark.skipif(not os.environ.get("LSDP_FULL_CLI_TESTS"),
-                    reason="all-method compare fits LSDP and cLSDP (minutes on 2 cores); set LSDP_FULL_CLI_TESTS=1")
-def test_compare_all_methods(serves: list[tuple[np.ndarray, np.ndarray]], tmp_path: Path) -> None:
-    files = []
-    for i, (t, q) in enumerate(serves[:2]):  # 100 Hz copies keep the fits short
-        demo = Demonstration(t=t[::5], q=q[::5], joint_names=tuple(f"q{k + 1}" for k in range(7)),
-                             start=0, stop=500, source=f"serve{i}")
-        files.append(str(write_npz(tmp_path / f"serve{i}.npz", demo)))
-    res = run("compare", *files, "--json", "--max-iter", "2", cwd=tmp_path, timeout=900)
+def test_compare_all_methods_on_the_five_serves(serves_dir: Path, tmp_path: Path) -> None:
+    """Issue 3's acceptance command: ``lsdp compare robot_1{4..8}.txt`` prints Table 1."""
+    files = [str(serves_dir / f"robot_{i}.txt") for i in (14, 15, 16, 17, 18)]
+    res = run("compare", *files, "--json", cwd=tmp_path, timeout=600)
     assert res.returncode == 0, res.stderr
     rows = json.loads(res.stdout)
     assert [r["method"] for r in rows] == ["lsdp", "clsdp", "dmp", "ridge", "frontier"]
-    assert all(r["n_demos"] == 2 for r in rows)
+    assert all(r["n_demos"] == 5 for r in rows)
+    by = {r["method"]: r for r in rows}
+    # LSDP is sparse and close to the frontier; ridge is smooth but fits poorly
+    assert by["lsdp"]["residual_norm_mean"] < by["ridge"]["residual_norm_mean"]
+    assert by["lsdp"]["frontier_ratio_mean"] < by["dmp"]["frontier_ratio_mean"]
+    table = run("compare", *files, "--methods", "lsdp,frontier", cwd=tmp_path, timeout=600)
+    assert table.returncode == 0, table.stderr
+    assert "LSDP" in table.stdout and "acc. norm" in table.stdout and "vel. norm" in table.stdout
 
 
 # --------------------------------------------------------------------------- bad files
