@@ -362,3 +362,14 @@ def test_recording_error_is_value_error() -> None:
     assert issubclass(RecordingError, ValueError)
     with pytest.raises(RecordingError, match="positive"):
         read_bytes("x.csv", b"t,a\n0,1\n1,2\n", rate=-3)
+
+
+def test_default_wam_names_are_the_robot_files_names() -> None:
+    """formats.WAM_JOINT_NAMES restates robots/wam7/robot.json (the one source): they must agree."""
+    import json
+
+    from app.data.formats import WAM_JOINT_NAMES
+    from app.robots.registry import ROBOTS_DIR
+
+    meta = json.loads((ROBOTS_DIR / "wam7" / "robot.json").read_text())
+    assert tuple(meta["joint_names"]) == WAM_JOINT_NAMES
