@@ -254,6 +254,7 @@ def test_main_binds_localhost_reports_port_and_stops_on_ctrl_c(tmp_path: Path) -
     proc = subprocess.Popen(
         [sys.executable, "-m", "app.ui.server", "--port", "0", "--store", str(tmp_path / "s.sqlite")],
         cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        start_new_session=True,  # its own process group, as a terminal's foreground job
     )
     try:
         line = ""
@@ -281,8 +282,11 @@ def test_main_binds_localhost_reports_port_and_stops_on_ctrl_c(tmp_path: Path) -
                 time.sleep(0.2)
             assert len(runs) == 1 and runs[0].status == "done", runs
             assert store.primitive_for_run(runs[0].id) is not None
-        proc.send_signal(signal.SIGINT)
+        # Ctrl-C in a terminal signals the whole group: server and its workers
+        os.killpg(proc.pid, signal.SIGINT)
         assert proc.wait(timeout=20) == 0
+        rest = proc.stdout.read()
+        assert "shutting down" in rest and "Traceback" not in rest, rest
     finally:
         if proc.poll() is None:
             proc.kill()

@@ -20,6 +20,7 @@ running job's ``run_id`` the fit callback returns False.
 from __future__ import annotations
 
 import os
+import signal
 import time
 import traceback
 from typing import Any
@@ -165,6 +166,10 @@ def worker_main(
     memory_limit : int or None
         ``RLIMIT_AS`` in bytes, set after warming up (None: unchanged).
     """
+    # Ctrl-C in a terminal reaches the whole process group: the parent shuts the
+    # workers down itself (JobManager.shutdown), so a worker must not die of it
+    # with a KeyboardInterrupt traceback on the user's terminal.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     _watch_parent()
     if threads is not None:
         for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
