@@ -702,3 +702,46 @@ def test_npz_upload_with_balls_shows_them(tmp_path: Path) -> None:
         assert np.array_equal(ds.store.get_recording(rid).balls, balls)
         assert ds.dash._clip.balls is not None and ds.dash._clip.balls.shape == (20, 4)
         assert ds.dash.scene.balls.visible
+
+
+ARM3_URDF = """<robot name="arm3">
+  <link name="base"><visual><geometry><box size="0.2 0.2 0.1"/></geometry></visual></link>
+  <link name="l1"><visual><geometry><cylinder radius="0.04" length="0.3"/></geometry></visual></link>
+  <link name="tip"/>
+  <joint name="a" type="revolute"><parent link="base"/><child link="l1"/><origin xyz="0 0 0.1"/>
+    <axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="1" velocity="2"/></joint>
+  <joint name="b" type="revolute"><parent link="l1"/><child link="tip"/><origin xyz="0 0 0.3"/>
+    <axis xyz="0 1 0"/><limit lower="-2" upper="2" effort="1" velocity="2"/></joint>
+</robot>
+"""
+
+
+def test_another_arm_starts_empty_and_refuses_the_wam_session_without_crashing(tmp_path: Path) -> None:
+    """--urdf with a 2-joint arm: no WAM session is loaded into an empty store, and a
+    store that holds one opens with the robot at home and a status saying why."""
+    from app.robots import load_robot
+    from app.store import Store
+    from app.ui.server import ensure_builtin_session
+
+    urdf = tmp_path / "arm3.urdf"
+    urdf.write_text(ARM3_URDF)
+    arm = load_robot(urdf)
+    assert arm.n_joints == 2
+    with make_dashboard(tmp_path / "empty.sqlite", robot=arm) as ds:
+        assert ds.store.list_recordings() == [] and ds.dash.builtin_recording_id is None
+    with Store(tmp_path / "wam.sqlite") as store:
+        assert ensure_builtin_session(store) is not None
+    with make_dashboard(tmp_path / "wam.sqlite", robot=arm) as ds:
+        status = ds.dash.status.content
+        assert "cannot play" in status and "2 joints" in status, status
+        assert "&#" not in status  # readable text, no broken entities
+        assert ds.dash._clip.q.shape == (1, 2)
+        assert len(ds.store.list_recordings()) == 1  # the store is untouched
+
+
+def test_escape_md_keeps_entities_whole() -> None:
+    from app.ui.recordings import escape_md
+
+    out = escape_md("robot 'arm3' <b>#1</b> & *x*")
+    assert "&#" not in out and "&lt;b&gt;" in out and "&amp;" in out
+    assert "\\#1" in out and "\\*x\\*" in out and "'arm3'" in out

@@ -41,10 +41,11 @@ class DashboardServer:
 
     def __init__(
         self, store_path: Path, *, jobs: Any = None, attach: bool = False, with_jobs: bool | None = None,
-        **kw: Any,
+        robot: Any = None, **kw: Any,
     ) -> None:
         """``with_jobs`` (default: ``attach``) starts a real JobManager on the
-        store (shut down in :meth:`close`); ``attach`` adds the part-2 panels."""
+        store (shut down in :meth:`close`); ``attach`` adds the part-2 panels;
+        ``robot`` (default: our WAM) is the robot the dashboard shows."""
         import viser
 
         from app.robots import get_robot
@@ -53,7 +54,7 @@ class DashboardServer:
 
         self.store_path = Path(store_path)
         self.store = Store(self.store_path)
-        self.robot = get_robot()
+        self.robot = get_robot() if robot is None else robot
         self.server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
         self._own_jobs = False
         if jobs is None and (attach if with_jobs is None else with_jobs):

@@ -51,11 +51,17 @@ class UploadError(ValueError):
 
 
 def escape_md(text: str) -> str:
-    """Text safe to put into viser markdown (no HTML, no markdown syntax)."""
-    out = html.escape(str(text), quote=True)
-    for ch in "\\`*_[]()#|~>!{}":
+    """Text safe to put into viser markdown (no HTML, no markdown syntax).
+
+    Markdown punctuation is backslash-escaped first, then ``& < >`` become
+    HTML entities (which viser's markdown decodes). Quotes need no escaping
+    in markdown text, and their numeric entities (``&#x27;``) would be broken
+    by escaping their ``#``.
+    """
+    out = str(text)
+    for ch in "\\`*_[]()#|~!{}":
         out = out.replace(ch, "\\" + ch)
-    return out
+    return html.escape(out, quote=False)
 
 
 def parse_upload(name: str, content: bytes, robot: Any, *, limit_bytes: int) -> Any:

@@ -19,6 +19,7 @@ Panels of part 2 (training, ranking, safety) attach through
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import collections
 import functools
 import signal
@@ -88,19 +89,25 @@ def display_acceleration(t: np.ndarray, q: np.ndarray, smooth: float = 0.05) -> 
     return np.gradient(np.gradient(q, t, axis=0), t, axis=0)
 
 
-def ensure_builtin_session(store: Store) -> int | None:
+def ensure_builtin_session(store: Store, robot: Robot | None = None) -> int | None:
     """Load the built-in teach-in session into an empty store.
+
+    The session is a 7-DoF WAM recording: with a ``robot`` of another joint
+    count (``--urdf``) it is not loaded, and the dashboard starts empty.
 
     Returns
     -------
     int or None
-        The new recording id, or None when the store already had recordings.
+        The new recording id, or None when the store already had recordings
+        (or the robot cannot play the session).
     """
     if store.list_recordings():
         return None
     from app.data import segment, synthetic
 
     rec = synthetic.teach_in_session(seed=0)
+    if robot is not None and robot.n_joints != rec.n_joints:
+        return None
     rec_id = store.add_recording(rec, name=BUILTIN_NAME)
     d = len(getattr(synthetic, "SESSION_MOVES", ())) or 5
     demos = segment.segment(rec, d, duration=1.0)
@@ -184,7 +191,7 @@ class Dashboard:
 
         if load_builtin:
             try:
-                self.builtin_recording_id = ensure_builtin_session(store)
+                self.builtin_recording_id = ensure_builtin_session(store, robot)
             except Exception as err:  # the dashboard still starts without it
                 warnings.warn(f"could not load the built-in session: {err}")
 
@@ -495,18 +502,28 @@ class Dashboard:
             self._install(clip, None, rewind=rewind)
             return
         rec = self.get_recording(rec_id)
-        if demo_id is None:
-            t = rec.t - rec.t[0]
-            q = _to_robot_order(rec.q, rec.joint_names, self.robot, f"recording {rec_id}")
-            start, stop = 0, rec.n_samples
-            label = f"{rec.name or 'recording'} (whole recording)"
-            demo = None
-        else:
-            demo = self.store.get_demonstration(demo_id)
-            t = np.asarray(demo.t, dtype=np.float64)
-            q = _to_robot_order(demo.q, demo.joint_names, self.robot, f"demonstration {demo_id}")
-            start, stop = demo.start, demo.stop
-            label = f"demonstration {demo_id} of {rec.name or 'recording'}"
+        try:
+            if demo_id is None:
+                t = rec.t - rec.t[0]
+                q = _to_robot_order(rec.q, rec.joint_names, self.robot, f"recording {rec_id}")
+                start, stop = 0, rec.n_samples
+                label = f"{rec.name or 'recording'} (whole recording)"
+                demo = None
+            else:
+                demo = self.store.get_demonstration(demo_id)
+                t = np.asarray(demo.t, dtype=np.float64)
+                q = _to_robot_order(demo.q, demo.joint_names, self.robot, f"demonstration {demo_id}")
+                start, stop = demo.start, demo.stop
+                label = f"demonstration {demo_id} of {rec.name or 'recording'}"
+        except ValueError as err:
+            # a recording of another robot (e.g. a WAM session opened with --urdf):
+            # it stays in the store; the robot waits at home and the status says why
+            clip = dataclasses.replace(
+                empty_clip(self.robot.n_joints, self.robot.home),
+                label=f"cannot play {rec.name or 'this recording'} on this robot: {err}",
+            )
+            self._install(clip, None, rewind=rewind)
+            return
         balls = None
         if rec.balls is not None and len(rec.balls):
             t0, t1 = rec.t[start], rec.t[min(stop, rec.n_samples) - 1]
@@ -575,7 +592,10 @@ class Dashboard:
                 paths = []
                 for d in self.store.list_demonstrations(self._rec_id):
                     demo = self.store.get_demonstration(d.id)
-                    q = _to_robot_order(demo.q, demo.joint_names, self.robot, f"demonstration {d.id}")
+                    try:
+                        q = _to_robot_order(demo.q, demo.joint_names, self.robot, f"demonstration {d.id}")
+                    except ValueError:  # another robot's recording: no trace
+                        continue
                     p = self._fk(("demo", self._rec_id, d.id), q)
                     if p is not None:
                         paths.append(p)
