@@ -6,7 +6,7 @@ Commands (``lsdp COMMAND --help`` for each)::
                [--segment D] [--demo K] [--rate HZ] [--keep-partial] -o model.json
     lsdp compare FILES... [--segment D] [--json]
     lsdp segment STREAM -d D -o DIR [--duration S] [--min-gap S] [--min-speed V]
-    lsdp export MODEL [--robot wam7] [--mount lab] [-o OUT] [--force]
+    lsdp export MODEL [--robot wam7 | --urdf PATH [--joint-map MAP]] [--mount lab] [-o OUT] [--force]
     lsdp demo-data OUT [--seed N]            # .npz, .csv or SL .txt by extension
     lsdp serve [--host H] [--port P] [--store PATH] [--urdf PATH] ...
 
@@ -297,6 +297,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("model", metavar="MODEL", help="model file (JSON) written by lsdp train or the dashboard")
     p.add_argument("--robot", default="wam7", metavar="NAME", help="robot to check against (default wam7)")
     p.add_argument("--mount", default="lab", choices=("lab", "upright"), help="robot mount (default lab)")
+    p.add_argument("--urdf", metavar="PATH",
+                   help="check against this URDF's arm instead of --robot (position and velocity "
+                        "limits from the URDF; no acceleration limit)")
+    p.add_argument("--joint-map", metavar="MAP",
+                   help="with --urdf: model joint names -> URDF joints, e.g. 'J1=shoulder,J2=elbow' "
+                        "(or a list 'shoulder,elbow', or a JSON file)")
     p.add_argument("-o", "--output", metavar="OUT", help="write the checked model file here")
     p.add_argument("--force", action="store_true", help="export even when limits are violated (exit 0)")
     p.add_argument("--samples", type=_positive_int, default=1001, metavar="N",
@@ -531,7 +537,14 @@ def cmd_export(args: argparse.Namespace) -> int:
         prim = Primitive.from_json(text)
     except ValueError as exc:
         raise UserError(f"{path}: {exc}") from None
-    robot = _robot(args.robot, args.mount)
+    if args.urdf:
+        from app.robots import load_robot, parse_joint_map
+
+        robot = load_robot(args.urdf, parse_joint_map(args.joint_map), load_meshes=False)
+    elif args.joint_map:
+        raise UserError("--joint-map goes with --urdf")
+    else:
+        robot = _robot(args.robot, args.mount)
     if robot is None:
         raise UserError("--robot none: export needs a robot to check against")
     robot.check_joint_count(prim.n_joints, str(path))
@@ -548,7 +561,7 @@ def cmd_export(args: argparse.Namespace) -> int:
     ok = all(r.ok for r in reports)
     checked = ", ".join(reports[0].checked) if reports[0].checked else "no limits"
     print(f"{path}: {prim.method} primitive, {prim.n_joints} joints, {prim.t_start:g}-{prim.t_end:g} s; "
-          f"robot {robot.name} ({args.mount}): checked {checked} at {args.samples} samples")
+          f"robot {robot.name} ({robot.mount or ('URDF' if args.urdf else args.mount)}): checked {checked} at {args.samples} samples")
     for j, r in enumerate(reports):
         tag = f"demo {j}: " if len(reports) > 1 else ""
         if r.ok:

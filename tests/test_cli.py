@@ -220,6 +220,29 @@ def test_export_pass(which: str, request: pytest.FixtureRequest, tmp_path: Path)
     assert "position" in res.stdout and "velocity" in res.stdout
 
 
+def test_export_against_a_urdf(ridge_model: Path, tmp_path: Path) -> None:
+    """--urdf checks against any arm: our upright WAM file passes (limits from the URDF);
+    an arm of another joint count, or --joint-map without --urdf, is a one-line error."""
+    from app.robots.registry import ROBOTS_DIR
+
+    upright = ROBOTS_DIR / "wam7" / "wam7_upright.urdf"
+    res = run_here("export", str(ridge_model), "--urdf", str(upright), cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert "PASS" in res.stdout and "(URDF)" in res.stdout
+    arm = tmp_path / "arm2.urdf"
+    arm.write_text(
+        '<robot name="arm2"><link name="base"/><link name="l1"/><link name="tip"/>'
+        '<joint name="a" type="revolute"><parent link="base"/><child link="l1"/><axis xyz="0 0 1"/>'
+        '<limit lower="-3" upper="3" effort="1" velocity="2"/></joint>'
+        '<joint name="b" type="revolute"><parent link="l1"/><child link="tip"/><axis xyz="0 1 0"/>'
+        '<limit lower="-2" upper="2" effort="1" velocity="2"/></joint></robot>'
+    )
+    res = run_here("export", str(ridge_model), "--urdf", str(arm), cwd=tmp_path)
+    assert res.returncode == 1 and "2 joints" in res.stderr and len(res.stderr.strip().splitlines()) == 1
+    res = run_here("export", str(ridge_model), "--joint-map", "a=b", cwd=tmp_path)
+    assert res.returncode == 1 and "--joint-map goes with --urdf" in res.stderr
+
+
 def test_export_violation(ridge_model: Path, tmp_path: Path) -> None:
     lsdp_model = ridge_model
     # shift the elbow by 4 rad: far outside its limits
