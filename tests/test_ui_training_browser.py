@@ -106,6 +106,8 @@ def test_train_rank_and_download_in_browser(tmp_path: Path) -> None:
         upload_input(page, panel.safety.upload_button).set_input_files(str(model))
         assert wait_for(lambda: len(ds.store.list_runs()) == n_runs + 1, 20)
         up = max(r.id for r in ds.store.list_runs())
+        # the run row is written just before its primitive: wait for both
+        assert wait_for(lambda: ds.store.primitive_for_run(up) is not None, 10)
         assert ds.store.primitive_for_run(up) == bad
         assert wait_for(lambda: panel.safety.run_id == up, 10)
         page.get_by_text("FAIL").first.wait_for(timeout=10_000)
