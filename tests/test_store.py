@@ -202,6 +202,26 @@ def test_runs_and_primitives(store: Store) -> None:
     assert store.list_runs() == [] and store.list_primitives() == []
 
 
+def test_transaction_groups_writes_all_or_nothing(store: Store, tmp_path: Path) -> None:
+    prim = make_primitive()
+    v0 = store.data_version
+    with store.transaction():
+        run_id = store.create_run("lsdp", 0.1, 2.7e-6, [], {"source": "upload"})
+        store.save_primitive(run_id, prim)
+        store.update_run(run_id, status="done", progress=100.0)
+        # another connection sees nothing until the commit
+        with Store(tmp_path / "session.sqlite", read_only=True) as other:
+            assert other.list_runs() == []
+    assert store.data_version == v0 + 1
+    assert store.get_run(run_id).status == "done" and store.primitive_for_run(run_id) == prim
+    n_runs = len(store.list_runs())
+    with pytest.raises(RuntimeError):
+        with store.transaction():
+            store.create_run("lsdp", 0.1, 2.7e-6, [], {})
+            raise RuntimeError("interrupted half-way")
+    assert len(store.list_runs()) == n_runs and store.data_version == v0 + 1
+
+
 def test_everything_survives_reopen(tmp_path: Path) -> None:
     path = tmp_path / "s.sqlite"
     rec = make_recording()

@@ -283,6 +283,7 @@ class Store:
         self.path = Path(path).expanduser()
         self.read_only = read_only
         self._lock = threading.RLock()
+        self._tx_depth = 0  # > 0 inside transaction(): inner writes join it
         self._closed = False
         where = str(self.path)
         if self.path.is_dir():
@@ -357,13 +358,38 @@ class Store:
                 self._conn.close()
 
     @contextmanager
+    def transaction(self) -> Iterator[Store]:
+        """Group several writes into one transaction (all or nothing).
+
+        Every method that writes joins it instead of committing on its own;
+        ``data_version`` is bumped once, at the commit. Other threads using
+        this ``Store`` wait until it ends.
+
+        Examples
+        --------
+        >>> with store.transaction():                          # doctest: +SKIP
+        ...     run_id = store.create_run("lsdp", 0.1, 2.7e-6, [], {})
+        ...     store.save_primitive(run_id, primitive)
+        """
+        with self._write():
+            self._tx_depth += 1
+            try:
+                yield self
+            finally:
+                self._tx_depth -= 1
+
+    @contextmanager
     def _write(self) -> Iterator[sqlite3.Connection]:
-        """One write transaction; bumps ``data_version``; rolls back on error."""
+        """One write transaction; bumps ``data_version``; rolls back on error.
+        Inside :meth:`transaction` it joins the open transaction."""
         if self.read_only:
             raise StoreError(f"{self.path}: store is open read-only")
         with self._lock:
             self._check_open()
             conn = self._conn
+            if self._tx_depth:
+                yield conn
+                return
             conn.execute("BEGIN IMMEDIATE")
             try:
                 yield conn

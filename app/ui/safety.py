@@ -319,17 +319,18 @@ def store_uploaded(store: Any, primitive: Primitive, name: str) -> int:
     The run has method ``primitive.method``, its λ's, no demonstrations and
     ``options = {"source": "upload", "filename": name}``; status "done".
     """
-    run_id = int(
-        store.create_run(
-            primitive.method,
-            float(primitive.lambda1),
-            float(primitive.lambda2),
-            [],
-            {"source": "upload", "filename": str(name)[:200]},
+    with store.transaction():  # the run, its primitive and "done" appear together
+        run_id = int(
+            store.create_run(
+                primitive.method,
+                float(primitive.lambda1),
+                float(primitive.lambda2),
+                [],
+                {"source": "upload", "filename": str(name)[:200]},
+            )
         )
-    )
-    store.save_primitive(run_id, primitive)
-    store.update_run(run_id, status="done", progress=100.0)
+        store.save_primitive(run_id, primitive)
+        store.update_run(run_id, status="done", progress=100.0)
     return run_id
 
 
