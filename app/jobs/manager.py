@@ -581,18 +581,25 @@ class JobManager:
         job.history = history
         timings = self._timings(job, w, msg.get("fit_seconds"))
         if kind == "done":
+            self._release(w)
+            saved = False
             try:
-                prim_id = self._store.save_primitive(run_id, msg["primitive_json"])
+                # The primitive and the "done" status in one transaction: no reader sees a done
+                # run without its primitive. Subscribers run after it (in _finish), not inside.
+                with self._store.transaction():
+                    prim_id = self._store.save_primitive(run_id, msg["primitive_json"])
+                    saved = True
+                    self._store.update_run(run_id, status="done", history=history,
+                                           timings=timings, progress=100.0)
             except Exception as exc:  # noqa: BLE001 - an invalid primitive fails the run
-                self._release(w)
-                self._finish(run_id, "failed", error=f"the method returned an invalid primitive: {exc}",
+                what = "could not store the run's result" if saved else \
+                    "the method returned an invalid primitive"
+                self._finish(run_id, "failed", error=f"{what}: {exc}",
                              job=job, history=history, timings=timings)
                 return
-            self._release(w)
             last = history[-1] if history else {}
             notes = msg.get("notes") or []
-            self._finish(run_id, "done", job=job, history=history, timings=timings,
-                         progress=100.0, primitive_id=prim_id,
+            self._finish(run_id, "done", job=job, stored=True, progress=100.0, primitive_id=prim_id,
                          message=f"done in {timings.get('total', 0):.2f} s"
                          + (f", {last.get('n_features')} features" if "n_features" in last else "")
                          + ("".join(f"; {n}" for n in notes)),
@@ -784,12 +791,16 @@ class JobManager:
         primitive_id: int | None = None,
         message: str | None = None,
         info: dict[str, Any] | None = None,
+        stored: bool = False,
     ) -> None:
-        if timings is None and job is not None:
-            timings = {"queued": None, "fit": None,
-                       "total": time.perf_counter() - job.submitted_perf}
-        self._safe_update(run_id, status=status, error=error, history=history,
-                          timings=timings, progress=progress)
+        """Write the run's final state (unless ``stored``: written already), then tell
+        the subscribers and :meth:`wait`."""
+        if not stored:
+            if timings is None and job is not None:
+                timings = {"queued": None, "fit": None,
+                           "total": time.perf_counter() - job.submitted_perf}
+            self._safe_update(run_id, status=status, error=error, history=history,
+                              timings=timings, progress=progress)
         with self._lock:
             self._jobs.pop(run_id, None)
         fields = self._info_fields(info or {})
