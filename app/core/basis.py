@@ -122,21 +122,22 @@ def rbf_param_derivatives(
         non-zero entries of the full Jacobian.
     """
     t, c, w = _prepare(t, centers, widths)
+    if derivative not in (0, 1, 2):
+        raise ValueError(f"derivative must be 0, 1 or 2, got {derivative!r}")
     d, inv, psi = _terms(t, c, w)
     u = d * inv  # d/s
+    return _param_terms(u, u * u, inv, psi, derivative)
+
+
+def _param_terms(u: FloatArray, u2: FloatArray, inv: FloatArray, psi: FloatArray,
+                 derivative: int) -> tuple[FloatArray, FloatArray]:
+    """``(∂/∂μ, ∂/∂σ²)`` of ``d^rψ/dt^r`` from ``u = d/s``, ``u2 = u²``, ``inv = 1/s`` and ψ."""
     if derivative == 0:
-        return u * psi, 0.5 * u * u * psi
+        return u * psi, 0.5 * u2 * psi
     if derivative == 1:
         # ψ̇ = −u ψ ; ∂u/∂μ = −1/s ; ∂u/∂s = −u/s
-        d_mu = (inv - u * u) * psi
-        d_s = (u * inv - 0.5 * u * u * u) * psi
-        return d_mu, d_s
-    if derivative == 2:
-        u2 = u * u
-        d_mu = (u2 - 3.0 * inv) * u * psi
-        d_s = (0.5 * u2 * u2 - 2.5 * u2 * inv + inv * inv) * psi
-        return d_mu, d_s
-    raise ValueError(f"derivative must be 0, 1 or 2, got {derivative!r}")
+        return (inv - u2) * psi, (u * inv - 0.5 * u2 * u) * psi
+    return (u2 - 3.0 * inv) * u * psi, (0.5 * u2 * u2 - 2.5 * u2 * inv + inv * inv) * psi
 
 
 def rbf_design_blocks(
@@ -200,11 +201,4 @@ def rbf_features(
     psi_dd = (u2 - inv) * psi
     if not gradients:
         return psi, psi_dd
-    return (
-        psi,
-        psi_dd,
-        u * psi,
-        0.5 * u2 * psi,
-        (u2 - 3.0 * inv) * u * psi,
-        (0.5 * u2 * u2 - 2.5 * u2 * inv + inv * inv) * psi,
-    )
+    return (psi, psi_dd) + _param_terms(u, u2, inv, psi, 0) + _param_terms(u, u2, inv, psi, 2)
