@@ -209,6 +209,14 @@ def test_transaction_groups_writes_all_or_nothing(store: Store, tmp_path: Path) 
         run_id = store.create_run("lsdp", 0.1, 2.7e-6, [], {"source": "upload"})
         store.save_primitive(run_id, prim)
         store.update_run(run_id, status="done", progress=100.0)
+        # reads inside the transaction see its writes
+        assert store.get_run(run_id).status == "done" and store.primitive_for_run(run_id) == prim
+        # a failed write inside it undoes only itself (replace_demonstrations stays atomic)
+        rec_id = store.add_recording(make_recording())
+        demo_ids = store.add_demonstrations(rec_id, [(0, 10)])
+        with pytest.raises(ValueError):
+            store.replace_demonstrations(rec_id, [(20, 30), (5, 3)])
+        assert [d.id for d in store.list_demonstrations(rec_id)] == demo_ids
         # another connection sees nothing until the commit
         with Store(tmp_path / "session.sqlite", read_only=True) as other:
             assert other.list_runs() == []

@@ -381,14 +381,21 @@ class Store:
     @contextmanager
     def _write(self) -> Iterator[sqlite3.Connection]:
         """One write transaction; bumps ``data_version``; rolls back on error.
-        Inside :meth:`transaction` it joins the open transaction."""
+        Inside :meth:`transaction` it joins the open transaction (as a savepoint)."""
         if self.read_only:
             raise StoreError(f"{self.path}: store is open read-only")
         with self._lock:
             self._check_open()
             conn = self._conn
-            if self._tx_depth:
-                yield conn
+            if self._tx_depth:  # inside transaction(): a savepoint keeps this write all or nothing
+                conn.execute("SAVEPOINT write")
+                try:
+                    yield conn
+                except BaseException:
+                    conn.execute("ROLLBACK TO write")
+                    raise
+                finally:
+                    conn.execute("RELEASE write")
                 return
             conn.execute("BEGIN IMMEDIATE")
             try:
@@ -404,10 +411,14 @@ class Store:
 
     @contextmanager
     def _read(self) -> Iterator[sqlite3.Connection]:
-        """A consistent read (one transaction) under the lock."""
+        """A consistent read (one transaction) under the lock; inside :meth:`transaction`
+        it reads the open transaction (its uncommitted writes included)."""
         with self._lock:
             self._check_open()
             conn = self._conn
+            if self._tx_depth:
+                yield conn
+                return
             conn.execute("BEGIN")
             try:
                 yield conn
