@@ -92,21 +92,14 @@ def _robot(name: str | None, mount: str = "lab") -> Any:
 def _robot_joints(name: str | None) -> tuple[str, ...] | None:
     """Joint names of a robot for the joint-count check of input files (None: no check).
 
-    Reads ``robots/<name>/robot.json`` directly (no URDF parsing: importing
-    yourdfpy/trimesh costs seconds); anything unusual goes through
-    :func:`app.robots.get_robot`, which gives the proper error.
+    From ``robots/<name>/robot.json`` (:func:`app.robots.robot_joint_names`, no URDF
+    parsing: importing yourdfpy/trimesh costs seconds).
     """
     if name is None or name.lower() == "none":
         return None
-    folder = Path(os.environ.get("LSDP_ROBOTS_DIR", Path(__file__).resolve().parents[1] / "robots"))
-    try:
-        meta = json.loads((folder / name / "robot.json").read_text(encoding="utf-8"))
-        names = tuple(str(n) for n in meta["joint_names"])
-        if names:
-            return names
-    except (OSError, ValueError, KeyError, TypeError):
-        pass
-    return tuple(_robot(name).joint_names)
+    from app.robots import robot_joint_names
+
+    return robot_joint_names(name)
 
 
 def _read(paths: Sequence[str], rate: float | None, robot: str | None) -> list[Recording]:

@@ -4,17 +4,41 @@ vectorised forward kinematics from yourdfpy, and the table-tennis table scene as
 >>> from app.robots import get_robot
 >>> robot = get_robot("wam7", mount="lab")      # doctest: +SKIP
 >>> robot.fk_path(q)                             # (N, 3) racket-centre path, SL world  # doctest: +SKIP
+
+The URDF side (yourdfpy, trimesh: seconds to import) loads on first use of one
+of its names; :mod:`app.robots.meta` (robot folders, ``robot.json``) is cheap.
 """
 
-from app.robots.registry import (
-    ROBOTS_DIR,
-    Robot,
-    available_robots,
-    get_robot,
-    load_robot,
-    parse_joint_map,
-)
-from app.robots.table import BALL_RADIUS, Table, add_table
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+from app.robots.meta import ROBOTS_DIR, available_robots, robot_joint_names
+
+if TYPE_CHECKING:
+    from app.robots.registry import Robot, get_robot, load_robot, parse_joint_map
+    from app.robots.table import BALL_RADIUS, Table, add_table
+
+_LAZY = {
+    "Robot": "app.robots.registry",
+    "get_robot": "app.robots.registry",
+    "load_robot": "app.robots.registry",
+    "parse_joint_map": "app.robots.registry",
+    "BALL_RADIUS": "app.robots.table",
+    "Table": "app.robots.table",
+    "add_table": "app.robots.table",
+}
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
 
 __all__ = [
     "BALL_RADIUS",
@@ -26,4 +50,5 @@ __all__ = [
     "get_robot",
     "load_robot",
     "parse_joint_map",
+    "robot_joint_names",
 ]

@@ -28,6 +28,7 @@ from lxml import etree
 from numpy.typing import ArrayLike, NDArray
 
 from app.robots.kinematics import FrameChain, compile_chain
+from app.robots.meta import ROBOTS_DIR, available_robots, read_robot_meta
 
 FloatArray = NDArray[np.float64]
 
@@ -39,10 +40,6 @@ __all__ = [
     "load_robot",
     "parse_joint_map",
 ]
-
-#: Where the project's own robots live (``robots/<name>/robot.json``);
-#: override with the environment variable ``LSDP_ROBOTS_DIR``.
-ROBOTS_DIR = Path(os.environ.get("LSDP_ROBOTS_DIR", Path(__file__).resolve().parents[2] / "robots"))
 
 _MOUNT_ALIASES = {"sl": "lab", "hanging": "lab", "lab": "lab", "upright": "upright"}
 
@@ -563,13 +560,6 @@ def _deepest_link(model: yourdfpy.URDF, start: str) -> str:
     return best
 
 
-def available_robots() -> list[str]:
-    """Names of the project's own robots (folders of :data:`ROBOTS_DIR` with a robot.json)."""
-    if not ROBOTS_DIR.is_dir():
-        return []
-    return sorted(p.name for p in ROBOTS_DIR.iterdir() if (p / "robot.json").is_file())
-
-
 def get_robot(name: str = "wam7", mount: str = "lab", *, load_meshes: bool = True) -> Robot:
     """One of the project's own robots.
 
@@ -588,15 +578,8 @@ def get_robot(name: str = "wam7", mount: str = "lab", *, load_meshes: bool = Tru
     Robot
         A new instance each call (each has its own yourdfpy model).
     """
-    folder = ROBOTS_DIR / name
-    meta_path = folder / "robot.json"
-    if not meta_path.is_file():
-        known = ", ".join(available_robots()) or "none"
-        raise ValueError(f"unknown robot {name!r}: no {meta_path}; available robots: {known}")
-    try:
-        meta = json.loads(meta_path.read_text(encoding="utf-8"))
-    except json.JSONDecodeError as err:
-        raise ValueError(f"{meta_path}: not valid JSON ({err})") from None
+    meta_path, meta = read_robot_meta(name)
+    folder = meta_path.parent
     key = _MOUNT_ALIASES.get(mount)
     urdfs = meta.get("urdf", {})
     if key is None or key not in urdfs:
