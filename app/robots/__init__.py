@@ -32,6 +32,8 @@ _LAZY = {
 
 
 def __getattr__(name: str) -> Any:
+    if name in ("registry", "table", "kinematics"):  # the submodules, as before
+        return importlib.import_module(f"{__name__}.{name}")
     module = _LAZY.get(name)
     if module is None:
         raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
