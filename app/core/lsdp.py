@@ -86,8 +86,8 @@ this gives ~26 parameters at mean residual ~0.53.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Callable, Sequence
+from dataclasses import dataclass, replace
+from typing import Any, Callable, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -96,10 +96,10 @@ from threadpoolctl import threadpool_limits
 
 from .basis import rbf_design, rbf_features
 from .enet import ENetResult, elastic_net, newton_active
+from .metrics import table1
+from .primitive import Primitive
+from .ranking import Ranking, regularisation_path
 from .validation import array_provenance, check_joint_names, check_trajectory
-
-if TYPE_CHECKING:
-    from .ranking import Ranking
 
 __all__ = ["LSDP", "CoupledLSDP", "resample_normalised"]
 
@@ -340,8 +340,6 @@ class _Engine:
         m = self.m
         nb = B * k
         mode = self.est.theta_step
-        if mode not in ("varpro", "joint", "fixed"):
-            raise ValueError(f"theta_step must be 'varpro', 'joint' or 'fixed', got {mode!r}")
         joint = mode == "joint"
         fun, warm = _objective(self.t, self.Yb, lambda1, lambda2, B, k, m, mode, st.theta, self.center)
         logS = np.clip(np.log(st.S), *self.logS_bounds)
@@ -350,7 +348,6 @@ class _Engine:
         maxiter = 100 * P
         if self.est.beta_max_iter is not None:
             maxiter = min(maxiter, int(self.est.beta_max_iter))
-        opt = self.est.optimizer.lower()
         f0 = fun(x0)[0]
         # Diagonal (Gauss–Newton) preconditioning: optimise y = D·x with D² the
         # GN Hessian diagonal at the start, so μ (s), log σ² and θ (rad) are on
@@ -364,7 +361,7 @@ class _Engine:
             return fv, g / D
 
         y0 = x0 * D
-        if opt == "l-bfgs-b":
+        if self.est.optimizer.lower() == "l-bfgs-b":
             # bounds only on the log σ² block (scaled like the variables)
             bounds = ([(None, None)] * nb
                       + list(zip(lo * D[nb:2 * nb], hi * D[nb:2 * nb]))
@@ -372,11 +369,9 @@ class _Engine:
             r = minimize(fun_y, y0, jac=True, method="L-BFGS-B", bounds=bounds,
                          options={"maxiter": maxiter, "maxfun": 2 * maxiter,
                                   "ftol": self.est.beta_ftol, "gtol": 1e-12, "maxcor": 20})
-        elif opt == "bfgs":
+        else:  # "bfgs" (checked by _validate_params)
             r = minimize(fun_y, y0, jac=True, method="BFGS",
                          options={"maxiter": maxiter, "gtol": 1e-8})
-        else:
-            raise ValueError(f"optimizer must be 'l-bfgs-b' or 'bfgs', got {self.est.optimizer!r}")
         r.x = r.x / D
         x = r.x if np.isfinite(r.fun) and r.fun <= f0 else x0
         C = x[:nb].reshape(B, k)
@@ -496,6 +491,10 @@ class _BaseLSDP:
             raise ValueError(f"n_init must be >= 1, got {self.n_init!r}")
         if not self.init_width_factor > 0:
             raise ValueError(f"init_width_factor must be > 0, got {self.init_width_factor!r}")
+        if self.theta_step not in ("varpro", "joint", "fixed"):
+            raise ValueError(f"theta_step must be 'varpro', 'joint' or 'fixed', got {self.theta_step!r}")
+        if str(self.optimizer).lower() not in ("l-bfgs-b", "bfgs"):
+            raise ValueError(f"optimizer must be 'l-bfgs-b' or 'bfgs', got {self.optimizer!r}")
 
     def _initial_features(self, t: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Initial centres (k,) [s] and widths σ² (k,) [s²]."""
@@ -521,8 +520,6 @@ class _BaseLSDP:
         """Regularisation-path ranking of the final features (None if disabled or k = 0)."""
         if not self.compute_ranking or X.shape[1] == 0:
             return None
-        from .ranking import regularisation_path
-
         return regularisation_path(X, Xdd, Y, lambda1=lambda1, lambda2=lambda2)
 
     def _check_fitted(self) -> None:
@@ -679,25 +676,23 @@ class LSDP(_BaseLSDP):
         self.lambda1_, self.lambda2_ = lam1, lam2
         psi, pdd = _feat(t, st.C, st.S, center)
         self.ranking_ = self._ranking(*_flatten(psi, pdd), Y, lam1, lam2)
-        cost, res, acc = _cost_of(Y[None] - psi @ st.theta, pdd @ st.theta, st.theta, lam1, lam2)
-        vel = float(np.linalg.norm(rbf_design(t, self.centers_, self.widths_, 1) @ self.theta_))
+        cost, _, _ = _cost_of(Y[None] - psi @ st.theta, pdd @ st.theta, st.theta, lam1, lam2)
         self.fit_seconds_ = time.perf_counter() - t_start
-        from .primitive import Primitive
-
         k = self.n_features_
-        self.primitive_ = Primitive(
+        prim = Primitive(
             method="lsdp", joint_names=names, t_start=float(t[0]), t_end=float(t[-1]),
             lambda1=lam1, lambda2=lam2,
-            centers=np.tile(self.centers_, (n, 1)).reshape(n, k),
-            widths=np.tile(self.widths_, (n, 1)).reshape(n, k),
+            centers=np.tile(self.centers_, (n, 1)), widths=np.tile(self.widths_, (n, 1)),
             theta=self.theta_, intercepts=mean[:, None], coupling="joint",
             ranking=None if self.ranking_ is None else self.ranking_.to_dict(),
-            metrics={"n_parameters": k * n, "n_features": k, "residual_norm": res,
-                     "velocity_norm": vel, "acceleration_norm": acc, "cost": cost,
-                     "n_iterations": len(history), "fit_seconds": self.fit_seconds_},
             demonstrations=[dict(demonstration) if demonstration is not None else array_provenance(N)],
             notes=[] if not self.rescale else ["penalties rescaled during the fit (rescale=True)"],
         )
+        m = table1(prim, t, q)  # the Table-1 norms, as for every other estimator
+        self.primitive_ = replace(prim, metrics={
+            "n_parameters": k * n, "n_features": k, "residual_norm": m["residual_norm"],
+            "velocity_norm": m["velocity_norm"], "acceleration_norm": m["acceleration_norm"],
+            "cost": cost, "n_iterations": len(history), "fit_seconds": self.fit_seconds_})
         return self
 
     def predict(self, t: ArrayLike, derivative: int = 0) -> FloatArray:
@@ -842,34 +837,27 @@ class CoupledLSDP(_BaseLSDP):
         self.lambda1_, self.lambda2_ = lam1, lam2
         psi, pdd = _feat(tg, st.C, st.S, center)
         self.ranking_ = self._ranking(*_flatten(psi, pdd), Yb.reshape(n * N, d), lam1, lam2)
-        R = Yb - psi @ st.theta         # (n, N, d)
-        A = pdd @ st.theta
-        cost, _, _ = _cost_of(R, A, st.theta, lam1, lam2)
-        pd1 = rbf_design(tg, st.C, st.S, 1)
-        res_d = np.sqrt(np.sum(R ** 2, axis=(0, 1)))
-        acc_d = np.sqrt(np.sum(A ** 2, axis=(0, 1)))
-        vel_d = np.sqrt(np.sum((pd1 @ st.theta) ** 2, axis=(0, 1)))
+        cost, _, _ = _cost_of(Yb - psi @ st.theta, pdd @ st.theta, st.theta, lam1, lam2)
         self.fit_seconds_ = time.perf_counter() - t_start
-        from .primitive import Primitive
-
-        self.primitive_ = Primitive(
+        prim = Primitive(
             method="clsdp", joint_names=names, t_start=float(tg[0]), t_end=float(tg[-1]),
             lambda1=lam1, lambda2=lam2, centers=self.centers_, widths=self.widths_,
             theta=self.theta_, intercepts=means, coupling="demo",
             ranking=None if self.ranking_ is None else self.ranking_.to_dict(),
-            metrics={"n_parameters": self.n_features_, "n_features": self.n_features_,
-                     "residual_norm": float(np.mean(res_d)),
-                     "velocity_norm": float(np.mean(vel_d)),
-                     "acceleration_norm": float(np.mean(acc_d)),
-                     "residual_norm_per_demo": res_d.tolist(),
-                     "velocity_norm_per_demo": vel_d.tolist(),
-                     "acceleration_norm_per_demo": acc_d.tolist(),
-                     "cost": cost, "n_iterations": len(history),
-                     "fit_seconds": self.fit_seconds_},
             demonstrations=[dict(p) for p in demonstrations] if demonstrations is not None else
             [array_provenance(L) for L in lengths],
             notes=notes + ([] if not self.rescale else ["penalties rescaled during the fit (rescale=True)"]),
         )
+        # the Table-1 norms per demonstration (on the common grid), as for every other estimator
+        per = [table1(prim, tg, Q[j], demo=j) for j in range(d)]
+        res_d, vel_d, acc_d = ([m[key] for m in per]
+                               for key in ("residual_norm", "velocity_norm", "acceleration_norm"))
+        self.primitive_ = replace(prim, metrics={
+            "n_parameters": self.n_features_, "n_features": self.n_features_,
+            "residual_norm": float(np.mean(res_d)), "velocity_norm": float(np.mean(vel_d)),
+            "acceleration_norm": float(np.mean(acc_d)), "residual_norm_per_demo": res_d,
+            "velocity_norm_per_demo": vel_d, "acceleration_norm_per_demo": acc_d,
+            "cost": cost, "n_iterations": len(history), "fit_seconds": self.fit_seconds_})
         return self
 
     def predict(self, t: ArrayLike, demo: int = 0, derivative: int = 0) -> FloatArray:

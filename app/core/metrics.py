@@ -99,23 +99,28 @@ def parameter_label(primitive: Primitive) -> str:
 # --------------------------------------------------------------------------- trajectory metrics
 
 
-def _times(t: ArrayLike) -> FloatArray:
+def _times(t: ArrayLike, min_samples: int = 3) -> FloatArray:
     tt = np.asarray(t, dtype=np.float64)
-    if tt.ndim != 1 or tt.shape[0] < 3:
-        raise ValueError(f"t: expected a 1-D array of at least 3 times, got shape {tt.shape}")
+    if tt.ndim != 1 or tt.shape[0] < min_samples:
+        raise ValueError(f"t: expected a 1-D array of at least {min_samples} times, got shape {tt.shape}")
     if not np.all(np.isfinite(tt)) or np.any(np.diff(tt) <= 0):
         raise ValueError("t: times must be finite and strictly increasing")
     return tt
 
 
+def _primitive_times(primitive: Primitive, t: ArrayLike) -> FloatArray:
+    """``t`` checked for ``primitive``: N ≥ 3 for a DMP (second-order finite differences), else N ≥ 2."""
+    return _times(t, 3 if primitive.method == "dmp" else 2)
+
+
 def trajectory(primitive: Primitive, t: ArrayLike, demo: int = 0) -> tuple[FloatArray, FloatArray, FloatArray]:
     """``(q̂, q̇, q̈)`` at the sample times ``t`` as the metrics use them, each (N, n).
 
-    ``t`` (N,) [s], strictly increasing, N ≥ 3; ``demo`` selects a cLSDP
-    primitive's demonstration. Units rad, rad/s, rad/s². Analytic for RBF
-    models; finite differences of the rollout for a DMP.
+    ``t`` (N,) [s], strictly increasing, N ≥ 3 for a DMP (N ≥ 2 otherwise);
+    ``demo`` selects a cLSDP primitive's demonstration. Units rad, rad/s,
+    rad/s². Analytic for RBF models; finite differences of the rollout for a DMP.
     """
-    tt = _times(t)
+    tt = _primitive_times(primitive, t)
     qh = primitive.evaluate(tt, 0, demo)
     if primitive.method == "dmp":
         qd = np.gradient(qh, tt, axis=0, edge_order=2)
@@ -138,7 +143,7 @@ def acceleration_norm(primitive: Primitive, t: ArrayLike, demo: int = 0) -> floa
 
 def residual_norm(primitive: Primitive, t: ArrayLike, q: ArrayLike, demo: int = 0) -> float:
     """‖q − q̂‖_F [rad] over the samples ``q (N, n)`` at ``t (N,)``."""
-    tt = _times(t)
+    tt = _primitive_times(primitive, t)
     qq = np.asarray(q, dtype=np.float64)
     if qq.shape != (tt.shape[0], primitive.n_joints):
         raise ValueError(f"q: expected shape ({tt.shape[0]}, {primitive.n_joints}), got {qq.shape}")
@@ -166,9 +171,8 @@ def table1(primitive: Primitive, t: ArrayLike, q: ArrayLike, demo: int = 0) -> d
         ``peak_acceleration`` (n floats), ``derivative_method``
         ("analytic" or "finite differences").
     """
-    tt = _times(t)
     qq = np.asarray(q, dtype=np.float64)
-    qh, qd, qdd = trajectory(primitive, tt, demo)
+    qh, qd, qdd = trajectory(primitive, t, demo)
     if qq.shape != qh.shape:
         raise ValueError(f"q: expected shape {qh.shape}, got {qq.shape}")
     return {
