@@ -107,6 +107,7 @@ class JointPlots:
         self._acc_demo = np.full((self.n, 2), np.nan)
         self._acc_prim = np.full((self.n, 2), np.nan)
         self._ranges = [(-1.0, 1.0)] * (self.n + 1)
+        self._acc = (self._acc_demo[0], self._acc_prim[0])  # what the last plot shows (_acc_series)
         self._time = 0.0
         self._lock = threading.RLock()  # set_curves (GUI thread) vs set_cursor (player)
         self.acc_choice = gui.add_dropdown(
@@ -242,17 +243,20 @@ class JointPlots:
         return with_cursor(self._x, ys, self._time, self._ranges[i])
 
     def _acc_data(self) -> tuple[FloatArray, ...]:
-        return with_cursor(self._x, list(self._acc_series()), self._time, self._ranges[-1])
+        return with_cursor(self._x, list(self._acc), self._time, self._ranges[-1])
 
     def _push(self, *, ranges: bool) -> None:
         with self._lock:
             self._push_locked(ranges=ranges)
 
     def _push_locked(self, *, ranges: bool) -> None:
+        """Send the plots; ``ranges``: the curves or the acceleration choice
+        changed (a cursor move reuses the last ranges and acceleration series)."""
         if ranges:
+            self._acc = self._acc_series()
             self._ranges = [
                 _range(self._demo[i], self._prim[i], self._basis[i]) for i in range(self.n)
-            ] + [_range(*self._acc_series())]
+            ] + [_range(*self._acc)]
             for i, plot in enumerate(self.joint_plots):
                 plot.scales = {"x": {"time": False}, "y": {"range": self._ranges[i]}}
             self.acc_plot.scales = {"x": {"time": False}, "y": {"range": self._ranges[-1]}}

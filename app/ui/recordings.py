@@ -97,7 +97,7 @@ def parse_upload(name: str, content: bytes, robot: Any, *, limit_bytes: int) -> 
         # What the reader assumed (rate, resampling) is in rec.notes and
         # shown to the user; do not also print it as a Python warning.
         with warnings.catch_warnings():
-            warnings.simplefilter("ignore", getattr(formats, "RecordingWarning", UserWarning))
+            warnings.simplefilter("ignore", formats.RecordingWarning)
             rec = formats.read_bytes(label, bytes(content), n_joints=robot.n_joints)
     except ValueError as err:
         raise UploadError(str(err)) from None
@@ -191,20 +191,6 @@ def demo_label(k: int, name: str, start_s: float, stop_s: float, demo_id: int) -
     """
     shown = "" if re.fullmatch(r".* #\d+", name) else f"{name} · "
     return f"#{k + 1} · {shown}{start_s:.2f}–{stop_s:.2f} s (id {demo_id})"
-
-
-def joint_speed(rec: Any) -> FloatArray:
-    """Joint-space speed ‖q̇‖ (N,) of a recording, from :mod:`app.data.segment`."""
-    from app.data import segment
-
-    fn = getattr(segment, "joint_speed", None)
-    if fn is not None:
-        try:
-            return np.asarray(fn(rec), dtype=np.float64)
-        except TypeError:
-            return np.asarray(fn(rec.t, rec.q), dtype=np.float64)
-    dq = np.gradient(rec.q, rec.t, axis=0)  # display-only fallback
-    return np.sqrt(np.sum(dq * dq, axis=1))
 
 
 def segment_windows(rec: Any, d: int, window: float) -> list[tuple[int, int]]:
@@ -355,12 +341,16 @@ class RecordingsPanel:
         return self.train_set.value == TRAIN_REC
 
     # --- lists --------------------------------------------------------------
-    def refresh(self) -> None:
+    def refresh(self, recs: list[Any] | None = None) -> None:
         """Re-read recordings and demonstrations from the store and show the
-        dashboard's selection (never fires selection changes itself)."""
+        dashboard's selection (never fires selection changes itself).
+
+        ``recs``: ``store.list_recordings()`` when the caller has just read it.
+        """
         store = self.dash.store
         with self._lock:
-            recs = store.list_recordings()
+            if recs is None:
+                recs = store.list_recordings()
             labels: dict[str, int] = {}
             for r in recs:
                 labels[f"{r.id}: {r.name} ({r.duration:.1f} s, {r.n_demonstrations} demos)"] = r.id
@@ -559,6 +549,8 @@ class RecordingsPanel:
         """Plot the joint speed of a recording with ``windows`` shaded."""
         if rec_id is None:
             return
+        from app.data.segment import joint_speed
+
         rec = self.dash.get_recording(rec_id)
         speed = joint_speed(rec)
         t = rec.t - rec.t[0]

@@ -161,7 +161,7 @@ class RobotScene:
         scene.add_light_directional("/lights/key", intensity=1.6, position=(2.0, -2.0, 4.0))
         scene.add_light_directional("/lights/fill", intensity=0.6, position=(-2.0, 2.0, 3.0))
         self.table_handles: list[Any] = []
-        self.floor_z = None
+        self.floor_z: float | None = None
         if table:
             self._add_table()
         self.body = _Body(server, robot, "/robot", None, own_model=False)
@@ -198,14 +198,11 @@ class RobotScene:
     def _add_table(self) -> None:
         """The lab's table-tennis table (only for the project's own robots,
         whose world frame it is placed in)."""
-        self.floor_z: float | None = None
         mount = getattr(self.robot, "mount", None)
         if mount is None:
             return
-        try:
-            from app.robots.table import Table, add_table
-        except ModuleNotFoundError:
-            return
+        from app.robots.table import Table, add_table
+
         table = Table.for_mount(mount)
         self.floor_z = float(table.floor_z)
         self.table_handles = add_table(self.server.scene, table, "/table")

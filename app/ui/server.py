@@ -109,8 +109,7 @@ def ensure_builtin_session(store: Store, robot: Robot | None = None) -> int | No
     if robot is not None and robot.n_joints != rec.n_joints:
         return None
     rec_id = store.add_recording(rec, name=BUILTIN_NAME)
-    d = len(getattr(synthetic, "SESSION_MOVES", ())) or 5
-    demos = segment.segment(rec, d, duration=1.0)
+    demos = segment.segment(rec, len(synthetic.SESSION_MOVES), duration=1.0)
     store.add_demonstrations(rec_id, [(int(x.start), int(x.stop)) for x in demos])
     return rec_id
 
@@ -258,21 +257,25 @@ class Dashboard:
         with self.lock:
             return self._demo_id
 
-    def selected_demo_ids(self) -> list[int]:
+    def selected_demo_ids(self, whole_recording: bool | None = None) -> list[int]:
         """Demonstrations to train on: the playing one first, then the rest.
 
-        With "Train on: all demonstrations of this recording" these are the
-        playing demonstration followed by the recording's other
-        demonstrations (ascending ids); otherwise only the playing one. So
-        ``ids[:1]`` is always what the robot plays. Empty when the selection
-        has no demonstration.
+        With "Train on: all demonstrations of this recording" (or
+        ``whole_recording=True``) these are the playing demonstration
+        followed by the recording's other demonstrations (ascending ids);
+        otherwise only the playing one. So, while a demonstration plays,
+        ``ids[:1]`` is what the robot plays. Empty when no recording is
+        selected; while the whole recording plays there is no playing one
+        (empty, or all of the recording's demonstrations).
         """
         with self.lock:
             rec_id, demo_id = self._rec_id, self._demo_id
         if rec_id is None:
             return []
         first = [] if demo_id is None else [demo_id]
-        if self.recordings.train_on_recording():
+        if whole_recording is None:
+            whole_recording = self.recordings.train_on_recording()
+        if whole_recording:
             rest = sorted(d.id for d in self.store.list_demonstrations(rec_id) if d.id != demo_id)
             return first + rest
         return first
@@ -430,9 +433,9 @@ class Dashboard:
             self.select(rec_id, demo_id, first_demo=demo_id is None)
             return
         with self.lock:
-            if stale or (self._pinned is None and self._find_run() != self._shown_run):
+            if stale or (self._pinned is None and self.latest_run() != self._shown_run):
                 self._rebuild_clip(rewind=False)
-        self.recordings.refresh()
+        self.recordings.refresh(recs)
 
     def poll_store(self) -> None:
         """Refresh when the store changed (another tab, process or worker)."""
@@ -452,17 +455,18 @@ class Dashboard:
             except Exception:
                 traceback.print_exc()
 
-    # ------------------------------------------------------------ clip building
-    def _find_run(self) -> int | None:
-        """Latest finished run trained on the playing demonstration."""
-        demo_id = self._demo_id
+    def latest_run(self, demo_id: int | None = None) -> int | None:
+        """Newest finished run with a primitive trained on ``demo_id`` (default:
+        the playing demonstration); None when there is none."""
+        if demo_id is None:
+            with self.lock:
+                demo_id = self._demo_id
         if demo_id is None:
             return None
-        runs = [
-            r for r in self.store.list_runs()
-            if r.status == "done" and demo_id in r.demo_ids and r.primitive_id is not None
-        ]
-        return max(runs, key=lambda r: r.id).id if runs else None
+        ids = [r.id for r in self.store.list_runs("done") if demo_id in r.demo_ids and r.primitive_id is not None]
+        return max(ids) if ids else None
+
+    # ------------------------------------------------------------ clip building
 
     def _demo_column(self, primitive: Any, run_id: int | None, demo: Any) -> int:
         """Which demonstration column of a (cLSDP) primitive is the one playing."""
@@ -538,7 +542,7 @@ class Dashboard:
         if self._pinned is not None:
             prim, run_id = self._pinned
         elif demo is not None:
-            run_id = self._find_run()
+            run_id = self.latest_run()
             if run_id is not None:
                 try:
                     prim = self.store.primitive_for_run(run_id)
@@ -699,23 +703,17 @@ def make_robot(urdf: Path | None, joint_map: str | None, mount: str = "lab") -> 
     return get_robot("wam7", mount=mount)
 
 
-def make_jobs(store_path: Path, n_workers: int = 1) -> Any:
-    """The JobManager, or None while app.jobs has none."""
-    try:
-        from app.jobs import JobManager  # type: ignore[attr-defined]
-    except ImportError:
-        return None
+def make_jobs(store_path: Path, n_workers: int = 1) -> JobManager:
+    """The JobManager (training worker processes) on the store at ``store_path``."""
+    from app.jobs import JobManager
+
     return JobManager(store_path, n_workers=n_workers)
 
 
 def attach_part2(dashboard: Dashboard) -> None:
-    """Add the training/ranking/safety panels (app.ui.training) when present."""
-    try:
-        from app.ui import training
-    except ModuleNotFoundError as err:
-        if err.name not in ("app.ui.training",):
-            raise
-        return
+    """Add the training/ranking/safety panels (:func:`app.ui.training.attach`)."""
+    from app.ui import training
+
     training.attach(dashboard)
 
 
@@ -736,12 +734,8 @@ def train_builtin(dashboard: Dashboard) -> int | None:
 def main(argv: Sequence[str] | None = None) -> int:
     """``lsdp serve``: run the dashboard until Ctrl-C. Returns the exit code."""
     args = build_parser().parse_args(list(argv) if argv is not None else None)
-    from app.store import Store
+    from app.store import Store, default_store_path
 
-    try:
-        from app.store import default_store_path  # type: ignore[attr-defined]
-    except ImportError:
-        from app.store.store import default_store_path
     if args.host not in ("127.0.0.1", "localhost", "::1"):
         print(
             f"warning: binding {args.host}: the dashboard (and uploads into your session store) "

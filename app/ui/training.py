@@ -48,6 +48,8 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Callable
 
+from app.store import TERMINAL_STATUSES
+
 if TYPE_CHECKING:  # pragma: no cover
     import viser
 
@@ -109,8 +111,6 @@ TABLE_ROWS = 30
 
 #: While a run trains, the runs table (its "running n %") is refreshed at most this often (s).
 TABLE_REFRESH_S = 1.0
-
-_FINAL = ("done", "failed", "cancelled")
 
 
 def format_lambda(value: float) -> str:
@@ -359,23 +359,13 @@ class TrainingPanel:
         """Demonstrations a run of ``method`` uses.
 
         LSDP, DMP, RidgeRBF: the playing demonstration (``selected_demo_ids()[0]``).
-        cLSDP: the selected set; when only one demonstration is selected, all
-        demonstrations of the selected recording (the playing one first).
+        cLSDP: all demonstrations of the selected recording, the playing one
+        first (what "Train on: all demonstrations" selects; with only the
+        playing one selected, cLSDP takes them all anyway).
         """
-        ids = [int(i) for i in self.dashboard.selected_demo_ids()]
-        if method != "clsdp":
-            return ids[:1]
-        if len(ids) > 1:
-            return ids
-        # one demonstration selected: cLSDP takes the whole recording's set
-        rec_id = self.dashboard.selected_recording_id()
-        if rec_id is None:
-            return ids
-        try:
-            rest = sorted(int(d.id) for d in self.store.list_demonstrations(rec_id) if int(d.id) not in ids)
-        except Exception:
-            rest = []
-        return ids + rest
+        if method == "clsdp":
+            return self.dashboard.selected_demo_ids(whole_recording=True)
+        return self.dashboard.selected_demo_ids()[:1]
 
     def _update_data_line(self, *_: Any) -> None:
         try:
@@ -444,7 +434,7 @@ class TrainingPanel:
             self.submitted.append(run_id)
             self.follow_run = run_id
             self.timeline[run_id] = {"submitted": t0}
-            if self.active_run is None or self._status.get(self.active_run) in _FINAL:
+            if self.active_run is None or self._status.get(self.active_run) in TERMINAL_STATUSES:
                 self.active_run = run_id
         # GUI first: the worker's events (even an immediate "failed") come after
         self.cancel_button.disabled = False
@@ -463,7 +453,7 @@ class TrainingPanel:
         """Cancel ``run_id`` (default: the running one, else the newest queued). Returns it."""
         with self._lock:
             if run_id is None:
-                live = [r for r in self.submitted if self._status.get(r) not in _FINAL]
+                live = [r for r in self.submitted if self._status.get(r) not in TERMINAL_STATUSES]
                 running = [r for r in live if self._status.get(r) == "running"]
                 run_id = running[-1] if running else (live[-1] if live else None)
         if run_id is None:
@@ -505,7 +495,7 @@ class TrainingPanel:
         s = self.settings()
         with self._lock:
             prev = self.refit_run
-        if prev is not None and self._status.get(prev) not in _FINAL:
+        if prev is not None and self._status.get(prev) not in TERMINAL_STATUSES:
             try:
                 self.jobs.cancel(prev)
             except Exception:  # already finished
@@ -524,12 +514,11 @@ class TrainingPanel:
             return None
         ids = self.demo_ids_for(s.method)
         try:
-            runs = self.store.list_runs()
+            runs = self.store.list_runs("done")
         except Exception:
             return None
-        for r in sorted(runs, key=lambda r: -int(r.id)):
-            if (r.status == "done" and r.method == s.method and list(r.demo_ids) == ids
-                    and getattr(r, "primitive_id", 1) is not None):
+        for r in reversed(runs):  # newest first
+            if r.method == s.method and list(r.demo_ids) == ids and r.primitive_id is not None:
                 return int(r.id)
         return None
 
@@ -593,12 +582,9 @@ class TrainingPanel:
         run_id = None
         if playing:
             try:
-                runs = [r for r in self.store.list_runs()
-                        if r.status == "done" and playing[0] in r.demo_ids and r.primitive_id is not None]
+                run_id = self.dashboard.latest_run(playing[0])
             except Exception:
-                runs = []
-            if runs:
-                run_id = int(max(runs, key=lambda r: r.id).id)
+                run_id = None
         primitive = self.store.primitive_for_run(run_id) if run_id is not None else None
         with self._lock:
             self.shown_run = run_id if primitive is not None else None
@@ -625,7 +611,7 @@ class TrainingPanel:
             elif kind == "started":
                 self._status[run_id] = "running"
                 self.active_run = run_id
-            elif kind in _FINAL:
+            elif kind in TERMINAL_STATUSES:
                 self._status[run_id] = kind
                 self.timeline.setdefault(run_id, {})["done_event"] = time.monotonic()
             active = self.active_run
@@ -636,7 +622,7 @@ class TrainingPanel:
         if kind == "started" or (kind == "progress" and time.monotonic() - self._table_stamp > TABLE_REFRESH_S):
             self._table_stamp = time.monotonic()
             self._submit_result_work(self.refresh_runs)
-        elif kind in _FINAL:
+        elif kind in TERMINAL_STATUSES:
             self._submit_result_work(lambda: self._on_final(run_id, kind, event))
 
     def _live_text(self, run_id: int, event: dict[str, Any]) -> str:
@@ -671,7 +657,7 @@ class TrainingPanel:
         with self._lock:
             is_active = run_id == self.active_run
             follow = run_id == self.follow_run
-            live = [r for r in self.submitted if self._status.get(r) not in _FINAL]
+            live = [r for r in self.submitted if self._status.get(r) not in TERMINAL_STATUSES]
             if is_active and live:
                 self.active_run = live[0]
         primitive = None
@@ -692,7 +678,7 @@ class TrainingPanel:
             if is_active:
                 self._show_progress(run_id, 0.0, f"run #{run_id} cancelled")
         with self._lock:
-            any_live = any(self._status.get(r) not in _FINAL for r in self.submitted)
+            any_live = any(self._status.get(r) not in TERMINAL_STATUSES for r in self.submitted)
         self.cancel_button.disabled = not any_live
         self.refresh_runs()
         if primitive is not None and (follow or self.follow_run is None):
@@ -773,14 +759,12 @@ class TrainingPanel:
     def _restore_last_run(self) -> None:
         """After a restart: remember the newest finished run as the warm-start source."""
         try:
-            runs = self.store.list_runs()
+            done = self.store.list_runs("done")
         except Exception:
             return
-        done = [r for r in runs if r.status == "done"]
         if done:
-            newest = max(done, key=lambda r: r.id)
             with self._lock:
-                self.last_done_run = int(newest.id)
+                self.last_done_run = int(done[-1].id)  # oldest first
 
     # ================================================================== runs table
     def _row_metrics(self, run: Any) -> tuple[Any, Any, Any]:
@@ -812,7 +796,7 @@ class TrainingPanel:
         rows = []
         for r in runs:
             n_par, acc, res = self._row_metrics(r)
-            secs = _run_seconds(r) if r.status in _FINAL else None
+            secs = _run_seconds(r) if r.status in TERMINAL_STATUSES else None
             status = str(r.status)
             if status == "running":
                 try:
@@ -854,7 +838,7 @@ class TrainingPanel:
         with self._lock:
             for r in runs:
                 # the store is the truth for runs this panel has no newer word on
-                if self._status.get(int(r.id)) not in _FINAL:
+                if self._status.get(int(r.id)) not in TERMINAL_STATUSES:
                     self._status[int(r.id)] = str(r.status)
         self.runs_html.content = self.runs_table_html(runs[:TABLE_ROWS])
         done = [r for r in runs if r.status == "done"]
