@@ -74,11 +74,9 @@ def test_train_rank_and_download_in_browser(tmp_path: Path) -> None:
         open_tab(page, "Ranking")
         rk = panel.ranking
         assert rk.run_id == run_id and rk.rows
-        plot = by_uuid(page, rk.plot)
         canvas = page.locator(".uplot canvas")
         assert wait_for(lambda: canvas.count() > 0 and any(canvas.nth(i).is_visible() for i in range(canvas.count())), 10)
         page.get_by_text("Elastic Net path").first.wait_for(timeout=10_000)
-        del plot
         top = rk.rows[0]["feature"]
         label = next(o for o in rk.feature.options if f"feature {top} " in o)
         row(page, "Feature").locator("input").first.click()
@@ -106,7 +104,7 @@ def test_train_rank_and_download_in_browser(tmp_path: Path) -> None:
         upload_input(page, panel.safety.upload_button).set_input_files(str(model))
         assert wait_for(lambda: len(ds.store.list_runs()) == n_runs + 1, 20)
         up = max(r.id for r in ds.store.list_runs())
-        # the run row is written just before its primitive: wait for both
+        # the run, its primitive and "done" are stored in one transaction (store_uploaded)
         assert wait_for(lambda: ds.store.primitive_for_run(up) is not None, 10)
         assert ds.store.primitive_for_run(up) == bad
         assert wait_for(lambda: panel.safety.run_id == up, 10)

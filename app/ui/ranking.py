@@ -123,7 +123,7 @@ def ranked_rows(primitive: Primitive) -> list[dict[str, Any]]:
     return rows
 
 
-def _path_from_arrays(lambdas: Any, coefs: Any, primitive: Primitive | None, source: str) -> PathData | None:
+def _path_from_arrays(lambdas: Any, coefs: Any, source: str) -> PathData | None:
     """Build :class:`PathData` from λ1 values (P,) and coefficients (P, k[, m])."""
     lam = np.asarray(lambdas, dtype=float).ravel()
     c = np.asarray(coefs, dtype=float)
@@ -209,18 +209,12 @@ def _path_from_ranking(ranking: dict) -> PathData | None:
                         description=f"Elastic Net path ({what})", reverse=False)
     lam = ranking.get("lambda1_grid")
     if lam is not None:
-        return _path_from_arrays(lam, curves.T, None, what)
+        return _path_from_arrays(lam, curves.T, what)
     return None
 
 
-def path_data(primitive: Primitive, demos: list[tuple[np.ndarray, np.ndarray]] | None = None) -> PathData | None:
+def path_data(primitive: Primitive) -> PathData | None:
     """The path to draw for ``primitive``; None when it has no features (DMP).
-
-    Parameters
-    ----------
-    primitive : Primitive
-    demos : unused
-        Kept for callers that pass the run's demonstrations.
 
     Notes
     -----
@@ -229,7 +223,6 @@ def path_data(primitive: Primitive, demos: list[tuple[np.ndarray, np.ndarray]] |
     without one (older files, other tools) get a schematic path drawn from
     the entry λ1's alone, and the title says so.
     """
-    del demos
     if primitive.method == "dmp" or primitive.n_features == 0:
         return None
     ranking = primitive.ranking or {}

@@ -156,19 +156,21 @@ class ExportNeedsConfirmation(Exception):
         self.report = report
 
 
-def _robot_limits(robot: Any, n: int) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """Return ``{quantity: (lower (n,), upper (n,))}`` from a :class:`Robot`."""
-    lower = np.asarray(robot.lower, dtype=float)
-    upper = np.asarray(robot.upper, dtype=float)
-    vel = np.abs(np.asarray(robot.velocity_limits, dtype=float))
-    acc = np.abs(np.asarray(robot.acceleration_limits, dtype=float))
-    for name, arr in (("lower", lower), ("upper", upper), ("velocity", vel), ("acceleration", acc)):
+def _robot_limits(robot: Any, n: int) -> dict[str, np.ndarray]:
+    """The :func:`~app.core.metrics.check_limits` limit keywords (each (n,)) of a :class:`Robot`."""
+    limits = {
+        "lower": np.asarray(robot.lower, dtype=float),
+        "upper": np.asarray(robot.upper, dtype=float),
+        "vel_limits": np.abs(np.asarray(robot.velocity_limits, dtype=float)),
+        "acc_limits": np.abs(np.asarray(robot.acceleration_limits, dtype=float)),
+    }
+    for what, arr in zip(("lower", "upper", "velocity", "acceleration"), limits.values()):
         if arr.shape != (n,):
             raise ValueError(
-                f"robot {getattr(robot, 'name', '?')}: {name} limits have shape {arr.shape}, "
+                f"robot {getattr(robot, 'name', '?')}: {what} limits have shape {arr.shape}, "
                 f"the primitive has {n} joints"
             )
-    return {"position": (lower, upper), "velocity": (-vel, vel), "acceleration": (-acc, acc)}
+    return limits
 
 
 def _grid(primitive: Primitive) -> np.ndarray:
@@ -214,12 +216,7 @@ def check_primitive(primitive: Primitive, robot: Any) -> SafetyReport:
     n_demos = int(primitive.n_demos) if primitive.coupling == "demo" else 1
     out: list[LimitViolation] = []
     for demo in range(n_demos):
-        rep = check_limits(
-            primitive, t,
-            lower=lim["position"][0], upper=lim["position"][1],
-            vel_limits=lim["velocity"][1], acc_limits=lim["acceleration"][1],
-            joint_names=names, demo=demo,
-        )
+        rep = check_limits(primitive, t, **lim, joint_names=names, demo=demo)
         for v in rep.violations:
             out.append(LimitViolation(
                 joint=str(v.joint), quantity=str(v.quantity), value=float(v.value),
