@@ -203,7 +203,7 @@ def compare(
         seconds = time.perf_counter() - start
         prim = model.primitive_
         targets = data
-        if getattr(model, "resampled_", False):
+        if model.resampled_:
             # demonstrations of different lengths were fitted on one grid in normalised time:
             # measure each against its own data resampled the same way
             grid = np.asarray(model.t_, dtype=np.float64)

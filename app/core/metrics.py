@@ -212,8 +212,10 @@ class FrontierCurve:
     velocity: FloatArray
 
 
-def _spline_norms(t: FloatArray, q: FloatArray, lam: float) -> tuple[float, float, float]:
-    spl = make_smoothing_spline(t, q, lam=lam)
+def _spline_norms(t: FloatArray, q: FloatArray, lam: float, spl: Any = None) -> tuple[float, float, float]:
+    """(residual, acceleration, velocity) norms of the smoothing spline at ``lam`` (``spl`` if already fitted)."""
+    if spl is None:
+        spl = make_smoothing_spline(t, q, lam=lam)
     res = float(np.linalg.norm(q - spl(t)))
     vel = float(np.linalg.norm(spl(t, 1)))
     acc = float(np.linalg.norm(spl(t, 2)))
@@ -311,8 +313,11 @@ def smoothing_spline_at(t: ArrayLike, q: ArrayLike, residual: float) -> dict[str
     span = float(tt[-1] - tt[0])
     x_min, x_max = math.log(1e-16 * span**3), math.log(1e8 * span**3)
 
+    fitted: dict[float, Any] = {}  # the last spline fitted (log λ -> spline): the answer is not fitted twice
+
     def gap(x: float) -> float:  # log residual mismatch, nearly linear in log λ
-        spl = make_smoothing_spline(tt, qq, lam=math.exp(x))
+        fitted.clear()
+        spl = fitted[x] = make_smoothing_spline(tt, qq, lam=math.exp(x))
         return math.log(max(float(np.linalg.norm(qq - spl(tt))), 1e-300)) - math.log(max(r, 1e-300))
 
     x = min(max(math.log(2e-6 * tt.shape[0] * span**3), x_min), x_max)
@@ -329,7 +334,7 @@ def smoothing_spline_at(t: ArrayLike, q: ArrayLike, residual: float) -> dict[str
     else:
         x_best = _illinois(gap, x, fx, x_next, f_next, ftol=1e-9)
     lam = math.exp(x_best)
-    res, acc, vel = _spline_norms(tt, qq, lam)
+    res, acc, vel = _spline_norms(tt, qq, lam, fitted.get(x_best))
     return {"lam": lam, "residual_norm": res, "acceleration_norm": acc, "velocity_norm": vel}
 
 

@@ -12,30 +12,13 @@ import numpy as np
 import pytest
 
 from app.core.lsdp import LSDP, CoupledLSDP, _stack
+from app.core.metrics import frontier
 from app.core.ranking import regularisation_path
-
-try:  # core-rest's frontier (cubic smoothing spline, one common λ for all joints)
-    from app.core.metrics import frontier as _frontier
-except ImportError:  # pragma: no cover - fall back to a local sweep
-    _frontier = None
 
 
 def frontier_at(t: np.ndarray, q: np.ndarray, residual: float) -> float:
-    """Least acceleration norm of any trajectory within ``residual`` of q."""
-    if _frontier is not None:
-        return float(_frontier(t, q, residual))
-    from scipy.interpolate import make_smoothing_spline
-
-    pts = []
-    for lam in np.logspace(-9, -2, 60):
-        qh = np.empty_like(q)
-        qdd = np.empty_like(q)
-        for j in range(q.shape[1]):
-            s = make_smoothing_spline(t, q[:, j], lam=lam)
-            qh[:, j], qdd[:, j] = s(t), s(t, 2)
-        pts.append((np.linalg.norm(q - qh), np.linalg.norm(qdd)))
-    p = np.array(pts)
-    return float(np.exp(np.interp(np.log(residual), np.log(p[:, 0]), np.log(p[:, 1]))))
+    """Least acceleration norm of any trajectory within ``residual`` of q (:func:`app.core.metrics.frontier`)."""
+    return float(frontier(t, q, residual))
 
 
 def _timed(fn):
@@ -59,7 +42,7 @@ def test_lsdp_per_serve(serves) -> None:
         warm1, s_w1 = _timed(lambda: LSDP(lambda1=model.lambda1 * 2).fit(t, q, warm_start_from=model))
         warm2, s_w2 = _timed(lambda: LSDP(lambda2=model.lambda2 * 1.5).fit(t, q, warm_start_from=model))
         X, Xdd = _stack(t, model.state_)
-        _, s_rank = _timed(lambda: regularisation_path(X, Xdd, q - q.mean(0) - 0, lambda1=model.lambda1,
+        _, s_rank = _timed(lambda: regularisation_path(X, Xdd, q - q.mean(0), lambda1=model.lambda1,
                                                       lambda2=model.lambda2))
         rows.append(dict(serve=14 + i, sec=sec, k=model.n_features_, res=m["residual_norm"],
                          vel=m["velocity_norm"], acc=m["acceleration_norm"], front=front,
