@@ -655,60 +655,53 @@ class RecordingsPanel:
         self.dash.refresh()
         self.show_speed(self.dash.selected_recording_id())
 
-    def _confirm(self, client: Any, title: str, text_md: str, on_yes: Any) -> None:
-        """A modal asking ``client`` to confirm; ``on_yes()`` runs on Delete."""
+    def _confirm_delete(self, client: Any, title: str, text_md: str, delete: Any, what: str) -> None:
+        """A modal asking ``client`` to confirm; Delete runs ``delete()`` and
+        tells everyone ``what`` was deleted."""
         with client.gui.add_modal(title) as modal:
             client.gui.add_markdown(text_md)
             yes = client.gui.add_button("Delete", color="red")
             no = client.gui.add_button("Cancel")
 
+        def _delete() -> None:
+            delete()
+            self.dash.notify("Deleted", what, client=None)
+
         def _yes(_e: Any) -> None:
             modal.close()
-            self._safe(on_yes, client)
+            self._safe(_delete, client)
 
         yes.on_click(_yes)
         no.on_click(lambda _e: modal.close())
 
     def _on_delete(self, event: Any) -> None:
         rec_id = self.dash.selected_recording_id()
-        client = event.client
-        if rec_id is None or client is None:
+        if rec_id is None or event.client is None:
             return
         info = next((r for r in self.dash.store.list_recordings() if r.id == rec_id), None)
         if info is None:
             return
-
-        def _delete() -> None:
-            self.delete(rec_id)
-            self.dash.notify("Deleted", f"recording {info.name}", client=None)
-
-        self._confirm(
-            client, "Delete recording?",
+        self._confirm_delete(
+            event.client, "Delete recording?",
             f"Delete **{escape_md(info.name)}** and its {info.n_demonstrations} "
             "demonstration(s) from the session store? This cannot be undone.",
-            _delete,
+            lambda: self.delete(rec_id), f"recording {info.name}",
         )
 
     def _on_delete_demo(self, event: Any) -> None:
         demo_id = self.dash.current_demo_id()
-        client = event.client
-        if demo_id is None or client is None:
+        if demo_id is None or event.client is None:
             return
         rec_id = self.dash.selected_recording_id()
         demo = next((d for d in self.dash.store.list_demonstrations(rec_id) if d.id == demo_id), None)
         if demo is None:
             return
-
-        def _delete() -> None:
-            self.delete_demo(demo_id)
-            self.dash.notify("Deleted", f"demonstration {demo.name}", client=None)
-
-        self._confirm(
-            client, "Delete demonstration?",
+        self._confirm_delete(
+            event.client, "Delete demonstration?",
             f"Delete demonstration **{escape_md(demo.name)}** ({demo.duration:.2f} s) from the "
             "session store? Its recording stays; runs trained on it keep their results. "
             "This cannot be undone.",
-            _delete,
+            lambda: self.delete_demo(demo_id), f"demonstration {demo.name}",
         )
 
 
