@@ -14,8 +14,16 @@ import threading
 import time
 import traceback
 from collections.abc import Callable
+from typing import Any
 
-SPEEDS: tuple[float, ...] = (0.25, 0.5, 1.0, 1.5, 2.0)
+def _locked(name: str, doc: str) -> property:
+    """A read-only property returning ``self.<name>`` under ``self._lock``."""
+
+    def get(self: Player) -> Any:
+        with self._lock:
+            return getattr(self, name)
+
+    return property(get, doc=doc)
 
 
 class Player:
@@ -68,27 +76,11 @@ class Player:
         self.frames = 0
 
     # --- state -------------------------------------------------------------
-    @property
-    def time(self) -> float:
-        """Current playback time in seconds."""
-        with self._lock:
-            return self._time
-
-    @property
-    def duration(self) -> float:
-        """Length of the clip being played in seconds."""
-        with self._lock:
-            return self._duration
-
-    @property
-    def playing(self) -> bool:
-        with self._lock:
-            return self._playing
-
-    @property
-    def speed(self) -> float:
-        with self._lock:
-            return self._speed
+    time = _locked("_time", "Current playback time in seconds.")
+    duration = _locked("_duration", "Length of the clip being played in seconds.")
+    playing = _locked("_playing", "True while the clock runs.")
+    speed = _locked("_speed", "Playback speed factor, 0.25..2.")
+    loop = _locked("_loop", "Start again at the end.")
 
     @speed.setter
     def speed(self, value: float) -> None:
@@ -97,11 +89,6 @@ class Player:
             raise ValueError(f"speed must be within 0.25..2, got {value}")
         with self._lock:
             self._speed = value
-
-    @property
-    def loop(self) -> bool:
-        with self._lock:
-            return self._loop
 
     @loop.setter
     def loop(self, value: bool) -> None:
