@@ -163,16 +163,16 @@ def _num(x: Any, fmt: str = ".3g") -> str:
 
 
 def _run_seconds(run: Any) -> float | None:
-    """Fit time of a run from its timings (s), or None."""
-    timings = getattr(run, "timings", None) or {}
-    for key in ("fit", "fit_seconds", "total", "seconds", "wall", "elapsed"):
-        v = timings.get(key)
+    """Fit time of a run (s): its timings' ``fit`` (else ``total``, both
+    written by the JobManager), else finished - started, else the last
+    history entry's ``seconds``; None when none is known."""
+    for key in ("fit", "total"):
+        v = run.timings.get(key)
         if isinstance(v, (int, float)) and math.isfinite(v):
             return float(v)
-    started, finished = getattr(run, "started", None), getattr(run, "finished", None)
-    if isinstance(started, (int, float)) and isinstance(finished, (int, float)):
-        return float(finished - started)
-    hist = getattr(run, "history", None) or []
+    if run.started is not None and run.finished is not None:
+        return float(run.finished - run.started)
+    hist = run.history
     if hist and isinstance(hist[-1], dict) and isinstance(hist[-1].get("seconds"), (int, float)):
         return float(hist[-1]["seconds"])
     return None
