@@ -247,3 +247,6 @@ def test_random_state_makes_jittered_start_reproducible() -> None:
     b = LSDP(lambda1=0.05, lambda2=1e-8, init_jitter=0.3, random_state=7).fit(t, q)
     np.testing.assert_array_equal(a.centers_, b.centers_)
     np.testing.assert_array_equal(a.theta_, b.theta_)
+    # ... and the seed is used at all: another seed starts (and ends) elsewhere
+    c = LSDP(lambda1=0.05, lambda2=1e-8, init_jitter=0.3, random_state=8).fit(t, q)
+    assert a.centers_.shape != c.centers_.shape or not np.array_equal(a.centers_, c.centers_)
