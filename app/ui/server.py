@@ -467,7 +467,6 @@ class Dashboard:
         return max(ids) if ids else None
 
     # ------------------------------------------------------------ clip building
-
     def _demo_column(self, primitive: Any, run_id: int | None, demo: Any) -> int:
         """Which demonstration column of a (cLSDP) primitive is the one playing."""
         if getattr(primitive, "coupling", "joint") != "demo" or primitive.n_demos <= 1:

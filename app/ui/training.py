@@ -764,7 +764,7 @@ class TrainingPanel:
             return
         if done:
             with self._lock:
-                self.last_done_run = int(done[-1].id)  # oldest first
+                self.last_done_run = int(done[-1].id)  # the newest: list_runs is oldest first
 
     # ================================================================== runs table
     def _row_metrics(self, run: Any) -> tuple[Any, Any, Any]:
