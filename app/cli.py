@@ -541,14 +541,9 @@ def cmd_export(args: argparse.Namespace) -> int:
     if robot is None:
         raise UserError("--robot none: export needs a robot to check against")
     robot.check_joint_count(prim.n_joints, str(path))
-    try:
-        cols = np.array([robot.joint_index(n) for n in prim.joint_names], dtype=np.intp)
-    except ValueError:
+    names, limits, by_name = robot.limits_for(prim.joint_names, str(path))
+    if not by_name:
         _warn(f"{path}: joint names {list(prim.joint_names)} are not {robot.name}'s; assuming the robot's order")
-        cols = np.arange(robot.n_joints)
-    names = tuple(robot.joint_names[c] for c in cols)
-    limits = dict(lower=robot.lower[cols], upper=robot.upper[cols],
-                  vel_limits=robot.velocity_limits[cols], acc_limits=robot.acceleration_limits[cols])
     reports = [check_limits(prim, None, **limits, joint_names=names, demo=j, n_samples=args.samples)
                for j in range(max(1, prim.n_demos))]
     ok = all(r.ok for r in reports)

@@ -49,6 +49,9 @@ def test_dashboard_in_browser_play_upload_second_tab(tmp_path: Path) -> None:
 
         # scrubbing the Time slider moves the playback clock (server side)
         player = ds.dash.player
+        # start well inside the 1 s clip: under load the pause may land near its end,
+        # where the slider cannot move further right
+        player.seek(0.3)
         assert wait_for(lambda: abs(slider_value(page, "Time") - round(player.time, 2)) < 0.006, 5)
         start = slider_value(page, "Time")
         thumb = row(page, "Time").locator('[role="slider"]').first

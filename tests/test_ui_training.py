@@ -463,3 +463,31 @@ def test_runs_and_results_survive_a_restart(tmp_path: Path) -> None:
         assert ds.dash._pinned is not None and ds.dash._pinned[1] == run_id
         assert panel.safety.run_id == run_id
         panel.close()
+
+
+def test_limit_check_maps_joints_by_name_not_position() -> None:
+    """A primitive whose columns are the robot's joints in another order is checked
+    against each joint's own limits (the CLI and the dashboard share Robot.limits_for)."""
+    from app.core import Primitive
+    from app.robots import get_robot
+    from app.ui.safety import check_primitive
+
+    robot = get_robot(load_meshes=False)
+    n = robot.n_joints
+    names = list(robot.joint_names)
+    names[0], names[3] = names[3], names[0]  # column 0 is the elbow, column 3 the base
+    q0 = np.asarray(robot.home, dtype=float).copy()
+    q0[0], q0[3] = 3.0, 0.0  # 3.0 rad: inside the elbow's range, outside the base yaw's (±2.6)
+    prim = Primitive(
+        method="ridge", joint_names=tuple(names), t_start=0.0, t_end=1.0, lambda1=0.0, lambda2=1e-4,
+        centers=np.full((n, 1), 0.5), widths=np.full((n, 1), 0.05), theta=np.zeros((1, n)),
+        intercepts=q0.reshape(n, 1), coupling="joint", metrics={"n_parameters": n},
+    )
+    assert check_primitive(prim, robot).ok
+    reordered, lim, by_name = robot.limits_for(names)
+    assert by_name and reordered == tuple(names)
+    assert lim["upper"][0] == robot.upper[3] and lim["lower"][3] == robot.lower[0]
+    generic, lim2, by_name2 = robot.limits_for([f"q{i + 1}" for i in range(n)])
+    assert not by_name2 and generic == tuple(robot.joint_names) and np.array_equal(lim2["upper"], robot.upper)
+    with pytest.raises(ValueError, match="joint"):
+        robot.limits_for(names[:3])

@@ -155,6 +155,55 @@ class Robot:
         known = list(self.joint_names) + sorted(set(self.aliases) - set(self.joint_names))
         raise ValueError(f"robot {self.name!r} has no joint {name!r}; known names: {', '.join(known)}")
 
+    def limits_for(
+        self, names: Sequence[str], source: str = "primitive"
+    ) -> tuple[tuple[str, ...], dict[str, NDArray[np.float64]], bool]:
+        """The robot's limits in the column order of data named ``names``.
+
+        Used by every limit check (``lsdp export``, the dashboard's Export tab)
+        so that a primitive whose joints are the robot's in another order is
+        checked against the right joint's limits.
+
+        Parameters
+        ----------
+        names : sequence of str, length n
+            The data's joint names (robot names, URDF names or aliases).
+        source : str
+            For error messages.
+
+        Returns
+        -------
+        joint_names : tuple of str
+            The robot's names of the n columns.
+        limits : dict
+            :func:`app.core.metrics.check_limits` keywords ``lower``, ``upper``
+            [rad], ``vel_limits`` [rad/s], ``acc_limits`` [rad/s²], each (n,),
+            in the data's column order.
+        by_name : bool
+            False when the names are not the robot's (e.g. ``q1 …``): the
+            columns are then taken in the robot's joint order.
+
+        Raises
+        ------
+        ValueError
+            When the joint count differs from the robot's.
+        """
+        self.check_joint_count(len(names), source)
+        try:
+            cols = np.array([self.joint_index(str(n)) for n in names], dtype=np.intp)
+            by_name = len(set(cols.tolist())) == len(cols)
+        except ValueError:
+            by_name = False
+        if not by_name:
+            cols = np.arange(self.n_joints, dtype=np.intp)
+        limits = {
+            "lower": np.asarray(self.lower, dtype=np.float64)[cols],
+            "upper": np.asarray(self.upper, dtype=np.float64)[cols],
+            "vel_limits": np.abs(np.asarray(self.velocity_limits, dtype=np.float64))[cols],
+            "acc_limits": np.abs(np.asarray(self.acceleration_limits, dtype=np.float64))[cols],
+        }
+        return tuple(self.joint_names[c] for c in cols), limits, by_name
+
     def column_order(self, names: Sequence[str], source: str = "recording") -> NDArray[np.intp]:
         """Indices that put a recording's columns into the robot's joint order.
 

@@ -156,23 +156,6 @@ class ExportNeedsConfirmation(Exception):
         self.report = report
 
 
-def _robot_limits(robot: Any, n: int) -> dict[str, np.ndarray]:
-    """The :func:`~app.core.metrics.check_limits` limit keywords (each (n,)) of a :class:`Robot`."""
-    limits = {
-        "lower": np.asarray(robot.lower, dtype=float),
-        "upper": np.asarray(robot.upper, dtype=float),
-        "vel_limits": np.abs(np.asarray(robot.velocity_limits, dtype=float)),
-        "acc_limits": np.abs(np.asarray(robot.acceleration_limits, dtype=float)),
-    }
-    for what, arr in zip(("lower", "upper", "velocity", "acceleration"), limits.values()):
-        if arr.shape != (n,):
-            raise ValueError(
-                f"robot {getattr(robot, 'name', '?')}: {what} limits have shape {arr.shape}, "
-                f"the primitive has {n} joints"
-            )
-    return limits
-
-
 def _grid(primitive: Primitive) -> np.ndarray:
     t0, t1 = float(primitive.t_start), float(primitive.t_end)
     n = int(max(2, min(20000, math.ceil((t1 - t0) * CHECK_RATE_HZ) + 1)))
@@ -206,13 +189,9 @@ def check_primitive(primitive: Primitive, robot: Any) -> SafetyReport:
     from app.core.metrics import check_limits
 
     t = _grid(primitive)
-    lim = _robot_limits(robot, primitive.n_joints)
-    # Columns are in recording order = the robot's order (contracts.md); name
-    # them as the robot does when the primitive carries generic names (q1...).
-    names = tuple(primitive.joint_names)
-    robot_names = tuple(getattr(robot, "joint_names", ()) or ())
-    if len(robot_names) == len(names) and set(names) != set(robot_names):
-        names = robot_names
+    # the robot's limits in the primitive's column order (by joint name; the
+    # robot's order when the primitive carries generic names such as q1 …)
+    names, lim, _ = robot.limits_for(primitive.joint_names, "primitive")
     n_demos = int(primitive.n_demos) if primitive.coupling == "demo" else 1
     out: list[LimitViolation] = []
     for demo in range(n_demos):
