@@ -1,0 +1,225 @@
+"""The store's connection: opening and migrating the file, write and read
+transactions, ``data_version``. The tables' methods live in the mixins
+(:mod:`~app.store.recordings`, :mod:`~app.store.demos`, :mod:`~app.store.runs`,
+:mod:`~app.store.primitives`) that :class:`app.store.Store` combines.
+"""
+
+from __future__ import annotations
+
+import sqlite3
+import threading
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+from app.store.schema import MIGRATIONS, Migration, StoreError, migrate
+
+
+def default_store_path() -> Path:
+    """Return the default store file, ``<user data dir>/lsdp-studio/session.sqlite``.
+
+    The directory is not created here; :class:`Store` creates it on open.
+    """
+    import platformdirs
+
+    return Path(platformdirs.user_data_dir("lsdp-studio")) / "session.sqlite"
+
+
+class StoreBase:
+    """The session store on a SQLite file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The database file; created (with its directory) when missing, migrated
+        when older.
+    read_only : bool
+        Open without write access (no creation, no migration).
+    timeout : float
+        Seconds to wait for another writer before failing (``busy_timeout``).
+
+    Raises
+    ------
+    StoreError
+        ``path`` is a directory, not a SQLite database, or another
+        application's database.
+    StoreVersionError
+        The file was written by a newer lsdp-studio.
+
+    Notes
+    -----
+    Thread-safe: one connection, guarded by a re-entrant lock. Use as a
+    context manager or call :meth:`close`.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        read_only: bool = False,
+        timeout: float = 30.0,
+        _migrations: Sequence[Migration] = MIGRATIONS,
+    ) -> None:
+        self.path = Path(path).expanduser()
+        self.read_only = read_only
+        self._lock = threading.RLock()
+        self._tx_depth = 0  # > 0 inside transaction(): inner writes join it
+        self._closed = False
+        where = str(self.path)
+        if self.path.is_dir():
+            raise StoreError(f"{where}: is a directory, expected a store file (.sqlite)")
+        try:
+            if read_only:
+                if not self.path.exists():
+                    raise StoreError(f"{where}: no such store file")
+                uri = f"{self.path.resolve().as_uri()}?mode=ro"
+                conn = sqlite3.connect(
+                    uri, uri=True, timeout=timeout, isolation_level=None,
+                    check_same_thread=False,
+                )
+            else:
+                self.path.parent.mkdir(parents=True, exist_ok=True)
+                conn = sqlite3.connect(
+                    str(self.path), timeout=timeout, isolation_level=None,
+                    check_same_thread=False,
+                )
+        except (OSError, sqlite3.Error) as exc:
+            raise StoreError(f"{where}: cannot open the store file ({exc})") from exc
+        self._conn = conn
+        try:
+            conn.execute(f"PRAGMA busy_timeout = {int(timeout * 1000)}")
+            # The first real read: fails here for a file that is not a database.
+            conn.execute("SELECT count(*) FROM sqlite_master").fetchone()
+            conn.execute("PRAGMA foreign_keys = ON")
+            if not read_only:
+                mode = conn.execute("PRAGMA journal_mode = WAL").fetchone()[0]
+                if str(mode).lower() != "wal":  # pragma: no cover - exotic filesystems
+                    conn.execute("PRAGMA journal_mode = DELETE")
+                conn.execute("PRAGMA synchronous = NORMAL")
+                self.schema_version = migrate(conn, where=where, migrations=_migrations)
+            else:
+                from app.store.schema import StoreVersionError, user_version
+
+                self.schema_version = user_version(conn)
+                if self.schema_version > len(_migrations):
+                    raise StoreVersionError(
+                        f"{where}: store was written by a newer lsdp-studio (schema "
+                        f"version {self.schema_version}, this version reads up to "
+                        f"{len(_migrations)})"
+                    )
+                if self.schema_version < len(_migrations):
+                    raise StoreError(
+                        f"{where}: store has schema version {self.schema_version}; "
+                        "open it once for writing to migrate it"
+                    )
+        except sqlite3.DatabaseError as exc:
+            conn.close()
+            raise StoreError(f"{where}: not an lsdp-studio store ({exc})") from exc
+        except BaseException:
+            conn.close()
+            raise
+
+    # -- plumbing -----------------------------------------------------------
+
+    def __enter__(self) -> Any:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        return f"Store({str(self.path)!r})"
+
+    def close(self) -> None:
+        """Close the connection (idempotent)."""
+        with self._lock:
+            if not self._closed:
+                self._closed = True
+                self._conn.close()
+
+    @contextmanager
+    def transaction(self) -> Iterator[Any]:
+        """Group several writes into one transaction (all or nothing).
+
+        Every method that writes joins it instead of committing on its own;
+        ``data_version`` is bumped once, at the commit. Other threads using
+        this ``Store`` wait until it ends.
+
+        Examples
+        --------
+        >>> with store.transaction():                          # doctest: +SKIP
+        ...     run_id = store.create_run("lsdp", 0.1, 2.7e-6, [], {})
+        ...     store.save_primitive(run_id, primitive)
+        """
+        with self._write():
+            self._tx_depth += 1
+            try:
+                yield self
+            finally:
+                self._tx_depth -= 1
+
+    @contextmanager
+    def _write(self) -> Iterator[sqlite3.Connection]:
+        """One write transaction; bumps ``data_version``; rolls back on error.
+        Inside :meth:`transaction` it joins the open transaction (as a savepoint)."""
+        if self.read_only:
+            raise StoreError(f"{self.path}: store is open read-only")
+        with self._lock:
+            self._check_open()
+            conn = self._conn
+            if self._tx_depth:  # inside transaction(): a savepoint keeps this write all or nothing
+                conn.execute("SAVEPOINT write")
+                try:
+                    yield conn
+                except BaseException:
+                    conn.execute("ROLLBACK TO write")
+                    raise
+                finally:
+                    conn.execute("RELEASE write")
+                return
+            conn.execute("BEGIN IMMEDIATE")
+            try:
+                yield conn
+                conn.execute(
+                    "UPDATE meta SET value = CAST(value AS INTEGER) + 1 "
+                    "WHERE key = 'data_version'"
+                )
+                conn.execute("COMMIT")
+            except BaseException:
+                conn.execute("ROLLBACK")
+                raise
+
+    @contextmanager
+    def _read(self) -> Iterator[sqlite3.Connection]:
+        """A consistent read (one transaction) under the lock; inside :meth:`transaction`
+        it reads the open transaction (its uncommitted writes included)."""
+        with self._lock:
+            self._check_open()
+            conn = self._conn
+            if self._tx_depth:
+                yield conn
+                return
+            conn.execute("BEGIN")
+            try:
+                yield conn
+            finally:
+                conn.execute("COMMIT")
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise StoreError(f"{self.path}: store is closed")
+
+    @property
+    def data_version(self) -> int:
+        """Monotone counter bumped by every write (from any connection or process)."""
+        with self._lock:
+            self._check_open()
+            row = self._conn.execute(
+                "SELECT value FROM meta WHERE key = 'data_version'"
+            ).fetchone()
+        return int(row[0])
+
+    def changed_since(self, version: int) -> bool:
+        """True when something was written after ``data_version`` was ``version``."""
+        return self.data_version != version

@@ -1,0 +1,164 @@
+"""Store methods for demonstrations (windows ``[start, stop)`` into recordings)."""
+
+from __future__ import annotations
+
+import json
+import math
+import sqlite3
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from app.data.recording import Demonstration
+from app.store.base import StoreBase
+from app.store.blobs import blob_to_array
+from app.store.rows import DemoInfo
+
+
+class DemosMixin(StoreBase):
+    """Demonstrations: add, replace (accept a segmentation), rename, delete, list, get."""
+
+
+    def _insert_windows(
+        self,
+        conn: sqlite3.Connection,
+        rec_id: int,
+        windows: Sequence[tuple[int, int]],
+        names: Sequence[str] | None,
+    ) -> list[int]:
+        row = conn.execute(
+            "SELECT n_samples, name FROM recordings WHERE id = ?", (int(rec_id),)
+        ).fetchone()
+        if row is None:
+            raise KeyError(f"no recording with id {rec_id} in {self.path}")
+        n_samples, rec_name = int(row[0]), row[1]
+        if names is not None and len(names) != len(windows):
+            raise ValueError(
+                f"recording {rec_id}: {len(names)} names for {len(windows)} windows"
+            )
+        first = int(
+            conn.execute(
+                "SELECT count(*) FROM demonstrations WHERE recording_id = ?", (int(rec_id),)
+            ).fetchone()[0]
+        )
+        ids = []
+        now = time.time()
+        for k, window in enumerate(windows):
+            try:
+                start, stop = (int(v) for v in window)
+            except (TypeError, ValueError):
+                raise ValueError(
+                    f"recording {rec_id}: window {k} is {window!r}, expected (start, stop)"
+                ) from None
+            if not 0 <= start < stop <= n_samples or stop - start < 2:
+                raise ValueError(
+                    f"recording {rec_id} ({rec_name!r}): window {k} [{start}, {stop}) must "
+                    f"satisfy 0 <= start, start + 2 <= stop <= {n_samples} (samples)"
+                )
+            name = names[k] if names is not None else f"{rec_name} #{first + k + 1}"
+            cur = conn.execute(
+                "INSERT INTO demonstrations (recording_id, start, stop, name, created) "
+                "VALUES (?,?,?,?,?)",
+                (int(rec_id), start, stop, name, now),
+            )
+            ids.append(int(cur.lastrowid or 0))
+        return ids
+
+    def add_demonstrations(
+        self,
+        rec_id: int,
+        windows: Sequence[tuple[int, int]],
+        names: Sequence[str] | None = None,
+    ) -> list[int]:
+        """Add windows ``[start, stop)`` (sample indices) of recording ``rec_id``.
+
+        Returns the new demonstration ids in the order of ``windows``. All or
+        nothing: one bad window stores none.
+        """
+        with self._write() as conn:
+            return self._insert_windows(conn, rec_id, windows, names)
+
+    def replace_demonstrations(
+        self,
+        rec_id: int,
+        windows: Sequence[tuple[int, int]],
+        names: Sequence[str] | None = None,
+    ) -> list[int]:
+        """Replace all demonstrations of ``rec_id`` by ``windows`` ("accept segmentation").
+
+        Atomic: on a bad window the old demonstrations stay.
+        """
+        with self._write() as conn:
+            conn.execute("DELETE FROM demonstrations WHERE recording_id = ?", (int(rec_id),))
+            return self._insert_windows(conn, rec_id, windows, names)
+
+    def rename_demonstration(self, demo_id: int, name: str) -> None:
+        """Rename demonstration ``demo_id``."""
+        if not str(name).strip():
+            raise ValueError(f"demonstration {demo_id}: name must not be empty")
+        with self._write() as conn:
+            cur = conn.execute(
+                "UPDATE demonstrations SET name = ? WHERE id = ?",
+                (str(name).strip(), int(demo_id)),
+            )
+            if cur.rowcount == 0:
+                raise KeyError(f"no demonstration with id {demo_id} in {self.path}")
+
+    def delete_demonstration(self, demo_id: int) -> None:
+        """Delete demonstration ``demo_id`` (its recording stays)."""
+        with self._write() as conn:
+            cur = conn.execute("DELETE FROM demonstrations WHERE id = ?", (int(demo_id),))
+            if cur.rowcount == 0:
+                raise KeyError(f"no demonstration with id {demo_id} in {self.path}")
+
+    def list_demonstrations(self, rec_id: int | None = None) -> list[DemoInfo]:
+        """Demonstrations of recording ``rec_id`` (all when None), by id."""
+        sql = (
+            "SELECT d.id, d.recording_id, d.start, d.stop, d.name, d.created, r.sample_rate "
+            "FROM demonstrations d JOIN recordings r ON r.id = d.recording_id"
+        )
+        args: tuple[Any, ...] = ()
+        if rec_id is not None:
+            sql += " WHERE d.recording_id = ?"
+            args = (int(rec_id),)
+        with self._read() as conn:
+            rows = conn.execute(sql + " ORDER BY d.id", args).fetchall()
+        return [
+            DemoInfo(
+                id=int(r[0]),
+                recording_id=int(r[1]),
+                start=int(r[2]),
+                stop=int(r[3]),
+                name=r[4],
+                n_samples=int(r[3]) - int(r[2]),
+                duration=(int(r[3]) - int(r[2])) / float(r[6]) if float(r[6]) > 0 else math.nan,
+                created=float(r[5]),
+            )
+            for r in rows
+        ]
+
+    def get_demonstration(self, demo_id: int) -> Demonstration:
+        """Return demonstration ``demo_id``: its window of the recording, t shifted to 0."""
+        with self._read() as conn:
+            row = conn.execute(
+                "SELECT d.recording_id, d.start, d.stop, r.t, r.q, r.joint_names, r.source "
+                "FROM demonstrations d JOIN recordings r ON r.id = d.recording_id "
+                "WHERE d.id = ?",
+                (int(demo_id),),
+            ).fetchone()
+        if row is None:
+            raise KeyError(f"no demonstration with id {demo_id} in {self.path}")
+        rec_id, start, stop, t_blob, q_blob, names, source = row
+        t = blob_to_array(t_blob)[start:stop]
+        q = blob_to_array(q_blob)[start:stop]
+        return Demonstration(
+            t=np.ascontiguousarray(t - t[0]),
+            q=np.ascontiguousarray(q),
+            joint_names=tuple(json.loads(names)),
+            start=int(start),
+            stop=int(stop),
+            recording_id=int(rec_id),
+            source=source,
+        )

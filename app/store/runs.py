@@ -1,0 +1,204 @@
+"""Store methods for training runs (settings, status, progress, history, timings)."""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from app.store.base import StoreBase
+from app.store.blobs import _dumps
+from app.store.rows import INTERRUPTED_QUEUED, INTERRUPTED_RUNNING, TERMINAL_STATUSES, RunInfo
+from app.store.schema import STATUSES
+
+
+class RunsMixin(StoreBase):
+    """Runs: create, update, get, list, delete, fail the interrupted ones."""
+
+
+    def create_run(
+        self,
+        method: str,
+        lambda1: float,
+        lambda2: float,
+        demo_ids: Sequence[int],
+        options: dict[str, Any] | None = None,
+    ) -> int:
+        """Create a run with status ``"queued"`` and return its id.
+
+        Parameters
+        ----------
+        method : str
+            ``"lsdp" | "clsdp" | "dmp" | "ridge"``.
+        lambda1, lambda2 : float
+            Regularisers (>= 0) of eq. (1).
+        demo_ids : sequence of int
+            Demonstrations to train on (must exist).
+        options : dict, optional
+            JSON-serialisable estimator keyword arguments and job options
+            (``{"warm_start_run": id}``).
+        """
+        if not isinstance(method, str) or not method:
+            raise ValueError(f"run: method must be a non-empty string, got {method!r}")
+        for label, lam in (("lambda1", lambda1), ("lambda2", lambda2)):
+            if not (isinstance(lam, (int, float, np.floating, np.integer)) and math.isfinite(lam)
+                    and lam >= 0):
+                raise ValueError(f"run: {label} must be a finite number >= 0, got {lam!r}")
+        ids = [int(i) for i in demo_ids]
+        try:
+            opts = _dumps(dict(options or {}))
+        except TypeError as exc:
+            raise ValueError(f"run: options must be JSON-serialisable ({exc})") from None
+        with self._write() as conn:
+            if ids:
+                marks = ",".join("?" * len(set(ids)))
+                found = {
+                    int(r[0])
+                    for r in conn.execute(
+                        f"SELECT id FROM demonstrations WHERE id IN ({marks})", sorted(set(ids))
+                    )
+                }
+                missing = sorted(set(ids) - found)
+                if missing:
+                    raise ValueError(f"run: no demonstration with id(s) {missing} in {self.path}")
+            cur = conn.execute(
+                "INSERT INTO runs (method, lambda1, lambda2, demo_ids, options, status, "
+                "created) VALUES (?,?,?,?,?,'queued',?)",
+                (method, float(lambda1), float(lambda2), _dumps(ids), opts, time.time()),
+            )
+            return int(cur.lastrowid or 0)
+
+    def update_run(
+        self,
+        run_id: int,
+        *,
+        status: str | None = None,
+        progress: float | None = None,
+        history: list[dict[str, Any]] | None = None,
+        timings: dict[str, Any] | None = None,
+        error: str | None = None,
+    ) -> None:
+        """Update fields of run ``run_id`` in one transaction.
+
+        Moving to ``"running"`` sets ``started`` (if unset); moving to a
+        terminal status sets ``finished``; moving back to ``"queued"`` clears
+        both and the error.
+        """
+        sets: list[str] = []
+        args: list[Any] = []
+        now = time.time()
+        if status is not None:
+            if status not in STATUSES:
+                raise ValueError(f"run {run_id}: status {status!r} is not one of {STATUSES}")
+            sets.append("status = ?")
+            args.append(status)
+            if status == "running":
+                sets.append("started = coalesce(started, ?)")
+                args.append(now)
+            elif status in TERMINAL_STATUSES:
+                sets.append("finished = ?")
+                args.append(now)
+            elif status == "queued":
+                sets.append("started = NULL, finished = NULL, error = NULL")
+        if progress is not None:
+            sets.append("progress = ?")
+            args.append(float(min(100.0, max(0.0, progress))))
+        if history is not None:
+            sets.append("history = ?")
+            args.append(_dumps(list(history)))
+        if timings is not None:
+            sets.append("timings = ?")
+            args.append(_dumps(dict(timings)))
+        if error is not None:
+            sets.append("error = ?")
+            args.append(str(error))
+        if not sets:
+            return
+        with self._write() as conn:
+            cur = conn.execute(
+                f"UPDATE runs SET {', '.join(sets)} WHERE id = ?", (*args, int(run_id))
+            )
+            if cur.rowcount == 0:
+                raise KeyError(f"no run with id {run_id} in {self.path}")
+
+    _RUN_SQL = (
+        "SELECT r.id, r.method, r.lambda1, r.lambda2, r.demo_ids, r.options, r.status, "
+        "r.progress, r.history, r.timings, r.error, r.created, r.started, r.finished, "
+        "(SELECT max(p.id) FROM primitives p WHERE p.run_id = r.id) FROM runs r"
+    )
+
+    @staticmethod
+    def _run_from_row(r: Sequence[Any]) -> RunInfo:
+        return RunInfo(
+            id=int(r[0]),
+            method=r[1],
+            lambda1=float(r[2]),
+            lambda2=float(r[3]),
+            demo_ids=tuple(int(i) for i in json.loads(r[4])),
+            options=json.loads(r[5]),
+            status=r[6],
+            progress=float(r[7]),
+            history=json.loads(r[8]),
+            timings=json.loads(r[9]),
+            error=r[10],
+            created=float(r[11]),
+            started=None if r[12] is None else float(r[12]),
+            finished=None if r[13] is None else float(r[13]),
+            primitive_id=None if r[14] is None else int(r[14]),
+        )
+
+    def get_run(self, run_id: int) -> RunInfo:
+        """Return run ``run_id``."""
+        with self._read() as conn:
+            row = conn.execute(self._RUN_SQL + " WHERE r.id = ?", (int(run_id),)).fetchone()
+        if row is None:
+            raise KeyError(f"no run with id {run_id} in {self.path}")
+        return self._run_from_row(row)
+
+    def list_runs(self, status: str | Sequence[str] | None = None) -> list[RunInfo]:
+        """All runs (optionally only those with the given status(es)), oldest first."""
+        sql, args = self._RUN_SQL, ()
+        if status is not None:
+            wanted = (status,) if isinstance(status, str) else tuple(status)
+            sql += f" WHERE r.status IN ({','.join('?' * len(wanted))})"
+            args = wanted
+        with self._read() as conn:
+            rows = conn.execute(sql + " ORDER BY r.id", args).fetchall()
+        return [self._run_from_row(r) for r in rows]
+
+    def delete_run(self, run_id: int) -> None:
+        """Delete run ``run_id`` and its primitives."""
+        with self._write() as conn:
+            cur = conn.execute("DELETE FROM runs WHERE id = ?", (int(run_id),))
+            if cur.rowcount == 0:
+                raise KeyError(f"no run with id {run_id} in {self.path}")
+
+    def fail_interrupted_runs(self) -> list[int]:
+        """Mark runs a stopped server left ``running``/``queued`` as ``failed``.
+
+        Called by :class:`app.jobs.JobManager` when it starts (not by
+        :class:`Store`, so that a second reader never touches live runs).
+        Runs are not re-queued: a run that crashed the server (say, out of
+        memory) would crash it again on every start.
+
+        Returns
+        -------
+        list of int
+            Ids of the runs marked failed.
+        """
+        with self._write() as conn:
+            rows = conn.execute(
+                "SELECT id, status FROM runs WHERE status IN ('running', 'queued') ORDER BY id"
+            ).fetchall()
+            now = time.time()
+            for run_id, status in rows:
+                conn.execute(
+                    "UPDATE runs SET status = 'failed', error = ?, finished = ? WHERE id = ?",
+                    (INTERRUPTED_RUNNING if status == "running" else INTERRUPTED_QUEUED, now,
+                     run_id),
+                )
+        return [int(r[0]) for r in rows]
