@@ -33,7 +33,7 @@ def file_input(page, dash, handle=None, index: int = 0):
 
 def test_dashboard_in_browser_play_upload_second_tab(tmp_path: Path) -> None:
     require_chromium()
-    with make_dashboard(tmp_path / "s.sqlite") as ds, chromium() as ctx:
+    with make_dashboard(tmp_path / "s.sqlite", per_client=True) as ds, chromium() as ctx:
         page = open_page(ctx, ds.url)
         # the robot is drawn: the canvas is not one colour
         assert wait_for(lambda: canvas_is_not_uniform(page), 15)
@@ -76,12 +76,17 @@ def test_dashboard_in_browser_play_upload_second_tab(tmp_path: Path) -> None:
         rec = ds.store.list_recordings()[-1]
         assert rec.name == "my_serve" and rec.n_samples == t.size
         assert np.allclose(ds.store.get_recording(rec.id).q, q, atol=1e-6)
-        # the uploader sees the notification; both tabs show the new recording selected
+        # the uploader sees the notification and the new recording selected; the
+        # second tab lists it too but keeps its own selection (one view per tab)
         page.get_by_text("Recording uploaded").first.wait_for(timeout=10000)
         label = f"{rec.id}: my_serve"
-        for p in (page, page2):
-            selected = row(p, "Recording").locator("input").first
-            assert wait_for(lambda s=selected: label in s.input_value(), 10), p.url
+        selected = row(page, "Recording").locator("input").first
+        assert wait_for(lambda: label in selected.input_value(), 10)
+        views = ds.app.wait_views(2)
+        other = next(v for v in views if v is not ds.dash)
+        assert wait_for(lambda: any(label in o for o in other.recordings.recording.options), 10)
+        assert other.selected_recording_id() != rec.id
+        assert label not in row(page2, "Recording").locator("input").first.input_value()
 
         # attach a ball file to it: the scene shows the balls
         tb = np.linspace(0.05, 0.9, 30)

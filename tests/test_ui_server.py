@@ -728,7 +728,7 @@ def test_another_arm_starts_empty_and_refuses_the_wam_session_without_crashing(t
     arm = load_robot(urdf)
     assert arm.n_joints == 2
     with make_dashboard(tmp_path / "empty.sqlite", robot=arm) as ds:
-        assert ds.store.list_recordings() == [] and ds.dash.builtin_recording_id is None
+        assert ds.store.list_recordings() == [] and ds.app.builtin_recording_id is None
     with Store(tmp_path / "wam.sqlite") as store:
         assert ensure_builtin_session(store) is not None
     with make_dashboard(tmp_path / "wam.sqlite", robot=arm) as ds:

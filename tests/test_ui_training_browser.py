@@ -31,12 +31,12 @@ def test_train_rank_and_download_in_browser(tmp_path: Path) -> None:
     require_chromium()
     from app.core import Primitive
 
-    with make_dashboard(tmp_path / "s.sqlite", attach=True) as ds, chromium() as ctx:
+    with make_dashboard(tmp_path / "s.sqlite", attach=True, per_client=True) as ds, chromium() as ctx:
+        page = open_page(ctx, ds.url)  # the tab's view (and its panels) exist once it connects
         panel = panel_of(ds)
         assert ds.jobs.wait_ready(RUN_TIMEOUT)
         add_small_demo(ds)
         fast_lsdp_settings(panel)  # small grid, few iterations: a short real LSDP fit
-        page = open_page(ctx, ds.url)
         open_tab(page, "Train")
 
         # λ1: type into the number box next to the slider; λ2: the slider thumb's arrow keys

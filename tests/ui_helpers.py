@@ -37,15 +37,20 @@ def require_chromium() -> None:
 
 
 class DashboardServer:
-    """A running dashboard: ``server``, ``store``, ``robot``, ``dash``, ``url``."""
+    """A running dashboard: ``server``, ``store``, ``robot``, ``app`` (the
+    Dashboard), ``dash`` (a view), ``url``."""
 
     def __init__(
         self, store_path: Path, *, jobs: Any = None, attach: bool = False, with_jobs: bool | None = None,
-        robot: Any = None, **kw: Any,
+        robot: Any = None, per_client: bool = False, **kw: Any,
     ) -> None:
         """``with_jobs`` (default: ``attach``) starts a real JobManager on the
         store (shut down in :meth:`close`); ``attach`` adds the part-2 panels;
-        ``robot`` (default: our WAM) is the robot the dashboard shows."""
+        ``robot`` (default: our WAM) is the robot the dashboard shows.
+
+        ``per_client`` False: one headless view on the server-wide GUI is
+        ``dash`` (no browser needed). True (browser tests): every tab gets its
+        own view, and ``dash`` is the first tab's (waits for it)."""
         import viser
 
         from app.robots import get_robot
@@ -63,13 +68,23 @@ class DashboardServer:
             jobs = make_jobs(self.store_path)
             self._own_jobs = jobs is not None
         self.jobs = jobs
-        self.dash = Dashboard(self.server, self.store, self.robot, jobs, **kw)
+        self.app = Dashboard(self.server, self.store, self.robot, jobs, per_client=per_client, **kw)
         if attach:
-            attach_part2(self.dash)
+            attach_part2(self.app)
+        self._headless = None if per_client else self.app.headless_view()
         self.url = f"http://127.0.0.1:{self.server.get_port()}/"
 
+    @property
+    def dash(self) -> Any:
+        """The headless view, or (per_client) the first browser tab's view."""
+        if self._headless is not None:
+            return self._headless
+        views = self.app.wait_views(1)
+        assert views, "no browser tab connected"
+        return views[0]
+
     def close(self) -> None:
-        self.dash.close()
+        self.app.close()
         if self._own_jobs:
             with contextlib.suppress(Exception):
                 self.jobs.shutdown()

@@ -21,6 +21,7 @@ FloatArray = NDArray[np.float64]
 DEMO_STROKE = "rgb(235,120,30)"
 PRIM_STROKE = "rgb(40,120,255)"
 BASIS_STROKE = "rgb(20,160,90)"
+SHADE_FILL = "rgba(250,80,80,0.18)"
 CURSOR_STROKE = "rgba(90,90,90,0.8)"
 ACC_ALL = "‖q̈‖ (all joints)"
 
@@ -108,6 +109,9 @@ class JointPlots:
         self._acc_prim = np.full((self.n, 2), np.nan)
         self._ranges = [(-1.0, 1.0)] * (self.n + 1)
         self._acc = (self._acc_demo[0], self._acc_prim[0])  # what the last plot shows (_acc_series)
+        self._shading: dict[str, list[tuple[float, float]]] = {}
+        self._shade = np.full(2, np.nan)  # y marker where a shaded stretch is, NaN elsewhere
+        self._shade_color = SHADE_FILL
         self._time = 0.0
         self._lock = threading.RLock()  # set_curves (GUI thread) vs set_cursor (player)
         self.acc_choice = gui.add_dropdown(
@@ -121,7 +125,7 @@ class JointPlots:
             self.joint_plots.append(
                 gui.add_uplot(
                     data=self._data(i),
-                    series=self._series(("demonstration", "primitive", "basis")),
+                    series=self._series(("demonstration", "primitive", "basis", "shaded")),
                     title=f"q{i + 1}  {name} [rad]",
                     scales={"x": {"time": False}, "y": {"range": self._ranges[i]}},
                     legend={"show": i == 0},
@@ -143,6 +147,7 @@ class JointPlots:
             "demonstration": {"stroke": DEMO_STROKE, "width": 1.6},
             "primitive": {"stroke": PRIM_STROKE, "width": 1.6, "dash": (6.0, 3.0)},
             "basis": {"stroke": BASIS_STROKE, "width": 1.2, "dash": (2.0, 3.0)},
+            "shaded": {"stroke": "rgba(0,0,0,0)", "width": 0.0, "fill": SHADE_FILL},
         }
         out: list[dict] = [{"label": "t [s]"}]
         for lab in labels:
@@ -197,6 +202,7 @@ class JointPlots:
         self._acc_demo = pick(acc_demo)
         self._acc_prim = pick(acc_prim)
         self._basis = np.full((self.n, idx.size), np.nan)
+        self._shade = self._shade_mask()
         self._push(ranges=True)
 
     def set_basis(self, curves: list[tuple[FloatArray, FloatArray]] | None) -> None:
@@ -222,6 +228,32 @@ class JointPlots:
                 self._basis = basis
             self._push(ranges=True)
 
+    def set_shading(self, key: str, spans: list[tuple[float, float]] | None, *, color: str = SHADE_FILL) -> None:
+        """Shade time stretches (s) of every joint plot; ``key`` replaces its own
+        earlier stretches (None or [] removes them). All keys share one band colour
+        (the last given)."""
+        with self._lock:
+            if spans:
+                self._shading[str(key)] = [(float(a), float(b)) for a, b in spans]
+                self._shade_color = str(color)
+            else:
+                self._shading.pop(str(key), None)
+            self._shade = self._shade_mask()
+            self._push(ranges=True)
+
+    def shaded_spans(self) -> list[tuple[float, float]]:
+        """All shaded stretches (s), of every key."""
+        with self._lock:
+            return [s for spans in self._shading.values() for s in spans]
+
+    def _shade_mask(self) -> FloatArray:
+        """1.0 on the x samples inside a shaded stretch, NaN elsewhere."""
+        mask = np.zeros(self._x.shape, dtype=bool)
+        for spans in self._shading.values():
+            for a, b in spans:
+                mask |= (self._x >= min(a, b)) & (self._x <= max(a, b))
+        return np.where(mask, 1.0, np.nan)
+
     def set_cursor(self, time: float) -> None:
         """Move the cursor to ``time`` seconds."""
         with self._lock:
@@ -239,7 +271,8 @@ class JointPlots:
         return self._acc_demo[i], self._acc_prim[i]
 
     def _data(self, i: int) -> tuple[FloatArray, ...]:
-        ys = [self._demo[i], self._prim[i], self._basis[i]]
+        top = self._ranges[i][1]
+        ys = [self._demo[i], self._prim[i], self._basis[i], self._shade * top]
         return with_cursor(self._x, ys, self._time, self._ranges[i])
 
     def _acc_data(self) -> tuple[FloatArray, ...]:

@@ -385,7 +385,7 @@ class RankingPanel:
         self.rows: list[dict[str, Any]] = []
         self.selected: int | None = None
         self._busy = False
-        gui = dashboard.server.gui
+        gui = dashboard.gui
         self.header = gui.add_markdown("*No primitive shown yet.*")
         # A placeholder plot; replaced (data/series/title) by show().
         self.plot = gui.add_uplot(
@@ -449,7 +449,7 @@ class RankingPanel:
 
     def _draw(self, path: PathData, highlight: int | None) -> None:
         data, series = plot_arrays(path, highlight)
-        with self.dashboard.server.atomic():
+        with self.dashboard.atomic():
             self.plot.title = path.description
             self.plot.series = tuple(series)  # type: ignore[assignment]
             self.plot.data = tuple(data)  # type: ignore[assignment]

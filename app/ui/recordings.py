@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 if TYPE_CHECKING:
-    from app.ui.server import Dashboard
+    from app.ui.view import ClientView
 
 FloatArray = NDArray[np.float64]
 
@@ -201,8 +201,11 @@ def segment_windows(rec: Any, d: int, window: float) -> list[tuple[int, int]]:
     return [(int(x.start), int(x.stop)) for x in demos]
 
 
-def install_upload_guard(server: Any, button: Any, refuse: Any) -> Any:
+def install_upload_guard(target: Any, button: Any, refuse: Any) -> Any:
     """Refuse an over-large upload as soon as it starts.
+
+    ``target`` is whose GUI the button is in: a ``viser.ClientHandle`` (a
+    view's tab) or the ``ViserServer`` (server-wide GUI).
 
     viser buffers an upload whole in memory before ``on_upload`` fires, with
     no size limit. This handler runs after viser's own for the start message
@@ -220,7 +223,7 @@ def install_upload_guard(server: Any, button: Any, refuse: Any) -> Any:
     try:
         from viser import _messages
 
-        gui = server.gui
+        gui = target.gui
         states = gui._current_file_upload_states
         ws = gui._websock_interface
         uuid = button._impl.uuid
@@ -259,9 +262,9 @@ def _set_options(dropdown: Any, options: tuple[str, ...]) -> None:
 class RecordingsPanel:
     """Widgets of the Recordings tab. Build inside the tab's context."""
 
-    def __init__(self, dash: Dashboard) -> None:
+    def __init__(self, dash: ClientView) -> None:
         self.dash = dash
-        gui = dash.server.gui
+        gui = dash.gui
         self._lock = threading.RLock()
         self._rec_labels: dict[str, int] = {}
         self._demo_labels: dict[str, int | None] = {}
@@ -317,9 +320,9 @@ class RecordingsPanel:
         self.demo.on_update(self._on_demo)
         self.train_set.on_update(self.dash.guard(lambda e: e.client is not None and self.dash._fire_selection()))
         self.upload.on_upload(self._on_upload)
-        self.early_guard = install_upload_guard(dash.server, self.upload, self._refuse_early)
+        self.early_guard = install_upload_guard(dash.target, self.upload, self._refuse_early)
         self.ball_upload.on_upload(self._on_ball_upload)
-        self.ball_guard = install_upload_guard(dash.server, self.ball_upload, self._refuse_early)
+        self.ball_guard = install_upload_guard(dash.target, self.ball_upload, self._refuse_early)
         self.seg_d.on_update(self._on_seg_param)
         self.seg_window.on_update(self._on_seg_param)
         self.seg_preview.on_click(lambda e: self._safe(self.preview, e.client))
@@ -334,7 +337,7 @@ class RecordingsPanel:
     # --- helpers ------------------------------------------------------------
     def _safe(self, fn: Any, client: Any = None) -> Any:
         """Run ``fn`` for a GUI callback; errors become a notification to
-        ``client`` (:meth:`Dashboard.run_guarded <app.ui.server.Dashboard.run_guarded>`)."""
+        ``client`` (:meth:`ClientView.run_guarded <app.ui.view.ClientView.run_guarded>`)."""
         return self.dash.run_guarded(fn, client)
 
     def train_on_recording(self) -> bool:
@@ -665,7 +668,7 @@ class RecordingsPanel:
 
         def _delete() -> None:
             delete()
-            self.dash.notify("Deleted", what, client=None)
+            self.dash.notify_all("Deleted", what)
 
         def _yes(_e: Any) -> None:
             modal.close()

@@ -365,7 +365,7 @@ class SafetyPanel:
     Parameters
     ----------
     dashboard : Dashboard
-        Provides ``server``, ``store``, ``robot``, ``notify`` and ``show_primitive``.
+        The browser tab's view (``gui``, ``store``, ``robot``, ``notify``, ``show_primitive``).
     on_uploaded : callable, optional
         ``on_uploaded(run_id, primitive)`` after an upload was stored (the
         training panel uses it to show the run everywhere).
@@ -392,7 +392,7 @@ class SafetyPanel:
         #: report of the last export that needed a confirmation.
         self.pending_confirmation: SafetyReport | None = None
 
-        gui = dashboard.server.gui
+        gui = dashboard.gui
         gui.add_markdown(
             "**Safety check** — the primitive over its whole duration against the "
             "robot's joint position, velocity and acceleration limits."
@@ -409,7 +409,7 @@ class SafetyPanel:
         from app.ui.recordings import install_upload_guard
 
         # an over-large model is refused when its upload starts, before viser buffers it
-        self.early_guard = install_upload_guard(dashboard.server, self.upload_button, self._refuse_early)
+        self.early_guard = install_upload_guard(dashboard.target, self.upload_button, self._refuse_early)
 
     # -- state -------------------------------------------------------------
     def show(self, run_id: int | None, primitive: Primitive | None) -> SafetyReport | None:

@@ -1,5 +1,6 @@
-"""The 3D scene: the robot, its ghost, racket-centre traces, balls, the table,
-lights and the starting camera.
+"""The 3D scene: :class:`World` (lights, table, floor, starting camera; shared
+by every tab) and :class:`RobotScene` (one per view: robot, ghost,
+racket-centre traces, balls).
 
 :class:`RobotScene` holds handles only. Per-frame updates
 (:meth:`RobotScene.set_pose`) are made by the player thread alone; static
@@ -81,7 +82,7 @@ class _Body:
 
     def __init__(
         self,
-        server: viser.ViserServer,
+        target: Any,
         robot: Any,
         root: str,
         color: tuple[float, float, float, float] | None,
@@ -89,11 +90,11 @@ class _Body:
         own_model: bool,
     ) -> None:
         self.robot = robot
-        self.frame = server.scene.add_frame(root, show_axes=False)
+        self.frame = target.scene.add_frame(root, show_axes=False)
         # ViserUrdf.update_cfg mutates its model: the ghost gets its own copy.
         model = robot.fresh_urdf() if own_model else robot.urdf
         self.model = model
-        self.urdf = ViserUrdf(server, model, root_node_name=root, mesh_color_override=color)
+        self.urdf = ViserUrdf(target, model, root_node_name=root, mesh_color_override=color)
 
     def update(self, q: FloatArray) -> None:
         """Set the joint angles ``q`` (n,) in robot/recording order (rad)."""
@@ -136,14 +137,14 @@ class _Body:
         return PoseTrack(rotations, translations)
 
 
-class RobotScene:
-    """Everything in the 3D view.
+class World:
+    """What every browser tab shows alike, added once to the server-wide scene:
+    lights, the lab table, the floor grid and the starting camera.
 
     Parameters
     ----------
     server : viser.ViserServer
     robot : app.robots.Robot
-        The robot model (joint names in recording order, URDF, ``fk_path``).
     table : bool
         Add the lab table (from :mod:`app.robots.table`) when available.
     """
@@ -164,37 +165,9 @@ class RobotScene:
         self.floor_z: float | None = None
         if table:
             self._add_table()
-        self.body = _Body(server, robot, "/robot", None, own_model=False)
-        self.ghost = _Body(server, robot, "/ghost", GHOST_RGBA, own_model=True)
-        self.ghost.frame.visible = False
-        self.demo_trace = scene.add_line_segments(
-            "/traces/demo", np.zeros((1, 2, 3)), DEMO_COLOR, thickness=0.006, visible=False
-        )
-        self.ghost_trace = scene.add_line_segments(
-            "/traces/ghost", np.zeros((1, 2, 3)), GHOST_COLOR, thickness=0.006, visible=False
-        )
-        self.all_traces = scene.add_line_segments(
-            "/traces/all", np.zeros((1, 2, 3)), ALL_COLOR, thickness=0.002, visible=False
-        )
-        self.demo_marker = scene.add_icosphere(
-            "/markers/demo", radius=0.02, color=DEMO_COLOR, visible=False
-        )
-        self.ghost_marker = scene.add_icosphere(
-            "/markers/ghost", radius=0.02, color=GHOST_COLOR, visible=False
-        )
-        self.balls = scene.add_point_cloud(
-            "/balls/all", np.zeros((1, 3)), BALL_COLOR, point_size=0.015,
-            point_shape="circle", precision="float32", visible=False,  # float16: mm steps at 2 m
-        )
-        self.ball = scene.add_icosphere(
-            "/balls/current", radius=0.02, color=BALL_COLOR, visible=False
-        )
         home = np.asarray(getattr(robot, "home", np.zeros(len(robot.joint_names))), float)
-        self.body.update(home)
-        self.ghost.update(home)
         self.frame_camera(home)
 
-    # --- static content ----------------------------------------------------
     def _add_table(self) -> None:
         """The lab's table-tennis table (only for the project's own robots,
         whose world frame it is placed in)."""
@@ -211,7 +184,7 @@ class RobotScene:
         """Point the initial camera (and "reset view") at the robot."""
         pts: list[FloatArray] = []
         try:
-            scene = self.body.urdf._urdf.scene
+            scene = self.robot.urdf.scene
             if scene is not None:
                 b = np.asarray(scene.bounds, dtype=np.float64)
                 pts.extend([b[0], b[1]])
@@ -240,6 +213,53 @@ class RobotScene:
                       float(self.floor_z if self.floor_z is not None else min(lo[2], 0.0))),
         )
 
+
+class RobotScene:
+    """What one view shows in 3D: the robot, its ghost, traces, markers, balls.
+
+    Parameters
+    ----------
+    target : viser.ClientHandle or viser.ViserServer
+        Whose scene: a browser tab's (``client.scene``) or, for a headless
+        view, the server-wide one.
+    robot : app.robots.Robot
+        The robot model (joint names in recording order, URDF, ``fk_path``).
+    """
+
+    def __init__(self, target: Any, robot: Any) -> None:
+        self.target = target
+        self.robot = robot
+        scene = target.scene
+        self.body = _Body(target, robot, "/robot", None, own_model=False)
+        self.ghost = _Body(target, robot, "/ghost", GHOST_RGBA, own_model=True)
+        self.ghost.frame.visible = False
+        self.demo_trace = scene.add_line_segments(
+            "/traces/demo", np.zeros((1, 2, 3)), DEMO_COLOR, thickness=0.006, visible=False
+        )
+        self.ghost_trace = scene.add_line_segments(
+            "/traces/ghost", np.zeros((1, 2, 3)), GHOST_COLOR, thickness=0.006, visible=False
+        )
+        self.all_traces = scene.add_line_segments(
+            "/traces/all", np.zeros((1, 2, 3)), ALL_COLOR, thickness=0.002, visible=False
+        )
+        self.demo_marker = scene.add_icosphere(
+            "/markers/demo", radius=0.02, color=DEMO_COLOR, visible=False
+        )
+        self.ghost_marker = scene.add_icosphere(
+            "/markers/ghost", radius=0.02, color=GHOST_COLOR, visible=False
+        )
+        self.balls = scene.add_point_cloud(
+            "/balls/all", np.zeros((1, 3)), BALL_COLOR, point_size=0.015,
+            point_shape="circle", precision="float32", visible=False,  # float16: mm steps at 2 m
+        )
+        self.ball = scene.add_icosphere(
+            "/balls/current", radius=0.02, color=BALL_COLOR, visible=False
+        )
+        home = np.asarray(getattr(robot, "home", np.zeros(len(robot.joint_names))), float)
+        self.body.update(home)
+        self.ghost.update(home)
+
+    # --- static content ----------------------------------------------------
     def set_traces(self, path: FloatArray | None, ghost_path: FloatArray | None) -> None:
         """Racket-centre paths (M, 3) of the demonstration and of the primitive."""
         for handle, p in ((self.demo_trace, path), (self.ghost_trace, ghost_path)):
@@ -286,7 +306,7 @@ class RobotScene:
         ball: FloatArray | None = None,
     ) -> None:
         """Show sample ``i`` of precomputed tracks (robot and ghost in one frame)."""
-        with self.server.atomic():
+        with self.target.atomic():
             tracks[0].apply(i)
             if tracks[1] is not None:
                 tracks[1].apply(i)
@@ -313,7 +333,7 @@ class RobotScene:
         ball: FloatArray | None = None,
     ) -> None:
         """Move robot and ghost (and markers) in one frame (``server.atomic``)."""
-        with self.server.atomic():
+        with self.target.atomic():
             self.body.update(q)
             if q_ghost is not None:
                 self.ghost.update(q_ghost)

@@ -40,15 +40,26 @@ Values set from the server (``event.client is None``) never trigger a re-fit.
 
 from __future__ import annotations
 
-import html
 import math
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Callable
 
 from app.store import TERMINAL_STATUSES
+from app.ui.runs_table import TABLE_REFRESH_S, TABLE_ROWS, RunsTable, _run_seconds
+from app.ui.train_settings import (
+    LOG_L1_RANGE,
+    LOG_L2_RANGE,
+    METHODS,
+    RELEASE_DEBOUNCE_S,
+    TrainSettings,
+    _esc,
+    _icon,
+    _num,
+    format_lambda,
+    method_defaults,
+)
 
 if TYPE_CHECKING:  # pragma: no cover
     import viser
@@ -57,6 +68,9 @@ if TYPE_CHECKING:  # pragma: no cover
 
 __all__ = [
     "METHODS",
+    "TABLE_REFRESH_S",
+    "TABLE_ROWS",
+    "_run_seconds",
     "RELEASE_DEBOUNCE_S",
     "TrainingPanel",
     "TrainSettings",
@@ -64,129 +78,15 @@ __all__ = [
     "format_lambda",
 ]
 
-#: Dropdown label → method name stored in the run.
-METHODS: dict[str, str] = {
-    "LSDP (selected demonstration)": "lsdp",
-    "cLSDP (selected set)": "clsdp",
-    "DMP (selected demonstration)": "dmp",
-    "RidgeRBF (selected demonstration)": "ridge",
-}
-_METHOD_LABEL = {v: k for k, v in METHODS.items()}
-
-#: Quiet time after the last slider value that counts as "released" (s).
-RELEASE_DEBOUNCE_S = 0.3
-
-#: Slider ranges (log10 of the eq. (1) penalties).
-LOG_L1_RANGE = (-3.0, 3.0)
-LOG_L2_RANGE = (-10.0, 0.0)
-
-
-def method_defaults(method: str) -> dict[str, float]:
-    """The estimator's own defaults for ``method``, in the panel's terms.
-
-    The panel never keeps numbers of its own: what a newcomer trains with is
-    what ``LSDP()``, ``CoupledLSDP()``, ``DMP()`` and ``RidgeRBF()`` choose
-    (see their docstrings for why). Keys: ``log_l1``, ``log_l2`` (log10 of the
-    penalties; absent where the method has none), ``n_init``,
-    ``init_width_factor``, ``tol``, ``max_iter``, ``n_basis``.
-    """
-    from app.core import DMP, LSDP, CoupledLSDP, RidgeRBF
-
-    est = {"lsdp": LSDP, "clsdp": CoupledLSDP, "dmp": DMP, "ridge": RidgeRBF}[method]()
-    out: dict[str, float] = {}
-    for key, attr in (("n_init", "n_init"), ("init_width_factor", "init_width_factor"),
-                      ("tol", "tol"), ("max_iter", "max_iter"),
-                      ("n_basis", "n_basis"), ("n_basis", "n_features")):
-        value = getattr(est, attr, None)
-        if isinstance(value, (int, float)) and not isinstance(value, bool):
-            out[key] = value
-    for key, attr in (("log_l1", "lambda1"), ("log_l2", "lambda2")):
-        value = getattr(est, attr, None)
-        if isinstance(value, (int, float)) and value > 0:
-            out[key] = round(math.log10(value), 2)
-    return out
-
-#: Runs shown in the table (newest first).
-TABLE_ROWS = 30
-
-#: While a run trains, the runs table (its "running n %") is refreshed at most this often (s).
-TABLE_REFRESH_S = 1.0
-
-
-def format_lambda(value: float) -> str:
-    """λ for display: ``3.16``, ``1e-06``, ``0.001``."""
-    if value == 0 or not math.isfinite(value):
-        return f"{value:g}"
-    if 1e-3 <= abs(value) < 1e4:
-        return f"{value:.3g}"
-    return f"{value:.2g}"
-
-
-@dataclass
-class TrainSettings:
-    """What the Train panel currently asks for.
-
-    Attributes
-    ----------
-    method : str
-        ``"lsdp" | "clsdp" | "dmp" | "ridge"``.
-    lambda1, lambda2 : float
-        Penalties of eq. (1) (10 ** slider value).
-    options : dict
-        Passed to the worker through ``store.create_run(..., options)``.
-    """
-
-    method: str
-    lambda1: float
-    lambda2: float
-    options: dict[str, Any] = field(default_factory=dict)
-
-
-def _icon(name: str) -> Any:
-    import viser
-
-    return getattr(viser.Icon, name, None)
-
-
-def _esc(x: Any) -> str:
-    return html.escape(str(x), quote=True)
-
-
-def _num(x: Any, fmt: str = ".3g") -> str:
-    try:
-        v = float(x)
-    except (TypeError, ValueError):
-        return "–"
-    if not math.isfinite(v):
-        return "–"
-    return format(v, fmt)
-
-
-def _run_seconds(run: Any) -> float | None:
-    """Fit time of a run (s): its timings' ``fit`` (else ``total``, both
-    written by the JobManager), else finished - started, else the last
-    history entry's ``seconds``; None when none is known."""
-    for key in ("fit", "total"):
-        v = run.timings.get(key)
-        if isinstance(v, (int, float)) and math.isfinite(v):
-            return float(v)
-    if run.started is not None and run.finished is not None:
-        return float(run.finished - run.started)
-    hist = run.history
-    if hist and isinstance(hist[-1], dict) and isinstance(hist[-1].get("seconds"), (int, float)):
-        return float(hist[-1]["seconds"])
-    return None
-
-
 class TrainingPanel:
     """The Train tab plus the Ranking and Export tabs it owns.
 
     Parameters
     ----------
-    dashboard : Dashboard
-        Part 1's dashboard (``server``, ``store``, ``jobs``, ``robot``,
+    dashboard : app.ui.view.ClientView
+        The browser tab's view (``gui``, ``store``, ``jobs``, ``robot``,
         ``add_tab``, ``selected_demo_ids``, ``on_selection``,
-        ``show_primitive``, ``show_basis``, ``notify``, ``lock``).
+        ``show_primitive``, ``show_basis``, ``notify``, ``guard``).
 
     Notes
     -----
@@ -201,6 +101,7 @@ class TrainingPanel:
 
         self.dashboard = dashboard
         self.server: viser.ViserServer = dashboard.server
+        self.view = dashboard
         self.store = dashboard.store
         self.jobs = dashboard.jobs
         self._lock = threading.RLock()
@@ -224,15 +125,14 @@ class TrainingPanel:
         #: per run: monotonic times of "submitted", "done_event" (JobManager's
         #: "done"), "ghost" (show_primitive returned), "shown" (all tabs filled).
         self.timeline: dict[int, dict[str, float]] = {}
-        #: metrics cache: run id → (n_parameters, acc. norm, res. norm).
-        self._metrics: dict[int, tuple[Any, Any, Any]] = {}
+        #: Table 1 rows (metrics cached per run).
+        self.table = RunsTable(self.store)
         self._refit_timer: threading.Timer | None = None
         self._table_stamp = 0.0
         self._selector_busy = False
         self._shown_event = threading.Condition()
 
-        server = self.server
-        gui = server.gui
+        gui = dashboard.gui
 
         # ---------------------------------------------------------- Train tab
         self.tab = dashboard.add_tab("Train", _icon("BARBELL"))
@@ -541,7 +441,7 @@ class TrainingPanel:
         """Set the λ sliders and advanced options to ``method``'s defaults
         (:func:`method_defaults`); other controls keep their values."""
         d = method_defaults(method)
-        with self.server.atomic():
+        with self.dashboard.atomic():
             if "log_l1" in d:
                 self.log_l1.value = d["log_l1"]
             if "log_l2" in d:
@@ -767,61 +667,9 @@ class TrainingPanel:
                 self.last_done_run = int(done[-1].id)  # the newest: list_runs is oldest first
 
     # ================================================================== runs table
-    def _row_metrics(self, run: Any) -> tuple[Any, Any, Any]:
-        rid = int(run.id)
-        cached = self._metrics.get(rid)
-        if cached is not None:
-            return cached
-        if run.status != "done":
-            return ("–", "–", "–")
-        try:
-            p = self.store.primitive_for_run(rid)
-        except Exception:
-            p = None
-        if p is None:
-            return ("–", "–", "–")
-        m = p.metrics or {}
-        out = (m.get("n_parameters"), m.get("acceleration_norm"), m.get("residual_norm"))
-        self._metrics[rid] = out
-        return out
-
     def runs_table_html(self, runs: list[Any]) -> str:
         """The runs table (paper's Table 1 columns + status), all text escaped."""
-        if not runs:
-            return "<p style='font-size:0.85em;opacity:0.7'>No runs yet.</p>"
-        colors = {"done": "#2b8a3e", "failed": "#c92a2a", "cancelled": "#868e96",
-                  "running": "#1971c2", "queued": "#e67700"}
-        head = ("<tr><th>#</th><th>method</th><th>λ1</th><th>λ2</th><th>param.</th>"
-                "<th>acc. norm</th><th>res. norm</th><th>time (s)</th><th>status</th></tr>")
-        rows = []
-        for r in runs:
-            n_par, acc, res = self._row_metrics(r)
-            secs = _run_seconds(r) if r.status in TERMINAL_STATUSES else None
-            status = str(r.status)
-            if status == "running":
-                try:
-                    status = f"running {float(r.progress):.0f}%"
-                except (TypeError, ValueError):
-                    pass
-            title = f" title='{_esc(r.error)}'" if getattr(r, "error", None) else ""
-            opts = getattr(r, "options", None) or {}
-            method = str(r.method) + (" (upload)" if opts.get("source") == "upload" else "")
-            if opts.get("warm_start_run") is not None:
-                method += f" ← #{opts['warm_start_run']}"
-            shown = " style='font-weight:700'" if int(r.id) == self.shown_run else ""
-            rows.append(
-                f"<tr{shown}><td>{int(r.id)}</td><td>{_esc(method)}</td>"
-                f"<td>{_esc(format_lambda(float(r.lambda1)))}</td><td>{_esc(format_lambda(float(r.lambda2)))}</td>"
-                f"<td>{_num(n_par, '.0f')}</td><td>{_num(acc)}</td><td>{_num(res)}</td>"
-                f"<td>{_num(secs, '.2f') if secs is not None else '–'}</td>"
-                f"<td style='color:{colors.get(str(r.status), 'inherit')}'{title}>{_esc(status)}</td></tr>"
-            )
-        return (
-            "<div style='max-height:260px;overflow-y:auto'>"
-            "<style>.lsdp-runs td,.lsdp-runs th{padding:1px 3px}</style>"
-            "<table class='lsdp-runs' style='width:100%;font-size:0.72em;border-collapse:collapse;text-align:right'>"
-            f"{head}{''.join(rows)}</table></div>"
-        )
+        return self.table.html(runs, self.shown_run)
 
     def _selector_label(self, run: Any) -> str:
         return (
@@ -906,10 +754,10 @@ class TrainingPanel:
 
 
 def attach(dashboard: Any) -> TrainingPanel:
-    """Add the Train, Ranking and Export tabs to ``dashboard``; return the panel.
+    """Add the Train, Ranking and Export tabs to a view; return the panel.
 
-    The panel is also kept as ``dashboard.training_panel`` (tests and the
-    benchmark reach it there when the server built the dashboard).
+    The panel is also kept as ``view.training_panel`` (tests and the
+    benchmark reach it there).
     """
     panel = TrainingPanel(dashboard)
     try:

@@ -1,0 +1,124 @@
+"""What the Train panel asks for: methods, the estimators' defaults, λ
+formatting and :class:`TrainSettings`. No GUI here."""
+
+from __future__ import annotations
+
+import html
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+#: Dropdown label → method name stored in the run.
+METHODS: dict[str, str] = {
+    "LSDP (selected demonstration)": "lsdp",
+    "cLSDP (selected set)": "clsdp",
+    "DMP (selected demonstration)": "dmp",
+    "RidgeRBF (selected demonstration)": "ridge",
+}
+_METHOD_LABEL = {v: k for k, v in METHODS.items()}
+
+#: Quiet time after the last slider value that counts as "released" (s).
+RELEASE_DEBOUNCE_S = 0.3
+
+#: Slider ranges (log10 of the eq. (1) penalties).
+LOG_L1_RANGE = (-3.0, 3.0)
+LOG_L2_RANGE = (-10.0, 0.0)
+
+
+def method_defaults(method: str) -> dict[str, float]:
+    """The estimator's own defaults for ``method``, in the panel's terms.
+
+    The panel never keeps numbers of its own: what a newcomer trains with is
+    what ``LSDP()``, ``CoupledLSDP()``, ``DMP()`` and ``RidgeRBF()`` choose
+    (see their docstrings for why). Keys: ``log_l1``, ``log_l2`` (log10 of the
+    penalties; absent where the method has none), ``n_init``,
+    ``init_width_factor``, ``tol``, ``max_iter``, ``n_basis``.
+    """
+    from app.core import DMP, LSDP, CoupledLSDP, RidgeRBF
+
+    est = {"lsdp": LSDP, "clsdp": CoupledLSDP, "dmp": DMP, "ridge": RidgeRBF}[method]()
+    out: dict[str, float] = {}
+    for key, attr in (("n_init", "n_init"), ("init_width_factor", "init_width_factor"),
+                      ("tol", "tol"), ("max_iter", "max_iter"),
+                      ("n_basis", "n_basis"), ("n_basis", "n_features")):
+        value = getattr(est, attr, None)
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            out[key] = value
+    for key, attr in (("log_l1", "lambda1"), ("log_l2", "lambda2")):
+        value = getattr(est, attr, None)
+        if isinstance(value, (int, float)) and value > 0:
+            out[key] = round(math.log10(value), 2)
+    return out
+
+def format_lambda(value: float) -> str:
+    """λ for display: ``3.16``, ``1e-06``, ``0.001``."""
+    if value == 0 or not math.isfinite(value):
+        return f"{value:g}"
+    if 1e-3 <= abs(value) < 1e4:
+        return f"{value:.3g}"
+    return f"{value:.2g}"
+
+
+@dataclass
+class TrainSettings:
+    """What the Train panel currently asks for.
+
+    Attributes
+    ----------
+    method : str
+        ``"lsdp" | "clsdp" | "dmp" | "ridge"``.
+    lambda1, lambda2 : float
+        Penalties of eq. (1) (10 ** slider value).
+    options : dict
+        Passed to the worker through ``store.create_run(..., options)``.
+    """
+
+    method: str
+    lambda1: float
+    lambda2: float
+    options: dict[str, Any] = field(default_factory=dict)
+
+
+def _icon(name: str) -> Any:
+    import viser
+
+    return getattr(viser.Icon, name, None)
+
+
+def _esc(x: Any) -> str:
+    return html.escape(str(x), quote=True)
+
+
+def _num(x: Any, fmt: str = ".3g") -> str:
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        return "–"
+    if not math.isfinite(v):
+        return "–"
+    return format(v, fmt)
+
+
+def default_settings(method: str) -> TrainSettings:
+    """The settings a fresh Train panel has for ``method`` (the estimator's
+    own defaults, λ's exactly as the estimator has them)."""
+    from app.core import DMP, LSDP, CoupledLSDP, RidgeRBF
+
+    est = {"lsdp": LSDP, "clsdp": CoupledLSDP, "dmp": DMP, "ridge": RidgeRBF}[method]()
+    d = method_defaults(method)
+    options: dict[str, Any] = {}
+    if method in ("lsdp", "clsdp"):
+        options["tol"] = float(d["tol"])
+        options["max_iter"] = int(d["max_iter"])
+        if int(d["n_init"]) > 0:
+            options["init"], options["n_init"] = "grid", int(d["n_init"])
+        else:
+            options["init"] = "per-sample"
+        options["init_width_factor"] = float(d["init_width_factor"])
+    elif method == "dmp":
+        options["n_basis"] = int(d.get("n_basis", 10))
+    elif method == "ridge":
+        options["n_features"] = int(d.get("n_basis", 10))
+    l1 = float(getattr(est, "lambda1", 0.0) or 0.0) if method in ("lsdp", "clsdp") else 0.0
+    l2 = float(getattr(est, "lambda2", 0.0) or 0.0) if method in ("lsdp", "clsdp", "ridge") else 0.0
+    return TrainSettings(method, l1, l2, options)
