@@ -1,7 +1,7 @@
 """The training panel of the dashboard (issue 6): λ sliders, runs, live tuning.
 
 ``attach(dashboard)`` adds three tabs to the dashboard built by
-:mod:`app.ui.server` (part 1):
+a browser tab's :class:`~app.ui.view.ClientView`:
 
 - **Train** (this module): method (LSDP on the selected demonstration, cLSDP
   on the selected set, DMP, RidgeRBF), sliders **log10 λ1** and **log10 λ2**
@@ -581,8 +581,17 @@ class TrainingPanel:
             any_live = any(self._status.get(r) not in TERMINAL_STATUSES for r in self.submitted)
         self.cancel_button.disabled = not any_live
         self.refresh_runs()
-        if primitive is not None and (follow or self.follow_run is None):
+        if primitive is not None and (follow or (self.follow_run is None and self._on_playing(run_id))):
             self._show(run_id, primitive)
+
+    def _on_playing(self, run_id: int) -> bool:
+        """True when run ``run_id`` trained on the demonstration this tab plays
+        (a run another tab started is shown here only then)."""
+        playing = self.dashboard.selected_demo_ids()[:1]
+        try:
+            return bool(playing) and playing[0] in self.store.get_run(run_id).demo_ids
+        except Exception:
+            return False
 
     def _stored_error(self, run_id: int) -> str | None:
         try:
