@@ -1,0 +1,210 @@
+"""Shared pieces of the ``lsdp`` commands: messages, number parsers, input options, fit helpers.
+
+Every command module of :mod:`app.cli` takes its argument types, its reading of
+recording files and its fit plumbing (Ctrl-C handling, progress lines, one BLAS
+thread) from here, so that all commands behave and word their errors alike.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import signal
+import sys
+from collections.abc import Callable, Sequence
+from types import FrameType
+from typing import Any, TypeVar
+
+import numpy as np
+
+from app.data.formats import read_recording
+from app.data.recording import Demonstration, Recording
+
+PROG = "lsdp"
+_N = TypeVar("_N", int, float)
+METHODS = ("lsdp", "clsdp", "dmp", "ridge")
+
+class UserError(ValueError):
+    """A problem with what the user asked for (exit code 1)."""
+
+
+
+
+def err(msg: str) -> None:
+    print(f"{PROG}: error: {' '.join(str(msg).split())}", file=sys.stderr)
+
+
+def warn(msg: str) -> None:
+    print(f"{PROG}: warning: {' '.join(str(msg).split())}", file=sys.stderr)
+
+
+def parse_number(text: str, cast: Callable[[str], _N], kind: str, ok: Callable[[_N], bool], expected: str) -> _N:
+    """``cast(text)`` if it parses and passes ``ok``; else an argparse error "expected <kind|expected>"."""
+    try:
+        v = cast(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected {kind}, got {text!r}") from None
+    if not ok(v):
+        raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}")
+    return v
+
+
+def positive_float(text: str) -> float:
+    return parse_number(text, float, "a number", lambda v: math.isfinite(v) and v > 0, "a positive number")
+
+
+def nonneg_float(text: str) -> float:
+    return parse_number(text, float, "a number", lambda v: math.isfinite(v) and v >= 0, "a number >= 0")
+
+
+def positive_int(text: str) -> int:
+    return parse_number(text, int, "a whole number", lambda v: v >= 1, "a whole number >= 1")
+
+
+def robot_named(name: str | None, mount: str = "lab") -> Any:
+    """The robot, or None for ``--robot none``."""
+    if name is None or name.lower() == "none":
+        return None
+    from app.robots import get_robot
+
+    return get_robot(name, mount=mount, load_meshes=False)
+
+
+def robot_joints(name: str | None) -> tuple[str, ...] | None:
+    """Joint names of a robot for the joint-count check of input files (None: no check).
+
+    From ``robots/<name>/robot.json`` (:func:`app.robots.robot_joint_names`, no URDF
+    parsing: importing yourdfpy/trimesh costs seconds).
+    """
+    if name is None or name.lower() == "none":
+        return None
+    from app.robots import robot_joint_names
+
+    return robot_joint_names(name)
+
+
+def read_files(paths: Sequence[str], rate: float | None, robot: str | None) -> list[Recording]:
+    joints = robot_joints(robot)
+    n = len(joints) if joints is not None else None
+    return [read_recording(p, rate=rate, n_joints=n) for p in paths]
+
+
+def demonstrations_of(recs: Sequence[Recording], args: argparse.Namespace) -> list[Demonstration]:
+    """The demonstrations of the input files: each file whole, or its ``--segment D`` movements."""
+    from app.data.segment import cut, segment
+
+    if args.segment is None:
+        for r in recs:
+            if r.duration > 5.0:
+                warn(f"{r.source}: {r.duration:.3g} s long, used whole as one demonstration; "
+                      "for a stream of movements use --segment D")
+        return [cut(r, 0, r.n_samples) for r in recs]
+
+    out: list[Demonstration] = []
+    for r in recs:
+        out.extend(segment(r, args.segment, duration=args.duration, min_gap=args.min_gap, min_speed=args.min_speed))
+    return out
+
+
+def one_blas_thread() -> Any:
+    """Limit BLAS to one thread for the fits (a context manager).
+
+    Measured on the 2-core CI machine under load: scipy's L-BFGS-B spends
+    7 ms per iteration in multi-threaded BLAS calls on tiny vectors, 50x more
+    than single-threaded (an LSDP fit of 100 samples: 75 s -> 4 s).
+    """
+    from threadpoolctl import threadpool_limits  # a declared dependency (pyproject.toml)
+
+    return threadpool_limits(limits=1, user_api="blas")
+
+
+def provenance(demo: Demonstration) -> dict[str, Any]:
+    return {
+        "source": demo.source,
+        "recording_id": demo.recording_id,
+        "start": int(demo.start),
+        "stop": int(demo.stop),
+        "n_samples": int(demo.n_samples),
+    }
+
+
+def jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return jsonable(obj.tolist())
+    if isinstance(obj, np.generic):
+        return jsonable(obj.item())
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def add_input_options(p: argparse.ArgumentParser, *, segment: bool = True) -> None:
+    p.add_argument("--rate", type=positive_float, metavar="HZ",
+                   help="sample rate for files whose time stamps are unusable (SL dumps; default 500) "
+                        "and target rate when irregular samples are resampled")
+    p.add_argument("--robot", default="wam7", metavar="NAME",
+                   help="robot whose joint count the files must match (default wam7; 'none' skips the check)")
+    if segment:
+        p.add_argument("--segment", type=positive_int, metavar="D",
+                       help="cut the D fastest movements out of each file (a continuous stream) "
+                            "instead of using every file whole")
+        add_movement_options(p, "window length of a segmented demonstration, seconds (default 1.0)")
+
+
+def add_movement_options(p: argparse.ArgumentParser, duration_help: str) -> None:
+    """--duration, --min-gap and --min-speed of the segmentation (app.data.segment)."""
+    p.add_argument("--duration", type=positive_float, default=1.0, metavar="S", help=duration_help)
+    p.add_argument("--min-gap", type=nonneg_float, default=None, metavar="S",
+                   help="minimum time between two movement peaks, seconds (default: --duration)")
+    p.add_argument("--min-speed", type=positive_float, default=0.5, metavar="V",
+                   help="minimum peak joint-space speed of a movement, rad/s (default 0.5)")
+
+
+class Interrupt:
+    """SIGINT handling for fits: the first Ctrl-C asks the fit to stop, the second aborts."""
+
+    def __init__(self) -> None:
+        self.requested = False
+        self._old: Any = None
+
+    def __enter__(self) -> Interrupt:
+        try:
+            self._old = signal.signal(signal.SIGINT, self._handle)
+        except ValueError:  # not the main thread
+            self._old = None
+        return self
+
+    def _handle(self, signum: int, frame: FrameType | None) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+        print(f"\n{PROG}: stopping after this iteration (Ctrl-C again to abort)", file=sys.stderr, flush=True)
+
+    def __exit__(self, *exc: object) -> None:
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
+
+
+def progress_printer(quiet: bool, max_iter: int | None) -> Callable[[dict[str, Any]], None]:
+    """The fit callback's printer: one progress line per iteration on stderr (rewritten in place on a tty)."""
+    tty = sys.stderr.isatty()
+
+    def show(info: dict[str, Any]) -> None:
+        if quiet:
+            return
+        it = info.get("iteration", "?")
+        of = f"/{max_iter}" if max_iter else ""
+        line = (f"iteration {it}{of}  features {info.get('n_features', '?')}  "
+                f"cost {float(info.get('cost', float('nan'))):.5g}  "
+                f"residual {float(info.get('residual', float('nan'))):.4g}  "
+                f"{float(info.get('seconds', 0.0)):.1f} s")
+        if tty:
+            print("\r" + line.ljust(78), end="", file=sys.stderr, flush=True)
+        else:
+            print(line, file=sys.stderr, flush=True)
+
+    return show

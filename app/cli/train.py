@@ -1,0 +1,139 @@
+"""``lsdp train``: fit one primitive and write its model file."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from app.cli.common import (
+    METHODS, Interrupt, UserError, add_input_options, demonstrations_of, err, nonneg_float, one_blas_thread,
+    positive_float, positive_int, progress_printer, provenance, read_files, warn,
+)
+
+
+def register(sub: Any) -> argparse.ArgumentParser:
+    """Add the ``train`` sub-command to ``sub`` (argparse's sub-parsers)."""
+    p = sub.add_parser(
+        "train",
+        help="fit a primitive and write it as a JSON model file",
+        description="Fit a movement primitive to demonstrations and write the model file (JSON). "
+                    "Each FILE is one demonstration, unless --segment D cuts D movements out of it. "
+                    "Methods lsdp, dmp and ridge fit ONE demonstration: give one file, or pick one "
+                    "with --demo K; clsdp fits all demonstrations jointly (one shared model). "
+                    "Progress (iteration, features left, cost) goes to stderr. Ctrl-C stops after "
+                    "the current iteration; with --keep-partial the model reached so far is "
+                    "written (exit 0), otherwise nothing is written (exit 130).",
+        epilog="Example: lsdp train robot_14.txt --method lsdp --lambda1 0.3 -o serve14.json",
+    )
+    p.add_argument("files", nargs="+", metavar="FILE", help="recordings: SL .txt dumps, .csv or .npz")
+    p.add_argument("--method", choices=METHODS, default="lsdp", help="estimator (default lsdp)")
+    p.add_argument("--lambda1", type=nonneg_float, metavar="L1",
+                   help="group-sparsity penalty of eq. (1) (lsdp, clsdp; default: the estimator's)")
+    p.add_argument("--lambda2", type=nonneg_float, metavar="L2",
+                   help="acceleration penalty of eq. (1) (lsdp, clsdp, ridge; default: the estimator's)")
+    p.add_argument("--max-iter", type=positive_int, metavar="N", help="outer iterations (lsdp, clsdp)")
+    p.add_argument("--tol", type=positive_float, metavar="EPS", help="stop when the cost changes less (lsdp, clsdp)")
+    p.add_argument("--n-basis", type=positive_int, default=10, metavar="K",
+                   help="basis functions per joint (dmp) / features (ridge); default 10")
+    p.add_argument("--demo", type=positive_int, metavar="K",
+                   help="use only the K-th demonstration (1-based, in file and time order)")
+    p.add_argument("-o", "--output", required=True, metavar="MODEL", help="model file to write (.json)")
+    p.add_argument("--keep-partial", action="store_true",
+                   help="on Ctrl-C, write the best model reached so far")
+    p.add_argument("--quiet", "-q", action="store_true", help="no progress on stderr")
+    add_input_options(p)
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    """``lsdp train``: fit one primitive and write its model file."""
+    recs = read_files(args.files, args.rate, args.robot)
+    demos = demonstrations_of(recs, args)
+    if args.demo is not None:
+        if args.demo > len(demos):
+            raise UserError(f"--demo {args.demo}: there are only {len(demos)} demonstration(s)")
+        demos = [demos[args.demo - 1]]
+    method = args.method
+    if method != "clsdp" and len(demos) != 1:
+        raise UserError(
+            f"--method {method} fits one demonstration, got {len(demos)}; give one file, pick one with "
+            f"--demo K, or use --method clsdp to fit them jointly"
+        )
+    names = demos[0].joint_names
+    if any(d.joint_names != names for d in demos):
+        raise UserError("the demonstrations have different joint names: " +
+                        "; ".join(f"{d.source}: {list(d.joint_names)}" for d in demos[:2]))
+
+    kwargs: dict[str, Any] = {}
+    if method in ("lsdp", "clsdp"):
+        for key in ("lambda1", "lambda2", "max_iter", "tol"):
+            if getattr(args, key) is not None:
+                kwargs[key] = getattr(args, key)
+        kwargs["joint_names"] = names
+    else:
+        if args.lambda1 is not None:
+            warn(f"--lambda1 does not apply to --method {method}; ignored")
+        if args.max_iter is not None or args.tol is not None:
+            warn(f"--max-iter/--tol do not apply to --method {method}; ignored")
+    from app.core.baselines import DMP, RidgeRBF
+    from app.core.lsdp import LSDP, CoupledLSDP
+
+    est: Any
+    if method == "lsdp":
+        est = LSDP(**kwargs)
+    elif method == "clsdp":
+        est = CoupledLSDP(**kwargs)
+    elif method == "dmp":
+        if args.lambda2 is not None:
+            warn("--lambda2 does not apply to --method dmp; ignored")
+        est = DMP(n_basis=args.n_basis, joint_names=names)
+    else:
+        ridge: dict[str, Any] = {"n_features": args.n_basis, "joint_names": names}
+        if args.lambda2 is not None:
+            ridge["lambda2"] = args.lambda2
+        est = RidgeRBF(**ridge)
+
+    out = Path(args.output)
+    if out.is_dir():
+        raise UserError(f"-o {out}: is a directory; expected a model file name")
+    if not out.parent.exists():
+        raise UserError(f"-o {out}: directory {out.parent} does not exist")
+
+    show = progress_printer(args.quiet, getattr(est, "max_iter", None) if method in ("lsdp", "clsdp") else None)
+    started = time.perf_counter()
+    with Interrupt() as stop, one_blas_thread():
+        def callback(info: dict[str, Any]) -> bool:
+            show(info)
+            return not stop.requested
+
+        if method == "clsdp":
+            est.fit([d.t for d in demos], [d.q for d in demos], callback=callback)
+        else:
+            est.fit(demos[0].t, demos[0].q, callback=callback)
+    seconds = time.perf_counter() - started
+    if not args.quiet and sys.stderr.isatty():
+        print(file=sys.stderr)
+    prim = est.primitive_
+    prim.demonstrations = [provenance(d) for d in demos]
+    if stop.requested:
+        done = len(getattr(est, "history_", []) or [])
+        if not args.keep_partial:
+            err(f"interrupted after {done} iteration(s); no model written (use --keep-partial to keep it)")
+            return 130
+        prim.notes = [*prim.notes, f"training interrupted after {done} iteration(s); best model so far"]
+    out.write_text(prim.to_json(indent=2) + "\n", encoding="utf-8")
+    m = prim.metrics or {}
+    parts = [f"{method}: {prim.n_features} features"]
+    parts.append(f"x {prim.n_joints} joints" if method != "clsdp" else f"shared by {prim.n_joints} joints, "
+                 f"{prim.n_demos} demos")
+    if "residual_norm" in m:
+        parts.append(f"residual {float(m['residual_norm']):.4g}")
+    if "acceleration_norm" in m:
+        parts.append(f"acc. norm {float(m['acceleration_norm']):.4g}")
+    parts.append(f"{seconds:.1f} s")
+    verb = "kept partial model in" if stop.requested else "wrote"
+    print(f"{', '.join(parts)}; {verb} {out}")
+    return 0
