@@ -1,0 +1,66 @@
+"""What every reader shares: the error and warning types, default rate and joint names, messages."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+log = logging.getLogger(__name__)
+
+FloatArray = NDArray[np.float64]
+
+#: Sample rate (Hz) assumed when a file's time stamps are unusable.
+DEFAULT_RATE = 500.0
+
+#: Joint names of the 7-DoF Barrett WAM, as in ``robots/wam7/robot.json``
+#: (SL names SFE, SAA, HR, EB, WR, WFE, WAA in that order). Used when a
+#: 7-column file has no names and the caller gives none.
+WAM_JOINT_NAMES: tuple[str, ...] = (
+    "j1_base_yaw",
+    "j2_shoulder_pitch",
+    "j3_upper_arm_twist",
+    "j4_elbow",
+    "j5_wrist_yaw",
+    "j6_wrist_pitch",
+    "j7_wrist_twist",
+)
+
+_TIME_NAMES = ("t", "time")
+_SL_EXT = {".txt", ".dat", ".log", ".tsv", ".sl"}
+#: relative deviation of a time step from the median that still counts as uniform
+_UNIFORM_TOL = 1e-3
+#: share of repeated time stamps above which an SL time column counts as degenerate
+_DEGENERATE_SHARE = 0.5
+
+
+class RecordingError(ValueError):
+    """A recording file that cannot be read; the message names file and place."""
+
+
+class RecordingWarning(UserWarning):
+    """Something was assumed or changed while reading (rate, resampling)."""
+
+
+def _read_file(label: str, path: Path, what: str) -> bytes:
+    """The bytes of ``path``; a RecordingError naming ``label`` when it cannot be read."""
+    try:
+        return path.read_bytes()
+    except FileNotFoundError:
+        raise RecordingError(f"{label}: no such file") from None
+    except IsADirectoryError:
+        raise RecordingError(f"{label}: is a directory, expected {what}") from None
+    except OSError as exc:
+        raise RecordingError(f"{label}: cannot read ({exc.strerror or exc})") from None
+
+
+def _loc(fmt: str, lines: list[int] | None, row: int, col_label: str) -> str:
+    if lines is not None:
+        return f"line {lines[row]}, {col_label}"
+    return f"row {row} of the arrays, {col_label}"
+
+
+def _fmt_value(v: float) -> str:
+    return "NaN" if np.isnan(v) else ("inf" if v > 0 else "-inf")

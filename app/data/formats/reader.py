@@ -1,0 +1,247 @@
+"""Reading a recording of any format: the format guess and the checks every format shares."""
+
+from __future__ import annotations
+
+import math
+import os
+import warnings
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from app.data.formats.common import (
+    _SL_EXT, WAM_JOINT_NAMES, FloatArray, RecordingError, RecordingWarning, _fmt_value, _loc, _read_file, log,
+)
+from app.data.formats.csv import _read_csv, write_csv
+from app.data.formats.npz import _read_npz, write_npz
+from app.data.formats.sl import _read_sl, write_sl
+from app.data.formats.timeaxis import _check_increasing, _sl_time, _uniform
+from app.data.recording import Demonstration, Recording
+
+
+def read_recording(
+    path: str | os.PathLike[str],
+    *,
+    rate: float | None = None,
+    joint_names: Sequence[str] | None = None,
+    n_joints: int | None = None,
+    format: str | None = None,
+) -> Recording:
+    """Read a joint-space recording from a file.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The file. The format comes from the extension (``.npz``, ``.csv``,
+        ``.txt``/``.dat``/``.log`` for SL dumps) or, for other names, from
+        the content.
+    rate : float, optional
+        Sample rate in Hz. Used as the time axis when the file's time stamps
+        are degenerate (SL dumps; default :data:`DEFAULT_RATE`), and as the
+        target grid when irregular samples are resampled (default: the
+        median rate of the file; a uniform file at another rate is resampled
+        to ``rate``).
+    joint_names : sequence of str, optional
+        Names for the joint columns. For CSV files these select the columns
+        by name (in this order); for SL dumps and NPZ files without names
+        they name the columns. Their number fixes the expected joint count.
+    n_joints : int, optional
+        The number of joints the robot has; a file with a different count is
+        an error.
+    format : {"sl", "csv", "npz"}, optional
+        Force a format instead of guessing it.
+
+    Returns
+    -------
+    Recording
+        On a uniform, strictly increasing time grid; ``notes`` lists what was
+        assumed or changed.
+
+    Raises
+    ------
+    RecordingError
+        When the file is missing, empty, has a single sample, non-numeric
+        text, NaN/inf, ragged rows, non-monotonic or repeated time stamps, or
+        the wrong number of joints.
+    """
+    p = Path(path)
+    label = str(path)
+    data = _read_file(label, p, "a recording file")
+    return _read(label, p.name, data, rate=rate, joint_names=joint_names, n_joints=n_joints, format=format)
+
+
+def read_bytes(
+    name: str,
+    data: bytes,
+    *,
+    rate: float | None = None,
+    joint_names: Sequence[str] | None = None,
+    n_joints: int | None = None,
+    format: str | None = None,
+) -> Recording:
+    """Read a recording from memory (a browser upload), without temporary files.
+
+    Parameters
+    ----------
+    name : str
+        The uploaded file's name; its extension picks the format and it is
+        used in error messages and as ``source``.
+    data : bytes
+        The file content.
+    rate, joint_names, n_joints, format
+        As for :func:`read_recording`.
+
+    Returns
+    -------
+    Recording
+    """
+    if not isinstance(data, bytes | bytearray | memoryview):
+        raise RecordingError(f"{name}: expected the file content as bytes, got {type(data).__name__}")
+    return _read(
+        name, Path(name).name, bytes(data), rate=rate, joint_names=joint_names, n_joints=n_joints, format=format
+    )
+
+
+def write_recording(path: str | os.PathLike[str], item: Recording | Demonstration) -> Path:
+    """Write by extension: ``.npz`` (:func:`write_npz`), ``.csv`` (:func:`write_csv`),
+    ``.txt``/``.dat`` (:func:`write_sl`).
+
+    Raises
+    ------
+    ValueError
+        For any other extension.
+    """
+    ext = Path(path).suffix.lower()
+    if ext == ".npz":
+        return write_npz(path, item)
+    if ext == ".csv":
+        return write_csv(path, item)
+    if ext in {".txt", ".dat"}:
+        return write_sl(path, item)
+    raise ValueError(f"{path}: unknown output format {ext or '(no extension)'!r}; expected .npz, .csv or .txt")
+
+
+def _read(
+    label: str,
+    filename: str,
+    data: bytes,
+    *,
+    rate: float | None,
+    joint_names: Sequence[str] | None,
+    n_joints: int | None,
+    format: str | None,
+) -> Recording:
+    if rate is not None:
+        rate = float(rate)
+        if not (math.isfinite(rate) and rate > 0):
+            raise RecordingError(f"{label}: sample rate must be a positive number of Hz, got {rate!r}")
+    names = tuple(str(n) for n in joint_names) if joint_names is not None else None
+    if names is not None:
+        if len(set(names)) != len(names):
+            raise RecordingError(f"{label}: joint names must be unique, got {list(names)}")
+        if n_joints is not None and len(names) != n_joints:
+            raise RecordingError(f"{label}: {len(names)} joint names given for a robot with {n_joints} joints")
+    fmt = (format or _guess_format(filename, data)).lower()
+    balls: FloatArray | None = None
+    if fmt == "npz":
+        t, q, file_names, notes, ts_ok, balls = _read_npz(label, data)
+        lines: list[int] = []
+    elif fmt == "csv":
+        t, q, file_names, notes, lines = _read_csv(label, data, names)
+        ts_ok = True
+    elif fmt == "sl":
+        t, q, lines = _read_sl(label, data)
+        file_names, notes, ts_ok = None, [], True
+    else:
+        raise RecordingError(f"{label}: unknown format {fmt!r}; expected 'sl', 'csv' or 'npz'")
+
+    if fmt != "npz" and q.shape[0] == 0:
+        raise RecordingError(f"{label}: no data rows; expected a header and samples" if fmt == "csv" else
+                             f"{label}: no data rows; expected one sample a line")
+    if q.shape[0] < 2:
+        loc = f", line {lines[0]}" if fmt != "npz" else ""
+        raise RecordingError(f"{label}{loc}: only one sample; a recording needs at least 2")
+
+    # joint count and names
+    n = q.shape[1]
+    expected = n_joints if n_joints is not None else (len(names) if names is not None else None)
+    if expected is not None and n != expected:
+        why = "for the robot" if n_joints is not None else f"for the {expected} joint names given"
+        if fmt == "sl":
+            raise RecordingError(
+                f"{label}, line {lines[0]}: {n + 1} columns (time + {n} joints); "
+                f"expected {expected + 1} columns (time + {expected} joints) {why}"
+            )
+        raise RecordingError(f"{label}: {n} joint columns; expected {expected} {why}")
+    if file_names is not None:
+        final_names = tuple(file_names)
+        if names is not None and fmt == "npz" and final_names != names:
+            notes.append(f"joint names in the file {list(final_names)} replaced by {list(names)}")
+            final_names = names
+    elif names is not None:
+        final_names = names
+    elif n == len(WAM_JOINT_NAMES):
+        final_names = WAM_JOINT_NAMES
+    else:
+        final_names = tuple(f"q{i + 1}" for i in range(n))
+
+    # finite values
+    bad = ~np.isfinite(q)
+    if ts_ok:
+        bad_t = ~np.isfinite(t)
+    else:
+        bad_t = np.zeros(t.shape, dtype=bool)
+    if bad.any() or bad_t.any():
+        rows = np.flatnonzero(bad.any(axis=1) | bad_t)
+        r = int(rows[0])
+        if bad_t[r]:
+            col_label, value = "time", t[r]
+        else:
+            c = int(np.flatnonzero(bad[r])[0])
+            col_label, value = f"joint {final_names[c]!r}", q[r, c]
+        raise RecordingError(f"{label}, {_loc(fmt, lines if fmt != 'npz' else None, r, col_label)}: "
+                             f"{_fmt_value(value)}; expected a finite number")
+
+    # time axis
+    if fmt == "sl":
+        t, sl_notes = _sl_time(label, t, lines, rate)
+        notes.extend(sl_notes)
+    else:
+        _check_increasing(label, t, fmt, lines if fmt != "npz" else None)
+    t, q, grid_notes, sample_rate = _uniform(label, t, q, rate)
+    notes.extend(grid_notes)
+
+    for note in notes:
+        if note.startswith(("assumed", "resampled", "time stamps")):
+            warnings.warn(f"{label}: {note}", RecordingWarning, stacklevel=3)
+            log.info("%s: %s", label, note)
+    return Recording(
+        t=t,
+        q=np.ascontiguousarray(q, dtype=float),
+        joint_names=final_names,
+        sample_rate=float(sample_rate),
+        source=label,
+        name=Path(filename).stem,
+        notes=tuple(notes),
+        balls=balls,
+    )
+
+
+def _guess_format(filename: str, data: bytes) -> str:
+    ext = Path(filename).suffix.lower()
+    if ext == ".npz":
+        return "npz"
+    if ext == ".csv":
+        return "csv"
+    if ext in _SL_EXT:
+        return "sl"
+    if data[:4] == b"PK\x03\x04":
+        return "npz"
+    head = data[:4096].decode("utf-8", errors="replace")
+    for line in head.splitlines():
+        s = line.strip()
+        if not s or s.startswith("#"):
+            continue
+        return "csv" if ("," in s and any(ch.isalpha() for ch in s.replace("e", "").replace("E", ""))) else "sl"
+    return "sl"
