@@ -128,6 +128,8 @@ class ClientView:
         self._clip: Clip = empty_clip(ctx.robot.n_joints, ctx.robot.home)
         self._all_paths: list[np.ndarray] | None = None
         self._seen_version = -1
+        self._poll_lock = threading.Lock()  # one refresh at a time (poller thread vs callers)
+        self._balls_shown: bool | None = None  # has_balls of the recording the clip was built from
         self._last_plot = 0.0
         self._closed = False
 
@@ -328,7 +330,7 @@ class ClientView:
         """Re-read the store: lists, a vanished selection, new primitives."""
         recs = self.store.list_recordings()
         ids = [r.id for r in recs]
-        stale = self.ctx.drop_stale_recordings(recs)
+        self.ctx.drop_stale_recordings(recs)
         with self.lock:
             rec_id, demo_id = self._rec_id, self._demo_id
             if rec_id not in ids:
@@ -344,16 +346,19 @@ class ClientView:
             self.select(rec_id, demo_id, first_demo=demo_id is None)
             return
         with self.lock:
-            if self._rec_id in stale or (self._pinned is None and self.latest_run() != self._shown_run):
+            info = next((r for r in recs if r.id == self._rec_id), None)
+            stale = info is not None and self._balls_shown is not None and info.has_balls != self._balls_shown
+            if stale or (self._pinned is None and self.latest_run() != self._shown_run):
                 self._rebuild_clip(rewind=False)
         self.recordings.refresh(recs)
 
     def poll_store(self) -> None:
         """Refresh when the store changed since this view last looked."""
-        v = self.ctx.data_version()
-        if v != self._seen_version:
-            self._seen_version = v
-            self.refresh()
+        with self._poll_lock:
+            v = self.ctx.data_version()
+            if v != self._seen_version:
+                self._seen_version = v
+                self.refresh()
 
     # ------------------------------------------------------------ showing
     def show_primitive(self, primitive: Any | None, run_id: int | None = None) -> None:
@@ -408,9 +413,11 @@ class ClientView:
         ctx, robot = self.ctx, self.robot
         rec_id, demo_id = self._rec_id, self._demo_id
         if rec_id is None:
+            self._balls_shown = None
             self._install(empty_clip(robot.n_joints, robot.home), None, rewind=rewind)
             return
         rec = ctx.get_recording(rec_id)
+        self._balls_shown = rec.balls is not None and len(rec.balls) > 0
         try:
             if demo_id is None:
                 t = rec.t - rec.t[0]
