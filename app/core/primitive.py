@@ -364,6 +364,12 @@ class Primitive:
                                  "(one per entry of ranking.order)")
         entries = [_scalar(v, f"ranking.entry_lambda1[{i}]", minimum=0.0) for i, v in enumerate(entry)]
         _check_finite_tree(r, "field 'ranking'")
+        from app.core.ranking import validate_provenance  # rank's hook: order kind, stability, kept
+
+        try:
+            r = validate_provenance(r, k)
+        except ValueError as exc:
+            raise PrimitiveError(str(exc)) from None
         self.ranking = {**r, "order": order_list, "entry_lambda1": entries}
 
     @staticmethod
