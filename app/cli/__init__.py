@@ -41,6 +41,7 @@ COMMAND_MODULES: dict[str, str] = {
     "compare": "compare",
     "segment": "segment",
     "export": "export",
+    "rank": "rank",
     "demo-data": "demo_data",
     "serve": "serve",
 }

@@ -41,6 +41,7 @@ matrix product: δθ_b = G⁻¹ Xᵀ R*_b.
 
 from __future__ import annotations
 
+import inspect
 import math
 import time
 from collections.abc import Callable
@@ -412,7 +413,7 @@ def verdict(st: Stability) -> str:
     a = float(st.set_agreement[k - 1]) if k >= 1 else 0.0
     if a >= STABLE:
         tail = f"; their order in {_pct(st.order_agreement)}" if st.order_agreement < STABLE else ", order too"
-        more = f"; the first {st.stable_k} are stable" if st.stable_k > k else ""
+        more = f"; so is the top-{st.stable_k} set" if st.stable_k > k else ""
         return f"top {k} stable in {_pct(a)} of {B} resamples{tail}{more}{extra}"
     freq = st.top_k_frequency
     movers = [int(j) for j in np.argsort(-np.abs(freq - 0.5)) if 0.1 < freq[j] < 0.9][:3]
@@ -464,6 +465,9 @@ def _estimator_for(p: Primitive, options: dict[str, Any] | None) -> Any:
 
     cls = CoupledLSDP if p.method == "clsdp" else LSDP
     opts = dict(REFIT_OPTIONS if options is None else options)
+    # the model file's λ's are eq. (1)'s raw numbers; estimators with scale-free λ's take them as such
+    if "penalty" in inspect.signature(cls.__init__).parameters:
+        opts.setdefault("penalty", "raw")
     return cls(lambda1=p.lambda1, lambda2=p.lambda2, joint_names=list(p.joint_names), **opts)
 
 

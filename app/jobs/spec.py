@@ -34,6 +34,7 @@ BUILTIN_METHODS: dict[str, str] = {
     "clsdp": "app.jobs.methods:fit_clsdp",
     "dmp": "app.jobs.methods:fit_dmp",
     "ridge": "app.jobs.methods:fit_ridge",
+    "ranking-stability": "app.jobs.ranking:fit_ranking_stability",  # rank's hook (app/jobs/ranking.py)
 }
 
 _registry: dict[str, str] = dict(BUILTIN_METHODS)
