@@ -76,6 +76,49 @@ Loading validates everything above and raises :class:`PrimitiveError` (a
 ``ValueError``) naming the offending field: wrong format or basis, a wrong or
 newer schema version, a missing field, a wrong shape, a non-finite value, an
 unknown method or coupling.
+
+Bounds and the cost budget
+--------------------------
+Every number that sets an amount of work is checked against a bound *before*
+any work is done (construction and loading alike), so a small file can never
+make a reader or the dashboard hang or grow without limit:
+
+=========================  ==================================================
+what                       bound
+=========================  ==================================================
+model file (``from_json``) ≤ :data:`MAX_MODEL_BYTES` (8 MiB), ≤ 100 000 arrays
+                           and objects, ≤ 2 000 000 values, nesting depth
+                           ≤ :data:`MAX_DEPTH` (16)
+joints n                   1 … :data:`MAX_JOINTS` (64); names ≤ 256 characters
+features k                 0 … :data:`MAX_FEATURES` (10 000) per joint
+demonstrations d           1 … :data:`MAX_DEMOS` (1 000)
+``t_start``, ``t_end``     |t| ≤ :data:`MAX_ABS_TIME` (1e10 s), duration
+                           ≤ :data:`MAX_DURATION` (86 400 s, a day)
+``dmp.tau``                1e-3 s … :data:`MAX_DURATION`
+``dmp.dt``                 :data:`MIN_DT` (1e-6 s) … 10 s
+``dmp.substeps``           1 … :data:`MAX_SUBSTEPS` (1 000)
+``dmp.n_basis`` (b)        1 … :data:`MAX_DMP_BASIS` (1 000)
+``dmp.alpha_z, beta_z,     |value| ≤ 1e6
+alpha_x``
+=========================  ==================================================
+
+On top of the bounds, :meth:`Primitive.evaluation_cost` estimates from the
+shapes what evaluating q, q̇ and q̈ at 1 kHz over ``[t_start, t_end]`` costs
+(:attr:`Primitive.reference_samples`: at least 1001, at most 20 001 times;
+what the dashboard's limit check does), and a primitive
+whose estimate exceeds :data:`COST_BUDGET_SECONDS` (2 s) or
+:data:`COST_BUDGET_BYTES` (256 MB) is refused with a message naming the
+fields that drive it. The estimate is a model, not a measurement (so the
+refusal does not depend on the machine's load):
+
+* RBF methods: 25 ns per basis-function value (samples × n × k per
+  derivative); evaluation runs in chunks of samples, so memory stays below
+  ~100 MB whatever the shapes.
+* DMP: the rollout grid has M = ⌈(max(t_end, t_0 + τ) − t_0) / dt⌉ steps of
+  S sub-steps; 5 µs per step plus 40 ns per sub-step and feature
+  (M · S · (b + n)), and 16 B per sub-step and feature plus 80 B per step and
+  joint of memory. :meth:`Primitive.evaluate` refuses a time far beyond the
+  domain whose rollout would exceed the same budget (naming ``t``).
 """
 
 from __future__ import annotations
@@ -90,7 +133,28 @@ from numpy.typing import NDArray
 
 from app.core.basis import rbf_design
 
-__all__ = ["Primitive", "PrimitiveError", "SCHEMA_VERSION", "FORMAT", "BASIS", "METHODS"]
+__all__ = [
+    "Primitive",
+    "PrimitiveError",
+    "EvaluationCost",
+    "SCHEMA_VERSION",
+    "FORMAT",
+    "BASIS",
+    "METHODS",
+    "MAX_MODEL_BYTES",
+    "MAX_DEPTH",
+    "MAX_JOINTS",
+    "MAX_FEATURES",
+    "MAX_DEMOS",
+    "MAX_DURATION",
+    "MAX_ABS_TIME",
+    "MIN_DT",
+    "MAX_SUBSTEPS",
+    "MAX_DMP_BASIS",
+    "REFERENCE_SAMPLES",
+    "COST_BUDGET_SECONDS",
+    "COST_BUDGET_BYTES",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -119,12 +183,90 @@ _REQUIRED = (
     "notes",
 )
 
+#: Largest model file :meth:`Primitive.from_json` parses [bytes].
+MAX_MODEL_BYTES = 8 * 2**20
+#: Most arrays + objects (``[`` and ``{``) in a model file, checked before parsing.
+MAX_CONTAINERS = 100_000
+#: Most values in a model file (counted by its commas before parsing, and after).
+MAX_VALUES = 2_000_000
+#: Deepest nesting of arrays / objects in a model document.
+MAX_DEPTH = 16
+#: Joints n.
+MAX_JOINTS = 64
+#: Characters of one joint name.
+MAX_NAME_CHARS = 256
+#: Features k per joint.
+MAX_FEATURES = 10_000
+#: Demonstrations d (columns of the intercepts).
+MAX_DEMOS = 1_000
+#: Longest time domain ``t_end - t_start`` and DMP ``tau`` [s] (a day).
+MAX_DURATION = 86_400.0
+#: Largest |t_start|, |t_end| [s].
+MAX_ABS_TIME = 1e10
+#: Smallest and largest DMP ``dt`` [s].
+MIN_DT = 1e-6
+MAX_DT = 10.0
+#: Smallest DMP ``tau`` [s].
+MIN_TAU = 1e-3
+#: Most DMP sub-steps per ``dt``.
+MAX_SUBSTEPS = 1_000
+#: Most DMP basis functions b.
+MAX_DMP_BASIS = 1_000
+#: Largest |alpha_z|, |beta_z|, |alpha_x| of a DMP.
+MAX_DMP_GAIN = 1e6
+#: The reference evaluation the cost budget is stated for: q, q̇, q̈ at this rate [Hz] over the
+#: domain (the dashboard's limit check), at least REFERENCE_SAMPLES and at most MAX_REFERENCE_SAMPLES.
+REFERENCE_RATE = 1000.0
+REFERENCE_SAMPLES = 1001
+MAX_REFERENCE_SAMPLES = 20_001
+#: Budget of the reference evaluation: estimated seconds and bytes.
+COST_BUDGET_SECONDS = 2.0
+COST_BUDGET_BYTES = 256_000_000
+# cost model (see the module docstring)
+_RBF_SECONDS_PER_VALUE = 25e-9
+_DMP_SECONDS_PER_STEP = 5e-6
+_DMP_SECONDS_PER_FEATURE = 40e-9
+_DMP_BYTES_PER_FEATURE = 16
+_DMP_BYTES_PER_STEP_JOINT = 80
+#: Basis-function values per evaluation chunk (bounds the memory of :meth:`Primitive.evaluate`).
+_CHUNK_VALUES = 2**20
+
 _DMP_ARRAYS = ("basis_centers", "basis_widths", "weights", "start", "start_velocity", "goal")
 _DMP_SCALARS = ("tau", "alpha_z", "beta_z", "alpha_x", "dt", "t_start")
 
 
 class PrimitiveError(ValueError):
     """A primitive (or its JSON model file) is malformed; the message names the field."""
+
+
+@dataclass(frozen=True)
+class EvaluationCost:
+    """Estimated cost of evaluating a primitive (see :meth:`Primitive.evaluation_cost`).
+
+    Attributes
+    ----------
+    seconds : float
+        Estimated time [s] (the module's cost model, not a measurement).
+    bytes : int
+        Estimated peak memory [bytes].
+    steps : int
+        DMP rollout steps M (0 for the RBF methods).
+    """
+
+    seconds: float
+    bytes: int
+    steps: int = 0
+
+    def within_budget(self) -> bool:
+        """True when both figures are within :data:`COST_BUDGET_SECONDS` and :data:`COST_BUDGET_BYTES`."""
+        return self.seconds <= COST_BUDGET_SECONDS and self.bytes <= COST_BUDGET_BYTES
+
+    def describe(self) -> str:
+        """``"≈ 3.1 s and 420 MB"``."""
+        return f"≈ {self.seconds:.3g} s and {self.bytes / 1e6:.4g} MB"
+
+
+_BUDGET_TEXT = f"the budget of {COST_BUDGET_SECONDS:g} s and {COST_BUDGET_BYTES / 1e6:.0f} MB"
 
 
 # --------------------------------------------------------------------------- helpers
@@ -162,34 +304,72 @@ def _check_finite_tree(value: Any, where: str) -> None:
         raise PrimitiveError(f"{where}: is {value}, expected a finite number")
 
 
-def _scalar(value: Any, name: str, *, minimum: float | None = None) -> float:
+def _scalar(value: Any, name: str, *, minimum: float | None = None, maximum: float | None = None) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise PrimitiveError(f"field '{name}': expected a number, got {type(value).__name__}")
-    out = float(value)
+    try:
+        out = float(value)
+    except OverflowError:
+        out = math.inf
     if not math.isfinite(out):
-        raise PrimitiveError(f"field '{name}': is {out}, expected a finite number")
-    if minimum is not None and out < minimum:
-        raise PrimitiveError(f"field '{name}': is {out}, expected >= {minimum}")
+        raise PrimitiveError(f"field '{name}': is {_short(value)}, expected a finite number")
+    # comparisons written so that they fail for anything out of range
+    if minimum is not None and not out >= minimum:
+        raise PrimitiveError(f"field '{name}': is {out}, expected >= {minimum:g}")
+    if maximum is not None and not out <= maximum:
+        raise PrimitiveError(f"field '{name}': is {out:g}, expected <= {maximum:g}")
     return out
 
 
-def _integer(value: Any, name: str, *, minimum: int | None = None) -> int:
+def _integer(value: Any, name: str, *, minimum: int | None = None, maximum: int | None = None) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        if isinstance(value, (float, np.floating)) and float(value).is_integer():
+        if isinstance(value, (float, np.floating)) and math.isfinite(value) and float(value).is_integer():
             value = int(value)
         else:
-            raise PrimitiveError(f"field '{name}': expected an integer, got {value!r}")
+            raise PrimitiveError(f"field '{name}': expected an integer, got {_short(value)}")
     out = int(value)
     if minimum is not None and out < minimum:
-        raise PrimitiveError(f"field '{name}': is {out}, expected >= {minimum}")
+        raise PrimitiveError(f"field '{name}': is {_short(out)}, expected >= {minimum}")
+    if maximum is not None and out > maximum:
+        raise PrimitiveError(f"field '{name}': is {_short(out)}, expected <= {maximum:,}")
     return out
+
+
+def _short(value: Any, limit: int = 40) -> str:
+    """``repr(value)`` cut to ``limit`` characters (huge integers, long strings)."""
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) > 10**30:
+        return f"an integer of {len(str(abs(value))) if value.bit_length() < 13000 else 'over 4000'} digits"
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 1] + "…"
+
+
+def _check_document(data: Any) -> None:
+    """Bound a parsed model document: nesting depth and number of values (iteratively)."""
+    stack: list[tuple[Any, int]] = [(data, 1)]
+    count = 0
+    while stack:
+        value, depth = stack.pop()
+        if isinstance(value, dict):
+            items = list(value.values())
+        elif isinstance(value, (list, tuple)):
+            items = value
+        else:
+            continue
+        if depth > MAX_DEPTH:
+            raise PrimitiveError(f"primitive: arrays/objects nested deeper than {MAX_DEPTH} levels; "
+                                 "not a model file")
+        count += len(items)
+        if count > MAX_VALUES:
+            raise PrimitiveError(f"primitive: more than {MAX_VALUES:,} values; not a model file "
+                                 "(or one far larger than any primitive)")
+        stack.extend((v, depth + 1) for v in items if isinstance(v, (dict, list, tuple)))
 
 
 def _array(value: Any, name: str, shape: tuple[int | None, ...]) -> FloatArray:
     """Parse ``value`` as a float array of ``shape`` (None = any length)."""
     try:
         arr = np.array(value, dtype=np.float64, order="C")
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise PrimitiveError(f"field '{name}': expected a numeric array of shape "
                              f"{_shape_str(shape)} ({exc})") from None
     if arr.size == 0 and all(s is not None for s in shape) and math.prod(shape) == 0:  # type: ignore[arg-type]
@@ -273,44 +453,55 @@ class Primitive:
     # ------------------------------------------------------------------ validation
     def _validate(self) -> None:
         if not isinstance(self.method, str) or self.method not in METHODS:
-            raise PrimitiveError(f"field 'method': unknown method {self.method!r}, expected one of {METHODS}")
+            raise PrimitiveError(f"field 'method': unknown method {_short(self.method)}, expected one of {METHODS}")
         if not isinstance(self.coupling, str) or self.coupling not in COUPLINGS:
-            raise PrimitiveError(f"field 'coupling': unknown coupling {self.coupling!r}, expected one of {COUPLINGS}")
+            raise PrimitiveError(f"field 'coupling': unknown coupling {_short(self.coupling)}, expected one of {COUPLINGS}")
         expected_coupling = "demo" if self.method == "clsdp" else "joint"
         if self.coupling != expected_coupling:
             raise PrimitiveError(f"field 'coupling': method {self.method!r} needs coupling "
                                  f"{expected_coupling!r}, got {self.coupling!r}")
         if self.schema_version != SCHEMA_VERSION:
-            raise PrimitiveError(f"field 'schema_version': {self.schema_version!r} is not supported "
+            raise PrimitiveError(f"field 'schema_version': {_short(self.schema_version)} is not supported "
                                  f"(this version reads {SCHEMA_VERSION})")
 
         names = self.joint_names
         if isinstance(names, str) or not isinstance(names, (list, tuple)) or len(names) == 0:
             raise PrimitiveError("field 'joint_names': expected a non-empty list of strings")
+        if len(names) > MAX_JOINTS:
+            raise PrimitiveError(f"field 'joint_names': {len(names)} joints, at most {MAX_JOINTS} are supported")
         if not all(isinstance(s, str) for s in names):
             raise PrimitiveError("field 'joint_names': every joint name must be a string")
+        if any(len(s) > MAX_NAME_CHARS for s in names):
+            raise PrimitiveError(f"field 'joint_names': a name is longer than {MAX_NAME_CHARS} characters")
         if len(set(names)) != len(names):
             raise PrimitiveError(f"field 'joint_names': names must be distinct, got {list(names)}")
         self.joint_names = tuple(names)
         n = len(names)
 
-        self.t_start = _scalar(self.t_start, "t_start")
-        self.t_end = _scalar(self.t_end, "t_end")
+        self.t_start = _scalar(self.t_start, "t_start", minimum=-MAX_ABS_TIME, maximum=MAX_ABS_TIME)
+        self.t_end = _scalar(self.t_end, "t_end", minimum=-MAX_ABS_TIME, maximum=MAX_ABS_TIME)
         if not self.t_end > self.t_start:
             raise PrimitiveError(f"field 't_end': {self.t_end} must be greater than t_start {self.t_start}")
+        if not self.t_end - self.t_start <= MAX_DURATION:
+            raise PrimitiveError(f"field 't_end': the time domain t_end - t_start = {self.t_end - self.t_start:g} s "
+                                 f"is longer than a day ({MAX_DURATION:g} s)")
         self.lambda1 = _scalar(self.lambda1, "lambda1", minimum=0.0)
         self.lambda2 = _scalar(self.lambda2, "lambda2", minimum=0.0)
 
         centers = _array(self.centers, "centers", (n, None))
         k = centers.shape[1]
+        if k > MAX_FEATURES:
+            raise PrimitiveError(f"field 'centers': {k:,} features per joint, at most {MAX_FEATURES:,} are supported")
         self.centers = centers
         self.widths = _array(self.widths, "widths", (n, k))
-        if np.any(self.widths <= 0):
+        if not np.all(self.widths > 0):
             raise PrimitiveError("field 'widths': every width σ² must be > 0")
         intercepts = _array(self.intercepts, "intercepts", (n, None))
         d = intercepts.shape[1]
         if d < 1:
             raise PrimitiveError(f"field 'intercepts': has shape {intercepts.shape}, expected ({n}, d) with d >= 1")
+        if d > MAX_DEMOS:
+            raise PrimitiveError(f"field 'intercepts': {d:,} demonstrations, at most {MAX_DEMOS:,} are supported")
         if self.coupling == "joint" and d != 1:
             raise PrimitiveError(f"field 'intercepts': has shape {intercepts.shape}, expected ({n}, 1) "
                                  "for coupling 'joint'")
@@ -344,6 +535,83 @@ class Primitive:
             self.dmp = self._validate_dmp(self.dmp, n)
         elif self.dmp is not None:
             raise PrimitiveError(f"field 'dmp': must be null for method {self.method!r}")
+        self._check_budget()
+
+    def _check_budget(self) -> None:
+        """Refuse a primitive whose reference evaluation is estimated over the budget."""
+        cost = self.evaluation_cost()
+        if cost.within_budget():
+            return
+        if self.method != "dmp":
+            n, k = self.centers.shape
+            raise PrimitiveError(
+                f"field 'centers': {n} joints × {k:,} features cost {cost.describe()} to evaluate "
+                f"q, q̇, q̈ at {self.reference_samples:,} samples (1 kHz over t_start–t_end), over {_BUDGET_TEXT}")
+        p = self.dmp or {}
+        raise PrimitiveError(
+            f"field '{self._dmp_cost_driver()}': this DMP's rollout needs {cost.steps:,} steps of "
+            f"{p.get('substeps')} sub-steps (dmp.dt = {p.get('dt'):g} s, dmp.tau = {p.get('tau'):g} s, "
+            f"t_end - t_start = {self.t_end - self.t_start:g} s, dmp.substeps = {p.get('substeps')}), "
+            f"{cost.describe()}, over {_BUDGET_TEXT}")
+
+    def _dmp_cost_driver(self) -> str:
+        """The DMP field most responsible for a large cost (relative to typical values)."""
+        p = self.dmp or {}
+        span = max(self.t_end - self.t_start, float(p["tau"]))
+        factors = {
+            "dmp.substeps": int(p["substeps"]) / 10.0,
+            "dmp.dt": 2e-3 / float(p["dt"]),
+            "dmp.tau" if float(p["tau"]) >= self.t_end - self.t_start else "t_end": span / 10.0,
+            "dmp.n_basis": (int(np.asarray(p["basis_centers"]).shape[0]) + self.n_joints) / 20.0,
+        }
+        return max(factors, key=lambda key: factors[key])
+
+    # ------------------------------------------------------------------ cost
+    @property
+    def reference_samples(self) -> int:
+        """Samples of the reference evaluation: the limit check's 1 kHz grid over the domain.
+
+        ``ceil(1000 · (t_end − t_start)) + 1``, at least :data:`REFERENCE_SAMPLES`
+        (1001), at most 20 001.
+        """
+        span = (self.t_end - self.t_start) * REFERENCE_RATE
+        return int(min(MAX_REFERENCE_SAMPLES, max(REFERENCE_SAMPLES, math.ceil(span) + 1)))
+
+    def evaluation_cost(self, n_samples: int | None = None, t_max: float | None = None) -> EvaluationCost:
+        """Estimated cost of evaluating q, q̇ and q̈ at ``n_samples`` times.
+
+        Parameters
+        ----------
+        n_samples : int, optional
+            Number of evaluation times N (default :attr:`reference_samples`).
+        t_max : float, optional
+            Latest time asked for [s] (default ``t_end``); it sets the length
+            of a DMP's rollout.
+
+        Returns
+        -------
+        EvaluationCost
+            From the shapes alone, by the cost model of the module docstring.
+        """
+        n = self.n_joints
+        if n_samples is None:
+            n_samples = self.reference_samples
+        if self.method != "dmp":
+            values = 3 * int(n_samples) * n * int(self.centers.shape[1])
+            chunk = min(int(n_samples), max(1, _CHUNK_VALUES // max(1, n * self.centers.shape[1])))
+            memory = 6 * 8 * chunk * n * max(1, self.centers.shape[1]) + 3 * 8 * int(n_samples) * n
+            return EvaluationCost(seconds=values * _RBF_SECONDS_PER_VALUE, bytes=int(memory))
+        p = self.dmp or {}
+        t0, tau, dt = float(p["t_start"]), float(p["tau"]), float(p["dt"])
+        sub, b = int(p["substeps"]), int(np.asarray(p["basis_centers"]).shape[0])
+        t_hi = self.t_end if t_max is None else max(float(t_max), self.t_end)
+        span = max(t_hi - t0, tau)
+        steps = max(int(math.ceil(span / dt - 1e-9)), 1) if math.isfinite(span / dt) else 2**62
+        features = float(steps) * sub * (b + n)
+        seconds = 3 * (steps * _DMP_SECONDS_PER_STEP + features * _DMP_SECONDS_PER_FEATURE)
+        memory = (features * _DMP_BYTES_PER_FEATURE + float(steps) * n * _DMP_BYTES_PER_STEP_JOINT
+                  + 3 * 8 * 20 * float(n_samples) * n)
+        return EvaluationCost(seconds=seconds, bytes=int(min(memory, 2.0**62)), steps=steps)
 
     def _validate_ranking(self, k: int) -> None:
         r = self.ranking
@@ -377,16 +645,24 @@ class Primitive:
         for key in _DMP_SCALARS:
             out[key] = _scalar(params[key], f"dmp.{key}")
         for key in ("tau", "alpha_z", "alpha_x", "dt"):
-            if out[key] <= 0:
+            if not out[key] > 0:
                 raise PrimitiveError(f"field 'dmp.{key}': is {out[key]}, expected > 0")
-        out["substeps"] = _integer(params["substeps"], "dmp.substeps", minimum=1)
+        for key in ("alpha_z", "beta_z", "alpha_x"):
+            _scalar(out[key], f"dmp.{key}", minimum=-MAX_DMP_GAIN, maximum=MAX_DMP_GAIN)
+        _scalar(out["tau"], "dmp.tau", minimum=MIN_TAU, maximum=MAX_DURATION)
+        _scalar(out["dt"], "dmp.dt", minimum=MIN_DT, maximum=MAX_DT)
+        _scalar(out["t_start"], "dmp.t_start", minimum=-MAX_ABS_TIME, maximum=MAX_ABS_TIME)
+        out["substeps"] = _integer(params["substeps"], "dmp.substeps", minimum=1, maximum=MAX_SUBSTEPS)
         c = _array(params["basis_centers"], "dmp.basis_centers", (None,))
         b = c.shape[0]
         if b < 1:
             raise PrimitiveError("field 'dmp.basis_centers': needs at least one basis function")
+        if b > MAX_DMP_BASIS:
+            raise PrimitiveError(f"field 'dmp.basis_centers': {b:,} basis functions, at most "
+                                 f"{MAX_DMP_BASIS:,} are supported")
         out["basis_centers"] = c
         out["basis_widths"] = _array(params["basis_widths"], "dmp.basis_widths", (b,))
-        if np.any(out["basis_widths"] <= 0):
+        if not np.all(out["basis_widths"] > 0):
             raise PrimitiveError("field 'dmp.basis_widths': every width must be > 0")
         out["weights"] = _array(params["weights"], "dmp.weights", (b, n))
         for key in ("start", "start_velocity", "goal"):
@@ -448,16 +724,25 @@ class Primitive:
         if self.method == "dmp":
             from app.core.baselines import dmp_rollout  # lazy: baselines imports this module
 
+            if tt.size and float(tt.max()) > self.t_end:
+                cost = self.evaluation_cost(tt.shape[0], t_max=float(tt.max()))
+                if not cost.within_budget():
+                    raise PrimitiveError(
+                        f"t: evaluating this DMP up to t = {float(tt.max()):g} s needs a rollout of "
+                        f"{cost.steps:,} steps ({cost.describe()}), over {_BUDGET_TEXT}")
             return dmp_rollout(self.dmp, tt, derivative=derivative)  # type: ignore[arg-type]
         k = self.centers.shape[1]
         out = np.zeros((tt.shape[0], n))
         if k:
-            psi = rbf_design(tt, self.centers.ravel(), self.widths.ravel(), derivative=derivative)
-            psi = psi.reshape(tt.shape[0], n, k)
-            if self.coupling == "joint":
-                out = np.einsum("Nik,ki->Ni", psi, self.theta)
-            else:
-                out = psi @ self.theta[:, demo]
+            chunk = max(1, _CHUNK_VALUES // (n * k))  # samples per block: bounded memory for any N
+            centers, widths = self.centers.ravel(), self.widths.ravel()
+            for lo in range(0, tt.shape[0], chunk):
+                block = tt[lo:lo + chunk]
+                psi = rbf_design(block, centers, widths, derivative=derivative).reshape(block.shape[0], n, k)
+                if self.coupling == "joint":
+                    out[lo:lo + chunk] = np.einsum("Nik,ki->Ni", psi, self.theta)
+                else:
+                    out[lo:lo + chunk] = psi @ self.theta[:, demo]
         if derivative == 0:
             out = out + self.intercepts[:, demo if self.coupling == "demo" else 0]
         return out
@@ -496,24 +781,25 @@ class Primitive:
         """Build from a model-file dict, validating it (:class:`PrimitiveError` naming the field)."""
         if not isinstance(data, dict):
             raise PrimitiveError(f"primitive: expected a JSON object, got {type(data).__name__}")
+        _check_document(data)
         if "format" not in data:
             raise PrimitiveError("field 'format': missing")
         if data["format"] != FORMAT:
-            raise PrimitiveError(f"field 'format': is {data['format']!r}, expected {FORMAT!r}")
+            raise PrimitiveError(f"field 'format': is {_short(data['format'])}, expected {FORMAT!r}")
         if "schema_version" not in data:
             raise PrimitiveError("field 'schema_version': missing")
         version = data["schema_version"]
         if isinstance(version, bool) or not isinstance(version, int):
-            raise PrimitiveError(f"field 'schema_version': expected an integer, got {version!r}")
+            raise PrimitiveError(f"field 'schema_version': expected an integer, got {_short(version)}")
         if version > SCHEMA_VERSION:
-            raise PrimitiveError(f"field 'schema_version': {version} is newer than this version of "
+            raise PrimitiveError(f"field 'schema_version': {_short(version)} is newer than this version of "
                                  f"lsdp-studio reads ({SCHEMA_VERSION}); upgrade lsdp-studio")
         if version != SCHEMA_VERSION:
             raise PrimitiveError(f"field 'schema_version': {version} is not supported (expected {SCHEMA_VERSION})")
         if "basis" not in data:
             raise PrimitiveError("field 'basis': missing")
         if data["basis"] != BASIS:
-            raise PrimitiveError(f"field 'basis': is {data['basis']!r}, expected {BASIS!r}")
+            raise PrimitiveError(f"field 'basis': is {_short(data['basis'])}, expected {BASIS!r}")
         for key in _REQUIRED:
             if key not in data:
                 raise PrimitiveError(f"field '{key}': missing")
@@ -542,11 +828,39 @@ class Primitive:
 
     @classmethod
     def from_json(cls, text: str | bytes) -> Primitive:
-        """Parse and validate a JSON model file (:class:`PrimitiveError` naming the field)."""
+        """Parse and validate a JSON model file (:class:`PrimitiveError` naming the field).
+
+        The text is bounded before it is parsed (size, number of arrays /
+        objects and of values: see "Bounds" in the module docstring), so any
+        input costs bounded memory and time and ends either in a primitive or
+        in a :class:`PrimitiveError`.
+        """
+        if not isinstance(text, (str, bytes, bytearray)):
+            raise PrimitiveError(f"primitive: expected JSON text, got {type(text).__name__}")
+        if len(text) > MAX_MODEL_BYTES:
+            raise PrimitiveError(f"primitive: {len(text) / 2**20:.1f} MiB is larger than the "
+                                 f"{MAX_MODEL_BYTES / 2**20:.0f} MiB limit for a model file")
+        if isinstance(text, (bytes, bytearray)):
+            try:
+                text = bytes(text).decode("utf-8")
+            except UnicodeDecodeError as exc:
+                raise PrimitiveError(f"primitive: not UTF-8 text (byte {exc.start}); expected a JSON model file") from None
+        containers = text.count("[") + text.count("{")
+        if containers > MAX_CONTAINERS:
+            raise PrimitiveError(f"primitive: {containers:,} arrays/objects, more than the {MAX_CONTAINERS:,} "
+                                 "a model file can have")
+        if text.count(",") >= MAX_VALUES:
+            raise PrimitiveError(f"primitive: more than {MAX_VALUES:,} values; not a model file "
+                                 "(or one far larger than any primitive)")
         try:
             data = json.loads(text)
         except json.JSONDecodeError as exc:
             raise PrimitiveError(f"primitive: not valid JSON ({exc})") from None
+        except RecursionError:
+            raise PrimitiveError(f"primitive: arrays/objects nested too deeply (more than {MAX_DEPTH} "
+                                 "levels); not a model file") from None
+        except ValueError as exc:  # e.g. an integer literal of more than 4300 digits
+            raise PrimitiveError(f"primitive: not valid JSON ({_short(str(exc), 120)})") from None
         return cls.from_dict(data)
 
     # ------------------------------------------------------------------ comparison
