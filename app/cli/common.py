@@ -208,3 +208,24 @@ def progress_printer(quiet: bool, max_iter: int | None) -> Callable[[dict[str, A
             print(line, file=sys.stderr, flush=True)
 
     return show
+
+
+def read_model(path: str | Any) -> Any:
+    """Load and validate a JSON model file; a :class:`UserError` naming the file otherwise."""
+    from pathlib import Path
+
+    from app.core.primitive import Primitive
+
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise UserError(f"{p}: no such file") from None
+    except IsADirectoryError:
+        raise UserError(f"{p}: is a directory, expected a JSON model file") from None
+    except UnicodeDecodeError:
+        raise UserError(f"{p}: not a text file; expected a JSON model file") from None
+    try:
+        return Primitive.from_json(text)
+    except ValueError as exc:
+        raise UserError(f"{p}: {exc}") from None

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from app.cli.common import UserError, add_input_options, positive_int, read_files, warn
+from app.cli.common import UserError, add_input_options, positive_int, read_files, read_model, warn
 
 EPILOG = """Examples:
   lsdp rank serve.json                                  # ranked features, residual against k
@@ -65,20 +65,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
 
 
 def _load_model(path: Path) -> Any:
-    from app.core.primitive import Primitive
-
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise UserError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise UserError(f"{path}: is a directory, expected a JSON model file") from None
-    except UnicodeDecodeError:
-        raise UserError(f"{path}: not a text file; expected a JSON model file") from None
-    try:
-        prim = Primitive.from_json(text)
-    except ValueError as exc:
-        raise UserError(f"{path}: {exc}") from None
+    prim = read_model(path)
     if prim.method == "dmp" or prim.n_features == 0:
         raise UserError(f"{path}: a {prim.method} model has no ranked RBF features")
     return prim
