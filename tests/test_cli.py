@@ -284,8 +284,10 @@ def test_compare_on_real_serves(serves_dir: Path, tmp_path: Path) -> None:
     assert [r["method"] for r in rows] == ["dmp", "ridge", "frontier"]
     assert all(r["n_demos"] == 5 for r in rows)
     assert rows[0]["parameters"].endswith("× 7")
-    assert "assumed a sample rate of 500 Hz" in res.stderr  # the dumps' degenerate time stamps, said once a file
-    assert res.stderr.count("lsdp: warning:") == 5 and "Traceback" not in res.stderr
+    # the dumps' degenerate time stamps: said once for all five files, naming them (issue 10, defect 10)
+    assert res.stderr.count("lsdp: warning:") == 1 and "Traceback" not in res.stderr
+    assert "5 files (" in res.stderr and "robot_14.txt" in res.stderr and "and 2 more" in res.stderr
+    assert "assumed a sample rate of 500 Hz" in res.stderr
     table = run_here("compare", files[0], "--methods", "dmp,ridge", cwd=tmp_path)
     assert table.returncode == 0, table.stderr
     assert "DMP" in table.stdout and "res. norm" in table.stdout

@@ -96,6 +96,18 @@ def test_sl_real_serve_degenerate_timestamps(serves_dir: Path) -> None:
     assert any("cannot be used as a time axis" in n for n in rec.notes)
 
 
+def test_sl_repeated_timestamps_count_rows_of_the_file(tmp_path: Path) -> None:
+    """Issue 10, defect 10: 501 rows whose stamps repeat in runs of 5 say "... of 501 rows", not 500."""
+    stamps = np.repeat(np.arange(101) * 0.01, 5)[:501]
+    stamps = np.concatenate([stamps, [stamps[-1]] * (501 - stamps.size)])
+    path = tmp_path / "runs.txt"
+    np.savetxt(path, np.column_stack([stamps, np.sin(np.arange(501) / 50.0)]))
+    repeated = int(np.count_nonzero(np.diff(stamps) == 0))
+    with pytest.warns(RecordingWarning, match=f"repeated on {repeated} of 501 rows"):
+        rec = read_recording(path)
+    assert rec.n_samples == 501
+
+
 def test_sl_constant_timestamps_use_given_rate(serves_dir: Path) -> None:
     with pytest.warns(RecordingWarning, match="250 Hz"):
         rec = read_recording(serves_dir / "robot_0.txt", rate=250)

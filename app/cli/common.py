@@ -11,13 +11,14 @@ import argparse
 import math
 import signal
 import sys
+import warnings
 from collections.abc import Callable, Sequence
 from types import FrameType
 from typing import Any, TypeVar
 
 import numpy as np
 
-from app.data.formats import read_recording
+from app.data.formats import RecordingWarning, read_recording
 from app.data.recording import Demonstration, Recording
 
 PROG = "lsdp"
@@ -84,9 +85,35 @@ def robot_joints(name: str | None) -> tuple[str, ...] | None:
 
 
 def read_files(paths: Sequence[str], rate: float | None, robot: str | None) -> list[Recording]:
+    """Read every recording file; what was assumed while reading is said once, not once per file.
+
+    A :class:`~app.data.formats.RecordingWarning` that several files share
+    (e.g. "assumed a sample rate of 500 Hz" for five SL dumps) is printed as
+    one warning naming the files; the full note of the first of them follows.
+    """
     joints = robot_joints(robot)
     n = len(joints) if joints is not None else None
-    return [read_recording(p, rate=rate, n_joints=n) for p in paths]
+    recs: list[Recording] = []
+    said: dict[str, list[tuple[str, str]]] = {}  # note's gist -> [(file, full note)]
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", RecordingWarning)
+        for p in paths:
+            recs.append(read_recording(p, rate=rate, n_joints=n))
+            for w in caught:
+                if issubclass(w.category, RecordingWarning):
+                    label, _, note = str(w.message).partition(": ")
+                    said.setdefault(note.split(":")[0].split(" (")[0], []).append((label or str(p), note))
+                else:
+                    warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+            caught.clear()
+    for items in said.values():
+        files = [f for f, _ in items]
+        if len(files) == 1:
+            warn(f"{files[0]}: {items[0][1]}")
+        else:
+            shown = ", ".join(files[:3]) + (f" and {len(files) - 3} more" if len(files) > 3 else "")
+            warn(f"{len(files)} files ({shown}): {items[0][1]}")
+    return recs
 
 
 def demonstrations_of(recs: Sequence[Recording], args: argparse.Namespace) -> list[Demonstration]:

@@ -38,7 +38,8 @@ def _sl_time(label: str, t: FloatArray, lines: list[int], rate: float | None) ->
     if repeats.size >= _DEGENERATE_SHARE * dt.size:
         r = DEFAULT_RATE if rate is None else rate
         how = "from --rate/rate" if rate is not None else "the default"
-        why = "constant" if t[0] == t[-1] else f"repeated on {repeats.size} of {dt.size} rows"
+        # a row repeats when its stamp equals the previous row's: rows 2..N can, so count of N rows
+        why = "constant" if t[0] == t[-1] else f"repeated on {repeats.size} of {t.size} rows"
         note = (f"assumed a sample rate of {r:g} Hz ({how}): the time column is {why} "
                 f"(printed with too few digits) and cannot be used as a time axis")
         return np.arange(t.size, dtype=float) / r, [note]  # exactly uniform: _uniform keeps it
