@@ -220,6 +220,11 @@ class StoreBase:
             ).fetchone()
         return int(row[0])
 
+    def _to_trash(self, conn: sqlite3.Connection, kind: str, label: str,
+                  selections: Sequence[tuple[str, str, tuple[Any, ...]]]) -> int:
+        """Snapshot rows before a delete (implemented by :class:`~app.store.trash.TrashMixin`)."""
+        raise NotImplementedError  # pragma: no cover
+
     def changed_since(self, version: int) -> bool:
         """True when something was written after ``data_version`` was ``version``."""
         return self.data_version != version

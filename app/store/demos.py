@@ -107,16 +107,23 @@ class DemosMixin(StoreBase):
                 raise KeyError(f"no demonstration with id {demo_id} in {self.path}")
 
     def delete_demonstration(self, demo_id: int) -> None:
-        """Delete demonstration ``demo_id`` (its recording stays)."""
+        """Delete demonstration ``demo_id`` (its recording stays); undoable
+        (:meth:`~app.store.trash.TrashMixin.undo_delete`)."""
         with self._write() as conn:
-            cur = conn.execute("DELETE FROM demonstrations WHERE id = ?", (int(demo_id),))
-            if cur.rowcount == 0:
+            row = conn.execute("SELECT name FROM demonstrations WHERE id = ?", (int(demo_id),)).fetchone()
+            if row is None:
                 raise KeyError(f"no demonstration with id {demo_id} in {self.path}")
+            self._to_trash(conn, "demonstration", f"demonstration {demo_id} {row[0]!r}", [
+                ("demonstrations", "id = ?", (int(demo_id),)),
+                ("set_members", "demo_id = ?", (int(demo_id),)),
+            ])
+            conn.execute("DELETE FROM demonstrations WHERE id = ?", (int(demo_id),))
 
     def list_demonstrations(self, rec_id: int | None = None) -> list[DemoInfo]:
         """Demonstrations of recording ``rec_id`` (all when None), by id."""
         sql = (
-            "SELECT d.id, d.recording_id, d.start, d.stop, d.name, d.created, r.sample_rate "
+            "SELECT d.id, d.recording_id, d.start, d.stop, d.name, d.created, r.sample_rate, "
+            "d.flag, d.note, r.name, r.n_samples "
             "FROM demonstrations d JOIN recordings r ON r.id = d.recording_id"
         )
         args: tuple[Any, ...] = ()
@@ -135,6 +142,10 @@ class DemosMixin(StoreBase):
                 n_samples=int(r[3]) - int(r[2]),
                 duration=(int(r[3]) - int(r[2])) / float(r[6]) if float(r[6]) > 0 else math.nan,
                 created=float(r[5]),
+                flag=r[7],
+                note=r[8],
+                recording_name=r[9],
+                recording_samples=int(r[10]),
             )
             for r in rows
         ]

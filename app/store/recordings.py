@@ -158,8 +158,17 @@ class RecordingsMixin(StoreBase):
                          (blob, _dumps(notes), int(rec_id)))
 
     def delete_recording(self, rec_id: int) -> None:
-        """Delete recording ``rec_id`` and its demonstrations (runs stay)."""
+        """Delete recording ``rec_id`` and its demonstrations (runs stay); undoable
+        (:meth:`~app.store.trash.TrashMixin.undo_delete`)."""
+        rid = int(rec_id)
         with self._write() as conn:
-            cur = conn.execute("DELETE FROM recordings WHERE id = ?", (int(rec_id),))
-            if cur.rowcount == 0:
+            row = conn.execute("SELECT name FROM recordings WHERE id = ?", (rid,)).fetchone()
+            if row is None:
                 raise KeyError(f"no recording with id {rec_id} in {self.path}")
+            demos = "demo_id IN (SELECT id FROM demonstrations WHERE recording_id = ?)"
+            self._to_trash(conn, "recording", f"recording {rid} {row[0]!r}", [
+                ("recordings", "id = ?", (rid,)),
+                ("demonstrations", "recording_id = ?", (rid,)),
+                ("set_members", demos, (rid,)),
+            ])
+            conn.execute("DELETE FROM recordings WHERE id = ?", (rid,))

@@ -62,6 +62,14 @@ class DemoInfo:
         Seconds, ``n_samples / sample_rate`` of the recording.
     created : float
         Unix time, s.
+    flag : str or None
+        ``"keep"``, ``"reject"`` (left out of training sets unless asked for) or None (not judged).
+    note : str
+        Free text.
+    recording_name : str
+        Name of its recording (lists across recordings).
+    recording_samples : int
+        Samples of its recording (the limit of a trim).
     """
 
     id: int
@@ -72,6 +80,10 @@ class DemoInfo:
     n_samples: int
     duration: float
     created: float
+    flag: str | None = None
+    note: str = ""
+    recording_name: str = ""
+    recording_samples: int = 0
 
 
 @dataclass(frozen=True)
@@ -102,6 +114,10 @@ class RunInfo:
         Unix times, s.
     primitive_id : int or None
         The primitive the run produced (latest), if any.
+    name, note : str
+        A name and a note the user gave ("" when none).
+    pinned : bool
+        Kept at the top of the runs table.
     """
 
     id: int
@@ -119,6 +135,9 @@ class RunInfo:
     started: float | None
     finished: float | None
     primitive_id: int | None
+    name: str = ""
+    note: str = ""
+    pinned: bool = False
 
     @property
     def is_finished(self) -> bool:
@@ -135,3 +154,45 @@ class PrimitiveInfo:
     method: str
     created: float
     size: int = field(default=0)
+
+
+@dataclass(frozen=True)
+class SetInfo:
+    """A named set of demonstrations (from any recordings), in the user's order.
+
+    Attributes
+    ----------
+    id : int
+    name, note : str
+    demo_ids : tuple of int
+        Members in order (rejected ones included; see ``Store.set_demo_ids``).
+    created : float
+        Unix time, s.
+    """
+
+    id: int
+    name: str
+    note: str
+    demo_ids: tuple[int, ...]
+    created: float
+
+
+@dataclass(frozen=True)
+class TrashInfo:
+    """A deleted item that :meth:`Store.undo_delete` can bring back.
+
+    Attributes
+    ----------
+    id : int
+    kind : str
+        ``"recording" | "demonstration" | "run" | "set"``.
+    label : str
+        What was deleted ("recording 3 'serve'").
+    deleted : float
+        Unix time, s.
+    """
+
+    id: int
+    kind: str
+    label: str
+    deleted: float

@@ -128,7 +128,7 @@ class RunsMixin(StoreBase):
     _RUN_SQL = (
         "SELECT r.id, r.method, r.lambda1, r.lambda2, r.demo_ids, r.options, r.status, "
         "r.progress, r.history, r.timings, r.error, r.created, r.started, r.finished, "
-        "(SELECT max(p.id) FROM primitives p WHERE p.run_id = r.id) FROM runs r"
+        "(SELECT max(p.id) FROM primitives p WHERE p.run_id = r.id), r.name, r.note, r.pinned FROM runs r"
     )
 
     @staticmethod
@@ -149,6 +149,9 @@ class RunsMixin(StoreBase):
             started=None if r[12] is None else float(r[12]),
             finished=None if r[13] is None else float(r[13]),
             primitive_id=None if r[14] is None else int(r[14]),
+            name=r[15],
+            note=r[16],
+            pinned=bool(r[17]),
         )
 
     def get_run(self, run_id: int) -> RunInfo:
@@ -171,9 +174,36 @@ class RunsMixin(StoreBase):
         return [self._run_from_row(r) for r in rows]
 
     def delete_run(self, run_id: int) -> None:
-        """Delete run ``run_id`` and its primitives."""
+        """Delete run ``run_id`` and its primitives; undoable
+        (:meth:`~app.store.trash.TrashMixin.undo_delete`)."""
+        rid = int(run_id)
         with self._write() as conn:
-            cur = conn.execute("DELETE FROM runs WHERE id = ?", (int(run_id),))
+            row = conn.execute("SELECT method FROM runs WHERE id = ?", (rid,)).fetchone()
+            if row is None:
+                raise KeyError(f"no run with id {run_id} in {self.path}")
+            self._to_trash(conn, "run", f"run {rid} ({row[0]})", [
+                ("runs", "id = ?", (rid,)),
+                ("primitives", "run_id = ?", (rid,)),
+            ])
+            conn.execute("DELETE FROM runs WHERE id = ?", (rid,))
+
+    def rename_run(self, run_id: int, name: str) -> None:
+        """Give run ``run_id`` a name ("" removes it)."""
+        self._set_run_field(run_id, "name", str(name).strip())
+
+    def note_run(self, run_id: int, note: str) -> None:
+        """Set run ``run_id``'s note."""
+        self._set_run_field(run_id, "note", str(note))
+
+    def pin_run(self, run_id: int, pinned: bool = True) -> None:
+        """Pin (or unpin) run ``run_id`` to the top of the runs table."""
+        self._set_run_field(run_id, "pinned", 1 if pinned else 0)
+
+    def _set_run_field(self, run_id: int, column: str, value: Any) -> None:
+        if column not in ("name", "note", "pinned"):  # pragma: no cover - internal
+            raise ValueError(column)
+        with self._write() as conn:
+            cur = conn.execute(f"UPDATE runs SET {column} = ? WHERE id = ?", (value, int(run_id)))
             if cur.rowcount == 0:
                 raise KeyError(f"no run with id {run_id} in {self.path}")
 

@@ -19,7 +19,7 @@ from collections.abc import Callable, Sequence
 Migration = Callable[[sqlite3.Connection], None]
 
 #: Tables every lsdp-studio store has (used to recognise foreign databases).
-TABLES = ("meta", "recordings", "demonstrations", "runs", "primitives")
+TABLES = ("meta", "recordings", "demonstrations", "runs", "primitives", "sets", "set_members", "trash")
 
 #: Run statuses, in the order a run normally passes through them.
 STATUSES = ("queued", "running", "done", "failed", "cancelled")
@@ -110,8 +110,45 @@ def _v0_to_v1(conn: sqlite3.Connection) -> None:
     )
 
 
+def _v1_to_v2(conn: sqlite3.Connection) -> None:
+    """Curation (issue 10): demonstration flag + note, run name + note + pin,
+    named sets of demonstrations, and the trash that makes deletes undoable."""
+    run_script(
+        conn,
+        """
+        ALTER TABLE demonstrations ADD COLUMN flag TEXT CHECK (flag IS NULL OR flag IN ('keep', 'reject'));
+        ALTER TABLE demonstrations ADD COLUMN note TEXT NOT NULL DEFAULT '';
+        ALTER TABLE runs ADD COLUMN name TEXT NOT NULL DEFAULT '';
+        ALTER TABLE runs ADD COLUMN note TEXT NOT NULL DEFAULT '';
+        ALTER TABLE runs ADD COLUMN pinned INTEGER NOT NULL DEFAULT 0;
+
+        CREATE TABLE sets (
+            id      INTEGER PRIMARY KEY AUTOINCREMENT,
+            name    TEXT    NOT NULL UNIQUE,
+            note    TEXT    NOT NULL DEFAULT '',
+            created REAL    NOT NULL
+        );
+        CREATE TABLE set_members (
+            set_id   INTEGER NOT NULL REFERENCES sets(id) ON DELETE CASCADE,
+            demo_id  INTEGER NOT NULL REFERENCES demonstrations(id) ON DELETE CASCADE,
+            position INTEGER NOT NULL,
+            PRIMARY KEY (set_id, demo_id)
+        );
+        CREATE INDEX set_members_by_demo ON set_members(demo_id);
+
+        CREATE TABLE trash (
+            id      INTEGER PRIMARY KEY AUTOINCREMENT,
+            kind    TEXT    NOT NULL,              -- recording | demonstration | run | set
+            label   TEXT    NOT NULL,              -- what was deleted, for "Undo delete of ..."
+            payload TEXT    NOT NULL,              -- JSON: {table: [row, ...]} in restore order
+            deleted REAL    NOT NULL
+        );
+        """,
+    )
+
+
 #: ``MIGRATIONS[i]`` migrates a store from schema version ``i`` to ``i + 1``.
-MIGRATIONS: tuple[Migration, ...] = (_v0_to_v1,)
+MIGRATIONS: tuple[Migration, ...] = (_v0_to_v1, _v1_to_v2)
 
 #: The schema version this lsdp-studio writes.
 SCHEMA_VERSION = len(MIGRATIONS)

@@ -20,6 +20,7 @@ Times are Unix times in seconds (``time.time()``).
 from __future__ import annotations
 
 from app.store.base import StoreBase, default_store_path
+from app.store.curation import CurationMixin
 from app.store.blobs import array_to_blob, blob_to_array
 from app.store.demos import DemosMixin
 from app.store.primitives import PrimitivesMixin
@@ -32,12 +33,15 @@ from app.store.rows import (
     PrimitiveInfo,
     RecordingInfo,
     RunInfo,
+    SetInfo,
+    TrashInfo,
 )
 from app.store.runs import RunsMixin
 from app.store.schema import SCHEMA_VERSION, StoreError
+from app.store.trash import TrashMixin
 
 
-class Store(RecordingsMixin, DemosMixin, RunsMixin, PrimitivesMixin, StoreBase):
+class Store(RecordingsMixin, DemosMixin, RunsMixin, PrimitivesMixin, CurationMixin, TrashMixin, StoreBase):
     """The session store on a SQLite file.
 
     Parameters
@@ -72,6 +76,8 @@ __all__ = [
     "PrimitiveInfo",
     "RecordingInfo",
     "RunInfo",
+    "SetInfo",
+    "TrashInfo",
     "SCHEMA_VERSION",
     "Store",
     "StoreError",

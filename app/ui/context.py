@@ -105,6 +105,7 @@ class AppContext:
         self._subscribers: list[Callable[[], None]] = []
         self._recordings_cache: collections.OrderedDict[int, Any] = collections.OrderedDict()
         self._path_cache: dict[tuple[Any, ...], np.ndarray] = {}
+        self._primitive_cache: collections.OrderedDict[int, Any] = collections.OrderedDict()
         self._seen_version = self.data_version()
         self._stop = threading.Event()
         self._poller: threading.Thread | None = None
@@ -311,6 +312,24 @@ class AppContext:
                     self._path_cache.clear()
                 self._path_cache[key] = path
         return path
+
+    def primitive(self, run_id: int) -> Any:
+        """The (latest) primitive of run ``run_id`` (cached; a run's primitive never
+        changes once stored), None when it has none."""
+        with self.lock:
+            hit = self._primitive_cache.get(int(run_id))
+        if hit is not None:
+            return hit
+        try:
+            prim = self.store.primitive_for_run(int(run_id))
+        except KeyError:
+            return None
+        if prim is not None:
+            with self.lock:
+                self._primitive_cache[int(run_id)] = prim
+                while len(self._primitive_cache) > 64:
+                    self._primitive_cache.popitem(last=False)
+        return prim
 
     def latest_run(self, demo_id: int | None) -> int | None:
         """Newest finished run with a primitive trained on ``demo_id``; None when there is none."""

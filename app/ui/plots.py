@@ -1,5 +1,6 @@
 """Per-joint plots (the paper's Figure 3): each joint of the selected
-demonstration against its primitive, plus the accelerations, with a cursor
+demonstration against up to four primitives (the ghosts, in their colours),
+as positions or accelerations, plus an acceleration summary, with a cursor
 at the playback time. uPlot charts; no numerics beyond resampling for
 display.
 
@@ -20,6 +21,13 @@ FloatArray = NDArray[np.float64]
 
 DEMO_STROKE = "rgb(235,120,30)"
 PRIM_STROKE = "rgb(40,120,255)"
+#: Strokes of ghosts 1..4 (same colours as the 3D ghosts, app.ui.scene.GHOST_COLORS).
+GHOST_STROKES = ("rgb(40,120,255)", "rgb(30,160,70)", "rgb(150,70,200)", "rgb(210,40,90)")
+MAX_GHOSTS = 4
+#: uPlot axes with room for the y tick labels (defect 9: "-0.125" was cut off).
+Y_AXIS_ROOM = ({}, {"size": 58})
+POSITION = "position [rad]"
+ACCELERATION = "acceleration [rad/s²]"
 BASIS_STROKE = "rgb(20,160,90)"
 SHADE_FILL = "rgba(250,80,80,0.18)"
 CURSOR_STROKE = "rgba(90,90,90,0.8)"
@@ -79,11 +87,11 @@ def with_cursor(
 
 
 class JointPlots:
-    """q1…qn of the demonstration vs the primitive, plus accelerations.
+    """q1…qn of the demonstration vs up to four primitives, plus accelerations.
 
     Parameters
     ----------
-    gui : viser GUI API (``server.gui``), inside the container to fill.
+    gui : viser GUI API (a view's ``gui``), inside the container to fill.
     joint_names : sequence of str
         Joint names in column order (titles show ``q1 name`` …).
     max_points : int
@@ -102,18 +110,26 @@ class JointPlots:
         self.long_points = int(long_points)
         self.cursor_period = 0.1
         self._x = np.array([0.0, 1.0])
-        self._demo = np.full((self.n, 2), np.nan)
-        self._prim = np.full((self.n, 2), np.nan)
-        self._basis = np.full((self.n, 2), np.nan)
-        self._acc_demo = np.full((self.n, 2), np.nan)
-        self._acc_prim = np.full((self.n, 2), np.nan)
+        nan = np.full((self.n, 2), np.nan)
+        self._demo = nan.copy()
+        self._acc_demo = nan.copy()
+        #: per ghost slot: (label, position (n, P), acceleration (n, P)); absent slots are NaN
+        self._ghost_pos = [nan.copy() for _ in range(MAX_GHOSTS)]
+        self._ghost_acc = [nan.copy() for _ in range(MAX_GHOSTS)]
+        self.ghost_labels: list[str] = [f"ghost {k + 1}" for k in range(MAX_GHOSTS)]
+        self._basis = nan.copy()
         self._ranges = [(-1.0, 1.0)] * (self.n + 1)
-        self._acc = (self._acc_demo[0], self._acc_prim[0])  # what the last plot shows (_acc_series)
+        self._acc: list[FloatArray] = [np.full(2, np.nan)] * (1 + MAX_GHOSTS)
         self._shading: dict[str, list[tuple[float, float]]] = {}
-        self._shade = np.full(2, np.nan)  # y marker where a shaded stretch is, NaN elsewhere
+        self._shade = np.full(2, np.nan)  # 1 where a shaded stretch is, NaN elsewhere
         self._shade_color = SHADE_FILL
         self._time = 0.0
         self._lock = threading.RLock()  # set_curves (GUI thread) vs set_cursor (player)
+        self.quantity = gui.add_dropdown(
+            "Joint plots show", (POSITION, ACCELERATION), initial_value=POSITION,
+            hint="Positions or accelerations of the demonstration and every ghost, for all joints",
+        )
+        self.quantity.on_update(lambda _e: self._retitle())
         self.acc_choice = gui.add_dropdown(
             "Acceleration of", (ACC_ALL, *[f"q{i + 1}" for i in range(self.n)]),
             initial_value=ACC_ALL,
@@ -125,36 +141,48 @@ class JointPlots:
             self.joint_plots.append(
                 gui.add_uplot(
                     data=self._data(i),
-                    series=self._series(("demonstration", "primitive", "basis", "shaded")),
-                    title=f"q{i + 1}  {name} [rad]",
+                    series=self._series(with_basis=True),
+                    title=self._title(i),
                     scales={"x": {"time": False}, "y": {"range": self._ranges[i]}},
                     legend={"show": i == 0},
                     height=118 if i else 140,
+                    axes=Y_AXIS_ROOM,
                 )
             )
         self.acc_plot = gui.add_uplot(
             data=self._acc_data(),
-            series=self._series(("demonstration", "primitive")),
+            series=self._series(with_basis=False),
             title="acceleration [rad/s²]",
             scales={"x": {"time": False}, "y": {"range": self._ranges[-1]}},
             legend={"show": True},
             height=150,
+            axes=Y_AXIS_ROOM,
         )
 
-    @staticmethod
-    def _series(labels: tuple[str, ...]) -> tuple[dict, ...]:
-        style = {
-            "demonstration": {"stroke": DEMO_STROKE, "width": 1.6},
-            "primitive": {"stroke": PRIM_STROKE, "width": 1.6, "dash": (6.0, 3.0)},
-            "basis": {"stroke": BASIS_STROKE, "width": 1.2, "dash": (2.0, 3.0)},
-            "shaded": {"stroke": "rgba(0,0,0,0)", "width": 0.0, "fill": SHADE_FILL},
-        }
+    def _title(self, i: int) -> str:
+        unit = "rad/s²" if self.quantity.value == ACCELERATION else "rad"
+        return f"q{i + 1}  {self.joint_names[i]} [{unit}]"
+
+    def _series(self, *, with_basis: bool) -> tuple[dict, ...]:
         out: list[dict] = [{"label": "t [s]"}]
-        for lab in labels:
-            out.append({"label": lab, "points": {"show": False}, "spanGaps": False, **style[lab]})
-        out.append({"label": "cursor", "stroke": CURSOR_STROKE, "width": 1.0,
-                    "points": {"show": False}})
+        out.append({"label": "demonstration", "stroke": DEMO_STROKE, "width": 1.6,
+                    "points": {"show": False}, "spanGaps": False})
+        for k in range(MAX_GHOSTS):
+            out.append({"label": self.ghost_labels[k], "stroke": GHOST_STROKES[k], "width": 1.5,
+                        "dash": (6.0, 3.0), "points": {"show": False}, "spanGaps": False})
+        if with_basis:
+            out.append({"label": "basis", "stroke": BASIS_STROKE, "width": 1.2, "dash": (2.0, 3.0),
+                        "points": {"show": False}, "spanGaps": False})
+            out.append({"label": "shaded", "stroke": "rgba(0,0,0,0)", "width": 0.0,
+                        "fill": self._shade_color, "points": {"show": False}, "spanGaps": False})
+        out.append({"label": "cursor", "stroke": CURSOR_STROKE, "width": 1.0, "points": {"show": False}})
         return tuple(out)
+
+    def _retitle(self) -> None:
+        with self._lock:
+            for i, plot in enumerate(self.joint_plots):
+                plot.title = self._title(i)
+            self._push(ranges=True)
 
     # --- data ---------------------------------------------------------------
     def set_curves(
@@ -164,6 +192,8 @@ class JointPlots:
         q_prim: FloatArray | None = None,
         acc_demo: FloatArray | None = None,
         acc_prim: FloatArray | None = None,
+        *,
+        ghosts: list[tuple[str, FloatArray, FloatArray | None]] | None = None,
     ) -> None:
         """Replace the curves.
 
@@ -171,39 +201,62 @@ class JointPlots:
         ----------
         t : ndarray, shape (M,)
             Times (s), ascending.
-        q_demo, q_prim : ndarray, shape (M, n)
-            Joint angles (rad) of demonstration and primitive (None: absent).
-        acc_demo, acc_prim : ndarray, shape (M, n)
-            Joint accelerations (rad/s²).
+        q_demo : ndarray, shape (M, n)
+            Joint angles (rad) of the demonstration.
+        q_prim, acc_prim : ndarray, shape (M, n), optional
+            Ghost 1 (when ``ghosts`` is not given): joint angles (rad) and
+            accelerations (rad/s²).
+        acc_demo : ndarray, shape (M, n)
+            Joint accelerations of the demonstration (rad/s²).
+        ghosts : list of (label, q (M, n), acc (M, n) or None), optional
+            Up to four ghosts in slot order (their colours are :data:`GHOST_STROKES`).
         """
         t = np.asarray(t, dtype=np.float64)
+        if ghosts is None:
+            ghosts = [] if q_prim is None else [("primitive", q_prim, acc_prim)]
+        ghosts = list(ghosts)[:MAX_GHOSTS]
         if t.size < 2:
             t = np.array([0.0, 1e-3])
             q_demo = np.repeat(np.asarray(q_demo, float)[:1], 2, axis=0)
-            q_prim = acc_demo = acc_prim = None
+            acc_demo = None
+            ghosts = []
         duration = float(t[-1] - t[0])
         n_points = int(np.clip(25.0 * duration, self.max_points, max(self.long_points, self.max_points)))
         idx = decimate_index(t.size, n_points)
         # keep the cursor's traffic near 8 plots x 250 points x 10 Hz
         self.cursor_period = float(np.clip(0.1 * idx.size / self.max_points, 0.1, 0.5))
-        with self._lock:
-            self._set_curves_locked(t, idx, q_demo, q_prim, acc_demo, acc_prim)
-
-    def _set_curves_locked(self, t, idx, q_demo, q_prim, acc_demo, acc_prim) -> None:  # noqa: ANN001
-        self._x = t[idx]
 
         def pick(a: FloatArray | None) -> FloatArray:
             if a is None:
                 return np.full((self.n, idx.size), np.nan)
             return np.asarray(a, dtype=np.float64)[idx].T.copy()
 
-        self._demo = pick(q_demo)
-        self._prim = pick(q_prim)
-        self._acc_demo = pick(acc_demo)
-        self._acc_prim = pick(acc_prim)
-        self._basis = np.full((self.n, idx.size), np.nan)
-        self._shade = self._shade_mask()
-        self._push(ranges=True)
+        with self._lock:
+            self._x = t[idx]
+            self._demo = pick(q_demo)
+            self._acc_demo = pick(acc_demo)
+            labels = []
+            for k in range(MAX_GHOSTS):
+                if k < len(ghosts):
+                    label, q, acc = ghosts[k]
+                    labels.append(str(label))
+                    self._ghost_pos[k], self._ghost_acc[k] = pick(q), pick(acc)
+                else:
+                    labels.append(f"ghost {k + 1}")
+                    self._ghost_pos[k] = self._ghost_acc[k] = pick(None)
+            self._basis = np.full((self.n, idx.size), np.nan)
+            self._shade = self._shade_mask()
+            if labels != self.ghost_labels:
+                self.ghost_labels = labels
+                for plot in self.joint_plots:
+                    plot.series = self._series(with_basis=True)
+                self.acc_plot.series = self._series(with_basis=False)
+            self._push(ranges=True)
+
+    @property
+    def _prim(self) -> FloatArray:
+        """Ghost 1's joint angles (n, P) as plotted."""
+        return self._ghost_pos[0]
 
     def set_basis(self, curves: list[tuple[FloatArray, FloatArray]] | None) -> None:
         """Draw basis functions on the joint plots.
@@ -214,18 +267,17 @@ class JointPlots:
             One curve for all joint plots, or one per joint (in joint order);
             ``y`` in the joint's units (rad). None or [] clears them.
         """
-        basis = np.full((self.n, self._x.size), np.nan)
-        if curves:
-            for i in range(self.n):
-                tb, yb = curves[i] if len(curves) == self.n else curves[0]
-                tb = np.asarray(tb, float)
-                yb = np.asarray(yb, float)
-                if tb.size >= 2:
-                    inside = (self._x >= tb[0]) & (self._x <= tb[-1])
-                    basis[i, inside] = np.interp(self._x[inside], tb, yb)
         with self._lock:
-            if basis.shape[1] == self._x.size:
-                self._basis = basis
+            basis = np.full((self.n, self._x.size), np.nan)
+            if curves:
+                for i in range(self.n):
+                    tb, yb = curves[i] if len(curves) == self.n else curves[0]
+                    tb = np.asarray(tb, float)
+                    yb = np.asarray(yb, float)
+                    if tb.size >= 2:
+                        inside = (self._x >= tb[0]) & (self._x <= tb[-1])
+                        basis[i, inside] = np.interp(self._x[inside], tb, yb)
+            self._basis = basis
             self._push(ranges=True)
 
     def set_shading(self, key: str, spans: list[tuple[float, float]] | None, *, color: str = SHADE_FILL) -> None:
@@ -235,7 +287,10 @@ class JointPlots:
         with self._lock:
             if spans:
                 self._shading[str(key)] = [(float(a), float(b)) for a, b in spans]
-                self._shade_color = str(color)
+                if color != self._shade_color:
+                    self._shade_color = str(color)
+                    for plot in self.joint_plots:
+                        plot.series = self._series(with_basis=True)
             else:
                 self._shading.pop(str(key), None)
             self._shade = self._shade_mask()
@@ -260,19 +315,37 @@ class JointPlots:
             self._time = float(time)
             self._push(ranges=False)
 
+    # --- export -------------------------------------------------------------
+    def curves(self) -> dict[str, Any]:
+        """What the joint plots show, for figure export: ``t`` (P,), ``quantity``
+        (0 position, 2 acceleration), ``series`` {label: (n, P) array}."""
+        with self._lock:
+            acc = self.quantity.value == ACCELERATION
+            series = {"demonstration": (self._acc_demo if acc else self._demo).copy()}
+            for k in range(MAX_GHOSTS):
+                arr = self._ghost_acc[k] if acc else self._ghost_pos[k]
+                if np.isfinite(arr).any():
+                    series[self.ghost_labels[k]] = arr.copy()
+            return {"t": self._x.copy(), "quantity": 2 if acc else 0, "series": series}
+
     # --- sending ------------------------------------------------------------
-    def _acc_series(self) -> tuple[FloatArray, FloatArray]:
+    def _acc_series(self) -> list[FloatArray]:
         choice = self.acc_choice.value
+        arrays = [self._acc_demo, *self._ghost_acc]
         if choice == ACC_ALL or choice not in self.acc_choice.options:  # (a forged value: all)
-            def norm(a: FloatArray) -> FloatArray:
-                return np.sqrt(np.sum(a * a, axis=0))
-            return norm(self._acc_demo), norm(self._acc_prim)
+            return [np.sqrt(np.sum(a * a, axis=0)) for a in arrays]
         i = int(choice[1:]) - 1
-        return self._acc_demo[i], self._acc_prim[i]
+        return [a[i] for a in arrays]
+
+    def _shown(self, i: int) -> list[FloatArray]:
+        if self.quantity.value == ACCELERATION:
+            return [self._acc_demo[i], *(g[i] for g in self._ghost_acc)]
+        return [self._demo[i], *(g[i] for g in self._ghost_pos)]
 
     def _data(self, i: int) -> tuple[FloatArray, ...]:
         top = self._ranges[i][1]
-        ys = [self._demo[i], self._prim[i], self._basis[i], self._shade * top]
+        basis = self._basis[i] if self.quantity.value == POSITION else np.full(self._x.shape, np.nan)
+        ys = [*self._shown(i), basis, self._shade * top]
         return with_cursor(self._x, ys, self._time, self._ranges[i])
 
     def _acc_data(self) -> tuple[FloatArray, ...]:
@@ -283,12 +356,13 @@ class JointPlots:
             self._push_locked(ranges=ranges)
 
     def _push_locked(self, *, ranges: bool) -> None:
-        """Send the plots; ``ranges``: the curves or the acceleration choice
-        changed (a cursor move reuses the last ranges and acceleration series)."""
+        """Send the plots; ``ranges``: the curves or a choice changed (a cursor
+        move reuses the last ranges and acceleration series)."""
         if ranges:
             self._acc = self._acc_series()
+            basis_on = self.quantity.value == POSITION
             self._ranges = [
-                _range(self._demo[i], self._prim[i], self._basis[i]) for i in range(self.n)
+                _range(*self._shown(i), self._basis[i] if basis_on else None) for i in range(self.n)
             ] + [_range(*self._acc)]
             for i, plot in enumerate(self.joint_plots):
                 plot.scales = {"x": {"time": False}, "y": {"range": self._ranges[i]}}

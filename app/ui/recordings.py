@@ -304,6 +304,7 @@ class RecordingsPanel:
                 scales={"x": {"time": False}},
                 height=150,
                 padding=(10, 16, 0, 0),
+                axes=({}, {"size": 50}),
             )
             self.seg_status = gui.add_markdown("")
             self.seg_preview = gui.add_button("Preview segmentation")

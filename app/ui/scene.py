@@ -21,6 +21,9 @@ FloatArray = NDArray[np.float64]
 DEMO_COLOR = (235, 120, 30)  # orange: the demonstration and its trace
 GHOST_COLOR = (40, 120, 255)  # blue: the learned primitive
 GHOST_RGBA = (0.25, 0.5, 1.0, 0.35)
+#: Colours of ghosts 1..4 (RGB 0..255): blue, green, purple, crimson; the plots use the same.
+GHOST_COLORS = ((40, 120, 255), (30, 160, 70), (150, 70, 200), (210, 40, 90))
+MAX_GHOSTS = len(GHOST_COLORS)
 ALL_COLOR = (150, 150, 160)  # faint grey: every other demonstration
 BALL_COLOR = (250, 210, 40)
 MAX_TRACE_POINTS = 400
@@ -256,15 +259,42 @@ class RobotScene:
             "/balls/current", radius=0.02, color=BALL_COLOR, visible=False
         )
         home = np.asarray(getattr(robot, "home", np.zeros(len(robot.joint_names))), float)
+        self.home = home
         self.body.update(home)
         self.ghost.update(home)
+        #: ghost bodies 1..4 (made when first needed) and their traces
+        self.ghosts: list[_Body] = [self.ghost]
+        self.ghost_traces: list[Any] = [self.ghost_trace]
+        self.n_ghosts_shown = 0
+
+    def ensure_ghosts(self, k: int) -> None:
+        """Make sure ghost bodies 1..k exist (k <= 4); extra ones start hidden."""
+        k = min(int(k), MAX_GHOSTS)
+        while len(self.ghosts) < k:
+            j = len(self.ghosts)
+            r, g, b = GHOST_COLORS[j]
+            body = _Body(self.target, self.robot, f"/ghost{j + 1}", (r / 255, g / 255, b / 255, 0.35),
+                         own_model=True)
+            body.frame.visible = False
+            body.update(self.home)
+            self.ghosts.append(body)
+            self.ghost_traces.append(self.target.scene.add_line_segments(
+                f"/traces/ghost{j + 1}", np.zeros((1, 2, 3)), GHOST_COLORS[j], thickness=0.005, visible=False
+            ))
 
     # --- static content ----------------------------------------------------
-    def set_traces(self, path: FloatArray | None, ghost_path: FloatArray | None) -> None:
-        """Racket-centre paths (M, 3) of the demonstration and of the primitive."""
-        for handle, p in ((self.demo_trace, path), (self.ghost_trace, ghost_path)):
+    def set_traces(self, path: FloatArray | None, ghost_path: FloatArray | list[FloatArray | None] | None) -> None:
+        """Racket-centre paths (M, 3) of the demonstration and of the ghost(s)
+        (one path, or a list with one per ghost)."""
+        ghost_paths = list(ghost_path) if isinstance(ghost_path, list) else [ghost_path]
+        self.ensure_ghosts(len(ghost_paths))
+        pairs = [(self.demo_trace, path)] + [
+            (h, ghost_paths[k] if k < len(ghost_paths) else None) for k, h in enumerate(self.ghost_traces)
+        ]
+        for handle, p in pairs:
             if p is None or len(p) < 2:
-                handle.visible = False
+                if handle.visible:
+                    handle.visible = False
             else:
                 handle.points = _segments(p)
                 handle.visible = True
@@ -288,29 +318,48 @@ class RobotScene:
         self.balls.visible = True
 
     def show_ghost(self, visible: bool) -> None:
-        self.ghost.frame.visible = visible
-        self.ghost_marker.visible = visible
+        """Show ghost 1 alone (or no ghost)."""
+        self.show_ghosts(1 if visible else 0)
+
+    def show_ghosts(self, k: int) -> None:
+        """Show ghosts 1..k, hide the others."""
+        self.ensure_ghosts(k)
+        for j, body in enumerate(self.ghosts):
+            if body.frame.visible != (j < k):
+                body.frame.visible = j < k
+        self.ghost_marker.visible = k > 0
+        self.n_ghosts_shown = k
 
     # --- per frame (player thread only) -------------------------------------
-    def tracks(self, q: FloatArray, q_ghost: FloatArray | None) -> tuple[PoseTrack, PoseTrack | None]:
-        """Precompute robot (and ghost) joint-frame poses for a clip."""
-        return self.body.track(q), None if q_ghost is None else self.ghost.track(q_ghost)
+    def tracks(
+        self, q: FloatArray, q_ghost: FloatArray | list[FloatArray] | None
+    ) -> tuple[PoseTrack, list[PoseTrack]]:
+        """Precompute robot and ghost joint-frame poses for a clip (``q_ghost``:
+        one trajectory or a list, one per ghost)."""
+        ghosts = [] if q_ghost is None else (list(q_ghost) if isinstance(q_ghost, list) else [q_ghost])
+        self.ensure_ghosts(len(ghosts))
+        return self.body.track(q), [self.ghosts[k].track(g) for k, g in enumerate(ghosts[:MAX_GHOSTS])]
 
     def set_frame(
         self,
-        tracks: tuple[PoseTrack, PoseTrack | None],
+        tracks: tuple[PoseTrack, Any],
         i: int,
         *,
         marker: FloatArray | None = None,
         ghost_marker: FloatArray | None = None,
         ball: FloatArray | None = None,
     ) -> None:
-        """Show sample ``i`` of precomputed tracks (robot and ghost in one frame)."""
+        """Show sample ``i`` of precomputed tracks (robot and ghosts in one frame)."""
+        ghosts = tracks[1]
+        if ghosts is None:
+            ghosts = []
+        elif isinstance(ghosts, PoseTrack):
+            ghosts = [ghosts]
         with self.target.atomic():
             tracks[0].apply(i)
-            if tracks[1] is not None:
-                tracks[1].apply(i)
-            self._markers(marker, ghost_marker if tracks[1] is not None else None, ball)
+            for g in ghosts:
+                g.apply(i)
+            self._markers(marker, ghost_marker if ghosts else None, ball)
 
     def _markers(self, marker: FloatArray | None, ghost_marker: FloatArray | None,
                  ball: FloatArray | None) -> None:

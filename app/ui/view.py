@@ -121,9 +121,11 @@ class ClientView:
         self.lock = threading.RLock()
         self.panels: dict[str, Any] = {}
         self._listeners: list[Callable[[], None]] = []
+        self._clip_listeners: list[Callable[[], None]] = []
         self._rec_id: int | None = None
         self._demo_id: int | None = None
         self._pinned: tuple[Any, int | None] | None = None  # (primitive, run_id) from show_primitive
+        self._extra_ghosts: list[int] = []  # runs shown as ghosts 2..4 (set_ghosts)
         self._shown_run: int | None = None
         self._clip: Clip = empty_clip(ctx.robot.n_joints, ctx.robot.home)
         self._all_paths: list[np.ndarray] | None = None
@@ -298,6 +300,12 @@ class ClientView:
         self._listeners.append(callback)
         return callback
 
+    def on_clip(self, callback: Callable[[], None]) -> Callable[[], None]:
+        """Call ``callback()`` whenever this view shows a new clip (selection,
+        ghosts or shown primitive changed); returns it."""
+        self._clip_listeners.append(callback)
+        return callback
+
     def fire_selection(self) -> None:
         """Tell the selection listeners (a panel changed what the selection means)."""
         for cb in list(self._listeners):
@@ -319,6 +327,7 @@ class ClientView:
             self._rec_id, self._demo_id = rec_id, demo_id
             if changed:
                 self._pinned = None
+                self._extra_ghosts = []
                 self._all_paths = None
             self._rebuild_clip(rewind=changed)
         self.recordings.refresh()
@@ -377,6 +386,47 @@ class ClientView:
             if primitive is not None:
                 self._shown_run = run_id
             self._rebuild_clip(rewind=False)
+
+    def set_ghosts(self, run_ids: list[int]) -> None:
+        """Show up to four runs as ghosts at once, in this order (colours
+        :data:`app.ui.scene.GHOST_COLORS`); [] goes back to the stored
+        primitive of the playing demonstration alone.
+
+        Raises
+        ------
+        ValueError
+            More than four runs, or a run without a primitive.
+        """
+        from app.ui.scene import MAX_GHOSTS
+
+        ids = list(dict.fromkeys(int(r) for r in run_ids))
+        if len(ids) > MAX_GHOSTS:
+            raise ValueError(f"at most {MAX_GHOSTS} ghosts at once, got {len(ids)}")
+        prims = [self.ctx.primitive(r) for r in ids]
+        missing = [r for r, p in zip(ids, prims, strict=True) if p is None]
+        if missing:
+            raise ValueError(f"run(s) {missing} have no primitive to show")
+        with self.lock:
+            self._pinned = (prims[0], ids[0]) if ids else None
+            self._shown_run = ids[0] if ids else None
+            self._extra_ghosts = ids[1:]
+            self._rebuild_clip(rewind=False)
+
+    def ghost_runs(self) -> list[int | None]:
+        """Runs shown as ghosts 1..k (None for a shown primitive without a run)."""
+        with self.lock:
+            ghosts = self._clip.extras.get("ghosts") or []
+            return [g["run_id"] for g in ghosts]
+
+    def ghost_legend(self) -> list[tuple[str, tuple[int, int, int]]]:
+        """(label, RGB colour) of the demonstration and of every ghost shown."""
+        from app.ui.scene import DEMO_COLOR, GHOST_COLORS
+
+        with self.lock:
+            ghosts = self._clip.extras.get("ghosts") or []
+        return [("demonstration (solid robot)", DEMO_COLOR)] + [
+            (g["label"], GHOST_COLORS[k]) for k, g in enumerate(ghosts)
+        ]
 
     def show_basis(self, curves: list[tuple[np.ndarray, np.ndarray]] | None) -> None:
         """Draw basis function(s) on the per-joint plots.
@@ -454,26 +504,43 @@ class ClientView:
                     prim = self.store.primitive_for_run(run_id)
                 except Exception:
                     prim = None
-        q_ghost = acc_prim = ghost_path = None
-        prim_label = ""
-        if prim is not None:
+        candidates: list[tuple[Any, int | None]] = [] if prim is None else [(prim, run_id)]
+        if demo is not None:
+            for rid in self._extra_ghosts:
+                if rid != run_id:
+                    p = self.ctx.primitive(rid)
+                    if p is not None:
+                        candidates.append((p, rid))
+        ghosts: list[dict[str, Any]] = []
+        for k, (p, rid) in enumerate(candidates[:4]):
             try:
-                j = self._column(prim, run_id, demo) if demo is not None else 0
-                q_ghost, acc_prim = evaluate_on(prim, t, j, robot)
-                ghost_path = ctx.fk_path(("prim", id(prim), rec_id, demo_id, start, stop), q_ghost)
-                prim_label = f" · ghost: {prim.method}" + (f" (run {run_id})" if run_id is not None else "")
+                j = self._column(p, rid, demo) if demo is not None else 0
+                gq, gacc = evaluate_on(p, t, j, robot)
             except Exception as err:
-                self.notify("Cannot show the primitive", str(err), color="red")
-                q_ghost = acc_prim = ghost_path = None
+                if k == 0:
+                    self.notify("Cannot show the primitive", str(err), color="red")
+                continue
+            ghosts.append({
+                "run_id": rid, "q": gq, "acc": gacc,
+                "label": (f"run #{rid} " if rid is not None else "") + str(p.method),
+                "path": ctx.fk_path(("prim", id(p), rec_id, demo_id, start, stop), gq),
+            })
+        prim_label = ""
+        if ghosts:
+            prim_label = f" · ghost: {prim.method}" + (f" (run {run_id})" if run_id is not None else "")
+            if len(ghosts) > 1:
+                prim_label += f" + {len(ghosts) - 1} more"
         if self._pinned is None:
             self._shown_run = run_id
+        q_ghost = ghosts[0]["q"] if ghosts else None
         clip = Clip(
-            t=t, q=q, q_ghost=q_ghost, path=path, ghost_path=ghost_path, balls=balls,
+            t=t, q=q, q_ghost=q_ghost, path=path,
+            ghost_path=ghosts[0]["path"] if ghosts else None, balls=balls,
             label=label + prim_label, recording_id=rec_id, demo_id=demo_id,
-            extras={"tracks": self.scene.tracks(q, q_ghost)},
+            extras={"tracks": self.scene.tracks(q, [g["q"] for g in ghosts]), "ghosts": ghosts},
         )
         acc_demo = display_acceleration(t, q)
-        self._install(clip, (acc_demo, acc_prim), rewind=rewind)
+        self._install(clip, (acc_demo, ghosts), rewind=rewind)
 
     def _column(self, primitive: Any, run_id: int | None, demo: Any) -> int:
         ids = None
@@ -487,11 +554,18 @@ class ClientView:
     def _install(self, clip: Clip, acc: tuple[Any, Any] | None, *, rewind: bool) -> None:
         """Show a new clip: static scene content and plots first, then swap
         it in for the player (so an installed clip is fully shown)."""
-        self.scene.set_traces(clip.path, clip.ghost_path)
+        ghosts = clip.extras.get("ghosts") or []
+        self.scene.set_traces(clip.path, [g["path"] for g in ghosts])
         self.scene.set_balls(clip.balls)
-        self.scene.show_ghost(clip.q_ghost is not None)
-        acc_demo, acc_prim = acc if acc is not None else (None, None)
-        self.plots.set_curves(clip.t, clip.q, clip.q_ghost, acc_demo, acc_prim)
+        self.scene.show_ghosts(len(ghosts))
+        acc_demo = acc[0] if acc is not None else None
+        self.plots.set_curves(clip.t, clip.q, acc_demo=acc_demo,
+                              ghosts=[(g["label"], g["q"], g["acc"]) for g in ghosts])
+        for cb in list(self._clip_listeners):
+            try:
+                cb()
+            except Exception:
+                traceback.print_exc()
         duration = clip.duration
         self.time_slider.max = max(round(duration, 2), 0.01)
         self.player.set_duration(duration, rewind=rewind)
