@@ -356,10 +356,10 @@ def test_migration_mechanism_and_newer_version_error(tmp_path: Path) -> None:
     with pytest.raises(RuntimeError, match="migration bug"):
         Store(path, _migrations=(*MIGRATIONS, _broken))
     conn = sqlite3.connect(path, isolation_level=None)
-    assert user_version(conn) == 1
+    assert user_version(conn) == SCHEMA_VERSION
     assert "half_done" not in [r[1] for r in conn.execute("PRAGMA table_info(runs)")]
-    # a future lsdp-studio migrates it to version 2, keeping the data
-    assert migrate(conn, where=str(path), migrations=(*MIGRATIONS, _v1_to_v2)) == 2
+    # a future lsdp-studio migrates it one version further, keeping the data
+    assert migrate(conn, where=str(path), migrations=(*MIGRATIONS, _v1_to_v2)) == SCHEMA_VERSION + 1
     assert conn.execute("SELECT label FROM runs WHERE id = ?", (run_id,)).fetchone() == (
         f"run {run_id}",)
     conn.close()
