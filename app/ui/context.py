@@ -106,8 +106,12 @@ class AppContext:
         self._recordings_cache: collections.OrderedDict[int, Any] = collections.OrderedDict()
         self._path_cache: dict[tuple[Any, ...], np.ndarray] = {}
         self._primitive_cache: collections.OrderedDict[int, Any] = collections.OrderedDict()
+        self._memo: collections.OrderedDict[tuple[Any, ...], Any] = collections.OrderedDict()
+        #: slots other modules keep shared state in (e.g. the frontier cache of app.ui.tradeoff)
+        self.extras: dict[str, Any] = {}
         self._seen_version = self.data_version()
         self._stop = threading.Event()
+        self._poll_lock = threading.Lock()
         self._poller: threading.Thread | None = None
 
     # ------------------------------------------------------------ views
@@ -215,22 +219,23 @@ class AppContext:
     def poll(self) -> bool:
         """Look at ``store.data_version`` once; on a change tell every view and
         subscriber. True when something changed."""
-        try:
-            v = self.data_version()
-        except Exception:  # store closed during shutdown
-            return False
-        if v == self._seen_version:
-            return False
-        self._seen_version = v
-        self.refresh_views()
-        with self.lock:
-            subs = list(self._subscribers)
-        for cb in subs:
+        with self._poll_lock:  # a caller waits for a poll in flight (and sees its result)
             try:
-                cb()
-            except Exception:
-                traceback.print_exc()
-        return True
+                v = self.data_version()
+            except Exception:  # store closed during shutdown
+                return False
+            if v == self._seen_version:
+                return False
+            self._seen_version = v
+            self.refresh_views()
+            with self.lock:
+                subs = list(self._subscribers)
+            for cb in subs:
+                try:
+                    cb()
+                except Exception:
+                    traceback.print_exc()
+            return True
 
     def refresh_views(self) -> None:
         """Every view re-reads the store (lists, vanished selections, new runs)."""
@@ -261,6 +266,10 @@ class AppContext:
         for key, view in list(self._views.items()):
             self.remove_view(key)
             view.close()
+        for extra in list(self.extras.values()):
+            closer = getattr(extra, "close", None)
+            if closer is not None:
+                closer()
 
     # ------------------------------------------------------------ caches
     def get_recording(self, rec_id: int) -> Any:
@@ -330,6 +339,27 @@ class AppContext:
                 while len(self._primitive_cache) > 64:
                     self._primitive_cache.popitem(last=False)
         return prim
+
+    def memo(self, key: tuple[Any, ...], compute: Callable[[], Any]) -> Any:
+        """``compute()`` once per ``key`` (shared by all views; at most 4096 kept).
+        Keys must name everything the value depends on (ids and windows)."""
+        with self.lock:
+            if key in self._memo:
+                self._memo.move_to_end(key)
+                return self._memo[key]
+        value = compute()
+        with self.lock:
+            self._memo[key] = value
+            while len(self._memo) > 4096:
+                self._memo.popitem(last=False)
+        return value
+
+    def forget_run(self, run_id: int) -> None:
+        """Drop cached values of run ``run_id`` (it was deleted)."""
+        with self.lock:
+            self._primitive_cache.pop(int(run_id), None)
+            for key in [k for k in self._memo if len(k) > 1 and k[0] == "run" and k[1] == int(run_id)]:
+                del self._memo[key]
 
     def latest_run(self, demo_id: int | None) -> int | None:
         """Newest finished run with a primitive trained on ``demo_id``; None when there is none."""

@@ -134,6 +134,9 @@ class Dashboard:
             control_width="large", show_share_button=False, brand_color=(40, 120, 255)
         )
         self.world = World(server, robot)
+        from app.ui import compare
+
+        self.ctx.register_panel("compare", "Compare", compare.attach, icon="CHART_DOTS", order=35)
         if per_client:
             server.on_client_connect(self._on_connect)
             server.on_client_disconnect(self._on_disconnect)

@@ -14,6 +14,7 @@ private to the view.
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import threading
 import time
@@ -161,6 +162,9 @@ class ClientView:
             self.recordings = RecordingsPanel(self)
         with self.tabs.add_tab("Plots", viser.Icon.CHART_LINE):
             self.plots = JointPlots(gui, tuple(robot.joint_names))
+            self.plots_download = gui.add_button_group("Joint plots figure", ("Download CSV", "SVG", "PNG"))
+        #: files sent by download() (name, bytes), newest last (tests, logs)
+        self.downloads: collections.deque[tuple[str, bytes]] = collections.deque(maxlen=20)
         self.panels["recordings"] = self.recordings
         self.panels["plots"] = self.plots
 
@@ -176,6 +180,7 @@ class ClientView:
             guard(lambda _e: self.player.step(-1 if self.step_buttons.value.startswith("◀") else 1))
         )
         self.show_all.on_update(guard(lambda _e: self._update_all_traces()))
+        self.plots_download.on_click(guard(self._on_plots_download, title="No figure"))
 
         self._seen_version = ctx.data_version()
         self.refresh(reselect=True)
@@ -453,6 +458,40 @@ class ClientView:
         """
         self.plots.set_shading(key, spans, color=color)
 
+    def download(self, name: str, data: bytes, *, client: Any = None) -> None:
+        """Send a file to ``client`` (default: this tab) to download."""
+        self.downloads.append((name, bytes(data)))
+        target = client if client is not None else self.client
+        if target is not None:
+            target.send_file_download(name, bytes(data))
+
+    def joint_figure(self) -> Any:
+        """The joint plots as shown, as an :class:`app.export.figures.Plot`."""
+        from app.export.figures import joint_plot
+        from app.ui.plots import DEMO_STROKE, GHOST_STROKES
+        from app.ui.tradeoff import _hex
+
+        c = self.plots.curves()
+        colors = [DEMO_STROKE, *GHOST_STROKES]
+        series = [(label, arr.T, _hex(colors[k]) if k < len(colors) else None)
+                  for k, (label, arr) in enumerate(c["series"].items())]
+        with self.lock:
+            label = self._clip.label
+        return joint_plot(c["t"], self.robot.joint_names, series, derivative=c["quantity"], title=label or None)
+
+    def _on_plots_download(self, event: Any) -> None:
+        from app.ui.compare import FORMATS, _clicked
+
+        self.download_joint_plots(FORMATS[_clicked(event, self.plots_download)], client=event.client)
+
+    def download_joint_plots(self, fmt: str, client: Any = None) -> None:
+        """Send the joint plots as ``fmt`` ("csv", "svg", "png")."""
+        from app.export import figures
+
+        fig = self.joint_figure()
+        data = figures.to_csv(fig).encode() if fmt == "csv" else figures.to_image(fig, fmt)
+        self.download(f"joint-plots.{fmt}", data, client=client)
+
     def playback_time(self) -> float:
         """Current playback time in seconds."""
         return self.player.time
@@ -561,17 +600,17 @@ class ClientView:
         acc_demo = acc[0] if acc is not None else None
         self.plots.set_curves(clip.t, clip.q, acc_demo=acc_demo,
                               ghosts=[(g["label"], g["q"], g["acc"]) for g in ghosts])
-        for cb in list(self._clip_listeners):
-            try:
-                cb()
-            except Exception:
-                traceback.print_exc()
         duration = clip.duration
         self.time_slider.max = max(round(duration, 2), 0.01)
         self.player.set_duration(duration, rewind=rewind)
         self.status.content = f"{_md(clip.label)} · {duration:.2f} s"
         self._clip = clip
         self.player.request_render()
+        for cb in list(self._clip_listeners):
+            try:
+                cb()
+            except Exception:
+                traceback.print_exc()
 
     def _update_all_traces(self) -> None:
         """Faint traces of every demonstration of the selected recording."""

@@ -1,0 +1,407 @@
+"""The Compare tab: several ghosts with a legend, two or more runs' Table-1
+numbers side by side, the trade-off plot, and the runs table (sortable;
+rename, note, pin, delete with undo; CSV and LaTeX).
+
+Registered as panel ``"compare"`` (tab "Compare"); one per browser tab.
+Other panels reach the trade-off plot as ``view.panels["compare"].tradeoff``.
+"""
+
+from __future__ import annotations
+
+import html
+import math
+import threading
+from typing import Any
+
+import numpy as np
+
+from app.ui.run_metrics import run_metrics
+from app.ui.scene import GHOST_COLORS, MAX_GHOSTS
+from app.ui.train_settings import format_lambda
+from app.ui.tradeoff import METHOD_COLORS, PointSeries, TradeoffPlot, frontier_cache
+
+#: Sort orders of the runs table: label → (key, descending).
+SORTS: dict[str, tuple[str, bool]] = {
+    "newest first": ("id", True),
+    "oldest first": ("id", False),
+    "method": ("method", False),
+    "λ1": ("lambda1", False),
+    "λ2": ("lambda2", False),
+    "parameters": ("n_parameters", False),
+    "acc. norm": ("acceleration_norm", False),
+    "res. norm": ("residual_norm", False),
+    "status": ("status", False),
+}
+NONE = "—"
+#: Download button label → file format.
+FORMATS = {"Download CSV": "csv", "SVG": "svg", "PNG": "png"}
+
+
+def _clicked(event: Any, group: Any) -> str:
+    """The label of the button clicked in a button group."""
+    return str(getattr(getattr(event, "target", None), "value", None) or group.value)
+
+
+def _esc(x: Any) -> str:
+    return html.escape(str(x), quote=True)
+
+
+def _num(x: Any, fmt: str = ".3g") -> str:
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        return "–"
+    return format(v, fmt) if math.isfinite(v) else "–"
+
+
+def _rgb(c: tuple[int, int, int]) -> str:
+    return f"rgb({c[0]},{c[1]},{c[2]})"
+
+
+class ComparePanel:
+    """Widgets of the Compare tab of one view. Build inside the tab's context."""
+
+    def __init__(self, view: Any) -> None:
+        self.view = view
+        self.ctx = view.ctx
+        self.store = view.store
+        gui = view.gui
+        self._lock = threading.RLock()
+        self._run_labels: dict[str, int] = {}
+        self.rows: list[dict[str, Any]] = []  # the runs table as shown (sorted)
+
+        self.legend = gui.add_html("")
+        self.run_pick = gui.add_dropdown("Run", (NONE,), hint="A finished run: add it as a ghost, or act on it below")
+        self.ghost_actions = gui.add_button_group("Ghosts", ("Add", "Remove", "Clear"))
+        self.side_by_side = gui.add_html("")
+        self.tradeoff = TradeoffPlot(gui)
+        self.tradeoff_download = gui.add_button_group("Trade-off figure", ("Download CSV", "SVG", "PNG"))
+        with gui.add_folder("Runs table", expand_by_default=True):
+            self.sort_by = gui.add_dropdown("Sort by", tuple(SORTS), initial_value="newest first")
+            self.table = gui.add_html("")
+            self.run_name = gui.add_text("Run name", "")
+            self.run_note = gui.add_text("Run note", "")
+            self.run_actions = gui.add_button_group("Selected run", ("Rename", "Note", "Pin", "Delete"))
+            self.undo_button = gui.add_button("Undo delete", disabled=True)
+            self.table_download = gui.add_button_group("Runs table file", ("Download CSV", "LaTeX"))
+
+        guard = view.guard
+        self.ghost_actions.on_click(guard(self._on_ghost_action, title="Ghosts not changed"))
+        self.run_pick.on_update(guard(self._on_pick))
+        self.sort_by.on_update(guard(lambda _e: self.refresh_table()))
+        self.run_actions.on_click(guard(self._on_run_action, title="Run not changed"))
+        self.undo_button.on_click(guard(lambda e: self.undo(client=e.client), title="Nothing undone"))
+        self.tradeoff_download.on_click(guard(self._on_tradeoff_download, title="No figure"))
+        self.table_download.on_click(guard(self._on_table_download, title="No table"))
+        view.on_clip(self.redraw)
+        self._unsubscribe = self.ctx.subscribe(self.refresh)
+        self.refresh()
+
+    # ------------------------------------------------------------ reading
+    def selected_run(self) -> int | None:
+        """The run picked in the Run dropdown (None: none)."""
+        return self._run_labels.get(str(self.run_pick.value))
+
+    def _label(self, run: Any) -> str:
+        name = f" {run.name}" if run.name else ""
+        return f"#{run.id}{name} {run.method} λ1={format_lambda(run.lambda1)} λ2={format_lambda(run.lambda2)}"
+
+    def _runs_of_demo(self, demo_id: int | None, runs: list[Any]) -> list[Any]:
+        if demo_id is None:
+            return []
+        return [r for r in runs if r.status == "done" and r.primitive_id is not None
+                and (demo_id in r.demo_ids or (not r.demo_ids and r.id in self.view.ghost_runs()))]
+
+    # ------------------------------------------------------------ drawing
+    def refresh(self) -> None:
+        """Re-read the runs (store changed): dropdown, table, points."""
+        runs = self.store.list_runs()
+        done = [r for r in runs if r.status == "done" and r.primitive_id is not None]
+        labels = {self._label(r): int(r.id) for r in reversed(done)}
+        with self._lock:
+            picked = self._run_labels.get(str(self.run_pick.value))
+            self._run_labels = labels
+            options = tuple(labels) or (NONE,)
+            if tuple(self.run_pick.options) != options:
+                self.run_pick.options = options
+            again = next((lab for lab, rid in labels.items() if rid == picked), None)
+            if again is not None and self.run_pick.value != again:  # the same run, renamed or not
+                self.run_pick.value = again
+        undo = self.store.list_trash()
+        self.undo_button.disabled = not undo
+        self.undo_button.label = f"Undo delete of {undo[0].label}" if undo else "Undo delete"
+        self.refresh_table(runs)
+        self.redraw(runs)
+
+    def redraw(self, runs: list[Any] | None = None) -> None:
+        """Legend, side-by-side numbers and trade-off points for the view's clip
+        (under the view's lock: a late redraw never shows an older clip)."""
+        with self.view.lock:
+            self._redraw(runs)
+
+    def _redraw(self, runs: list[Any] | None) -> None:
+        view = self.view
+        legend = view.ghost_legend()
+        items = "".join(
+            f"<span style='display:inline-block;margin-right:8px'><span style='display:inline-block;width:10px;"
+            f"height:10px;border-radius:5px;background:{_rgb(c)};margin-right:3px'></span>{_esc(lab)}</span>"
+            for lab, c in legend
+        )
+        note = "" if len(legend) > 1 else " · no ghost (pick a run and Add)"
+        self.legend.content = (f"<div style='font-size:0.8em'>{items}<br><span style='opacity:0.7'>solid: the "
+                               f"demonstration; translucent: the ghosts (primitives){_esc(note)}</span></div>")
+        demo_id = view.current_demo_id()
+        ghosts = [r for r in view.ghost_runs() if r is not None]
+        self.side_by_side.content = self.side_by_side_html(ghosts, demo_id)
+        self._draw_tradeoff(demo_id, ghosts, runs)
+
+    def side_by_side_html(self, run_ids: list[int], demo_id: int | None) -> str:
+        """Table-1 numbers of ``run_ids`` (recomputed on ``demo_id``) in columns."""
+        if not run_ids:
+            return ""
+        cols = []
+        for k, rid in enumerate(run_ids):
+            try:
+                run = self.store.get_run(rid)
+            except KeyError:
+                continue
+            m = run_metrics(self.ctx, run, demo_id) or {}
+            cols.append((k, run, m))
+        head = "".join(f"<th style='color:{_rgb(GHOST_COLORS[k])}'>#{run.id} {_esc(run.method)}</th>"
+                       for k, run, _ in cols)
+        def line(title: str, cells: list[str]) -> str:
+            return f"<tr><td style='text-align:left'>{title}</td>{''.join(f'<td>{c}</td>' for c in cells)}</tr>"
+        rows = [
+            line("λ1", [_esc(format_lambda(r.lambda1)) for _, r, _ in cols]),
+            line("λ2", [_esc(format_lambda(r.lambda2)) for _, r, _ in cols]),
+            line("parameters", [_esc(m.get("parameters", "–")) for _, _, m in cols]),
+            line("acc. norm", [_num(m.get("acceleration_norm")) for _, _, m in cols]),
+            line("res. norm", [_num(m.get("residual_norm")) for _, _, m in cols]),
+            line("data", [_esc(self._data_text(r)) for _, r, _ in cols]),
+        ]
+        return ("<table style='width:100%;font-size:0.75em;text-align:right;border-collapse:collapse'>"
+                f"<tr><th></th>{head}</tr>{''.join(rows)}</table>")
+
+    def _data_text(self, run: Any) -> str:
+        opts = run.options or {}
+        if opts.get("set_name"):
+            return f"set {opts['set_name']}"
+        if opts.get("source") == "upload":
+            return "uploaded"
+        ids = list(run.demo_ids)
+        return f"demo {ids[0]}" if len(ids) == 1 else f"{len(ids)} demos"
+
+    def _draw_tradeoff(self, demo_id: int | None, ghosts: list[int], runs: list[Any] | None) -> None:
+        if demo_id is None:
+            self.tradeoff.set_runs([])
+            self.tradeoff.set_frontier(None, None)
+            return
+        runs = self.store.list_runs("done") if runs is None else runs
+        by_method: dict[str, list[tuple[float, float]]] = {}
+        ghost_pts: dict[int, tuple[float, float]] = {}
+        for r in self._runs_of_demo(demo_id, runs):
+            m = run_metrics(self.ctx, r, demo_id)
+            if not m:
+                continue
+            pt = (m["residual_norm"], m["acceleration_norm"])
+            if r.id in ghosts:
+                ghost_pts[r.id] = pt
+            by_method.setdefault(str(r.method), []).append(pt)
+        series = [
+            PointSeries(method, np.array([p[0] for p in pts]), np.array([p[1] for p in pts]),
+                        METHOD_COLORS.get(method, "rgb(90,90,90)"), 6.0)
+            for method, pts in sorted(by_method.items())
+        ]
+        for k, rid in enumerate(ghosts[:MAX_GHOSTS]):
+            if rid in ghost_pts:
+                r, a = ghost_pts[rid]
+                series.append(PointSeries(f"ghost {k + 1} (run #{rid})", np.array([r]), np.array([a]),
+                                          _rgb(GHOST_COLORS[k]), 11.0))
+        self.tradeoff.set_runs(series)
+        clip = self.view._clip
+        if clip.demo_id != demo_id or clip.t.size < 3:
+            return
+        info = next((d for d in self.store.list_demonstrations(clip.recording_id) if d.id == demo_id), None)
+        key = ("frontier", demo_id, getattr(info, "start", None), getattr(info, "stop", None))
+        fc = frontier_cache(self.ctx).get(key, clip.t, clip.q, lambda: self._frontier_ready(demo_id))
+        if fc is not None:
+            self.tradeoff.set_frontier(fc.residual, fc.acceleration)
+        else:
+            self.tradeoff.set_frontier(None, None)
+
+    def _frontier_ready(self, demo_id: int) -> None:
+        if self.view.current_demo_id() == demo_id:
+            self.redraw()
+
+    # ------------------------------------------------------------ runs table
+    def table_rows(self, runs: list[Any] | None = None) -> list[dict[str, Any]]:
+        """Rows of the runs table (sorted as chosen, pinned first): text and numbers."""
+        runs = self.store.list_runs() if runs is None else runs
+        demo_id = self.view.current_demo_id()
+        rows = []
+        for r in runs:
+            m = (run_metrics(self.ctx, r, demo_id) or {}) if r.status == "done" else {}
+            rows.append({
+                "id": int(r.id), "label": f"#{r.id}" + (f" {r.name}" if r.name else ""), "name": r.name,
+                "method": str(r.method), "demonstrations": self._data_text(r), "lambda1": float(r.lambda1),
+                "lambda2": float(r.lambda2), "status": str(r.status), "pinned": bool(r.pinned),
+                "note": r.note, "n_parameters": m.get("n_parameters"), "parameters": m.get("parameters"),
+                "acceleration_norm": m.get("acceleration_norm"), "residual_norm": m.get("residual_norm"),
+                "time": r.timings.get("fit") if isinstance(r.timings, dict) else None,
+            })
+        key, desc = SORTS.get(str(self.sort_by.value), ("id", True))
+
+        def sort_key(row: dict[str, Any]) -> Any:
+            v = row.get(key)
+            missing = v is None or (isinstance(v, float) and not math.isfinite(v))
+            return (missing, v if not missing else 0)
+
+        rows.sort(key=sort_key, reverse=desc)
+        if desc:  # keep "missing" last when descending
+            rows.sort(key=lambda row: row.get(key) is None)
+        rows.sort(key=lambda row: not row["pinned"])
+        return rows
+
+    def refresh_table(self, runs: list[Any] | None = None) -> None:
+        rows = self.table_rows(runs)
+        self.rows = rows
+        self.table.content = self.table_html(rows)
+
+    def table_html(self, rows: list[dict[str, Any]]) -> str:
+        if not rows:
+            return "<p style='font-size:0.85em;opacity:0.7'>No runs yet.</p>"
+        shown = set(self.view.ghost_runs())
+        head = ("<tr><th></th><th>run</th><th>method</th><th>data</th><th>λ1</th><th>λ2</th><th>param.</th>"
+                "<th>acc.</th><th>res.</th><th>status</th></tr>")
+        body = []
+        for row in rows[:200]:
+            style = " style='font-weight:700'" if row["id"] in shown else ""
+            note = f" title='{_esc(row['note'])}'" if row["note"] else ""
+            body.append(
+                f"<tr{style}><td>{'📌' if row['pinned'] else ''}</td><td{note}>{_esc(row['label'])}"
+                f"{' ✎' if row['note'] else ''}</td><td>{_esc(row['method'])}</td>"
+                f"<td>{_esc(row['demonstrations'])}</td><td>{_esc(format_lambda(row['lambda1']))}</td>"
+                f"<td>{_esc(format_lambda(row['lambda2']))}</td><td>{_num(row['n_parameters'], '.0f')}</td>"
+                f"<td>{_num(row['acceleration_norm'])}</td><td>{_num(row['residual_norm'])}</td>"
+                f"<td>{_esc(row['status'])}</td></tr>"
+            )
+        return ("<div style='max-height:300px;overflow:auto'><table style='width:100%;font-size:0.7em;"
+                f"border-collapse:collapse;text-align:right;white-space:nowrap'>{head}{''.join(body)}</table></div>")
+
+    # ------------------------------------------------------------ actions
+    def add_ghost(self, run_id: int) -> None:
+        """Add run ``run_id`` to the ghosts (at most four)."""
+        ghosts = [r for r in self.view.ghost_runs() if r is not None]
+        if run_id in ghosts:
+            return
+        if len(ghosts) >= MAX_GHOSTS:
+            raise ValueError(f"at most {MAX_GHOSTS} ghosts: remove one first")
+        self.view.set_ghosts([*ghosts, int(run_id)])
+
+    def remove_ghost(self, run_id: int) -> None:
+        ghosts = [r for r in self.view.ghost_runs() if r is not None and r != run_id]
+        self.view.set_ghosts(ghosts)
+
+    def _on_ghost_action(self, event: Any) -> None:
+        self.ghost_action(_clicked(event, self.ghost_actions))
+
+    def ghost_action(self, action: str) -> None:
+        """"Add" / "Remove" the picked run as a ghost, or "Clear" them."""
+        if action == "Clear":
+            self.view.set_ghosts([])
+            return
+        run_id = self.selected_run()
+        if run_id is None:
+            raise ValueError("pick a run first")
+        self.add_ghost(run_id) if action == "Add" else self.remove_ghost(run_id)
+
+    def _on_pick(self, event: Any) -> None:
+        run_id = self.selected_run()
+        if run_id is None:
+            return
+        run = self.store.get_run(run_id)
+        self.run_name.value = run.name
+        self.run_note.value = run.note
+
+    def _on_run_action(self, event: Any) -> None:
+        self.run_action(_clicked(event, self.run_actions), client=event.client)
+
+    def run_action(self, action: str, client: Any = None) -> None:
+        """"Rename", "Note", "Pin" (toggles) or "Delete" (asks first) the picked run."""
+        run_id = self.selected_run()
+        if run_id is None:
+            raise ValueError("pick a run first")
+        if action == "Rename":
+            self.store.rename_run(run_id, self.run_name.value)
+        elif action == "Note":
+            self.store.note_run(run_id, self.run_note.value)
+        elif action == "Pin":
+            self.store.pin_run(run_id, not self.store.get_run(run_id).pinned)
+        elif action == "Delete":
+            self._confirm_delete(run_id, client)
+            return
+        self.refresh()
+
+    def _confirm_delete(self, run_id: int, client: Any) -> None:
+        target = client if client is not None else self.view.client
+        if target is None:  # headless: no dialog to ask in
+            self.delete_run(run_id)
+            return
+        with target.gui.add_modal(f"Delete run #{run_id}?") as modal:
+            target.gui.add_markdown("Its primitive goes with it. **Undo delete** brings both back.")
+            yes = target.gui.add_button("Delete", color="red")
+            no = target.gui.add_button("Keep it")
+
+        def _yes(_e: Any) -> None:
+            modal.close()
+            self.view.run_guarded(lambda: self.delete_run(run_id), client)
+
+        yes.on_click(_yes)
+        no.on_click(lambda _e: modal.close())
+
+    def delete_run(self, run_id: int) -> None:
+        """Delete run ``run_id`` (undoable); its ghost goes."""
+        self.store.delete_run(run_id)
+        self.ctx.forget_run(run_id)
+        if run_id in self.view.ghost_runs():
+            self.remove_ghost(run_id)
+        self.view.notify_all("Run deleted", f"run #{run_id} (Undo delete brings it back)")
+        self.refresh()
+
+    def undo(self, client: Any = None) -> None:
+        back = self.store.undo_delete()
+        self.view.notify("Restored", back.label, color="green", client=client)
+        self.refresh()
+
+    # ------------------------------------------------------------ downloads
+    def _on_tradeoff_download(self, event: Any) -> None:
+        self.download_tradeoff(FORMATS[_clicked(event, self.tradeoff_download)], client=event.client)
+
+    def download_tradeoff(self, fmt: str, client: Any = None) -> None:
+        """Send the trade-off plot as ``fmt`` ("csv", "svg", "png")."""
+        from app.export import figures
+
+        fig = self.tradeoff.figure()
+        data = figures.to_csv(fig).encode() if fmt == "csv" else figures.to_image(fig, fmt)
+        self.view.download(f"tradeoff.{fmt}", data, client=client)
+
+    def _on_table_download(self, event: Any) -> None:
+        self.download_table("tex" if _clicked(event, self.table_download) == "LaTeX" else "csv", client=event.client)
+
+    def download_table(self, fmt: str, client: Any = None) -> None:
+        """Send the runs table as CSV (``"csv"``) or as a Table-1 LaTeX table (``"tex"``)."""
+        from app.export import figures
+
+        rows = self.rows or self.table_rows()
+        text = figures.runs_table_latex(rows) if fmt == "tex" else figures.runs_table_csv(rows)
+        self.view.download(f"runs.{fmt}", text.encode(), client=client)
+
+    def close(self) -> None:
+        if self._unsubscribe is not None:
+            self._unsubscribe()
+            self._unsubscribe = None
+
+
+def attach(view: Any) -> ComparePanel:
+    """Factory for ``register_panel("compare", "Compare", attach)``."""
+    return ComparePanel(view)

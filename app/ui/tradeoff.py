@@ -1,0 +1,251 @@
+"""The trade-off plot "Trade-off and frontier": every run of the playing
+demonstration as a point (residual norm, acceleration norm) over the
+frontier — the least acceleration any trajectory can have at each residual
+(:func:`app.core.metrics.frontier_curve`). This is where λ1/λ2 are chosen by
+eye: how far each run sits above the physical limit.
+
+The frontier of a demonstration takes about a second: it is computed once
+per window on a background thread (shared by every tab) and drawn when ready.
+Other panels add point series with :meth:`TradeoffPlot.set_points` (the
+sweep panel's λ grid, for example).
+"""
+
+from __future__ import annotations
+
+import threading
+import traceback
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+TITLE = "Trade-off and frontier"
+FRONTIER_STROKE = "rgb(70,70,70)"
+METHOD_COLORS = {"lsdp": "rgb(235,120,30)", "clsdp": "rgb(200,60,160)", "dmp": "rgb(120,120,120)",
+                 "ridge": "rgb(20,150,160)"}
+
+
+@dataclass(frozen=True)
+class PointSeries:
+    """A named set of points on the trade-off plot.
+
+    Attributes
+    ----------
+    label : str
+    residual, acceleration : ndarray, shape (K,)
+        rad and rad/s² (both > 0 to be drawn on the log axes).
+    color : str
+        CSS colour.
+    size : float
+        Point diameter (px).
+    """
+
+    label: str
+    residual: FloatArray
+    acceleration: FloatArray
+    color: str
+    size: float = 7.0
+
+
+class FrontierCache:
+    """Frontier curves per demonstration window, computed on one background thread."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._done: dict[tuple[Any, ...], Any] = {}
+        self._pending: set[tuple[Any, ...]] = set()
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="lsdp-frontier")
+
+    def get(self, key: tuple[Any, ...], t: FloatArray, q: FloatArray,
+            on_ready: Callable[[], None]) -> Any | None:
+        """The frontier of ``(t, q)`` when known; else None, and ``on_ready()`` is
+        called (on the background thread) once it is."""
+        with self._lock:
+            if key in self._done:
+                return self._done[key]
+            if key in self._pending:
+                return None
+            self._pending.add(key)
+
+        def work() -> None:
+            from app.core.metrics import frontier_curve
+
+            try:
+                fc = frontier_curve(t, q, n_lams=33)
+            except Exception:
+                traceback.print_exc()
+                fc = None
+            with self._lock:
+                self._done[key] = fc
+                self._pending.discard(key)
+                if len(self._done) > 256:
+                    self._done.pop(next(iter(self._done)))
+            try:
+                on_ready()
+            except Exception:
+                traceback.print_exc()
+
+        try:
+            self._pool.submit(work)
+        except RuntimeError:  # closed
+            pass
+        return None
+
+    def close(self) -> None:
+        """Drop queued frontiers (the dashboard is closing)."""
+        self._pool.shutdown(wait=False, cancel_futures=True)
+
+    def wait_idle(self, timeout: float = 30.0) -> bool:
+        """Block until queued frontiers are done (tests)."""
+        try:
+            self._pool.submit(lambda: None).result(timeout=timeout)
+        except Exception:
+            return False
+        return True
+
+
+def frontier_cache(ctx: Any) -> FrontierCache:
+    """The frontier cache shared by every view of ``ctx``."""
+    with ctx.lock:
+        cache = ctx.extras.get("frontiers")
+        if cache is None:
+            cache = ctx.extras["frontiers"] = FrontierCache()
+        return cache
+
+
+class TradeoffPlot:
+    """The uPlot of residual norm (x, log) against acceleration norm (y, log).
+
+    Parameters
+    ----------
+    gui : a view's GUI API (inside the container to fill).
+
+    Notes
+    -----
+    uPlot's aligned data needs one ascending x: every series is put on the
+    union of all x values, NaN where it has no point (points series draw
+    points only; the frontier line spans the gaps).
+    """
+
+    def __init__(self, gui: Any) -> None:
+        self._lock = threading.RLock()
+        self.frontier: tuple[FloatArray, FloatArray] | None = None
+        self.runs: list[PointSeries] = []
+        self.extra: dict[str, PointSeries] = {}
+        self.status = gui.add_markdown("")
+        self.plot = gui.add_uplot(
+            data=(np.array([1e-3, 1.0]), np.full(2, np.nan)),
+            series=({"label": "residual [rad]"}, {"label": "frontier", "stroke": FRONTIER_STROKE}),
+            title=TITLE,
+            scales={"x": {"time": False, "distr": 3}, "y": {"distr": 3}},
+            axes=({"label": "residual norm [rad]"}, {"label": "acc. norm [rad/s²]", "size": 60}),
+            legend={"show": True},
+            height=240,
+        )
+        self._series_key: tuple[Any, ...] = ()
+
+    # --- content ------------------------------------------------------------
+    def set_frontier(self, residual: FloatArray | None, acceleration: FloatArray | None) -> None:
+        """The frontier curve (None: not known yet)."""
+        with self._lock:
+            if residual is None or acceleration is None:
+                self.frontier = None
+            else:
+                r, a = np.asarray(residual, float), np.asarray(acceleration, float)
+                keep = np.isfinite(r) & np.isfinite(a) & (r > 0) & (a > 0)
+                order = np.argsort(r[keep])
+                self.frontier = (r[keep][order], a[keep][order])
+            self._push()
+
+    def set_runs(self, series: list[PointSeries]) -> None:
+        """The runs' point series (by method, plus the ghosts in their colours)."""
+        with self._lock:
+            self.runs = list(series)
+            self._push()
+
+    def set_points(self, key: str, residual: Any, acceleration: Any, *, label: str | None = None,
+                   color: str = "rgb(0,0,0)", size: float = 5.0) -> None:
+        """Add or replace the point series ``key`` (another panel's points, e.g. a
+        λ sweep); empty arrays remove it. ``residual`` [rad], ``acceleration`` [rad/s²]."""
+        r = np.atleast_1d(np.asarray(residual, dtype=np.float64))
+        a = np.atleast_1d(np.asarray(acceleration, dtype=np.float64))
+        if r.shape != a.shape:
+            raise ValueError(f"trade-off points {key!r}: residual {r.shape} and acceleration {a.shape} differ")
+        with self._lock:
+            if r.size == 0:
+                self.extra.pop(str(key), None)
+            else:
+                self.extra[str(key)] = PointSeries(label or str(key), r, a, color, size)
+            self._push()
+
+    def all_series(self) -> list[PointSeries]:
+        with self._lock:
+            return [*self.runs, *self.extra.values()]
+
+    # --- export -------------------------------------------------------------
+    def figure(self) -> Any:
+        """The plot as an :class:`app.export.figures.Plot` (CSV / SVG / PNG)."""
+        from app.export.figures import tradeoff_plot
+
+        points = []
+        for s in self.all_series():
+            for r, a in zip(s.residual, s.acceleration, strict=True):
+                points.append({"label": s.label, "residual_norm": float(r), "acceleration_norm": float(a),
+                               "color": _hex(s.color)})
+        frontier = None
+        if self.frontier is not None:
+            frontier = {"residual": self.frontier[0], "acceleration": self.frontier[1]}
+        return tradeoff_plot(points, frontier, title=TITLE)
+
+    # --- sending ------------------------------------------------------------
+    def _push(self) -> None:
+        series = self.all_series()
+        xs = [s.residual for s in series]
+        if self.frontier is not None:
+            xs.append(self.frontier[0])
+        allx = np.concatenate(xs) if xs else np.zeros(0)
+        allx = np.unique(allx[np.isfinite(allx) & (allx > 0)])
+        if allx.size < 2:
+            allx = np.array([1e-3, 1.0]) if allx.size == 0 else np.array([allx[0] * 0.9, allx[0] * 1.1])
+        cols: list[FloatArray] = [allx]
+        spec: list[dict[str, Any]] = [{"label": "residual [rad]"}]
+        fy = np.full(allx.shape, np.nan)
+        if self.frontier is not None:
+            fy[np.searchsorted(allx, self.frontier[0])] = self.frontier[1]
+        cols.append(fy)
+        spec.append({"label": "frontier", "stroke": FRONTIER_STROKE, "width": 1.5, "spanGaps": True,
+                     "points": {"show": False}})
+        for s in series:
+            y = np.full(allx.shape, np.nan)
+            ok = np.isfinite(s.residual) & np.isfinite(s.acceleration) & (s.residual > 0) & (s.acceleration > 0)
+            y[np.searchsorted(allx, s.residual[ok])] = s.acceleration[ok]
+            cols.append(y)
+            spec.append({"label": s.label, "stroke": s.color, "width": 0, "spanGaps": False,
+                         "points": {"show": True, "size": s.size, "fill": s.color, "stroke": s.color}})
+        key = tuple((d.get("label"), d.get("stroke")) for d in spec)
+        if key != self._series_key:
+            self._series_key = key
+            self.plot.series = tuple(spec)
+        self.plot.data = tuple(cols)
+        n = sum(int(np.isfinite(c).sum()) for c in cols[2:])
+        self.status.content = (
+            f"{n} run(s) over the frontier" if self.frontier is not None
+            else f"{n} run(s) · frontier: computing…" if n else "*No finished run on this demonstration yet.*"
+        )
+
+
+def _hex(color: str) -> str | None:
+    """``rgb(r,g,b)`` → ``#rrggbb`` (matplotlib colours); other strings as they are."""
+    c = color.strip()
+    if c.startswith("rgb(") and c.endswith(")"):
+        try:
+            r, g, b = (int(float(x)) for x in c[4:-1].split(",")[:3])
+            return f"#{r:02x}{g:02x}{b:02x}"
+        except ValueError:
+            return None
+    return c or None
