@@ -1,19 +1,13 @@
 """Find the fastest movements in a continuous stream and window them.
 
 The joint-space speed ``s(t) = ‖q̇(t)‖₂`` (rad/s) is computed with a
-Savitzky-Golay derivative (:func:`joint_speed`). A *movement* is a peak of
-``s`` (``scipy.signal.find_peaks``) that is at least ``min_speed`` high and
-prominent, at least ``min_gap`` seconds from any higher peak; it *starts* and
-*stops* where ``s``, followed outward from the peak, has fallen below
-``threshold`` times the peak's height and then stops falling (the rest level). :func:`find_movements` returns the ``d`` highest movements that do not
-overlap, and :func:`segment` cuts each to a fixed ``duration``:
-
-* the window is centred on the middle of [start, stop], so when the
-  movement fits, the rest before and after it is shared equally;
-* when the movement is longer than the window, the window is then shifted
-  just enough to keep the peak at least a tenth of the window from its edges.
-
-Windows are shifted (not shrunk) to stay inside the recording. Everything is
+Savitzky-Golay derivative (:func:`joint_speed`). Movements are found by the
+rule of :mod:`app.data.movements` (speed threshold ``min_speed`` with
+hysteresis down to ``threshold`` × the peak, then on to the rest level;
+peaks at least ``min_gap`` apart; a fixed-length window centred on the
+movement) — the same code that detects movements live, in time linear in the
+length of the stream. :func:`find_movements` returns the ``d`` highest
+movements, :func:`segment` cuts each to a fixed ``duration``. Everything is
 deterministic: equal input gives equal windows.
 """
 
@@ -24,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from app.data.movements import MovementDetector, MovementRule, speed_of, window
 from app.data.recording import Demonstration, Recording
 
 __all__ = ["SegmentationError", "Movement", "joint_speed", "find_movements", "segment", "cut"]
@@ -76,19 +71,7 @@ def joint_speed(recording: Recording, *, smooth: float = 0.05) -> FloatArray:
     ndarray, shape (N,)
         Speed in rad/s.
     """
-    from scipy.signal import savgol_filter  # lazy: scipy.signal takes a second to import
-
-    q = np.asarray(recording.q, dtype=float)
-    n = q.shape[0]
-    dt = 1.0 / float(recording.sample_rate)
-    if n < 2:
-        return np.zeros(n)
-    window = int(round(smooth / dt)) | 1  # odd
-    if smooth > 0 and window >= 5 and n >= window:
-        v = savgol_filter(q, window, 2, deriv=1, delta=dt, axis=0, mode="interp")
-    else:
-        v = np.gradient(q, dt, axis=0)
-    return np.sqrt(np.einsum("ij,ij->i", v, v))
+    return speed_of(recording.q, float(recording.sample_rate), smooth)
 
 
 def find_movements(
@@ -104,6 +87,9 @@ def find_movements(
 ) -> list[Movement]:
     """Detect the ``d`` fastest movements of a stream; see :func:`segment` for the parameters.
 
+    Linear in the length of the recording (the rule of :mod:`app.data.movements`,
+    the same code that detects movements live).
+
     Returns
     -------
     list of Movement
@@ -115,8 +101,6 @@ def find_movements(
         When fewer than ``d`` movements exist, or the recording is shorter
         than ``duration``.
     """
-    from scipy.signal import find_peaks
-
     _check_args(recording, d, duration, min_gap, min_speed, threshold)
     rate = float(recording.sample_rate)
     n = recording.n_samples
@@ -129,32 +113,14 @@ def find_movements(
     s = joint_speed(recording, smooth=smooth) if speed is None else np.asarray(speed, dtype=float)
     if s.shape != (n,):
         raise ValueError(f"speed has shape {s.shape}; expected ({n},)")
-    peaks, props = find_peaks(
-        s, height=min_speed, prominence=min_speed, distance=max(1, int(round(gap * rate)))
-    )
-    order = peaks[np.argsort(-props["peak_heights"], kind="stable")]
-    chosen: list[Movement] = []
-    for p in order:
-        if len(chosen) == d:
-            break
-        level = threshold * s[p]
-        below_left = np.flatnonzero(s[:p] < level)
-        below_right = np.flatnonzero(s[p + 1 :] < level)
-        onset = int(below_left[-1]) + 1 if below_left.size else 0
-        offset = int(p + 1 + below_right[0]) if below_right.size else n
-        # walk on down the slope to where the speed stops falling: the rest level
-        up = np.flatnonzero(np.diff(s[: onset + 1]) <= 0)
-        onset = int(up[-1]) + 1 if up.size else 0
-        down = np.flatnonzero(np.diff(s[offset - 1 :]) >= 0)
-        offset = int(offset + down[0]) if down.size else n
-        if any(onset < m.offset and m.onset < offset for m in chosen):
-            continue  # a lower peak of a movement already taken
-        start = int(round(0.5 * (onset + offset) - width / 2))
-        if offset - onset > width:  # keep the peak inside, a tenth of the window from the edges
-            margin = width // 10
-            start = min(max(start, p + margin - width + 1), p - margin)
-        start = int(np.clip(start, 0, n - width))
-        chosen.append(Movement(int(p), float(s[p]), onset, offset, start, start + width))
+    rule = MovementRule(min_speed=min_speed, threshold=threshold, min_gap=gap)
+    detector = MovementDetector(rule, rate)
+    raw = detector.push(s) + detector.finish()
+    kept = [m for m, keep in zip(raw, rule.select(raw, rate), strict=True) if keep]
+    kept.sort(key=lambda m: -m.peak_speed)
+    chosen = [
+        Movement(m.peak, m.peak_speed, m.onset, m.offset, *window(m, width, n)) for m in kept[:d]
+    ]
     if len(chosen) < d:
         raise SegmentationError(
             f"{_name(recording)}: found {len(chosen)} movement{'s' if len(chosen) != 1 else ''} faster than "
