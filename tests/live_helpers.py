@@ -13,7 +13,7 @@ def _minjerk(s: np.ndarray) -> np.ndarray:
 
 def moves_with_rests(n_moves: int = 4, n_joints: int = 7, rate: float = 500.0, *, rest: float = 1.5,
                      seed: int = 0, t0: float = 1000.0) -> tuple[Recording, list[tuple[int, int]]]:
-    """Fast out-and-back strokes (0.5-0.9 s, varied amplitudes, a mirrored joint pair)
+    """Fast point-to-point strokes (0.5-0.9 s, varied amplitudes, a wiggle, a mirrored joint pair)
     between rests, with encoder noise; returns the recording and each movement's true [start, stop).
 
     ``t0`` starts the robot clock far from zero, as a real controller's would.
@@ -28,11 +28,13 @@ def moves_with_rests(n_moves: int = 4, n_joints: int = 7, rate: float = 500.0, *
         dur = rng.uniform(0.5, 0.9)
         m = int(dur * rate)
         s = np.linspace(0.0, 1.0, m)
-        bump = np.sin(np.pi * _minjerk(s))[:, None]  # out and back: starts and ends at rest
         amp = rng.uniform(0.3, 1.2, n_joints) * rng.choice([-1, 1], n_joints)
         if n_joints >= 2:
             amp[1] = -amp[0]  # mirrored joints
-        parts.append(pose + bump * amp)
+        stroke = _minjerk(s)[:, None] * amp
+        stroke[:, -1] += 0.2 * np.sin(2 * np.pi * s) ** 3  # a joint that goes out and back
+        parts.append(pose + stroke)
+        pose = pose + amp
         where.append((k, k + m))
         k += m
         r = int(rng.uniform(1.0, 1.6) * rest * rate)

@@ -82,6 +82,8 @@ class LiveHub:
     # -- life cycle -------------------------------------------------------------------------
     def start(self) -> LiveHub:
         """Recover interrupted recordings, open the sources (LiveSourceError) and start processing."""
+        import scipy.signal  # noqa: F401 - import now: a first import mid-stream would stall the sources
+
         try:
             self.recovered = recover(self.store)
         except Exception as exc:  # noqa: BLE001 - a bad leftover must not stop the server
@@ -142,16 +144,18 @@ class LiveHub:
                 log.exception("live processing failed")
 
     def _drain(self) -> None:
-        with self._lock:
-            ts, qs = self._inbox_t, self._inbox_q
-            self._inbox_t, self._inbox_q = [], []
         with self._rec_lock:
+            with self._lock:
+                ts, qs = self._inbox_t, self._inbox_q
+                self._inbox_t, self._inbox_q = [], []
             rec = self.recorder
             if rec is None:
                 return
-            if ts:
-                rec.add(np.concatenate(ts), np.concatenate(qs))
-            rec.flush()
+            try:
+                if ts:
+                    rec.add(np.concatenate(ts), np.concatenate(qs))
+            finally:
+                rec.flush()  # what was added reaches the store even if detection failed
 
     # -- recording --------------------------------------------------------------------------
     def start_recording(self, name: str | None = None) -> Recorder:

@@ -86,18 +86,22 @@ class Recorder:
         with self._lock:
             self._t.append(t)
             self._q.append(q)
-            if self.segmenter is None:
-                if self._t.size < RATE_SAMPLES:
-                    return []
-                rate = _nice_rate(1.0 / float(np.median(np.diff(self._t.view()))))
-                self.segmenter = OnlineSegmenter(rate, **self.segment_options)
-                q = self._q.view()  # everything so far
-            speed, cands = self.segmenter.push(q)
-            if speed.size:
-                self._speed.append(speed)
-                self._speed_len += speed.size
-                self._trim_strip()
-            return cands
+            return self._detect(q)
+
+    def _detect(self, q: FloatArray) -> list[Candidate]:
+        """Online detection on new samples ``q`` (called under the lock, after they are kept)."""
+        if self.segmenter is None:
+            if self._t.size < RATE_SAMPLES:
+                return []
+            rate = _nice_rate(1.0 / float(np.median(np.diff(self._t.view()))))
+            self.segmenter = OnlineSegmenter(rate, **self.segment_options)
+            q = self._q.view()  # everything so far
+        speed, cands = self.segmenter.push(q)
+        if speed.size:
+            self._speed.append(speed)
+            self._speed_len += speed.size
+            self._trim_strip()
+        return cands
 
     def _trim_strip(self) -> None:
         assert self.segmenter is not None
