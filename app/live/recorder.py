@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from app.data.formats.timeaxis import _nice_rate, _uniform  # the readers' rule for a uniform grid
 from app.live.online import Candidate, OnlineSegmenter
 from app.store import live as store_live
 
@@ -213,11 +214,6 @@ def _map_windows(t: FloatArray, rec: Recording, windows: list[tuple[int, int]]) 
     return out
 
 
-def _nice_rate(r: float) -> float:
-    nice = float(f"{r:.6g}")
-    return nice if abs(nice - r) <= 1e-6 * r else r
-
-
 def build_recording(t: FloatArray, q: FloatArray, joint_names: Sequence[str], name: str,
                     source: str = "live") -> Recording | None:
     """The samples received as a :class:`Recording` on a uniform grid (None below 2 samples).
@@ -226,7 +222,6 @@ def build_recording(t: FloatArray, q: FloatArray, joint_names: Sequence[str], na
     (lost packets) or jitter are resampled by linear interpolation at the
     median rate, and the recording's notes say so.
     """
-    from app.data.formats import _uniform  # the readers' rule for a uniform grid
     from app.data.recording import Recording
 
     if t.size < 2:
