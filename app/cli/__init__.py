@@ -8,7 +8,9 @@ Commands (``lsdp COMMAND --help`` for each)::
     lsdp segment STREAM -d D -o DIR [--duration S] [--min-gap S] [--min-speed V]
     lsdp export MODEL [--robot wam7 | --urdf PATH [--joint-map MAP]] [--mount lab] [-o OUT] [--force]
     lsdp demo-data OUT [--seed N]            # .npz, .csv or SL .txt by extension
-    lsdp serve [--host H] [--port P] [--store PATH] [--urdf PATH] ...
+    lsdp serve [--host H] [--port P] [--store PATH] [--urdf PATH] [--listen HOST:PORT] [--zmq URL] [--watch DIR]
+    lsdp replay FILE --to udp://HOST:PORT [--speed 1] [--loop]
+    lsdp list [--store PATH] [--json]
 
 One module per command (``app/cli/<command>.py``), each with ``register(sub)``
 adding its sub-parser and ``run(args)`` returning the exit code; shared
@@ -43,6 +45,8 @@ COMMAND_MODULES: dict[str, str] = {
     "export": "export",
     "demo-data": "demo_data",
     "serve": "serve",
+    "replay": "replay",
+    "list": "listing",  # not list.py: a submodule named list would shadow the builtin in this package
 }
 
 

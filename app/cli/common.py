@@ -83,10 +83,26 @@ def robot_joints(name: str | None) -> tuple[str, ...] | None:
     return robot_joint_names(name)
 
 
-def read_files(paths: Sequence[str], rate: float | None, robot: str | None) -> list[Recording]:
+def read_files(paths: Sequence[str], rate: float | None, robot: str | None, *, topic: str | None = None,
+               joint_map: str | None = None) -> list[Recording]:
+    """Read input files; a ROS bag's joints are matched by name to the robot's (``--topic``, ``--joint-map``)."""
+    from app.data.formats.bag import is_bag
+
     joints = robot_joints(robot)
     n = len(joints) if joints is not None else None
-    return [read_recording(p, rate=rate, n_joints=n) for p in paths]
+    mapping = bag_joint_map(joint_map)
+    return [read_recording(p, rate=rate, n_joints=n, topic=topic, joint_map=mapping,
+                           joint_names=joints if is_bag(p) else None) for p in paths]
+
+
+def bag_joint_map(spec: str | None) -> dict[str, str] | None:
+    """``--joint-map 'bag_a=robot_a,...'`` for bags (UserError when malformed)."""
+    if not spec:
+        return None
+    pairs = [item.split("=", 1) for item in spec.split(",") if item.strip()]
+    if not pairs or any(len(x) != 2 or not x[0].strip() or not x[1].strip() for x in pairs):
+        raise UserError(f"--joint-map {spec!r}: expected 'bag_name=robot_name,...'")
+    return {a.strip(): b.strip() for a, b in pairs}
 
 
 def demonstrations_of(recs: Sequence[Recording], args: argparse.Namespace) -> list[Demonstration]:
@@ -148,11 +164,21 @@ def add_input_options(p: argparse.ArgumentParser, *, segment: bool = True) -> No
                         "and target rate when irregular samples are resampled")
     p.add_argument("--robot", default="wam7", metavar="NAME",
                    help="robot whose joint count the files must match (default wam7; 'none' skips the check)")
+    add_bag_options(p)
     if segment:
         p.add_argument("--segment", type=positive_int, metavar="D",
                        help="cut the D fastest movements out of each file (a continuous stream) "
                             "instead of using every file whole")
         add_movement_options(p, "window length of a segmented demonstration, seconds (default 1.0)")
+
+
+def add_bag_options(p: argparse.ArgumentParser) -> None:
+    """--topic and --joint-map for ROS bag / MCAP inputs (app.data.formats.bag)."""
+    p.add_argument("--topic", metavar="TOPIC",
+                   help="ROS bags: the sensor_msgs/JointState topic (default: the only one, else /joint_states)")
+    p.add_argument("--joint-map", metavar="MAP",
+                   help="ROS bags: bag joint names -> robot joints, e.g. 'wam/j1=j1_base_yaw,...' "
+                        "(joints are matched by name)")
 
 
 def add_movement_options(p: argparse.ArgumentParser, duration_help: str) -> None:

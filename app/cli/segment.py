@@ -36,7 +36,7 @@ def run(args: argparse.Namespace) -> int:
     """``lsdp segment``: write the D fastest movements of a stream as NPZ demonstrations."""
     from app.data.segment import cut, find_movements
 
-    rec = read_files([args.stream], args.rate, args.robot)[0]
+    rec = read_files([args.stream], args.rate, args.robot, topic=args.topic, joint_map=args.joint_map)[0]
     moves = find_movements(
         rec, args.d, duration=args.duration, min_gap=args.min_gap, min_speed=args.min_speed, threshold=args.threshold
     )

@@ -50,7 +50,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     """``lsdp train``: fit one primitive and write its model file."""
-    recs = read_files(args.files, args.rate, args.robot)
+    recs = read_files(args.files, args.rate, args.robot, topic=args.topic, joint_map=args.joint_map)
     demos = demonstrations_of(recs, args)
     if args.demo is not None:
         if args.demo > len(demos):

@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from app.data.formats.bag import steady_rate
 from app.data.formats.timeaxis import _nice_rate, _uniform  # the readers' rule for a uniform grid
 from app.live.online import Candidate, OnlineSegmenter
 from app.store import live as store_live
@@ -226,8 +227,10 @@ def build_recording(t: FloatArray, q: FloatArray, joint_names: Sequence[str], na
 
     if t.size < 2:
         return None
-    tt, qq, notes, rate = _uniform(name, np.asarray(t, dtype=float), np.asarray(q, dtype=float), None)
-    return Recording(t=tt, q=np.ascontiguousarray(qq), joint_names=tuple(joint_names), sample_rate=float(rate),
+    t = np.asarray(t, dtype=float)
+    rel = t - t[0]
+    tt, qq, notes, rate = _uniform(name, rel, np.asarray(q, dtype=float), steady_rate(rel))
+    return Recording(t=tt + t[0], q=np.ascontiguousarray(qq), joint_names=tuple(joint_names), sample_rate=float(rate),
                      source=source, name=name, notes=tuple(notes))
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import os
 import warnings
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +13,7 @@ import numpy as np
 from app.data.formats.common import (
     _SL_EXT, WAM_JOINT_NAMES, FloatArray, RecordingError, RecordingWarning, _fmt_value, _loc, _read_file, log,
 )
+from app.data.formats.bag import BAG_SUFFIXES, is_bag
 from app.data.formats.csv import _read_csv, write_csv
 from app.data.formats.npz import _read_npz, write_npz
 from app.data.formats.sl import _read_sl, write_sl
@@ -27,6 +28,8 @@ def read_recording(
     joint_names: Sequence[str] | None = None,
     n_joints: int | None = None,
     format: str | None = None,
+    topic: str | None = None,
+    joint_map: Mapping[str, str] | None = None,
 ) -> Recording:
     """Read a joint-space recording from a file.
 
@@ -49,8 +52,15 @@ def read_recording(
     n_joints : int, optional
         The number of joints the robot has; a file with a different count is
         an error.
-    format : {"sl", "csv", "npz"}, optional
-        Force a format instead of guessing it.
+    format : {"sl", "csv", "npz", "bag"}, optional
+        Force a format instead of guessing it. ROS bags (a ``.bag``,
+        ``.mcap`` or ``.db3`` file, or a ROS 2 bag folder) are recognised by
+        name and read by :func:`app.data.formats.bag.read_bag`, which
+        matches ``joint_names`` by name.
+    topic : str, optional
+        Bags only: the JointState topic.
+    joint_map : mapping, optional
+        Bags only: bag joint name -> robot joint name.
 
     Returns
     -------
@@ -67,6 +77,12 @@ def read_recording(
     """
     p = Path(path)
     label = str(path)
+    if format == "bag" or (format is None and is_bag(p)):
+        from app.data.formats.bag import read_bag
+
+        rec = read_bag(p, topic=topic, joint_names=joint_names, joint_map=joint_map, n_joints=n_joints, rate=rate)
+        _warn_notes(label, list(rec.notes))
+        return rec
     data = _read_file(label, p, "a recording file")
     return _read(label, p.name, data, rate=rate, joint_names=joint_names, n_joints=n_joints, format=format)
 
@@ -79,8 +95,11 @@ def read_bytes(
     joint_names: Sequence[str] | None = None,
     n_joints: int | None = None,
     format: str | None = None,
+    topic: str | None = None,
+    joint_map: Mapping[str, str] | None = None,
 ) -> Recording:
-    """Read a recording from memory (a browser upload), without temporary files.
+    """Read a recording from memory (a browser upload), without temporary files
+    (a single-file bag goes through one, as ``rosbags`` reads files).
 
     Parameters
     ----------
@@ -89,7 +108,7 @@ def read_bytes(
         used in error messages and as ``source``.
     data : bytes
         The file content.
-    rate, joint_names, n_joints, format
+    rate, joint_names, n_joints, format, topic, joint_map
         As for :func:`read_recording`.
 
     Returns
@@ -98,6 +117,13 @@ def read_bytes(
     """
     if not isinstance(data, bytes | bytearray | memoryview):
         raise RecordingError(f"{name}: expected the file content as bytes, got {type(data).__name__}")
+    if format == "bag" or (format is None and Path(name).suffix.lower() in BAG_SUFFIXES):
+        from app.data.formats.bag import read_bag_bytes
+
+        rec = read_bag_bytes(name, bytes(data), topic=topic, joint_names=joint_names, joint_map=joint_map,
+                             n_joints=n_joints, rate=rate)
+        _warn_notes(name, list(rec.notes))
+        return rec
     return _read(
         name, Path(name).name, bytes(data), rate=rate, joint_names=joint_names, n_joints=n_joints, format=format
     )
@@ -212,10 +238,7 @@ def _read(
     t, q, grid_notes, sample_rate = _uniform(label, t, q, rate)
     notes.extend(grid_notes)
 
-    for note in notes:
-        if note.startswith(("assumed", "resampled", "time stamps")):
-            warnings.warn(f"{label}: {note}", RecordingWarning, stacklevel=3)
-            log.info("%s: %s", label, note)
+    _warn_notes(label, notes)
     return Recording(
         t=t,
         q=np.ascontiguousarray(q, dtype=float),
@@ -226,6 +249,14 @@ def _read(
         notes=tuple(notes),
         balls=balls,
     )
+
+
+def _warn_notes(label: str, notes: list[str]) -> None:
+    """Warn (and log) the notes that say something was assumed or changed."""
+    for note in notes:
+        if note.startswith(("assumed", "resampled", "time stamps", "header stamps")):
+            warnings.warn(f"{label}: {note}", RecordingWarning, stacklevel=4)
+            log.info("%s: %s", label, note)
 
 
 def _guess_format(filename: str, data: bytes) -> str:

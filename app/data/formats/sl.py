@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import io
 import os
+import warnings
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -12,7 +15,11 @@ from app.data.formats.text import _data_lines, _decode, _parse_table
 from app.data.recording import Demonstration, Recording
 
 
-def _read_sl(label: str, data: bytes) -> tuple[FloatArray, FloatArray, list[int]]:
+def _read_sl(label: str, data: bytes) -> tuple[FloatArray, FloatArray, Sequence[int]]:
+    fast = _parse_fast(data)
+    if fast is not None and fast[0].shape[1] >= 2:
+        arr, numbers = fast
+        return arr[:, 0].copy(), arr[:, 1:].copy(), numbers
     text = _decode(label, data)
     numbers, contents = _data_lines(text)
     if not contents:
@@ -25,6 +32,47 @@ def _read_sl(label: str, data: bytes) -> tuple[FloatArray, FloatArray, list[int]
         raise RecordingError(f"{label}, line {numbers[0]}: {arr.shape[1]} column; "
                              "expected a time column and at least one joint column")
     return arr[:, 0].copy(), arr[:, 1:].copy(), numbers
+
+
+def _parse_fast(data: bytes) -> tuple[FloatArray, Sequence[int]] | None:
+    """A well-formed ASCII dump through numpy's C parser (``np.loadtxt``), without Python loops.
+
+    Returns (array (rows, cols), the 1-based line number of each row, computed
+    only when asked for: by an error message), or None when numpy cannot
+    read it (ragged rows, words, commas, non-ASCII bytes, nothing at all): the
+    general parser then reads the file and names the line at fault.
+    """
+    if not data or not data.isascii():
+        return None
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # "input contained no data"
+            arr = np.loadtxt(io.BytesIO(data), dtype=float, comments="#", ndmin=2)
+    except ValueError:
+        return None
+    if arr.size == 0:
+        return None
+    return arr, _LineNumbers(data, arr.shape[0])
+
+
+class _LineNumbers(Sequence[int]):
+    """1-based line numbers of the data rows of a text file, found on first use."""
+
+    def __init__(self, data: bytes, n_rows: int) -> None:
+        self._data = data
+        self._n = n_rows
+        self._numbers: list[int] | None = None
+
+    def _get(self) -> list[int]:
+        if self._numbers is None:
+            self._numbers = _data_lines(self._data.decode("ascii"))[0]
+        return self._numbers
+
+    def __len__(self) -> int:
+        return self._n
+
+    def __getitem__(self, k):  # type: ignore[no-untyped-def, override]
+        return self._get()[k]
 
 
 def write_sl(path: str | os.PathLike[str], item: Recording | Demonstration) -> Path:

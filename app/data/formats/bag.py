@@ -1,0 +1,360 @@
+"""ROS bags and MCAP files with ``sensor_msgs/msg/JointState``, read with ``rosbags`` (no ROS needed).
+
+Accepted: a ROS 1 ``.bag`` file, a ROS 2 bag folder (``metadata.yaml`` with
+sqlite3 ``.db3`` or ``.mcap`` storage), a bare ``.mcap`` or ``.db3`` file.
+
+* **Topic**: ``topic``, else the only JointState topic, else
+  ``/joint_states``; anything else is an error that lists the topics.
+* **Joints** are matched by name: with ``joint_names`` (the robot's joints)
+  the columns are those joints, in that order, whatever order or extra
+  joints the messages carry; ``joint_map`` renames the bag's joints first
+  (``{"bag_name": "robot_name"}``). Messages on the topic that do not carry
+  the joints (another publisher on the same topic, e.g. a gripper) are left
+  out and the notes say how many. Without ``joint_names`` the columns are the
+  joints of the first message.
+* **Time** is the header stamp of each message (s); messages with unset
+  stamps (all zero) fall back to the bag's receive time, noted. Exact
+  repeats (same stamp, same positions) are dropped, noted; a stamp going
+  backwards is an error naming the message. Jittery stamps are resampled onto
+  a uniform grid as for every format (:mod:`app.data.formats.timeaxis`).
+
+Speed: messages of one layout (same length, same joint names: the normal
+case) are decoded together with numpy from their bytes, at the offsets of the
+stamp and positions found by ``rosbags``' deserializer in the first message and
+checked against it on a sample of the others; other messages are deserialised
+one by one.
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+import tempfile
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from app.data.formats.common import FloatArray, RecordingError
+from app.data.formats.timeaxis import _uniform
+from app.data.recording import Recording
+
+__all__ = ["JOINT_STATE", "BAG_SUFFIXES", "is_bag", "read_bag", "read_bag_bytes", "steady_rate"]
+
+JOINT_STATE = "sensor_msgs/msg/JointState"
+BAG_SUFFIXES = (".bag", ".mcap", ".db3")
+DEFAULT_TOPIC = "/joint_states"
+#: messages of a fast-decoded layout that are checked against the deserializer
+_CHECKS = 64
+
+
+def is_bag(path: str | os.PathLike[str]) -> bool:
+    """Whether ``path`` is a bag: a ``.bag``/``.mcap``/``.db3`` file or a folder with ``metadata.yaml``."""
+    p = Path(path)
+    if p.suffix.lower() in BAG_SUFFIXES:
+        return True
+    return p.is_dir() and (p / "metadata.yaml").is_file()
+
+
+def read_bag(
+    path: str | os.PathLike[str],
+    *,
+    topic: str | None = None,
+    joint_names: Sequence[str] | None = None,
+    joint_map: Mapping[str, str] | None = None,
+    n_joints: int | None = None,
+    rate: float | None = None,
+    label: str | None = None,
+) -> Recording:
+    """Read the JointState messages of a bag as a recording.
+
+    Parameters
+    ----------
+    path : str or path-like
+        ``.bag`` file, ROS 2 bag folder, ``.mcap`` or ``.db3`` file.
+    topic : str, optional
+        The JointState topic (see the module docstring for the default).
+    joint_names : sequence of str, optional
+        The robot's joints: the columns, matched by name.
+    joint_map : mapping, optional
+        Bag joint name -> robot joint name, applied before matching.
+    n_joints : int, optional
+        The robot's joint count (checked when ``joint_names`` is not given).
+    rate : float, optional
+        Target rate (Hz) of the uniform grid; default the median rate.
+    label : str, optional
+        Name used in messages and as ``source`` (default: ``path``).
+
+    Returns
+    -------
+    Recording
+        ``t`` (N,) s from the header stamps, ``q`` (N, n) rad (``position``).
+
+    Raises
+    ------
+    RecordingError
+        Not a readable bag, no such topic, no JointState messages, joints that
+        do not match, time going backwards.
+    """
+    from rosbags.highlevel import AnyReader, AnyReaderError
+
+    p = Path(path)
+    where = label or str(path)
+    if not p.exists():
+        raise RecordingError(f"{where}: no such file or folder")
+    try:
+        with AnyReader([p]) as reader:
+            conns = _topic_connections(where, reader, topic)
+            raw: list[bytes] = []
+            bag_ns: list[int] = []
+            for _conn, ns, data in reader.messages(connections=conns):
+                raw.append(bytes(data))
+                bag_ns.append(ns)
+            if not raw:
+                raise RecordingError(f"{where}: topic {conns[0].topic!r} has no messages")
+            msgtype = conns[0].msgtype
+
+            def deserialize(b: bytes) -> Any:
+                return reader.deserialize(b, msgtype)
+
+            t, positions, names, notes = _decode(where, raw, np.asarray(bag_ns, dtype=np.int64), deserialize)
+    except RecordingError:
+        raise
+    except (AnyReaderError, OSError, ValueError, KeyError, struct.error, AssertionError, IndexError) as exc:
+        raise RecordingError(f"{where}: not a readable ROS bag ({type(exc).__name__}: {exc}); expected a ROS 1 "
+                             ".bag, a ROS 2 bag folder or an .mcap/.db3 file with sensor_msgs/msg/JointState") \
+            from None
+    return _recording(where, p, t, positions, names, notes, joint_names=joint_names, joint_map=joint_map,
+                      n_joints=n_joints, rate=rate)
+
+
+def read_bag_bytes(name: str, data: bytes, **kwargs: Any) -> Recording:
+    """A single-file bag (``.bag``, ``.mcap``, ``.db3``) from memory (an upload), via a temporary file.
+
+    Keyword arguments are those of :func:`read_bag`.
+    """
+    suffix = Path(name).suffix.lower()
+    if suffix not in BAG_SUFFIXES:
+        raise RecordingError(f"{name}: not a bag file name; expected {', '.join(BAG_SUFFIXES)}")
+    with tempfile.TemporaryDirectory(prefix="lsdp-bag-") as tmp:
+        f = Path(tmp) / f"upload{suffix}"
+        f.write_bytes(data)
+        return read_bag(f, label=name, **kwargs)
+
+
+# --------------------------------------------------------------------------- topics
+
+
+def _topic_connections(where: str, reader: Any, topic: str | None) -> list[Any]:
+    conns = reader.connections
+    by_topic: dict[str, list[Any]] = {}
+    for c in conns:
+        by_topic.setdefault(c.topic, []).append(c)
+    listing = ", ".join(f"{t} ({cs[0].msgtype})" for t, cs in sorted(by_topic.items())) or "none"
+    if topic is None:
+        js = sorted(t for t, cs in by_topic.items() if cs[0].msgtype == JOINT_STATE)
+        if len(js) == 1:
+            topic = js[0]
+        elif DEFAULT_TOPIC in js:
+            topic = DEFAULT_TOPIC
+        elif not js:
+            raise RecordingError(f"{where}: no {JOINT_STATE} topic; topics: {listing}")
+        else:
+            raise RecordingError(f"{where}: several {JOINT_STATE} topics ({', '.join(js)}) and none is "
+                                 f"{DEFAULT_TOPIC}; choose one with --topic")
+    if topic not in by_topic:
+        raise RecordingError(f"{where}: no topic {topic!r}; topics: {listing}")
+    chosen = by_topic[topic]
+    if chosen[0].msgtype != JOINT_STATE:
+        raise RecordingError(f"{where}: topic {topic!r} carries {chosen[0].msgtype}; expected {JOINT_STATE}")
+    return chosen
+
+
+# --------------------------------------------------------------------------- decoding
+
+
+def _decode(where: str, raw: list[bytes], bag_ns: np.ndarray, deserialize: Any
+            ) -> tuple[FloatArray, list[FloatArray], list[tuple[str, ...]], list[str]]:
+    """Per message ``k``: stamp ``t[k]`` (s), ``positions[k]`` (rad) and ``names[k]``; plus notes.
+
+    Messages of one length are decoded in bulk where the layout allows it.
+    """
+    m = len(raw)
+    lengths = np.fromiter((len(b) for b in raw), dtype=np.int64, count=m)
+    t = np.zeros(m, dtype=np.int64)  # header stamps, ns
+    pos: list[FloatArray | None] = [None] * m
+    names: list[tuple[str, ...] | None] = [None] * m
+    for length in np.unique(lengths):
+        idx = np.flatnonzero(lengths == length)
+        if not _decode_group(raw, idx, deserialize, t, pos, names):
+            for k in idx:
+                _decode_one(where, k, raw[k], deserialize, t, pos, names)
+    notes: list[str] = []
+    if not np.any(t):
+        t = bag_ns.copy()
+        notes.append("header stamps are unset (zero): used the bag's receive times as the time axis")
+    return t, pos, names, notes  # type: ignore[return-value]
+
+
+def _stamp(msg: Any) -> int:
+    """The header stamp in ns."""
+    st = msg.header.stamp
+    return int(st.sec) * 1_000_000_000 + int(st.nanosec)
+
+
+def _decode_one(where: str, k: int, data: bytes, deserialize: Any, t: FloatArray, pos: list[Any],
+                names: list[Any]) -> None:
+    try:
+        msg = deserialize(data)
+    except Exception as exc:  # noqa: BLE001 - a corrupt message names itself
+        raise RecordingError(f"{where}: message {k + 1} cannot be decoded ({exc})") from None
+    t[k] = _stamp(msg)
+    pos[k] = np.asarray(msg.position, dtype=float)
+    names[k] = tuple(msg.name)
+
+
+def _decode_group(raw: list[bytes], idx: np.ndarray, deserialize: Any, t: FloatArray, pos: list[Any],
+                  names: list[Any]) -> bool:
+    """Decode messages ``idx`` (all of one length) from their bytes; False when the layout does not allow it."""
+    first = raw[int(idx[0])]
+    try:
+        msg = deserialize(first)
+    except Exception:  # noqa: BLE001 - the slow path reports it
+        return False
+    p0 = np.asarray(msg.position, dtype="<f8")
+    nm = tuple(msg.name)
+    n = p0.size
+    st = msg.header.stamp
+    if n == 0 or len(nm) != n or st.sec < 0:
+        return False
+    stamp_off = first.find(struct.pack("<II", int(st.sec), int(st.nanosec)))
+    pos_off = _find_array(first, p0)
+    name_lo, name_hi = _names_span(first, nm)
+    if stamp_off < 0 or pos_off < 0 or name_lo < 0:
+        return False
+    block = np.frombuffer(b"".join(raw[int(k)] for k in idx), dtype=np.uint8).reshape(idx.size, len(first))
+    if not (block[:, name_lo:name_hi] == block[0, name_lo:name_hi]).all():
+        return False  # names differ inside the group
+    secs = block[:, stamp_off : stamp_off + 4].copy().view("<u4").ravel().astype(np.int64)
+    nsecs = block[:, stamp_off + 4 : stamp_off + 8].copy().view("<u4").ravel().astype(np.int64)
+    q = block[:, pos_off : pos_off + 8 * n].copy().view("<f8").reshape(idx.size, n)
+    times = secs * 1_000_000_000 + nsecs
+    # check the layout against the deserializer on a sample of the group
+    for j in np.unique(np.linspace(0, idx.size - 1, min(_CHECKS, idx.size)).astype(int)):
+        try:
+            mj = deserialize(raw[int(idx[j])])
+        except Exception:  # noqa: BLE001
+            return False
+        if tuple(mj.name) != nm or _stamp(mj) != times[j] or not np.array_equal(
+                np.asarray(mj.position, dtype=float), q[j], equal_nan=True):
+            return False
+    t[idx] = times
+    for j, k in enumerate(idx):
+        pos[int(k)] = q[j]
+        names[int(k)] = nm
+    return True
+
+
+def steady_rate(t: FloatArray) -> float | None:
+    """The sample rate (Hz) of time stamps ``t`` (N,) s that are uniform up to jitter, else None.
+
+    ``(N - 1) / span`` rounded to 6 significant digits: far more precise than
+    the median step when stamps are quantised (float seconds since 1970 have
+    ~0.2 µs steps; bag stamps are in ns). None when a step is more than 1 % off
+    the median (gaps, irregular sampling): the median rule applies then.
+    """
+    dt = np.diff(t)
+    med = float(np.median(dt))
+    if med <= 0 or np.max(np.abs(dt - med)) > 0.01 * med:
+        return None
+    r = (t.size - 1) / float(t[-1] - t[0])
+    return float(f"{r:.6g}")
+
+
+def _find_array(data: bytes, values: np.ndarray) -> int:
+    """Byte offset of ``values`` (float64 LE) in ``data``, -1 when not found or ambiguous."""
+    pattern = values.astype("<f8").tobytes()
+    off = data.find(pattern)
+    if off < 0 or data.find(pattern, off + 1) >= 0:
+        return -1
+    return off
+
+
+def _names_span(data: bytes, nm: tuple[str, ...]) -> tuple[int, int]:
+    """[lo, hi) of the bytes holding the joint names (from the first name to the end of the last)."""
+    first = data.find(nm[0].encode())
+    if first < 0:
+        return -1, -1
+    last = data.find(nm[-1].encode(), first)
+    if last < 0:
+        return -1, -1
+    return max(0, first - 4), last + len(nm[-1].encode())
+
+
+# --------------------------------------------------------------------------- columns and time
+
+
+def _recording(where: str, p: Path, t_ns: np.ndarray, pos: list[FloatArray], names: list[tuple[str, ...]],
+               notes: list[str], *, joint_names: Sequence[str] | None, joint_map: Mapping[str, str] | None,
+               n_joints: int | None, rate: float | None) -> Recording:
+    mapping = dict(joint_map or {})
+    groups: dict[tuple[str, ...], list[int]] = {}
+    for k, nm in enumerate(names):
+        groups.setdefault(nm, []).append(k)
+    wanted = tuple(joint_names) if joint_names is not None else None
+    if wanted is None:
+        first = tuple(mapping.get(x, x) for x in names[0])
+        wanted = first
+        if n_joints is not None and len(wanted) != n_joints:
+            raise RecordingError(f"{where}: the messages carry {len(wanted)} joints {list(names[0])}; "
+                                 f"expected {n_joints} for the robot")
+    rows: list[np.ndarray] = []
+    cols: list[np.ndarray] = []
+    skipped = 0
+    for nm, ks in groups.items():
+        renamed = [mapping.get(x, x) for x in nm]
+        if not set(wanted) <= set(renamed):
+            skipped += len(ks)
+            continue
+        if len(pos[ks[0]]) != len(nm):
+            raise RecordingError(f"{where}: message {ks[0] + 1} has {len(pos[ks[0]])} positions for "
+                                 f"{len(nm)} joint names; expected one position per joint")
+        order = [renamed.index(x) for x in wanted]
+        rows.append(np.asarray(ks))
+        cols.append(np.vstack([pos[k] for k in ks])[:, order])
+    if not rows:
+        have = sorted({x for nm in groups for x in nm})
+        raise RecordingError(f"{where}: no message carries the joints {list(wanted)}; the bag has {have}; "
+                             "match them with --joint-map 'bag_name=robot_name,...'")
+    if skipped:
+        notes.append(f"left out {skipped} message(s) on the topic without the joints {list(wanted)}")
+    idx = np.concatenate(rows)
+    q = np.empty((len(names), len(wanted)))
+    q[idx] = np.concatenate(cols)
+    keep = np.zeros(len(names), dtype=bool)
+    keep[idx] = True
+    ns, q = t_ns[keep], q[keep]
+    msg_no = np.flatnonzero(keep) + 1
+    if not np.isfinite(q).all():
+        k = int(np.flatnonzero(~np.isfinite(q).all(axis=1))[0])
+        raise RecordingError(f"{where}: message {msg_no[k]}: NaN or inf in the positions; expected finite numbers")
+    t0 = int(ns[0])
+    t = (ns - t0).astype(float) * 1e-9  # relative: exact to the ns, whatever the epoch
+    dt = np.diff(t)
+    same = np.flatnonzero((dt == 0) & (q[1:] == q[:-1]).all(axis=1))
+    if same.size:
+        t, q, msg_no = (np.delete(a, same + 1, axis=0) for a in (t, q, msg_no))
+        notes.append(f"dropped {same.size} repeated message(s) (same stamp and positions)")
+        dt = np.diff(t)
+    bad = np.flatnonzero(dt <= 0)
+    if bad.size:
+        k = int(bad[0]) + 1
+        raise RecordingError(f"{where}: message {msg_no[k]}: stamp {t0 * 1e-9 + t[k]:.9f} s is not after the "
+                             f"previous message's {t0 * 1e-9 + t[k - 1]:.9f} s; expected increasing header stamps")
+    if t.size < 2:
+        raise RecordingError(f"{where}: only {t.size} JointState message with the joints; need at least 2")
+    tt, qq, grid_notes, r = _uniform(where, t, q, rate if rate is not None else steady_rate(t))
+    notes.extend(grid_notes)
+    return Recording(t=tt + t0 * 1e-9, q=np.ascontiguousarray(qq, dtype=float), joint_names=tuple(wanted),
+                     sample_rate=float(r), source=where, name=p.stem if p.suffix else p.name, notes=tuple(notes))

@@ -1,0 +1,105 @@
+"""ROS bags and MCAP files (app.data.formats.bag), written with rosbags' own writers."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from app.data.formats import RecordingError, read_bytes, read_recording
+from tests.bag_helpers import write_joint_bag
+
+NAMES = ("shoulder", "elbow", "wrist")
+
+
+def _stream(n: int = 600, rate: float = 250.0, t0: float = 1_700_000_000.0) -> tuple[np.ndarray, np.ndarray]:
+    t = t0 + np.arange(n) / rate
+    q = np.column_stack([np.sin(np.arange(n) * 0.01 * (j + 1)) for j in range(3)])
+    return t, q
+
+
+@pytest.mark.parametrize("kind", ["ros1", "sqlite3", "mcap", "bare-mcap"])
+def test_every_bag_kind_reads_header_stamps_and_matches_joints_by_name(tmp_path: Path, kind: str) -> None:
+    t, q = _stream()
+    # the bag publishes the joints in another order, plus a gripper joint the robot does not have
+    bag_names = ["wrist", "gripper", "shoulder", "elbow"]
+    qb = np.column_stack([q[:, 2], np.zeros(len(t)), q[:, 0], q[:, 1]])
+    path = write_joint_bag(tmp_path / "b", t, qb, bag_names, kind=kind, other_topic=True)
+    rec = read_recording(path, joint_names=NAMES)
+    assert rec.joint_names == NAMES and rec.sample_rate == pytest.approx(250.0)
+    np.testing.assert_allclose(rec.q, q, rtol=0, atol=1e-12)
+    assert rec.t[0] == pytest.approx(t[0], abs=1e-6)  # header stamps, not the bag's receive time
+    assert rec.n_samples == len(t)
+
+
+def test_bag_without_robot_names_keeps_the_messages_joints(tmp_path: Path) -> None:
+    t, q = _stream(100)
+    path = write_joint_bag(tmp_path / "b", t, q, NAMES, kind="mcap")
+    rec = read_recording(path)
+    assert rec.joint_names == NAMES
+    with pytest.raises(RecordingError, match="carry 3 joints .* expected 7 for the robot"):
+        read_recording(path, n_joints=7)
+
+
+def test_topic_choice_and_joint_map(tmp_path: Path) -> None:
+    t, q = _stream(200)
+    extra = {"/arm2/joint_states": (t, q[:, ::-1].copy(), ["a", "b", "c"])}
+    path = write_joint_bag(tmp_path / "b", t, q, ["j1", "j2", "j3"], kind="sqlite3", topic="/arm1/joint_states",
+                           extra=extra)
+    with pytest.raises(RecordingError, match="several sensor_msgs/msg/JointState topics .* --topic"):
+        read_recording(path)
+    rec = read_recording(path, topic="/arm2/joint_states", joint_names=("x", "y"),
+                         joint_map={"a": "y", "c": "x"})
+    np.testing.assert_allclose(rec.q, np.column_stack([q[:, 0], q[:, 2]]))
+    with pytest.raises(RecordingError, match="no topic '/nope'; topics: /arm1/joint_states"):
+        read_recording(path, topic="/nope")
+
+
+def test_another_publisher_on_the_same_topic_is_left_out(tmp_path: Path) -> None:
+    t, q = _stream(300)
+    hand_t = t[::10] + 0.0005
+    extra = {"/joint_states": (hand_t, np.ones((len(hand_t), 1)), ["finger"])}
+    path = write_joint_bag(tmp_path / "b", t, q, NAMES, kind="ros1", extra=extra)
+    rec = read_recording(path, joint_names=NAMES)
+    np.testing.assert_allclose(rec.q, q)
+    assert any("left out 30 message" in n for n in rec.notes)
+
+
+def test_unset_stamps_fall_back_to_receive_time(tmp_path: Path) -> None:
+    t, q = _stream(100, t0=50.0)
+    path = write_joint_bag(tmp_path / "b", t, q, NAMES, kind="mcap", zero_stamps=True)
+    with pytest.warns(UserWarning, match="header stamps are unset"):
+        rec = read_recording(path)
+    assert rec.t[0] == pytest.approx(50.005)
+
+
+def test_upload_of_a_bag_file(tmp_path: Path) -> None:
+    t, q = _stream(100)
+    path = write_joint_bag(tmp_path / "b", t, q, NAMES, kind="bare-mcap")
+    rec = read_bytes("session.mcap", path.read_bytes(), joint_names=NAMES)
+    assert rec.source == "session.mcap" and rec.n_samples == 100
+
+
+def test_bad_bags_are_clear_errors(tmp_path: Path) -> None:
+    junk = tmp_path / "junk.bag"
+    junk.write_bytes(b"#ROSBAG V2.0\nnot really")
+    with pytest.raises(RecordingError, match="junk.bag: not a readable ROS bag"):
+        read_recording(junk)
+    (tmp_path / "empty.mcap").write_bytes(b"")
+    with pytest.raises(RecordingError, match="empty.mcap: not a readable ROS bag"):
+        read_recording(tmp_path / "empty.mcap")
+    with pytest.raises(RecordingError, match="no such file"):
+        read_recording(tmp_path / "missing.bag")
+    t, q = _stream(50)
+    path = write_joint_bag(tmp_path / "b", t, q, ["p", "q", "r"], kind="mcap")
+    with pytest.raises(RecordingError, match=r"no message carries the joints \['shoulder'.*--joint-map"):
+        read_recording(path, joint_names=NAMES)
+    back = t.copy()
+    back[20] = back[10]
+    path = write_joint_bag(tmp_path / "back", back, q, NAMES, kind="mcap")
+    with pytest.raises(RecordingError, match=r"message \d+: stamp .* not after"):
+        read_recording(path)
+    only = write_joint_bag(tmp_path / "chatter", t[:0], q[:0], NAMES, kind="sqlite3", other_topic=True)
+    with pytest.raises(RecordingError, match="has no messages"):
+        read_recording(only)
