@@ -229,6 +229,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=1, help="training worker processes (default 1)")
     p.add_argument("--open", action="store_true", help="open the dashboard in a web browser")
     p.add_argument("--no-browser", action="store_true", help="do not open a browser (the default)")
+    from app.live.serve import add_options as add_live_options  # --listen, --zmq, --watch (app.live)
+
+    add_live_options(p)
     return p
 
 
@@ -308,17 +311,25 @@ def main(argv: Sequence[str] | None = None) -> int:
         # SIGINT, and Ctrl-C must still stop the server cleanly.
         for sig in (signal.SIGINT, signal.SIGTERM):
             previous[sig] = signal.signal(sig, _term)
-    store = jobs = server = dashboard = None
+    store = jobs = server = dashboard = live = None
     try:
         store = Store(store_path)
         jobs = make_jobs(store_path, args.workers)
         server = viser.ViserServer(host=args.host, port=args.port, label="lsdp-studio", verbose=False)
         dashboard = Dashboard(server, store, robot, jobs, upload_limit_mb=args.max_upload_mb)
         attach_part2(dashboard)
+        from app.ui.live import LiveSourceError, start_for  # live capture (app.live): sources + Live panel
+
+        try:
+            live = start_for(dashboard, args)
+        except LiveSourceError as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 1
         train_builtin(dashboard)
         host = "127.0.0.1" if args.host in ("0.0.0.0", "::") else args.host
         url = f"http://{host}:{server.get_port()}/"
         print(f"lsdp-studio dashboard: {url}   (store: {store_path}; Ctrl-C to stop)", flush=True)
+        print(f"live joint states: {', '.join(live.hub.addresses) or 'off'}", flush=True)
         if args.open and not args.no_browser:
             import webbrowser
 
@@ -329,6 +340,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         pass
     finally:
         print("lsdp-studio: shutting down", file=sys.stderr, flush=True)
+        if live is not None:
+            live.close()
         if dashboard is not None:
             dashboard.close()
         if jobs is not None:

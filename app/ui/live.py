@@ -1,0 +1,318 @@
+"""The Live panel: the live source, the robot following it, Record / Stop recording.
+
+One :class:`LiveUI` per server drives the :class:`LivePanel` of every browser
+tab from one thread: the robot of a tab follows the newest live pose at
+:data:`POSE_HZ` whenever that tab plays nothing back; the state line, the
+counters, the joint-speed strip and the candidates are refreshed at
+:data:`STATUS_HZ`. Record and Stop act on the one recording of the server
+(:class:`~app.live.hub.LiveHub`), whichever tab presses them; Stop stores
+the recording in a background thread (a long one takes a moment) and selects
+it in the tab that stopped it. Candidates are kept unless discarded.
+"""
+
+from __future__ import annotations
+
+import html
+import logging
+import threading
+import time
+from typing import Any
+
+import numpy as np
+import viser
+
+from app.live.hub import LiveHub
+from app.live.sources import LiveSourceError
+
+__all__ = ["LivePanel", "LiveUI", "LiveSession", "LiveSourceError", "attach", "start_for", "POSE_HZ", "STATUS_HZ"]
+
+log = logging.getLogger(__name__)
+
+#: robot updates per second while following the live pose
+POSE_HZ = 30.0
+#: state / counters / strip refreshes per second
+STATUS_HZ = 4.0
+#: points drawn on the joint-speed strip
+STRIP_POINTS = 800
+NO_CANDIDATE = "(none)"
+
+
+def _fmt_state(st: dict[str, Any]) -> str:
+    """The state line and counters as markdown."""
+    state = st["state"]
+    where = ", ".join(st["addresses"]) or "no source (--listen none)"
+    if state == "receiving":
+        head = f"**receiving** {st['rate_hz']:.0f} Hz on {where}"
+    elif state == "silent":
+        head = f"**no data for {st['silent_s']:.0f} s** on {where}"
+    elif state == "listening":
+        head = f"**listening** on {where}, nothing received yet"
+    else:
+        head = "**off**: start with `--listen HOST:PORT` or `--zmq tcp://…`"
+    counts = (f"packets {st['packets']} · samples {st['samples']} · malformed {st['malformed']} · "
+              f"out of order {st['out_of_order']} · duplicates {st['duplicate']} · dropped {st['dropped']}")
+    out = f"{head}  \n{counts}"
+    if st.get("last_error") and st["malformed"] + st["out_of_order"] + st["duplicate"]:
+        out += f"  \nlast refused: {html.escape(st['last_error'][:120])}"
+    rec = st.get("recording")
+    if rec is not None:
+        out += (f"  \n● recording **{html.escape(rec['name'])}**: {rec['duration_s']:.1f} s, "
+                f"{rec['n_samples']} samples, {rec['candidates']} movement(s) kept")
+    return out
+
+
+class LivePanel:
+    """The Live panel of one browser tab (built inside the tab's GUI context)."""
+
+    def __init__(self, view: Any, live: LiveUI) -> None:
+        self.view = view
+        self.live = live
+        gui = view.gui
+        with gui.add_folder("Live", expand_by_default=True):
+            self.state_md = gui.add_markdown("")
+            self.record_button = gui.add_button("Record", icon=viser.Icon.PLAYER_RECORD, color="red",
+                                                hint="Record the live stream into the store")
+            self.stop_button = gui.add_button("Stop recording", icon=viser.Icon.PLAYER_STOP, disabled=True,
+                                              hint="Store the recording with its kept movements")
+            self.follow = gui.add_checkbox("Robot follows the live pose", True,
+                                           hint="When nothing is played back")
+            self.strip = gui.add_uplot(
+                data=self._strip_data(np.zeros(0), np.zeros(0), []),
+                series=({"label": "t [s]"},
+                        {"label": "speed [rad/s]", "stroke": "#2878ff", "width": 1.4, "points": {"show": False}},
+                        {"label": "movement", "stroke": "rgba(0,0,0,0)", "fill": "rgba(40,180,90,0.25)",
+                         "points": {"show": False}, "spanGaps": False}),
+                title="joint speed ‖q̇‖ while recording [rad/s]",
+                scales={"x": {"time": False}},
+                legend={"show": False},
+                height=140,
+            )
+            self.candidates_md = gui.add_markdown("")
+            self.pick = gui.add_dropdown("Movement", (NO_CANDIDATE,), hint="A detected movement")
+            self.discard_button = gui.add_button("Discard / keep movement", disabled=True,
+                                                 hint="A discarded movement is not stored on Stop")
+        guard = view.guard
+        self.record_button.on_click(guard(self._on_record, title="Record"))
+        self.stop_button.on_click(guard(self._on_stop, title="Stop recording"))
+        self.discard_button.on_click(guard(self._on_discard, title="Discard"))
+        self._pose_version = -1
+        self._shown_candidates: tuple[Any, ...] = ()
+
+    # -- callbacks (quick: the heavy part of Stop runs in a thread) ----------------------
+    def _on_record(self, event: Any) -> None:
+        self.live.hub.start_recording()
+        self.live.refresh_all()
+
+    def _on_stop(self, event: Any) -> None:
+        self.stop_button.disabled = True
+        client = getattr(event, "client", None)
+        threading.Thread(target=self.live.stop_recording, args=(self.view, client), name="lsdp-live-stop",
+                         daemon=True).start()
+
+    def _on_discard(self, event: Any) -> None:
+        rec = self.live.hub.recorder
+        if rec is None:
+            raise ValueError("not recording")
+        value = str(self.pick.value)
+        if not value.startswith("#"):
+            raise ValueError("pick a movement first")
+        cid = int(value[1:].split()[0])
+        cand = {c.id: c for c in rec.candidates()}.get(cid)
+        if cand is None:
+            raise KeyError(f"no movement #{cid}")
+        rec.discard(cid, not cand.discarded)
+        self.live.refresh_all()
+
+    # -- updates from the driver thread ---------------------------------------------------
+    def show_pose(self, pose: tuple[int, float, np.ndarray] | None) -> None:
+        """Move this tab's robot to the live pose unless it plays something back."""
+        if pose is None or not self.follow.value or self.view.player.playing:
+            return
+        version, _, q = pose
+        if version == self._pose_version:
+            return
+        self._pose_version = version
+        self.view.scene.set_pose(q, None)
+
+    def show_status(self, st: dict[str, Any], strip: tuple[np.ndarray, np.ndarray], cands: list[Any]) -> None:
+        """Refresh the state line, buttons, strip and candidates."""
+        recording = st.get("recording") is not None
+        text = _fmt_state(st)
+        if self.state_md.content != text:
+            self.state_md.content = text
+        if self.record_button.disabled != recording:
+            self.record_button.disabled = recording
+        if not self.live.stopping and self.stop_button.disabled == recording:
+            self.stop_button.disabled = not recording
+        if recording or strip[0].size:
+            self.strip.data = self._strip_data(*strip, cands)
+        key = tuple((c.id, c.kept, c.discarded, c.superseded) for c in cands)
+        if key != self._shown_candidates:
+            self._shown_candidates = key
+            rate = self.live.rate()
+            lines = []
+            options = []
+            for c in cands:
+                if c.superseded:
+                    continue
+                label = f"#{c.id} {c.start / rate:.2f}-{c.stop / rate:.2f} s" if rate else f"#{c.id}"
+                options.append(label)
+                mark = "~~" if c.discarded else ""
+                lines.append(f"{mark}{label}, peak {c.movement.peak_speed:.1f} rad/s{mark}"
+                             + (" (discarded)" if c.discarded else ""))
+            self.candidates_md.content = ("movements: " + "; ".join(lines)) if lines else (
+                "movements: none yet" if recording else "")
+            self.pick.options = tuple(options) or (NO_CANDIDATE,)
+            self.discard_button.disabled = not options
+
+    @staticmethod
+    def _strip_data(t: np.ndarray, s: np.ndarray, cands: list[Any]) -> tuple[np.ndarray, ...]:
+        if t.size == 0:
+            x = np.array([0.0, 1.0])
+            return x, np.zeros(2), np.full(2, np.nan)
+        step = max(1, t.size // STRIP_POINTS)
+        x, y = t[::step], s[::step]
+        band = np.full(x.size, np.nan)
+        rate = 1.0 / float(t[1] - t[0]) if t.size > 1 else 1.0
+        top = float(np.max(y)) if y.size else 1.0
+        for c in cands:
+            if c.kept:
+                inside = (x >= c.start / rate) & (x < c.stop / rate)
+                band[inside] = top
+        return x, y, band
+
+
+class LiveUI:
+    """Drives the Live panels of all tabs from one thread.
+
+    Parameters
+    ----------
+    ctx : AppContext
+        The dashboard's shared state (``register_panel``, ``views``, ``notify``).
+    hub : LiveHub
+    """
+
+    def __init__(self, ctx: Any, hub: LiveHub) -> None:
+        self.ctx = ctx
+        self.hub = hub
+        self.stopping = False
+        self.tick_s: list[float] = []  # durations of the last refreshes (s), for the benchmarks
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, name="lsdp-live-ui", daemon=True)
+        ctx.register_panel("live", "Live", lambda view: LivePanel(view, self), icon="ANTENNA_BARS_5",
+                           order=12.0)
+        self._thread.start()
+
+    def panels(self) -> list[LivePanel]:
+        """The Live panels of the open tabs."""
+        out = []
+        for view in self.ctx.views():
+            panel = getattr(view, "panels", {}).get("live")
+            if isinstance(panel, LivePanel):
+                out.append(panel)
+        return out
+
+    def rate(self) -> float:
+        rec = self.hub.recorder
+        return rec.segmenter.rate if rec is not None and rec.segmenter is not None else 0.0
+
+    def refresh_all(self) -> None:
+        """Refresh every panel's status now (after a button)."""
+        self._status()
+
+    def stop_recording(self, view: Any, client: Any) -> None:
+        """Stop and store (background thread); select the new recording in ``view``."""
+        self.stopping = True
+        try:
+            rec_id, n = self.hub.stop_recording()
+        except Exception as exc:  # noqa: BLE001 - shown, never raised into a thread
+            self.ctx.notify("Stop recording", str(exc), color="red", client=client)
+            return
+        finally:
+            self.stopping = False
+        if rec_id is None:
+            self.ctx.notify("Recording", "nothing arrived: no recording stored", color="yellow", client=client)
+        else:
+            self.ctx.notify("Recorded", f"stored with {n} demonstration(s)", color="green")
+            try:
+                view.refresh()
+                view.select(rec_id, first_demo=True)
+            except Exception:  # noqa: BLE001 - the tab may have closed meanwhile
+                log.exception("could not select the new recording")
+        self._status()
+
+    def _status(self) -> None:
+        st = self.hub.status()
+        rec = self.hub.recorder
+        strip = rec.strip() if rec is not None else (np.zeros(0), np.zeros(0))
+        cands = rec.candidates() if rec is not None else []
+        for panel in self.panels():
+            try:
+                panel.show_status(st, strip, cands)
+            except Exception:  # noqa: BLE001 - a closing tab
+                log.debug("live status refresh failed", exc_info=True)
+
+    def _loop(self) -> None:
+        period = 1.0 / POSE_HZ
+        every = max(1, int(round(POSE_HZ / STATUS_HZ)))
+        k = 0
+        while not self._stop.wait(period):
+            a = time.perf_counter()
+            try:
+                pose = self.hub.latest_pose()
+                for panel in self.panels():
+                    panel.show_pose(pose)
+                if k % every == 0:
+                    self._status()
+            except Exception:  # noqa: BLE001 - keep the panels alive
+                log.exception("live panel update failed")
+            k += 1
+            self.tick_s.append(time.perf_counter() - a)
+            del self.tick_s[:-500]
+
+    def close(self) -> None:
+        """Stop the driver thread."""
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+
+
+def attach(ctx: Any, hub: LiveHub) -> LiveUI:
+    """Add the Live panel to the dashboard ``ctx`` for ``hub``."""
+    return LiveUI(ctx, hub)
+
+
+class LiveSession:
+    """What ``lsdp serve`` started for live capture: the sources/watcher and the panels' driver."""
+
+    def __init__(self, services: Any, ui: LiveUI) -> None:
+        self.services = services
+        self.ui = ui
+
+    @property
+    def hub(self) -> LiveHub:
+        return self.services.hub
+
+    def close(self) -> None:
+        """Stop the panels' driver, the watcher and the sources (a recording in progress is stored)."""
+        self.ui.close()
+        self.services.close()
+
+
+def start_for(dashboard: Any, args: Any) -> LiveSession:
+    """Open ``--listen``/``--zmq``/``--watch`` for a dashboard and add its Live panel.
+
+    Raises
+    ------
+    app.live.sources.LiveSourceError
+        A bad or busy address or folder (the message names the option).
+    """
+    from app.live import serve as live_serve
+
+    services = live_serve.start(args, dashboard.store, tuple(dashboard.robot.joint_names),
+                                notify=lambda title, body, color: dashboard.notify(title, body, color=color))
+    try:
+        ui = LiveUI(dashboard.ctx, services.hub)
+    except Exception:
+        services.close()
+        raise
+    return LiveSession(services, ui)

@@ -1,0 +1,235 @@
+"""Live capture and session-scale segmentation figures (``make bench``; ``-s`` shows them).
+
+- UDP ingest of 500 Hz x 7 joints on loopback: samples lost, CPU of the
+  receiving process, memory. The issue asks for 10 minutes; the default here is
+  ``LSDP_BENCH_INGEST_S`` = 30 s so that ``make bench`` stays short — set it to
+  600 for the full figure.
+- a movement becomes a candidate: time from the movement's last sample leaving
+  the sender (paced in real time) to the candidate appearing.
+- a 1-hour recording (1.8 M samples, pushed faster than real time): flush,
+  detection and Stop (store + demonstrations) times.
+- a ROS 2 MCAP bag of 10 minutes at 500 Hz: import time.
+- ``lsdp segment`` on 1 hour of 500 Hz x 7 SL text against a plain numpy pass
+  (``np.loadtxt`` + speed + threshold), time and peak memory, each in its own process;
+  SL text reading speed in MB/s.
+"""
+
+from __future__ import annotations
+
+import os
+import resource
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from app.live.hub import LiveHub
+from app.live.packets import encode_packet
+from app.store.store import Store
+from tests.bag_helpers import write_joint_bag
+from tests.live_helpers import moves_with_rests
+
+REPO = Path(__file__).resolve().parents[2]
+ENV = {**os.environ, "PYTHONPATH": str(REPO), "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
+
+SENDER = """
+import socket, sys, time, json
+port, n, rate = int(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3])
+s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+q = [0.1, -0.2, 0.3, 1.2, 0.0, 0.5, -0.1]
+t0 = time.monotonic()
+for k in range(n):
+    due = t0 + k / rate
+    w = due - time.monotonic()
+    if w > 0:
+        time.sleep(w)
+    q[0] = 0.1 + 1e-4 * k
+    s.sendto(json.dumps({"t": 1000.0 + k / rate, "q": q, "seq": k}).encode(), ("127.0.0.1", port))
+"""
+
+
+def _rss_mb() -> float:
+    with open("/proc/self/statm") as fh:
+        return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 1e6
+
+
+def test_udp_ingest_500hz(tmp_path: Path) -> None:
+    duration = float(os.environ.get("LSDP_BENCH_INGEST_S", "30"))
+    n = int(duration * 500)
+    names = tuple(f"j{i}" for i in range(7))
+    with Store(tmp_path / "s.sqlite") as store:
+        hub = LiveHub(store, names, listen=("127.0.0.1", 0)).start()
+        try:
+            port = hub.sources[0].port
+            time.sleep(0.5)
+            rss0, cpu0, wall0 = _rss_mb(), time.process_time(), time.monotonic()
+            proc = subprocess.Popen([sys.executable, "-c", SENDER, str(port), str(n), "500"], env=ENV)
+            rss_mid = None
+            while proc.poll() is None:
+                time.sleep(0.5)
+                if rss_mid is None and time.monotonic() - wall0 > duration / 2:
+                    rss_mid = _rss_mb()
+            end = time.monotonic() + 5
+            while hub.status()["samples"] < n and time.monotonic() < end:
+                time.sleep(0.05)
+            cpu, wall = time.process_time() - cpu0, time.monotonic() - wall0
+            st = hub.status()
+            rss1 = _rss_mb()
+        finally:
+            hub.close()
+    lost = n - st["samples"]
+    print(f"\n[bench_live] UDP ingest 500 Hz x 7 for {duration:g} s (LSDP_BENCH_INGEST_S; the issue's figure is "
+          f"600 s): sent {n}, received {st['samples']}, lost {lost}, dropped by seq {st['dropped']}; "
+          f"CPU of the receiving process {100 * cpu / wall:.1f} % of one core (target <= 5 %); RSS {rss0:.0f} -> "
+          f"{rss_mid or rss1:.0f} (half-way) -> {rss1:.0f} MB (not recording: nothing kept)")
+
+
+def test_candidate_after_movement_end(tmp_path: Path) -> None:
+    rec, where = moves_with_rests(4, n_joints=7, rate=500.0, seed=8)
+    with Store(tmp_path / "s.sqlite") as store:
+        hub = LiveHub(store, rec.joint_names, listen=("127.0.0.1", 0)).start()
+        try:
+            r = hub.start_recording("latency")
+            sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            addr = ("127.0.0.1", hub.sources[0].port)
+            ends = {b - 1: None for _, b in where}  # sample index of each movement's last sample -> send time
+            seen: dict[int, float] = {}
+            t0 = time.monotonic()
+            for k in range(rec.n_samples):
+                due = t0 + k / 500.0
+                while (w := due - time.monotonic()) > 0:
+                    time.sleep(min(w, 0.002))
+                sock.sendto(encode_packet(rec.t[k], rec.q[k], seq=k), addr)
+                if k in ends:
+                    ends[k] = time.monotonic()
+                if k % 5 == 0:
+                    now = time.monotonic()
+                    for c in r.candidates():
+                        seen.setdefault(c.id, now)
+            hub.stop_recording()
+        finally:
+            hub.close()
+    ids = sorted(seen)
+    lat = [seen[i] - ends[b - 1] for i, (_, b) in zip(ids, where, strict=False)]
+    print(f"\n[bench_live] movement end -> candidate shown: {', '.join(f'{x * 1e3:.0f}' for x in lat)} ms over "
+          f"{len(lat)} movements (target <= 1000 ms; the rule waits for the speed to settle at rest, "
+          "and the window's padding is not waited for)")
+
+
+def test_one_hour_recording(tmp_path: Path) -> None:
+    rec, where = moves_with_rests(8, n_joints=7, rate=500.0, seed=1)
+    reps = int(np.ceil(1_800_000 / rec.n_samples))
+    q = np.tile(rec.q, (reps, 1))[:1_800_000]
+    t = 1000.0 + np.arange(q.shape[0]) / 500.0
+    with Store(tmp_path / "s.sqlite") as store:
+        hub = LiveHub(store, rec.joint_names, listen=None)
+        r = hub.start_recording("one hour")
+        add_t, flush_t = [], []
+        for k in range(0, q.shape[0], 250):  # 0.5 s of samples per tick
+            a = time.perf_counter()
+            r.add(t[k : k + 250], q[k : k + 250])
+            b = time.perf_counter()
+            r.flush(force=True)
+            c = time.perf_counter()
+            add_t.append(b - a)
+            flush_t.append(c - b)
+        a = time.perf_counter()
+        rec_id, n_demos = hub.stop_recording()
+        stop = time.perf_counter() - a
+        a = time.perf_counter()
+        got = store.get_recording(rec_id)
+        load = time.perf_counter() - a
+    print(f"\n[bench_live] 1-hour recording (1.8 M samples x 7): per 0.5 s tick detection p95 "
+          f"{np.percentile(add_t, 95) * 1e3:.1f} ms (max {max(add_t) * 1e3:.1f}), store flush p95 "
+          f"{np.percentile(flush_t, 95) * 1e3:.1f} ms (max {max(flush_t) * 1e3:.1f}); Stop (store + {n_demos} "
+          f"demonstrations) {stop:.2f} s; reading it back {load:.2f} s; {got.n_samples} samples")
+
+
+def test_mcap_import_10_minutes(tmp_path: Path) -> None:
+    n = 300_000
+    t = 1_700_000_000.0 + np.arange(n) / 500.0
+    q = np.sin(np.outer(np.arange(n) / 500.0, np.arange(1, 8) * 0.3))
+    names = [f"wam/j{i}" for i in range(1, 8)]
+    a = time.perf_counter()
+    path = write_joint_bag(tmp_path / "ten", t, q, names, kind="mcap")
+    wrote = time.perf_counter() - a
+    from app.data.formats import read_recording
+
+    a = time.perf_counter()
+    rec = read_recording(path)
+    took = time.perf_counter() - a
+    assert rec.n_samples == n
+    np.testing.assert_allclose(rec.q, q)
+    print(f"\n[bench_live] ROS 2 MCAP bag, 10 min at 500 Hz x 7 (300 000 JointState messages, "
+          f"{sum(f.stat().st_size for f in path.iterdir()) / 1e6:.0f} MB): import {took:.2f} s "
+          f"(target <= 5 s; writing it with rosbags took {wrote:.1f} s)")
+
+
+PLAIN = """
+import sys, time, resource, numpy as np
+from scipy.signal import find_peaks
+a = time.perf_counter()
+arr = np.loadtxt(sys.argv[1])
+q = arr[:, 1:]
+v = np.gradient(q, 0.002, axis=0)
+s = np.sqrt(np.einsum("ij,ij->i", v, v))
+peaks, _ = find_peaks(s, height=0.5, distance=500)
+print(time.perf_counter() - a, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e3, len(peaks))
+"""
+
+SEGMENT = """
+import sys, time, resource, tempfile
+from app.cli import main
+a = time.perf_counter()
+code = main(["segment", sys.argv[1], "-d", "20", "-o", tempfile.mkdtemp(), "--robot", "none"])
+assert code == 0
+print(time.perf_counter() - a, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e3)
+"""
+
+
+@pytest.fixture(scope="module")
+def hour_of_text() -> Path:
+    rec, _ = moves_with_rests(10, n_joints=7, rate=500.0, seed=2)
+    reps = int(np.ceil(1_800_000 / rec.n_samples))
+    q = np.tile(rec.q, (reps, 1))[:1_800_000]
+    data = np.column_stack([np.full(q.shape[0], 1.5351e9), q])
+    tmp = Path(tempfile.mkdtemp(prefix="lsdp-bench-"))
+    path = tmp / "hour.txt"
+    with path.open("w") as fh:
+        np.savetxt(fh, data, delimiter="\t", fmt="%.4e")
+    yield path
+    path.unlink()
+    tmp.rmdir()
+
+
+def _run(code: str, path: Path) -> list[float]:
+    out = subprocess.run([sys.executable, "-c", code, str(path)], env=ENV, capture_output=True, text=True,
+                         cwd=REPO, timeout=900)
+    assert out.returncode == 0, out.stderr
+    return [float(x) for x in out.stdout.split()[:2]]
+
+
+def test_segment_an_hour_of_text_against_plain_numpy(hour_of_text: Path) -> None:
+    plain_s, plain_mb = _run(PLAIN, hour_of_text)
+    seg_s, seg_mb = _run(SEGMENT, hour_of_text)
+    size = hour_of_text.stat().st_size / 1e6
+    print(f"\n[bench_live] lsdp segment, 1 h of 500 Hz x 7 SL text ({size:.0f} MB): {seg_s:.1f} s, peak "
+          f"{seg_mb:.0f} MB; plain numpy pass (loadtxt + speed + find_peaks): {plain_s:.1f} s, {plain_mb:.0f} MB; "
+          f"ratio {seg_s / plain_s:.2f}x time, {seg_mb / plain_mb:.2f}x memory (target <= 1.5x)")
+
+
+def test_sl_read_speed(hour_of_text: Path) -> None:
+    from app.data.formats import read_recording
+
+    size = hour_of_text.stat().st_size / 1e6
+    best = np.inf
+    for _ in range(2):
+        a = time.perf_counter()
+        read_recording(hour_of_text)
+        best = min(best, time.perf_counter() - a)
+    print(f"\n[bench_live] SL text read: {size:.0f} MB in {best:.2f} s = {size / best:.0f} MB/s (target >= 50 MB/s)")
