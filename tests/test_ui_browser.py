@@ -109,7 +109,7 @@ def test_dashboard_in_browser_play_upload_second_tab(tmp_path: Path) -> None:
                         and ds.dash.selected_recording_id() == rec.id, 10)
         assert len(ds.store.list_recordings()) == n_before + 1 and demo_id not in ds.dash.selected_demo_ids()
         page.get_by_role("button", name="Delete recording").first.click()
-        page.get_by_text("This cannot be undone").first.wait_for(timeout=5000)
+        page.get_by_text("brings it back").first.wait_for(timeout=5000)
         page.get_by_role("button", name="Delete", exact=True).first.click()
         assert wait_for(lambda: len(ds.store.list_recordings()) == n_before, 10)
         assert wait_for(lambda: ds.dash.selected_recording_id() != rec.id, 10)

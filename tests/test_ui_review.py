@@ -177,3 +177,110 @@ def test_joint_plots_download_as_csv_and_png(ds: Any) -> None:
     view.download_joint_plots("png")
     name, body = view.downloads[-1]
     assert name == "joint-plots.png" and body[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def add_recording(ds: Any, name: str, n: int = 400, windows: tuple[tuple[int, int], ...] = ((0, 200), (200, 400))) -> tuple[int, list[int]]:
+    from app.data.recording import Recording
+    from tests.test_ui_training import small_movement
+
+    t, q = small_movement(ds.robot, n)
+    rec_id = ds.store.add_recording(Recording(t=t, q=q, joint_names=tuple(ds.robot.joint_names),
+                                              sample_rate=float(n), name=name))
+    return rec_id, ds.store.add_demonstrations(rec_id, list(windows))
+
+
+def test_trim_flag_and_sets_across_recordings_in_the_dashboard(ds: Any) -> None:
+    view = ds.dash
+    rec_a, (a1, a2) = add_recording(ds, "serve_a.txt")
+    rec_b, (b1, b2) = add_recording(ds, "serve_b/with slash.txt")
+    view.ctx.poll()
+    view.select(rec_a, a1)
+    cur = view.curation
+    before = ds.store.get_recording(rec_a)
+    # trim a1 to 0.05–0.60 s (its neighbour keeps its window; lengths differ now)
+    cur.start.value, cur.stop.value = 0.05, 0.60
+    cur.trim(0.05, 0.60)
+    d = {x.id: x for x in ds.store.list_demonstrations(rec_a)}
+    assert (d[a1].start, d[a1].stop) == (20, 240) and (d[a2].start, d[a2].stop) == (200, 400)
+    assert view._clip.q.shape[0] == 220 and view._clip.duration == pytest.approx(219 / 400)
+    assert np.array_equal(ds.store.get_recording(rec_a).q, before.q)  # the recording never changes
+    assert cur.window.value == (0.05, 0.6)
+    with pytest.raises(ValueError, match="stop must be at least"):
+        cur.trim(0.3, 0.3)
+    # flag a2 rejected with a note: the list shows it, training leaves it out
+    view.select(rec_a, a2)
+    cur.flag.value, cur.note.value = "reject", "racket slipped"
+    cur.save()
+    assert any("✗ reject" in o and "racket slipped" in o for o in view.recordings.demo.options)
+    view.select(rec_a, a1)
+    view.recordings.train_set.value = "all demonstrations of this recording"
+    assert view.selected_demo_ids() == [a1]
+    cur.include_rejected.value = True
+    assert view.selected_demo_ids() == [a1, a2]
+    cur.include_rejected.value = False
+    # a set from two recordings (uploaded as separate files)
+    cur.set_name.value = "pair"
+    sid = cur.set_action("New")
+    view.select(rec_b, b2)
+    cur.set_action("Add demo")
+    assert ds.store.get_set(sid).demo_ids == (a1, b2)
+    assert "set: pair" in view.recordings.train_set.options
+    view.recordings.train_set.value = "set: pair"
+    assert view.selected_demo_ids() == [b2, a1]  # the playing one first
+    sel = view.selection()
+    assert (sel.set_id, sel.set_name, sel.demo_ids) == (sid, "pair", (b2, a1))
+    assert f"demo {a1}" in cur.set_info.content and "serve\\_b/with slash.txt" in cur.set_info.content
+    # one number per demonstration, everywhere
+    assert view.recordings.demo.value.startswith(f"demo {b2} ") and f"demo {b2} of" in view.status.content
+    # a run of the set says so in the runs table
+    rid = ds.store.create_run("clsdp", 0.1, 1e-6, [b2, a1], {"set_id": sid, "set_name": "pair"})
+    view.ctx.poll()
+    assert next(r for r in view.panels["compare"].rows if r["id"] == rid)["demonstrations"] == "set pair"
+    # delete the set, then undo from the Recordings tab
+    cur.set_action("Delete")
+    assert ds.store.list_sets() == []
+    view.ctx.poll()
+    assert not view.recordings.undo_button.disabled
+    view.recordings.undo()
+    assert ds.store.get_set(sid).demo_ids == (a1, b2)
+
+
+def test_train_form_defects_tolerance_double_click_status_and_metrics(tmp_path: Path) -> None:
+    """Defects 5 (tolerance 0 refused in the form), 7 (a double click queues one
+    run), 8 (after a restart the status line tells of the stored runs), 6 (an
+    uploaded model's table numbers are recomputed, not the file's)."""
+    from app.core import RidgeRBF
+    from app.ui.safety import store_uploaded
+    from tests.test_ui_training import panel_of
+
+    with make_dashboard(tmp_path / "s.sqlite", attach=True) as ds:
+        panel = panel_of(ds)
+        view = ds.dash
+        panel.method.value = "LSDP (selected demonstration)"
+        panel.tol.value = 0.0
+        n = len(ds.store.list_runs())
+        assert panel.train() is None and len(ds.store.list_runs()) == n
+        assert any("tolerance must be > 0" in body for _, body, _ in view.messages)
+        panel.tol.value = 1e-3
+        panel.n_init.value, panel.max_iter.value = 15, 2
+        first = panel.train()
+        assert panel.train() == first  # the second click of a double click
+        assert len(ds.store.list_runs()) == n + 1
+        assert any(t == "Already queued" for t, _, _ in view.messages)
+        panel.cancel(first)
+        # an uploaded model whose file claims wrong numbers
+        demo = ds.store.get_demonstration(view.current_demo_id())
+        prim = RidgeRBF(n_features=8, lambda2=1e-4).fit(demo.t, demo.q, joint_names=demo.joint_names).primitive_
+        from dataclasses import replace
+
+        liar = replace(prim, metrics={"n_parameters": 1, "residual_norm": 123.0, "acceleration_norm": 0.5})
+        up = store_uploaded(ds.store, liar, "liar.json")
+        n_par, acc, res = panel.table.row_metrics(ds.store.get_run(up))
+        from app.core.metrics import n_parameters
+
+        assert res != 123.0 and acc != 0.5 and n_par == n_parameters(prim)
+        assert abs(res - float(np.linalg.norm(demo.q - prim.evaluate(demo.t)))) < 1e-6
+    # a restart: the status line says what is stored
+    with make_dashboard(tmp_path / "s.sqlite", attach=True) as ds:
+        panel = panel_of(ds)
+        assert panel.live_line.content != "No run yet." and "run(s) stored" in panel.live_line.content

@@ -144,7 +144,20 @@ def test_panel_controls_and_lambda_display(live: Any) -> None:
     panel.log_l2.value = -6.0
     assert wait_for(lambda: "λ1 = **3.16**" in panel.lambda_line.content, 5)
     assert "λ2 = **1e-06**" in panel.lambda_line.content
-    assert panel.lambda1 == pytest.approx(10 ** 0.5) and panel.lambda2 == pytest.approx(1e-6)
+    # the run uses exactly what is shown (issue 10, exact λ): 3.16, not 10 ** 0.5
+    assert panel.lambda1 == 3.16 and panel.lambda2 == 1e-06
+    assert wait_for(lambda: panel.l1_text.value == "3.16" and panel.l2_text.value == "1e-06", 5)
+    # a typed λ is used exactly; the slider follows to its nearest step
+    panel.set_lambda("l2", "2.7e-6")
+    assert panel.lambda2 == 2.7e-06 and panel.settings().lambda2 == 2.7e-06
+    assert panel.log_l2.value == pytest.approx(-5.57) and panel.l2_text.value == "2.7e-06"
+    assert "λ2 = **2.7e-06**" in panel.lambda_line.content
+    with pytest.raises(ValueError, match="λ1: expected a number"):
+        panel.set_lambda("l1", "abc")
+    with pytest.raises(ValueError, match="λ2: expected a finite number >= 0"):
+        panel.set_lambda("l2", "-1")
+    panel.log_l2.value = -6.0
+    assert wait_for(lambda: panel.lambda2 == 1e-06, 5)
     s = panel.settings()
     assert s.method == "lsdp" and {"tol", "max_iter", "n_init", "init", "init_width_factor"} <= set(s.options)
     panel.method.value = "DMP (selected demonstration)"

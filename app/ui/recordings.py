@@ -32,6 +32,7 @@ FloatArray = NDArray[np.float64]
 WHOLE = "(whole recording)"
 TRAIN_ONE = "the selected demonstration"
 TRAIN_REC = "all demonstrations of this recording"
+SET_PREFIX = "set: "
 DEFAULT_D = 5
 DEFAULT_WINDOW = 1.0
 
@@ -113,14 +114,21 @@ def parse_upload(name: str, content: bytes, robot: Any, *, limit_bytes: int) -> 
         order = np.arange(rec.n_joints)
     return Recording(
         t=rec.t, q=np.ascontiguousarray(rec.q[:, order]), joint_names=tuple(robot.joint_names),
-        sample_rate=rec.sample_rate, source=rec.source or label, name=rec.name or Path(label).stem,
+        sample_rate=rec.sample_rate, source=rec.source or label, name=upload_stem(label),
         notes=rec.notes, balls=rec.balls,
     )
 
 
+def upload_stem(label: str) -> str:
+    """The recording name of an upload: its file name without the extension,
+    whole (a ``/`` in it is kept: defect 3 cut ``serve 1/2.txt`` to ``2``)."""
+    return re.sub(r"\.[A-Za-z0-9]{1,5}$", "", label) or label
+
+
 def _check_size(name: str, content: bytes, limit_bytes: int) -> str:
-    """The upload's display name; UploadError when it is empty or over the limit."""
-    label = Path(name or "upload").name or "upload"
+    """The upload's display name (as the browser sent it, control characters
+    dropped; never used as a path); UploadError when empty or over the limit."""
+    label = "".join(ch for ch in str(name or "") if ch.isprintable()).strip()[:200] or "upload"
     size = len(content)
     if size > limit_bytes:
         raise UploadError(
@@ -183,14 +191,19 @@ def parse_ball_upload(name: str, content: bytes, rec: Any, *, limit_bytes: int) 
     return balls, ""
 
 
-def demo_label(k: int, name: str, start_s: float, stop_s: float, demo_id: int) -> str:
-    """Dropdown label of the ``k``-th (0-based) demonstration of a recording.
+def demo_label(k: int, name: str, start_s: float, stop_s: float, demo_id: int,
+               flag: str | None = None, note: str = "") -> str:
+    """Dropdown label of a demonstration: ``demo <id>`` (the one number used
+    everywhere: lists, the Train panel, the status line), its window, the
+    name the user gave, its flag and note.
 
-    Automatic names (``"<recording> #<n>"``, given by the store) are left out
-    of the label; a name the user gave is shown.
+    Automatic names (``"<recording> #<n>"``, given by the store) are left out.
+    ``k`` (its place in the recording) is not shown: one number per demonstration.
     """
-    shown = "" if re.fullmatch(r".* #\d+", name) else f"{name} · "
-    return f"#{k + 1} · {shown}{start_s:.2f}–{stop_s:.2f} s (id {demo_id})"
+    shown = "" if re.fullmatch(r".* #\d+", name) else f" · {name}"
+    mark = {"keep": " · ✓ keep", "reject": " · ✗ reject"}.get(flag or "", "")
+    tail = f" · {note[:40]}" if note else ""
+    return f"demo {demo_id}{shown} · {start_s:.2f}–{stop_s:.2f} s{mark}{tail}"
 
 
 def segment_windows(rec: Any, d: int, window: float) -> list[tuple[int, int]]:
@@ -316,6 +329,8 @@ class RecordingsPanel:
             self.demo_name = gui.add_text("Demonstration name", "", disabled=True)
             self.rename_demo_button = gui.add_button("Rename demonstration", disabled=True)
             self.delete_demo_button = gui.add_button("Delete demonstration", color="red", disabled=True)
+            self.undo_button = gui.add_button("Undo delete", disabled=True,
+                                              hint="Bring back the last deleted recording, demonstration, run or set")
 
         self.recording.on_update(self._on_recording)
         self.demo.on_update(self._on_demo)
@@ -334,6 +349,7 @@ class RecordingsPanel:
             lambda e: self._safe(lambda: self.rename_demo(self.demo_name.value), e.client)
         )
         self.delete_demo_button.on_click(lambda e: self._safe(lambda: self._on_delete_demo(e), e.client))
+        self.undo_button.on_click(lambda e: self._safe(lambda: self.undo(e.client), e.client))
 
     # --- helpers ------------------------------------------------------------
     def _safe(self, fn: Any, client: Any = None) -> Any:
@@ -343,6 +359,13 @@ class RecordingsPanel:
 
     def train_on_recording(self) -> bool:
         return self.train_set.value == TRAIN_REC
+
+    def train_choice(self) -> tuple[str, str | None]:
+        """What "Train on" says: ``("one", None)``, ``("recording", None)`` or ``("set", name)``."""
+        value = str(self.train_set.value)
+        if value.startswith(SET_PREFIX):
+            return "set", value[len(SET_PREFIX):]
+        return ("recording", None) if value == TRAIN_REC else ("one", None)
 
     # --- lists --------------------------------------------------------------
     def refresh(self, recs: list[Any] | None = None) -> None:
@@ -371,7 +394,8 @@ class RecordingsPanel:
             if rec_id is not None:
                 rate = info.sample_rate if info else 1.0
                 for k, dm in enumerate(store.list_demonstrations(rec_id)):
-                    demo_labels[demo_label(k, dm.name, dm.start / rate, dm.stop / rate, dm.id)] = dm.id
+                    label = demo_label(k, dm.name, dm.start / rate, dm.stop / rate, dm.id, dm.flag, dm.note)
+                    demo_labels[label] = dm.id
                     demo_names[dm.id] = dm.name
             self._demo_labels = demo_labels
             _set_options(self.demo, tuple(demo_labels))
@@ -386,6 +410,9 @@ class RecordingsPanel:
                 none = demo_id is None
                 for handle in (self.demo_name, self.rename_demo_button, self.delete_demo_button):
                     handle.disabled = none
+            trash = store.list_trash()
+            self.undo_button.disabled = not trash
+            self.undo_button.label = f"Undo delete of {trash[0].label}"[:60] if trash else "Undo delete"
             if info is None:
                 self.info.content = "*No recording yet: upload one.*"
             else:
@@ -394,7 +421,7 @@ class RecordingsPanel:
                     f"**{escape_md(info.name)}** · {info.n_samples} samples · "
                     f"{info.sample_rate:g} Hz · {info.n_joints} joints"
                     f"{' · balls' if info.has_balls else ''}  \n"
-                    f"source: `{escape_md(info.source)[:80]}`{notes}"
+                    f"source: {escape_md(info.source[:80])}{notes}"
                 )
                 if self._shown_rec != (info.id, info.name):
                     first = self._shown_rec is None or self._shown_rec[0] != info.id
@@ -526,7 +553,7 @@ class RecordingsPanel:
             self.dash.notify("Upload refused", str(err), color="red", client=client)
             return None
         store = self.dash.store
-        rec_id = store.add_recording(rec, name=rec.name or Path(name).stem)
+        rec_id = store.add_recording(rec, name=rec.name or upload_stem(name))
         window = float(self.seg_window.value)
         note = ""
         if rec.duration <= 2.0 * window:
@@ -653,6 +680,13 @@ class RecordingsPanel:
         self.dash.store.rename_demonstration(demo_id, name)
         self.dash.refresh()
 
+    def undo(self, client: Any = None) -> None:
+        """Bring back the last deleted item (any kind) with its ids."""
+        back = self.dash.store.undo_delete()
+        self.dash.notify("Restored", back.label, color="green", client=client)
+        self.dash.refresh()
+        self.show_speed(self.dash.selected_recording_id())
+
     def delete_demo(self, demo_id: int) -> None:
         """Delete a demonstration (after confirmation); its recording stays."""
         self.dash.store.delete_demonstration(demo_id)
@@ -688,7 +722,8 @@ class RecordingsPanel:
         self._confirm_delete(
             event.client, "Delete recording?",
             f"Delete **{escape_md(info.name)}** and its {info.n_demonstrations} "
-            "demonstration(s) from the session store? This cannot be undone.",
+            "demonstration(s) from the session store? **Undo delete** (Manage) brings it back "
+            "while the server runs.",
             lambda: self.delete(rec_id), f"recording {info.name}",
         )
 
@@ -704,7 +739,7 @@ class RecordingsPanel:
             event.client, "Delete demonstration?",
             f"Delete demonstration **{escape_md(demo.name)}** ({demo.duration:.2f} s) from the "
             "session store? Its recording stays; runs trained on it keep their results. "
-            "This cannot be undone.",
+            "**Undo delete** (Manage) brings it back while the server runs.",
             lambda: self.delete_demo(demo_id), f"demonstration {demo.name}",
         )
 

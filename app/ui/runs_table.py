@@ -4,7 +4,6 @@ metrics it shows (cached per run)."""
 from __future__ import annotations
 
 import math
-import threading
 from typing import Any
 
 from app.store import TERMINAL_STATUSES
@@ -41,30 +40,22 @@ class RunsTable:
     store : app.store.Store
     """
 
-    def __init__(self, store: Any) -> None:
+    def __init__(self, store: Any, ctx: Any = None, demo: Any = None) -> None:
         self.store = store
-        self._metrics: dict[int, tuple[Any, Any, Any]] = {}
-        self._lock = threading.Lock()
+        self.ctx = ctx
+        self.demo = demo  # callable -> the playing demonstration id (uploads are measured on it)
 
     def row_metrics(self, run: Any) -> tuple[Any, Any, Any]:
-        rid = int(run.id)
-        with self._lock:
-            cached = self._metrics.get(rid)
-        if cached is not None:
-            return cached
-        if run.status != "done":
+        """(parameters, acc. norm, res. norm) recomputed on the run's data (an
+        uploaded model: on the playing demonstration), never a file's own numbers."""
+        if run.status != "done" or self.ctx is None:
             return ("–", "–", "–")
-        try:
-            p = self.store.primitive_for_run(rid)
-        except Exception:
-            p = None
-        if p is None:
+        from app.ui.run_metrics import run_metrics
+
+        m = run_metrics(self.ctx, run, self.demo() if self.demo is not None else None)
+        if not m:
             return ("–", "–", "–")
-        m = p.metrics or {}
-        out = (m.get("n_parameters"), m.get("acceleration_norm"), m.get("residual_norm"))
-        with self._lock:
-            self._metrics[rid] = out
-        return out
+        return (m.get("n_parameters"), m.get("acceleration_norm"), m.get("residual_norm"))
 
     def html(self, runs: list[Any], shown_run: int | None = None) -> str:
         """The runs table (paper's Table 1 columns + status), all text escaped."""

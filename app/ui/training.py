@@ -48,6 +48,9 @@ from typing import TYPE_CHECKING, Any, Callable
 
 from app.store import TERMINAL_STATUSES
 from app.ui.runs_table import TABLE_REFRESH_S, TABLE_ROWS, RunsTable, _run_seconds
+
+#: A Train press with the settings of a run queued less than this many seconds ago is a double click.
+TWIN_SECONDS = 2.0
 from app.ui.train_settings import (
     LOG_L1_RANGE,
     LOG_L2_RANGE,
@@ -55,6 +58,7 @@ from app.ui.train_settings import (
     RELEASE_DEBOUNCE_S,
     TrainSettings,
     _esc,
+    default_settings,
     _icon,
     _num,
     format_lambda,
@@ -126,7 +130,7 @@ class TrainingPanel:
         #: "done"), "ghost" (show_primitive returned), "shown" (all tabs filled).
         self.timeline: dict[int, dict[str, float]] = {}
         #: Table 1 rows (metrics cached per run).
-        self.table = RunsTable(self.store)
+        self.table = RunsTable(self.store, getattr(dashboard, "ctx", None), dashboard.current_demo_id)
         self._refit_timer: threading.Timer | None = None
         self._table_stamp = 0.0
         self._selector_busy = False
@@ -142,16 +146,23 @@ class TrainingPanel:
             )
             self.data_line = gui.add_markdown("")
             lsdp_defaults = method_defaults("lsdp")
+            exact = default_settings("lsdp")
+            #: the λ's exactly as typed (the slider only moves log10 λ in 0.01 steps)
+            self._exact: dict[str, float] = {"l1": exact.lambda1, "l2": exact.lambda2}
             self.log_l1 = gui.add_slider(
                 "log10 λ1", min=LOG_L1_RANGE[0], max=LOG_L1_RANGE[1], step=0.01,
                 initial_value=lsdp_defaults["log_l1"],
                 hint="Sparsity penalty ‖θ‖₂₁ of eq. (1); the slider moves log10 λ1.",
             )
+            self.l1_text = gui.add_text("λ1", repr(exact.lambda1),
+                                        hint="λ1 exactly (e.g. 0.1): the run uses this value")
             self.log_l2 = gui.add_slider(
                 "log10 λ2", min=LOG_L2_RANGE[0], max=LOG_L2_RANGE[1], step=0.01,
                 initial_value=lsdp_defaults["log_l2"],
                 hint="Acceleration penalty ‖Ψ̈θ‖² of eq. (1); the slider moves log10 λ2.",
             )
+            self.l2_text = gui.add_text("λ2", repr(exact.lambda2),
+                                        hint="λ2 exactly (e.g. 2.7e-6): the run uses this value")
             self.lambda_line = gui.add_markdown(self._lambda_text())
             with gui.add_folder("Advanced", expand_by_default=False):
                 self.n_init = gui.add_number(
@@ -163,7 +174,7 @@ class TrainingPanel:
                     hint="LSDP/cLSDP start: initial σ = factor × centre spacing (× 10 spacings for one per sample).",
                 )
                 self.tol = gui.add_number(
-                    "tolerance", float(lsdp_defaults["tol"]), min=0.0, max=1.0, step=1e-6,
+                    "tolerance", float(lsdp_defaults["tol"]), min=1e-12, max=1.0, step=1e-6,
                     hint="Stop when the change of the cost of eq. (1) is below this.",
                 )
                 self.max_iter = gui.add_number(
@@ -200,6 +211,8 @@ class TrainingPanel:
         self.cancel_button.on_click(guard(self._on_cancel_click))
         self.log_l1.on_update(guard(self._on_slider))
         self.log_l2.on_update(guard(self._on_slider))
+        self.l1_text.on_update(guard(lambda e: self._on_lambda_text("l1", e), title="λ1 not taken"))
+        self.l2_text.on_update(guard(lambda e: self._on_lambda_text("l2", e), title="λ2 not taken"))
         self.method.on_update(guard(self._on_method))
         self.run_selector.on_update(guard(self._on_selector))
         try:
@@ -219,26 +232,70 @@ class TrainingPanel:
         self._submit_result_work(self.follow_selection)  # after a restart: the stored result
 
     # ================================================================== settings
+    def _lam(self, key: str) -> float:
+        """λ as the run uses it: the typed value while the slider still points at
+        it (within half a step), else the slider's 10 ** value to 3 digits, as shown."""
+        slider = self.log_l1 if key == "l1" else self.log_l2
+        v = float(slider.value)
+        exact = self._exact.get(key)
+        if exact is not None and exact > 0 and abs(math.log10(exact) - v) <= 0.0051:
+            return float(exact)
+        return float(f"{10.0 ** v:.3g}")
+
     @property
     def lambda1(self) -> float:
-        """λ1 = 10 ** (log10 λ1 slider)."""
-        return float(10.0 ** float(self.log_l1.value))
+        """λ1 exactly as shown in the λ1 box (typed, or the slider's 10 ** value)."""
+        return self._lam("l1")
 
     @property
     def lambda2(self) -> float:
-        """λ2 = 10 ** (log10 λ2 slider)."""
-        return float(10.0 ** float(self.log_l2.value))
+        """λ2 exactly as shown in the λ2 box (typed, or the slider's 10 ** value)."""
+        return self._lam("l2")
+
+    def set_lambda(self, key: str, value: Any) -> float:
+        """Take λ1 (``key="l1"``) or λ2 (``"l2"``) exactly (what typing in its box does);
+        the slider follows to the nearest step. ValueError for a non-number or < 0."""
+        name = "λ1" if key == "l1" else "λ2"
+        try:
+            lam = float(str(value).strip())
+        except ValueError:
+            raise ValueError(f"{name}: expected a number >= 0 (e.g. 2.7e-6), got {value!r}") from None
+        if not math.isfinite(lam) or lam < 0:
+            raise ValueError(f"{name}: expected a finite number >= 0, got {value!r}")
+        slider, lo, hi = (self.log_l1, *LOG_L1_RANGE) if key == "l1" else (self.log_l2, *LOG_L2_RANGE)
+        self._exact[key] = lam
+        if lam > 0:
+            target = round(min(max(math.log10(lam), lo), hi), 2)
+            if abs(float(slider.value) - target) > 1e-9:
+                slider.value = target
+        self._sync_texts()
+        self.lambda_line.content = self._lambda_text()
+        return lam
+
+    def _on_lambda_text(self, key: str, event: Any) -> None:
+        if event.client is None:  # our own update
+            return
+        box = self.l1_text if key == "l1" else self.l2_text
+        self.set_lambda(key, box.value)
+        self.lambda_changed(from_user=True)
+
+    def _sync_texts(self) -> None:
+        for key, box in (("l1", self.l1_text), ("l2", self.l2_text)):
+            text = repr(self._lam(key))
+            if box.value != text:
+                box.value = text
 
     def _lambda_text(self) -> str:
-        return (
-            f"λ1 = **{format_lambda(self.lambda1)}**  ·  λ2 = **{format_lambda(self.lambda2)}**"
-        )
+        return f"λ1 = **{self.lambda1!r}**  ·  λ2 = **{self.lambda2!r}** (the run uses exactly these)"
 
     def settings(self) -> TrainSettings:
-        """The current settings of the panel."""
+        """The current settings of the panel (ValueError for a value a fit cannot use)."""
         method = METHODS[self.method.value]
         options: dict[str, Any] = {}
         if method in ("lsdp", "clsdp"):
+            tol = float(self.tol.value)
+            if not (math.isfinite(tol) and tol > 0):
+                raise ValueError(f"Advanced → tolerance must be > 0 (a positive change of the cost), got {tol:g}")
             options["tol"] = float(self.tol.value)
             options["max_iter"] = int(self.max_iter.value)
             n_init = int(self.n_init.value)
@@ -267,6 +324,10 @@ class TrainingPanel:
             return self.dashboard.selected_demo_ids(whole_recording=True)
         return self.dashboard.selected_demo_ids()[:1]
 
+    def _set(self) -> tuple[int, str] | None:
+        getter = getattr(self.dashboard, "selected_set", None)
+        return getter() if getter is not None else None
+
     def _update_data_line(self, *_: Any) -> None:
         try:
             method = METHODS[self.method.value]
@@ -276,11 +337,13 @@ class TrainingPanel:
         if not ids:
             text = "*No demonstration selected — pick one in the Recordings tab.*"
         elif method == "clsdp":
-            text = f"Trains on {len(ids)} demonstration(s): " + ", ".join(f"#{i}" for i in ids)
+            chosen = self._set()
+            where = f"set {_esc(chosen[1])}: " if chosen is not None else ""
+            text = f"Trains on {where}{len(ids)} demonstration(s): " + ", ".join(f"demo {i}" for i in ids)
             if len(ids) < 2:
                 text += " *(select several for cLSDP)*"
         else:
-            text = f"Trains on demonstration #{ids[0]}"
+            text = f"Trains on demo {ids[0]}"
         self.data_line.content = text
 
     # ================================================================== actions
@@ -308,12 +371,21 @@ class TrainingPanel:
             The new run id, or None when nothing could be started (a
             notification says why).
         """
-        s = settings or self.settings()
+        try:
+            s = settings or self.settings()
+        except ValueError as exc:  # a form value out of range (defect 5: tolerance 0)
+            self.dashboard.notify("Run not started", str(exc), color="red", client=client)
+            return None
         if self.jobs is None:
             self.dashboard.notify("Training unavailable", "No worker process is running.", color="red",
                                   client=client)
             return None
         demo_ids = self.demo_ids_for(s.method)
+        twin = self._twin(s, demo_ids, warm_start_run) if settings is None else None
+        if twin is not None:  # a double click (defect 7): the same run is queued already
+            self.dashboard.notify("Already queued", f"run #{twin} has these settings and is not finished "
+                                  "(a double click?)", color="yellow", client=client)
+            return twin
         if not demo_ids:
             self.dashboard.notify(
                 "Nothing to train on", "Select a demonstration first (Recordings tab).",
@@ -321,6 +393,9 @@ class TrainingPanel:
             )
             return None
         options = dict(s.options)
+        chosen = self._set() if s.method == "clsdp" else None
+        if chosen is not None:  # the runs table says which set a run used
+            options["set_id"], options["set_name"] = chosen
         if warm_start_run is not None:
             options["warm_start_run"] = int(warm_start_run)
         t0 = time.monotonic()
@@ -362,11 +437,12 @@ class TrainingPanel:
         return int(run_id)
 
     def lambda_changed(self, *, from_user: bool = True) -> None:
-        """A λ slider moved: update the λ line; schedule a re-fit if enabled.
+        """A λ slider moved: update the λ boxes and line; schedule a re-fit if enabled.
 
         The re-fit fires :data:`RELEASE_DEBOUNCE_S` after the last change
         ("released"); see the module docstring.
         """
+        self._sync_texts()
         self.lambda_line.content = self._lambda_text()
         if not from_user or not self.refit_box.value:
             return
@@ -441,6 +517,11 @@ class TrainingPanel:
         """Set the λ sliders and advanced options to ``method``'s defaults
         (:func:`method_defaults`); other controls keep their values."""
         d = method_defaults(method)
+        exact = default_settings(method)
+        if exact.lambda1 > 0:
+            self._exact["l1"] = exact.lambda1
+        if exact.lambda2 > 0:
+            self._exact["l2"] = exact.lambda2
         with self.dashboard.atomic():
             if "log_l1" in d:
                 self.log_l1.value = d["log_l1"]
@@ -453,6 +534,7 @@ class TrainingPanel:
                 self.max_iter.value = int(d["max_iter"])
             elif "n_basis" in d:
                 self.n_basis.value = int(d["n_basis"])
+        self._sync_texts()
         self.lambda_line.content = self._lambda_text()
 
     def _on_slider(self, event: viser.GuiEvent) -> None:
@@ -600,7 +682,15 @@ class TrainingPanel:
             return None
 
     def _result_line(self, run_id: int, primitive: Primitive) -> str:
-        m = primitive.metrics or {}
+        from app.ui.run_metrics import run_metrics
+
+        m: dict[str, Any] = {}
+        ctx = getattr(self.dashboard, "ctx", None)
+        if ctx is not None:
+            try:
+                m = run_metrics(ctx, self.store.get_run(run_id), self.dashboard.current_demo_id()) or {}
+            except KeyError:
+                m = {}
         return (
             f"run #{run_id} done · {primitive.method} · parameters {_num(m.get('n_parameters'), '.0f')}"
             f" · res. norm {_num(m.get('residual_norm'))} · acc. norm {_num(m.get('acceleration_norm'))}"
@@ -665,15 +755,44 @@ class TrainingPanel:
         self._show(run_id, primitive)
         self.refresh_runs()
 
+    def _twin(self, s: TrainSettings, demo_ids: list[int], warm: int | None) -> int | None:
+        """A run this panel submitted with the same settings that is still queued
+        and less than :data:`TWIN_SECONDS` old (None: none)."""
+        with self._lock:
+            recent = [r for r in self.submitted[-3:] if self._status.get(r) not in TERMINAL_STATUSES
+                      and time.monotonic() - self.timeline.get(r, {}).get("submitted", 0.0) < TWIN_SECONDS]
+        for rid in reversed(recent):
+            try:
+                run = self.store.get_run(rid)
+            except KeyError:
+                continue
+            opts = dict(run.options)
+            same_warm = opts.pop("warm_start_run", None) == warm
+            opts.pop("set_id", None), opts.pop("set_name", None)
+            if (run.method, run.lambda1, run.lambda2, list(run.demo_ids)) == (
+                s.method, float(s.lambda1), float(s.lambda2), list(demo_ids)
+            ) and opts == dict(s.options) and same_warm:
+                return int(rid)
+        return None
+
     def _restore_last_run(self) -> None:
-        """After a restart: remember the newest finished run as the warm-start source."""
+        """After a restart: remember the newest finished run as the warm-start
+        source, and say so in the status line (defect 8: "No run yet." while
+        runs were listed)."""
         try:
-            done = self.store.list_runs("done")
+            runs = self.store.list_runs()
         except Exception:
             return
+        done = [r for r in runs if r.status == "done"]
         if done:
             with self._lock:
                 self.last_done_run = int(done[-1].id)  # the newest: list_runs is oldest first
+        if runs and self.jobs is not None:
+            last = runs[-1]
+            self.live_line.content = (
+                f"{len(runs)} run(s) stored; the newest is run #{last.id} ({_esc(last.method)}, "
+                f"{_esc(last.status)}). Press Train for a new one."
+            )
 
     # ================================================================== runs table
     def runs_table_html(self, runs: list[Any]) -> str:

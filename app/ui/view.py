@@ -56,12 +56,16 @@ class Selection:
         comparison uses: the playing one first, then the others chosen.
     run_id : int or None
         The run whose primitive is shown as the ghost (None: none).
+    set_id, set_name : int or str or None
+        The named set "Train on" chooses (None: the recording or one demonstration).
     """
 
     recording_id: int | None
     demo_id: int | None
     demo_ids: tuple[int, ...]
     run_id: int | None
+    set_id: int | None = None
+    set_name: str | None = None
 
 
 class ClientView:
@@ -133,6 +137,7 @@ class ClientView:
         self._seen_version = -1
         self._poll_lock = threading.Lock()  # one refresh at a time (poller thread vs callers)
         self._balls_shown: bool | None = None  # has_balls of the recording the clip was built from
+        self._window: tuple[int, int] | None = None  # [start, stop) of the demonstration the clip plays
         self._last_plot = 0.0
         self._closed = False
 
@@ -158,8 +163,10 @@ class ClientView:
             )
             self.status = gui.add_markdown("")
         self.tabs = gui.add_tab_group()
-        with self.tabs.add_tab("Recordings", viser.Icon.DATABASE):
+        self.recordings_tab = self.tabs.add_tab("Recordings", viser.Icon.DATABASE)
+        with self.recordings_tab:
             self.recordings = RecordingsPanel(self)
+            self.curation: Any = None  # built below, once the selection exists
         with self.tabs.add_tab("Plots", viser.Icon.CHART_LINE):
             self.plots = JointPlots(gui, tuple(robot.joint_names))
             self.plots_download = gui.add_button_group("Joint plots figure", ("Download CSV", "SVG", "PNG"))
@@ -184,6 +191,11 @@ class ClientView:
 
         self._seen_version = ctx.data_version()
         self.refresh(reselect=True)
+        from app.ui.curation import CurationPanel
+
+        with self.recordings_tab:
+            self.curation = CurationPanel(self)
+        self.panels["curation"] = self.curation
         for spec in sorted(ctx.panels, key=lambda p: p.order):
             self.build_panel(spec)
         if start_player:
@@ -287,18 +299,36 @@ class ClientView:
         if rec_id is None:
             return []
         first = [] if demo_id is None else [demo_id]
+        choice, set_name = self.recordings.train_choice()
+        with_rejected = self.curation is not None and bool(self.curation.include_rejected.value)
+        if choice == "set" and (whole_recording is None or whole_recording):
+            s = next((x for x in self.store.list_sets() if x.name == set_name), None)
+            if s is not None:
+                ids = self.store.set_demo_ids(s.id, include_rejected=with_rejected)
+                return ([demo_id] if demo_id in ids else []) + [i for i in ids if i != demo_id]
         if whole_recording is None:
-            whole_recording = self.recordings.train_on_recording()
+            whole_recording = choice == "recording"
         if whole_recording:
-            rest = sorted(d.id for d in self.store.list_demonstrations(rec_id) if d.id != demo_id)
+            rest = sorted(d.id for d in self.store.list_demonstrations(rec_id)
+                          if d.id != demo_id and (with_rejected or d.flag != "reject"))
             return first + rest
         return first
+
+    def selected_set(self) -> tuple[int, str] | None:
+        """(id, name) of the set "Train on" names, None when it names none."""
+        choice, name = self.recordings.train_choice()
+        if choice != "set":
+            return None
+        s = next((x for x in self.store.list_sets() if x.name == name), None)
+        return None if s is None else (s.id, s.name)
 
     def selection(self) -> Selection:
         """The view's selection (recording, playing demonstration, the set, the shown run)."""
         with self.lock:
             rec_id, demo_id, run_id = self._rec_id, self._demo_id, self._shown_run
-        return Selection(rec_id, demo_id, tuple(self.selected_demo_ids()), run_id)
+        chosen = self.selected_set()
+        return Selection(rec_id, demo_id, tuple(self.selected_demo_ids()), run_id,
+                         None if chosen is None else chosen[0], None if chosen is None else chosen[1])
 
     def on_selection(self, callback: Callable[[], None]) -> Callable[[], None]:
         """Call ``callback()`` after every selection change of this view; returns it."""
@@ -351,11 +381,13 @@ class ClientView:
                 rec_id = ids[0] if ids else None
                 demo_id = None
                 reselect = True
-            elif demo_id is not None and demo_id not in {
-                d.id for d in self.store.list_demonstrations(rec_id)
-            }:
-                demo_id = None
-                reselect = True
+            elif demo_id is not None:
+                window = {d.id: (d.start, d.stop) for d in self.store.list_demonstrations(rec_id)}
+                if demo_id not in window:
+                    demo_id = None
+                    reselect = True
+                elif self._window is not None and window[demo_id] != self._window:
+                    reselect = True  # trimmed (here or in another tab): play the new window
         if reselect:
             self.select(rec_id, demo_id, first_demo=demo_id is None)
             return
@@ -365,6 +397,8 @@ class ClientView:
             if stale or (self._pinned is None and self.latest_run() != self._shown_run):
                 self._rebuild_clip(rewind=False)
         self.recordings.refresh(recs)
+        if self.curation is not None:
+            self.curation.refresh()
 
     def poll_store(self) -> None:
         """Refresh when the store changed since this view last looked."""
@@ -516,10 +550,11 @@ class ClientView:
                 demo = None
             else:
                 demo = self.store.get_demonstration(demo_id)
+                self._window = (demo.start, demo.stop)
                 t = np.asarray(demo.t, dtype=np.float64)
                 q = to_robot_order(demo.q, demo.joint_names, robot, f"demonstration {demo_id}")
                 start, stop = demo.start, demo.stop
-                label = f"demonstration {demo_id} of {rec.name or 'recording'}"
+                label = f"demo {demo_id} of {rec.name or 'recording'}"
         except ValueError as err:
             # a recording of another robot (e.g. a WAM session opened with --urdf):
             # it stays in the store; the robot waits at home and the status says why
