@@ -188,6 +188,7 @@ class ClientView:
         )
         self.show_all.on_update(guard(lambda _e: self._update_all_traces()))
         self.plots_download.on_click(guard(self._on_plots_download, title="No figure"))
+        self.commands = self._add_keys()
 
         self._seen_version = ctx.data_version()
         self.refresh(reselect=True)
@@ -708,6 +709,49 @@ class ClientView:
     def _set_speed(self, event: Any) -> None:
         self.player.speed = float(self.speed.value)  # ValueError: a notification (guard)
 
+    # ------------------------------------------------------------ keyboard
+    def _add_keys(self) -> dict[str, Any]:
+        """Playback keys as viser command-palette hotkeys of this tab: Space
+        plays/pauses, ←/→ step one sample, Shift+←/→ 0.1 s, Home/End jump.
+
+        Arrow keys on a focused slider move the slider only: a small script
+        (viser runs no scripts of its own; an ``<img onerror>`` in an HTML
+        element installs it once per page) stops them at ``<body>``, after
+        the slider has handled them and before the camera's and the hotkeys'
+        document-level listeners see them.
+        """
+        keys: list[tuple[str, str, Any, Callable[[], Any]]] = [
+            ("Play / pause", "space", None, self.player.toggle),
+            ("Step back one sample", "arrowleft", None, lambda: self.step_samples(-1)),
+            ("Step forward one sample", "arrowright", None, lambda: self.step_samples(1)),
+            ("Back 0.1 s", "arrowleft", "shift", lambda: self.nudge(-0.1)),
+            ("Forward 0.1 s", "arrowright", "shift", lambda: self.nudge(0.1)),
+            ("Go to the start", "home", None, lambda: self.player.seek(0.0)),
+            ("Go to the end", "end", None, lambda: self.player.seek(self.player.duration)),
+        ]
+        out: dict[str, Any] = {}
+        for label, key, mod, fn in keys:
+            try:
+                cmd = self.gui.add_command(label, hotkey=key, modifier=mod)
+            except (AttributeError, TypeError, ValueError):  # a viser without the command palette
+                return out
+            cmd.on_trigger(lambda e, fn=fn: self.run_guarded(fn, getattr(e, "client", None)))
+            out[label] = cmd
+        self.gui.add_html(_SLIDER_KEY_GUARD)
+        return out
+
+    def step_samples(self, k: int) -> None:
+        """Pause and move ``k`` samples of the playing clip (negative: back)."""
+        self.player.pause()
+        clip = self._clip
+        i = min(max(clip.index_at(self.player.time + 1e-9) + int(k), 0), clip.t.size - 1)
+        self.player.seek(float(clip.t[i] - clip.t[0]))
+
+    def nudge(self, seconds: float) -> None:
+        """Pause and move the playback clock by ``seconds``."""
+        self.player.pause()
+        self.player.seek(self.player.time + float(seconds))
+
     # ------------------------------------------------------------ close
     def close(self) -> None:
         """Stop the player thread and close the panels (the tab is gone)."""
@@ -724,6 +768,15 @@ class ClientView:
                     closer()
                 except Exception:
                     traceback.print_exc()
+
+
+#: Stops arrow keys pressed on a slider at <body> (see ClientView._add_keys).
+_SLIDER_KEY_GUARD = (
+    "<img alt='' src='data:,' style='display:none' onerror=\"if(!window.__lsdpKeys){window.__lsdpKeys=1;"
+    "document.body.addEventListener('keydown',function(e){var t=e.target;"
+    "if(t&&t.closest&&t.closest('[role=slider]')&&/^(Arrow|Home|End|Page)/.test(e.key))"
+    "{e.stopPropagation();}});}\">"
+)
 
 
 def _md(text: str) -> str:
