@@ -14,7 +14,13 @@ For the primitive shown, the tab draws
 - a **feature selector**: choosing a feature highlights its curve and draws
   its basis function(s), scaled by its coefficients and offset by the
   intercepts, on part 1's per-joint plots (``dashboard.show_basis``) — "rank
-  by eye".
+  by eye";
+- below them, acting on the order (:mod:`app.ui.ranking_tools`): **Keep top
+  k** (ghost and plots of the primitive with its k best features, the
+  residual-against-k curve, entry or contribution order), **Perturb** the
+  selected feature (the family of movements ± a few standard deviations of
+  its θ, limits checked) and **Ranking stability** (the job in the worker,
+  its plot and verdict).
 
 Which path (METHOD-NOTES #10): the **multi-task (group) Lasso path** stored in
 ``Primitive.ranking`` by :func:`app.core.ranking.regularisation_path`
@@ -400,6 +406,10 @@ class RankingPanel:
                                         hint="Highlight a feature's path and draw its basis function on the joint plots.")
         self.feature.on_update(dashboard.guard(self._on_feature))
         self.list_html = gui.add_html(ranked_list_html([]))
+        from app.ui.ranking_tools import RankingTools
+
+        #: Keep top k, perturb, stability (app.ui.ranking_tools)
+        self.tools = RankingTools(dashboard)
 
     # ------------------------------------------------------------------
     def show(self, run_id: int | None, primitive: Primitive | None) -> None:
@@ -440,6 +450,14 @@ class RankingPanel:
             finally:
                 self._busy = False
         self.list_html.content = ranked_list_html(rows)
+        try:
+            self.tools.show(run_id, primitive)
+        except Exception as exc:  # the path and the list stay usable
+            self.dashboard.notify("Keep top k / stability not available", str(exc), color="yellow")
+
+    def close(self) -> None:
+        """Unsubscribe the tools from the job manager."""
+        self.tools.close()
 
     @staticmethod
     def _label(row: dict[str, Any]) -> str:
@@ -477,6 +495,7 @@ class RankingPanel:
                 finally:
                     self._busy = False
         self.list_html.content = ranked_list_html(self.rows, highlight=self.selected)
+        self.tools.select_feature(self.selected)
         if primitive is None or self.selected is None:
             self.dashboard.show_basis(None)
             return

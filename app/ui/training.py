@@ -753,6 +753,7 @@ class TrainingPanel:
         with self._lock:
             if self._refit_timer is not None:
                 self._refit_timer.cancel()
+        self.ranking.close()  # rank's hook: the Ranking tab's tools unsubscribe
         if self._unsubscribe is not None:
             try:
                 self._unsubscribe()
