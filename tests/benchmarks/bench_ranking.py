@@ -12,6 +12,7 @@ Run: ``.venv/bin/python -m pytest -s -p no:cacheprovider tests/benchmarks/bench_
 
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 
@@ -124,3 +125,41 @@ def _lambdas(method: str) -> tuple[float, float]:
     """The estimator's default λ's (a run passes them as given)."""
     est = LSDP() if method == "lsdp" else CoupledLSDP()
     return float(est.lambda1), float(est.lambda2)
+
+
+def test_keep_top_k_slider_to_ghost_in_the_dashboard(serves, tmp_path: Path) -> None:
+    """Server side: the k slider's callback (re-fit, ghost clip rebuilt: evaluation, FK, plots pushed)."""
+    from app.data.recording import Recording
+    from tests.test_ui_training import panel_of
+    from tests.ui_helpers import make_dashboard
+
+    t, q = serves[0]
+    with make_dashboard(tmp_path / "s.sqlite", attach=True) as ds:
+        assert ds.jobs.wait_ready(120)
+        rec = ds.store.add_recording(Recording(t=t, q=q, joint_names=tuple(ds.robot.joint_names),
+                                               sample_rate=500.0, name="robot_14"))
+        (demo,) = ds.store.add_demonstrations(rec, [(0, q.shape[0])])
+        ds.dash.select(rec, demo)
+        panel = panel_of(ds)
+        run_id = panel.train()
+        assert run_id is not None and panel.wait_shown(run_id, 300)
+        tools = panel.ranking.tools
+        K = tools.problem.n_features
+        t0 = time.perf_counter()
+        tools.show(run_id, ds.store.primitive_for_run(run_id))
+        s_show = time.perf_counter() - t0
+        tools.set_keep(True)
+        times = []
+        for kind in ("entry", "contribution"):
+            tools.set_order(kind)
+            for k in list(range(1, K + 1)) * 2:
+                t0 = time.perf_counter()
+                tools.set_k(k)
+                times.append(time.perf_counter() - t0)
+                assert ds.dash._pinned[0].n_features == k
+        a = 1e3 * np.asarray(times)
+        print(f"\nDashboard, LSDP on robot_14 ({K} features, 500 samples): k slider → ghost clip rebuilt "
+              f"median {np.median(a):.1f} ms, p95 {np.percentile(a, 95):.1f} ms, max {a.max():.1f} ms "
+              f"({a.size} moves); filling the tools for a new primitive (problem, both orders, curves, "
+              f"exhaustive best for every k, θ spread) {1e3 * s_show:.0f} ms; load {os.getloadavg()[0]:.1f}")
+        panel.close()
