@@ -122,9 +122,11 @@ def test_stability_in_the_worker(serves, tmp_path: Path) -> None:
 
 
 def _lambdas(method: str) -> tuple[float, float]:
-    """The estimator's default λ's (a run passes them as given)."""
-    est = LSDP() if method == "lsdp" else CoupledLSDP()
-    return float(est.lambda1), float(est.lambda2)
+    """The λ's a newcomer trains with in the dashboard (the estimator's defaults, in run terms)."""
+    from app.ui.train_settings import method_defaults
+
+    d = method_defaults(method)
+    return 10.0 ** d["log_l1"], 10.0 ** d["log_l2"]
 
 
 def test_keep_top_k_slider_to_ghost_in_the_dashboard(serves, tmp_path: Path) -> None:
