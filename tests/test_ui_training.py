@@ -295,7 +295,7 @@ def test_warm_refit_on_release_is_debounced(live: Any) -> None:
         assert len(runs) == n_before + 1
         refit = max(runs, key=lambda r: r.id)
         assert refit.options.get("warm_start_run") == base
-        assert refit.lambda1 == pytest.approx(10 ** -0.7)
+        assert refit.lambda1 == 0.2  # what the λ1 box shows for log10 λ1 = -0.7 (exact λ)
         assert panel.wait_shown(refit.id, RUN_TIMEOUT)
         assert ds.store.get_run(refit.id).status == "done"
         assert ds.dash._pinned[1] == refit.id
