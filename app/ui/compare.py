@@ -81,7 +81,7 @@ class ComparePanel:
             self.table = gui.add_html("")
             self.run_name = gui.add_text("Run name", "")
             self.run_note = gui.add_text("Run note", "")
-            self.run_actions = gui.add_button_group("Selected run", ("Rename", "Note", "Pin", "Delete"))
+            self.run_actions = gui.add_button_group("Selected run", ("Rename", "Note", "Pin", "Delete run"))
             self.undo_button = gui.add_button("Undo delete", disabled=True)
             self.table_download = gui.add_button_group("Runs table file", ("Download CSV", "LaTeX"))
 
@@ -327,7 +327,7 @@ class ComparePanel:
         self.run_action(_clicked(event, self.run_actions), client=event.client)
 
     def run_action(self, action: str, client: Any = None) -> None:
-        """"Rename", "Note", "Pin" (toggles) or "Delete" (asks first) the picked run."""
+        """"Rename", "Note", "Pin" (toggles) or "Delete run" (asks first) the picked run."""
         run_id = self.selected_run()
         if run_id is None:
             raise ValueError("pick a run first")
@@ -337,7 +337,7 @@ class ComparePanel:
             self.store.note_run(run_id, self.run_note.value)
         elif action == "Pin":
             self.store.pin_run(run_id, not self.store.get_run(run_id).pinned)
-        elif action == "Delete":
+        elif action in ("Delete run", "Delete"):
             self._confirm_delete(run_id, client)
             return
         self.refresh()

@@ -49,7 +49,7 @@ class CurationPanel:
         with gui.add_folder("Sets", expand_by_default=False):
             self.set_pick = gui.add_dropdown("Set", (NO_SET,), hint="Named sets of demonstrations from any recordings")
             self.set_name = gui.add_text("Set name", "")
-            self.set_buttons = gui.add_button_group("Set action", ("New", "Add demo", "Remove demo", "Delete"))
+            self.set_buttons = gui.add_button_group("Set action", ("New", "Add demo", "Remove demo", "Delete set"))
             self.include_rejected = gui.add_checkbox("Include rejected", False,
                                                      hint="Train on rejected demonstrations too")
             self.set_info = gui.add_markdown("")
@@ -205,7 +205,7 @@ class CurationPanel:
 
     def set_action(self, action: str) -> int | None:
         """"New" (a set named by Set name, holding the playing demonstration),
-        "Add demo" / "Remove demo" (the playing one, to/from the picked set), "Delete"."""
+        "Add demo" / "Remove demo" (the playing one, to/from the picked set), "Delete set"."""
         demo_id = self.view.current_demo_id()
         if action == "New":
             sid = self.store.create_set(str(self.set_name.value), [] if demo_id is None else [demo_id])
@@ -225,7 +225,7 @@ class CurationPanel:
             elif action == "Remove demo":
                 members = [d for d in members if d != demo_id]
             self.store.set_members(sid, members)
-        elif action == "Delete":
+        elif action in ("Delete set", "Delete"):
             self.store.delete_set(sid)
             self.view.notify("Set deleted", "Undo delete (Manage) brings it back")
         self.refresh_sets()

@@ -498,7 +498,7 @@ class ClientView:
         self.downloads.append((name, bytes(data)))
         target = client if client is not None else self.client
         if target is not None:
-            target.send_file_download(name, bytes(data))
+            target.send_file_download(name, bytes(data), save_immediately=True)
 
     def joint_figure(self) -> Any:
         """The joint plots as shown, as an :class:`app.export.figures.Plot`."""
@@ -718,7 +718,9 @@ class ClientView:
         (viser runs no scripts of its own; an ``<img onerror>`` in an HTML
         element installs it once per page) stops them at ``<body>``, after
         the slider has handled them and before the camera's and the hotkeys'
-        document-level listeners see them.
+        document-level listeners see them. ←/→ elsewhere are the step keys:
+        they stop at ``<html>`` (where the hotkeys listen) so that they do not
+        also turn the camera (which listens on ``document``).
         """
         keys: list[tuple[str, str, Any, Callable[[], Any]]] = [
             ("Play / pause", "space", None, self.player.toggle),
@@ -775,7 +777,9 @@ _SLIDER_KEY_GUARD = (
     "<img alt='' src='data:,' style='display:none' onerror=\"if(!window.__lsdpKeys){window.__lsdpKeys=1;"
     "document.body.addEventListener('keydown',function(e){var t=e.target;"
     "if(t&&t.closest&&t.closest('[role=slider]')&&/^(Arrow|Home|End|Page)/.test(e.key))"
-    "{e.stopPropagation();}});}\">"
+    "{e.stopPropagation();}});"
+    "document.documentElement.addEventListener('keydown',function(e){"
+    "if(e.key==='ArrowLeft'||e.key==='ArrowRight'){e.stopPropagation();}});}\">"
 )
 
 
