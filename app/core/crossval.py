@@ -38,7 +38,8 @@ Rows
 relative and RMS residuals are pooled over them), ``n_iterations``,
 ``seconds`` (the fit), ``cv_relative_residual``, ``cv_rms_residual``,
 ``cv_acceleration_norm`` (NaN without cross-validation), ``status`` ("ok" or
-the error) and ``task`` (the task's index in the plan).
+the error), ``warnings`` (the distinct warnings the fit raised, "" if none)
+and ``task`` (the task's index in the plan).
 """
 
 from __future__ import annotations
@@ -73,7 +74,7 @@ CV_MODES = ("none", "demos", "samples")
 ROW_KEYS = ("task", "kind", "method", "lambda1", "lambda2", "lambda1_raw", "lambda2_raw", "demo", "fold",
             "n_features", "n_parameters", "residual_norm", "relative_residual", "rms_residual",
             "velocity_norm", "acceleration_norm", "frontier_ratio", "n_iterations", "seconds",
-            "cv_relative_residual", "cv_rms_residual", "cv_acceleration_norm", "status")
+            "cv_relative_residual", "cv_rms_residual", "cv_acceleration_norm", "status", "warnings")
 
 #: Options a sweep gives the estimators unless told otherwise (the ranking is not in the rows).
 SWEEP_DEFAULTS: dict[str, Any] = {"compute_ranking": False}
@@ -361,13 +362,13 @@ def run_task(task: Task, demos: Sequence[Demo]) -> dict[str, Any]:
 
     A fit that raises gives a row with ``status`` = the error and NaN
     metrics; it never raises for bad numerics (only for a bad task).
-    Floating-point warnings of the fit are not passed on (the row says what
-    came out).
+    Warnings raised by the fit are not passed on: the row's ``warnings``
+    says which ones there were.
     """
     row: dict[str, Any] = {key: math.nan for key in ROW_KEYS}
     row.update(task=task.index, kind=task.kind, method=task.method, lambda1=task.lambda1,
                lambda2=task.lambda2, demo=" ".join(str(j) for j in task.train), fold=task.fold,
-               status="ok")
+               status="ok", warnings="")
     data = [check_trajectory(*demos[j], min_samples=3) for j in task.train]
     ts, qs = [d[0] for d in data], [d[1] for d in data]
     held: list[tuple[FloatArray, FloatArray]] = []
@@ -379,8 +380,8 @@ def run_task(task: Task, demos: Sequence[Demo]) -> dict[str, Any]:
         qs = [q[tr] for q, (tr, _) in zip(qs, folds)]
     start = time.perf_counter()
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
             est = fit_model(task.method, task.lambda1, task.lambda2, ts, qs, task.options)
             row["seconds"] = time.perf_counter() - start
             row.update(fit_row(est, ts, qs, frontier=task.frontier))
@@ -405,4 +406,7 @@ def run_task(task: Task, demos: Sequence[Demo]) -> dict[str, Any]:
     except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
         row["seconds"] = time.perf_counter() - start
         row["status"] = f"{type(exc).__name__}: {exc}"
+    else:
+        seen = dict.fromkeys(f"{w.category.__name__}: {str(w.message).splitlines()[0][:120]}" for w in caught)
+        row["warnings"] = " | ".join(list(seen)[:3])
     return row

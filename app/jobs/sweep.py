@@ -1,0 +1,316 @@
+"""λ sweeps in parallel: joblib processes on one machine, the same code on a Dask cluster.
+
+:func:`run_sweep` hands the tasks of :func:`app.core.crossval.plan` to
+:class:`joblib.Parallel` — its ``loky`` process backend with ``n_jobs``
+workers, or, given a scheduler address, joblib's ``dask`` backend on a
+:class:`distributed.Client` connected to it (every worker of the cluster; no
+scheduling of our own). Rows come back as fits finish (``on_row``), so
+progress is live and a stop request (``should_stop``) abandons the tasks not
+yet done.
+
+:func:`fit_sweep` is the job method ``"sweep"`` of the
+:class:`~app.jobs.manager.JobManager`: a sweep run's options say what to
+sweep, its history is the rows, and its primitive is the fit the chosen rule
+picked (re-fitted with its ranking).
+
+Sweep run options
+-----------------
+``sweep_method`` ("lsdp" | "clsdp"), ``lambda1s``, ``lambda2s`` (lists),
+``cv`` ("none" | "demos" | "samples"), ``k`` (sample folds), ``n_jobs``,
+``dask`` (scheduler address or None), ``choose`` ("knee" | "target" |
+"cv"), ``tolerance`` (for "target", e.g. "0.5%"), ``frontier`` (bool) and
+``estimator`` (a dict of estimator keyword arguments).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import tempfile
+import time
+import warnings
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from app.core.crossval import Task
+    from app.core.selection import Choice
+    from app.jobs.spec import Callback, JobSpec
+
+__all__ = ["SweepResult", "run_sweep", "choices", "write_csv", "read_csv", "fit_sweep", "SweepError"]
+
+Row = dict[str, Any]
+
+
+class SweepError(RuntimeError):
+    """A sweep could not run (e.g. the Dask scheduler cannot be reached)."""
+
+
+@dataclass
+class SweepResult:
+    """Rows of a sweep (in plan order) and how it ran.
+
+    Attributes
+    ----------
+    rows : list of dict
+        One per finished task (see :mod:`app.core.crossval`), sorted by ``task``.
+    n_tasks : int
+        Tasks planned.
+    cancelled : bool
+        Whether it was stopped before every task finished.
+    seconds : float
+        Wall time.
+    backend : str
+        ``"loky (n processes)"``, ``"dask (tcp://… , n workers)"`` or ``"sequential"``.
+    """
+
+    rows: list[Row]
+    n_tasks: int
+    cancelled: bool
+    seconds: float
+    backend: str
+    notes: list[str] = field(default_factory=list)
+
+
+def _needed(task: Task, demos: Sequence[Any]) -> dict[int, Any]:
+    """Only the demonstrations a task uses (less to send to a worker)."""
+    return {j: demos[j] for j in (*task.train, *task.test)}
+
+
+def _run(task: Task, demos: dict[int, Any]) -> Row:
+    from app.core.crossval import run_task
+
+    return run_task(task, demos)
+
+
+@contextlib.contextmanager
+def _backend(n_jobs: int, dask: str | None) -> Iterator[tuple[dict[str, Any], str]]:
+    """Parallel keyword arguments for loky or Dask, and a description."""
+    if dask is None:
+        if n_jobs == 1:
+            yield {"n_jobs": 1, "backend": "sequential"}, "sequential"
+        else:
+            yield {"n_jobs": n_jobs, "backend": "loky"}, f"loky ({n_jobs} processes)"
+        return
+    import joblib
+    from distributed import Client
+
+    try:
+        client = Client(dask, timeout="10s", set_as_default=True)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise SweepError(f"cannot reach the Dask scheduler at {dask}: {exc}") from None
+    try:
+        workers = len(client.scheduler_info().get("workers", {}))
+        with joblib.parallel_config(backend="dask"):
+            yield {"n_jobs": -1}, f"dask ({dask}, {workers} workers)"
+    finally:
+        client.close()
+
+
+def run_sweep(
+    demos: Sequence[Any],
+    tasks: Sequence[Task],
+    *,
+    n_jobs: int = 1,
+    dask: str | None = None,
+    on_row: Callable[[Row, int, int], Any] | None = None,
+    should_stop: Callable[[], bool] | None = None,
+) -> SweepResult:
+    """Run the tasks in parallel and collect their rows.
+
+    Parameters
+    ----------
+    demos : sequence of (t, q)
+        The demonstrations the tasks index.
+    tasks : sequence of Task
+        From :func:`app.core.crossval.plan`.
+    n_jobs : int
+        joblib worker processes (loky backend; 1 runs in this process; -1 all
+        cores). Ignored with ``dask``.
+    dask : str, optional
+        Address of a Dask scheduler (``tcp://host:8786``): the tasks run on
+        its workers through joblib's dask backend.
+    on_row : callable, optional
+        ``on_row(row, done, total)`` in this process as each fit finishes
+        (in completion order).
+    should_stop : callable, optional
+        Checked after each row; True abandons the tasks not yet finished
+        (``cancelled`` in the result).
+
+    Raises
+    ------
+    SweepError
+        The scheduler cannot be reached.
+    """
+    import joblib
+
+    start = time.perf_counter()
+    rows: list[Row] = []
+    cancelled = False
+    total = len(tasks)
+    with _backend(int(n_jobs), dask) as (kwargs, described):
+        parallel = joblib.Parallel(return_as="generator_unordered", **kwargs)
+        gen = parallel(joblib.delayed(_run)(task, _needed(task, demos)) for task in tasks)
+        try:
+            for row in gen:
+                rows.append(row)
+                if on_row is not None:
+                    on_row(row, len(rows), total)
+                if should_stop is not None and should_stop() and len(rows) < total:
+                    cancelled = True
+                    break
+        finally:
+            close = getattr(gen, "close", None)
+            if close is not None:
+                with warnings.catch_warnings():  # joblib says how many it abandoned: we know
+                    warnings.simplefilter("ignore", UserWarning)
+                    close()  # abandons what is still queued
+    rows.sort(key=lambda r: int(r["task"]))
+    return SweepResult(rows=rows, n_tasks=total, cancelled=cancelled,
+                       seconds=time.perf_counter() - start, backend=described)
+
+
+def choices(rows: Sequence[Row], *, tolerance: str | None = None, cv_rule: str = "1se") -> dict[str, Choice]:
+    """What each rule picks from a sweep's rows (on the mean over demonstrations per λ pair).
+
+    Returns a dict with ``"knee"`` (when the front has a bend), ``"target"``
+    (when ``tolerance`` is given) and ``"cv"`` (when the rows carry held-out
+    scores); a rule that cannot decide is left out.
+    """
+    from app.core import selection
+
+    points = selection.aggregate(rows)
+    out: dict[str, Choice] = {}
+    if points:
+        with contextlib.suppress(ValueError):
+            out["knee"] = selection.choose_knee(points)
+        if tolerance is not None:
+            out["target"] = selection.choose_target(points, tolerance)
+    with contextlib.suppress(ValueError):
+        out["cv"] = selection.choose_cv(selection.cv_curve(rows), cv_rule)
+    return out
+
+
+# --------------------------------------------------------------------------- CSV
+
+
+def _cell(v: Any) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return "" if math.isnan(v) else repr(v)
+    return str(v)
+
+
+def write_csv(rows: Sequence[Row], path: str | Path) -> Path:
+    """Write the rows as CSV (header :data:`app.core.crossval.ROW_KEYS`), atomically.
+
+    The file appears complete or not at all (a temporary file in the same
+    directory, then an atomic rename); NaN is an empty cell.
+    """
+    import csv
+
+    from app.core.crossval import ROW_KEYS
+
+    target = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent or ".")
+    try:
+        with os.fdopen(fd, "w", newline="", encoding="utf-8") as fh:
+            writer = csv.writer(fh)
+            writer.writerow(ROW_KEYS)
+            for r in rows:
+                writer.writerow([_cell(r.get(k)) for k in ROW_KEYS])
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, target)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+    return target
+
+
+_TEXT = {"kind", "method", "demo", "fold", "status", "warnings"}
+
+
+def read_csv(path: str | Path) -> list[Row]:
+    """Read a sweep CSV back (numbers as float, empty cells as NaN, ``task`` as int)."""
+    import csv
+
+    out = []
+    with open(path, newline="", encoding="utf-8") as fh:
+        for rec in csv.DictReader(fh):
+            row: Row = {}
+            for k, v in rec.items():
+                if k in _TEXT:
+                    row[k] = v
+                elif k == "task":
+                    row[k] = int(v)
+                else:
+                    row[k] = float(v) if v not in ("", None) else math.nan
+            out.append(row)
+    return out
+
+
+# --------------------------------------------------------------------------- the "sweep" job method
+
+
+def _plain(row: Row) -> Row:
+    """NaN → None (JSON for the store and the browser)."""
+    return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in row.items()}
+
+
+def fit_sweep(spec: JobSpec, callback: Callback) -> Any:
+    """Job method ``"sweep"``: run the sweep the options describe; return the chosen fit's primitive.
+
+    Each finished fit is reported to ``callback`` (so it lands in the run's
+    history, with ``progress``); the callback returning False stops the
+    sweep. The primitive is the chosen λ pair re-fitted with its ranking on
+    all demonstrations (cLSDP) or on the first one (LSDP); its notes say
+    which rule chose it and why.
+    """
+    from app.core import crossval
+
+    opts = dict(spec.options)
+    method = str(opts.get("sweep_method", "lsdp"))
+    est_opts = dict(opts.get("estimator") or {})
+    demos = [(d.t, d.q) for d in spec.demos]
+    tasks = crossval.plan(method, len(demos), opts.get("lambda1s") or [spec.lambda1],
+                          opts.get("lambda2s") or [spec.lambda2], cv=str(opts.get("cv", "none")),
+                          k=int(opts.get("k", 5)), options=est_opts, frontier=bool(opts.get("frontier", True)))
+    stop = {"now": False}
+
+    def on_row(row: Row, done: int, total: int) -> None:
+        info = {**_plain(row), "iteration": done, "progress": 99.0 * done / total,
+                "residual": row.get("residual_norm"), "kind_of_entry": "sweep row"}
+        if callback(info) is False:
+            stop["now"] = True
+
+    result = run_sweep(demos, tasks, n_jobs=int(opts.get("n_jobs", 1)), dask=opts.get("dask"),
+                       on_row=on_row, should_stop=lambda: stop["now"])
+    if result.cancelled:
+        raise RuntimeError("sweep cancelled")  # the worker reports the cancel (callback said stop)
+    picked = choices(result.rows, tolerance=opts.get("tolerance"))
+    rule = str(opts.get("choose", "knee"))
+    choice = picked.get(rule) or picked.get("knee")
+    ok = [r for r in result.rows if r.get("status") == "ok" and r.get("kind") == "fit"]
+    if choice is None:
+        if not ok:
+            raise ValueError("every fit of the sweep failed: " + (result.rows[0]["status"] if result.rows else "no fits"))
+        best = min(ok, key=lambda r: float(r["residual_norm"]))
+        l1, l2, why = float(best["lambda1"]), float(best["lambda2"]), "least residual (no rule could decide)"
+    else:
+        l1, l2, why = choice.lambda1, choice.lambda2, f"{choice.rule}: {choice.reason}"
+    train = list(range(len(demos))) if method == "clsdp" else [0]
+    provenance = [spec.demos[j].provenance for j in train]
+    est = crossval.fit_model(method, l1, l2, [demos[j][0] for j in train], [demos[j][1] for j in train],
+                             {**est_opts, "compute_ranking": True,
+                              "joint_names": spec.demos[0].joint_names})
+    prim = est.primitive_
+    prim.demonstrations = [dict(p) for p in provenance]
+    prim.notes = list(prim.notes) + [
+        f"chosen by a sweep of {len(result.rows)} fits ({result.backend}, {result.seconds:.1f} s): {why}"]
+    return prim
