@@ -42,6 +42,7 @@ COMMAND_MODULES: dict[str, str] = {
     "segment": "segment",
     "export": "export",
     "demo-data": "demo_data",
+    "sweep": "sweep",
     "serve": "serve",
 }
 

@@ -34,6 +34,7 @@ BUILTIN_METHODS: dict[str, str] = {
     "clsdp": "app.jobs.methods:fit_clsdp",
     "dmp": "app.jobs.methods:fit_dmp",
     "ridge": "app.jobs.methods:fit_ridge",
+    "sweep": "app.jobs.sweep:fit_sweep",
 }
 
 _registry: dict[str, str] = dict(BUILTIN_METHODS)

@@ -40,7 +40,8 @@ if TYPE_CHECKING:
     from app.core.selection import Choice
     from app.jobs.spec import Callback, JobSpec
 
-__all__ = ["SweepResult", "run_sweep", "choices", "write_csv", "read_csv", "fit_sweep", "SweepError"]
+__all__ = ["SweepResult", "run_sweep", "choices", "write_csv", "read_csv", "fit_sweep", "submit_sweep",
+           "SweepError"]
 
 Row = dict[str, Any]
 
@@ -87,7 +88,7 @@ def _run(task: Task, demos: dict[int, Any]) -> Row:
 
 
 @contextlib.contextmanager
-def _backend(n_jobs: int, dask: str | None) -> Iterator[tuple[dict[str, Any], str]]:
+def _backend(n_jobs: int, dask: str | None, timeout: float) -> Iterator[tuple[dict[str, Any], str]]:
     """Parallel keyword arguments for loky or Dask, and a description."""
     if dask is None:
         if n_jobs == 1:
@@ -99,7 +100,7 @@ def _backend(n_jobs: int, dask: str | None) -> Iterator[tuple[dict[str, Any], st
     from distributed import Client
 
     try:
-        client = Client(dask, timeout="10s", set_as_default=True)
+        client = Client(dask, timeout=f"{timeout}s", set_as_default=True)
     except (OSError, TimeoutError, ValueError) as exc:
         raise SweepError(f"cannot reach the Dask scheduler at {dask}: {exc}") from None
     try:
@@ -118,6 +119,7 @@ def run_sweep(
     dask: str | None = None,
     on_row: Callable[[Row, int, int], Any] | None = None,
     should_stop: Callable[[], bool] | None = None,
+    connect_timeout: float = 10.0,
 ) -> SweepResult:
     """Run the tasks in parallel and collect their rows.
 
@@ -139,6 +141,8 @@ def run_sweep(
     should_stop : callable, optional
         Checked after each row; True abandons the tasks not yet finished
         (``cancelled`` in the result).
+    connect_timeout : float
+        Seconds to wait for the Dask scheduler.
 
     Raises
     ------
@@ -151,7 +155,7 @@ def run_sweep(
     rows: list[Row] = []
     cancelled = False
     total = len(tasks)
-    with _backend(int(n_jobs), dask) as (kwargs, described):
+    with _backend(int(n_jobs), dask, float(connect_timeout)) as (kwargs, described):
         parallel = joblib.Parallel(return_as="generator_unordered", **kwargs)
         gen = parallel(joblib.delayed(_run)(task, _needed(task, demos)) for task in tasks)
         try:
@@ -314,3 +318,27 @@ def fit_sweep(spec: JobSpec, callback: Callback) -> Any:
     prim.notes = list(prim.notes) + [
         f"chosen by a sweep of {len(result.rows)} fits ({result.backend}, {result.seconds:.1f} s): {why}"]
     return prim
+
+
+def submit_sweep(manager: Any, demo_ids: Sequence[int], *, method: str = "lsdp",
+                 lambda1s: Sequence[float], lambda2s: Sequence[float], cv: str = "none",
+                 n_jobs: int = 1, dask: str | None = None, choose: str = "knee",
+                 tolerance: str | None = None, estimator: dict[str, Any] | None = None,
+                 frontier: bool = True, label: str | None = None) -> int:
+    """Queue a sweep run on a :class:`~app.jobs.manager.JobManager`; returns its run id.
+
+    The run's own λ's are the grid's smallest (the chosen pair is in its
+    primitive); the options carry the grid (see the module docstring).
+    """
+    from app.core import crossval
+
+    # fail here, in the caller, for a sweep that cannot be planned
+    crossval.plan(method, len(demo_ids), lambda1s, lambda2s, cv=cv, options=estimator)
+    options: dict[str, Any] = {
+        "sweep_method": method, "lambda1s": [float(v) for v in lambda1s],
+        "lambda2s": [float(v) for v in lambda2s], "cv": cv, "n_jobs": int(n_jobs), "dask": dask,
+        "choose": choose, "tolerance": tolerance, "estimator": dict(estimator or {}), "frontier": frontier,
+    }
+    if label is not None:
+        options["label"] = label
+    return int(manager.train("sweep", float(min(lambda1s)), float(min(lambda2s)), list(demo_ids), options))
