@@ -35,6 +35,7 @@ BUILTIN_METHODS: dict[str, str] = {
     "dmp": "app.jobs.methods:fit_dmp",
     "ridge": "app.jobs.methods:fit_ridge",
     "sweep": "app.jobs.sweep:fit_sweep",
+    "ranking-stability": "app.jobs.ranking:fit_ranking_stability",  # rank's hook (app/jobs/ranking.py)
 }
 
 _registry: dict[str, str] = dict(BUILTIN_METHODS)
