@@ -105,6 +105,10 @@ def test_knee_invariant_to_units_order_and_dominated_points(sx, sy, seed):
 def test_knee_needs_a_bend():
     with pytest.raises(ValueError, match="at least 3"):
         selection.knee_index([1.0, 2.0], [2.0, 1.0])
+    # a front bulging above its chord has no knee (an end point is not one)
+    x = np.geomspace(1, 100, 7)
+    with pytest.raises(ValueError, match="no bend"):
+        selection.knee_index(x, 2.0 - np.log10(x) ** 2 / 4)
 
 
 @pytest.mark.parametrize("n, sigma", [(400, 0.01), (700, 0.05)])

@@ -229,3 +229,51 @@ def test_a_sweep_job_can_be_cancelled(manager: JobManager) -> None:
     run = manager.wait(run_id, 30)
     assert run.status == "cancelled"
     assert manager.store.primitive_for_run(run_id) is None
+
+
+# --------------------------------------------------------------------------- lsdp train's λ choice
+
+
+def _model(path: Path) -> dict:
+    import json
+
+    return json.loads(path.read_text())
+
+
+def test_train_target_residual_gives_a_fit_within_it(demo_files: list[Path], tmp_path: Path) -> None:
+    from test_cli import run_here
+
+    out = tmp_path / "t.json"
+    raw = ["--raw-lambdas"] if RAW else []
+    res = run_here("train", str(demo_files[1]), "--robot", "none", "--max-iter", "2", "--lambda2", "1e-9",
+                   *raw, "--target-residual", "3%", "-o", str(out), cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    model = _model(out)
+    t, q = _demos(3)[1]
+    sig = np.linalg.norm(q - q.mean(0))
+    assert model["metrics"]["residual_norm"] / sig <= 0.03
+    assert any("target residual of 3 % of the signal norm" in n for n in model["notes"])
+    miss = run_here("train", str(demo_files[1]), "--robot", "none", "--max-iter", "2", *raw,
+                    "--target-residual", "1e-9rad", "-o", str(tmp_path / "u.json"), cwd=tmp_path)
+    assert miss.returncode == 1 and "reaches 1e-09 rad RMS" in miss.stderr
+    assert not (tmp_path / "u.json").exists()
+
+
+def test_train_choose_knee_and_cv(demo_files: list[Path], tmp_path: Path) -> None:
+    from test_cli import run_here
+
+    raw = ["--raw-lambdas"] if RAW else []
+    knee = run_here("train", str(demo_files[0]), "--robot", "none", "--max-iter", "2", *raw, "--choose", "knee",
+                    "--lambda2-grid", "1e-9:1e-3:7", "-o", str(tmp_path / "k.json"), cwd=tmp_path)
+    assert knee.returncode == 0, knee.stderr
+    notes = _model(tmp_path / "k.json")["notes"]
+    assert any("--choose knee over 7 fits" in n for n in notes)
+    cv = run_here("train", str(demo_files[0]), "--robot", "none", "--max-iter", "2", *raw, "--choose", "cv",
+                  "--lambda1-grid", "0.01,100", "--lambda2", "1e-8", "--cv-folds", "3",
+                  "-o", str(tmp_path / "c.json"), cwd=tmp_path)
+    assert cv.returncode == 0, cv.stderr
+    model = _model(tmp_path / "c.json")
+    assert any("--choose cv over 8 fits" in n for n in model["notes"])   # 2 λ1 × (1 fit + 3 folds)
+    bad = run_here("train", str(demo_files[0]), "--robot", "none", "--method", "dmp", "--target-residual", "1%",
+                   "-o", str(tmp_path / "d.json"), cwd=tmp_path)
+    assert bad.returncode == 1 and "not of --method dmp" in bad.stderr

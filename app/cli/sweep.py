@@ -8,8 +8,6 @@ import sys
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from app.cli.common import (
     Interrupt, UserError, add_input_options, demonstrations_of, err, jsonable, positive_float, positive_int, read_files,
     warn,
@@ -20,25 +18,12 @@ SWEEP_METHODS = ("lsdp", "clsdp")
 
 def grid(text: str) -> list[float]:
     """An argparse type: ``A:B:n`` (n values log-spaced from A to B), ``A,B,C`` or one value ``A``."""
-    from app.core.selection import log_grid
+    from app.core.selection import parse_grid
 
-    s = str(text).strip()
     try:
-        if ":" in s:
-            parts = s.split(":")
-            if len(parts) != 3:
-                raise ValueError
-            lo, hi, n = float(parts[0]), float(parts[1]), int(parts[2])
-            return [float(v) for v in log_grid(lo, hi, n)]
-        values = [float(v) for v in s.split(",") if v.strip()]
-        if not values or any(not np.isfinite(v) or v < 0 for v in values):
-            raise ValueError
-        return values
+        return parse_grid(text)
     except ValueError as exc:
-        detail = f" ({exc})" if str(exc) and "could not convert" not in str(exc) else ""
-        raise argparse.ArgumentTypeError(
-            f"{text!r}: expected LOW:HIGH:N (N values from LOW to HIGH on a log scale), "
-            f"a comma-separated list, or one value, all >= 0{detail}") from None
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def register(sub: Any) -> argparse.ArgumentParser:

@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from app.cli.choose import add_choice_options, choose_lambdas
 from app.cli.common import (
     METHODS, Interrupt, UserError, add_input_options, demonstrations_of, err, nonneg_float, one_blas_thread,
     positive_float, positive_int, progress_printer, provenance, read_files, warn,
@@ -45,6 +46,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
                    help="on Ctrl-C, write the best model reached so far")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress on stderr")
     add_input_options(p)
+    add_choice_options(p)  # sweep's hook: --target-residual, --choose knee|cv (app/cli/choose.py)
     return p
 
 
@@ -67,6 +69,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("the demonstrations have different joint names: " +
                         "; ".join(f"{d.source}: {list(d.joint_names)}" for d in demos[:2]))
 
+    chosen = choose_lambdas(args, demos, method)  # sweep's hook: sets args.lambda1/lambda2 when asked
     kwargs: dict[str, Any] = {}
     if method in ("lsdp", "clsdp"):
         for key in ("lambda1", "lambda2", "max_iter", "tol"):
@@ -118,6 +121,8 @@ def run(args: argparse.Namespace) -> int:
         print(file=sys.stderr)
     prim = est.primitive_
     prim.demonstrations = [provenance(d) for d in demos]
+    if chosen:
+        prim.notes = [*prim.notes, chosen]
     if stop.requested:
         done = len(getattr(est, "history_", []) or [])
         if not args.keep_partial:

@@ -220,22 +220,26 @@ def sample_folds(n_samples: int, k: int) -> list[tuple[NDArray[np.intp], NDArray
 # --------------------------------------------------------------------------- fitting
 
 
-def fit_model(method: str, lambda1: float, lambda2: float, ts: Sequence[ArrayLike],
+def fit_model(method: str, lambda1: float | None, lambda2: float | None, ts: Sequence[ArrayLike],
               qs: Sequence[ArrayLike], options: dict[str, Any] | None = None,
               callback: Any = None) -> Any:
-    """Fit ``method`` at (λ1, λ2): LSDP on the one demonstration, cLSDP on all; returns the estimator."""
+    """Fit ``method`` at (λ1, λ2): LSDP on the one demonstration, cLSDP on all; returns the estimator.
+
+    A λ that is None is left to the estimator's default.
+    """
     from app.core.lsdp import LSDP, CoupledLSDP
 
     kwargs = dict(options or {})
+    kwargs.update({k: v for k, v in (("lambda1", lambda1), ("lambda2", lambda2)) if v is not None})
     if method == "lsdp":
         if len(qs) != 1:
             raise ValueError(f"LSDP fits one demonstration, got {len(qs)}")
-        return LSDP(lambda1=lambda1, lambda2=lambda2, **kwargs).fit(ts[0], qs[0], callback=callback)
+        return LSDP(**kwargs).fit(ts[0], qs[0], callback=callback)
     if method == "clsdp":
         t_all: Any = list(ts)
         if all(np.shape(t) == np.shape(ts[0]) and np.array_equal(t, ts[0]) for t in ts):
             t_all = ts[0]
-        return CoupledLSDP(lambda1=lambda1, lambda2=lambda2, **kwargs).fit(t_all, list(qs), callback=callback)
+        return CoupledLSDP(**kwargs).fit(t_all, list(qs), callback=callback)
     raise ValueError(f"method {method!r}: expected one of {', '.join(METHODS)}")
 
 

@@ -48,6 +48,7 @@ __all__ = [
     "relative_residual",
     "rms_residual",
     "log_grid",
+    "parse_grid",
     "pareto_front",
     "knee_index",
     "Choice",
@@ -166,6 +167,32 @@ def log_grid(lo: float, hi: float, n: int) -> FloatArray:
     return np.geomspace(lo, hi, n)
 
 
+def parse_grid(text: str) -> list[float]:
+    """Read a λ grid: ``"A:B:n"`` (:func:`log_grid`), ``"a,b,c"`` or one value ``"a"`` (all ≥ 0).
+
+    Raises
+    ------
+    ValueError
+        Text that is none of these (the message says what was expected).
+    """
+    s = str(text).strip()
+    expected = (f"grid {text!r}: expected LOW:HIGH:N (N values from LOW to HIGH on a log scale), "
+                "a comma-separated list, or one value, all >= 0")
+    try:
+        if ":" in s:
+            parts = s.split(":")
+            if len(parts) != 3:
+                raise ValueError(expected)
+            return [float(v) for v in log_grid(float(parts[0]), float(parts[1]), int(parts[2]))]
+        values = [float(v) for v in s.split(",") if v.strip()]
+    except ValueError as exc:
+        raise ValueError(expected if "could not convert" in str(exc) or "invalid literal" in str(exc)
+                         or str(exc) == expected else f"{expected} ({exc})") from None
+    if not values or any(not math.isfinite(v) or v < 0 for v in values):
+        raise ValueError(expected)
+    return values
+
+
 def _num(v: Any) -> float:
     try:
         return float(v)
@@ -205,8 +232,9 @@ def knee_index(x: ArrayLike, y: ArrayLike, *, log: bool = True) -> int:
     Raises
     ------
     ValueError
-        Fewer than 3 points on the front (a knee needs a bend), or
-        non-positive values with ``log=True``.
+        Fewer than 3 points on the front, no front point below the chord
+        (no bend: the end points are not a knee), or non-positive values
+        with ``log=True``.
     """
     xs, ys = np.asarray(x, float).ravel(), np.asarray(y, float).ravel()
     front = pareto_front(xs, ys)
@@ -222,7 +250,11 @@ def knee_index(x: ArrayLike, y: ArrayLike, *, log: bool = True) -> int:
     uy = (fy - fy[-1]) / (fy[0] - fy[-1]) if fy[0] > fy[-1] else np.zeros_like(fy)
     # chord from (0, 1) to (1, 0): distance ∝ 1 − ux − uy (positive below the chord)
     dist = 1.0 - ux - uy
-    return int(front[int(np.argmax(dist))])
+    best = int(np.argmax(dist))
+    if not dist[best] > 1e-9:
+        raise ValueError("the trade-off front has no bend (no point lies below the chord between its ends; "
+                         "sweep a wider range of λ's)")
+    return int(front[best])
 
 
 # --------------------------------------------------------------------------- choices
