@@ -255,6 +255,9 @@ def attach_part2(dashboard: Dashboard) -> None:
     from app.ui import training
 
     dashboard.register_panel("training", "", training.attach, order=30)
+    from app.ui import tuning  # sweep's hook: the Tuning tab (λ sweeps and λ-choice rules)
+
+    tuning.register(dashboard)
 
 
 def train_builtin(dashboard: Dashboard) -> int | None:
