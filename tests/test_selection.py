@@ -75,11 +75,11 @@ def test_pareto_front_drops_dominated_points():
 
 
 def _corner_curve(corner_x: float = 10.0, corner_y: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
-    """An L-curve in log–log: steep left of the corner, flat right of it."""
+    """An L-curve over log acceleration: residual rises steeply left of the corner, hardly right of it."""
     left = np.geomspace(1.0, corner_x, 12)
     right = np.geomspace(corner_x, 1e4, 15)[1:]
-    y_left = corner_y * (corner_x / left) ** 2.0      # residual falls fast as acceleration grows
-    y_right = corner_y * (corner_x / right) ** 0.05   # then hardly at all
+    y_left = corner_y + 0.5 * np.log10(corner_x / left)     # smoother than the corner: costly
+    y_right = corner_y - 0.01 * np.log10(right / corner_x)  # rougher: buys hardly any residual
     return np.concatenate([left, right]), np.concatenate([y_left, y_right])
 
 
@@ -109,6 +109,10 @@ def test_knee_needs_a_bend():
     x = np.geomspace(1, 100, 7)
     with pytest.raises(ValueError, match="no bend"):
         selection.knee_index(x, 2.0 - np.log10(x) ** 2 / 4)
+    # the LSDP-like Γ: a residual that saturates over decades of tiny accelerations still has its knee
+    acc = np.array([0.7, 6.1, 55.0, 287.0, 494.0, 543.0, 619.0])
+    res = np.array([5.73, 5.67, 5.15, 2.69, 0.547, 0.198, 0.159])
+    assert selection.knee_index(acc, res) == 5
 
 
 @pytest.mark.parametrize("n, sigma", [(400, 0.01), (700, 0.05)])

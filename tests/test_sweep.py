@@ -28,14 +28,17 @@ RAW = {"penalty": "raw"} if "penalty" in inspect.signature(LSDP.__init__).parame
 FAST = {"max_iter": 2, **RAW}
 
 
-def _demos(d: int = 3, n: int = 80, joints: int = 2) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Small movements of another kind than the serves: 0.8 s, mixed sines, a mirrored joint."""
+def _demos(d: int = 3, n: int = 80, joints: int = 2, noise: float = 0.01) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Small movements of another kind than the serves: 0.8 s, mixed sines, a mirrored joint, some noise
+    (so that the trade-off curve has a knee)."""
     t = np.linspace(0.0, 0.8, n)
+    rng = np.random.default_rng(7)
     out = []
     for j in range(d):
         q1 = np.sin(2 * np.pi * t / 0.8 + 0.3 * j) + 0.2 * j * t
         cols = [q1, -q1][:joints] if joints <= 2 else [q1, -q1, *(np.cos((i + 1) * t) for i in range(joints - 2))]
-        out.append((t, np.stack(cols, axis=1)))
+        q = np.stack(cols, axis=1)
+        out.append((t, q + noise * rng.standard_normal(q.shape)))
     return out
 
 

@@ -120,10 +120,7 @@ def test_bad_requests_are_refused(tmp_path: Path) -> None:
 def test_sweep_in_the_browser(tmp_path: Path) -> None:
     require_chromium()
     with make_dashboard(tmp_path / "s.sqlite", attach=True, per_client=True) as ds, chromium() as ctx:
-        from app.ui import tuning
-
-        tuning.register(ds.app)
-        page = open_page(ctx, ds.url)
+        page = open_page(ctx, ds.url)   # attach_part2 gave every tab its Tuning tab
         assert ds.jobs.wait_ready(RUN_TIMEOUT)
         add_noisy_demo(ds)
         panel = ds.dash.panels["tuning"]

@@ -19,10 +19,11 @@ target residual (:func:`choose_target`, :func:`search_target`)
     (a larger λ1 prunes more features and raises the residual).
 knee (:func:`choose_knee`, :func:`knee_index`)
     On the Pareto front of (acceleration norm, residual norm) — the points
-    no other point beats on both — in log–log coordinates scaled to the unit
-    square, the point farthest from the chord between the front's ends: where
-    more smoothness starts to cost much more residual (the corner of the
-    L-curve). Logarithms make it invariant to the units of q and of t.
+    no other point beats on both — with the acceleration on a log scale, both
+    scaled to the unit square, the point farthest below the chord between the
+    front's ends: where more smoothness starts to cost much more residual
+    (the corner of the L-curve). The scaling makes it invariant to the units
+    of q and of t.
 cross-validation (:func:`cv_curve`, :func:`choose_cv`)
     Held-out scores per λ pair (see :mod:`app.core.crossval` for the folds)
     reduced to a curve of mean ± standard error; the choice is the one-
@@ -220,21 +221,26 @@ def pareto_front(x: ArrayLike, y: ArrayLike) -> NDArray[np.intp]:
     return order[yo < prev_min]
 
 
-def knee_index(x: ArrayLike, y: ArrayLike, *, log: bool = True) -> int:
+def knee_index(x: ArrayLike, y: ArrayLike, *, log_x: bool = True, log_y: bool = False) -> int:
     """Index of the knee of a trade-off curve (x, y both minimised).
 
-    The curve is reduced to its Pareto front, taken to log–log coordinates
-    (``log=True``), scaled to the unit square, and the knee is the front point
-    farthest from the straight line between the front's two ends (the
-    "Kneedle" / triangle construction). Scaling x or y by a positive factor
-    does not change it.
+    The curve is reduced to its Pareto front, x taken to a log scale
+    (``log_x``; smoothness spans decades) and y kept linear (``log_y=False``:
+    residual is what the user pays), both scaled to the unit interval, and
+    the knee is the front point farthest below the straight line between the
+    front's two ends (the "Kneedle" / triangle construction). Scaling x or y
+    by a positive factor does not change it. Linear y keeps the saturated end
+    of the curve (near-straight-line fits: tiny accelerations over decades at
+    the signal's residual) from taking the corner away from where residual
+    starts to grow; on the smoothing-spline frontier of a noisy signal the
+    knee sits at the noise level either way.
 
     Raises
     ------
     ValueError
         Fewer than 3 points on the front, no front point below the chord
         (no bend: the end points are not a knee), or non-positive values
-        with ``log=True``.
+        on a log scale.
     """
     xs, ys = np.asarray(x, float).ravel(), np.asarray(y, float).ravel()
     front = pareto_front(xs, ys)
@@ -242,10 +248,12 @@ def knee_index(x: ArrayLike, y: ArrayLike, *, log: bool = True) -> int:
         raise ValueError(f"the trade-off front has {front.size} point(s); a knee needs at least 3 "
                          "(sweep a wider or finer range of λ's)")
     fx, fy = xs[front], ys[front]
-    if log:
-        if np.any(fx <= 0) or np.any(fy <= 0):
-            raise ValueError("knee on a log scale needs positive values (drop fits without features)")
-        fx, fy = np.log(fx), np.log(fy)
+    if (log_x and np.any(fx <= 0)) or (log_y and np.any(fy <= 0)):
+        raise ValueError("knee on a log scale needs positive values (drop fits without features)")
+    if log_x:
+        fx = np.log(fx)
+    if log_y:
+        fy = np.log(fy)
     ux = (fx - fx[0]) / (fx[-1] - fx[0]) if fx[-1] > fx[0] else np.zeros_like(fx)
     uy = (fy - fy[-1]) / (fy[0] - fy[-1]) if fy[0] > fy[-1] else np.zeros_like(fy)
     # chord from (0, 1) to (1, 0): distance ∝ 1 − ux − uy (positive below the chord)
