@@ -103,3 +103,20 @@ def test_bad_bags_are_clear_errors(tmp_path: Path) -> None:
     only = write_joint_bag(tmp_path / "chatter", t[:0], q[:0], NAMES, kind="sqlite3", other_topic=True)
     with pytest.raises(RecordingError, match="has no messages"):
         read_recording(only)
+
+
+def test_lean_mcap_scan_matches_rosbags_reader(tmp_path: Path) -> None:
+    from rosbags.highlevel import AnyReader
+
+    from app.data.formats.mcap_scan import scan_topic
+
+    t, q = _stream(500)
+    extra = {"/other": (t[::3] + 1e-4, q[::3], list(NAMES))}
+    path = write_joint_bag(tmp_path / "b", t, q, NAMES, kind="mcap", extra=extra, other_topic=True)
+    (mcap,) = sorted(path.glob("*.mcap"))
+    with AnyReader([path]) as reader:
+        conns = [c for c in reader.connections if c.topic == "/joint_states"]
+        ref = [(ns, bytes(d)) for _, ns, d in reader.messages(connections=conns)]
+    payloads, times = scan_topic([mcap], "/joint_states")
+    assert list(zip(times, payloads, strict=True)) == ref
+    assert scan_topic([tmp_path / "b" / "metadata.yaml"], "/joint_states") is None  # not an MCAP file

@@ -98,7 +98,9 @@ def parse_upload(name: str, content: bytes, robot: Any, *, limit_bytes: int) -> 
         # shown to the user; do not also print it as a Python warning.
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", formats.RecordingWarning)
-            rec = formats.read_bytes(label, bytes(content), n_joints=robot.n_joints)
+            bag = Path(label).suffix.lower() in formats.bag.BAG_SUFFIXES  # a bag's joints are matched by name
+            rec = formats.read_bytes(label, bytes(content), n_joints=robot.n_joints,
+                                     joint_names=tuple(robot.joint_names) if bag else None)
     except ValueError as err:
         raise UploadError(str(err)) from None
     if rec.n_samples < 2:
@@ -281,7 +283,8 @@ class RecordingsPanel:
         self.info = gui.add_markdown("")
         self.upload = gui.add_upload_button(
             "Upload recording", icon=None,
-            hint=f"SL text dump, CSV or NPZ (at most {format_size(dash.upload_limit_bytes)})",
+            hint=f"SL text dump, CSV, NPZ, ROS bag / MCAP, or a .zip of several "
+                 f"(at most {format_size(dash.upload_limit_bytes)})",
         )
         self.ball_upload = gui.add_upload_button(
             "Attach ball file", icon=None,
@@ -519,6 +522,10 @@ class RecordingsPanel:
             The new recording id, or None when the file was refused (the
             store is then unchanged).
         """
+        from app.data.formats.archive import is_archive
+
+        if is_archive(name):
+            return self.handle_archive(name, content, client)
         try:
             rec = parse_upload(name, content, self.dash.robot, limit_bytes=self.dash.upload_limit_bytes)
         except ValueError as err:
@@ -545,6 +552,43 @@ class RecordingsPanel:
             + ("".join(f"; {n}" for n in rec.notes[:2])),
             color="green", client=None,
         )
+        return rec_id
+
+    def handle_archive(self, name: str, content: bytes, client: Any = None) -> int | None:
+        """Store every recording of an uploaded ``.zip`` (several files in one go); returns the last id.
+
+        Each member is read like an upload; a bad one is refused on its own (named in one notification).
+        """
+        from app.data.formats import read_recording
+        from app.data.formats.archive import read_archive_bytes
+
+        robot = self.dash.robot
+        limit = self.dash.upload_limit_bytes
+        try:
+            _check_size(name, content, limit)
+            items = read_archive_bytes(
+                name, bytes(content), lambda label, data: parse_upload(label, data, robot, limit_bytes=limit),
+                lambda path, label: read_recording(path, joint_names=tuple(robot.joint_names)), limit_bytes=limit)
+        except ValueError as err:
+            self.dash.notify("Upload refused", str(err), color="red", client=client)
+            return None
+        rec_id = None
+        stored, refused = [], []
+        for label, rec in items:
+            if isinstance(rec, str):
+                refused.append(rec)
+                continue
+            rec_id = self.dash.store.add_recording(rec, name=rec.name)
+            if rec.duration <= 2.0 * float(self.seg_window.value):
+                self.dash.store.add_demonstrations(rec_id, [(0, rec.n_samples)])
+            stored.append(rec.name)
+        if rec_id is not None:
+            self.dash.select(rec_id, None, first_demo=True)
+            self.dash.notify("Recordings uploaded", f"{name}: {len(stored)} recording(s): {', '.join(stored[:8])}"
+                             + (" …" if len(stored) > 8 else ""), color="green", client=None)
+        if refused:
+            self.dash.notify("Refused", f"{len(refused)} file(s) of {name}: " + "; ".join(refused[:3]),
+                             color="red", client=client)
         return rec_id
 
     # --- segmentation -----------------------------------------------------------

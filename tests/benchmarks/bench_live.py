@@ -211,7 +211,7 @@ def _run(code: str, path: Path) -> list[float]:
     out = subprocess.run([sys.executable, "-c", code, str(path)], env=ENV, capture_output=True, text=True,
                          cwd=REPO, timeout=900)
     assert out.returncode == 0, out.stderr
-    return [float(x) for x in out.stdout.split()[:2]]
+    return [float(x) for x in out.stdout.strip().splitlines()[-1].split()[:2]]
 
 
 def test_segment_an_hour_of_text_against_plain_numpy(hour_of_text: Path) -> None:
@@ -233,3 +233,48 @@ def test_sl_read_speed(hour_of_text: Path) -> None:
         read_recording(hour_of_text)
         best = min(best, time.perf_counter() - a)
     print(f"\n[bench_live] SL text read: {size:.0f} MB in {best:.2f} s = {size / best:.0f} MB/s (target >= 50 MB/s)")
+
+
+def test_packet_to_browser_pose(tmp_path: Path) -> None:
+    """UDP packet -> the robot's new pose reaching the browser (websocket frame received in Chromium).
+
+    The status refresh is paused so that, between two packets 200 ms apart, the only message the tab
+    receives is the robot's pose update; its arrival (Playwright's ``framereceived``) is timed against
+    the packet's send time. An upper bound: Playwright's event dispatch adds to it.
+    """
+    import argparse
+
+    from app.ui.live import start_for
+    from tests.ui_helpers import chromium, make_dashboard
+
+    with make_dashboard(tmp_path / "s.sqlite", per_client=True, load_builtin=False) as ds, chromium() as ctx:
+        live = start_for(ds.app, argparse.Namespace(listen="127.0.0.1:0", zmq=None, watch=None))
+        try:
+            frames: list[float] = []
+            page = ctx.new_page()
+            page.on("websocket", lambda ws: ws.on("framereceived", lambda _p: frames.append(time.monotonic())))
+            page.goto(ds.url)
+            page.get_by_role("tab", name="Live").wait_for(timeout=60_000)
+            live.ui._status = lambda: None  # quiet: only pose updates from now on
+            time.sleep(2.0)
+            sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            addr = ("127.0.0.1", live.hub.sources[0].port)
+            home = np.asarray(ds.robot.home, dtype=float)
+            lat = []
+            for k in range(60):
+                q = home + 0.3 * np.sin(0.5 * k + np.arange(home.size))
+                frames.clear()
+                sent = time.monotonic()
+                sock.sendto(encode_packet(100.0 + 0.2 * k, q), addr)
+                end = sent + 0.2
+                while time.monotonic() < end:
+                    page.wait_for_timeout(5)  # lets Playwright dispatch the websocket events
+                after = [f for f in frames if f >= sent]
+                if after:
+                    lat.append(after[0] - sent)
+        finally:
+            live.close()
+    lat_ms = np.array(lat) * 1e3
+    print(f"\n[bench_live] packet -> pose update received by the browser: median {np.median(lat_ms):.0f} ms, "
+          f"p95 {np.percentile(lat_ms, 95):.0f} ms over {lat_ms.size} of 60 packets (target p95 <= 100 ms; "
+          f"robot update {1000 / 30:.0f} ms period + viser's ~16 ms batching)")

@@ -20,7 +20,7 @@ sqlite3 ``.db3`` or ``.mcap`` storage), a bare ``.mcap`` or ``.db3`` file.
 
 Speed: messages of one layout (same length, same joint names: the normal
 case) are decoded together with numpy from their bytes, at the offsets of the
-stamp and positions found by ``rosbags``' deserializer in the first message and
+stamp and positions found by ``rosbags``' deserializer in one of them and
 checked against it on a sample of the others; other messages are deserialised
 one by one.
 """
@@ -106,11 +106,14 @@ def read_bag(
     try:
         with AnyReader([p]) as reader:
             conns = _topic_connections(where, reader, topic)
-            raw: list[bytes] = []
-            bag_ns: list[int] = []
-            for _conn, ns, data in reader.messages(connections=conns):
-                raw.append(bytes(data))
-                bag_ns.append(ns)
+            scanned = _scan_mcap(p, conns[0].topic)
+            if scanned is not None:
+                raw, bag_ns = scanned
+            else:
+                raw, bag_ns = [], []
+                for _conn, ns, data in reader.messages(connections=conns):
+                    raw.append(bytes(data))
+                    bag_ns.append(ns)
             if not raw:
                 raise RecordingError(f"{where}: topic {conns[0].topic!r} has no messages")
             msgtype = conns[0].msgtype
@@ -118,15 +121,30 @@ def read_bag(
             def deserialize(b: bytes) -> Any:
                 return reader.deserialize(b, msgtype)
 
-            t, positions, names, notes = _decode(where, raw, np.asarray(bag_ns, dtype=np.int64), deserialize)
+            t, blocks, notes = _decode(where, raw, np.asarray(bag_ns, dtype=np.int64), deserialize)
     except RecordingError:
         raise
     except (AnyReaderError, OSError, ValueError, KeyError, struct.error, AssertionError, IndexError) as exc:
         raise RecordingError(f"{where}: not a readable ROS bag ({type(exc).__name__}: {exc}); expected a ROS 1 "
                              ".bag, a ROS 2 bag folder or an .mcap/.db3 file with sensor_msgs/msg/JointState") \
             from None
-    return _recording(where, p, t, positions, names, notes, joint_names=joint_names, joint_map=joint_map,
+    return _recording(where, p, t, blocks, notes, joint_names=joint_names, joint_map=joint_map,
                       n_joints=n_joints, rate=rate)
+
+
+def _scan_mcap(p: Path, topic: str) -> tuple[list[bytes], list[int]] | None:
+    """MCAP storage (a bare file or a ROS 2 folder of them) through the lean scan; None otherwise."""
+    from app.data.formats.mcap_scan import scan_topic
+
+    if p.is_dir():
+        files = sorted(p.glob("*.mcap"))
+        if not files or any(p.glob("*.db3")):
+            return None
+    elif p.suffix.lower() == ".mcap":
+        files = [p]
+    else:
+        return None
+    return scan_topic(files, topic)
 
 
 def read_bag_bytes(name: str, data: bytes, **kwargs: Any) -> Recording:
@@ -174,27 +192,43 @@ def _topic_connections(where: str, reader: Any, topic: str | None) -> list[Any]:
 # --------------------------------------------------------------------------- decoding
 
 
-def _decode(where: str, raw: list[bytes], bag_ns: np.ndarray, deserialize: Any
-            ) -> tuple[FloatArray, list[FloatArray], list[tuple[str, ...]], list[str]]:
-    """Per message ``k``: stamp ``t[k]`` (s), ``positions[k]`` (rad) and ``names[k]``; plus notes.
+Block = tuple[np.ndarray, FloatArray, tuple[str, ...]]  # (message indices, positions (k, n), joint names)
 
-    Messages of one length are decoded in bulk where the layout allows it.
+
+def _decode(where: str, raw: list[bytes], bag_ns: np.ndarray, deserialize: Any
+            ) -> tuple[np.ndarray, list[Block], list[str]]:
+    """Header stamps (M,) ns, the positions as blocks of messages of one layout, and notes.
+
+    Messages of one length are decoded in bulk where the layout allows it,
+    the others one by one.
     """
     m = len(raw)
     lengths = np.fromiter((len(b) for b in raw), dtype=np.int64, count=m)
     t = np.zeros(m, dtype=np.int64)  # header stamps, ns
-    pos: list[FloatArray | None] = [None] * m
-    names: list[tuple[str, ...] | None] = [None] * m
+    blocks: list[Block] = []
     for length in np.unique(lengths):
         idx = np.flatnonzero(lengths == length)
-        if not _decode_group(raw, idx, deserialize, t, pos, names):
-            for k in idx:
-                _decode_one(where, k, raw[k], deserialize, t, pos, names)
+        got = _decode_group(raw, idx, deserialize)
+        if got is not None:
+            t[idx], q, nm = got
+            blocks.append((idx, q, nm))
+            continue
+        for k in idx:
+            try:
+                msg = deserialize(raw[k])
+            except Exception as exc:  # noqa: BLE001 - a corrupt message names itself
+                raise RecordingError(f"{where}: message {k + 1} cannot be decoded ({exc})") from None
+            t[k] = _stamp(msg)
+            pos = np.asarray(msg.position, dtype=float)
+            if pos.size != len(msg.name):
+                raise RecordingError(f"{where}: message {k + 1} has {pos.size} positions for {len(msg.name)} "
+                                     "joint names; expected one position per joint")
+            blocks.append((np.array([k]), pos[None, :], tuple(msg.name)))
     notes: list[str] = []
     if not np.any(t):
         t = bag_ns.copy()
         notes.append("header stamps are unset (zero): used the bag's receive times as the time axis")
-    return t, pos, names, notes  # type: ignore[return-value]
+    return t, blocks, notes
 
 
 def _stamp(msg: Any) -> int:
@@ -203,39 +237,23 @@ def _stamp(msg: Any) -> int:
     return int(st.sec) * 1_000_000_000 + int(st.nanosec)
 
 
-def _decode_one(where: str, k: int, data: bytes, deserialize: Any, t: FloatArray, pos: list[Any],
-                names: list[Any]) -> None:
-    try:
-        msg = deserialize(data)
-    except Exception as exc:  # noqa: BLE001 - a corrupt message names itself
-        raise RecordingError(f"{where}: message {k + 1} cannot be decoded ({exc})") from None
-    t[k] = _stamp(msg)
-    pos[k] = np.asarray(msg.position, dtype=float)
-    names[k] = tuple(msg.name)
-
-
-def _decode_group(raw: list[bytes], idx: np.ndarray, deserialize: Any, t: FloatArray, pos: list[Any],
-                  names: list[Any]) -> bool:
-    """Decode messages ``idx`` (all of one length) from their bytes; False when the layout does not allow it."""
+def _decode_group(raw: list[bytes], idx: np.ndarray, deserialize: Any
+                  ) -> tuple[np.ndarray, FloatArray, tuple[str, ...]] | None:
+    """Decode messages ``idx`` (all of one length) from their bytes: (stamps ns, positions, names),
+    or None when the layout does not allow it."""
+    layout = None
+    for j in np.unique(np.linspace(0, idx.size - 1, min(5, idx.size)).astype(int)):
+        layout = _layout(raw[int(idx[j])], deserialize)
+        if layout is not None:
+            break
+    if layout is None:
+        return None
+    stamp_off, pos_off, name_lo, name_hi, nm = layout
+    n = len(nm)
     first = raw[int(idx[0])]
-    try:
-        msg = deserialize(first)
-    except Exception:  # noqa: BLE001 - the slow path reports it
-        return False
-    p0 = np.asarray(msg.position, dtype="<f8")
-    nm = tuple(msg.name)
-    n = p0.size
-    st = msg.header.stamp
-    if n == 0 or len(nm) != n or st.sec < 0:
-        return False
-    stamp_off = first.find(struct.pack("<II", int(st.sec), int(st.nanosec)))
-    pos_off = _find_array(first, p0)
-    name_lo, name_hi = _names_span(first, nm)
-    if stamp_off < 0 or pos_off < 0 or name_lo < 0:
-        return False
     block = np.frombuffer(b"".join(raw[int(k)] for k in idx), dtype=np.uint8).reshape(idx.size, len(first))
     if not (block[:, name_lo:name_hi] == block[0, name_lo:name_hi]).all():
-        return False  # names differ inside the group
+        return None  # names differ inside the group
     secs = block[:, stamp_off : stamp_off + 4].copy().view("<u4").ravel().astype(np.int64)
     nsecs = block[:, stamp_off + 4 : stamp_off + 8].copy().view("<u4").ravel().astype(np.int64)
     q = block[:, pos_off : pos_off + 8 * n].copy().view("<f8").reshape(idx.size, n)
@@ -245,15 +263,11 @@ def _decode_group(raw: list[bytes], idx: np.ndarray, deserialize: Any, t: FloatA
         try:
             mj = deserialize(raw[int(idx[j])])
         except Exception:  # noqa: BLE001
-            return False
+            return None
         if tuple(mj.name) != nm or _stamp(mj) != times[j] or not np.array_equal(
                 np.asarray(mj.position, dtype=float), q[j], equal_nan=True):
-            return False
-    t[idx] = times
-    for j, k in enumerate(idx):
-        pos[int(k)] = q[j]
-        names[int(k)] = nm
-    return True
+            return None
+    return times, q, nm
 
 
 def steady_rate(t: FloatArray) -> float | None:
@@ -270,6 +284,28 @@ def steady_rate(t: FloatArray) -> float | None:
         return None
     r = (t.size - 1) / float(t[-1] - t[0])
     return float(f"{r:.6g}")
+
+
+def _layout(data: bytes, deserialize: Any) -> tuple[int, int, int, int, tuple[str, ...]] | None:
+    """Byte offsets (stamp, positions, names span) in one message, or None when they are not unambiguous."""
+    try:
+        msg = deserialize(data)
+    except Exception:  # noqa: BLE001 - the slow path reports it
+        return None
+    p0 = np.asarray(msg.position, dtype="<f8")
+    nm = tuple(msg.name)
+    st = msg.header.stamp
+    if p0.size == 0 or len(nm) != p0.size or st.sec < 0:
+        return None
+    stamp = struct.pack("<II", int(st.sec), int(st.nanosec))
+    stamp_off = data.find(stamp)
+    if stamp_off < 0 or data.find(stamp, stamp_off + 1) >= 0:
+        return None
+    pos_off = _find_array(data, p0)
+    name_lo, name_hi = _names_span(data, nm)
+    if pos_off < 0 or name_lo < 0:
+        return None
+    return stamp_off, pos_off, name_lo, name_hi, nm
 
 
 def _find_array(data: bytes, values: np.ndarray) -> int:
@@ -295,34 +331,32 @@ def _names_span(data: bytes, nm: tuple[str, ...]) -> tuple[int, int]:
 # --------------------------------------------------------------------------- columns and time
 
 
-def _recording(where: str, p: Path, t_ns: np.ndarray, pos: list[FloatArray], names: list[tuple[str, ...]],
-               notes: list[str], *, joint_names: Sequence[str] | None, joint_map: Mapping[str, str] | None,
+def _recording(where: str, p: Path, t_ns: np.ndarray, blocks: list[Block], notes: list[str], *,
+               joint_names: Sequence[str] | None, joint_map: Mapping[str, str] | None,
                n_joints: int | None, rate: float | None) -> Recording:
     mapping = dict(joint_map or {})
-    groups: dict[tuple[str, ...], list[int]] = {}
-    for k, nm in enumerate(names):
-        groups.setdefault(nm, []).append(k)
+    m = t_ns.size
+    groups: dict[tuple[str, ...], list[Block]] = {}
+    for blk in blocks:
+        groups.setdefault(blk[2], []).append(blk)
     wanted = tuple(joint_names) if joint_names is not None else None
     if wanted is None:
-        first = tuple(mapping.get(x, x) for x in names[0])
-        wanted = first
+        first_names = min(blocks, key=lambda b: int(b[0][0]))[2]
+        wanted = tuple(mapping.get(x, x) for x in first_names)
         if n_joints is not None and len(wanted) != n_joints:
-            raise RecordingError(f"{where}: the messages carry {len(wanted)} joints {list(names[0])}; "
+            raise RecordingError(f"{where}: the messages carry {len(wanted)} joints {list(first_names)}; "
                                  f"expected {n_joints} for the robot")
     rows: list[np.ndarray] = []
     cols: list[np.ndarray] = []
     skipped = 0
-    for nm, ks in groups.items():
+    for nm, blks in groups.items():
         renamed = [mapping.get(x, x) for x in nm]
         if not set(wanted) <= set(renamed):
-            skipped += len(ks)
+            skipped += sum(b[0].size for b in blks)
             continue
-        if len(pos[ks[0]]) != len(nm):
-            raise RecordingError(f"{where}: message {ks[0] + 1} has {len(pos[ks[0]])} positions for "
-                                 f"{len(nm)} joint names; expected one position per joint")
         order = [renamed.index(x) for x in wanted]
-        rows.append(np.asarray(ks))
-        cols.append(np.vstack([pos[k] for k in ks])[:, order])
+        rows.extend(b[0] for b in blks)
+        cols.extend(b[1][:, order] for b in blks)
     if not rows:
         have = sorted({x for nm in groups for x in nm})
         raise RecordingError(f"{where}: no message carries the joints {list(wanted)}; the bag has {have}; "
@@ -330,9 +364,9 @@ def _recording(where: str, p: Path, t_ns: np.ndarray, pos: list[FloatArray], nam
     if skipped:
         notes.append(f"left out {skipped} message(s) on the topic without the joints {list(wanted)}")
     idx = np.concatenate(rows)
-    q = np.empty((len(names), len(wanted)))
+    q = np.empty((m, len(wanted)))
     q[idx] = np.concatenate(cols)
-    keep = np.zeros(len(names), dtype=bool)
+    keep = np.zeros(m, dtype=bool)
     keep[idx] = True
     ns, q = t_ns[keep], q[keep]
     msg_no = np.flatnonzero(keep) + 1

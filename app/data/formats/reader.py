@@ -16,7 +16,7 @@ from app.data.formats.common import (
 from app.data.formats.bag import BAG_SUFFIXES, is_bag
 from app.data.formats.csv import _read_csv, write_csv
 from app.data.formats.npz import _read_npz, write_npz
-from app.data.formats.sl import _read_sl, write_sl
+from app.data.formats.sl import _read_sl, read_sl_file, write_sl
 from app.data.formats.timeaxis import _check_increasing, _sl_time, _uniform
 from app.data.recording import Demonstration, Recording
 
@@ -83,6 +83,11 @@ def read_recording(
         rec = read_bag(p, topic=topic, joint_names=joint_names, joint_map=joint_map, n_joints=n_joints, rate=rate)
         _warn_notes(label, list(rec.notes))
         return rec
+    if (format or "").lower() == "sl" or (format is None and p.suffix.lower() in _SL_EXT and p.is_file()):
+        parsed = read_sl_file(p)  # numpy's C parser on the file itself: fast, no copy of the text
+        if parsed is not None:
+            return _read(label, p.name, b"", rate=rate, joint_names=joint_names, n_joints=n_joints, format="sl",
+                         parsed=parsed)
     data = _read_file(label, p, "a recording file")
     return _read(label, p.name, data, rate=rate, joint_names=joint_names, n_joints=n_joints, format=format)
 
@@ -157,6 +162,7 @@ def _read(
     joint_names: Sequence[str] | None,
     n_joints: int | None,
     format: str | None,
+    parsed: tuple[FloatArray, FloatArray, Sequence[int]] | None = None,
 ) -> Recording:
     if rate is not None:
         rate = float(rate)
@@ -177,7 +183,7 @@ def _read(
         t, q, file_names, notes, lines = _read_csv(label, data, names)
         ts_ok = True
     elif fmt == "sl":
-        t, q, lines = _read_sl(label, data)
+        t, q, lines = parsed if parsed is not None else _read_sl(label, data)
         file_names, notes, ts_ok = None, [], True
     else:
         raise RecordingError(f"{label}: unknown format {fmt!r}; expected 'sl', 'csv' or 'npz'")

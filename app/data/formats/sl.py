@@ -5,7 +5,7 @@ from __future__ import annotations
 import io
 import os
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -55,17 +55,39 @@ def _parse_fast(data: bytes) -> tuple[FloatArray, Sequence[int]] | None:
     return arr, _LineNumbers(data, arr.shape[0])
 
 
-class _LineNumbers(Sequence[int]):
-    """1-based line numbers of the data rows of a text file, found on first use."""
+def read_sl_file(path: str | os.PathLike[str]) -> tuple[FloatArray, FloatArray, Sequence[int]] | None:
+    """An SL dump read straight from its file by numpy's C parser (the file is never held as text).
 
-    def __init__(self, data: bytes, n_rows: int) -> None:
+    Returns (t (N,), q (N, n), line numbers found on first use), or None when
+    numpy cannot read it (then the general parser reads it and names the line
+    at fault).
+    """
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # "input contained no data"
+            arr = np.loadtxt(path, dtype=float, comments="#", ndmin=2, encoding="ascii")
+    except (ValueError, UnicodeError, OSError):
+        return None
+    if arr.size == 0 or arr.shape[1] < 2:
+        return None
+    t, q = arr[:, 0].copy(), arr[:, 1:].copy()
+    n = arr.shape[0]
+    del arr
+    return t, q, _LineNumbers(lambda: Path(path).read_bytes(), n)
+
+
+class _LineNumbers(Sequence[int]):
+    """1-based line numbers of the data rows of a text file, found on first use (an error message)."""
+
+    def __init__(self, data: bytes | Callable[[], bytes], n_rows: int) -> None:
         self._data = data
         self._n = n_rows
         self._numbers: list[int] | None = None
 
     def _get(self) -> list[int]:
         if self._numbers is None:
-            self._numbers = _data_lines(self._data.decode("ascii"))[0]
+            data = self._data() if callable(self._data) else self._data
+            self._numbers = _data_lines(data.decode("ascii"))[0]
         return self._numbers
 
     def __len__(self) -> int:
