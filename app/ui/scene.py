@@ -71,13 +71,37 @@ class PoseTrack:
     def __init__(self, rotations: list[tuple[Any, FloatArray]], translations: list[tuple[Any, FloatArray]]) -> None:
         self.rotations = rotations
         self.translations = translations
+        self._last = -1
 
     def apply(self, i: int) -> None:
-        """Put the robot into the clip's sample ``i``."""
+        """Put the robot into the clip's sample ``i``.
+
+        viser's pose setters compare every value with ``np.allclose`` (about
+        30 µs each, most of a frame with four ghosts); the track writes the
+        node state and queues viser's own Set*Message directly, and skips a
+        frame equal to the last one sent.
+        """
+        if i == self._last:
+            return
+        self._last = i
+        from viser import _messages
+
         for handle, wxyz in self.rotations:
-            handle.wxyz = wxyz[i]
+            impl = getattr(handle, "_impl", None)
+            if impl is None or not hasattr(impl.api, "_queue_scene_message"):  # pragma: no cover
+                handle.wxyz = wxyz[i]
+                continue
+            row = wxyz[i]
+            impl.wxyz[:] = row
+            impl.api._queue_scene_message(_messages.SetOrientationMessage(impl.name, tuple(row.tolist())))
         for handle, pos in self.translations:
-            handle.position = pos[i]
+            impl = getattr(handle, "_impl", None)
+            if impl is None or not hasattr(impl.api, "_queue_scene_message"):  # pragma: no cover
+                handle.position = pos[i]
+                continue
+            row = pos[i]
+            impl.position[:] = row
+            impl.api._queue_scene_message(_messages.SetPositionMessage(impl.name, tuple(row.tolist())))
 
 
 class _Body:
