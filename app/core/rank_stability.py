@@ -356,6 +356,11 @@ class Stability:
     seed : int or None
     cancelled : bool
     seconds : float
+        Wall time [s].
+    notes : list of str
+        Remarks shown with the verdict (e.g. too few demonstrations).
+    cpu_seconds : float
+        CPU time of this process [s] (a figure that does not depend on the machine's load).
     """
 
     scheme: str
@@ -374,6 +379,7 @@ class Stability:
     cancelled: bool = False
     seconds: float = 0.0
     notes: list[str] = field(default_factory=list)
+    cpu_seconds: float = 0.0
 
     @property
     def n_resamples(self) -> int:
@@ -397,6 +403,7 @@ class Stability:
             "set_agreement": [float(v) for v in self.set_agreement],
             "order_agreement": float(self.order_agreement), "stable_k": int(self.stable_k),
             "verdict": self.verdict, "cancelled": bool(self.cancelled),
+            "seconds": float(self.seconds), "cpu_seconds": float(self.cpu_seconds),
         }
 
 
@@ -443,14 +450,12 @@ def _summarise(ranks: IntArray, reference: Sequence[int], top_k: int) -> tuple[F
 
 
 def _ranks_from_order(order: Sequence[int], k: int, mapping: IntArray | None = None) -> IntArray:
-    """Position of each original feature (k,) in ``order`` (features of the resample)."""
+    """Position of each original feature (k,) in ``order`` (features of the resample; k: absent)."""
+    o = np.asarray(order, dtype=int).ravel()
+    j = o if mapping is None else np.asarray(mapping, dtype=int)[o]
     out = np.full(k, k, dtype=int)
-    pos = 0
-    for f in order:
-        j = int(f) if mapping is None else int(mapping[int(f)])
-        if j >= 0:
-            out[j] = pos
-        pos += 1
+    hit = j >= 0
+    out[j[hit]] = np.arange(o.size)[hit]
     return np.minimum(out, k)
 
 
@@ -520,7 +525,7 @@ def ranking_stability(
         raise ValueError(f"mode 'refit' re-fits LSDP/cLSDP primitives; use mode 'fixed' for {p.method!r}")
     if int(n_resamples) < 1:
         raise ValueError(f"n_resamples: expected >= 1, got {n_resamples!r}")
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     data = subset_problem(p, t, qs)
     k = data.n_features
     kk = max(1, min(int(top_k), k))
@@ -580,7 +585,7 @@ def ranking_stability(
     freq, agree, order_agree, stable_k = _summarise(ranks, reference, kk)
     return Stability(scheme, mode, order, [int(i) for i in reference], ranks, kk, freq, agree,
                      order_agree, stable_k, int(n_resamples), L, seed, cancelled,
-                     time.perf_counter() - t0, notes)
+                     time.perf_counter() - t0, notes, time.process_time() - c0)
 
 
 def _add_residuals(q_hat: list[FloatArray], Rs: FloatArray, data: SubsetProblem, N: int) -> list[FloatArray]:

@@ -257,7 +257,7 @@ def validate_provenance(ranking: dict, k: int) -> dict:
       null), ``seed`` (int or null), ``reference`` (a permutation),
       ``top_k_frequency`` (k shares), ``set_agreement`` (k shares),
       ``order_agreement`` (a share), ``stable_k`` in 0 … k, ``verdict`` (text),
-      ``cancelled`` (bool);
+      ``cancelled`` (bool), ``seconds`` / ``cpu_seconds`` (≥ 0);
     - ``kept``: ``from_n_features`` ≥ k, ``features`` (k distinct indices
       below it), ``order_kind``, ``target`` ("demonstrations" | "primitive").
 
@@ -305,6 +305,10 @@ def validate_provenance(ranking: dict, k: int) -> dict:
             _int(st["seed"], "stability.seed", 0)
         if st.get("reference") is not None:
             _permutation(st["reference"], "stability.reference", k)
+        for key in ("seconds", "cpu_seconds"):
+            v = st.get(key)
+            if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float)) or v < 0):
+                raise _field(f"stability.{key}", f"expected a number of seconds >= 0, got {v!r}")
         if "cancelled" in st and not isinstance(st["cancelled"], bool):
             raise _field("stability.cancelled", f"expected true or false, got {st['cancelled']!r}")
     kept = out.get("kept")

@@ -394,7 +394,6 @@ def contribution_order(pr: SubsetProblem) -> list[int]:
     (the exact re-fit of J on S \\ {r}) and its residual from the Grams.
     """
     k = pr.n_features
-    P = pr.G0.shape[0]
     active = np.arange(k)
     H = np.linalg.inv(_jitter(pr.G))                            # (P, k, k)
     th = H @ pr.b                                              # (P, k, c)
@@ -414,7 +413,6 @@ def contribution_order(pr: SubsetProblem) -> list[int]:
         G0, b = G0[:, keep][:, :, keep], b[:, keep]
         removed.append(int(active[r]))
         active = active[keep]
-    assert P >= 1
     return [int(active[0])] + removed[::-1]
 
 
@@ -483,6 +481,7 @@ def keep_top_k(
     *,
     metrics: bool = True,
     path: bool = True,
+    order_kind: str | None = None,
 ) -> Primitive:
     """The primitive re-expressed with only its ``k`` best-ranked features.
 
@@ -498,6 +497,10 @@ def keep_top_k(
         Compute the Table-1 metrics on the targets (a few ms); False keeps
         only ``n_parameters``, ``n_features``, ``residual_norm`` and
         ``acceleration_norm`` from the Grams (for interactive use).
+    order_kind : str, optional
+        What a given sequence ``order`` is ("entry", "contribution"), for the
+        provenance (default "given"); lets a caller that keeps both orders
+        (the dashboard) skip recomputing them.
     path : bool
         Recompute the regularisation path over the kept features for the new
         primitive's ``ranking`` (about 10 ms); False stores the kept rank
@@ -519,7 +522,7 @@ def keep_top_k(
     if isinstance(order, str):
         kind, full = order, feature_order(pr, order)
     else:
-        kind, full = "given", [int(i) for i in order]
+        kind, full = order_kind or "given", [int(i) for i in order]
     fit = refit_subset(pr, full[: int(k)])
     S = fit.features
     theta = fit.theta                                        # (s, m)

@@ -325,7 +325,7 @@ class RankingTools:
             kind = self._order_kind()
             k = int(np.clip(int(self.k.value), 1, pr.n_features))
             on = bool(self.keep.value)
-            kept = keep_top_k(pr, k, kind, metrics=False, path=False) if on else None
+            kept = keep_top_k(pr, k, self.orders[kind], metrics=False, path=False, order_kind=kind) if on else None
             self.kept = kept
         self.view.show_primitive(kept if kept is not None else prim, run_id=run_id)
         self.download.disabled = kept is None

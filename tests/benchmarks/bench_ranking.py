@@ -106,7 +106,7 @@ def test_stability_in_the_worker(serves, tmp_path: Path) -> None:
             s.add_demonstrations(r, [(0, q.shape[0])])
     with JobManager(path) as m:
         assert m.wait_ready(120)
-        demos = [d.id for d in m.store.list_demonstrations()]
+        demos = sorted(d.id for d in m.store.list_demonstrations())  # robot_14 … robot_18
         print("\nRanking stability in the worker (50 resamples, run submitted → done)")
         for name, method, ids in (("LSDP serve 14", "lsdp", demos[:1]), ("cLSDP five", "clsdp", demos)):
             fit = m.train(method, *_lambdas(method), ids)
@@ -117,8 +117,9 @@ def test_stability_in_the_worker(serves, tmp_path: Path) -> None:
                 run = m.wait(run_id, 600)
                 sec = time.perf_counter() - t0
                 st = m.store.primitive_for_run(run_id).ranking["stability"]
-                print(f"{name:>14} {mode:>6}: {sec:6.2f} s ({run.status}, {len(run.history)} progress entries): "
-                      f"{st['verdict']}")
+                print(f"{name:>14} {mode:>6}: submitted → done {sec:6.2f} s, in the job {st['seconds']:6.2f} s "
+                      f"(CPU {st['cpu_seconds']:6.2f} s; {run.status}, {len(run.history)} progress entries; "
+                      f"load {os.getloadavg()[0]:.1f}): {st['verdict']}")
 
 
 def _lambdas(method: str) -> tuple[float, float]:
