@@ -147,3 +147,19 @@ def test_theta_std_scales_with_the_residuals_and_perturbation_moves_one_row() ->
     assert not tight.all_ok and all(not r.ok for r in tight.reports)
     with pytest.raises(ValueError, match="feature"):
         perturb_family(p, 99, s1)
+
+
+def test_verdict_names_a_neighbouring_stable_set() -> None:
+    """Two features trading places across the top-3 boundary: the top-4 set is still stable."""
+    from app.core.rank_stability import Stability, _summarise
+
+    rng = np.random.default_rng(8)
+    ranks = np.tile(np.arange(6), (40, 1))
+    swap = rng.random(40) < 0.6
+    ranks[swap, 2], ranks[swap, 3] = 3, 2                   # features 2 and 3 trade ranks 3 and 4
+    freq, agree, order_agree, stable_k = _summarise(ranks, list(range(6)), 3)
+    st = Stability("residual-blocks", "fixed", "entry", list(range(6)), ranks, 3, freq, agree, order_agree,
+                   stable_k, 40, 10, 0)
+    assert agree[2] < 0.5 and agree[3] == 1.0
+    assert st.verdict.startswith("top 3 not determined") and "top-4 set is stable in 100 %" in st.verdict
+    assert "#2, #3 trade places" in st.verdict

@@ -412,7 +412,12 @@ def _pct(x: float) -> str:
 
 
 def verdict(st: Stability) -> str:
-    """One sentence: is the top k stable, partly stable, or not determined (thresholds 0.9 / 0.5)."""
+    """One sentence: is the top k stable, partly stable, or not determined (thresholds 0.9 / 0.5).
+
+    When the top-k set is not stable but a neighbouring top-s set is (s = k ± 1
+    or k + 2: features trading places across the boundary), the verdict says so
+    instead of asking for more demonstrations.
+    """
     k, B = st.top_k, st.n_resamples
     if B == 0:
         return "no resamples done"
@@ -425,9 +430,15 @@ def verdict(st: Stability) -> str:
     freq = st.top_k_frequency
     movers = [int(j) for j in np.argsort(-np.abs(freq - 0.5)) if 0.1 < freq[j] < 0.9][:3]
     movers_txt = ", ".join(f"#{j}" for j in sorted(movers))
+    K = len(st.set_agreement)
+    near = [s for s in (k + 1, k - 1, k + 2) if 1 <= s < K and st.set_agreement[s - 1] >= STABLE]
+    but = f", but the top-{near[0]} set is stable in {_pct(float(st.set_agreement[near[0] - 1]))}" if near else ""
     if a >= UNDETERMINED:
         return (f"top {k} partly stable: the same {k} features in {_pct(a)} of {B} resamples"
-                + (f"; {movers_txt} move in and out" if movers else "") + extra)
+                + (f"; {movers_txt} move in and out" if movers else "") + but + extra)
+    if near:
+        return (f"top {k} not determined (the same {k} in only {_pct(a)} of {B} resamples"
+                + (f"; {movers_txt} trade places" if movers else "") + f"){but}" + extra)
     return (f"order not determined by these demonstrations: record more (the same top {k} in only "
             f"{_pct(a)} of {B} resamples)" + extra)
 

@@ -326,8 +326,9 @@ class RankingTools:
             k = int(np.clip(int(self.k.value), 1, pr.n_features))
             on = bool(self.keep.value)
             kept = keep_top_k(pr, k, self.orders[kind], metrics=False, path=False, order_kind=kind) if on else None
-            self.kept = kept
-        self.view.show_primitive(kept if kept is not None else prim, run_id=run_id)
+            was_kept, self.kept = self.kept is not None, kept
+        if kept is not None or was_kept:  # unticked and not kept before: the full one is shown already
+            self.view.show_primitive(kept if kept is not None else prim, run_id=run_id)
         self.download.disabled = kept is None
         self._describe_keep()
         self._draw_curve()
