@@ -180,8 +180,14 @@ def _text(path: str, prim: Any, target: str, kind: str, rows: list[dict[str, Any
     if stability is not None:
         lines.append(f"stability ({stability.n_resamples} resamples, {stability.scheme}, {stability.mode}): "
                      f"{stability.verdict}")
-        freq = ", ".join(f"#{f} {100 * stability.top_k_frequency[f]:.0f} %" for f in stability.reference)
-        lines.append(f"  in the top {stability.top_k}: {freq}")
+        shown = [f for i, f in enumerate(stability.reference)
+                 if i < stability.top_k or stability.top_k_frequency[f] > 0][:12]
+        freq = ", ".join(f"#{f} {100 * stability.top_k_frequency[f]:.0f} %" for f in shown)
+        rest = len(stability.reference) - len(shown)
+        lines.append(f"  share of resamples with the feature in the top {stability.top_k}: {freq}"
+                     + (f" (the other {rest}: 0 %)" if rest and all(
+                         stability.top_k_frequency[f] == 0 for f in stability.reference if f not in shown)
+                        else f" (+{rest} more, see --json)" if rest else ""))
     return "\n".join(lines)
 
 

@@ -542,8 +542,6 @@ class RankingTools:
             self._show_stability(st)
 
     def _show_stability(self, st: dict[str, Any]) -> None:
-        with self._lock:
-            self.stability = st
         data, series = stability_plot_arrays(st)
         with self.view.atomic():
             self.stab_plot.series = tuple(series)  # type: ignore[assignment]
@@ -551,6 +549,8 @@ class RankingTools:
             self.stab_plot.visible = True
         self.verdict.content = (f"**{_esc(st['verdict'])}** ({_esc(st['scheme'])}, {_esc(st['mode'])}, "
                                 f"{int(st['n_resamples'])} resamples)")
+        with self._lock:  # published last: whoever sees it sees the plot and the verdict too
+            self.stability = st
 
     def close(self) -> None:
         """Unsubscribe from the job manager."""
