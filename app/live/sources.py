@@ -9,6 +9,7 @@ of a source thread or stop it; only :meth:`Source.stop` does.
 from __future__ import annotations
 
 import logging
+import select
 import socket
 import threading
 from collections.abc import Callable, Sequence
@@ -29,6 +30,11 @@ Sink = Callable[[NDArray[np.float64], NDArray[np.float64]], None]
 POLL_S = 0.2
 #: receive buffer asked of the OS for the UDP socket (bytes): ~8 s of 500 Hz packets
 UDP_RCVBUF = 4 * 1024 * 1024
+#: after a packet, wait this long (s) and take everything that arrived meanwhile in one go: one wake-up
+#: per 10 ms instead of one per packet (a fifth of the CPU at 500 Hz), at most 10 ms added latency
+COALESCE_S = 0.01
+#: most packets taken in one go
+BATCH = 1000
 
 
 class LiveSourceError(ValueError):
@@ -108,7 +114,7 @@ class Source:
     def _loop(self) -> None:
         while not self._stop.is_set():
             try:
-                data = self._receive()
+                packets = self._receive()
             except Exception as exc:  # noqa: BLE001 - keep the source alive
                 if self._stop.is_set():
                     break
@@ -116,13 +122,16 @@ class Source:
                 log.warning("live %s: %s", self.kind, self.error)
                 self._stop.wait(POLL_S)
                 continue
-            if data is not None:
+            for data in packets:
                 self.ingest.feed(data)
+            if packets:
+                self._stop.wait(COALESCE_S)
 
     def _open(self) -> None:  # pragma: no cover - overridden
         raise NotImplementedError
 
-    def _receive(self) -> bytes | None:  # pragma: no cover - overridden
+    def _receive(self) -> list[bytes]:  # pragma: no cover - overridden
+        """Wait up to POLL_S for packets; return all that are there (at most BATCH)."""
         raise NotImplementedError
 
     def _close(self) -> None:  # pragma: no cover - overridden
@@ -189,17 +198,21 @@ class UdpSource(Source):
             sock.close()
             raise LiveSourceError(f"--listen {self.host}:{self.port}: cannot listen ({exc.strerror or exc}); "
                                   "another server may use it: pick another port or --listen none") from None
-        sock.settimeout(POLL_S)
+        sock.setblocking(False)
         self.port = int(sock.getsockname()[1])
         self._sock = sock
 
-    def _receive(self) -> bytes | None:
-        assert self._sock is not None
-        try:
-            data, _ = self._sock.recvfrom(65536)
-        except TimeoutError:
-            return None
-        return data
+    def _receive(self) -> list[bytes]:
+        sock = self._sock
+        assert sock is not None
+        ready, _, _ = select.select([sock], [], [], POLL_S)
+        out: list[bytes] = []
+        while ready and len(out) < BATCH:
+            try:
+                out.append(sock.recv(65536))
+            except BlockingIOError:
+                break
+        return out
 
     def _close(self) -> None:
         if self._sock is not None:
@@ -244,14 +257,21 @@ class ZmqSource(Source):
         poller.register(sock, zmq.POLLIN)
         self._sock, self._poller = sock, poller
 
-    def _receive(self) -> bytes | None:
+    def _receive(self) -> list[bytes]:
         import zmq
 
         assert self._sock is not None and self._poller is not None
         if not dict(self._poller.poll(int(POLL_S * 1000))):  # type: ignore[attr-defined]
-            return None
-        frames = self._sock.recv_multipart(zmq.NOBLOCK)  # type: ignore[attr-defined]
-        return frames[-1] if frames else None
+            return []
+        out: list[bytes] = []
+        while len(out) < BATCH:
+            try:
+                frames = self._sock.recv_multipart(zmq.NOBLOCK)  # type: ignore[attr-defined]
+            except zmq.Again:
+                break
+            if frames:
+                out.append(frames[-1])
+        return out
 
     def _close(self) -> None:
         if self._sock is not None:

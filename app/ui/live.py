@@ -34,6 +34,8 @@ POSE_HZ = 30.0
 STATUS_HZ = 4.0
 #: points drawn on the joint-speed strip
 STRIP_POINTS = 800
+#: movements listed (and offered for discarding): the latest ones
+SHOWN_CANDIDATES = 12
 NO_CANDIDATE = "(none)"
 
 
@@ -146,21 +148,23 @@ class LivePanel:
             self.stop_button.disabled = not recording
         if recording or strip[0].size:
             self.strip.data = self._strip_data(*strip, cands)
-        key = tuple((c.id, c.kept, c.discarded, c.superseded) for c in cands)
+        latest = [c for c in cands if not c.superseded][-SHOWN_CANDIDATES:]
+        key = tuple((c.id, c.kept, c.discarded) for c in latest)
         if key != self._shown_candidates:
             self._shown_candidates = key
             rate = self.live.rate()
             lines = []
             options = []
-            for c in cands:
-                if c.superseded:
-                    continue
+            n_kept = sum(1 for c in cands if c.kept)
+            for c in latest:
                 label = f"#{c.id} {c.start / rate:.2f}-{c.stop / rate:.2f} s" if rate else f"#{c.id}"
                 options.append(label)
                 mark = "~~" if c.discarded else ""
                 lines.append(f"{mark}{label}, peak {c.movement.peak_speed:.1f} rad/s{mark}"
                              + (" (discarded)" if c.discarded else ""))
-            self.candidates_md.content = ("movements: " + "; ".join(lines)) if lines else (
+            more = len([c for c in cands if not c.superseded]) - len(latest)
+            head = f"movements ({n_kept} kept" + (f"; the last {len(latest)} shown" if more > 0 else "") + "): "
+            self.candidates_md.content = (head + "; ".join(lines)) if lines else (
                 "movements: none yet" if recording else "")
             self.pick.options = tuple(options) or (NO_CANDIDATE,)
             self.discard_button.disabled = not options
@@ -176,7 +180,7 @@ class LivePanel:
         rate = 1.0 / float(t[1] - t[0]) if t.size > 1 else 1.0
         top = float(np.max(y)) if y.size else 1.0
         for c in cands:
-            if c.kept:
+            if c.kept and c.stop / rate >= x[0]:
                 inside = (x >= c.start / rate) & (x < c.stop / rate)
                 band[inside] = top
         return x, y, band

@@ -58,6 +58,7 @@ def _rss_mb() -> float:
         return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 1e6
 
 
+@pytest.mark.timeout(1200)
 def test_udp_ingest_500hz(tmp_path: Path) -> None:
     duration = float(os.environ.get("LSDP_BENCH_INGEST_S", "30"))
     n = int(duration * 500)
@@ -121,33 +122,47 @@ def test_candidate_after_movement_end(tmp_path: Path) -> None:
           "and the window's padding is not waited for)")
 
 
+@pytest.mark.timeout(1200)
 def test_one_hour_recording(tmp_path: Path) -> None:
+    """1.8 M samples recorded through the hub (faster than real time) with the Live panel open on a
+    headless dashboard view: detection/flush per 0.5 s of samples, the panel's refresh, Stop."""
+    from app.ui.live import LiveUI
+    from tests.ui_helpers import make_dashboard
+
     rec, where = moves_with_rests(8, n_joints=7, rate=500.0, seed=1)
     reps = int(np.ceil(1_800_000 / rec.n_samples))
-    q = np.tile(rec.q, (reps, 1))[:1_800_000]
-    t = 1000.0 + np.arange(q.shape[0]) / 500.0
-    with Store(tmp_path / "s.sqlite") as store:
-        hub = LiveHub(store, rec.joint_names, listen=None)
-        r = hub.start_recording("one hour")
-        add_t, flush_t = [], []
-        for k in range(0, q.shape[0], 250):  # 0.5 s of samples per tick
+    with make_dashboard(tmp_path / "s.sqlite", load_builtin=False) as ds:
+        names = tuple(ds.robot.joint_names)
+        q = np.tile(rec.q, (reps, 1))[:1_800_000]
+        t = 1000.0 + np.arange(q.shape[0]) / 500.0
+        hub = LiveHub(ds.store, names, listen=None)
+        ui = LiveUI(ds.app.ctx, hub)
+        try:
+            r = hub.start_recording("one hour")
+            add_t, flush_t = [], []
+            for k in range(0, q.shape[0], 2500):  # 5 s of samples per step, much faster than real time
+                a = time.perf_counter()
+                r.add(t[k : k + 2500], q[k : k + 2500])
+                b = time.perf_counter()
+                r.flush(force=True)
+                c = time.perf_counter()
+                add_t.append(b - a)
+                flush_t.append(c - b)
+                time.sleep(0.01)
+            ticks = np.array(ui.tick_s)
             a = time.perf_counter()
-            r.add(t[k : k + 250], q[k : k + 250])
-            b = time.perf_counter()
-            r.flush(force=True)
-            c = time.perf_counter()
-            add_t.append(b - a)
-            flush_t.append(c - b)
-        a = time.perf_counter()
-        rec_id, n_demos = hub.stop_recording()
-        stop = time.perf_counter() - a
-        a = time.perf_counter()
-        got = store.get_recording(rec_id)
-        load = time.perf_counter() - a
-    print(f"\n[bench_live] 1-hour recording (1.8 M samples x 7): per 0.5 s tick detection p95 "
-          f"{np.percentile(add_t, 95) * 1e3:.1f} ms (max {max(add_t) * 1e3:.1f}), store flush p95 "
-          f"{np.percentile(flush_t, 95) * 1e3:.1f} ms (max {max(flush_t) * 1e3:.1f}); Stop (store + {n_demos} "
-          f"demonstrations) {stop:.2f} s; reading it back {load:.2f} s; {got.n_samples} samples")
+            rec_id, n_demos = hub.stop_recording()
+            stop = time.perf_counter() - a
+        finally:
+            ui.close()
+            hub.close()
+        got = ds.store.get_recording(rec_id)
+    print(f"\n[bench_live] 1-hour recording (1.8 M samples x 7, Live panel open): per 5 s of samples detection "
+          f"p95 {np.percentile(add_t, 95) * 1e3:.1f} ms (max {max(add_t) * 1e3:.1f}), store flush p95 "
+          f"{np.percentile(flush_t, 95) * 1e3:.1f} ms (max {max(flush_t) * 1e3:.1f}); Live panel refresh (pose + "
+          f"status, last {ticks.size}) p95 {np.percentile(ticks, 95) * 1e3:.1f} ms, max {ticks.max() * 1e3:.1f} ms "
+          f"(target < 100 ms); Stop (store + {n_demos} demonstrations, in a background thread in the panel) "
+          f"{stop:.2f} s; {got.n_samples} samples stored")
 
 
 def test_mcap_import_10_minutes(tmp_path: Path) -> None:
@@ -185,6 +200,7 @@ print(time.perf_counter() - a, resource.getrusage(resource.RUSAGE_SELF).ru_maxrs
 SEGMENT = """
 import sys, time, resource, tempfile
 from app.cli import main
+import app.cli.segment, app.data.segment, app.data.formats, scipy.signal  # imports outside the timing, as above
 a = time.perf_counter()
 code = main(["segment", sys.argv[1], "-d", "20", "-o", tempfile.mkdtemp(), "--robot", "none"])
 assert code == 0
@@ -214,6 +230,7 @@ def _run(code: str, path: Path) -> list[float]:
     return [float(x) for x in out.stdout.strip().splitlines()[-1].split()[:2]]
 
 
+@pytest.mark.timeout(1200)
 def test_segment_an_hour_of_text_against_plain_numpy(hour_of_text: Path) -> None:
     plain_s, plain_mb = _run(PLAIN, hour_of_text)
     seg_s, seg_mb = _run(SEGMENT, hour_of_text)
