@@ -45,6 +45,7 @@ COMMAND_MODULES: dict[str, str] = {
     "export": "export",
     "rank": "rank",
     "demo-data": "demo_data",
+    "sweep": "sweep",
     "serve": "serve",
     "replay": "replay",
     "list": "listing",  # not list.py: a submodule named list would shadow the builtin in this package
