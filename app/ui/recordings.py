@@ -14,6 +14,7 @@ the buttons (:meth:`RecordingsPanel.handle_upload`,
 
 from __future__ import annotations
 
+import dataclasses
 import html
 import re
 import threading
@@ -606,6 +607,9 @@ class RecordingsPanel:
             if isinstance(rec, str):
                 refused.append(rec)
                 continue
+            # a member is named by its own file name ("a" of "session.zip/session/a.txt")
+            own = str(rec.name).rsplit("/", 1)[-1] if rec.name else rec.name
+            rec = dataclasses.replace(rec, name=own)
             rec_id = self.dash.store.add_recording(rec, name=rec.name)
             if rec.duration <= 2.0 * float(self.seg_window.value):
                 self.dash.store.add_demonstrations(rec_id, [(0, rec.n_samples)])
