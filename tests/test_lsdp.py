@@ -69,7 +69,7 @@ def _sparse_signal(seed: int = 0, noise: float = 0.005):
 def test_recovers_known_sparse_signal() -> None:
     noise = 0.005
     t, q, clean = _sparse_signal(noise=noise)
-    model = LSDP(lambda1=0.05, lambda2=1e-8).fit(t, q)
+    model = LSDP(penalty="raw", lambda1=0.05, lambda2=1e-8).fit(t, q)
     assert 3 <= model.n_features_ <= 5
     res = np.linalg.norm(q - model.predict(t))
     noise_norm = noise * np.sqrt(q.size)
@@ -78,13 +78,14 @@ def test_recovers_known_sparse_signal() -> None:
     # the history is monotone with fixed penalties
     costs = [h["cost"] for h in model.history_]
     assert all(b <= a + 1e-12 for a, b in zip(costs, costs[1:]))
-    assert set(model.history_[0]) == {"iteration", "cost", "residual", "n_features", "seconds",
-                                      "lambda1", "lambda2"}
+    assert set(model.history_[0]) == {"iteration", "cost", "residual", "relative_residual",
+                                      "n_features", "seconds", "lambda1", "lambda2", "stop"}
+    assert model.history_[-1]["stop"] == model.stop_reason_ == "converged"
 
 
 def test_predict_matches_primitive_and_json_roundtrip() -> None:
     t, q, _ = _sparse_signal()
-    model = LSDP(lambda1=0.05, lambda2=1e-8).fit(t, q)
+    model = LSDP(penalty="raw", lambda1=0.05, lambda2=1e-8).fit(t, q)
     prim = model.primitive_
     assert prim.method == "lsdp" and prim.coupling == "joint"
     assert prim.ranking is not None and sorted(prim.ranking["order"]) == list(range(model.n_features_))
@@ -107,7 +108,7 @@ def test_callback_false_stops_with_usable_model() -> None:
         seen.append(info)
         return False
 
-    model = LSDP(lambda1=0.05, lambda2=1e-8, tol=1e-12).fit(t, q, callback=cb)
+    model = LSDP(penalty="raw", lambda1=0.05, lambda2=1e-8, tol=1e-12).fit(t, q, callback=cb)
     assert len(seen) == 1 and len(model.history_) == 1
     assert model.predict(t).shape == q.shape
     assert np.isfinite(model.predict(t)).all()
@@ -116,10 +117,10 @@ def test_callback_false_stops_with_usable_model() -> None:
 
 def test_warm_start_refit() -> None:
     t, q, _ = _sparse_signal()
-    base = LSDP(lambda1=0.05, lambda2=1e-8).fit(t, q)
-    cold = LSDP(lambda1=0.1, lambda2=1e-8).fit(t, q)
-    warm = LSDP(lambda1=0.1, lambda2=1e-8).fit(t, q, warm_start_from=base)
-    warm2 = LSDP(lambda1=0.1, lambda2=1e-8).fit(t, q, warm_start_from=base.primitive_)
+    base = LSDP(penalty="raw", lambda1=0.05, lambda2=1e-8).fit(t, q)
+    cold = LSDP(penalty="raw", lambda1=0.1, lambda2=1e-8).fit(t, q)
+    warm = LSDP(penalty="raw", lambda1=0.1, lambda2=1e-8).fit(t, q, warm_start_from=base)
+    warm2 = LSDP(penalty="raw", lambda1=0.1, lambda2=1e-8).fit(t, q, warm_start_from=base.primitive_)
     c_cold = cold.primitive_.metrics["cost"]
     assert warm.primitive_.metrics["cost"] <= c_cold * 1.05
     assert warm2.primitive_.metrics["cost"] == pytest.approx(warm.primitive_.metrics["cost"], rel=1e-9)
@@ -188,13 +189,13 @@ def _demos(n_joints: int, d: int = 3, seed: int = 0):
 
 def test_clsdp_parameter_count_independent_of_joints() -> None:
     t, qs2 = _demos(2)
-    m2 = CoupledLSDP(lambda1=0.05, lambda2=1e-8, n_init=12).fit(t, qs2)
+    m2 = CoupledLSDP(penalty="raw", lambda1=0.05, lambda2=1e-8, n_init=12).fit(t, qs2)
     # the same demonstrations with every joint duplicated: eq. (1) doubles
     # exactly when λ1 doubles, so the optimum has the same p (up to the
     # optimiser's roundoff-level path differences); twice the joints do not
     # mean twice the parameters
     qs4 = [np.hstack([q, q]) for q in qs2]
-    m4 = CoupledLSDP(lambda1=0.1, lambda2=1e-8, n_init=12).fit(t, qs4)
+    m4 = CoupledLSDP(penalty="raw", lambda1=0.1, lambda2=1e-8, n_init=12).fit(t, qs4)
     assert abs(m4.n_features_ - m2.n_features_) <= 1
     assert m4.theta_.shape == (m4.n_features_, 3)
     assert m2.theta_.shape == (m2.n_features_, 3)
@@ -202,7 +203,7 @@ def test_clsdp_parameter_count_independent_of_joints() -> None:
     assert m4.centers_.shape == (4, m4.n_features_)
     # four joints with their own shapes (not duplicates) still share p rows
     t4, qs_4 = _demos(4)
-    m4b = CoupledLSDP(lambda1=0.05, lambda2=1e-8, n_init=12).fit(t4, qs_4)
+    m4b = CoupledLSDP(penalty="raw", lambda1=0.05, lambda2=1e-8, n_init=12).fit(t4, qs_4)
     assert m4b.n_features_ <= m2.n_features_ + 2
     assert m4b.primitive_.metrics["n_parameters"] == m4b.n_features_
     for j in range(3):
@@ -215,7 +216,7 @@ def test_clsdp_resamples_different_lengths() -> None:
     t, qs = _demos(2)
     t_short = t[:150] * (t[-1] / t[149])
     qs_in = [qs[0], np.column_stack([np.interp(t_short, t, qs[1][:, i]) for i in range(2)])[:150]]
-    model = CoupledLSDP(lambda1=0.05, lambda2=1e-8, n_init=12).fit([t, t_short], qs_in)
+    model = CoupledLSDP(penalty="raw", lambda1=0.05, lambda2=1e-8, n_init=12).fit([t, t_short], qs_in)
     assert model.resampled_
     assert any("resampled" in note for note in model.primitive_.notes)
     assert model.primitive_.coupling == "demo" and model.primitive_.method == "clsdp"
@@ -235,7 +236,7 @@ def test_real_serve_reaches_targets(serves) -> None:
 def test_everything_pruned_gives_constant_model() -> None:
     t, q, _ = _sparse_signal()
     seen = []
-    model = LSDP(lambda1=1e6).fit(t, q, callback=seen.append)
+    model = LSDP(penalty="raw", lambda1=1e6).fit(t, q, callback=seen.append)
     assert model.n_features_ == 0 and len(seen) == 1 and seen[0]["n_features"] == 0
     np.testing.assert_allclose(model.predict(t), np.broadcast_to(q.mean(0), q.shape))
     assert Primitive.from_json(model.primitive_.to_json()).evaluate(t).shape == q.shape
@@ -243,10 +244,10 @@ def test_everything_pruned_gives_constant_model() -> None:
 
 def test_random_state_makes_jittered_start_reproducible() -> None:
     t, q, _ = _sparse_signal()
-    a = LSDP(lambda1=0.05, lambda2=1e-8, init_jitter=0.3, random_state=7).fit(t, q)
-    b = LSDP(lambda1=0.05, lambda2=1e-8, init_jitter=0.3, random_state=7).fit(t, q)
+    a = LSDP(penalty="raw", lambda1=0.05, lambda2=1e-8, init_jitter=0.3, random_state=7).fit(t, q)
+    b = LSDP(penalty="raw", lambda1=0.05, lambda2=1e-8, init_jitter=0.3, random_state=7).fit(t, q)
     np.testing.assert_array_equal(a.centers_, b.centers_)
     np.testing.assert_array_equal(a.theta_, b.theta_)
     # ... and the seed is used at all: another seed starts (and ends) elsewhere
-    c = LSDP(lambda1=0.05, lambda2=1e-8, init_jitter=0.3, random_state=8).fit(t, q)
+    c = LSDP(penalty="raw", lambda1=0.05, lambda2=1e-8, init_jitter=0.3, random_state=8).fit(t, q)
     assert a.centers_.shape != c.centers_.shape or not np.array_equal(a.centers_, c.centers_)

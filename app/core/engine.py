@@ -1,0 +1,390 @@
+"""The outer loop of Algorithms 1 and 2 (shared by LSDP and cLSDP), in normalised units.
+
+The estimators of :mod:`app.core.lsdp` hand the engine the data in
+normalised units (time u ∈ [0, 1], centred data with ‖Y‖_F = 1, penalties
+converted accordingly, see :mod:`app.core.scaling`), so every tolerance and
+bound here is relative: the stop rule is a relative change of eq. (1), the
+widths are bounded to σ ∈ [du/2, 2] (half a sample spacing to twice the
+duration), and the optimisers' tolerances are relative to the cost.
+
+One iteration (one ``history_`` entry): a feature step (Levenberg–Marquardt
+on (μ, log σ², θ) by default, :mod:`app.core.lm`; or scipy's L-BFGS-B / BFGS
+on (μ, log σ²) with ``theta_step`` saying what θ does), then the Elastic Net
+for θ at the new features, solved to its optimality conditions, and Prune.
+A step that raises eq. (1) is rejected; a rejected step is *not* taken for
+convergence (the fit stops as "stalled" and says so). Every entry carries
+``stop``: None while the fit goes on, else why it ended ("converged",
+"max_iter", "stalled", "non-finite", "callback", "all features pruned").
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import minimize
+
+from .basis import rbf_features
+from .enet import ENetResult, elastic_net, newton_active
+from .lm import lm_minimise
+
+__all__ = ["Engine", "State"]
+
+FloatArray = NDArray[np.float64]
+Callback = Callable[[dict], Any]
+
+#: Smallest σ in sample spacings. A Gaussian narrower than about two sample
+#: spacings can fit a single sample while its acceleration, seen only at the
+#: samples, stays small (Ψ̈ is aliased): the spiky primitives of issue 11.
+MIN_WIDTH_SAMPLES = 2.0
+
+
+# --------------------------------------------------------------------------- the engine
+# --------------------------------------------------------------------------- the engine
+@dataclass
+class State:
+    """Features and coefficients of a (blocked) model.
+
+    ``C``, ``S`` have shape (B, k): B = 1 block for LSDP, B = n joints for
+    cLSDP. ``theta`` is (k, m) with m = n joints (LSDP) or d demos (cLSDP).
+    """
+
+    C: FloatArray
+    S: FloatArray
+    theta: FloatArray
+
+    def select(self, keep: NDArray[np.bool_]) -> "State":
+        """The features (columns of C, S; rows of θ) where ``keep`` (k,) is True, copied."""
+        return State(self.C[:, keep].copy(), self.S[:, keep].copy(), self.theta[keep].copy())
+
+
+def _feat(t: FloatArray, C: FloatArray, S: FloatArray, center: bool,
+          gradients: bool = False) -> tuple[FloatArray, ...]:
+    """rbf_features with Ψ centred over time per block when ``center``.
+
+    Centring Ψ's columns (and the data) is the exact elimination of an
+    unpenalised intercept per output column and block: min_c ‖Y − Ψθ − 1c‖²
+    = ‖Y_c − Ψ_c θ‖². Ψ̈ is not centred (a constant has no acceleration), and
+    the parameter derivatives need no centring because the residual is
+    centred already.
+    """
+    out = rbf_features(t, C, S, gradients=gradients)
+    if not center:
+        return out
+    psi = out[0] - out[0].mean(axis=-2, keepdims=True)
+    return (psi,) + tuple(out[1:])
+
+
+def _flatten(psi: FloatArray, pdd: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Blocked Ψ, Ψ̈ (B, N, k) stacked vertically to (B·N, k) (Algorithm 2's matrices)."""
+    B, N, k = psi.shape
+    return psi.reshape(B * N, k), pdd.reshape(B * N, k)
+
+
+def _stack(t: FloatArray, st: State, center: bool = True) -> tuple[FloatArray, FloatArray]:
+    """Stacked (B·N, k) Ψ (centred if ``center``) and Ψ̈ of ``st``'s features."""
+    return _flatten(*_feat(t, st.C, st.S, center))
+
+
+def _cost_of(R: FloatArray, A: FloatArray, theta: FloatArray, lambda1: float,
+             lambda2: float) -> tuple[float, float, float]:
+    """(cost of eq. (1), residual norm, acceleration norm) from R = Y − Ψθ and A = Ψ̈θ."""
+    rr = float(np.sum(R * R))
+    aa = float(np.sum(A * A))
+    l1 = float(np.sum(np.linalg.norm(theta, axis=1)))
+    return rr + lambda1 * l1 + lambda2 * aa, float(np.sqrt(rr)), float(np.sqrt(aa))
+
+
+def _cost_parts(t: FloatArray, Yb: FloatArray, st: State, lambda1: float, lambda2: float,
+                center: bool = True) -> tuple[float, float, float]:
+    """Return (cost of eq. (1), residual norm, acceleration norm) at ``st``."""
+    psi, pdd = _feat(t, st.C, st.S, center)
+    return _cost_of(Yb - psi @ st.theta, pdd @ st.theta, st.theta, lambda1, lambda2)
+
+
+def _grads_beta(t: FloatArray, Yb: FloatArray, C: FloatArray, S: FloatArray,
+                lambda1: float, lambda2: float, theta_of: Callable[[FloatArray, FloatArray], FloatArray],
+                center: bool = True) -> tuple[float, FloatArray, FloatArray, FloatArray]:
+    """Eq. (1) and its gradient w.r.t. μ, log σ² (and θ) at the given features.
+
+    ``theta_of(psi, pdd)`` returns the θ to use (fixed, or the Elastic Net
+    optimum for these features, i.e. variable projection).
+    """
+    # fused evaluation: the six derivative arrays of basis.rbf_features are
+    # never formed, only their contractions with the residual terms
+    d = t[:, None] - C[:, None, :]                 # (B, N, k)
+    inv = 1.0 / S[:, None, :]
+    u = d * inv
+    psi = np.exp(-0.5 * d * u)
+    u2 = u * u
+    pdd = (u2 - inv) * psi
+    psi_c = psi - psi.mean(axis=1, keepdims=True) if center else psi
+    theta = theta_of(psi_c, pdd)
+    R = Yb - psi_c @ theta        # (B, N, m)
+    A = pdd @ theta               # (B, N, m)
+    nrm = np.linalg.norm(theta, axis=1)
+    f = float(np.sum(R * R) + lambda2 * np.sum(A * A) + lambda1 * np.sum(nrm))
+    P = psi * (R @ (-2.0 * theta.T))             # ψ ∘ (−2 R θᵀ)
+    Qm = psi * (A @ ((2.0 * lambda2) * theta.T))  # ψ ∘ (2λ2 A θᵀ)
+    uP = u * P
+    W = u * Qm
+    inv2 = inv[:, 0, :]
+    # ∂ψ/∂μ = uψ, ∂ψ̈/∂μ = (u² − 3/s) uψ
+    gC = uP.sum(axis=1) + (u2 * W).sum(axis=1) - 3.0 * inv2 * W.sum(axis=1)
+    # ∂ψ/∂s = ½u²ψ, ∂ψ̈/∂s = (½u⁴ − 5/2 u²/s + 1/s²) ψ
+    gS = (0.5 * (u * uP).sum(axis=1) + ((0.5 * u2 - 2.5 * inv) * u2 * Qm).sum(axis=1)
+          + inv2 * inv2 * Qm.sum(axis=1)) * S
+    k = psi_c.shape[2]
+    gT = (psi_c.reshape(-1, k).T @ (-2.0 * R.reshape(-1, R.shape[2]))
+          + pdd.reshape(-1, k).T @ ((2.0 * lambda2) * A.reshape(-1, A.shape[2])))
+    safe = np.where(nrm > 0, nrm, 1.0)
+    gT += lambda1 * np.where(nrm[:, None] > 0, theta / safe[:, None], 0.0)
+    return f, gC, gS, gT
+
+
+def _objective(t: FloatArray, Yb: FloatArray, lambda1: float, lambda2: float,
+               B: int, k: int, m: int, mode: str, theta0: FloatArray, center: bool = True
+               ) -> tuple[Callable[[FloatArray], tuple[float, FloatArray]], dict[str, FloatArray]]:
+    """Eq. (1) and its analytic gradient as a function of the optimised vector x.
+
+    ``mode="joint"``: x = [μ (B·k), log σ² (B·k), θ (k·m)];
+    ``mode="fixed"``: x = [μ, log σ²] with θ = ``theta0`` held fixed (the paper);
+    ``mode="varpro"``: x = [μ, log σ²] with θ = θ*(μ, σ²), the exact Elastic Net
+    optimum for those features (variable projection; by the envelope theorem
+    the gradient is the partial gradient at θ*).
+
+    Returns ``(fun, warm)``: ``fun(x) -> (f, ∂f/∂x)``, and the dict whose
+    ``"theta"`` is the θ of the last ``fun`` call in ``"varpro"`` mode (the
+    warm start of the next projection).
+    """
+    nb = B * k
+    Y2 = Yb.reshape(-1, m)
+    warm = {"theta": theta0.copy()}
+    ones = np.ones(k)
+
+    def project(psi: FloatArray, pdd: FloatArray) -> FloatArray:
+        X = psi.reshape(-1, k)
+        Xdd = pdd.reshape(-1, k)
+        G = X.T @ X + lambda2 * (Xdd.T @ Xdd)
+        b = X.T @ Y2
+        th, _, _ = newton_active(G, b, warm["theta"], lambda1, ones, tol=1e-10, max_steps=8)
+        warm["theta"] = th
+        return th
+
+    def fun(x: FloatArray) -> tuple[float, FloatArray]:
+        C = x[:nb].reshape(B, k)
+        S = np.exp(x[nb:2 * nb].reshape(B, k))
+        if mode == "joint":
+            th = x[2 * nb:].reshape(k, m)
+            f, gC, gS, gT = _grads_beta(t, Yb, C, S, lambda1, lambda2, lambda p, d: th, center)
+            return f, np.concatenate([gC.ravel(), gS.ravel(), gT.ravel()])
+        if mode == "fixed":
+            f, gC, gS, _ = _grads_beta(t, Yb, C, S, lambda1, lambda2, lambda p, d: theta0, center)
+        else:
+            f, gC, gS, _ = _grads_beta(t, Yb, C, S, lambda1, lambda2, project, center)
+        return f, np.concatenate([gC.ravel(), gS.ravel()])
+
+    return fun, warm
+
+
+
+
+class Engine:
+    """Algorithm 1/2 on blocked, normalised data Yb (B, N, m); shared by both estimators.
+
+    Parameters
+    ----------
+    est : LSDP or CoupledLSDP
+        Supplies the options (optimizer, tolerances, caps).
+    u : ndarray, shape (N,)
+        Normalised sample times (0 … 1).
+    Yb : ndarray, shape (B, N, m)
+        Centred data per block with ‖Yb‖_F = 1.
+    units : (float, float)
+        ``(q_scale, T)``: the history reports eq. (1) and the residual in
+        the user's units (cost × q_scale², residual × q_scale, λ1 × q_scale,
+        λ2 × T⁴).
+    """
+
+    def __init__(self, est: Any, u: FloatArray, Yb: FloatArray,
+                 units: tuple[float, float] = (1.0, 1.0)) -> None:
+        self.est = est
+        self.t = u
+        self.Yb = Yb
+        self.B, self.N, self.m = Yb.shape
+        self.Y2 = Yb.reshape(self.B * self.N, self.m)
+        self.center = est.intercept == "fit"
+        self.units = units
+        du = float(np.min(np.diff(u))) if u.size > 1 else 1.0
+        T = float(u[-1] - u[0]) if u.size > 1 else 1.0
+        self.logS_bounds = (np.log((MIN_WIDTH_SAMPLES * du) ** 2), np.log((2.0 * T) ** 2))
+
+    def enet(self, st: State, lambda1: float, lambda2: float, warm: bool) -> tuple[State, ENetResult]:
+        """Elastic Net for θ at ``st``'s features (warm-started from ``st.theta`` if ``warm``), then prune."""
+        X, Xdd = _stack(self.t, st, self.center)
+        res = elastic_net(X, Xdd, self.Y2, lambda1, lambda2,
+                          theta0=st.theta if warm else None,
+                          max_iter=self.est.enet_max_iter, tol=self.est.enet_tol)
+        st = State(st.C, st.S, res.theta)
+        return st.select(res.active), res
+
+    def beta_step(self, st: State, lambda1: float, lambda2: float) -> tuple[State, str]:
+        """The feature step of the configured optimizer: (new state, how it ended)."""
+        if st.C.shape[1] == 0:
+            return st, "converged"
+        if str(self.est.optimizer).lower() == "lm":
+            cap = 100 if self.est.beta_max_iter is None else int(self.est.beta_max_iter)
+            r = lm_minimise(self.t, self.Yb, st.C, st.S, st.theta, lambda1, lambda2,
+                            center=self.center, logS_bounds=self.logS_bounds,
+                            max_iter=cap, ftol=float(self.est.beta_ftol))
+            if not np.isfinite(r.cost):
+                return st, "non-finite"
+            return State(r.C, r.S, r.theta), r.reason
+        return self.quasi_newton_step(st, lambda1, lambda2), "quasi-newton"
+
+    def _info(self, it: int, f: float, r: float, k: int, t0: float, lambda1: float,
+              lambda2: float, stop: str | None) -> dict:
+        qs, T = self.units
+        return {"iteration": it, "cost": f * qs * qs, "residual": r * qs,
+                "relative_residual": r, "n_features": int(k),
+                "seconds": time.perf_counter() - t0,
+                "lambda1": lambda1 * qs, "lambda2": lambda2 * T ** 4, "stop": stop}
+
+    def run(self, st: State, callback: Callback | None, warm: bool, lambda1: float,
+            lambda2: float) -> tuple[State, list[dict], float, float, str]:
+        """The outer loop from ``st`` at normalised λ's.
+
+        Returns (final state, history, final λ1, final λ2 (normalised), stop reason).
+        """
+        est = self.est
+        t0 = time.perf_counter()
+        history: list[dict] = []
+        st, _ = self.enet(st, lambda1, lambda2, warm=warm)
+        f_prev, r_prev, _ = _cost_parts(self.t, self.Yb, st, lambda1, lambda2, self.center)
+        n_iter = int(est.max_iter) if not warm or est.warm_max_iter is None else min(
+            int(est.max_iter), int(est.warm_max_iter))
+        tol = float(est.tol)
+        stop: str | None = None
+        for it in range(1, n_iter + 1):
+            if st.C.shape[1] == 0:  # everything pruned: report the (constant) model once
+                stop = "all features pruned"
+                info = self._info(it, f_prev, r_prev, 0, t0, lambda1, lambda2, stop)
+                history.append(info)
+                if callback is not None:
+                    callback(dict(info))
+                break
+            cand, how = self.beta_step(st, lambda1, lambda2)
+            if how == "non-finite":
+                stop = "non-finite"
+                f, r = f_prev, r_prev
+            else:
+                cand, _ = self.enet(cand, lambda1, lambda2, warm=True)
+                f, r, _ = _cost_parts(self.t, self.Yb, cand, lambda1, lambda2, self.center)
+                if not np.isfinite(f):
+                    stop = "non-finite"
+                    f, r = f_prev, r_prev
+                elif not est.rescale and f > f_prev * (1.0 + 1e-12):
+                    # never accept an increase with fixed λ's; the step was rejected, which
+                    # is not convergence unless the feature step itself found none
+                    f, r = f_prev, r_prev
+                    stop = "converged" if how == "converged" else "stalled"
+                else:
+                    st = cand
+                    if abs(f_prev - f) <= tol * max(abs(f_prev), 1e-300):
+                        stop = "converged"
+            if stop is None and it == n_iter:
+                stop = "max_iter"
+            info = self._info(it, f, r, st.C.shape[1], t0, lambda1, lambda2, stop)
+            history.append(info)
+            if callback is not None and callback(dict(info)) is False:
+                if stop is None:
+                    stop = "callback"
+                    history[-1]["stop"] = stop
+                break
+            if est.rescale and r_prev > 0 and stop is None:
+                ratio = (r / r_prev) ** 2
+                lambda1 *= ratio
+                lambda2 *= ratio
+                f, _, _ = _cost_parts(self.t, self.Yb, st, lambda1, lambda2, self.center)
+            f_prev, r_prev = f, r
+            if stop is not None:
+                break
+        if stop is None:  # no iteration ran (max_iter reached at once)
+            stop = "max_iter"
+        return st, history, lambda1, lambda2, stop
+
+    def _scaling(self, st: State, lambda2: float, joint: bool) -> FloatArray:
+        """sqrt of the Gauss–Newton Hessian diagonal of eq. (1) at ``st``."""
+        psi, pdd, pm, ps, dm, ds = rbf_features(self.t, st.C, st.S, gradients=True)
+        th2 = np.sum(st.theta * st.theta, axis=1)                 # (k,)
+        hC = 2.0 * th2 * (np.sum(pm * pm, axis=1) + lambda2 * np.sum(dm * dm, axis=1))
+        hS = 2.0 * th2 * st.S ** 2 * (np.sum(ps * ps, axis=1) + lambda2 * np.sum(ds * ds, axis=1))
+        parts = [hC.ravel(), hS.ravel()]
+        if joint:
+            g = 2.0 * (np.sum(psi * psi, axis=(0, 1)) + lambda2 * np.sum(pdd * pdd, axis=(0, 1)))
+            parts.append(np.repeat(g, self.m))
+        h = np.concatenate(parts)
+        pos = h[h > 0]
+        floor = float(np.median(pos)) * 1e-6 if pos.size else 1.0
+        return np.sqrt(np.maximum(h, floor))
+
+    def quasi_newton_step(self, st: State, lambda1: float, lambda2: float) -> State:
+        """Quasi-Newton step on the features (μ, log σ²) (and θ for ``theta_step="joint"``).
+
+        A result whose cost is not finite or above the start's is rejected
+        (the start is returned, with θ re-projected for ``"varpro"``).
+        """
+        B, k = st.C.shape
+        if k == 0:
+            return st
+        m = self.m
+        nb = B * k
+        mode = self.est.theta_step
+        joint = mode == "joint"
+        fun, warm = _objective(self.t, self.Yb, lambda1, lambda2, B, k, m, mode, st.theta, self.center)
+        logS = np.clip(np.log(st.S), *self.logS_bounds)
+        x0 = np.concatenate([st.C.ravel(), logS.ravel()] + ([st.theta.ravel()] if joint else []))
+        P = x0.size
+        maxiter = 100 * P
+        if self.est.beta_max_iter is not None:
+            maxiter = min(maxiter, int(self.est.beta_max_iter))
+        f0 = fun(x0)[0]
+        # Diagonal (Gauss–Newton) preconditioning: optimise y = D·x with D² the
+        # GN Hessian diagonal at the start, so μ (s), log σ² and θ (rad) are on
+        # comparable scales; quasi-Newton methods are not scale invariant in
+        # their first steps and this cuts the evaluations substantially.
+        D = self._scaling(st, lambda2, joint) if self.est.precondition else np.ones(P)
+        lo, hi = self.logS_bounds
+
+        def fun_y(y: FloatArray) -> tuple[float, FloatArray]:
+            fv, g = fun(y / D)
+            return fv, g / D
+
+        y0 = x0 * D
+        if self.est.optimizer.lower() == "l-bfgs-b":
+            # bounds only on the log σ² block (scaled like the variables)
+            bounds = ([(None, None)] * nb
+                      + list(zip(lo * D[nb:2 * nb], hi * D[nb:2 * nb]))
+                      + ([(None, None)] * (k * m) if joint else []))
+            r = minimize(fun_y, y0, jac=True, method="L-BFGS-B", bounds=bounds,
+                         options={"maxiter": maxiter, "maxfun": 2 * maxiter,
+                                  "ftol": self.est.beta_ftol, "gtol": 1e-12, "maxcor": 20})
+        else:  # "bfgs" (checked by _validate_params)
+            r = minimize(fun_y, y0, jac=True, method="BFGS",
+                         options={"maxiter": maxiter, "gtol": 1e-8})
+        r.x = r.x / D
+        x = r.x if np.isfinite(r.fun) and r.fun <= f0 else x0
+        C = x[:nb].reshape(B, k)
+        S = np.exp(np.clip(x[nb:2 * nb], *self.logS_bounds)).reshape(B, k)
+        if joint:
+            theta = x[2 * nb:].reshape(k, m)
+        elif mode == "varpro":
+            fun(x)  # make sure θ belongs to x (the last call may have been a trial point)
+            theta = warm["theta"]
+        else:
+            theta = st.theta
+        return State(C, S, np.array(theta, copy=True))
+
