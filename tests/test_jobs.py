@@ -390,7 +390,9 @@ def test_lsdp_and_clsdp_train_in_the_worker_with_warm_refit(manager: JobManager,
     assert run.status == "done", run.error
     assert run.history and {"iteration", "cost", "residual", "n_features"} <= set(run.history[0])
     prim = manager.store.primitive_for_run(run.id)
-    assert prim.method == "lsdp" and prim.lambda1 == 0.3
+    # λ1 as given is relative (issue 11); the model file keeps eq. (1)'s raw value beside it
+    assert prim.method == "lsdp" and prim.penalties["lambda1_relative"] == 0.3
+    assert prim.lambda1 == pytest.approx(0.3 * prim.penalties["lambda1_max"])
     assert prim.demonstrations[0]["demo_id"] == d[0]
     progress = [e for e in events.drain() if e["run_id"] == run.id and e["kind"] == "progress"]
     assert all(0 <= e["progress"] <= 100 for e in progress)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -26,14 +27,21 @@ def register(sub: Any) -> argparse.ArgumentParser:
                     "Progress (iteration, features left, cost) goes to stderr. Ctrl-C stops after "
                     "the current iteration; with --keep-partial the model reached so far is "
                     "written (exit 0), otherwise nothing is written (exit 130).",
-        epilog="Example: lsdp train robot_14.txt --method lsdp --lambda1 0.3 -o serve14.json",
+        epilog="Example: lsdp train robot_14.txt --method lsdp --lambda1 0.002 -o serve14.json",
     )
     p.add_argument("files", nargs="+", metavar="FILE", help="recordings: SL .txt dumps, .csv or .npz")
     p.add_argument("--method", choices=METHODS, default="lsdp", help="estimator (default lsdp)")
     p.add_argument("--lambda1", type=nonneg_float, metavar="L1",
-                   help="group-sparsity penalty of eq. (1) (lsdp, clsdp; default: the estimator's)")
+                   help="group-sparsity penalty (lsdp, clsdp): a fraction of λ1_max, the λ1 at which "
+                        "every feature leaves (0 <= L1 < 1; default: the estimator's); with --raw-lambdas "
+                        "eq. (1)'s λ1")
     p.add_argument("--lambda2", type=nonneg_float, metavar="L2",
-                   help="acceleration penalty of eq. (1) (lsdp, clsdp, ridge; default: the estimator's)")
+                   help="acceleration penalty (lsdp, clsdp, ridge): λ2 / T⁴ with T the duration in s, "
+                        "the same for any units and duration (default: the estimator's); with "
+                        "--raw-lambdas eq. (1)'s λ2 [s⁴]")
+    p.add_argument("--raw-lambdas", action="store_true",
+                   help="--lambda1/--lambda2 (and ridge's width) are the paper's eq. (1) numbers "
+                        "(t in s, q in the file's units) instead of scale-free ones")
     p.add_argument("--max-iter", type=positive_int, metavar="N", help="outer iterations (lsdp, clsdp)")
     p.add_argument("--tol", type=positive_float, metavar="EPS", help="stop when the cost changes less (lsdp, clsdp)")
     p.add_argument("--n-basis", type=positive_int, default=10, metavar="K",
@@ -73,13 +81,14 @@ def run(args: argparse.Namespace) -> int:
             if getattr(args, key) is not None:
                 kwargs[key] = getattr(args, key)
         kwargs["joint_names"] = names
+        kwargs["penalty"] = "raw" if args.raw_lambdas else "relative"
     else:
         if args.lambda1 is not None:
             warn(f"--lambda1 does not apply to --method {method}; ignored")
         if args.max_iter is not None or args.tol is not None:
             warn(f"--max-iter/--tol do not apply to --method {method}; ignored")
     from app.core.baselines import DMP, RidgeRBF
-    from app.core.lsdp import LSDP, CoupledLSDP
+    from app.core.lsdp import LSDP, CoupledLSDP, FitWarning
 
     est: Any
     if method == "lsdp":
@@ -91,7 +100,8 @@ def run(args: argparse.Namespace) -> int:
             warn("--lambda2 does not apply to --method dmp; ignored")
         est = DMP(n_basis=args.n_basis, joint_names=names)
     else:
-        ridge: dict[str, Any] = {"n_features": args.n_basis, "joint_names": names}
+        ridge: dict[str, Any] = {"n_features": args.n_basis, "joint_names": names,
+                                 "penalty": "raw" if args.raw_lambdas else "relative"}
         if args.lambda2 is not None:
             ridge["lambda2"] = args.lambda2
         est = RidgeRBF(**ridge)
@@ -104,7 +114,8 @@ def run(args: argparse.Namespace) -> int:
 
     show = progress_printer(args.quiet, getattr(est, "max_iter", None) if method in ("lsdp", "clsdp") else None)
     started = time.perf_counter()
-    with Interrupt() as stop, one_blas_thread():
+    with Interrupt() as stop, one_blas_thread(), warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", FitWarning)
         def callback(info: dict[str, Any]) -> bool:
             show(info)
             return not stop.requested
@@ -116,6 +127,11 @@ def run(args: argparse.Namespace) -> int:
     seconds = time.perf_counter() - started
     if not args.quiet and sys.stderr.isatty():
         print(file=sys.stderr)
+    for w in caught:  # what the fit had to say (cap reached, no features, constant data), one line each
+        if issubclass(w.category, FitWarning):
+            warn(str(w.message))
+        else:
+            warnings.showwarning(w.message, w.category, w.filename, w.lineno)
     prim = est.primitive_
     prim.demonstrations = [provenance(d) for d in demos]
     if stop.requested:

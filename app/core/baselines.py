@@ -426,24 +426,32 @@ class RidgeRBF:
     n_features : int
         Number k of uniformly spaced Gaussian features (the paper: 10).
     width : float
-        Common width σ² [s²] (default 0.05).
+        Common width: with ``penalty="relative"`` (default) σ² / T² (T = the
+        demonstration's duration [s]), with ``"raw"`` σ² [s²]. Default 0.05
+        (σ ≈ 0.22 T; on the 1 s serves the paper's σ² = 0.05 s²).
     lambda2 : float
-        Weight of ``‖Ψ̈θ‖²_F`` [s⁴] (default 1e-4).
+        Weight of ``‖Ψ̈θ‖²_F``: relative λ2 / T⁴, or raw [s⁴]. Default 1e-4.
+    penalty : {"relative", "raw"}
+        How ``width`` and ``lambda2`` are given. Relative values make the
+        fit the same for any duration (the same samples stretched in time);
+        the closed form is linear in q, so it is unit-free either way.
     joint_names : sequence of str, optional
         Names for the primitive (default q1 … qn; ``fit(joint_names=...)`` overrides).
 
     Attributes
     ----------
     centers_ (k,), widths_ (k,), theta_ (k, n), intercept_ (n,), n_features_,
+    width_ (σ² [s²]), lambda2_ (raw [s⁴]),
     primitive_ (``method="ridge"``, metrics filled analytically), history_.
     """
 
     def __init__(self, n_features: int = 10, width: float = 0.05, lambda2: float = 1e-4, *,
-                 joint_names: Any = None) -> None:
+                 penalty: str = "relative", joint_names: Any = None) -> None:
         self.n_features = n_features
         self.joint_names = joint_names
         self.width = width
         self.lambda2 = lambda2
+        self.penalty = penalty
 
     def fit(
         self,
@@ -464,19 +472,26 @@ class RidgeRBF:
             raise ValueError(f"width: expected σ² > 0 in s², got {self.width!r}")
         if not (np.isfinite(self.lambda2) and self.lambda2 >= 0):
             raise ValueError(f"lambda2: expected >= 0, got {self.lambda2!r}")
+        if self.penalty not in ("relative", "raw"):
+            raise ValueError(f"penalty: expected 'relative' or 'raw', got {self.penalty!r}")
         n = q.shape[1]
+        T = float(t[-1] - t[0])
+        width, lambda2 = float(self.width), float(self.lambda2)
+        if self.penalty == "relative":
+            width, lambda2 = width * T ** 2, lambda2 * T ** 4
+        self.width_, self.lambda2_ = width, lambda2
         self.centers_ = np.linspace(t[0], t[-1], int(k))
-        self.widths_ = np.full(int(k), float(self.width))
-        self.intercept_, self.theta_ = ridge_solve(t, q, self.centers_, self.widths_, float(self.lambda2))
+        self.widths_ = np.full(int(k), width)
+        self.intercept_, self.theta_ = ridge_solve(t, q, self.centers_, self.widths_, lambda2)
         self.n_features_ = int(k)
         prim = Primitive(
             method="ridge", joint_names=check_joint_names(self.joint_names if joint_names is None else joint_names, n),
-            t_start=float(t[0]), t_end=float(t[-1]), lambda1=0.0, lambda2=float(self.lambda2),
+            t_start=float(t[0]), t_end=float(t[-1]), lambda1=0.0, lambda2=lambda2,
             centers=np.tile(self.centers_, (n, 1)), widths=np.tile(self.widths_, (n, 1)),
             theta=self.theta_, intercepts=self.intercept_[:, None], coupling="joint",
             ranking=None, metrics={}, demonstrations=_provenance(t, demonstration), dmp=None, notes=[],
         )
-        _finish_fit(self, prim, t, q, start, float(self.lambda2), callback)
+        _finish_fit(self, prim, t, q, start, lambda2, callback)
         return self
 
     def predict(self, t: ArrayLike, derivative: int = 0) -> FloatArray:

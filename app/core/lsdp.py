@@ -77,71 +77,26 @@ pruning what the adaptive start does not need.
 from __future__ import annotations
 
 import time
-import warnings
 from dataclasses import replace
-from typing import Any, Callable, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from threadpoolctl import threadpool_limits
 
 from .basis import rbf_design
-from .engine import (Engine, State, _cost_of, _feat, _flatten, _grads_beta,  # noqa: F401 (re-exported)
-                     _stack)
+from .engine import State, _cost_of, _feat, _flatten, _grads_beta, _stack  # noqa: F401 (re-exported)
+from .estimator import (CLSDP_DEFAULTS, LSDP_DEFAULTS, PARAMS_DOC, BaseLSDP, Callback, FitWarning,
+                        is_constant)
 from .lm import OFF_CENTRE
 from .metrics import table1
 from .primitive import Primitive
-from .ranking import Ranking, regularisation_path
-from .scaling import check_penalty_mode, lambda1_max, penalties_record
-from .start import clsdp_start, lsdp_start
+from .scaling import penalties_record
 from .validation import array_provenance, check_joint_names, check_trajectory
 
 __all__ = ["LSDP", "CoupledLSDP", "FitWarning", "resample_normalised"]
 
 FloatArray = NDArray[np.float64]
-Callback = Callable[[dict], Any]
-
-#: Default relative penalties (λ1/λ1_max, λ2/T⁴) per estimator.
-LSDP_DEFAULTS = (1e-3, 2.7e-6)
-CLSDP_DEFAULTS = (5e-3, 3e-6)
-
-
-class FitWarning(UserWarning):
-    """A fit ended in a way the user should know about (cap, non-finite value, no features)."""
-
-
-# --------------------------------------------------------------------------- validation
-def _check_lambdas(lambda1: float, lambda2: float, tol: float, max_iter: int) -> None:
-    for name, v in (("lambda1", lambda1), ("lambda2", lambda2)):
-        if not np.isfinite(v) or v < 0:
-            raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
-    if not (np.isfinite(tol) and tol > 0):
-        raise ValueError(f"tol must be > 0, got {tol!r}")
-    if int(max_iter) < 1:
-        raise ValueError(f"max_iter must be >= 1, got {max_iter!r}")
-
-
-_ADVICE = {
-    "max_iter": "raise max_iter (or tol), or re-fit warm-started from this model (warm_start_from=...)",
-    "stalled": "the feature step found no lower cost; try another start (init_jitter, random_state) "
-               "or optimizer='lm'",
-    "non-finite": "the last finite state is kept; check the data for extreme values or lower the λ's",
-}
-
-
-def _warn_stop(name: str, stop: str, history: list[dict], tol: float, max_iter: int) -> None:
-    """A FitWarning for a fit that did not converge (what happened and what to change)."""
-    if stop in ("converged", "callback", "all features pruned"):
-        return
-    if stop == "max_iter":
-        change = ""
-        if len(history) >= 2:
-            a, b = history[-2]["cost"], history[-1]["cost"]
-            change = f" (last relative change of eq. (1) {abs(a - b) / max(abs(a), 1e-300):.2g} > tol={tol:g})"
-        msg = f"{name} stopped at max_iter={max_iter} before converging{change}; {_ADVICE['max_iter']}"
-    else:
-        msg = f"{name} stopped early ({stop}); {_ADVICE.get(stop, '')}"
-    warnings.warn(msg, FitWarning, stacklevel=4)
 
 
 def resample_normalised(grid: FloatArray, t: FloatArray, q: FloatArray) -> FloatArray:
@@ -169,247 +124,10 @@ def resample_normalised(grid: FloatArray, t: FloatArray, q: FloatArray) -> Float
     return np.column_stack([np.interp(u_grid, u, q[:, i]) for i in range(q.shape[1])])
 
 
-# --------------------------------------------------------------------------- estimators
-class _BaseLSDP:
-    """Shared options and helpers of :class:`LSDP` and :class:`CoupledLSDP`."""
 
-    _defaults = LSDP_DEFAULTS
-    _method = "lsdp"
-
-    def __init__(
-        self,
-        lambda1: float | None = None,
-        lambda2: float | None = None,
-        *,
-        penalty: str = "relative",
-        tol: float = 1e-4,
-        max_iter: int = 30,
-        rescale: bool = False,
-        init: str = "grid",
-        n_init: int | None = None,
-        init_slack: float = 0.05,
-        init_width_factor: float = 1.5,
-        init_jitter: float = 0.0,
-        optimizer: str = "lm",
-        theta_step: str = "varpro",
-        beta_max_iter: int | None = 100,
-        warm_max_iter: int | None = None,
-        precondition: bool = False,
-        beta_ftol: float = 1e-9,
-        enet_max_iter: int = 2000,
-        enet_tol: float = 1e-7,
-        compute_ranking: bool = True,
-        intercept: str = "fit",
-        random_state: int | np.random.Generator | None = None,
-        joint_names: Sequence[str] | None = None,
-    ) -> None:
-        self.lambda1 = self._defaults[0] if lambda1 is None else lambda1
-        self.lambda2 = self._defaults[1] if lambda2 is None else lambda2
-        self.penalty = penalty
-        self.tol = tol
-        self.max_iter = max_iter
-        self.rescale = rescale
-        self.init = init
-        self.n_init = n_init
-        self.init_slack = init_slack
-        self.init_width_factor = init_width_factor
-        self.init_jitter = init_jitter
-        self.optimizer = optimizer
-        self.theta_step = theta_step
-        self.beta_max_iter = beta_max_iter
-        self.warm_max_iter = warm_max_iter
-        self.precondition = precondition
-        self.beta_ftol = beta_ftol
-        self.enet_max_iter = enet_max_iter
-        self.enet_tol = enet_tol
-        self.compute_ranking = compute_ranking
-        self.intercept = intercept
-        self.random_state = random_state
-        self.joint_names = joint_names
-
-    # ------------------------------------------------------------------ helpers
-    def _validate_params(self) -> None:
-        _check_lambdas(float(self.lambda1), float(self.lambda2), float(self.tol), int(self.max_iter))
-        check_penalty_mode(self.penalty)
-        if self.intercept not in ("fit", "mean"):
-            raise ValueError(f"intercept must be 'fit' or 'mean', got {self.intercept!r}")
-        if self.init not in ("grid", "per-sample"):
-            raise ValueError(f"init must be 'grid' or 'per-sample', got {self.init!r}")
-        if self.n_init is not None and int(self.n_init) < 1:
-            raise ValueError(f"n_init must be >= 1 or None (adaptive), got {self.n_init!r}")
-        if not self.init_width_factor > 0:
-            raise ValueError(f"init_width_factor must be > 0, got {self.init_width_factor!r}")
-        if not (np.isfinite(self.init_slack) and self.init_slack >= 0):
-            raise ValueError(f"init_slack must be >= 0, got {self.init_slack!r}")
-        if self.theta_step not in ("varpro", "joint", "fixed"):
-            raise ValueError(f"theta_step must be 'varpro', 'joint' or 'fixed', got {self.theta_step!r}")
-        if str(self.optimizer).lower() not in ("lm", "l-bfgs-b", "bfgs"):
-            raise ValueError(f"optimizer must be 'lm', 'l-bfgs-b' or 'bfgs', got {self.optimizer!r}")
-
-    def _penalties(self, t: FloatArray, q: Any) -> tuple[float, float, float, float, float]:
-        """(raw λ1, raw λ2, relative λ1, relative λ2, λ1_max) for these data."""
-        T = float(t[-1] - t[0])
-        l1max = lambda1_max(t, q, self._method, self.intercept)
-        if self.penalty == "relative":
-            r1, r2 = float(self.lambda1), float(self.lambda2)
-            return r1 * l1max, r2 * T ** 4, r1, r2, l1max
-        l1, l2 = float(self.lambda1), float(self.lambda2)
-        return l1, l2, (l1 / l1max if l1max > 0 else 0.0), l2 / T ** 4, l1max
-
-    def _jitter(self, C: FloatArray, spacing: float) -> FloatArray:
-        if self.init_jitter <= 0:
-            return C
-        rng = np.random.default_rng(self.random_state)
-        on = C > 0.5 * OFF_CENTRE
-        return np.where(on, C + rng.uniform(-1, 1, C.shape) * self.init_jitter * spacing, C)
-
-    def _solve(self, t: FloatArray, Yb: FloatArray, q_scale: float, st0: Any,
-               warm: bool, callback: Callback | None, lam_raw: tuple[float, float]
-               ) -> tuple[State, list[dict], float, float, str]:
-        """Run the engine on normalised data; returns the normalised state and raw λ's."""
-        T = float(t[-1] - t[0])
-        u = (t - t[0]) / T
-        eng = Engine(self, u, Yb / q_scale, units=(q_scale, T))
-        st, history, l1n, l2n, stop = eng.run(st0, callback, warm, lam_raw[0] / q_scale,
-                                              lam_raw[1] / T ** 4)
-        return st, history, l1n * q_scale, l2n * T ** 4, stop
-
-    def _finish(self, stop: str, history: list[dict], penalties: dict, constant: bool) -> None:
-        self.stop_reason_ = stop
-        name = type(self).__name__
-        if constant:
-            warnings.warn(f"{name}: the data is constant (no joint moves); the primitive is that "
-                          "constant, with no features", FitWarning, stacklevel=4)
-        elif stop == "all features pruned" or self.n_features_ == 0:
-            warnings.warn(
-                f"{name}: every feature was pruned (λ1 = {self.lambda1_:.4g} raw, "
-                f"{penalties['lambda1_relative']:.4g} × λ1_max = {penalties['lambda1_max']:.4g}); the "
-                "primitive is constant. Lower lambda1 (relative λ1 < 1 keeps at least one feature)",
-                FitWarning, stacklevel=4)
-        else:
-            _warn_stop(name, stop, history, float(self.tol), int(self.max_iter))
-
-    def _ranking(self, X: FloatArray, Xdd: FloatArray, Y: FloatArray, lambda1: float,
-                 lambda2: float) -> Ranking | None:
-        """Regularisation-path ranking of the final features (None if disabled or k = 0)."""
-        if not self.compute_ranking or X.shape[1] == 0:
-            return None
-        return regularisation_path(X, Xdd, Y, lambda1=lambda1, lambda2=lambda2)
-
-    def _check_fitted(self) -> None:
-        if not hasattr(self, "state_"):
-            raise ValueError(f"this {type(self).__name__} is not fitted yet; call fit(t, q) first")
-
-    def _warm_state(self, warm_start_from: Any, n: int, m: int, coupled: bool, t0: float,
-                    T: float, q_scale: float) -> State:
-        """The start from a fitted model or Primitive, in normalised units."""
-        src = getattr(warm_start_from, "primitive_", warm_start_from)
-        try:
-            C = np.asarray(src.centers, float)
-            S = np.asarray(src.widths, float)
-            theta = np.asarray(src.theta, float)
-        except AttributeError as exc:
-            raise ValueError("warm_start_from must be a Primitive or a fitted LSDP/CoupledLSDP") from exc
-        if C.ndim != 2 or C.shape[0] != n:
-            raise ValueError(f"warm_start_from has centres for {C.shape[0] if C.ndim == 2 else '?'} "
-                             f"joints, the data has {n}")
-        if theta.shape != (C.shape[1], m):
-            raise ValueError(f"warm_start_from has theta of shape {theta.shape}, expected "
-                             f"({C.shape[1]}, {m}) for these data")
-        if not coupled:
-            C, S = C[:1], S[:1]
-        Cn = (C - t0) / T
-        Cn = np.where(Cn < 0.5 * OFF_CENTRE, OFF_CENTRE, Cn)
-        return State(Cn, S / T ** 2, theta / q_scale)
-
-    def _start_state(self, u: FloatArray, Yn: FloatArray, l1n: float, l2n: float, n_blocks: int, m: int
-                     ) -> tuple[State, int]:
-        """Cold start in normalised units: per-sample, or the (adaptive) grid."""
-        center = self.intercept == "fit"
-        if self.init == "per-sample":
-            du = float(np.median(np.diff(u)))
-            c = u.copy()
-            s = np.full(c.shape, (10.0 * du * self.init_width_factor) ** 2)
-            C, S, k = np.tile(c, (n_blocks, 1)), np.tile(s, (n_blocks, 1)), c.size
-        elif self._method == "clsdp":
-            C, S, k = clsdp_start(u, Yn, l1n, l2n, center, float(self.init_slack), self.n_init,
-                                  float(self.init_width_factor), private=bool(self.private_start))
-        else:
-            c, s, k = lsdp_start(u, Yn[0], l1n, l2n, center, float(self.init_slack), self.n_init,
-                                 float(self.init_width_factor))
-            C, S = c[None], s[None]
-        C = self._jitter(C, 1.0 / max(k - 1, 1))
-        return State(C, S, np.zeros((C.shape[1], m))), k
-
-
-def _is_constant(Y: FloatArray, q: FloatArray) -> tuple[bool, float]:
-    """(data constant?, ‖Y‖_F) for centred data Y of q."""
-    scale = float(np.sqrt(np.sum(Y * Y)))
-    return scale <= 1e-12 * max(float(np.sqrt(np.sum(q * q))), 1e-300), scale
-
-
-_PARAMS_DOC = """
-    Parameters
-    ----------
-    lambda1 : float, optional
-        Group-sparsity penalty. With ``penalty="relative"`` (default) the
-        fraction of λ1_max (0 ≤ λ1 < 1 keeps at least one feature; default
-        {l1:g}); with ``penalty="raw"`` eq. (1)'s λ1 [units of q × samples].
-    lambda2 : float, optional
-        Acceleration penalty. Relative: λ2 / T⁴ (T = duration [s]; default
-        {l2:g}); raw: eq. (1)'s λ2 [s⁴].
-    penalty : {{"relative", "raw"}}, default "relative"
-        Which λ's are given (module docstring; :mod:`app.core.scaling`).
-    tol : float, default 1e-4
-        Stop when eq. (1) changes by less than ``tol`` relative.
-    max_iter : int, default 30
-        Maximum number of outer iterations (reaching it is warned about).
-    rescale : bool, default False
-        Algorithm 1 line 12: λ_i ← λ_i r_k²/r_{{k−1}}² (unstable, METHOD-NOTES #4).
-    init : {{"grid", "per-sample"}}, default "grid"
-        Over-parameterised start: a uniform grid, or one centre per sample.
-    n_init : int or None, default None
-        Grid size; None adapts it to the movement (:mod:`app.core.start`).
-    init_slack : float, default 0.05
-        The adaptive grid grows until its ridge cost at λ2 is within
-        (1 + slack) of the densest candidate grid's.
-    init_width_factor : float, default 1.5
-        Initial σ = factor × grid spacing (for "per-sample": × 10 spacings).
-    init_jitter : float, default 0.0
-        Uniform perturbation of the initial centres (fraction of the spacing),
-        drawn from ``random_state``.
-    optimizer : {{"lm", "l-bfgs-b", "bfgs"}}, default "lm"
-        Feature step: Levenberg–Marquardt on (μ, log σ², θ), or scipy's
-        quasi-Newton methods on (μ, log σ²) (with ``theta_step``).
-    theta_step : {{"varpro", "joint", "fixed"}}, default "varpro"
-        Quasi-Newton optimizers only: what θ does while (μ, log σ²) are
-        optimised (exact Elastic Net optimum, jointly optimised, or fixed as
-        in the paper).
-    beta_max_iter : int or None, default 100
-        Cap on feature-step iterations per outer iteration.
-    warm_max_iter : int or None, default None
-        Outer iterations of a warm-started re-fit (None: until converged).
-    precondition : bool, default False
-        Quasi-Newton optimizers: scale the variables by the Gauss–Newton diagonal.
-    beta_ftol : float, default 1e-9
-        The feature step stops when it predicts a decrease below ``beta_ftol`` × f.
-    enet_max_iter, enet_tol : int, float
-        Coordinate-descent cap and tolerance of the Elastic Net.
-    compute_ranking : bool, default True
-        Compute the regularisation-path ranking after the fit.
-    intercept : {{"fit", "mean"}}, default "fit"
-        "fit": an unpenalised intercept per joint, eliminated exactly by
-        centring Ψ's columns too; "mean": the paper's per-joint mean of q.
-    random_state : int, Generator or None
-        Seed for ``init_jitter``.
-    joint_names : sequence of str, optional
-        Names for the Primitive (default q1 … qn).
-"""
-
-
-class LSDP(_BaseLSDP):
+class LSDP(BaseLSDP):
     __doc__ = """Learning Sparse Demonstration Primitives (Algorithm 1), one demonstration.
-""" + _PARAMS_DOC.format(l1=LSDP_DEFAULTS[0], l2=LSDP_DEFAULTS[1]) + """
+""" + PARAMS_DOC.format(l1=LSDP_DEFAULTS[0], l2=LSDP_DEFAULTS[1]) + """
     Attributes
     ----------
     n_features_ : int
@@ -475,30 +193,33 @@ class LSDP(_BaseLSDP):
         t_start = time.perf_counter()
         mean = q.mean(axis=0)
         Y = q - mean
-        constant, q_scale = _is_constant(Y, q)
+        constant, q_scale = is_constant(Y, q)
         T = float(t[-1] - t[0])
-        l1, l2, r1, r2, l1max = self._penalties(t, q)
         center = self.intercept == "fit"
         self.n_init_ = 0
         if constant:
             st = State(np.zeros((1, 0)), np.zeros((1, 0)), np.zeros((0, n)))
             stop = "constant data"
+            lam1, lam2 = self._given_penalties(t)
+            l1max = 0.0
             history = [{"iteration": 1, "cost": 0.0, "residual": 0.0, "relative_residual": 0.0,
-                        "n_features": 0, "seconds": 0.0, "lambda1": l1, "lambda2": l2, "stop": stop}]
+                        "n_features": 0, "seconds": 0.0, "lambda1": lam1, "lambda2": lam2, "stop": stop}]
             if callback is not None:
                 callback(dict(history[0]))
-            lam1, lam2 = l1, l2
         else:
-            u = (t - t[0]) / T
+            pb = self._problem(t, Y[None], q_scale)
+            perm, l1max = pb["perm"], pb["l1max"]
+            inv = np.argsort(perm)
             if warm_start_from is not None:
                 st0 = self._warm_state(warm_start_from, n, n, False, float(t[0]), T, q_scale)
+                st0 = State(st0.C, st0.S, st0.theta[:, perm])
                 warm = True
             else:
-                st0, self.n_init_ = self._start_state(u, (Y / q_scale)[None], l1 / q_scale, l2 / T ** 4, 1, n)
+                st0, self.n_init_ = self._start_state(pb["u"], pb["Ybn"], pb["l1n"], pb["l2n"], 1, n)
                 warm = False
-            st_n, history, lam1, lam2, stop = self._solve(t, Y[None], q_scale, st0, warm, callback, (l1, l2))
-            # back to the user's units: μ = t0 + T u, σ² = T² s, θ = ‖Y‖ θ̂
-            st = State(t[0] + T * st_n.C, T * T * st_n.S, q_scale * st_n.theta)
+            st_n, history, lam1, lam2, stop = self._solve(pb, q_scale, st0, warm, callback)
+            # back to the user's units and joint order: μ = t0 + T u, σ² = T² s, θ = ‖Y‖ θ̂
+            st = State(t[0] + T * st_n.C, T * T * st_n.S, q_scale * st_n.theta[:, inv])
         self.state_ = st
         self.history_ = history
         # intercept = mean(q) − mean_t(Ψ)θ  (the exact unpenalised intercept)
@@ -555,16 +276,11 @@ class LSDP(_BaseLSDP):
 
 
 def _set_penalties(prim: Primitive, pen: dict) -> None:
-    """Record which λ's were given (the model file's ``penalties``, if the schema has it)."""
-    if hasattr(prim, "penalties"):
-        prim.penalties = pen
-    else:
-        prim.notes = list(prim.notes) + [
-            f"penalties given as {pen['mode']}: λ1 = {pen['lambda1_relative']:.6g} × λ1_max "
-            f"({pen['lambda1_max']:.6g}), λ2 = {pen['lambda2_relative']:.6g} × T⁴ (T = {pen['time_scale']:.6g} s)"]
+    """Record which λ's were given in the model file's ``penalties``."""
+    prim.penalties = pen
 
 
-class CoupledLSDP(_BaseLSDP):
+class CoupledLSDP(BaseLSDP):
     __doc__ = """Coupled LSDP (Algorithm 2): d demonstrations, θ shared by all joints.
 
     Same parameters as :class:`LSDP` (default λ's {l1:g}, {l2:g} relative),
@@ -673,30 +389,34 @@ class CoupledLSDP(_BaseLSDP):
         Qa = np.stack(Q, axis=2)                     # (N, n, d)
         means = Qa.mean(axis=0)                      # (n, d)
         Yb = np.transpose(Qa - means[None], (1, 0, 2)).copy()   # (n, N, d)
-        constant, q_scale = _is_constant(Yb, Qa)
+        constant, q_scale = is_constant(Yb, Qa)
         T = float(tg[-1] - tg[0])
-        l1, l2, r1, r2, l1max = self._penalties(tg, Q)
         center = self.intercept == "fit"
         self.n_init_ = 0
         if constant:
             st = State(np.zeros((n, 0)), np.zeros((n, 0)), np.zeros((0, d)))
             stop = "constant data"
+            lam1, lam2 = self._given_penalties(tg)
+            l1max = 0.0
             history = [{"iteration": 1, "cost": 0.0, "residual": 0.0, "relative_residual": 0.0,
-                        "n_features": 0, "seconds": 0.0, "lambda1": l1, "lambda2": l2, "stop": stop}]
+                        "n_features": 0, "seconds": 0.0, "lambda1": lam1, "lambda2": lam2, "stop": stop}]
             if callback is not None:
                 callback(dict(history[0]))
-            lam1, lam2 = l1, l2
         else:
-            u = (tg - tg[0]) / T
+            pb = self._problem(tg, Yb, q_scale)
+            perm, l1max = pb["perm"], pb["l1max"]
+            inv = np.argsort(perm)
             if warm_start_from is not None:
                 st0 = self._warm_state(warm_start_from, n, d, True, float(tg[0]), T, q_scale)
+                st0 = State(st0.C[perm], st0.S[perm], st0.theta)
                 warm = True
             else:
-                st0, self.n_init_ = self._start_state(u, Yb / q_scale, l1 / q_scale, l2 / T ** 4, n, d)
+                st0, self.n_init_ = self._start_state(pb["u"], pb["Ybn"], pb["l1n"], pb["l2n"], n, d)
                 warm = False
-            st_n, history, lam1, lam2, stop = self._solve(tg, Yb, q_scale, st0, warm, callback, (l1, l2))
-            C = np.where(st_n.C < 0.5 * OFF_CENTRE, tg[0] + T * OFF_CENTRE, tg[0] + T * st_n.C)
-            st = State(C, T * T * st_n.S, q_scale * st_n.theta)
+            st_n, history, lam1, lam2, stop = self._solve(pb, q_scale, st0, warm, callback)
+            Cn, Sn = st_n.C[inv], st_n.S[inv]
+            C = np.where(Cn < 0.5 * OFF_CENTRE, tg[0] + T * OFF_CENTRE, tg[0] + T * Cn)
+            st = State(C, T * T * Sn, q_scale * st_n.theta)
         self.state_ = st
         self.history_ = history
         self.t_ = tg
@@ -761,3 +481,4 @@ class CoupledLSDP(_BaseLSDP):
         if derivative == 0:
             out = out + self.intercepts_[:, int(demo)]
         return out
+

@@ -56,6 +56,13 @@ key                   value
                       ``start``, ``stop`` (sample indices), ``n_samples``
 ``dmp``               ``null``, or for ``"dmp"`` the DMP parameters (below)
 ``notes``             list of strings (e.g. "demonstrations resampled to 500 samples")
+``penalties``         optional (absent or ``null`` in older files): which λ's the
+                      user gave, ``{"mode": "relative"|"raw", "lambda1_relative",
+                      "lambda2_relative", "lambda1_max", "time_scale"}``;
+                      ``lambda1``/``lambda2`` above are always eq. (1)'s raw
+                      values, ``lambda1 = lambda1_relative · lambda1_max`` and
+                      ``lambda2 = lambda2_relative · time_scale⁴`` (see
+                      :mod:`app.core.scaling`)
 ====================  ==========================================================
 
 For ``"dmp"`` the RBF arrays are empty (k = 0: ``centers`` and ``widths`` are
@@ -237,6 +244,25 @@ _DMP_SCALARS = ("tau", "alpha_z", "beta_z", "alpha_x", "dt", "t_start")
 
 class PrimitiveError(ValueError):
     """A primitive (or its JSON model file) is malformed; the message names the field."""
+
+
+_PENALTY_KEYS = ("lambda1_relative", "lambda2_relative", "lambda1_max", "time_scale")
+
+
+def _validate_penalties(pen: Any) -> dict | None:
+    """The optional ``penalties`` field (core's hook, issue 11): None or a checked dict."""
+    if pen is None:
+        return None
+    if not isinstance(pen, dict):
+        raise PrimitiveError("field 'penalties': expected an object or null")
+    if pen.get("mode") not in ("relative", "raw"):
+        raise PrimitiveError(f"field 'penalties.mode': expected 'relative' or 'raw', got {_short(pen.get('mode'))}")
+    out: dict[str, Any] = {"mode": pen["mode"]}
+    for key in _PENALTY_KEYS:
+        if key not in pen:
+            raise PrimitiveError(f"field 'penalties.{key}': missing")
+        out[key] = _scalar(pen[key], f"penalties.{key}", minimum=0.0)
+    return out
 
 
 @dataclass(frozen=True)
@@ -422,6 +448,9 @@ class Primitive:
         DMP parameters when ``method == "dmp"``.
     notes : list of str
         Free-text remarks (resampling, clipping, ...).
+    penalties : dict or None
+        How the λ's were given (relative or raw) and the scales that convert
+        them exactly (:mod:`app.core.scaling`); None when not recorded.
     schema_version : int
         Always :data:`SCHEMA_VERSION` for objects built here.
 
@@ -446,6 +475,7 @@ class Primitive:
     dmp: dict | None = None
     notes: list[str] = field(default_factory=list)
     schema_version: int = SCHEMA_VERSION
+    penalties: dict | None = None
 
     def __post_init__(self) -> None:
         self._validate()
@@ -528,6 +558,7 @@ class Primitive:
         ):
             raise PrimitiveError("field 'notes': expected a list of strings")
         self.notes = list(self.notes)
+        self.penalties = _validate_penalties(self.penalties)
 
         if self.method == "dmp":
             if self.dmp is None:
@@ -776,6 +807,7 @@ class Primitive:
             "demonstrations": _jsonable(self.demonstrations, "demonstrations"),
             "dmp": _jsonable(self.dmp, "dmp"),
             "notes": list(self.notes),
+            "penalties": None if self.penalties is None else dict(self.penalties),
         }
 
     def to_json(self, indent: int | None = None) -> str:
@@ -830,6 +862,7 @@ class Primitive:
             dmp=data["dmp"],
             notes=data["notes"],
             schema_version=version,
+            penalties=data.get("penalties"),
         )
 
     @classmethod

@@ -148,18 +148,36 @@ def lambda1_max(t: ArrayLike, q: Any, method: str = "lsdp", intercept: str = "fi
     float
         ``max_j ‖2 x_jᵀ Y‖₂`` [rad · samples]; 0 for constant data.
     """
-    from .start import candidate_scores  # the start draws its candidate features from the same set
-
     t = np.asarray(t, float)
     Q, listed = _as_blocks(q)
-    Y = Q - Q.mean(axis=1, keepdims=True)             # (d, N, n)
-    u = (t - t[0]) / (t[-1] - t[0])
-    if method == "clsdp":
-        shared, private = candidate_scores(u, Y.transpose(2, 1, 0), intercept == "fit", coupled=True)
-        return float(max(shared.max(), private.max()))
-    if listed and Q.shape[0] != 1:
+    if method != "clsdp" and listed and Q.shape[0] != 1:
         raise ValueError("lambda1_max: method 'lsdp' takes one demonstration (N, n)")
-    return float(candidate_scores(u, Y[0], intercept == "fit")[0].max())
+    Y = Q - Q.mean(axis=1, keepdims=True)             # (d, N, n)
+    scale = float(np.sqrt(np.sum(Y * Y)))
+    if scale == 0.0:
+        return 0.0
+    u, Yn = normalised(t, Y / scale)
+    return scale * normalised_lambda1_max(u, Yn, method, intercept)
+
+
+def normalised(t: ArrayLike, Yn: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """(u, Ŷ): times mapped to [0, 1] and data already divided by its norm, both :func:`quantise`-d."""
+    t = np.asarray(t, float)
+    return quantise((t - t[0]) / (t[-1] - t[0])), quantise(Yn)
+
+
+def normalised_lambda1_max(u: FloatArray, Yn: FloatArray, method: str = "lsdp",
+                           intercept: str = "fit") -> float:
+    """λ1_max of normalised data: ``Yn`` (1, N, n) or (N, n) for LSDP, (d, N, n) for cLSDP."""
+    from .start import candidate_scores  # the start draws its candidate features from the same set
+
+    Yn = np.asarray(Yn, float)
+    if Yn.ndim == 2:
+        Yn = Yn[None]
+    if method == "clsdp":
+        shared, private = candidate_scores(u, Yn.transpose(2, 1, 0), intercept == "fit", coupled=True)
+        return float(max(shared.max(), private.max()))
+    return float(candidate_scores(u, Yn[0], intercept == "fit")[0].max())
 
 
 def _check_mode(penalty: str) -> None:
@@ -208,3 +226,38 @@ def check_penalty_mode(penalty: str) -> None:
 def sequence_of_arrays(qs: Sequence[ArrayLike]) -> list[FloatArray]:
     """List of float arrays (helper for callers holding demonstrations)."""
     return [np.asarray(x, float) for x in qs]
+
+
+#: Normalised data and times are rounded to multiples of 2⁻³⁰ (about 1e-9 of
+#: the data's norm / of the duration), far below any sensor's resolution.
+QUANTUM = 2.0 ** -30
+
+
+def quantise(x: FloatArray) -> FloatArray:
+    """Round normalised values to multiples of :data:`QUANTUM`.
+
+    The same movement in other units, shifted or stretched in time normalises
+    to values that differ only by roundoff; rounding makes them bit-identical
+    (except, with probability ~1e-7 per value, one that sits on a rounding
+    boundary), so the fit, a deterministic function of these numbers, is too.
+    Without this, roundoff grows along the non-convex optimisation path and can
+    end in a neighbouring local minimum with another feature count.
+    """
+    return np.round(np.asarray(x, float) / QUANTUM) * QUANTUM
+
+
+def canonical_order(Y: FloatArray) -> NDArray[np.intp]:
+    """A joint order that does not depend on how the joints were ordered or signed.
+
+    ``Y`` (N, m) (LSDP: columns are joints) or (m, N, d) (cLSDP: blocks are
+    joints), normalised and quantised. Joints are sorted by their energy
+    Σy², then by Σy⁴ (both sign-free, both exact functions of the quantised
+    column, whatever its position); ties keep their order.
+    """
+    if Y.ndim == 2:
+        cols = Y.T
+    else:
+        cols = Y.reshape(Y.shape[0], -1)
+    e2 = np.array([float(np.sum(c * c)) for c in cols])
+    e4 = np.array([float(np.sum((c * c) ** 2)) for c in cols])
+    return np.lexsort((e4, e2))
