@@ -174,6 +174,19 @@ class BaseLSDP:
         return {"u": u, "Ybn": Ybn, "perm": perm, "l1n": l1n, "l2n": l2n, "l1max": l1max_n * q_scale,
                 "T": T}
 
+    def _set_lambdas(self, lam1: float, lam2: float, l1max: float, T: float) -> None:
+        """``lambda1_``, ``lambda2_`` (raw) and their relative values; the given ones exactly."""
+        self.lambda1_max_ = l1max
+        r1 = lam1 / l1max if l1max > 0 else 0.0
+        r2 = lam2 / T ** 4
+        if not self.rescale and l1max > 0:  # no rescaling: the side the user gave is exact
+            if self.penalty == "relative":
+                r1, r2 = float(self.lambda1), float(self.lambda2)
+            else:
+                lam1, lam2 = float(self.lambda1), float(self.lambda2)
+        self.lambda1_, self.lambda2_ = lam1, lam2
+        self.lambda1_relative_, self.lambda2_relative_ = r1, r2
+
     def _given_penalties(self, t: FloatArray) -> tuple[float, float]:
         """Raw λ's when nothing can be scaled (constant data): relative λ1 → 0 (λ1_max = 0)."""
         T = float(t[-1] - t[0])

@@ -175,37 +175,28 @@ def lm_minimise(u: FloatArray, Yb: FloatArray, C: FloatArray, S: FloatArray, the
     f, R, A = _cost(Yb, basis[0], basis[1], theta, lambda1, lambda2)
     if not np.isfinite(f) or theta.shape[0] == 0:
         return LMResult(C, np.exp(L), theta, f, 0, n_eval, "non-finite" if not np.isfinite(f) else "converged")
-    sysm = _reduced(basis, R, A, theta, off, lambda1, lambda2, eye_m)
+    sysm = _system(basis, R, A, theta, off, lambda1, lambda2, eye_m)
     it = 0
     for it in range(1, max_iter + 1):
-        g, Hx, Hg, D = sysm
         k = theta.shape[0]
         # a log σ² at its bound whose descent direction points outward is held there
-        Lf = np.concatenate([np.zeros_like(L), L], axis=1).ravel()
-        isL = np.concatenate([np.zeros_like(off), np.ones_like(off)], axis=1).ravel()
-        held = isL & (((Lf <= lo + 1e-12) & (g > 0)) | ((Lf >= hi - 1e-12) & (g < 0)))
-        gh = np.where(held, 0.0, g)
+        gB = sysm[0]
+        Lb = np.concatenate([np.zeros_like(L), L], axis=1)
+        isL = np.concatenate([np.zeros_like(off), np.ones_like(off)], axis=1)
+        held = isL & (((Lb <= lo + 1e-12) & (gB > 0)) | ((Lb >= hi - 1e-12) & (gB < 0)))
         step = None
-        for H in (Hx, Hg):  # exact Hessian where positive definite, else Gauss–Newton
-            try:
-                if held.any():
-                    H = np.where(held[:, None] | held[None, :], 0.0, H)
-                    H[held, held] = 1.0
-                Hd = H + np.diag(mu * D)
-                np.linalg.cholesky(Hd)
-                step = -np.linalg.solve(Hd, gh)
+        for exact in (True, False):  # exact Hessian where positive definite, else Gauss–Newton
+            step = _step(sysm, mu, held, exact)
+            if step is not None:
                 break
-            except np.linalg.LinAlgError:
-                continue
-        g = gh
         if step is None:
             mu, nu = mu * nu, nu * 2.0
             if mu > 1e12:
                 reason = "no descent"
                 break
             continue
-        pred = -(float(g @ step) + 0.5 * float(step @ H @ step))
-        if not (np.isfinite(pred) and pred > 0):
+        dbeta, pred = step
+        if not np.isfinite(pred) or pred < 0:
             mu, nu = mu * nu, nu * 2.0
             if mu > 1e12:
                 reason = "no descent"
@@ -214,7 +205,7 @@ def lm_minimise(u: FloatArray, Yb: FloatArray, C: FloatArray, S: FloatArray, the
         if pred <= ftol * max(f, 1e-300):
             reason = "converged"
             break
-        db = step.reshape(B, 2 * k)
+        db = dbeta
         Cn = np.where(off, C, C + db[:, :k])
         Ln = np.clip(L + db[:, k:], lo, hi)
         psic_n, pdd_n = _basis(u, Cn, np.exp(Ln), center, jac=False)
@@ -238,7 +229,7 @@ def lm_minimise(u: FloatArray, Yb: FloatArray, C: FloatArray, S: FloatArray, the
             break
         basis = _basis(u, C, np.exp(L), center, jac=True)
         f, R, A = _cost(Yb, basis[0], basis[1], theta, lambda1, lambda2)
-        sysm = _reduced(basis, R, A, theta, off, lambda1, lambda2, eye_m)
+        sysm = _system(basis, R, A, theta, off, lambda1, lambda2, eye_m)
         if small and keep.all():
             reason = "converged"
             break
@@ -315,33 +306,45 @@ def theta_star(psic: FloatArray, pdd: FloatArray, Yb: FloatArray, theta: FloatAr
     return th, keep
 
 
-def _reduced(basis: tuple, R: FloatArray, A: FloatArray, theta: FloatArray, off: NDArray[np.bool_],
-             lambda1: float, lambda2: float, eye_m: FloatArray
-             ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-    """Gradient (2Bk,), exact and Gauss–Newton Hessians (2Bk, 2Bk) and damping scale
-    of the reduced cost f(β, θ*(β)).
+def _step(sysm: tuple, mu: float, held: NDArray[np.bool_], exact: bool
+          ) -> tuple[FloatArray, float] | None:
+    """Damped Newton step of the reduced cost f(β, θ*(β)) and its predicted decrease.
 
-    The Gauss–Newton one (no second-order terms of the squared residuals) is
-    positive semi-definite; LM falls back to it where the exact one is not
-    positive definite with the current damping.
+    At θ = θ* (g_θ = 0) the β-part of the Newton step of the full system
+    [[H_ββ + μD, H_βθ], [H_θβ, H_θθ]] is the Newton step of the reduced cost,
+    whose Hessian is the Schur complement H_ββ − H_βθ H_θθ⁻¹ H_θβ. It is
+    solved here with β eliminated per block (B Cholesky factorisations of
+    size 2k, one of size km) instead of forming that dense 2Bk × 2Bk matrix.
+    ``held`` (B, 2k) variables (log σ² at a bound) do not move. Returns None
+    when the damped matrix is not positive definite.
     """
-    gB, gT, Hbb, K, Htt, dB, dT, off2, Hbb_gn, K_gn = _system(basis, R, A, theta, off, lambda1,
-                                                              lambda2, eye_m)
-    B, k2, km = K.shape
-    Kf = K.reshape(B * k2, km)
-    Kg = K_gn.reshape(B * k2, km)
-    rhs = np.concatenate([Kf.T, Kg.T], axis=1)
+    gB, gT, Hbb, K, Htt, dB, dT, off2, Hbb_gn, K_gn = sysm
+    if not exact:
+        Hbb, K = Hbb_gn, K_gn
+    fix = off2 | held
+    B, k2 = gB.shape
+    bi = np.arange(k2)
+    Hb = np.where(fix[:, :, None] | fix[:, None, :], 0.0, Hbb)
+    Hb[:, bi, bi] = np.where(fix, 1.0, Hb[:, bi, bi] + mu * dB)
+    Kf = np.where(fix[:, :, None], 0.0, K)
+    g = np.where(fix, 0.0, gB)
     try:
-        sol = np.linalg.solve(Htt, rhs)                          # (km, 4Bk)
+        np.linalg.cholesky(Hb)
+        sol = np.linalg.solve(Hb, np.concatenate([g[:, :, None], Kf], axis=2))
+        HiG, HiK = sol[:, :, 0], sol[:, :, 1:]
+        Sch = Htt - np.tensordot(Kf, HiK, axes=([0, 1], [0, 1]))
+        np.linalg.cholesky(Sch)
+        dth = np.linalg.solve(Sch, -gT + np.tensordot(Kf, HiG, axes=([0, 1], [0, 1])))
     except np.linalg.LinAlgError:
-        sol = np.linalg.lstsq(Htt, rhs, rcond=None)[0]
-    H = -Kf @ sol[:, :B * k2]
-    Hg = -Kg @ sol[:, B * k2:]
-    for b in range(B):  # block-diagonal part (one block per joint)
-        sl = slice(b * k2, (b + 1) * k2)
-        H[sl, sl] += Hbb[b]
-        Hg[sl, sl] += Hbb_gn[b]
-    return gB.ravel(), 0.5 * (H + H.T), 0.5 * (Hg + Hg.T), dB.ravel()
+        return None
+    dbeta = -HiG - HiK @ dth
+    dbeta[fix] = 0.0
+    # the quadratic model of the (undamped) full system along (δβ, δθ)
+    Hs = np.where(fix[:, :, None] | fix[:, None, :], 0.0, Hbb)
+    quad = (float(np.einsum("ba,bac,bc->", dbeta, Hs, dbeta))
+            + 2.0 * float(np.einsum("ba,bai,i->", dbeta, Kf, dth)) + float(dth @ Htt @ dth))
+    pred = -(float(np.sum(g * dbeta)) + float(gT @ dth) + 0.5 * quad)
+    return dbeta, pred
 
 
 def _system(basis: tuple, R: FloatArray, A: FloatArray, theta: FloatArray, off: NDArray[np.bool_],

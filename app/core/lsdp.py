@@ -59,10 +59,12 @@ Design choices (measured, see tests/benchmarks/bench_lsdp.py)
 - **log σ²**, bounded to σ ∈ [dt/2, 2T] (METHOD-NOTES #3).
 - **Single-threaded BLAS** inside ``fit`` (threadpoolctl): the matrices are small.
 - **Fixed penalties by default** (``rescale=False``).
-- **cLSDP start**: shared features plus a private copy per joint (switched
-  off for the others by a centre far before the data, the way a shared
-  coefficient is switched off, METHOD-NOTES #8), so mirrored joints
-  (q2 = −q1, whose sum cancels) are fitted too.
+- **cLSDP start**: a shared grid three times what one demonstration needs,
+  plus a private copy of it for every joint the shared ones explain less than
+  a tenth of (switched off for the other
+  joints by a centre far before the data, the way a shared coefficient is
+  switched off, METHOD-NOTES #8), so mirrored joints (q2 = −q1, whose sum
+  cancels) are fitted too.
 
 Default λ's (relative)
 ----------------------
@@ -230,14 +232,12 @@ class LSDP(BaseLSDP):
         self.widths_ = st.S[0].copy()
         self.theta_ = st.theta.copy()
         self.n_features_ = int(st.C.shape[1])
-        self.lambda1_, self.lambda2_ = lam1, lam2
+        self._set_lambdas(lam1, lam2, l1max, T)
         self.lambda1_max_ = l1max
-        self.lambda1_relative_ = lam1 / l1max if l1max > 0 else 0.0
-        self.lambda2_relative_ = lam2 / T ** 4
         pen = penalties_record(self.penalty, self.lambda1_relative_, self.lambda2_relative_, l1max, T)
         psi, pdd = _feat(t, st.C, st.S, center)
-        self.ranking_ = self._ranking(*_flatten(psi, pdd), Y, lam1, lam2)
-        cost, _, _ = _cost_of(Y[None] - psi @ st.theta, pdd @ st.theta, st.theta, lam1, lam2)
+        self.ranking_ = self._ranking(*_flatten(psi, pdd), Y, self.lambda1_, self.lambda2_)
+        cost, _, _ = _cost_of(Y[None] - psi @ st.theta, pdd @ st.theta, st.theta, self.lambda1_, self.lambda2_)
         self.fit_seconds_ = time.perf_counter() - t_start
         k = self.n_features_
         notes = [] if not self.rescale else ["penalties rescaled during the fit (rescale=True)"]
@@ -245,7 +245,7 @@ class LSDP(BaseLSDP):
             notes.append(f"fit ended: {stop}")
         prim = Primitive(
             method="lsdp", joint_names=names, t_start=float(t[0]), t_end=float(t[-1]),
-            lambda1=lam1, lambda2=lam2,
+            lambda1=self.lambda1_, lambda2=self.lambda2_,
             centers=np.tile(self.centers_, (n, 1)), widths=np.tile(self.widths_, (n, 1)),
             theta=self.theta_, intercepts=mean[:, None], coupling="joint",
             ranking=None if self.ranking_ is None else self.ranking_.to_dict(),
@@ -283,14 +283,16 @@ def _set_penalties(prim: Primitive, pen: dict) -> None:
 class CoupledLSDP(BaseLSDP):
     __doc__ = """Coupled LSDP (Algorithm 2): d demonstrations, θ shared by all joints.
 
-    Same parameters as :class:`LSDP` (default λ's {l1:g}, {l2:g} relative),
+    Same parameters as :class:`LSDP` (default λ's {l1:g}, {l2:g} relative;
+    ``optimizer="l-bfgs-b"``, ``theta_step="joint"``, ``precondition=True``),
     plus ``private_start``. Every joint i has its own centres and widths for
     each of the p features; θ (p × d) has one column per demonstration, and
     the parameter count p is independent of the number of joints.
 
     private_start : bool, default True
-        Start with a private copy of the grid per joint besides the shared
-        one, so that joints that cancel (q2 = −q1) are fitted too.
+        Give every joint that the shared start explains less than a tenth of a
+        private copy of the grid, so that joints that cancel (q2 = −q1) are
+        fitted too (:func:`app.core.start.clsdp_start`).
 
     Attributes
     ----------
@@ -314,6 +316,12 @@ class CoupledLSDP(BaseLSDP):
     def __init__(self, lambda1: float | None = None, lambda2: float | None = None, *,
                  private_start: bool = True, **kwargs: Any) -> None:
         self.private_start = private_start
+        # L-BFGS-B on (μ, log σ², θ) jointly, preconditioned: from the shared start its long
+        # line-search steps switch shared coefficients off per joint, where LM's trust region
+        # stalls in a poor local minimum (measured on the serves: eq. (1) 8.4 against 42)
+        kwargs.setdefault("optimizer", "l-bfgs-b")
+        kwargs.setdefault("theta_step", "joint")
+        kwargs.setdefault("precondition", True)
         super().__init__(lambda1, lambda2, **kwargs)
 
     @staticmethod
@@ -429,14 +437,12 @@ class CoupledLSDP(BaseLSDP):
         self.widths_ = st.S.copy()
         self.theta_ = st.theta.copy()
         self.n_features_ = int(st.C.shape[1])
-        self.lambda1_, self.lambda2_ = lam1, lam2
+        self._set_lambdas(lam1, lam2, l1max, T)
         self.lambda1_max_ = l1max
-        self.lambda1_relative_ = lam1 / l1max if l1max > 0 else 0.0
-        self.lambda2_relative_ = lam2 / T ** 4
         pen = penalties_record(self.penalty, self.lambda1_relative_, self.lambda2_relative_, l1max, T)
         psi, pdd = _feat(tg, st.C, st.S, center)
-        self.ranking_ = self._ranking(*_flatten(psi, pdd), Yb.reshape(n * N, d), lam1, lam2)
-        cost, _, _ = _cost_of(Yb - psi @ st.theta, pdd @ st.theta, st.theta, lam1, lam2)
+        self.ranking_ = self._ranking(*_flatten(psi, pdd), Yb.reshape(n * N, d), self.lambda1_, self.lambda2_)
+        cost, _, _ = _cost_of(Yb - psi @ st.theta, pdd @ st.theta, st.theta, self.lambda1_, self.lambda2_)
         self.fit_seconds_ = time.perf_counter() - t_start
         if self.rescale:
             notes.append("penalties rescaled during the fit (rescale=True)")
@@ -444,7 +450,7 @@ class CoupledLSDP(BaseLSDP):
             notes.append(f"fit ended: {stop}")
         prim = Primitive(
             method="clsdp", joint_names=names, t_start=float(tg[0]), t_end=float(tg[-1]),
-            lambda1=lam1, lambda2=lam2, centers=self.centers_, widths=self.widths_,
+            lambda1=self.lambda1_, lambda2=self.lambda2_, centers=self.centers_, widths=self.widths_,
             theta=self.theta_, intercepts=means, coupling="demo",
             ranking=None if self.ranking_ is None else self.ranking_.to_dict(),
             demonstrations=[dict(p) for p in demonstrations] if demonstrations is not None else

@@ -134,30 +134,42 @@ def lsdp_start(u: FloatArray, Y: FloatArray, lambda1: float, lambda2: float, cen
     return c, s, k
 
 
+#: A joint whose energy the shared start explains less than this fraction of gets private features.
+PRIVATE_BELOW = 0.1
+
+#: cLSDP's shared grid is this many times the grid one demonstration needs: a coupled
+#: feature serves every joint, and joints differ in sign and shape (a joint switches a
+#: shared coefficient off by moving its centre away, METHOD-NOTES #8).
+COUPLED_FACTOR = 3
+
+
 def clsdp_start(u: FloatArray, Yb: FloatArray, lambda1: float, lambda2: float, center: bool, slack: float,
                 n_init: int | None, width_factor: float, private: bool = True
                 ) -> tuple[FloatArray, FloatArray, int]:
     """Start (n, p) centres and widths of cLSDP in normalised time, and the shared grid size.
 
     ``Yb`` (n, N, d): joint i's centred, normalised data of the d demonstrations.
+    The shared grid (:data:`COUPLED_FACTOR` times the adaptive grid of the
+    busiest demonstration) is fitted first (Elastic Net at λ1, λ2); a joint of
+    which it explains less than :data:`PRIVATE_BELOW` of the energy (it
+    cancels against the others, e.g. q2 = −q1) also gets a private copy of
+    the grid (``private=True``). The candidate feature that sets λ1_max
+    (shared or private) is always included.
     """
+    from .enet import elastic_net  # start → enet → (no cycle back)
+
     n, N, d = Yb.shape
     sizes, c_all, s_all, _ = candidate_features(N)
     if n_init is None:
         per_demo = Yb.transpose(2, 1, 0)                      # (d, N, n)
-        k = max(adaptive_grid_size(u, Y / max(float(np.linalg.norm(Y)), 1e-300), lambda2, center,
-                                   sizes, slack) for Y in per_demo)
+        k1 = max(adaptive_grid_size(u, Y / max(float(np.linalg.norm(Y)), 1e-300), lambda2, center,
+                                    sizes, slack) for Y in per_demo)
+        k = next((s_ for s_ in sizes if s_ >= COUPLED_FACTOR * (k1 - 1) + 1), sizes[-1])
     else:
         k = int(n_init)
     c, s = grid_features(k, width_factor)
     C = [np.tile(c, (n, 1))]
     S = [np.tile(s, (n, 1))]
-    if private and n > 1:
-        for i in range(n):
-            Ci = np.full((n, k), OFF_CENTRE)
-            Ci[i] = c
-            C.append(Ci)
-            S.append(np.tile(s, (n, 1)))
     # the candidate that sets λ1_max (shared or private to one joint)
     shared, priv = candidate_scores(u, Yb, center, coupled=True)
     if shared.max() >= priv.max():
@@ -169,4 +181,18 @@ def clsdp_start(u: FloatArray, Yb: FloatArray, lambda1: float, lambda2: float, c
         Ci[i] = c_all[j]
         C.append(Ci)
     S.append(np.full((n, 1), s_all[j]))
+    if private and n > 1:
+        Cs, Ss = np.hstack(C), np.hstack(S)
+        psi, pdd = rbf_features(u, Cs, Ss)                    # (n, N, p)
+        if center:
+            psi = psi - psi.mean(axis=1, keepdims=True)
+        res = elastic_net(psi.reshape(n * N, -1), pdd.reshape(n * N, -1), Yb.reshape(n * N, d),
+                          lambda1, lambda2)
+        R = Yb - psi @ res.theta
+        explained = 1.0 - np.sum(R * R, axis=(1, 2)) / np.maximum(np.sum(Yb * Yb, axis=(1, 2)), 1e-300)
+        for i in np.flatnonzero(explained < PRIVATE_BELOW):
+            Ci = np.full((n, k), OFF_CENTRE)
+            Ci[i] = c
+            C.append(Ci)
+            S.append(np.tile(s, (n, 1)))
     return np.hstack(C), np.hstack(S), k
