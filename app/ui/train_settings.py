@@ -20,8 +20,9 @@ _METHOD_LABEL = {v: k for k, v in METHODS.items()}
 #: Quiet time after the last slider value that counts as "released" (s).
 RELEASE_DEBOUNCE_S = 0.3
 
-#: Slider ranges (log10 of the eq. (1) penalties).
-LOG_L1_RANGE = (-3.0, 3.0)
+#: Slider ranges (log10 of the penalties as the estimators take them: relative by
+#: default, issue 11 — λ1 / λ1_max, λ2 / T⁴).
+LOG_L1_RANGE = (-5.0, 1.0)
 LOG_L2_RANGE = (-10.0, 0.0)
 
 
@@ -44,6 +45,8 @@ def method_defaults(method: str) -> dict[str, float]:
         value = getattr(est, attr, None)
         if isinstance(value, (int, float)) and not isinstance(value, bool):
             out[key] = value
+    if method in ("lsdp", "clsdp") and getattr(est, "n_init", None) is None:
+        out["n_init"] = 0  # the panel's "initial centres" 0 = the adaptive start (core, issue 11)
     for key, attr in (("log_l1", "lambda1"), ("log_l2", "lambda2")):
         value = getattr(est, attr, None)
         if isinstance(value, (int, float)) and value > 0:
@@ -112,8 +115,8 @@ def default_settings(method: str) -> TrainSettings:
         options["max_iter"] = int(d["max_iter"])
         if int(d["n_init"]) > 0:
             options["init"], options["n_init"] = "grid", int(d["n_init"])
-        else:
-            options["init"] = "per-sample"
+        else:  # 0: the grid adapts to the movement (n_init=None)
+            options["init"], options["n_init"] = "grid", None
         options["init_width_factor"] = float(d["init_width_factor"])
     elif method == "dmp":
         options["n_basis"] = int(d.get("n_basis", 10))

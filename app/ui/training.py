@@ -156,7 +156,7 @@ class TrainingPanel:
             with gui.add_folder("Advanced", expand_by_default=False):
                 self.n_init = gui.add_number(
                     "initial centres", int(lsdp_defaults["n_init"]), min=0, max=5000, step=1,
-                    hint="LSDP/cLSDP start: a uniform grid of this many centres (0 = one per sample).",
+                    hint="LSDP/cLSDP start: a uniform grid of this many centres (0 = sized to the movement).",
                 )
                 self.init_width = gui.add_number(
                     "initial width factor", float(lsdp_defaults["init_width_factor"]), min=0.01, max=100.0, step=0.01,
@@ -244,8 +244,8 @@ class TrainingPanel:
             n_init = int(self.n_init.value)
             if n_init > 0:
                 options["init"], options["n_init"] = "grid", n_init
-            else:
-                options["init"] = "per-sample"
+            else:  # 0: the grid adapts to the movement (n_init=None, core issue 11)
+                options["init"], options["n_init"] = "grid", None
             options["init_width_factor"] = float(self.init_width.value)
         elif method == "dmp":
             options["n_basis"] = int(self.n_basis.value)

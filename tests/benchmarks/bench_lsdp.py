@@ -1,103 +1,147 @@
-"""Figures of issue 2 for LSDP / cLSDP / ranking on the real WAM serves.
+"""Issue 2 / 11 figures for LSDP / cLSDP / ranking on the real WAM serves.
 
-Run: ``.venv/bin/python -m pytest -s tests/benchmarks/bench_lsdp.py`` (or
-``make bench``). Prints tables; asserts nothing about time.
+Run: ``.venv/bin/python -m pytest -s -o python_files='bench_*.py' tests/benchmarks/bench_lsdp.py``
+(or ``make bench``). Prints tables; asserts nothing about time. Times are
+medians, wall clock and CPU (``process_time``): the machine is shared.
 """
 
 from __future__ import annotations
 
 import time
+import warnings
 
 import numpy as np
 import pytest
 
-from app.core.lsdp import LSDP, CoupledLSDP, _stack
+from app.core.baselines import DMP
+from app.core.lsdp import LSDP, CoupledLSDP, FitWarning, _stack
 from app.core.metrics import frontier
 from app.core.ranking import regularisation_path
 
 
-def frontier_at(t: np.ndarray, q: np.ndarray, residual: float) -> float:
-    """Least acceleration norm of any trajectory within ``residual`` of q (:func:`app.core.metrics.frontier`)."""
-    return float(frontier(t, q, residual))
-
-
 def _timed(fn):
-    t0 = time.perf_counter()
+    w, c = time.perf_counter(), time.process_time()
     out = fn()
-    return out, time.perf_counter() - t0
+    return out, time.perf_counter() - w, time.process_time() - c
 
 
-def _ms(x: list[float]) -> str:
-    a = np.asarray(x, float)
-    return f"{a.mean():.3f} ± {a.std():.3f}"
+def _med(x) -> float:
+    return float(np.median(np.asarray(x, float)))
+
+
+def _mp_dmp():
+    """movement_primitives' DMP class, or None when it cannot be imported (bench extra)."""
+    try:
+        from movement_primitives.dmp import DMP as MPDMP
+    except Exception:  # pragma: no cover - optional benchmark dependency
+        return None
+    return MPDMP
 
 
 def test_lsdp_per_serve(serves) -> None:
     rows = []
+    MPDMP = _mp_dmp()
+    LSDP().fit(*serves[0])  # warm up imports / caches once
     for i, (t, q) in enumerate(serves):
-        LSDP().fit(t, q) if i == 0 else None  # warm up imports / caches once
-        model, sec = _timed(lambda: LSDP().fit(t, q))
+        fits = [_timed(lambda: LSDP().fit(t, q)) for _ in range(3)]
+        model = fits[0][0]
         m = model.primitive_.metrics
-        front = frontier_at(t, q, m["residual_norm"])
-        warm1, s_w1 = _timed(lambda: LSDP(lambda1=model.lambda1 * 2).fit(t, q, warm_start_from=model))
-        warm2, s_w2 = _timed(lambda: LSDP(lambda2=model.lambda2 * 1.5).fit(t, q, warm_start_from=model))
+        front = float(frontier(t, q, m["residual_norm"]))
+        bare = [_timed(lambda: LSDP(compute_ranking=False).fit(t, q))[1:] for _ in range(3)]
+        w1 = [_timed(lambda: LSDP(lambda1=2 * model.lambda1).fit(t, q, warm_start_from=model))[1:] for _ in range(3)]
+        w2 = [_timed(lambda: LSDP(lambda2=1.5 * model.lambda2).fit(t, q, warm_start_from=model))[1:] for _ in range(3)]
         X, Xdd = _stack(t, model.state_)
-        _, s_rank = _timed(lambda: regularisation_path(X, Xdd, q - q.mean(0), lambda1=model.lambda1,
-                                                      lambda2=model.lambda2))
-        rows.append(dict(serve=14 + i, sec=sec, k=model.n_features_, res=m["residual_norm"],
-                         vel=m["velocity_norm"], acc=m["acceleration_norm"], front=front,
-                         ratio=m["acceleration_norm"] / front, cost=m["cost"], warm_l1=s_w1,
-                         warm_l2=s_w2, rank=s_rank, it=len(model.history_)))
-    print("\nLSDP per serve, defaults lambda1=%g lambda2=%g (eq. 1 scale)" % (LSDP().lambda1, LSDP().lambda2))
-    print(f"{'serve':>5} {'fit s':>6} {'k':>3} {'res':>6} {'vel':>6} {'acc':>7} {'front':>7} {'ratio':>6} "
-          f"{'cost':>7} {'it':>3} {'warm λ1×2 s':>11} {'warm λ2×1.5 s':>13} {'rank s':>7}")
+        _, s_rank, _ = _timed(lambda: regularisation_path(X, Xdd, q - q.mean(0), lambda1=model.lambda1_,
+                                                         lambda2=model.lambda2_))
+        _, s_dmp, _ = _timed(lambda: DMP().fit(t, q))
+        s_mp = float("nan")
+        if MPDMP is not None:
+            def mp_fit():
+                d = MPDMP(n_dims=q.shape[1], execution_time=float(t[-1] - t[0]), dt=float(t[1] - t[0]),
+                          n_weights_per_dim=10)
+                d.imitate(t - t[0], q)
+                return d
+            mp_fit()
+            s_mp = _med([_timed(mp_fit)[1] for _ in range(5)])
+        rows.append(dict(serve=14 + i, wall=_med([f[1] for f in fits]), cpu=_med([f[2] for f in fits]),
+                         bare=_med([b[0] for b in bare]), bare_cpu=_med([b[1] for b in bare]),
+                         k=model.n_features_, k0=model.n_init_, res=m["residual_norm"],
+                         rel=m["relative_residual"], acc=m["acceleration_norm"], ratio=m["acceleration_norm"] / front,
+                         cost=m["cost"], it=len(model.history_), stop=model.stop_reason_,
+                         warm1=_med([x[0] for x in w1]), warm2=_med([x[0] for x in w2]),
+                         rank=s_rank, dmp=s_dmp, mp=s_mp))
+    d = LSDP()
+    print(f"\nLSDP per serve, defaults lambda1={d.lambda1:g} lambda2={d.lambda2:g} (relative: × λ1_max, × T⁴)")
+    print(f"{'serve':>5} {'fit ms':>7} {'CPU':>5} {'no-rank':>7} {'k0':>3} {'k':>3} {'res':>6} {'rel':>6} {'ratio':>6} "
+          f"{'cost':>7} {'it':>3} {'warm λ1×2':>9} {'warm λ2×1.5':>11} {'rank ms':>7} {'DMP ms':>6} {'mp DMP ms':>9}")
     for r in rows:
-        print(f"{r['serve']:>5} {r['sec']:6.3f} {r['k']:3d} {r['res']:6.3f} {r['vel']:6.1f} {r['acc']:7.1f} "
-              f"{r['front']:7.1f} {r['ratio']:6.3f} {r['cost']:7.4f} {r['it']:3d} {r['warm_l1']:11.3f} "
-              f"{r['warm_l2']:13.3f} {r['rank']:7.3f}")
-    print(f"mean: fit {_ms([r['sec'] for r in rows])} s, k {_ms([r['k'] for r in rows])}, "
-          f"res {_ms([r['res'] for r in rows])}, acc {_ms([r['acc'] for r in rows])}, "
-          f"ratio {_ms([r['ratio'] for r in rows])}, max ratio {max(r['ratio'] for r in rows):.3f}")
+        print(f"{r['serve']:>5} {1e3 * r['wall']:7.1f} {1e3 * r['cpu']:5.0f} {1e3 * r['bare']:7.1f} {r['k0']:3d} {r['k']:3d} "
+              f"{r['res']:6.3f} {r['rel']:6.4f} {r['ratio']:6.3f} {r['cost']:7.4f} {r['it']:3d} {1e3 * r['warm1']:9.1f} "
+              f"{1e3 * r['warm2']:11.1f} {1e3 * r['rank']:7.1f} {1e3 * r['dmp']:6.1f} {1e3 * r['mp']:9.2f}  {r['stop']}")
+    print(f"median: fit {1e3 * _med([r['wall'] for r in rows]):.1f} ms (CPU {1e3 * _med([r['cpu'] for r in rows]):.1f}), "
+          f"without ranking {1e3 * _med([r['bare'] for r in rows]):.1f} ms, warm re-fit "
+          f"{1e3 * _med([r['warm1'] for r in rows] + [r['warm2'] for r in rows]):.1f} ms, movement_primitives DMP "
+          f"{1e3 * _med([r['mp'] for r in rows]):.2f} ms; k ≤ {max(r['k'] for r in rows)}, residual ≤ "
+          f"{max(r['res'] for r in rows):.3f}, frontier ratio median {_med([r['ratio'] for r in rows]):.3f} "
+          f"(worst {max(r['ratio'] for r in rows):.3f})")
 
 
-def test_clsdp_five_jointly(serves) -> None:
+def _twenty(serves) -> tuple[np.ndarray, list[np.ndarray]]:
+    """20 demonstrations: the five serves and 15 time-warped, rescaled copies of them."""
+    rng = np.random.default_rng(0)
+    t = serves[0][0]
+    u = (t - t[0]) / (t[-1] - t[0])
+    out = [q for _, q in serves]
+    while len(out) < 20:
+        q = serves[len(out) % 5][1]
+        warp = u + 0.03 * rng.normal() * np.sin(np.pi * u)
+        out.append(np.column_stack([np.interp(warp, u, q[:, j]) for j in range(q.shape[1])])
+                   * rng.uniform(0.95, 1.05))
+    return t, out
+
+
+def test_clsdp_five_and_twenty(serves) -> None:
     t = serves[0][0]
     qs = [q for _, q in serves]
-    model, sec = _timed(lambda: CoupledLSDP().fit(t, qs))
-    m = model.primitive_.metrics
-    res = np.asarray(m["residual_norm_per_demo"])
-    acc = np.asarray(m["acceleration_norm_per_demo"])
-    ratio = np.array([acc[j] / frontier_at(t, qs[j], res[j]) for j in range(len(qs))])
-    warm, s_w = _timed(lambda: CoupledLSDP(lambda1=model.lambda1 * 1.5).fit(t, qs, warm_start_from=model))
-    X, Xdd = _stack(t, model.state_)
-    Yb = np.concatenate([np.column_stack([q[:, i] - q[:, i].mean() for q in qs]) for i in range(7)])
-    _, s_rank = _timed(lambda: regularisation_path(X, Xdd, Yb, lambda1=model.lambda1, lambda2=model.lambda2))
-    print(f"\ncLSDP on the five, defaults lambda1={model.lambda1} lambda2={model.lambda2}")
-    print(f"fit {sec:.2f} s, parameters p = {model.n_features_}, residual {_ms(list(res))}, "
-          f"vel {np.mean(m['velocity_norm_per_demo']):.1f}, acc {_ms(list(acc))}, frontier ratio "
-          f"{ratio.mean():.3f} (max {ratio.max():.3f}), cost {m['cost']:.4f}, iterations {len(model.history_)}")
-    print(f"warm re-fit (λ1×1.5): {s_w:.2f} s, p = {warm.n_features_}, "
-          f"residual {warm.primitive_.metrics['residual_norm']:.3f}; ranking path {s_rank:.3f} s")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", FitWarning)
+        model, wall, cpu = _timed(lambda: CoupledLSDP().fit(t, qs))
+        m = model.primitive_.metrics
+        res = np.asarray(m["residual_norm_per_demo"])
+        acc = np.asarray(m["acceleration_norm_per_demo"])
+        ratio = np.array([acc[j] / frontier(t, qs[j], res[j]) for j in range(len(qs))])
+        warm, s_w, _ = _timed(lambda: CoupledLSDP(lambda1=model.lambda1 * 1.5).fit(t, qs, warm_start_from=model))
+        t20, q20 = _twenty(serves)
+        m20, w20, c20 = _timed(lambda: CoupledLSDP().fit(t20, q20))
+    print(f"\ncLSDP on the five, defaults lambda1={model.lambda1:g} lambda2={model.lambda2:g} (relative)")
+    print(f"fit {wall:.2f} s (CPU {cpu:.2f}), parameters p = {model.n_features_} (start {model.n_init_}), residual "
+          f"{res.mean():.3f} ± {res.std():.3f}, acc {acc.mean():.1f}, frontier ratio {np.median(ratio):.3f} median "
+          f"(worst {ratio.max():.3f}), cost {m['cost']:.4f}, iterations {len(model.history_)}, {model.stop_reason_}")
+    print(f"warm re-fit (λ1×1.5): {s_w:.2f} s, p = {warm.n_features_}; 20 demonstrations: {w20:.2f} s "
+          f"(CPU {c20:.2f}), p = {m20.n_features_}, {m20.stop_reason_}")
+    for w in caught:
+        print("warning:", w.message)
 
 
-@pytest.mark.parametrize("idx, lam", [(0, None), (0, (1.0, 1e-6)), (2, (3.0, 3e-6))])
-def test_cost_vs_plain_pipeline(serves, idx: int, lam) -> None:
-    """Final eq. (1) cost at the same λ's: ours vs the paper's straightforward pipeline.
+@pytest.mark.parametrize("idx", range(5))
+def test_cost_vs_plain_pipeline(serves, idx: int) -> None:
+    """Eq. (1) cost at the same λ's: ours vs the paper's straightforward pipeline, on every serve.
 
     The plain variant: one centre per sample, per-joint means as intercepts,
     MultiTaskLasso (5000 sweeps, as in METHOD-NOTES) + dense BFGS on (μ, log σ²)
     with θ fixed; capped at 200 BFGS iterations per outer iteration and 5 outer
-    iterations so that it finishes in about a minute (the uncapped 100·P
-    variant at P ≈ 840 does not finish in reasonable time).
+    iterations so that it finishes in about a minute. Both at our default
+    λ's converted to raw eq. (1) numbers, both with the paper's mean intercept.
     """
     t, q = serves[idx]
-    kw = {} if lam is None else {"lambda1": lam[0], "lambda2": lam[1]}
-    ours, s_ours = _timed(lambda: LSDP(intercept="mean", **kw).fit(t, q))
-    plain, s_plain = _timed(lambda: LSDP(init="per-sample", optimizer="bfgs", theta_step="fixed", **kw,
-                                         intercept="mean", beta_max_iter=200, max_iter=5,
-                                         enet_max_iter=5000, compute_ranking=False).fit(t, q))
-    ours_fit = LSDP(**kw).fit(t, q)
-    print(f"\nserve {14 + idx}, lambda1={ours.lambda1} lambda2={ours.lambda2}: eq.(1) cost ours (mean intercept) {ours.primitive_.metrics['cost']:.4f} "
-          f"[{ours.n_features_} features, {s_ours:.2f} s]; ours (fitted intercept) "
-          f"{ours_fit.primitive_.metrics['cost']:.4f}; plain pipeline {plain.primitive_.metrics['cost']:.4f} "
-          f"[{plain.n_features_} features, {s_plain:.1f} s, res {plain.primitive_.metrics['residual_norm']:.3f}]")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FitWarning)
+        ours, s_ours, _ = _timed(lambda: LSDP(intercept="mean").fit(t, q))
+        kw = dict(penalty="raw", lambda1=ours.lambda1_, lambda2=ours.lambda2_)
+        plain, s_plain, _ = _timed(lambda: LSDP(init="per-sample", optimizer="bfgs", theta_step="fixed", **kw,
+                                                intercept="mean", beta_max_iter=200, max_iter=5,
+                                                enet_max_iter=5000, compute_ranking=False).fit(t, q))
+    a, b = ours.primitive_.metrics["cost"], plain.primitive_.metrics["cost"]
+    print(f"\nserve {14 + idx}, λ1={ours.lambda1_:.4g} λ2={ours.lambda2_:.4g} (raw): eq.(1) ours {a:.4f} "
+          f"[{ours.n_features_} features, {s_ours:.2f} s]; plain pipeline {b:.4f} [{plain.n_features_} features, "
+          f"{s_plain:.1f} s, res {plain.primitive_.metrics['residual_norm']:.3f}]; ours / plain = {a / b:.4f}")
