@@ -9,6 +9,7 @@ import warnings
 from pathlib import Path
 from typing import Any
 
+from app.cli.choose import add_choice_options, choose_lambdas
 from app.cli.common import (
     METHODS, Interrupt, UserError, add_input_options, demonstrations_of, err, nonneg_float, one_blas_thread,
     positive_float, positive_int, progress_printer, provenance, read_files, warn,
@@ -53,6 +54,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
                    help="on Ctrl-C, write the best model reached so far")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress on stderr")
     add_input_options(p)
+    add_choice_options(p)  # sweep's hook: --target-residual, --choose knee|cv (app/cli/choose.py)
     return p
 
 
@@ -75,6 +77,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("the demonstrations have different joint names: " +
                         "; ".join(f"{d.source}: {list(d.joint_names)}" for d in demos[:2]))
 
+    chosen = choose_lambdas(args, demos, method)  # sweep's hook: sets args.lambda1/lambda2 when asked
     kwargs: dict[str, Any] = {}
     if method in ("lsdp", "clsdp"):
         for key in ("lambda1", "lambda2", "max_iter", "tol"):
@@ -134,6 +137,8 @@ def run(args: argparse.Namespace) -> int:
             warnings.showwarning(w.message, w.category, w.filename, w.lineno)
     prim = est.primitive_
     prim.demonstrations = [provenance(d) for d in demos]
+    if chosen:
+        prim.notes = [*prim.notes, chosen]
     if stop.requested:
         done = len(getattr(est, "history_", []) or [])
         if not args.keep_partial:
