@@ -188,6 +188,25 @@ VISUALS: dict[str, list[tuple]] = {
     ],
 }
 
+# --------------------------------------------------------------------------
+# Collision geometry (the export's collision and workspace check,
+# app/export/collision.py): the same primitive shapes as the look, with the
+# racket blade as one 12 mm disc (red + black face) and the display-only
+# holder strut left out, and the forearm tube ending 3 cm short of the wrist
+# sphere (drawn, the two overlap; the real forearm ends in the wrist housing,
+# which link5/link6 model). (kind, size, xyz, rpy) as in VISUALS.
+# --------------------------------------------------------------------------
+COLLISIONS: dict[str, list[tuple]] = {
+    link: [v[:4] for v in visuals] for link, visuals in VISUALS.items() if link not in ("racket", "link4")
+}
+COLLISIONS["link4"] = [v[:4] for v in VISUALS["link4"][:2]] + [
+    ("cylinder", (0.045, 0.20), (-A3, -0.125, 0.0), R90),  # forearm tube, y -0.025 .. -0.225
+]
+COLLISIONS["racket"] = [
+    ("cylinder", (0.076, 0.012), ZERO, ZERO),  # blade, both faces
+    VISUALS["racket"][2][:4],  # bar from the tool plate to the blade
+]
+
 #: Fixed frames after link7: (joint name, parent, child, xyz, rpy).  [facts §1 recipe, §6]
 FIXED_FRAMES = [
     ("tool_plate_joint", "link7", "tool_plate", (0.0, 0.0, D7), ZERO),
@@ -227,21 +246,29 @@ def _origin(parent: ET.Element, xyz: tuple, rpy: tuple) -> None:
     ET.SubElement(parent, "origin", xyz=_fmt(xyz), rpy=_fmt(rpy))
 
 
+def _geometry(parent: ET.Element, kind: str, size: tuple, link: str) -> None:
+    geometry = ET.SubElement(parent, "geometry")
+    if kind == "box":
+        ET.SubElement(geometry, "box", size=_fmt(size))
+    elif kind == "cylinder":
+        ET.SubElement(geometry, "cylinder", radius=repr(size[0]), length=repr(size[1]))
+    elif kind == "sphere":
+        ET.SubElement(geometry, "sphere", radius=repr(size[0]))
+    else:  # pragma: no cover - build-time guard
+        raise ValueError(f"unknown primitive {kind!r} on link {link}")
+
+
 def _link(robot: ET.Element, name: str) -> None:
     link = ET.SubElement(robot, "link", name=name)
     for kind, size, xyz, rpy, material in VISUALS.get(name, []):
         visual = ET.SubElement(link, "visual")
         _origin(visual, xyz, rpy)
-        geometry = ET.SubElement(visual, "geometry")
-        if kind == "box":
-            ET.SubElement(geometry, "box", size=_fmt(size))
-        elif kind == "cylinder":
-            ET.SubElement(geometry, "cylinder", radius=repr(size[0]), length=repr(size[1]))
-        elif kind == "sphere":
-            ET.SubElement(geometry, "sphere", radius=repr(size[0]))
-        else:  # pragma: no cover - build-time guard
-            raise ValueError(f"unknown primitive {kind!r} on link {name}")
+        _geometry(visual, kind, size, name)
         ET.SubElement(visual, "material", name=material)
+    for kind, size, xyz, rpy in COLLISIONS.get(name, []):
+        collision = ET.SubElement(link, "collision")
+        _origin(collision, xyz, rpy)
+        _geometry(collision, kind, size, name)
 
 
 def build_urdf(mount: str) -> str:

@@ -28,6 +28,12 @@
       </geometry>
       <material name="wam_dark" />
     </visual>
+    <collision>
+      <origin xyz="-0.04 0.0 0.08" rpy="0.0 0.0 0.0" />
+      <geometry>
+        <box size="0.36 0.28 0.16" />
+      </geometry>
+    </collision>
   </link>
   <link name="link1">
     <visual>
@@ -51,6 +57,24 @@
       </geometry>
       <material name="wam_light" />
     </visual>
+    <collision>
+      <origin xyz="0.0 0.0 -0.086" rpy="0.0 0.0 0.0" />
+      <geometry>
+        <cylinder radius="0.1" length="0.2" />
+      </geometry>
+    </collision>
+    <collision>
+      <origin xyz="0.0 0.15 -0.05" rpy="0.0 0.0 0.0" />
+      <geometry>
+        <box size="0.18 0.05 0.25" />
+      </geometry>
+    </collision>
+    <collision>
+      <origin xyz="0.0 -0.15 -0.05" rpy="0.0 0.0 0.0" />
+      <geometry>
+        <box size="0.18 0.05 0.25" />
+      </geometry>
+    </collision>
   </link>
   <link name="link2">
     <visual>
@@ -60,6 +84,12 @@
       </geometry>
       <material name="wam_dark" />
     </visual>
+    <collision>
+      <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0" />
+      <geometry>
+        <cylinder radius="0.06" length="0.25" />
+      </geometry>
+    </collision>
   </link>
   <link name="link3">
     <visual>
@@ -83,6 +113,24 @@
       </geometry>
       <material name="wam_light" />
     </visual>
+    <collision>
+      <origin xyz="0.0 0.0 0.305" rpy="0.0 0.0 0.0" />
+      <geometry>
+        <cylinder radius="0.047" length="0.49" />
+      </geometry>
+    </collision>
+    <collision>
+      <origin xyz="0.045 0.0 0.55" rpy="1.5707963267948966 0.0 0.0" />
+      <geometry>
+        <cylinder radius="0.045" length="0.1" />
+      </geometry>
+    </collision>
+    <collision>
+      <origin xyz="0.0225 0.0 0.515" rpy="0.0 0.0 0.0" />
+      <geometry>
+        <box size="0.06 0.09 0.09" />
+      </geometry>
+    </collision>
   </link>
   <link name="link4">
     <visual>
@@ -106,6 +154,24 @@
       </geometry>
       <material name="wam_light" />
     </visual>
+    <collision>
+      <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0" />
+      <geometry>
+        <cylinder radius="0.045" length="0.09" />
+      </geometry>
+    </collision>
+    <collision>
+      <origin xyz="-0.0225 -0.02 0.0" rpy="0.0 0.0 0.0" />
+      <geometry>
+        <box size="0.09 0.06 0.09" />
+      </geometry>
+    </collision>
+    <collision>
+      <origin xyz="-0.045 -0.125 0.0" rpy="1.5707963267948966 0.0 0.0" />
+      <geometry>
+        <cylinder radius="0.045" length="0.2" />
+      </geometry>
+    </collision>
   </link>
   <link name="link5">
     <visual>
@@ -115,6 +181,12 @@
       </geometry>
       <material name="wam_dark" />
     </visual>
+    <collision>
+      <origin xyz="0.0 0.0 0.3" rpy="0.0 0.0 0.0" />
+      <geometry>
+        <cylinder radius="0.043" length="0.05" />
+      </geometry>
+    </collision>
   </link>
   <link name="link6">
     <visual>
@@ -124,6 +196,12 @@
       </geometry>
       <material name="wam_dark" />
     </visual>
+    <collision>
+      <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0" />
+      <geometry>
+        <sphere radius="0.045" />
+      </geometry>
+    </collision>
   </link>
   <link name="link7">
     <visual>
@@ -133,6 +211,12 @@
       </geometry>
       <material name="wam_metal" />
     </visual>
+    <collision>
+      <origin xyz="0.0 0.0 0.0565" rpy="0.0 0.0 0.0" />
+      <geometry>
+        <cylinder radius="0.044" length="0.017" />
+      </geometry>
+    </collision>
   </link>
   <link name="tool_plate" />
   <link name="eff" />
@@ -165,6 +249,18 @@
       </geometry>
       <material name="wam_metal" />
     </visual>
+    <collision>
+      <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0" />
+      <geometry>
+        <cylinder radius="0.076" length="0.012" />
+      </geometry>
+    </collision>
+    <collision>
+      <origin xyz="0.0 0.1555 0.0" rpy="1.5707963267948966 0.0 0.0" />
+      <geometry>
+        <cylinder radius="0.01" length="0.15899999999999997" />
+      </geometry>
+    </collision>
   </link>
   <link name="holder">
     <visual>
@@ -174,6 +270,12 @@
       </geometry>
       <material name="holder" />
     </visual>
+    <collision>
+      <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0" />
+      <geometry>
+        <sphere radius="0.02" />
+      </geometry>
+    </collision>
   </link>
   <joint name="mount" type="fixed">
     <origin xyz="0.0 0.0 0.0" rpy="3.141592653589793 0.0 -1.5707963267948966" />
