@@ -1,8 +1,10 @@
-"""``lsdp export``: check a model file against a robot's limits, optionally write it."""
+"""``lsdp export``: check a model file against a robot's limits and for collisions, optionally write it
+(the JSON model file, or a C++17 header for the controller)."""
 
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 from typing import Any
 
@@ -13,13 +15,18 @@ def register(sub: Any) -> argparse.ArgumentParser:
     """Add the ``export`` sub-command to ``sub`` (argparse's sub-parsers)."""
     p = sub.add_parser(
         "export",
-        help="check a model file against a robot's limits (and write it for the controller)",
+        help="check a model file against a robot's limits and for collisions (and write it for the controller)",
         description="Load a model file, evaluate the primitive (positions, velocities, "
                     "accelerations, analytically) over its time domain and check it against the "
-                    "robot's joint position, velocity and acceleration limits. Prints PASS or the "
-                    "violations; exits 1 on a violation unless --force. With -o, writes the "
-                    "validated model there (not on a violation, unless --force).",
-        epilog="Example: lsdp export serve14.json --robot wam7 -o serve14.export.json",
+                    "robot's joint position, velocity and acceleration limits, and its arm and racket "
+                    "(the URDF's collision geometry) against the mount, the table, the floor / "
+                    "workspace box and itself (non-adjacent links), sampled so finely that nothing "
+                    "passes between two samples. Prints PASS or the violations and the first contact "
+                    "(time, bodies, penetration) with the minimum clearance; exits 1 on a violation "
+                    "or a collision unless --force. With -o, writes the validated model there as JSON "
+                    "or as a C++17 header (--format cpp).",
+        epilog="Examples: lsdp export serve14.json --robot wam7 -o serve14.export.json; "
+               "lsdp export serve14.json --format cpp -o serve14.hpp --namespace serve14",
     )
     p.add_argument("model", metavar="MODEL", help="model file (JSON) written by lsdp train or the dashboard")
     p.add_argument("--robot", default="wam7", metavar="NAME", help="robot to check against (default wam7)")
@@ -30,17 +37,31 @@ def register(sub: Any) -> argparse.ArgumentParser:
     p.add_argument("--joint-map", metavar="MAP",
                    help="with --urdf: model joint names -> URDF joints, e.g. 'J1=shoulder,J2=elbow' "
                         "(or a list 'shoulder,elbow', or a JSON file)")
-    p.add_argument("-o", "--output", metavar="OUT", help="write the checked model file here")
-    p.add_argument("--force", action="store_true", help="export even when limits are violated (exit 0)")
+    p.add_argument("-o", "--output", metavar="OUT",
+                   help="write the checked model here: the JSON model file, or with --format cpp a C++17 header")
+    p.add_argument("--format", choices=("json", "cpp"), default=None,
+                   help="what -o writes: json (the model file, default) or cpp (a self-contained C++17 "
+                        "header for the controller; default when OUT ends in .hpp/.h)")
+    p.add_argument("--namespace", metavar="NAME",
+                   help="with --format cpp: the C++ namespace (default: from the output file's stem)")
+    p.add_argument("--force", action="store_true",
+                   help="export even when limits are violated or the arm collides (exit 0)")
     p.add_argument("--samples", type=positive_int, default=1001, metavar="N",
-                   help="time samples of the check (default 1001)")
+                   help="time samples of the limit check (default 1001; the collision check sets its "
+                        "own grid from the arm's top speed)")
+    p.add_argument("--scene", metavar="FILE",
+                   help="obstacles of the collision check as JSON: {\"table\": {...Table fields} | null, "
+                        "\"obstacles\": [{\"name\", \"shape\": box|cylinder|sphere, \"size\", \"xyz\", \"rpy\"}], "
+                        "\"workspace\": {\"lower\": [x,y,z], \"upper\": [x,y,z]} | null, \"allowed_pairs\", "
+                        "\"margin\"}; keys left out keep the robot's default scene")
+    p.add_argument("--no-collision", action="store_true", help="check the joint limits only")
     return p
 
 
 def run(args: argparse.Namespace) -> int:
     """``lsdp export``: check a model file against a robot's limits, optionally write it."""
-    from app.core.metrics import check_limits
     from app.core.primitive import Primitive
+    from app.export.check import check_export
 
     path = Path(args.model)
     try:
@@ -64,30 +85,65 @@ def run(args: argparse.Namespace) -> int:
     if robot is None:
         raise UserError("--robot none: export needs a robot to check against")
     robot.check_joint_count(prim.n_joints, str(path))
-    names, limits, by_name = robot.limits_for(prim.joint_names, str(path))
+    _, _, by_name = robot.limits_for(prim.joint_names, str(path))
     if not by_name:
         warn(f"{path}: joint names {list(prim.joint_names)} are not {robot.name}'s; assuming the robot's order")
-    reports = [check_limits(prim, None, **limits, joint_names=names, demo=j, n_samples=args.samples)
-               for j in range(max(1, prim.n_demos))]
-    ok = all(r.ok for r in reports)
-    checked = ", ".join(reports[0].checked) if reports[0].checked else "no limits"
+    fmt = args.format or ("cpp" if args.output and Path(args.output).suffix.lower() in (".hpp", ".h", ".hh")
+                          else "json")
+    if fmt == "cpp" and not args.output:
+        raise UserError("--format cpp needs -o OUT.hpp")
+    scene = _scene(args.scene, robot)
+    result = check_export(prim, robot, scene, samples=args.samples, collisions=not args.no_collision)
+    checked = ", ".join(result.limits[0].checked) if result.limits[0].checked else "no limits"
+    col = "" if result.collision_skipped else "; collisions"
     print(f"{path}: {prim.method} primitive, {prim.n_joints} joints, {prim.t_start:g}-{prim.t_end:g} s; "
-          f"robot {robot.name} ({robot.mount or ('URDF' if args.urdf else args.mount)}): checked {checked} at {args.samples} samples")
-    for j, r in enumerate(reports):
-        tag = f"demo {j}: " if len(reports) > 1 else ""
-        if r.ok:
-            print(f"  {tag}PASS")
-        else:
-            for v in r.violations:
-                print(f"  {tag}VIOLATION {v}")
-    if not ok and not args.force:
-        n_v = sum(len(r.violations) for r in reports)
-        raise UserError(f"{path}: {n_v} limit violation(s) for robot {robot.name}; not exported "
-                        "(--force to export anyway)")
+          f"robot {robot.name} ({robot.mount or ('URDF' if args.urdf else args.mount)}): checked {checked} "
+          f"at {args.samples} samples{col}")
+    for line in result.lines():
+        print(line)
+    if result.collision_skipped and not args.no_collision:
+        warn(f"{path}: collision check not made: {result.collision_skipped}")
+    if not result.ok and not args.force:
+        n_lim = sum(len(r.violations) for r in result.limits)
+        n_col = sum(len(r.contacts) for r in result.collisions)
+        what = " and ".join(x for x in (f"{n_lim} limit violation(s)" if n_lim else "",
+                                        f"{n_col} collision(s)" if n_col else "") if x)
+        raise UserError(f"{path}: {what} for robot {robot.name}; not exported (--force to export anyway)")
     if args.output:
         out = Path(args.output)
-        if not ok:
-            prim.notes = [*prim.notes, f"exported with --force despite limit violations on {robot.name}"]
-        out.write_text(prim.to_json(indent=2) + "\n", encoding="utf-8")
+        if not result.ok:
+            prim.notes = [*prim.notes, f"exported with --force despite {result.summary()} on {robot.name}"]
+        if fmt == "cpp":
+            from app.export.cpp import cpp_header, namespace_from
+
+            text = cpp_header(prim, namespace=args.namespace or namespace_from(out), check=result,
+                              source=str(path))
+        else:
+            text = prim.to_json(indent=2) + "\n"
+        try:
+            out.write_text(text, encoding="utf-8")
+        except OSError as err:
+            raise UserError(f"-o {out}: cannot write ({err.strerror or err})") from None
         print(f"wrote {out}")
     return 0
+
+
+def _scene(path: str | None, robot: Any) -> Any:
+    """The robot's default obstacles, overridden by the keys of a ``--scene`` JSON file."""
+    from app.export.obstacles import CollisionScene, SceneError, default_scene
+
+    scene = default_scene(robot)
+    if path is None:
+        return scene
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise UserError(f"--scene {path}: no such file") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise UserError(f"--scene {path}: cannot read ({err})") from None
+    except json.JSONDecodeError as err:
+        raise UserError(f"--scene {path}: not valid JSON (line {err.lineno}: {err.msg})") from None
+    try:
+        return CollisionScene.from_dict(data, base=scene)
+    except SceneError as err:
+        raise UserError(f"--scene {path}: {err}") from None

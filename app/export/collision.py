@@ -146,8 +146,14 @@ class CollisionReport:
         """One line: the first contact or the clearance."""
         if not self.ok:
             return f"COLLISION {self.contacts[0]}"
+        return f"collision-free, {self.clearance_text()}"
+
+    def clearance_text(self) -> str:
+        """``minimum clearance 29.2 mm (link6 - link4 at t = 0.509 s)``."""
+        if not math.isfinite(self.min_clearance):
+            return "nothing to check"
         a, b = (self.min_clearance_bodies + ("?", "?"))[:2]
-        return (f"collision-free: minimum clearance {self.min_clearance * 1000:.1f} mm "
+        return (f"minimum clearance {self.min_clearance * 1000:.1f} mm "
                 f"({a} - {b} at t = {self.min_clearance_time:.3f} s)")
 
     def colliding_bodies(self, t: float) -> set[str]:
@@ -211,12 +217,6 @@ def _link_of(name: str) -> str:
     return name.rsplit("#", 1)[0]
 
 
-def _rotation_angle(r: FloatArray) -> FloatArray:
-    """Rotation angles of a stack of rotation matrices (..., 3, 3), rad."""
-    cos = (np.trace(r, axis1=-2, axis2=-1) - 1.0) / 2.0
-    return np.arccos(np.clip(cos, -1.0, 1.0))
-
-
 def _step_motion(rel: FloatArray, centre: FloatArray, radius: float) -> FloatArray:
     """Bound on how far any point of a body moves per step, from its transforms.
 
@@ -230,13 +230,14 @@ def _step_motion(rel: FloatArray, centre: FloatArray, radius: float) -> FloatArr
     Returns
     -------
     ndarray, shape (N - 1,)
-        ``|Δc| + θ·r`` per step, m.
+        ``|Δc| + θ·r`` per step, m; θ is the angle of ``R_{k+1} R_kᵀ``, whose
+        trace is the element-wise sum of ``R_{k+1} * R_k``.
     """
-    c = rel[:, :3, :3] @ centre + rel[:, :3, 3]
-    dc = np.linalg.norm(np.diff(c, axis=0), axis=1)
     r = rel[:, :3, :3]
-    dr = np.einsum("nij,nkj->nik", r[1:], r[:-1])  # R_{k+1} R_k^T
-    return dc + _rotation_angle(dr) * radius
+    c = r @ centre + rel[:, :3, 3]
+    dc = np.linalg.norm(np.diff(c, axis=0), axis=1)
+    cos = (np.sum(r[1:] * r[:-1], axis=(1, 2)) - 1.0) / 2.0
+    return dc + np.arccos(np.clip(cos, -1.0, 1.0)) * radius
 
 
 def _pair_motion(ta: FloatArray | None, tb: FloatArray, a: Body | None, b: Body) -> FloatArray:
@@ -253,7 +254,7 @@ def _relative(ta: FloatArray, tb: FloatArray) -> FloatArray:
     rt = np.swapaxes(ta[:, :3, :3], 1, 2)
     out = np.zeros_like(tb)
     out[:, :3, :3] = rt @ tb[:, :3, :3]
-    out[:, :3, 3] = np.einsum("nij,nj->ni", rt, tb[:, :3, 3] - ta[:, :3, 3])
+    out[:, :3, 3] = (rt @ (tb[:, :3, 3] - ta[:, :3, 3])[:, :, None])[:, :, 0]
     out[:, 3, 3] = 1.0
     return out
 
@@ -439,7 +440,8 @@ def _run(prepared: _Prepared, q_at: Any, t0: float, t1: float, robot: Any, margi
                     episode[1] = float(tgrid[k])
                     if margin - d > episode[2]:
                         episode[2], episode[3] = margin - d, float(tgrid[k])
-                step = delta
+                # separating needs at least the penetration depth of relative motion
+                step = max(0.5 * (margin - d), delta)
             else:
                 if episode is not None:
                     contacts.append(Contact(episode[4], episode[0], episode[1], max(episode[2], 0.0), episode[3]))
