@@ -85,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
     if robot is None:
         raise UserError("--robot none: export needs a robot to check against")
     robot.check_joint_count(prim.n_joints, str(path))
-    _, _, by_name = robot.limits_for(prim.joint_names, str(path))
+    _, limits, by_name = robot.limits_for(prim.joint_names, str(path))
     if not by_name:
         warn(f"{path}: joint names {list(prim.joint_names)} are not {robot.name}'s; assuming the robot's order")
     fmt = args.format or ("cpp" if args.output and Path(args.output).suffix.lower() in (".hpp", ".h", ".hh")
@@ -116,8 +116,11 @@ def run(args: argparse.Namespace) -> int:
         if fmt == "cpp":
             from app.export.cpp import cpp_header, namespace_from
 
-            text = cpp_header(prim, namespace=args.namespace or namespace_from(out), check=result,
-                              source=str(path))
+            try:
+                text = cpp_header(prim, namespace=args.namespace or namespace_from(out), check=result,
+                                  limits={k: list(v) for k, v in limits.items()}, source=str(path))
+            except ValueError as err:
+                raise UserError(str(err)) from None
         else:
             text = prim.to_json(indent=2) + "\n"
         try:
