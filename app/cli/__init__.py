@@ -43,6 +43,7 @@ COMMAND_MODULES: dict[str, str] = {
     "export": "export",
     "rank": "rank",
     "demo-data": "demo_data",
+    "publish": "publish",
     "serve": "serve",
 }
 

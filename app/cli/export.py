@@ -29,14 +29,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
                "lsdp export serve14.json --format cpp -o serve14.hpp --namespace serve14",
     )
     p.add_argument("model", metavar="MODEL", help="model file (JSON) written by lsdp train or the dashboard")
-    p.add_argument("--robot", default="wam7", metavar="NAME", help="robot to check against (default wam7)")
-    p.add_argument("--mount", default="lab", choices=("lab", "upright"), help="robot mount (default lab)")
-    p.add_argument("--urdf", metavar="PATH",
-                   help="check against this URDF's arm instead of --robot (position and velocity "
-                        "limits from the URDF; no acceleration limit)")
-    p.add_argument("--joint-map", metavar="MAP",
-                   help="with --urdf: model joint names -> URDF joints, e.g. 'J1=shoulder,J2=elbow' "
-                        "(or a list 'shoulder,elbow', or a JSON file)")
+    add_robot_options(p, "check against")
     p.add_argument("-o", "--output", metavar="OUT",
                    help="write the checked model here: the JSON model file, or with --format cpp a C++17 header")
     p.add_argument("--format", choices=("json", "cpp"), default=None,
@@ -49,11 +42,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
     p.add_argument("--samples", type=positive_int, default=1001, metavar="N",
                    help="time samples of the limit check (default 1001; the collision check sets its "
                         "own grid from the arm's top speed)")
-    p.add_argument("--scene", metavar="FILE",
-                   help="obstacles of the collision check as JSON: {\"table\": {...Table fields} | null, "
-                        "\"obstacles\": [{\"name\", \"shape\": box|cylinder|sphere, \"size\", \"xyz\", \"rpy\"}], "
-                        "\"workspace\": {\"lower\": [x,y,z], \"upper\": [x,y,z]} | null, \"allowed_pairs\", "
-                        "\"margin\"}; keys left out keep the robot's default scene")
+    add_scene_option(p)
     p.add_argument("--no-collision", action="store_true", help="check the joint limits only")
     return p
 
@@ -74,16 +63,7 @@ def run(args: argparse.Namespace) -> int:
         prim = Primitive.from_json(text)
     except ValueError as exc:
         raise UserError(f"{path}: {exc}") from None
-    if args.urdf:
-        from app.robots import load_robot, parse_joint_map
-
-        robot = load_robot(args.urdf, parse_joint_map(args.joint_map), load_meshes=False)
-    elif args.joint_map:
-        raise UserError("--joint-map goes with --urdf")
-    else:
-        robot = robot_named(args.robot, args.mount)
-    if robot is None:
-        raise UserError("--robot none: export needs a robot to check against")
+    robot = robot_from_args(args, "export")
     robot.check_joint_count(prim.n_joints, str(path))
     _, limits, by_name = robot.limits_for(prim.joint_names, str(path))
     if not by_name:
@@ -92,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
                           else "json")
     if fmt == "cpp" and not args.output:
         raise UserError("--format cpp needs -o OUT.hpp")
-    scene = _scene(args.scene, robot)
+    scene = scene_from_file(args.scene, robot)
     result = check_export(prim, robot, scene, samples=args.samples, collisions=not args.no_collision)
     checked = ", ".join(result.limits[0].checked) if result.limits[0].checked else "no limits"
     col = "" if result.collision_skipped else "; collisions"
@@ -131,7 +111,45 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _scene(path: str | None, robot: Any) -> Any:
+def add_robot_options(p: argparse.ArgumentParser, verb: str) -> None:
+    """--robot / --mount / --urdf / --joint-map (shared with ``lsdp publish``)."""
+    p.add_argument("--robot", default="wam7", metavar="NAME", help=f"robot to {verb} (default wam7)")
+    p.add_argument("--mount", default="lab", choices=("lab", "upright"), help="robot mount (default lab)")
+    p.add_argument("--urdf", metavar="PATH",
+                   help=f"{verb} this URDF's arm instead of --robot (position and velocity limits and the "
+                        "collision geometry from the URDF; no acceleration limit)")
+    p.add_argument("--joint-map", metavar="MAP",
+                   help="with --urdf: model joint names -> URDF joints, e.g. 'J1=shoulder,J2=elbow' "
+                        "(or a list 'shoulder,elbow', or a JSON file)")
+
+
+def add_scene_option(p: argparse.ArgumentParser) -> None:
+    """--scene FILE (shared with ``lsdp publish``)."""
+    p.add_argument("--scene", metavar="FILE",
+                   help="obstacles of the collision check as JSON: {\"table\": {...Table fields} | null, "
+                        "\"obstacles\": [{\"name\", \"shape\": box|cylinder|sphere, \"size\", \"xyz\", \"rpy\"}], "
+                        "\"workspace\": {\"lower\": [x,y,z], \"upper\": [x,y,z]} | null, \"allowed_pairs\", "
+                        "\"margin\"}; keys left out keep the robot's default scene")
+
+
+def robot_from_args(args: argparse.Namespace, command: str, *, load_meshes: bool = False) -> Any:
+    """The robot of --robot/--mount or --urdf/--joint-map (UserError on a bad combination)."""
+    if args.urdf:
+        from app.robots import load_robot, parse_joint_map
+
+        return load_robot(args.urdf, parse_joint_map(args.joint_map), load_meshes=load_meshes)
+    if args.joint_map:
+        raise UserError("--joint-map goes with --urdf")
+    if args.robot is None or args.robot.lower() == "none":
+        raise UserError(f"--robot none: {command} needs a robot to check against")
+    if not load_meshes:
+        return robot_named(args.robot, args.mount)
+    from app.robots import get_robot
+
+    return get_robot(args.robot, mount=args.mount, load_meshes=True)
+
+
+def scene_from_file(path: str | None, robot: Any) -> Any:
     """The robot's default obstacles, overridden by the keys of a ``--scene`` JSON file."""
     from app.export.obstacles import CollisionScene, SceneError, default_scene
 
