@@ -157,3 +157,19 @@ def test_published_table_csv_matches(published: dict) -> None:
     assert float(row["residual_norm"]) == pytest.approx(published["prim"].metrics["residual_norm"], rel=1e-6)
     marker = json.loads((published["out"] / ".lsdp-publish").read_text())
     assert marker["runs"][0] == f"run-{published['run_id']}"
+
+
+def test_static_assets_and_titlebar_brand() -> None:
+    import base64
+
+    from app.export.assets import asset_path, read_asset, titlebar_config
+
+    conf = titlebar_config()
+    light = conf["image"]["image_url_light"]
+    assert light.startswith("data:image/svg+xml;base64,")
+    assert base64.b64decode(light.split(",", 1)[1]) == read_asset("logo.svg")
+    assert b"lsdp" in read_asset("logo-dark.svg")
+    for name in ("publish/index.html", "publish/run.html", "publish/style.css", "icons/favicon.svg"):
+        assert asset_path(name).is_file()
+    with pytest.raises(FileNotFoundError):
+        asset_path("../pyproject.toml")

@@ -17,8 +17,9 @@ from typing import Any
 
 __all__ = ["STATIC_DIR", "asset_path", "read_asset", "data_uri", "titlebar_config"]
 
-#: The folder of the app's static assets (override with ``LSDP_STATIC_DIR``).
-STATIC_DIR = Path(os.environ.get("LSDP_STATIC_DIR", Path(__file__).resolve().parents[2] / "static"))
+#: The folder of the app's static assets (override with ``LSDP_STATIC_DIR``): ``app/static``, a link to
+#: the repository's top-level ``static/`` that the wheel packages as package data (pyproject.toml).
+STATIC_DIR = Path(os.environ.get("LSDP_STATIC_DIR", Path(__file__).resolve().parents[1] / "static"))
 
 _MIME = {".svg": "image/svg+xml", ".png": "image/png", ".css": "text/css", ".html": "text/html"}
 
