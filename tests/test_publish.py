@@ -131,7 +131,9 @@ def test_published_page_plays_in_chromium(published: dict) -> None:
                 import io
 
                 img = np.asarray(Image.open(io.BytesIO(canvas.screenshot())).convert("L"), dtype=np.int16)
-                return img[:, img.shape[1] // 3:]  # right of the "software WebGL" notice
+                h, w = img.shape
+                img[: int(0.4 * h), : int(0.45 * w)] = 0  # the "software WebGL" notice's corner
+                return img
 
             deadline = time.time() + 60
             first = shot()
@@ -139,11 +141,11 @@ def test_published_page_plays_in_chromium(published: dict) -> None:
                 time.sleep(0.5)
                 first = shot()
             assert first.std() > 5  # the robot and the table, not a blank canvas
-            changed = 0.0
-            while changed <= 0.002 and time.time() < deadline:
+            changed, deadline = 0, time.time() + 40
+            while changed <= 300 and time.time() < deadline:
                 time.sleep(0.5)
-                changed = float(np.mean(np.abs(shot() - first) > 8))
-            assert changed > 0.002, changed  # the arm moved between two pictures
+                changed = int(np.count_nonzero(np.abs(shot() - first) > 8))
+            assert changed > 300, changed  # pixels that changed: the arm moved between two pictures
             browser.close()
     finally:
         server.terminate()

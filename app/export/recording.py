@@ -68,7 +68,7 @@ def _camera(points: FloatArray) -> tuple[FloatArray, FloatArray]:
     centre = 0.5 * (lo + hi)
     size = float(max(np.linalg.norm(hi - lo), 0.8))
     direction = np.array([1.5, -0.9, 0.45])
-    return centre, centre + 1.3 * size * direction / np.linalg.norm(direction)
+    return centre, centre + 1.0 * size * direction / np.linalg.norm(direction)
 
 
 def _link_meshes(viser_urdf: Any) -> dict[str, list[Any]]:

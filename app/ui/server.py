@@ -131,7 +131,8 @@ class Dashboard:
                 warnings.warn(f"could not load the built-in session: {err}")
         self.ctx = AppContext(server, store, robot, jobs, upload_limit_bytes=int(upload_limit_mb * 1e6))
         server.gui.configure_theme(
-            control_width="large", show_share_button=False, brand_color=(40, 120, 255)
+            control_width="large", show_share_button=False, brand_color=(40, 120, 255),
+            titlebar_content=_titlebar(),  # the app's logo (static/, issue 13)
         )
         self.world = World(server, robot)
         if per_client:
@@ -250,6 +251,16 @@ def make_jobs(store_path: Path, n_workers: int = 1) -> JobManager:
     from app.jobs import JobManager
 
     return JobManager(store_path, n_workers=n_workers)
+
+
+def _titlebar() -> Any:
+    """viser's title bar with the lsdp-studio logo (None when the asset is missing)."""
+    try:
+        from app.export.assets import titlebar_config
+
+        return titlebar_config()
+    except OSError:
+        return None
 
 
 def attach_part2(dashboard: Dashboard) -> None:
