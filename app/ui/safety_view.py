@@ -88,20 +88,22 @@ class ContactOverlay:
     """Red copies of the links in contact (posed at the contact) and of the obstacles they hit."""
 
     def __init__(self, target: Any, robot: Any) -> None:
-        from viser.extras import ViserUrdf
-
         self.target = target
         self.robot = robot
-        self.frame = target.scene.add_frame("/contact", show_axes=False)
-        self.urdf = ViserUrdf(target, robot.fresh_urdf(), root_node_name="/contact/robot",
-                              mesh_color_override=CONTACT_RGBA)
-        self.links = _link_meshes(self.urdf)
+        self.frame = target.scene.add_frame("/contact", show_axes=False, visible=False)
+        self.urdf: Any = None  # the red robot, built on the first contact shown (half a second)
+        self.links: dict[str, list[Any]] = {}
         self._obstacles: list[Any] = []
         self.shown: set[str] = set()
-        self.hide()
 
     def show(self, q: np.ndarray, bodies: set[str], obstacles: list[Obstacle]) -> None:
         """Pose the red robot at ``q`` (robot order, rad), show ``bodies``' links and the hit ``obstacles``."""
+        if self.urdf is None:
+            from viser.extras import ViserUrdf
+
+            self.urdf = ViserUrdf(self.target, self.robot.fresh_urdf(), root_node_name="/contact/robot",
+                                  mesh_color_override=CONTACT_RGBA)
+            self.links = _link_meshes(self.urdf)
         self.urdf.update_cfg(self.robot.urdf_cfg(np.asarray(q, dtype=float)))
         for link, handles in self.links.items():
             for h in handles:
