@@ -46,6 +46,7 @@ COMMAND_MODULES: dict[str, str] = {
     "rank": "rank",
     "demo-data": "demo_data",
     "publish": "publish",
+    "sweep": "sweep",
     "serve": "serve",
     "replay": "replay",
     "list": "listing",  # not list.py: a submodule named list would shadow the builtin in this package
