@@ -148,7 +148,8 @@ def test_cli_sweep_clsdp_cv_on_a_dask_cluster(demo_files: list[Path], tmp_path: 
     from test_cli import run_here
 
     out = tmp_path / "cv.csv"
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+    # a worker process: the demonstrations cross a real (127.0.0.1) connection and arrive deserialised
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
                                   dashboard_address=None) as cluster:
         res = run_here("sweep", *map(str, demo_files), "--method", "clsdp", "--cv", "demos",
                        "--lambda1", "0.1,30", "--lambda2", "1e-7", "--max-iter", "2", "--no-frontier",
@@ -159,6 +160,7 @@ def test_cli_sweep_clsdp_cv_on_a_dask_cluster(demo_files: list[Path], tmp_path: 
 
     summary = json.loads(res.stdout)
     assert summary["fits"] == 2 * (1 + 3) and summary["backend"].startswith("dask")
+    assert summary["failed"] == 0, summary
     curve = summary["cv_curve"]
     assert [c["n_folds"] for c in curve] == [3, 3] and "cv" in summary["choices"]
     rows = read_csv(out)

@@ -373,7 +373,9 @@ def run_task(task: Task, demos: Sequence[Demo]) -> dict[str, Any]:
     row.update(task=task.index, kind=task.kind, method=task.method, lambda1=task.lambda1,
                lambda2=task.lambda2, demo=" ".join(str(j) for j in task.train), fold=task.fold,
                status="ok", warnings="")
-    data = [check_trajectory(*demos[j], min_samples=3) for j in task.train]
+    # own, writable, C-ordered copies: arrays that came over the wire (a Dask worker) can be read-only views
+    data = [check_trajectory(np.array(demos[j][0], dtype=np.float64), np.array(demos[j][1], dtype=np.float64),
+                             min_samples=3) for j in task.train]
     ts, qs = [d[0] for d in data], [d[1] for d in data]
     held: list[tuple[FloatArray, FloatArray]] = []
     if task.samples is not None:
@@ -403,7 +405,8 @@ def run_task(task: Task, demos: Sequence[Demo]) -> dict[str, Any]:
             elif task.test:
                 parts = []
                 for j in task.test:
-                    tj, qj = check_trajectory(*demos[j], min_samples=3)
+                    tj, qj = check_trajectory(np.array(demos[j][0], dtype=np.float64),
+                                              np.array(demos[j][1], dtype=np.float64), min_samples=3)
                     p = project(prim, tj, qj)
                     parts.append((p["residual_norm"], p["signal_norm"], qj.size, p["acceleration_norm"]))
                 row.update(_pooled(parts))
