@@ -45,6 +45,7 @@ COMMAND_MODULES: dict[str, str] = {
     "export": "export",
     "rank": "rank",
     "demo-data": "demo_data",
+    "publish": "publish",
     "sweep": "sweep",
     "serve": "serve",
     "replay": "replay",

@@ -325,9 +325,10 @@ class RankingTools:
             kind = self._order_kind()
             k = int(np.clip(int(self.k.value), 1, pr.n_features))
             on = bool(self.keep.value)
-            kept = keep_top_k(pr, k, kind, metrics=False, path=False) if on else None
-            self.kept = kept
-        self.view.show_primitive(kept if kept is not None else prim, run_id=run_id)
+            kept = keep_top_k(pr, k, self.orders[kind], metrics=False, path=False, order_kind=kind) if on else None
+            was_kept, self.kept = self.kept is not None, kept
+        if kept is not None or was_kept:  # unticked and not kept before: the full one is shown already
+            self.view.show_primitive(kept if kept is not None else prim, run_id=run_id)
         self.download.disabled = kept is None
         self._describe_keep()
         self._draw_curve()
@@ -541,8 +542,6 @@ class RankingTools:
             self._show_stability(st)
 
     def _show_stability(self, st: dict[str, Any]) -> None:
-        with self._lock:
-            self.stability = st
         data, series = stability_plot_arrays(st)
         with self.view.atomic():
             self.stab_plot.series = tuple(series)  # type: ignore[assignment]
@@ -550,6 +549,8 @@ class RankingTools:
             self.stab_plot.visible = True
         self.verdict.content = (f"**{_esc(st['verdict'])}** ({_esc(st['scheme'])}, {_esc(st['mode'])}, "
                                 f"{int(st['n_resamples'])} resamples)")
+        with self._lock:  # published last: whoever sees it sees the plot and the verdict too
+            self.stability = st
 
     def close(self) -> None:
         """Unsubscribe from the job manager."""
