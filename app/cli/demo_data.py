@@ -33,6 +33,9 @@ def run(args: argparse.Namespace) -> int:
     if out.suffix.lower() not in (".npz", ".csv", ".txt", ".dat"):
         raise UserError(f"{out}: unknown output format {out.suffix or '(no extension)'!r}; "
                         "expected .npz, .csv or .txt")
+    from app.io import check_output
+
+    check_output(out, what="the recording")
     rec = teach_in_session(seed=args.seed)
     write_recording(out, rec)
     starts = ", ".join(f"{m.start:g}" for m in SESSION_MOVES)

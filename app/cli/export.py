@@ -40,15 +40,12 @@ def register(sub: Any) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     """``lsdp export``: check a model file against a robot's limits, optionally write it."""
     from app.core.metrics import check_limits
-    from app.core.primitive import Primitive
+    from app.core.primitive import MAX_MODEL_BYTES, Primitive
+    from app.io import atomic_write, check_output, read_regular_text
 
     path = Path(args.model)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise UserError(f"{path}: no such file") from None
-    except UnicodeDecodeError:
-        raise UserError(f"{path}: not a text file; expected a JSON model file") from None
+    out = check_output(args.output, what="the exported model") if args.output else None
+    text = read_regular_text(path, what="a JSON model file", max_bytes=MAX_MODEL_BYTES)
     try:
         prim = Primitive.from_json(text)
     except ValueError as exc:
@@ -84,10 +81,9 @@ def run(args: argparse.Namespace) -> int:
         n_v = sum(len(r.violations) for r in reports)
         raise UserError(f"{path}: {n_v} limit violation(s) for robot {robot.name}; not exported "
                         "(--force to export anyway)")
-    if args.output:
-        out = Path(args.output)
+    if out is not None:
         if not ok:
             prim.notes = [*prim.notes, f"exported with --force despite limit violations on {robot.name}"]
-        out.write_text(prim.to_json(indent=2) + "\n", encoding="utf-8")
+        atomic_write(out, prim.to_json(indent=2) + "\n")
         print(f"wrote {out}")
     return 0

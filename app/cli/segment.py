@@ -28,6 +28,8 @@ def register(sub: Any) -> argparse.ArgumentParser:
     add_movement_options(p, "window length, seconds (default 1.0, as in the paper)")
     p.add_argument("--threshold", type=positive_float, default=0.03, metavar="F",
                    help="a movement starts/stops where its speed falls below F x its peak (default 0.03)")
+    p.add_argument("--force", action="store_true",
+                   help="replace files of the same names already in DIR (default: refuse, write nothing)")
     add_input_options(p, segment=False)
     return p
 
@@ -35,19 +37,27 @@ def register(sub: Any) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     """``lsdp segment``: write the D fastest movements of a stream as NPZ demonstrations."""
     from app.data.segment import cut, find_movements
+    from app.io import check_output
 
+    out = Path(args.output)
+    if out.exists() and not out.is_dir():
+        raise UserError(f"-o {out}: exists and is not a directory")
     rec = read_files([args.stream], args.rate, args.robot)[0]
     moves = find_movements(
         rec, args.d, duration=args.duration, min_gap=args.min_gap, min_speed=args.min_speed, threshold=args.threshold
     )
-    out = Path(args.output)
-    if out.exists() and not out.is_dir():
-        raise UserError(f"-o {out}: exists and is not a directory")
     out.mkdir(parents=True, exist_ok=True)
     stem = Path(args.stream).stem
     width = max(2, len(str(len(moves))))
-    for k, mv in enumerate(moves, start=1):
-        path = write_npz(out / f"{stem}_{k:0{width}d}.npz", cut(rec, mv.start, mv.stop))
+    targets = [out / f"{stem}_{k:0{width}d}.npz" for k in range(1, len(moves) + 1)]
+    existing = [p for p in targets if p.exists()]
+    if existing and not args.force:
+        more = f" and {len(existing) - 1} more" if len(existing) > 1 else ""
+        raise UserError(f"{existing[0]}{more}: exist(s) already; nothing written (--force to replace)")
+    for target in targets:  # every file writable before the first is written
+        check_output(target, what="a demonstration")
+    for k, (mv, target) in enumerate(zip(moves, targets), start=1):
+        path = write_npz(target, cut(rec, mv.start, mv.stop))
         print(f"{k:>{width}}  samples {mv.start}-{mv.stop}  t {rec.t[mv.start]:.3f}-{rec.t[mv.stop - 1]:.3f} s  "
               f"motion {rec.t[mv.onset]:.3f}-{rec.t[mv.offset - 1]:.3f} s  peak {mv.peak_speed:.2f} rad/s  -> {path}")
     return 0

@@ -50,6 +50,9 @@ def register(sub: Any) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     """``lsdp train``: fit one primitive and write its model file."""
+    from app.io import atomic_write, check_output
+
+    out = check_output(args.output, what="the model file")  # before any work: a read-only dir fails now
     recs = read_files(args.files, args.rate, args.robot)
     demos = demonstrations_of(recs, args)
     if args.demo is not None:
@@ -96,12 +99,6 @@ def run(args: argparse.Namespace) -> int:
             ridge["lambda2"] = args.lambda2
         est = RidgeRBF(**ridge)
 
-    out = Path(args.output)
-    if out.is_dir():
-        raise UserError(f"-o {out}: is a directory; expected a model file name")
-    if not out.parent.exists():
-        raise UserError(f"-o {out}: directory {out.parent} does not exist")
-
     show = progress_printer(args.quiet, getattr(est, "max_iter", None) if method in ("lsdp", "clsdp") else None)
     started = time.perf_counter()
     with Interrupt() as stop, one_blas_thread():
@@ -124,7 +121,7 @@ def run(args: argparse.Namespace) -> int:
             err(f"interrupted after {done} iteration(s); no model written (use --keep-partial to keep it)")
             return 130
         prim.notes = [*prim.notes, f"training interrupted after {done} iteration(s); best model so far"]
-    out.write_text(prim.to_json(indent=2) + "\n", encoding="utf-8")
+    atomic_write(out, prim.to_json(indent=2) + "\n")
     m = prim.metrics or {}
     parts = [f"{method}: {prim.n_features} features"]
     parts.append(f"x {prim.n_joints} joints" if method != "clsdp" else f"shared by {prim.n_joints} joints, "

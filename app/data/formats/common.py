@@ -45,15 +45,17 @@ class RecordingWarning(UserWarning):
 
 
 def _read_file(label: str, path: Path, what: str) -> bytes:
-    """The bytes of ``path``; a RecordingError naming ``label`` when it cannot be read."""
+    """The bytes of the regular file ``path``; a RecordingError naming ``label`` when it cannot be read.
+
+    Read with :func:`app.io.read_regular`: a FIFO, socket or device is refused at
+    once (never a read that blocks forever).
+    """
+    from app.io import FileError, read_regular
+
     try:
-        return path.read_bytes()
-    except FileNotFoundError:
-        raise RecordingError(f"{label}: no such file") from None
-    except IsADirectoryError:
-        raise RecordingError(f"{label}: is a directory, expected {what}") from None
-    except OSError as exc:
-        raise RecordingError(f"{label}: cannot read ({exc.strerror or exc})") from None
+        return read_regular(path, what=what)
+    except FileError as exc:
+        raise RecordingError(f"{label}: {exc.reason}") from None
 
 
 def _loc(fmt: str, lines: list[int] | None, row: int, col_label: str) -> str:

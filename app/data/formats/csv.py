@@ -10,6 +10,7 @@ import numpy as np
 from app.data.formats.common import _TIME_NAMES, FloatArray, RecordingError
 from app.data.formats.text import _data_lines, _decode, _parse_table
 from app.data.recording import Demonstration, Recording
+from app.io import atomic_writer
 
 
 def _read_csv(
@@ -74,7 +75,7 @@ def write_csv(path: str | os.PathLike[str], item: Recording | Demonstration) -> 
     p = Path(path)
     t = np.asarray(item.t, dtype=float)
     q = np.asarray(item.q, dtype=float)
-    with p.open("w", encoding="utf-8", newline="") as fh:
+    with atomic_writer(p, "w", encoding="utf-8", newline="") as fh:  # temp file, fsync, rename
         if item.source:
             fh.write(f"# source: {item.source}\n")
         if isinstance(item, Demonstration):

@@ -14,6 +14,7 @@ from numpy.typing import NDArray
 from app.data.formats.balls import _check_balls
 from app.data.formats.common import FloatArray, RecordingError
 from app.data.recording import Demonstration, Recording
+from app.io import atomic_writer
 
 
 def _read_npz(
@@ -114,6 +115,6 @@ def write_npz(path: str | os.PathLike[str], item: Recording | Demonstration) -> 
             arrays["sample_rate"] = np.float64(1.0 / float(item.t[1] - item.t[0]))
     else:
         arrays["sample_rate"] = np.float64(item.sample_rate)
-    with p.open("wb") as fh:
+    with atomic_writer(p, "wb") as fh:  # temp file, fsync, rename: never a truncated archive
         np.savez(fh, **arrays)  # type: ignore[arg-type]
     return p

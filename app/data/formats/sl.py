@@ -10,6 +10,7 @@ import numpy as np
 from app.data.formats.common import FloatArray, RecordingError
 from app.data.formats.text import _data_lines, _decode, _parse_table
 from app.data.recording import Demonstration, Recording
+from app.io import atomic_writer
 
 
 def _read_sl(label: str, data: bytes) -> tuple[FloatArray, FloatArray, list[int]]:
@@ -35,6 +36,6 @@ def write_sl(path: str | os.PathLike[str], item: Recording | Demonstration) -> P
     """
     p = Path(path)
     data = np.column_stack([np.asarray(item.t, dtype=float), np.asarray(item.q, dtype=float)])
-    with p.open("w", encoding="ascii") as fh:
+    with atomic_writer(p, "w", encoding="ascii") as fh:  # temp file, fsync, rename
         np.savetxt(fh, data, delimiter="\t", fmt="%.4e")
     return p
