@@ -24,6 +24,8 @@ from app.data.recording import Demonstration, Recording
 PROG = "lsdp"
 _N = TypeVar("_N", int, float)
 METHODS = ("lsdp", "clsdp", "dmp", "ridge")
+#: Fewest samples of a demonstration, for every command (train and compare alike).
+MIN_DEMO_SAMPLES = 3
 
 class UserError(ValueError):
     """A problem with what the user asked for (exit code 1)."""
@@ -84,7 +86,7 @@ def robot_joints(name: str | None) -> tuple[str, ...] | None:
     return robot_joint_names(name)
 
 
-def read_files(paths: Sequence[str], rate: float | None, robot: str | None) -> list[Recording]:
+def read_files(paths: Sequence[str], rate: float | None, robot: str | None, time_unit: str = "s") -> list[Recording]:
     """Read every recording file; what was assumed while reading is said once, not once per file.
 
     A :class:`~app.data.formats.RecordingWarning` that several files share
@@ -98,7 +100,7 @@ def read_files(paths: Sequence[str], rate: float | None, robot: str | None) -> l
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", RecordingWarning)
         for p in paths:
-            recs.append(read_recording(p, rate=rate, n_joints=n))
+            recs.append(read_recording(p, rate=rate, n_joints=n, time_unit=time_unit))
             for w in caught:
                 if issubclass(w.category, RecordingWarning):
                     label, _, note = str(w.message).partition(": ")
@@ -117,11 +119,18 @@ def read_files(paths: Sequence[str], rate: float | None, robot: str | None) -> l
 
 
 def demonstrations_of(recs: Sequence[Recording], args: argparse.Namespace) -> list[Demonstration]:
-    """The demonstrations of the input files: each file whole, or its ``--segment D`` movements."""
+    """The demonstrations of the input files: each file whole, or its ``--segment D`` movements.
+
+    One rule for every command (train, compare, …): a demonstration needs at least
+    :data:`MIN_DEMO_SAMPLES` samples (velocities and accelerations need three).
+    """
     from app.data.segment import cut, segment
 
     if args.segment is None:
         for r in recs:
+            if r.n_samples < MIN_DEMO_SAMPLES:
+                raise UserError(f"{r.source}: {r.n_samples} samples; a demonstration needs at least "
+                                f"{MIN_DEMO_SAMPLES} (velocities and accelerations take three)")
             if r.duration > 5.0:
                 warn(f"{r.source}: {r.duration:.3g} s long, used whole as one demonstration; "
                       "for a stream of movements use --segment D")
@@ -175,6 +184,9 @@ def add_input_options(p: argparse.ArgumentParser, *, segment: bool = True) -> No
                         "and target rate when irregular samples are resampled")
     p.add_argument("--robot", default="wam7", metavar="NAME",
                    help="robot whose joint count the files must match (default wam7; 'none' skips the check)")
+    p.add_argument("--time-unit", choices=("s", "ms", "us", "ns"), default="s",
+                   help="unit of the files' time column (default s); a rate outside 1 Hz-100 kHz, a span "
+                        "over a day or |q| beyond four turns is refused as implausible")
     if segment:
         p.add_argument("--segment", type=positive_int, metavar="D",
                        help="cut the D fastest movements out of each file (a continuous stream) "

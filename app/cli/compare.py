@@ -41,7 +41,7 @@ def run(args: argparse.Namespace) -> int:
     from app.core.compare import compare, format_table
 
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
-    recs = read_files(args.files, args.rate, args.robot)
+    recs = read_files(args.files, args.rate, args.robot, args.time_unit)
     demos = demonstrations_of(recs, args)
     if "clsdp" in methods and len(demos) < 2:
         warn("cLSDP on a single demonstration is the same problem as LSDP with shared features")

@@ -42,7 +42,7 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.output)
     if out.exists() and not out.is_dir():
         raise UserError(f"-o {out}: exists and is not a directory")
-    rec = read_files([args.stream], args.rate, args.robot)[0]
+    rec = read_files([args.stream], args.rate, args.robot, args.time_unit)[0]
     moves = find_movements(
         rec, args.d, duration=args.duration, min_gap=args.min_gap, min_speed=args.min_speed, threshold=args.threshold
     )

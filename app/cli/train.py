@@ -53,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
     from app.io import atomic_write, check_output
 
     out = check_output(args.output, what="the model file")  # before any work: a read-only dir fails now
-    recs = read_files(args.files, args.rate, args.robot)
+    recs = read_files(args.files, args.rate, args.robot, args.time_unit)
     demos = demonstrations_of(recs, args)
     if args.demo is not None:
         if args.demo > len(demos):

@@ -19,6 +19,19 @@ from app.data.formats.sl import _read_sl, write_sl
 from app.data.formats.timeaxis import _check_increasing, _sl_time, _uniform
 from app.data.recording import Demonstration, Recording
 
+#: Time units a file's time column may use (``time_unit=``, ``--time-unit``): seconds per unit.
+TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
+#: Plausible sample rates [Hz] (after the time unit is applied).
+MIN_RATE, MAX_RATE = 1.0, 100_000.0
+#: Longest plausible recording [s] (a day).
+MAX_DURATION = 86_400.0
+#: Largest plausible |q| [rad]: four turns. Beyond it the column is not a joint angle in radians.
+MAX_ABS_ANGLE = 8.0 * math.pi
+#: Most joints (columns of q), as for a primitive (app.core.primitive.MAX_JOINTS).
+MAX_JOINTS = 64
+#: Most values (samples × joints) of a recording after resampling (128 MB of float64).
+MAX_VALUES = 16_000_000
+
 
 def read_recording(
     path: str | os.PathLike[str],
@@ -27,6 +40,7 @@ def read_recording(
     joint_names: Sequence[str] | None = None,
     n_joints: int | None = None,
     format: str | None = None,
+    time_unit: str = "s",
 ) -> Recording:
     """Read a joint-space recording from a file.
 
@@ -51,6 +65,9 @@ def read_recording(
         an error.
     format : {"sl", "csv", "npz"}, optional
         Force a format instead of guessing it.
+    time_unit : {"s", "ms", "us", "ns"}
+        The unit of the file's time column (default seconds); times are
+        converted to seconds before any check.
 
     Returns
     -------
@@ -61,14 +78,20 @@ def read_recording(
     Raises
     ------
     RecordingError
-        When the file is missing, empty, has a single sample, non-numeric
-        text, NaN/inf, ragged rows, non-monotonic or repeated time stamps, or
-        the wrong number of joints.
+        When the file is missing, not a regular file (a FIFO, a device), empty,
+        has a single sample, non-numeric text, NaN/inf, ragged rows,
+        non-monotonic or repeated time stamps, or the wrong number of joints;
+        and when it is implausible: a sample rate outside 1 Hz–100 kHz (time
+        stamps in ms read as s, say), longer than a day, |q| beyond four turns
+        (8π rad: degrees read as radians), more than 64 joints, or more than
+        16 million values once resampled.
     """
     p = Path(path)
     label = str(path)
+    unit = _time_unit(label, time_unit)  # before reading: a bad option fails at once
     data = _read_file(label, p, "a recording file")
-    return _read(label, p.name, data, rate=rate, joint_names=joint_names, n_joints=n_joints, format=format)
+    return _read(label, p.name, data, rate=rate, joint_names=joint_names, n_joints=n_joints, format=format,
+                 time_unit=unit)
 
 
 def read_bytes(
@@ -79,6 +102,7 @@ def read_bytes(
     joint_names: Sequence[str] | None = None,
     n_joints: int | None = None,
     format: str | None = None,
+    time_unit: str = "s",
 ) -> Recording:
     """Read a recording from memory (a browser upload), without temporary files.
 
@@ -89,7 +113,7 @@ def read_bytes(
         used in error messages and as ``source``.
     data : bytes
         The file content.
-    rate, joint_names, n_joints, format
+    rate, joint_names, n_joints, format, time_unit
         As for :func:`read_recording`.
 
     Returns
@@ -99,8 +123,15 @@ def read_bytes(
     if not isinstance(data, bytes | bytearray | memoryview):
         raise RecordingError(f"{name}: expected the file content as bytes, got {type(data).__name__}")
     return _read(
-        name, Path(name).name, bytes(data), rate=rate, joint_names=joint_names, n_joints=n_joints, format=format
+        name, Path(name).name, bytes(data), rate=rate, joint_names=joint_names, n_joints=n_joints, format=format,
+        time_unit=_time_unit(name, time_unit),
     )
+
+
+def _time_unit(label: str, unit: str) -> str:
+    if unit not in TIME_UNITS:
+        raise RecordingError(f"{label}: unknown time unit {str(unit)[:20]!r}; expected one of {', '.join(TIME_UNITS)}")
+    return unit
 
 
 def write_recording(path: str | os.PathLike[str], item: Recording | Demonstration) -> Path:
@@ -131,11 +162,15 @@ def _read(
     joint_names: Sequence[str] | None,
     n_joints: int | None,
     format: str | None,
+    time_unit: str = "s",
 ) -> Recording:
     if rate is not None:
         rate = float(rate)
         if not (math.isfinite(rate) and rate > 0):
             raise RecordingError(f"{label}: sample rate must be a positive number of Hz, got {rate!r}")
+        if not MIN_RATE <= rate <= MAX_RATE:
+            raise RecordingError(f"{label}: sample rate {rate:g} Hz is outside the plausible "
+                                 f"{MIN_RATE:g} Hz–{MAX_RATE / 1000:g} kHz")
     names = tuple(str(n) for n in joint_names) if joint_names is not None else None
     if names is not None:
         if len(set(names)) != len(names):
@@ -165,6 +200,8 @@ def _read(
 
     # joint count and names
     n = q.shape[1]
+    if n > MAX_JOINTS:
+        raise RecordingError(f"{label}: {n} joint columns, more than the {MAX_JOINTS} a recording can have")
     expected = n_joints if n_joints is not None else (len(names) if names is not None else None)
     if expected is not None and n != expected:
         why = "for the robot" if n_joints is not None else f"for the {expected} joint names given"
@@ -204,11 +241,15 @@ def _read(
                              f"{_fmt_value(value)}; expected a finite number")
 
     # time axis
+    if time_unit != "s":
+        t = t * TIME_UNITS[time_unit]
+        notes.append(f"times converted from {time_unit} to s (time unit {time_unit!r} given)")
     if fmt == "sl":
         t, sl_notes = _sl_time(label, t, lines, rate)
         notes.extend(sl_notes)
     else:
         _check_increasing(label, t, fmt, lines if fmt != "npz" else None)
+    _check_plausible(label, t, q, rate, final_names, fmt, lines if fmt != "npz" else None, time_unit)
     t, q, grid_notes, sample_rate = _uniform(label, t, q, rate)
     notes.extend(grid_notes)
 
@@ -226,6 +267,39 @@ def _read(
         notes=tuple(notes),
         balls=balls,
     )
+
+
+def _check_plausible(
+    label: str, t: FloatArray, q: FloatArray, rate: float | None, names: Sequence[str], fmt: str,
+    lines: list[int] | None, time_unit: str,
+) -> None:
+    """Refuse a recording that cannot be what it claims: its rate, duration, angles, size.
+
+    ``t`` is strictly increasing and finite here, in seconds.
+    """
+    duration = float(t[-1] - t[0])
+    hint = "" if time_unit != "s" else " (time stamps in ms, µs or ns? say so with --time-unit ms|us|ns)"
+    slow_hint = hint
+    with np.errstate(all="ignore"):
+        step = float(np.median(np.diff(t)))
+        file_rate = 1.0 / step if step > 0 else math.inf
+    if not duration <= MAX_DURATION:
+        raise RecordingError(f"{label}: the time stamps span {duration:.4g} s, more than a day "
+                             f"({MAX_DURATION:g} s){hint}")
+    if not MIN_RATE <= file_rate <= MAX_RATE and rate is None:
+        raise RecordingError(f"{label}: the time stamps give a sample rate of {file_rate:.4g} Hz, outside the "
+                             f"plausible {MIN_RATE:g} Hz–{MAX_RATE / 1000:g} kHz"
+                             f"{slow_hint if file_rate < MIN_RATE else ''}")
+    target = rate if rate is not None else file_rate
+    if math.isfinite(target) and duration * target * q.shape[1] > MAX_VALUES:
+        raise RecordingError(f"{label}: {duration:.4g} s at {target:.4g} Hz × {q.shape[1]} joints is more than "
+                             f"{MAX_VALUES:,} values; give a lower --rate or a shorter recording")
+    big = np.abs(q) > MAX_ABS_ANGLE
+    if big.any():
+        r, c = (int(x) for x in np.argwhere(big)[0])
+        raise RecordingError(f"{label}, {_loc(fmt, lines, r, f'joint {names[c]!r}')}: {q[r, c]:.6g} rad is more "
+                             f"than four turns (±{MAX_ABS_ANGLE:.4g} rad); expected joint angles in radians "
+                             "(degrees? convert them to radians)")
 
 
 def _guess_format(filename: str, data: bytes) -> str:
