@@ -125,7 +125,9 @@ def read_regular(
         message names ``path``.
     """
     p = os.fspath(path)
-    flags = os.O_RDONLY | getattr(os, "O_CLOEXEC", 0) | getattr(os, "O_NONBLOCK", 0)
+    flags = os.O_RDONLY | getattr(os, "O_CLOEXEC", 0)
+    if not allow_stream:  # never wait for a FIFO's writer: open at once, then refuse it below
+        flags |= getattr(os, "O_NONBLOCK", 0)
     try:
         fd = os.open(p, flags)
     except FileNotFoundError:
@@ -144,8 +146,8 @@ def read_regular(
         if max_bytes is not None and stat.S_ISREG(st.st_mode) and st.st_size > max_bytes:
             raise FileError(p, f"{st.st_size / 1e6:.1f} MB is larger than the {max_bytes / 1e6:.1f} MB "
                                f"limit for {what}")
-        if streaming:
-            os.set_blocking(fd, True)
+        if not allow_stream:
+            os.set_blocking(fd, True)  # a regular file: plain reads
         chunks: list[bytes] = []
         total = 0
         while True:

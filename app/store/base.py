@@ -6,14 +6,28 @@ transactions, ``data_version``. The tables' methods live in the mixins
 
 from __future__ import annotations
 
+import os
 import sqlite3
 import threading
+import warnings
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 from app.store.schema import MIGRATIONS, Migration, StoreError, migrate
+
+
+class StoreWarning(UserWarning):
+    """Something about the store file the user should know (e.g. an empty file was initialised)."""
+
+
+def _damaged(path: Path, exc: sqlite3.Error) -> StoreError:
+    """A StoreError naming the file for an SQLite error met while using it."""
+    if isinstance(exc, sqlite3.OperationalError):
+        return StoreError(f"{path}: the store cannot be used right now ({exc})")
+    return StoreError(f"{path}: the store file is damaged ({exc}); `lsdp doctor --store {path}` "
+                      "checks it and repairs what it can")
 
 
 def default_store_path() -> Path:
@@ -66,9 +80,13 @@ class StoreBase:
         self._lock = threading.RLock()
         self._tx_depth = 0  # > 0 inside transaction(): inner writes join it
         self._closed = False
+        #: What opening the file found worth saying (also emitted as StoreWarning).
+        self.notes: list[str] = []
         where = str(self.path)
         if self.path.is_dir():
             raise StoreError(f"{where}: is a directory, expected a store file (.sqlite)")
+        if not read_only:
+            self._check_writable(where)
         try:
             if read_only:
                 if not self.path.exists():
@@ -119,6 +137,33 @@ class StoreBase:
         except BaseException:
             conn.close()
             raise
+
+    def _check_writable(self, where: str) -> None:
+        """Refuse, before SQLite touches anything (no -wal/-shm left behind), a file or
+        directory this process cannot write; say so when an empty file is initialised."""
+        import stat as _stat
+
+        try:
+            st = self.path.stat()
+        except (FileNotFoundError, NotADirectoryError):
+            st = None  # created below (or its directory cannot be: "cannot open the store file")
+        except OSError as exc:
+            raise StoreError(f"{where}: cannot use the store file ({exc.strerror or exc})") from None
+        parent = self.path.parent
+        if st is not None:
+            if not _stat.S_ISREG(st.st_mode):
+                raise StoreError(f"{where}: is not a regular file; expected a store file (.sqlite)")
+            if not os.access(self.path, os.W_OK):
+                raise StoreError(f"{where}: the store file is read-only for this user; fix its permissions "
+                                 "or open it read-only")
+            if parent.exists() and not os.access(parent, os.W_OK | os.X_OK):
+                raise StoreError(f"{where}: the directory {parent} is read-only; the store needs to write "
+                                 "its journal (-wal, -shm) beside the file")
+            if st.st_size == 0:
+                note = (f"{where}: the store file was empty (0 bytes, e.g. truncated or created by another "
+                        "program); a new, empty store was initialised in it")
+                self.notes.append(note)
+                warnings.warn(note, StoreWarning, stacklevel=3)
 
     # -- plumbing -----------------------------------------------------------
 
@@ -178,7 +223,10 @@ class StoreBase:
                 finally:
                     conn.execute("RELEASE write")
                 return
-            conn.execute("BEGIN IMMEDIATE")
+            try:
+                conn.execute("BEGIN IMMEDIATE")
+            except sqlite3.Error as exc:
+                raise _damaged(self.path, exc) from None
             try:
                 yield conn
                 conn.execute(
@@ -186,8 +234,13 @@ class StoreBase:
                     "WHERE key = 'data_version'"
                 )
                 conn.execute("COMMIT")
+            except sqlite3.Error as exc:
+                _rollback(conn)
+                if isinstance(exc, sqlite3.IntegrityError):
+                    raise
+                raise _damaged(self.path, exc) from None
             except BaseException:
-                conn.execute("ROLLBACK")
+                _rollback(conn)
                 raise
 
     @contextmanager
@@ -200,11 +253,21 @@ class StoreBase:
             if self._tx_depth:
                 yield conn
                 return
-            conn.execute("BEGIN")
+            try:
+                conn.execute("BEGIN")
+            except sqlite3.Error as exc:
+                raise _damaged(self.path, exc) from None
             try:
                 yield conn
+            except sqlite3.Error as exc:
+                if isinstance(exc, sqlite3.IntegrityError):
+                    raise
+                raise _damaged(self.path, exc) from None
             finally:
-                conn.execute("COMMIT")
+                try:
+                    conn.execute("COMMIT")
+                except sqlite3.Error:
+                    pass
 
     def _check_open(self) -> None:
         if self._closed:
@@ -215,11 +278,22 @@ class StoreBase:
         """Monotone counter bumped by every write (from any connection or process)."""
         with self._lock:
             self._check_open()
-            row = self._conn.execute(
-                "SELECT value FROM meta WHERE key = 'data_version'"
-            ).fetchone()
+            try:
+                row = self._conn.execute(
+                    "SELECT value FROM meta WHERE key = 'data_version'"
+                ).fetchone()
+            except sqlite3.Error as exc:
+                raise _damaged(self.path, exc) from None
         return int(row[0])
 
     def changed_since(self, version: int) -> bool:
         """True when something was written after ``data_version`` was ``version``."""
         return self.data_version != version
+
+
+def _rollback(conn: sqlite3.Connection) -> None:
+    """ROLLBACK, ignoring "no transaction is active" (SQLite may have rolled back already)."""
+    try:
+        conn.execute("ROLLBACK")
+    except sqlite3.Error:
+        pass

@@ -13,7 +13,7 @@ import numpy as np
 from app.store.base import StoreBase
 from app.store.blobs import _dumps
 from app.store.rows import INTERRUPTED_QUEUED, INTERRUPTED_RUNNING, TERMINAL_STATUSES, RunInfo
-from app.store.schema import STATUSES
+from app.store.schema import STATUSES, StoreError
 
 
 class RunsMixin(StoreBase):
@@ -87,6 +87,15 @@ class RunsMixin(StoreBase):
         Moving to ``"running"`` sets ``started`` (if unset); moving to a
         terminal status sets ``finished``; moving back to ``"queued"`` clears
         both and the error.
+
+        Raises
+        ------
+        StoreError
+            When the run's status is terminal (done, failed, cancelled) and
+            ``status`` differs: a finished run never changes its status (the
+            whole update is refused).
+        KeyError
+            No such run.
         """
         sets: list[str] = []
         args: list[Any] = []
@@ -119,6 +128,13 @@ class RunsMixin(StoreBase):
         if not sets:
             return
         with self._write() as conn:
+            if status is not None:  # the store-level guard: a terminal status never changes
+                row = conn.execute("SELECT status FROM runs WHERE id = ?", (int(run_id),)).fetchone()
+                if row is None:
+                    raise KeyError(f"no run with id {run_id} in {self.path}")
+                if row[0] in TERMINAL_STATUSES and status != row[0]:
+                    raise StoreError(f"run {run_id} is {row[0]!r}; a finished run's status never changes "
+                                     f"(refused: {status!r})")
             cur = conn.execute(
                 f"UPDATE runs SET {', '.join(sets)} WHERE id = ?", (*args, int(run_id))
             )

@@ -295,6 +295,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ValueError, OSError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    from app.store import StoreError
+    from app.store.lock import StoreLock
+
+    lock = StoreLock(store_path, role="lsdp server")  # harden: one server per store file
+    store = None
+    try:
+        lock.acquire()
+        store = Store(store_path)
+    except StoreError as err:
+        lock.release()
+        print(f"error: {err}", file=sys.stderr)
+        return 1
     stop = threading.Event()
 
     def _term(_sig: int, _frame: Any) -> None:
@@ -308,11 +320,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         # SIGINT, and Ctrl-C must still stop the server cleanly.
         for sig in (signal.SIGINT, signal.SIGTERM):
             previous[sig] = signal.signal(sig, _term)
-    store = jobs = server = dashboard = None
+    jobs = server = dashboard = None
     try:
-        store = Store(store_path)
         jobs = make_jobs(store_path, args.workers)
         server = viser.ViserServer(host=args.host, port=args.port, label="lsdp-studio", verbose=False)
+        lock.update(port=server.get_port())
         dashboard = Dashboard(server, store, robot, jobs, upload_limit_mb=args.max_upload_mb)
         attach_part2(dashboard)
         train_builtin(dashboard)
@@ -343,6 +355,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 store.close()
             except Exception:
                 pass
+        lock.release()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     return 0
