@@ -44,6 +44,7 @@ COMMAND_MODULES: dict[str, str] = {
     "rank": "rank",
     "demo-data": "demo_data",
     "serve": "serve",
+    "doctor": "doctor",
 }
 
 
