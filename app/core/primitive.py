@@ -112,7 +112,8 @@ fields that drive it. The estimate is a model, not a measurement (so the
 refusal does not depend on the machine's load):
 
 * RBF methods: 25 ns per basis-function value (samples × n × k per
-  derivative); evaluation runs in chunks of samples, so memory stays below
+  derivative, times d for a cLSDP primitive, whose d movements are each
+  checked); evaluation runs in chunks of samples, so memory stays below
   ~100 MB whatever the shapes.
 * DMP: the rollout grid has M = ⌈(max(t_end, t_0 + τ) − t_0) / dt⌉ steps of
   S sub-steps; 5 µs per step plus 40 ns per sub-step and feature
@@ -544,8 +545,9 @@ class Primitive:
             return
         if self.method != "dmp":
             n, k = self.centers.shape
+            d = f" × {self.n_demos} demonstrations" if self.coupling == "demo" and self.n_demos > 1 else ""
             raise PrimitiveError(
-                f"field 'centers': {n} joints × {k:,} features cost {cost.describe()} to evaluate "
+                f"field 'centers': {n} joints × {k:,} features{d} cost {cost.describe()} to evaluate "
                 f"q, q̇, q̈ at {self.reference_samples:,} samples (1 kHz over t_start–t_end), over {_BUDGET_TEXT}")
         p = self.dmp or {}
         raise PrimitiveError(
@@ -597,7 +599,9 @@ class Primitive:
         if n_samples is None:
             n_samples = self.reference_samples
         if self.method != "dmp":
-            values = 3 * int(n_samples) * n * int(self.centers.shape[1])
+            # every movement is checked: a cLSDP primitive evaluates its basis once per demonstration
+            movements = self.n_demos if self.coupling == "demo" else 1
+            values = 3 * int(n_samples) * n * int(self.centers.shape[1]) * movements
             chunk = min(int(n_samples), max(1, _CHUNK_VALUES // max(1, n * self.centers.shape[1])))
             memory = 6 * 8 * chunk * n * max(1, self.centers.shape[1]) + 3 * 8 * int(n_samples) * n
             return EvaluationCost(seconds=values * _RBF_SECONDS_PER_VALUE, bytes=int(memory))

@@ -279,6 +279,7 @@ def load_model(name: str, content: bytes, robot: Any | None = None, *, max_bytes
         primitive = Primitive.from_json(text)
     except ValueError as exc:  # PrimitiveError is a ValueError; json errors too
         raise ValueError(f"{name}: {exc}") from exc
+    _check_evaluates(name, primitive)  # harden (issue 12): stored only after it evaluates
     if robot is not None:
         n_robot = len(robot.joint_names)
         if primitive.n_joints != n_robot:
@@ -287,6 +288,23 @@ def load_model(name: str, content: bytes, robot: Any | None = None, *, max_bytes
                 f"robot {getattr(robot, 'name', '')} has {n_robot}"
             )
     return primitive
+
+
+def _check_evaluates(name: str, primitive: Primitive) -> None:
+    """Evaluate q of every movement over the domain (bounded by the model's cost budget);
+    a model that raises or yields non-finite joint positions is refused (it could not be played)."""
+    t = np.linspace(primitive.t_start, primitive.t_end, primitive.reference_samples)
+    n_movements = primitive.n_demos if primitive.coupling == "demo" else 1
+    for demo in range(n_movements):
+        try:
+            with np.errstate(all="ignore"):
+                q = primitive.evaluate(t, 0, demo=demo)
+        except (ValueError, ArithmeticError, MemoryError) as exc:
+            raise ValueError(f"{name}: the primitive does not evaluate ({exc})") from exc
+        if not np.all(np.isfinite(q)):
+            row, col = np.argwhere(~np.isfinite(q))[0]
+            raise ValueError(f"{name}: the primitive evaluates to {q[row, col]} for joint "
+                             f"{primitive.joint_names[col]!r} at t = {t[row]:.3f} s; not stored")
 
 
 def store_uploaded(store: Any, primitive: Primitive, name: str) -> int:
