@@ -86,21 +86,28 @@ def robot_joints(name: str | None) -> tuple[str, ...] | None:
     return robot_joint_names(name)
 
 
-def read_files(paths: Sequence[str], rate: float | None, robot: str | None, time_unit: str = "s") -> list[Recording]:
+def read_files(paths: Sequence[str], rate: float | None, robot: str | None, *, topic: str | None = None,
+               joint_map: str | None = None, time_unit: str = "s") -> list[Recording]:
     """Read every recording file; what was assumed while reading is said once, not once per file.
+
+    A ROS bag's joints are matched by name to the robot's (``--topic``, ``--joint-map``).
 
     A :class:`~app.data.formats.RecordingWarning` that several files share
     (e.g. "assumed a sample rate of 500 Hz" for five SL dumps) is printed as
     one warning naming the files; the full note of the first of them follows.
     """
+    from app.data.formats.bag import is_bag
+
     joints = robot_joints(robot)
     n = len(joints) if joints is not None else None
+    mapping = bag_joint_map(joint_map)
     recs: list[Recording] = []
     said: dict[str, list[tuple[str, str]]] = {}  # note's gist -> [(file, full note)]
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", RecordingWarning)
         for p in paths:
-            recs.append(read_recording(p, rate=rate, n_joints=n, time_unit=time_unit))
+            recs.append(read_recording(p, rate=rate, n_joints=n, topic=topic, joint_map=mapping,
+                                       joint_names=joints if is_bag(p) else None, time_unit=time_unit))
             for w in caught:
                 if issubclass(w.category, RecordingWarning):
                     label, _, note = str(w.message).partition(": ")
@@ -116,6 +123,16 @@ def read_files(paths: Sequence[str], rate: float | None, robot: str | None, time
             shown = ", ".join(files[:3]) + (f" and {len(files) - 3} more" if len(files) > 3 else "")
             warn(f"{len(files)} files ({shown}): {items[0][1]}")
     return recs
+
+
+def bag_joint_map(spec: str | None) -> dict[str, str] | None:
+    """``--joint-map 'bag_a=robot_a,...'`` for bags (UserError when malformed)."""
+    if not spec:
+        return None
+    pairs = [item.split("=", 1) for item in spec.split(",") if item.strip()]
+    if not pairs or any(len(x) != 2 or not x[0].strip() or not x[1].strip() for x in pairs):
+        raise UserError(f"--joint-map {spec!r}: expected 'bag_name=robot_name,...'")
+    return {a.strip(): b.strip() for a, b in pairs}
 
 
 def demonstrations_of(recs: Sequence[Recording], args: argparse.Namespace) -> list[Demonstration]:
@@ -184,14 +201,22 @@ def add_input_options(p: argparse.ArgumentParser, *, segment: bool = True) -> No
                         "and target rate when irregular samples are resampled")
     p.add_argument("--robot", default="wam7", metavar="NAME",
                    help="robot whose joint count the files must match (default wam7; 'none' skips the check)")
-    p.add_argument("--time-unit", choices=("s", "ms", "us", "ns"), default="s",
-                   help="unit of the files' time column (default s); a rate outside 1 Hz-100 kHz, a span "
-                        "over a day or |q| beyond four turns is refused as implausible")
+    add_time_unit_option(p)
+    add_bag_options(p)
     if segment:
         p.add_argument("--segment", type=positive_int, metavar="D",
                        help="cut the D fastest movements out of each file (a continuous stream) "
                             "instead of using every file whole")
         add_movement_options(p, "window length of a segmented demonstration, seconds (default 1.0)")
+
+
+def add_bag_options(p: argparse.ArgumentParser) -> None:
+    """--topic and --joint-map for ROS bag / MCAP inputs (app.data.formats.bag)."""
+    p.add_argument("--topic", metavar="TOPIC",
+                   help="ROS bags: the sensor_msgs/JointState topic (default: the only one, else /joint_states)")
+    p.add_argument("--joint-map", metavar="MAP",
+                   help="ROS bags: bag joint names -> robot joints, e.g. 'wam/j1=j1_base_yaw,...' "
+                        "(joints are matched by name)")
 
 
 def add_movement_options(p: argparse.ArgumentParser, duration_help: str) -> None:
@@ -249,21 +274,27 @@ def progress_printer(quiet: bool, max_iter: int | None) -> Callable[[dict[str, A
     return show
 
 
+def add_time_unit_option(p: argparse.ArgumentParser) -> None:
+    """``--time-unit s|ms|us|ns``: the unit of the input files' time column (every command that reads them)."""
+    p.add_argument("--time-unit", choices=("s", "ms", "us", "ns"), default="s",
+                   help="unit of the files' time column (default s); a rate outside 1 Hz-100 kHz, a span "
+                        "over a day or |q| beyond four turns is refused as implausible")
+
+
 def read_model(path: str | Any) -> Any:
     """Load and validate a JSON model file; a :class:`UserError` naming the file otherwise."""
     from pathlib import Path
 
     from app.core.primitive import Primitive
 
+    from app.core.primitive import MAX_MODEL_BYTES
+    from app.io import FileError, read_regular_text
+
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise UserError(f"{p}: no such file") from None
-    except IsADirectoryError:
-        raise UserError(f"{p}: is a directory, expected a JSON model file") from None
-    except UnicodeDecodeError:
-        raise UserError(f"{p}: not a text file; expected a JSON model file") from None
+    try:  # a regular file only (never blocks on a FIFO), bounded in size
+        text = read_regular_text(p, what="a JSON model file", max_bytes=MAX_MODEL_BYTES)
+    except FileError as exc:
+        raise UserError(str(exc)) from None
     try:
         return Primitive.from_json(text)
     except ValueError as exc:

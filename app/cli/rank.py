@@ -97,7 +97,7 @@ def _demonstrations(prim: Any, args: argparse.Namespace) -> tuple[np.ndarray | N
             return None, None, "the primitive's own trajectory (no demonstration at hand; pass --data)"
     if len(paths) != prim.n_demos:
         raise UserError(f"--data: the model encodes {prim.n_demos} demonstration(s), got {len(paths)} file(s)")
-    recs = read_files([str(p) for p in paths], args.rate, args.robot)
+    recs = read_files([str(p) for p in paths], args.rate, args.robot, time_unit=args.time_unit)
     qs, ts = [], []
     for j, (rec, path) in enumerate(zip(recs, paths)):
         prov = prim.demonstrations[j] if j < len(prim.demonstrations) else {}

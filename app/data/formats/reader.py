@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import os
 import warnings
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +13,7 @@ import numpy as np
 from app.data.formats.common import (
     _SL_EXT, WAM_JOINT_NAMES, FloatArray, RecordingError, RecordingWarning, _fmt_value, _loc, _read_file, log,
 )
+from app.data.formats.bag import BAG_SUFFIXES, is_bag
 from app.data.formats.csv import _read_csv, write_csv
 from app.data.formats.npz import _read_npz, write_npz
 from app.data.formats.sl import _read_sl, write_sl
@@ -40,6 +41,8 @@ def read_recording(
     joint_names: Sequence[str] | None = None,
     n_joints: int | None = None,
     format: str | None = None,
+    topic: str | None = None,
+    joint_map: Mapping[str, str] | None = None,
     time_unit: str = "s",
 ) -> Recording:
     """Read a joint-space recording from a file.
@@ -63,11 +66,19 @@ def read_recording(
     n_joints : int, optional
         The number of joints the robot has; a file with a different count is
         an error.
-    format : {"sl", "csv", "npz"}, optional
-        Force a format instead of guessing it.
+    format : {"sl", "csv", "npz", "bag"}, optional
+        Force a format instead of guessing it. ROS bags (a ``.bag``,
+        ``.mcap`` or ``.db3`` file, or a ROS 2 bag folder) are recognised by
+        name and read by :func:`app.data.formats.bag.read_bag`, which
+        matches ``joint_names`` by name.
+    topic : str, optional
+        Bags only: the JointState topic.
+    joint_map : mapping, optional
+        Bags only: bag joint name -> robot joint name.
     time_unit : {"s", "ms", "us", "ns"}
         The unit of the file's time column (default seconds); times are
-        converted to seconds before any check.
+        converted to seconds before any check (not for bags: their stamps are
+        ROS times).
 
     Returns
     -------
@@ -89,6 +100,13 @@ def read_recording(
     p = Path(path)
     label = str(path)
     unit = _time_unit(label, time_unit)  # before reading: a bad option fails at once
+    if format == "bag" or (format is None and is_bag(p)):
+        from app.data.formats.bag import read_bag
+
+        rec = read_bag(p, topic=topic, joint_names=joint_names, joint_map=joint_map, n_joints=n_joints, rate=rate)
+        _check_plausible(label, rec.t, rec.q, rate, rec.joint_names, "bag", None, "s")
+        _warn_notes(label, list(rec.notes))
+        return rec
     data = _read_file(label, p, "a recording file")
     return _read(label, p.name, data, rate=rate, joint_names=joint_names, n_joints=n_joints, format=format,
                  time_unit=unit)
@@ -102,9 +120,12 @@ def read_bytes(
     joint_names: Sequence[str] | None = None,
     n_joints: int | None = None,
     format: str | None = None,
+    topic: str | None = None,
+    joint_map: Mapping[str, str] | None = None,
     time_unit: str = "s",
 ) -> Recording:
-    """Read a recording from memory (a browser upload), without temporary files.
+    """Read a recording from memory (a browser upload), without temporary files
+    (a single-file bag goes through one, as ``rosbags`` reads files).
 
     Parameters
     ----------
@@ -113,7 +134,7 @@ def read_bytes(
         used in error messages and as ``source``.
     data : bytes
         The file content.
-    rate, joint_names, n_joints, format, time_unit
+    rate, joint_names, n_joints, format, topic, joint_map, time_unit
         As for :func:`read_recording`.
 
     Returns
@@ -122,6 +143,14 @@ def read_bytes(
     """
     if not isinstance(data, bytes | bytearray | memoryview):
         raise RecordingError(f"{name}: expected the file content as bytes, got {type(data).__name__}")
+    if format == "bag" or (format is None and Path(name).suffix.lower() in BAG_SUFFIXES):
+        from app.data.formats.bag import read_bag_bytes
+
+        rec = read_bag_bytes(name, bytes(data), topic=topic, joint_names=joint_names, joint_map=joint_map,
+                             n_joints=n_joints, rate=rate)
+        _check_plausible(name, rec.t, rec.q, rate, rec.joint_names, "bag", None, "s")
+        _warn_notes(name, list(rec.notes))
+        return rec
     return _read(
         name, Path(name).name, bytes(data), rate=rate, joint_names=joint_names, n_joints=n_joints, format=format,
         time_unit=_time_unit(name, time_unit),
@@ -253,10 +282,7 @@ def _read(
     t, q, grid_notes, sample_rate = _uniform(label, t, q, rate)
     notes.extend(grid_notes)
 
-    for note in notes:
-        if note.startswith(("assumed", "resampled", "time stamps")):
-            warnings.warn(f"{label}: {note}", RecordingWarning, stacklevel=3)
-            log.info("%s: %s", label, note)
+    _warn_notes(label, notes)
     return Recording(
         t=t,
         q=np.ascontiguousarray(q, dtype=float),
@@ -300,6 +326,14 @@ def _check_plausible(
         raise RecordingError(f"{label}, {_loc(fmt, lines, r, f'joint {names[c]!r}')}: {q[r, c]:.6g} rad is more "
                              f"than four turns (±{MAX_ABS_ANGLE:.4g} rad); expected joint angles in radians "
                              "(degrees? convert them to radians)")
+
+
+def _warn_notes(label: str, notes: list[str]) -> None:
+    """Warn (and log) the notes that say something was assumed or changed."""
+    for note in notes:
+        if note.startswith(("assumed", "resampled", "time stamps", "header stamps")):
+            warnings.warn(f"{label}: {note}", RecordingWarning, stacklevel=4)
+            log.info("%s: %s", label, note)
 
 
 def _guess_format(filename: str, data: bytes) -> str:
