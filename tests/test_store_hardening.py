@@ -10,7 +10,6 @@ import sqlite3
 import subprocess
 import sys
 import tempfile
-import time
 import warnings
 from pathlib import Path
 
@@ -67,28 +66,15 @@ def test_the_lock_dies_with_its_holder_even_on_kill_9(tmp_path: Path) -> None:
 
 
 def test_a_second_server_on_the_same_store_refuses(tmp_path: Path) -> None:
+    from serve_helpers import serve_command, serving
+
     store = tmp_path / "session.sqlite"
-    serve = [sys.executable, "-m", "app.cli", "serve", "--store", str(store), "--port", "0", "--no-browser"]
-    first = subprocess.Popen(serve, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        deadline = time.monotonic() + 240
-        while not read_holder(store).get("port"):
-            assert first.poll() is None, first.stderr.read() if first.stderr else ""
-            assert time.monotonic() < deadline, "the first server did not start"
-            time.sleep(0.2)
-        port = read_holder(store)["port"]
-        second = subprocess.run(serve, env=ENV, capture_output=True, text=True, timeout=120)
+    with serving(store, timeout_s=240) as (first, port):
+        second = subprocess.run(serve_command(store), env=ENV, capture_output=True, text=True, timeout=120)
         assert second.returncode == 1, second.stderr
         assert f"in use by another lsdp server (PID {first.pid}" in second.stderr
         assert f"port {port}" in second.stderr
         assert "Traceback" not in second.stderr
-    finally:
-        first.send_signal(signal.SIGINT)
-        try:
-            first.wait(timeout=60)
-        except subprocess.TimeoutExpired:
-            first.kill()
-            first.wait()
 
 
 def test_terminal_statuses_never_change(tmp_path: Path) -> None:

@@ -344,18 +344,43 @@ def _short(value: Any, limit: int = 40) -> str:
     return text if len(text) <= limit else text[: limit - 1] + "…"
 
 
+def _precheck_sizes(data: dict) -> None:
+    """Refuse the array fields' lengths over their bounds from the lengths alone (no walk)."""
+    def length(value: Any, inner: bool = False) -> int:
+        if not isinstance(value, (list, tuple)):
+            return 0
+        if inner:
+            return max((len(v) for v in value[:MAX_JOINTS + 1] if isinstance(v, (list, tuple))), default=0)
+        return len(value)
+
+    if length(data.get("joint_names")) > MAX_JOINTS:
+        raise PrimitiveError(f"field 'joint_names': {length(data['joint_names']):,} joints, at most "
+                             f"{MAX_JOINTS} are supported")
+    for key in ("centers", "widths"):
+        if length(data.get(key)) > MAX_JOINTS:
+            raise PrimitiveError(f"field '{key}': {length(data[key]):,} rows, at most {MAX_JOINTS} joints are supported")
+        if length(data.get(key), inner=True) > MAX_FEATURES:
+            raise PrimitiveError(f"field '{key}': {length(data[key], inner=True):,} features per joint, at most "
+                                 f"{MAX_FEATURES:,} are supported")
+    if length(data.get("theta")) > MAX_FEATURES:
+        raise PrimitiveError(f"field 'theta': {length(data['theta']):,} rows (features), at most "
+                             f"{MAX_FEATURES:,} are supported")
+    if length(data.get("intercepts"), inner=True) > MAX_DEMOS:
+        raise PrimitiveError(f"field 'intercepts': {length(data['intercepts'], inner=True):,} demonstrations, "
+                             f"at most {MAX_DEMOS:,} are supported")
+
+
+_CONTAINER_TYPES = frozenset((dict, list, tuple))
+_SCALAR_TYPES = frozenset((int, float, str, bool, type(None)))
+
+
 def _check_document(data: Any) -> None:
     """Bound a parsed model document: nesting depth and number of values (iteratively)."""
     stack: list[tuple[Any, int]] = [(data, 1)]
     count = 0
     while stack:
         value, depth = stack.pop()
-        if isinstance(value, dict):
-            items = list(value.values())
-        elif isinstance(value, (list, tuple)):
-            items = value
-        else:
-            continue
+        items = list(value.values()) if isinstance(value, dict) else value
         if depth > MAX_DEPTH:
             raise PrimitiveError(f"primitive: arrays/objects nested deeper than {MAX_DEPTH} levels; "
                                  "not a model file")
@@ -363,7 +388,11 @@ def _check_document(data: Any) -> None:
         if count > MAX_VALUES:
             raise PrimitiveError(f"primitive: more than {MAX_VALUES:,} values; not a model file "
                                  "(or one far larger than any primitive)")
-        stack.extend((v, depth + 1) for v in items if isinstance(v, (dict, list, tuple)))
+        kinds = set(map(type, items))  # C-speed: a list of numbers is not walked item by item
+        if kinds & _CONTAINER_TYPES:
+            stack.extend((v, depth + 1) for v in items if type(v) in _CONTAINER_TYPES)
+        elif kinds - _SCALAR_TYPES:  # subclasses (from a Python caller): the general test
+            stack.extend((v, depth + 1) for v in items if isinstance(v, (dict, list, tuple)))
 
 
 def _array(value: Any, name: str, shape: tuple[int | None, ...]) -> FloatArray:
@@ -791,6 +820,7 @@ class Primitive:
         """Build from a model-file dict, validating it (:class:`PrimitiveError` naming the field)."""
         if not isinstance(data, dict):
             raise PrimitiveError(f"primitive: expected a JSON object, got {type(data).__name__}")
+        _precheck_sizes(data)  # the cheap bounds first: a huge array is refused before it is walked
         _check_document(data)
         if "format" not in data:
             raise PrimitiveError("field 'format': missing")

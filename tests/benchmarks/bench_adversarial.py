@@ -24,7 +24,6 @@ import subprocess
 import sys
 import textwrap
 import zipfile
-import zlib
 from pathlib import Path
 from typing import Any
 
@@ -277,20 +276,24 @@ def _run(kind: str, path: Path, name: str) -> dict[str, Any]:
 @pytest.mark.timeout(3600)
 def test_adversarial_corpus(tmp_path: Path) -> None:
     rows = []
+    print("\noutcome    time     peak RSS (growth)   size      input: message")
     for label, kind, name, content in _corpus(tmp_path):
         path = _prepare(tmp_path, name, content)
         size = path.stat().st_size if path.is_file() else 0
         res = _run(kind, path, name)
         rows.append((label, size, res))
-        print(f"{res['outcome']:8s} {res['seconds']:7.3f} s {res['peak_mb']:7.0f} MB  {size / 1e6:8.3f} MB  "
-              f"{label}: {res['message'][:110]}", flush=True)
+        grown = res["peak_mb"] - res.get("base_mb", float("nan"))
+        print(f"{res['outcome']:8s} {res['seconds']:7.3f} s {res['peak_mb']:6.0f} MB (+{grown:4.0f})  "
+              f"{size / 1e6:8.3f} MB  {label}: {res['message'][:110]}", flush=True)
     clean = [r for r in rows if r[2]["outcome"] != "INTERNAL"]
     refused = [r for r in rows if r[2]["outcome"] == "refused"]
     worst_mem = max(rows, key=lambda r: r[2]["peak_mb"])
     worst_refusal = max(refused, key=lambda r: r[2]["seconds"])
     print(f"\ninputs tried {len(rows)}, handled cleanly {len(clean)} ({len(refused)} refused, "
           f"{len(clean) - len(refused)} accepted)")
-    print(f"peak memory of the worst input: {worst_mem[2]['peak_mb']:.0f} MB ({worst_mem[0]}; imports "
-          f"{worst_mem[2].get('base_mb', float('nan')):.0f} MB)")
+    print(f"peak memory of the worst input: {worst_mem[2]['peak_mb']:.0f} MB ({worst_mem[0]}; the process after "
+          f"its imports (numpy, scipy, viser): {worst_mem[2].get('base_mb', float('nan')):.0f} MB)")
+    grow = max(rows, key=lambda r: r[2]["peak_mb"] - r[2].get("base_mb", 0.0))
+    print(f"largest growth over the imports: +{grow[2]['peak_mb'] - grow[2].get('base_mb', 0.0):.0f} MB ({grow[0]})")
     print(f"slowest refusal: {worst_refusal[2]['seconds']:.3f} s ({worst_refusal[0]})")
     assert len(clean) == len(rows), [r[0] for r in rows if r[2]["outcome"] == "INTERNAL"]

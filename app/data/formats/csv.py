@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import io
 import os
+import warnings
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
 from app.data.formats.common import _TIME_NAMES, FloatArray, RecordingError
+from app.data.formats.sl import _LineNumbers
 from app.data.formats.text import _data_lines, _decode, _parse_table
 from app.data.recording import Demonstration, Recording
 from app.io import atomic_writer
@@ -16,8 +20,14 @@ from app.io import atomic_writer
 def _read_csv(
     label: str, data: bytes, names: tuple[str, ...] | None
 ) -> tuple[FloatArray, FloatArray, tuple[str, ...], list[str], list[int]]:
-    text = _decode(label, data)
-    numbers, contents = _data_lines(text)
+    fast = _csv_fast(data)
+    text = ""
+    if fast is not None:  # numpy's C parser read it: no Python lists of lines and fields
+        numbers, contents, arr_fast = fast
+    else:
+        text = _decode(label, data)
+        numbers, contents = _data_lines(text)
+        arr_fast = None
     if not contents:
         raise RecordingError(f"{label}: empty file; expected a header line such as 't,j1,j2,...' and samples")
     delim = ";" if contents[0].count(";") > contents[0].count(",") else ","
@@ -44,7 +54,15 @@ def _read_csv(
         raise RecordingError(f"{label}, line {numbers[0]}: two time columns {[header[i] for i in time_cols]}; "
                              "expected one")
     it = time_cols[0]
-    numbers_d, arr = _parse_table(label, text, delim, numbers=numbers[1:], contents=contents[1:], columns=header)
+    if arr_fast is not None and arr_fast.shape[1] == len(header):
+        numbers_d: Sequence[int] = _Shifted(numbers, 1)
+        arr = arr_fast
+    else:
+        if arr_fast is not None:  # the general parser names the line at fault
+            text = _decode(label, data)
+            numbers, contents = _data_lines(text)
+        numbers_d, arr = _parse_table(label, text, delim, numbers=list(numbers[1:]), contents=contents[1:],
+                                      columns=header)
     if names is not None:
         idx = []
         for nm in names:
@@ -64,6 +82,56 @@ def _read_csv(
         unused = [header[i] for i in range(len(header)) if i != it and i not in idx]
         notes.append(f"ignored columns {unused}")
     return arr[:, it].copy(), arr[:, idx].copy(), joint_names, notes, numbers_d
+
+
+def _csv_fast(data: bytes) -> tuple[Sequence[int], list[str], FloatArray] | None:
+    """An ASCII CSV through numpy's C parser: (line numbers (lazy), [header], data (rows, cols)).
+
+    None when numpy cannot read the rows (quotes, words, ragged rows, non-ASCII bytes,
+    no rows): the general parser then reads the file and names the line at fault.
+    The 50 MB upload limit costs ~3x less memory this way than through Python lists.
+    """
+    if not data or not data.isascii():
+        return None
+    pos = 0
+    header = None
+    while pos < len(data):  # the header: the first line that is neither blank nor a comment
+        end = data.find(b"\n", pos)
+        end = len(data) if end < 0 else end
+        line = data[pos:end].strip()
+        pos = end + 1
+        if line and not line.startswith(b"#"):
+            header = line.decode("ascii")
+            break
+    if header is None or pos >= len(data):
+        return None
+    delim = ";" if header.count(";") > header.count(",") else ","
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # "input contained no data"
+            arr = np.loadtxt(io.BytesIO(data[pos:]), dtype=float, delimiter=delim, comments="#", ndmin=2)
+    except ValueError:
+        return None
+    if arr.size == 0:
+        return None
+    return _LineNumbers(data, arr.shape[0] + 1), [header], arr
+
+
+class _Shifted(Sequence[int]):
+    """``base[offset:]`` without materialising it (line numbers of the data rows)."""
+
+    def __init__(self, base: Sequence[int], offset: int) -> None:
+        self._base, self._offset = base, offset
+
+    def __len__(self) -> int:
+        return len(self._base) - self._offset
+
+    def __getitem__(self, k):  # type: ignore[no-untyped-def, override]
+        if isinstance(k, slice):
+            return [self[i] for i in range(*k.indices(len(self)))]
+        if k < 0:
+            k += len(self)
+        return self._base[k + self._offset]
 
 
 def write_csv(path: str | os.PathLike[str], item: Recording | Demonstration) -> Path:
