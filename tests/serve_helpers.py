@@ -15,17 +15,27 @@ REPO = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "PYTHONPATH": str(REPO), "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
 
 
-def serve_command(store: Path) -> list[str]:
-    return [sys.executable, "-m", "app.cli", "serve", "--store", str(store), "--port", "0", "--no-browser"]
+def serve_command(store: Path, listen: str = "none") -> list[str]:
+    """``lsdp serve`` on ``store``, a free HTTP port, live UDP input at ``listen`` (default off)."""
+    return [sys.executable, "-m", "app.cli", "serve", "--store", str(store), "--port", "0", "--no-browser",
+            "--listen", listen]
+
+
+def free_udp_port() -> int:
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
 
 
 @contextlib.contextmanager
-def serving(store: Path, timeout_s: float = 300.0) -> Iterator[tuple[subprocess.Popen[str], int]]:
+def serving(store: Path, timeout_s: float = 300.0, listen: str = "none") -> Iterator[tuple[subprocess.Popen[str], int]]:
     """Start ``lsdp serve --store STORE --port 0``; yields (process, port) once its lock names the port;
     stops it with SIGINT (then SIGKILL) afterwards."""
     from app.store.lock import read_holder
 
-    proc = subprocess.Popen(serve_command(store), env=ENV, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+    proc = subprocess.Popen(serve_command(store, listen), env=ENV, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True)
     try:
         deadline = time.monotonic() + timeout_s

@@ -6,7 +6,8 @@ flat and every run must end in a terminal status.
 - five headless Chromium tabs open the dashboard and press Play (loop on);
 - every ``LSDP_SOAK_TRAIN_EVERY`` seconds (default 8) the first tab presses
   Train (the method and λ's of the Train tab; the runs queue in the workers);
-- live capture (``lsdp serve --listen``) is used when the server offers it;
+- live capture: ``lsdp replay --loop`` streams the built-in session to the
+  server's ``--listen`` UDP port all along;
 - every 2 s the server's resident memory (``/proc/PID/status`` VmRSS, the
   server process alone, not its workers) and CPU (utime + stime) are sampled.
 
@@ -24,12 +25,14 @@ from __future__ import annotations
 import os
 import re
 import statistics
+import subprocess
+import sys
 import time
 from pathlib import Path
 
 import pytest
 
-from tests.serve_helpers import serving
+from tests.serve_helpers import ENV, free_udp_port, serving
 from tests.ui_helpers import chromium, require_chromium
 SECONDS = float(os.environ.get("LSDP_SOAK_SECONDS", "120"))
 TRAIN_EVERY = float(os.environ.get("LSDP_SOAK_TRAIN_EVERY", "8"))
@@ -56,7 +59,14 @@ def test_soak(tmp_path: Path) -> None:
     store = tmp_path / "soak.sqlite"
     samples: list[tuple[float, float, float]] = []  # (t, rss MB, cpu s)
     clicks = 0
-    with serving(store) as (server, port):
+    udp = free_udp_port()
+    session = tmp_path / "session.npz"
+    subprocess.run([sys.executable, "-m", "app.cli", "demo-data", str(session)], env=ENV, check=True,
+                   capture_output=True, timeout=300)
+    with serving(store, listen=f"127.0.0.1:{udp}") as (server, port), subprocess.Popen(
+        [sys.executable, "-m", "app.cli", "replay", str(session), "--to", f"udp://127.0.0.1:{udp}", "--loop",
+         "--quiet"], env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    ) as replay:
         url = f"http://127.0.0.1:{port}/"
         with chromium() as ctx:
             pages = []
@@ -87,6 +97,7 @@ def test_soak(tmp_path: Path) -> None:
                 if runs and all(r.status in TERMINAL_STATUSES for r in runs):
                     break
                 pages[0].wait_for_timeout(2000)
+        replay.terminate()
     with Store(store, read_only=True) as s:
         runs = s.list_runs()
     statuses = {st: sum(r.status == st for r in runs) for st in {r.status for r in runs}}
