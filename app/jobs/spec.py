@@ -34,6 +34,7 @@ BUILTIN_METHODS: dict[str, str] = {
     "clsdp": "app.jobs.methods:fit_clsdp",
     "dmp": "app.jobs.methods:fit_dmp",
     "ridge": "app.jobs.methods:fit_ridge",
+    "sweep": "app.jobs.sweep:fit_sweep",
     "ranking-stability": "app.jobs.ranking:fit_ranking_stability",  # rank's hook (app/jobs/ranking.py)
 }
 
