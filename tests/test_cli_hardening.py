@@ -117,7 +117,7 @@ def test_export_fails_a_model_with_nan_accelerations(tmp_path: Path) -> None:
     path.write_text(json.dumps(doc))
     res = run_here("export", str(path), "-o", str(tmp_path / "out.json"), cwd=tmp_path)
     assert_user_error(res, "violation", "not exported")
-    assert "PASS" not in res.stdout and "not a finite number" in res.stdout
+    assert "not a finite number" in res.stdout  # the limit check fails (collisions may still pass)
     assert not (tmp_path / "out.json").exists()
 
 
