@@ -50,6 +50,7 @@ COMMAND_MODULES: dict[str, str] = {
     "serve": "serve",
     "replay": "replay",
     "list": "listing",  # not list.py: a submodule named list would shadow the builtin in this package
+    "doctor": "doctor",
 }
 
 

@@ -24,6 +24,8 @@ from app.data.recording import Demonstration, Recording
 PROG = "lsdp"
 _N = TypeVar("_N", int, float)
 METHODS = ("lsdp", "clsdp", "dmp", "ridge")
+#: Fewest samples of a demonstration, for every command (train and compare alike).
+MIN_DEMO_SAMPLES = 3
 
 class UserError(ValueError):
     """A problem with what the user asked for (exit code 1)."""
@@ -85,7 +87,7 @@ def robot_joints(name: str | None) -> tuple[str, ...] | None:
 
 
 def read_files(paths: Sequence[str], rate: float | None, robot: str | None, *, topic: str | None = None,
-               joint_map: str | None = None) -> list[Recording]:
+               joint_map: str | None = None, time_unit: str = "s") -> list[Recording]:
     """Read every recording file; what was assumed while reading is said once, not once per file.
 
     A ROS bag's joints are matched by name to the robot's (``--topic``, ``--joint-map``).
@@ -105,7 +107,7 @@ def read_files(paths: Sequence[str], rate: float | None, robot: str | None, *, t
         warnings.simplefilter("always", RecordingWarning)
         for p in paths:
             recs.append(read_recording(p, rate=rate, n_joints=n, topic=topic, joint_map=mapping,
-                                       joint_names=joints if is_bag(p) else None))
+                                       joint_names=joints if is_bag(p) else None, time_unit=time_unit))
             for w in caught:
                 if issubclass(w.category, RecordingWarning):
                     label, _, note = str(w.message).partition(": ")
@@ -134,11 +136,18 @@ def bag_joint_map(spec: str | None) -> dict[str, str] | None:
 
 
 def demonstrations_of(recs: Sequence[Recording], args: argparse.Namespace) -> list[Demonstration]:
-    """The demonstrations of the input files: each file whole, or its ``--segment D`` movements."""
+    """The demonstrations of the input files: each file whole, or its ``--segment D`` movements.
+
+    One rule for every command (train, compare, …): a demonstration needs at least
+    :data:`MIN_DEMO_SAMPLES` samples (velocities and accelerations need three).
+    """
     from app.data.segment import cut, segment
 
     if args.segment is None:
         for r in recs:
+            if r.n_samples < MIN_DEMO_SAMPLES:
+                raise UserError(f"{r.source}: {r.n_samples} samples; a demonstration needs at least "
+                                f"{MIN_DEMO_SAMPLES} (velocities and accelerations take three)")
             if r.duration > 5.0:
                 warn(f"{r.source}: {r.duration:.3g} s long, used whole as one demonstration; "
                       "for a stream of movements use --segment D")
@@ -192,6 +201,7 @@ def add_input_options(p: argparse.ArgumentParser, *, segment: bool = True) -> No
                         "and target rate when irregular samples are resampled")
     p.add_argument("--robot", default="wam7", metavar="NAME",
                    help="robot whose joint count the files must match (default wam7; 'none' skips the check)")
+    add_time_unit_option(p)
     add_bag_options(p)
     if segment:
         p.add_argument("--segment", type=positive_int, metavar="D",
@@ -264,21 +274,27 @@ def progress_printer(quiet: bool, max_iter: int | None) -> Callable[[dict[str, A
     return show
 
 
+def add_time_unit_option(p: argparse.ArgumentParser) -> None:
+    """``--time-unit s|ms|us|ns``: the unit of the input files' time column (every command that reads them)."""
+    p.add_argument("--time-unit", choices=("s", "ms", "us", "ns"), default="s",
+                   help="unit of the files' time column (default s); a rate outside 1 Hz-100 kHz, a span "
+                        "over a day or |q| beyond four turns is refused as implausible")
+
+
 def read_model(path: str | Any) -> Any:
     """Load and validate a JSON model file; a :class:`UserError` naming the file otherwise."""
     from pathlib import Path
 
     from app.core.primitive import Primitive
 
+    from app.core.primitive import MAX_MODEL_BYTES
+    from app.io import FileError, read_regular_text
+
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise UserError(f"{p}: no such file") from None
-    except IsADirectoryError:
-        raise UserError(f"{p}: is a directory, expected a JSON model file") from None
-    except UnicodeDecodeError:
-        raise UserError(f"{p}: not a text file; expected a JSON model file") from None
+    try:  # a regular file only (never blocks on a FIFO), bounded in size
+        text = read_regular_text(p, what="a JSON model file", max_bytes=MAX_MODEL_BYTES)
+    except FileError as exc:
+        raise UserError(str(exc)) from None
     try:
         return Primitive.from_json(text)
     except ValueError as exc:

@@ -52,13 +52,11 @@ def run(args: argparse.Namespace) -> int:
     from app.core.primitive import Primitive
     from app.export.check import check_export
 
+    from app.core.primitive import MAX_MODEL_BYTES
+    from app.io import read_regular_text
+
     path = Path(args.model)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise UserError(f"{path}: no such file") from None
-    except UnicodeDecodeError:
-        raise UserError(f"{path}: not a text file; expected a JSON model file") from None
+    text = read_regular_text(path, what="a JSON model file", max_bytes=MAX_MODEL_BYTES)  # never blocks on a FIFO
     try:
         prim = Primitive.from_json(text)
     except ValueError as exc:
@@ -103,10 +101,9 @@ def run(args: argparse.Namespace) -> int:
                 raise UserError(str(err)) from None
         else:
             text = prim.to_json(indent=2) + "\n"
-        try:
-            out.write_text(text, encoding="utf-8")
-        except OSError as err:
-            raise UserError(f"-o {out}: cannot write ({err.strerror or err})") from None
+        from app.io import atomic_write
+
+        atomic_write(out, text)  # temp file, fsync, rename: a failed write keeps the previous file
         print(f"wrote {out}")
     return 0
 

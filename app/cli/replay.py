@@ -9,7 +9,9 @@ from typing import Any
 
 import numpy as np
 
-from app.cli.common import UserError, add_bag_options, positive_float, positive_int, read_files
+from app.cli.common import (
+    UserError, add_bag_options, add_time_unit_option, positive_float, positive_int, read_files,
+)
 from app.live.packets import encode_packet
 from app.live.sources import LiveSourceError, parse_hostport
 
@@ -37,6 +39,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
     p.add_argument("--robot", default="none", metavar="NAME",
                    help="robot whose joints the file must match (default none: send the file's joints)")
     add_bag_options(p)
+    add_time_unit_option(p)  # harden: every command that reads recordings
     p.add_argument("--quiet", action="store_true", help="no progress line")
     return p
 
@@ -49,7 +52,8 @@ def run(args: argparse.Namespace) -> int:
         host, port = parse_hostport(args.to)
     except LiveSourceError as exc:
         raise UserError(str(exc)) from None
-    rec = read_files([args.file], args.rate, args.robot, topic=args.topic, joint_map=args.joint_map)[0]
+    rec = read_files([args.file], args.rate, args.robot, topic=args.topic, joint_map=args.joint_map,
+                     time_unit=args.time_unit)[0]
     names = None if args.no_names else list(rec.joint_names)
     try:
         addr = socket.getaddrinfo(host, port, type=socket.SOCK_DGRAM)[0]

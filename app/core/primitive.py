@@ -119,7 +119,8 @@ fields that drive it. The estimate is a model, not a measurement (so the
 refusal does not depend on the machine's load):
 
 * RBF methods: 25 ns per basis-function value (samples × n × k per
-  derivative); evaluation runs in chunks of samples, so memory stays below
+  derivative, times d for a cLSDP primitive, whose d movements are each
+  checked); evaluation runs in chunks of samples, so memory stays below
   ~100 MB whatever the shapes.
 * DMP: the rollout grid has M = ⌈(max(t_end, t_0 + τ) − t_0) / dt⌉ steps of
   S sub-steps; 5 µs per step plus 40 ns per sub-step and feature
@@ -369,18 +370,43 @@ def _short(value: Any, limit: int = 40) -> str:
     return text if len(text) <= limit else text[: limit - 1] + "…"
 
 
+def _precheck_sizes(data: dict) -> None:
+    """Refuse the array fields' lengths over their bounds from the lengths alone (no walk)."""
+    def length(value: Any, inner: bool = False) -> int:
+        if not isinstance(value, (list, tuple)):
+            return 0
+        if inner:
+            return max((len(v) for v in value[:MAX_JOINTS + 1] if isinstance(v, (list, tuple))), default=0)
+        return len(value)
+
+    if length(data.get("joint_names")) > MAX_JOINTS:
+        raise PrimitiveError(f"field 'joint_names': {length(data['joint_names']):,} joints, at most "
+                             f"{MAX_JOINTS} are supported")
+    for key in ("centers", "widths"):
+        if length(data.get(key)) > MAX_JOINTS:
+            raise PrimitiveError(f"field '{key}': {length(data[key]):,} rows, at most {MAX_JOINTS} joints are supported")
+        if length(data.get(key), inner=True) > MAX_FEATURES:
+            raise PrimitiveError(f"field '{key}': {length(data[key], inner=True):,} features per joint, at most "
+                                 f"{MAX_FEATURES:,} are supported")
+    if length(data.get("theta")) > MAX_FEATURES:
+        raise PrimitiveError(f"field 'theta': {length(data['theta']):,} rows (features), at most "
+                             f"{MAX_FEATURES:,} are supported")
+    if length(data.get("intercepts"), inner=True) > MAX_DEMOS:
+        raise PrimitiveError(f"field 'intercepts': {length(data['intercepts'], inner=True):,} demonstrations, "
+                             f"at most {MAX_DEMOS:,} are supported")
+
+
+_CONTAINER_TYPES = frozenset((dict, list, tuple))
+_SCALAR_TYPES = frozenset((int, float, str, bool, type(None)))
+
+
 def _check_document(data: Any) -> None:
     """Bound a parsed model document: nesting depth and number of values (iteratively)."""
     stack: list[tuple[Any, int]] = [(data, 1)]
     count = 0
     while stack:
         value, depth = stack.pop()
-        if isinstance(value, dict):
-            items = list(value.values())
-        elif isinstance(value, (list, tuple)):
-            items = value
-        else:
-            continue
+        items = list(value.values()) if isinstance(value, dict) else value
         if depth > MAX_DEPTH:
             raise PrimitiveError(f"primitive: arrays/objects nested deeper than {MAX_DEPTH} levels; "
                                  "not a model file")
@@ -388,7 +414,11 @@ def _check_document(data: Any) -> None:
         if count > MAX_VALUES:
             raise PrimitiveError(f"primitive: more than {MAX_VALUES:,} values; not a model file "
                                  "(or one far larger than any primitive)")
-        stack.extend((v, depth + 1) for v in items if isinstance(v, (dict, list, tuple)))
+        kinds = set(map(type, items))  # C-speed: a list of numbers is not walked item by item
+        if kinds & _CONTAINER_TYPES:
+            stack.extend((v, depth + 1) for v in items if type(v) in _CONTAINER_TYPES)
+        elif kinds - _SCALAR_TYPES:  # subclasses (from a Python caller): the general test
+            stack.extend((v, depth + 1) for v in items if isinstance(v, (dict, list, tuple)))
 
 
 def _array(value: Any, name: str, shape: tuple[int | None, ...]) -> FloatArray:
@@ -575,8 +605,9 @@ class Primitive:
             return
         if self.method != "dmp":
             n, k = self.centers.shape
+            d = f" × {self.n_demos} demonstrations" if self.coupling == "demo" and self.n_demos > 1 else ""
             raise PrimitiveError(
-                f"field 'centers': {n} joints × {k:,} features cost {cost.describe()} to evaluate "
+                f"field 'centers': {n} joints × {k:,} features{d} cost {cost.describe()} to evaluate "
                 f"q, q̇, q̈ at {self.reference_samples:,} samples (1 kHz over t_start–t_end), over {_BUDGET_TEXT}")
         p = self.dmp or {}
         raise PrimitiveError(
@@ -628,7 +659,9 @@ class Primitive:
         if n_samples is None:
             n_samples = self.reference_samples
         if self.method != "dmp":
-            values = 3 * int(n_samples) * n * int(self.centers.shape[1])
+            # every movement is checked: a cLSDP primitive evaluates its basis once per demonstration
+            movements = self.n_demos if self.coupling == "demo" else 1
+            values = 3 * int(n_samples) * n * int(self.centers.shape[1]) * movements
             chunk = min(int(n_samples), max(1, _CHUNK_VALUES // max(1, n * self.centers.shape[1])))
             memory = 6 * 8 * chunk * n * max(1, self.centers.shape[1]) + 3 * 8 * int(n_samples) * n
             return EvaluationCost(seconds=values * _RBF_SECONDS_PER_VALUE, bytes=int(memory))
@@ -819,6 +852,7 @@ class Primitive:
         """Build from a model-file dict, validating it (:class:`PrimitiveError` naming the field)."""
         if not isinstance(data, dict):
             raise PrimitiveError(f"primitive: expected a JSON object, got {type(data).__name__}")
+        _precheck_sizes(data)  # the cheap bounds first: a huge array is refused before it is walked
         _check_document(data)
         if "format" not in data:
             raise PrimitiveError("field 'format': missing")
