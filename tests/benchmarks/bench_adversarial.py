@@ -48,7 +48,10 @@ CHILD = textwrap.dedent(
     from app.io import FileError, read_regular
     kind, path, name = sys.argv[1], sys.argv[2], sys.argv[3]
 
-    def rss():
+    def rss():  # VmHWM: this process's own peak (ru_maxrss keeps the forking parent's across exec)
+        for line in open("/proc/self/status"):
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024.0
         return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
     base = rss()
