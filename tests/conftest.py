@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -40,3 +41,19 @@ def facts_dir() -> Path:
     if not FACTS_DIR.is_dir():
         pytest.skip(f"robot facts not found at {FACTS_DIR}")
     return FACTS_DIR
+
+
+@pytest.fixture
+def read_only_dir(tmp_path: Path) -> Path:
+    """A directory no new file can be created in, even as root (else skip)."""
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    for candidate in (ro, Path("/sys")):
+        try:
+            fd, probe = tempfile.mkstemp(dir=candidate)
+        except OSError:
+            return candidate
+        os.close(fd)
+        os.unlink(probe)
+    pytest.skip("no read-only directory available here")

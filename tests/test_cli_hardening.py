@@ -9,7 +9,6 @@ import json
 import os
 import resource
 import subprocess
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -45,20 +44,6 @@ def model(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
-def _read_only_dir(tmp_path: Path) -> Path:
-    ro = tmp_path / "ro"
-    ro.mkdir()
-    ro.chmod(0o555)
-    for candidate in (ro, Path("/sys")):
-        try:
-            fd, probe = tempfile.mkstemp(dir=candidate)
-        except OSError:
-            return candidate
-        os.close(fd)
-        os.unlink(probe)
-    pytest.skip("no read-only directory available here")
-
-
 def test_segment_refuses_to_overwrite_unless_forced(stream: Path, tmp_path: Path) -> None:
     out = tmp_path / "demos"
     first = run_here("segment", str(stream), "-d", "2", "-o", str(out), "--robot", "none", cwd=tmp_path)
@@ -76,8 +61,8 @@ def test_segment_refuses_to_overwrite_unless_forced(stream: Path, tmp_path: Path
     assert not [p for p in out.iterdir() if p.name.startswith(".lsdp-tmp-")]
 
 
-def test_train_finds_a_read_only_output_directory_before_the_fit(stream: Path, tmp_path: Path) -> None:
-    ro = _read_only_dir(tmp_path)
+def test_train_finds_a_read_only_output_directory_before_the_fit(stream: Path, tmp_path: Path, read_only_dir: Path) -> None:
+    ro = read_only_dir
     res = run_here("train", str(stream), "--method", "lsdp", "--robot", "none", "-o", str(ro / "m.json"),
                    cwd=tmp_path)
     assert_user_error(res, f"{ro}/m.json", "cannot write")

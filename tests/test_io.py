@@ -7,7 +7,6 @@ import os
 import stat
 import subprocess
 import sys
-import tempfile
 import threading
 from pathlib import Path
 
@@ -18,21 +17,6 @@ from app.io import FileError, atomic_write, atomic_writer, check_output, read_re
 
 def _leftovers(directory: Path) -> list[str]:
     return sorted(p.name for p in directory.iterdir() if p.name.startswith(".lsdp-tmp-"))
-
-
-def _read_only_dir(tmp_path: Path) -> Path:
-    """A directory no new file can be created in, even as root (else skip)."""
-    ro = tmp_path / "ro"
-    ro.mkdir()
-    ro.chmod(0o555)
-    for candidate in (ro, Path("/sys")):
-        try:
-            fd, probe = tempfile.mkstemp(dir=candidate)
-        except OSError:
-            return candidate
-        os.close(fd)
-        os.unlink(probe)
-    pytest.skip("no read-only directory available here")
 
 
 def test_atomic_write_creates_and_replaces_keeping_the_mode(tmp_path: Path) -> None:
@@ -90,13 +74,13 @@ def test_devices_and_fifos_are_never_written_over(tmp_path: Path) -> None:
     assert stat.S_ISFIFO(fifo.stat().st_mode)
 
 
-def test_writing_into_a_read_only_directory_names_the_path(tmp_path: Path) -> None:
-    ro = _read_only_dir(tmp_path)
+def test_writing_into_a_read_only_directory_names_the_path(tmp_path: Path, read_only_dir: Path) -> None:
+    ro = read_only_dir
     with pytest.raises(FileError, match=rf"{ro}/out.json: cannot write"):
         atomic_write(ro / "out.json", b"{}")
 
 
-def test_check_output_finds_unusable_outputs_before_any_work(tmp_path: Path) -> None:
+def test_check_output_finds_unusable_outputs_before_any_work(tmp_path: Path, read_only_dir: Path) -> None:
     assert check_output(tmp_path / "new.json") == tmp_path / "new.json"
     with pytest.raises(FileError, match="does not exist"):
         check_output(tmp_path / "missing" / "x.json")
@@ -109,7 +93,7 @@ def test_check_output_finds_unusable_outputs_before_any_work(tmp_path: Path) -> 
         check_output(tmp_path / "file", overwrite=False)
     with pytest.raises(FileError, match="character device"):
         check_output("/dev/full")
-    ro = _read_only_dir(tmp_path)
+    ro = read_only_dir
     with pytest.raises(FileError, match=rf"{ro}/x.json: cannot write the output in {ro}"):
         check_output(ro / "x.json")
     assert _leftovers(tmp_path) == []
