@@ -143,7 +143,7 @@ def test_version_1_store_migrates_to_curation(tmp_path: Path) -> None:
     assert conn.execute("PRAGMA user_version").fetchone()[0] == 1
     conn.close()
     with Store(path) as s:
-        assert s.schema_version == SCHEMA_VERSION == 2
+        assert s.schema_version == SCHEMA_VERSION == len(MIGRATIONS)
         d = s.list_demonstrations()[0]
         assert (d.id, d.flag, d.note) == (demo_id, None, "")
         r = s.get_run(run_id)

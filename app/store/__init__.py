@@ -6,6 +6,7 @@ See :class:`app.store.store.Store`. The default file is
 
 from app.store.schema import SCHEMA_VERSION, STATUSES, StoreError, StoreVersionError
 from app.store.store import (
+    ANALYSIS_METHODS,
     INTERRUPTED_QUEUED,
     INTERRUPTED_RUNNING,
     TERMINAL_STATUSES,
@@ -22,6 +23,7 @@ from app.store.store import (
 )
 
 __all__ = [
+    "ANALYSIS_METHODS",
     "INTERRUPTED_QUEUED",
     "INTERRUPTED_RUNNING",
     "SCHEMA_VERSION",

@@ -5,6 +5,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+#: Job methods whose runs are analyses (a λ sweep, a ranking-stability check),
+#: not trainings: kept out of the runs table and never a "latest run".
+ANALYSIS_METHODS = ("sweep", "ranking-stability")
+
 #: Statuses a run cannot leave.
 TERMINAL_STATUSES = ("done", "failed", "cancelled")
 
@@ -118,6 +122,10 @@ class RunInfo:
         A name and a note the user gave ("" when none).
     pinned : bool
         Kept at the top of the runs table.
+    metrics : dict
+        Table-1 numbers cached per demonstration: ``{"<demo_id>": {"start", "stop",
+        "n_parameters", "parameters", "residual_norm", "acceleration_norm"}}``
+        (``{"start", "stop", "none": True}`` when the primitive cannot play it).
     """
 
     id: int
@@ -138,6 +146,18 @@ class RunInfo:
     name: str = ""
     note: str = ""
     pinned: bool = False
+    metrics: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def kind(self) -> str:
+        """``"analysis"`` for the job methods that assess rather than train
+        (:data:`ANALYSIS_METHODS`: λ sweeps, ranking stability), else ``"training"``."""
+        return "analysis" if self.method in ANALYSIS_METHODS else "training"
+
+    @property
+    def is_partial(self) -> bool:
+        """True for a cancelled run that kept the model reached so far."""
+        return self.status == "cancelled" and self.primitive_id is not None
 
     @property
     def is_finished(self) -> bool:

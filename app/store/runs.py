@@ -12,7 +12,7 @@ import numpy as np
 
 from app.store.base import StoreBase
 from app.store.blobs import _dumps
-from app.store.rows import INTERRUPTED_QUEUED, INTERRUPTED_RUNNING, TERMINAL_STATUSES, RunInfo
+from app.store.rows import ANALYSIS_METHODS, INTERRUPTED_QUEUED, INTERRUPTED_RUNNING, TERMINAL_STATUSES, RunInfo
 from app.store.schema import STATUSES, StoreError
 
 
@@ -141,11 +141,14 @@ class RunsMixin(StoreBase):
             if cur.rowcount == 0:
                 raise KeyError(f"no run with id {run_id} in {self.path}")
 
-    _RUN_SQL = (
-        "SELECT r.id, r.method, r.lambda1, r.lambda2, r.demo_ids, r.options, r.status, "
-        "r.progress, r.history, r.timings, r.error, r.created, r.started, r.finished, "
-        "(SELECT max(p.id) FROM primitives p WHERE p.run_id = r.id), r.name, r.note, r.pinned FROM runs r"
+    _RUN_COLUMNS = (
+        "r.id, r.method, r.lambda1, r.lambda2, r.demo_ids, r.options, r.status, "
+        "r.progress, {history}, r.timings, r.error, r.created, r.started, r.finished, "
+        "(SELECT max(p.id) FROM primitives p WHERE p.run_id = r.id), r.name, r.note, r.pinned, r.metrics"
     )
+    _RUN_SQL = "SELECT " + _RUN_COLUMNS.format(history="r.history") + " FROM runs r"
+    #: The same without the history (the runs table needs none; a sweep's is thousands of rows).
+    _RUN_SQL_LIGHT = "SELECT " + _RUN_COLUMNS.format(history="'[]'") + " FROM runs r"
 
     @staticmethod
     def _run_from_row(r: Sequence[Any]) -> RunInfo:
@@ -168,6 +171,7 @@ class RunsMixin(StoreBase):
             name=r[15],
             note=r[16],
             pinned=bool(r[17]),
+            metrics=json.loads(r[18]) if r[18] else {},
         )
 
     def get_run(self, run_id: int) -> RunInfo:
@@ -178,16 +182,79 @@ class RunsMixin(StoreBase):
             raise KeyError(f"no run with id {run_id} in {self.path}")
         return self._run_from_row(row)
 
-    def list_runs(self, status: str | Sequence[str] | None = None) -> list[RunInfo]:
-        """All runs (optionally only those with the given status(es)), oldest first."""
-        sql, args = self._RUN_SQL, ()
+    def list_runs(
+        self,
+        status: str | Sequence[str] | None = None,
+        *,
+        history: bool = True,
+        kind: str | None = None,
+    ) -> list[RunInfo]:
+        """All runs (optionally only those with the given status(es)), oldest first.
+
+        Parameters
+        ----------
+        status : str or sequence of str, optional
+        history : bool
+            False: leave every run's ``history`` empty (one fast query for
+            tables and lists; :meth:`get_run` has it).
+        kind : {"training", "analysis"}, optional
+            Only trainings, or only analyses (:data:`~app.store.rows.ANALYSIS_METHODS`).
+        """
+        sql = self._RUN_SQL if history else self._RUN_SQL_LIGHT
+        where: list[str] = []
+        args: list[Any] = []
         if status is not None:
             wanted = (status,) if isinstance(status, str) else tuple(status)
-            sql += f" WHERE r.status IN ({','.join('?' * len(wanted))})"
-            args = wanted
+            where.append(f"r.status IN ({','.join('?' * len(wanted))})")
+            args += wanted
+        if kind is not None:
+            if kind not in ("training", "analysis"):
+                raise ValueError(f"list_runs: kind must be 'training' or 'analysis', got {kind!r}")
+            neg = "NOT " if kind == "training" else ""
+            where.append(f"r.method {neg}IN ({','.join('?' * len(ANALYSIS_METHODS))})")
+            args += ANALYSIS_METHODS
+        if where:
+            sql += " WHERE " + " AND ".join(where)
         with self._read() as conn:
             rows = conn.execute(sql + " ORDER BY r.id", args).fetchall()
         return [self._run_from_row(r) for r in rows]
+
+    def latest_training_run(self, demo_id: int) -> int | None:
+        """The newest finished training run with a primitive that used
+        demonstration ``demo_id`` (analysis runs never count); None when none."""
+        marks = ",".join("?" * len(ANALYSIS_METHODS))
+        with self._read() as conn:
+            rows = conn.execute(
+                "SELECT r.id, r.demo_ids FROM runs r WHERE r.status = 'done' "
+                f"AND r.method NOT IN ({marks}) "
+                "AND EXISTS (SELECT 1 FROM primitives p WHERE p.run_id = r.id) ORDER BY r.id DESC",
+                ANALYSIS_METHODS,
+            ).fetchall()
+        want = int(demo_id)
+        for rid, ids in rows:
+            if want in json.loads(ids):
+                return int(rid)
+        return None
+
+    def set_run_metrics(self, metrics: dict[int, dict[str, dict[str, Any]]]) -> None:
+        """Merge cached Table-1 numbers into runs' ``metrics`` in one transaction.
+
+        Parameters
+        ----------
+        metrics : dict
+            ``{run_id: {"<demo_id>": {"start", "stop", ...numbers}}}``; entries of
+            demonstrations not named are kept. Runs that are gone are skipped.
+        """
+        if not metrics:
+            return
+        with self._write() as conn:
+            for run_id, per_demo in metrics.items():
+                row = conn.execute("SELECT metrics FROM runs WHERE id = ?", (int(run_id),)).fetchone()
+                if row is None:
+                    continue
+                merged = dict(json.loads(row[0]) if row[0] else {})
+                merged.update({str(k): dict(v) for k, v in per_demo.items()})
+                conn.execute("UPDATE runs SET metrics = ? WHERE id = ?", (_dumps(merged), int(run_id)))
 
     def delete_run(self, run_id: int) -> None:
         """Delete run ``run_id`` and its primitives; undoable

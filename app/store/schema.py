@@ -147,8 +147,15 @@ def _v1_to_v2(conn: sqlite3.Connection) -> None:
     )
 
 
+def _v2_to_v3(conn: sqlite3.Connection) -> None:
+    """Review loop speed (issue 10): each run's Table-1 numbers, cached per
+    demonstration window (JSON ``{demo_id: {start, stop, n_parameters, ...}}``),
+    so the runs table never re-evaluates 500 primitives."""
+    run_script(conn, "ALTER TABLE runs ADD COLUMN metrics TEXT NOT NULL DEFAULT '{}';")
+
+
 #: ``MIGRATIONS[i]`` migrates a store from schema version ``i`` to ``i + 1``.
-MIGRATIONS: tuple[Migration, ...] = (_v0_to_v1, _v1_to_v2)
+MIGRATIONS: tuple[Migration, ...] = (_v0_to_v1, _v1_to_v2, _v2_to_v3)
 
 #: The schema version this lsdp-studio writes.
 SCHEMA_VERSION = len(MIGRATIONS)

@@ -26,6 +26,7 @@ from app.store.demos import DemosMixin
 from app.store.primitives import PrimitivesMixin
 from app.store.recordings import RecordingsMixin
 from app.store.rows import (
+    ANALYSIS_METHODS,
     INTERRUPTED_QUEUED,
     INTERRUPTED_RUNNING,
     TERMINAL_STATUSES,
@@ -70,6 +71,7 @@ class Store(RecordingsMixin, DemosMixin, RunsMixin, PrimitivesMixin, CurationMix
 
 
 __all__ = [
+    "ANALYSIS_METHODS",
     "INTERRUPTED_QUEUED",
     "INTERRUPTED_RUNNING",
     "DemoInfo",

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from app.ui.run_metrics import run_metrics
+from app.ui.run_metrics import demo_windows, metrics_for, run_metrics
 from app.ui.scene import GHOST_COLORS, MAX_GHOSTS
 from app.ui.train_settings import format_lambda
 from app.ui.tradeoff import METHOD_COLORS, PointSeries, TradeoffPlot, frontier_cache
@@ -33,6 +33,8 @@ SORTS: dict[str, tuple[str, bool]] = {
     "status": ("status", False),
 }
 NONE = "—"
+#: Rows of the runs table sent to the browser (the CSV and LaTeX files have all).
+TABLE_SHOWN = 100
 #: Download button label → file format.
 FORMATS = {"Download CSV": "csv", "SVG": "svg", "PNG": "png"}
 
@@ -74,7 +76,8 @@ class ComparePanel:
         self.run_pick = gui.add_dropdown("Run", (NONE,), hint="A finished run: add it as a ghost, or act on it below")
         self.ghost_actions = gui.add_button_group("Ghosts", ("Add", "Remove", "Clear"))
         self.side_by_side = gui.add_html("")
-        self.tradeoff = TradeoffPlot(gui)
+        self.tradeoff = TradeoffPlot(gui, guard=view.guard)
+        self.tradeoff.on_point_click(None, lambda run_id, client=None: self.load_run(int(run_id), client=client))
         self.tradeoff_download = gui.add_button_group("Trade-off figure", ("Download CSV", "SVG", "PNG"))
         with gui.add_folder("Runs table", expand_by_default=True):
             self.sort_by = gui.add_dropdown("Sort by", tuple(SORTS), initial_value="newest first")
@@ -109,13 +112,20 @@ class ComparePanel:
     def _runs_of_demo(self, demo_id: int | None, runs: list[Any]) -> list[Any]:
         if demo_id is None:
             return []
+        ghosts = self.view.ghost_runs()
         return [r for r in runs if r.status == "done" and r.primitive_id is not None
-                and (demo_id in r.demo_ids or (not r.demo_ids and r.id in self.view.ghost_runs()))]
+                and (demo_id in r.demo_ids or (not r.demo_ids and r.id in ghosts))]
+
+    def _read_runs(self) -> list[Any]:
+        """The training runs, without their histories (one query); analysis runs
+        (λ sweeps, ranking checks) are not trainings and stay out of the table."""
+        return self.store.list_runs(history=False, kind="training")
 
     # ------------------------------------------------------------ drawing
     def refresh(self) -> None:
         """Re-read the runs (store changed): dropdown, table, points."""
-        runs = self.store.list_runs()
+        runs = self._read_runs()
+        windows = demo_windows(self.store)
         done = [r for r in runs if r.status == "done" and r.primitive_id is not None]
         labels = {self._label(r): int(r.id) for r in reversed(done)}
         with self._lock:
@@ -130,16 +140,16 @@ class ComparePanel:
         undo = self.store.list_trash()
         self.undo_button.disabled = not undo
         self.undo_button.label = f"Undo delete of {undo[0].label}" if undo else "Undo delete"
-        self.refresh_table(runs)
-        self.redraw(runs)
+        self.refresh_table(runs, windows)
+        self.redraw(runs, windows)
 
-    def redraw(self, runs: list[Any] | None = None) -> None:
+    def redraw(self, runs: list[Any] | None = None, windows: dict[int, tuple[int, int]] | None = None) -> None:
         """Legend, side-by-side numbers and trade-off points for the view's clip
         (under the view's lock: a late redraw never shows an older clip)."""
         with self.view.lock:
-            self._redraw(runs)
+            self._redraw(runs, windows)
 
-    def _redraw(self, runs: list[Any] | None) -> None:
+    def _redraw(self, runs: list[Any] | None, windows: dict[int, tuple[int, int]] | None = None) -> None:
         view = self.view
         legend = view.ghost_legend()
         items = "".join(
@@ -153,7 +163,7 @@ class ComparePanel:
         demo_id = view.current_demo_id()
         ghosts = [r for r in view.ghost_runs() if r is not None]
         self.side_by_side.content = self.side_by_side_html(ghosts, demo_id)
-        self._draw_tradeoff(demo_id, ghosts, runs)
+        self._draw_tradeoff(demo_id, ghosts, runs, windows)
 
     def side_by_side_html(self, run_ids: list[int], demo_id: int | None) -> str:
         """Table-1 numbers of ``run_ids`` (recomputed on ``demo_id``) in columns."""
@@ -191,38 +201,41 @@ class ComparePanel:
         ids = list(run.demo_ids)
         return f"demo {ids[0]}" if len(ids) == 1 else f"{len(ids)} demos"
 
-    def _draw_tradeoff(self, demo_id: int | None, ghosts: list[int], runs: list[Any] | None) -> None:
+    def _draw_tradeoff(self, demo_id: int | None, ghosts: list[int], runs: list[Any] | None,
+                       windows: dict[int, tuple[int, int]] | None = None) -> None:
         if demo_id is None:
             self.tradeoff.set_runs([])
             self.tradeoff.set_frontier(None, None)
             return
-        runs = self.store.list_runs("done") if runs is None else runs
-        by_method: dict[str, list[tuple[float, float]]] = {}
+        runs = self.store.list_runs("done", history=False, kind="training") if runs is None else runs
+        mine = self._runs_of_demo(demo_id, runs)
+        numbers = metrics_for(self.ctx, mine, demo_id, windows)
+        by_method: dict[str, list[tuple[float, float, int]]] = {}
         ghost_pts: dict[int, tuple[float, float]] = {}
-        for r in self._runs_of_demo(demo_id, runs):
-            m = run_metrics(self.ctx, r, demo_id)
+        for r in mine:
+            m = numbers.get(int(r.id))
             if not m:
                 continue
             pt = (m["residual_norm"], m["acceleration_norm"])
             if r.id in ghosts:
                 ghost_pts[r.id] = pt
-            by_method.setdefault(str(r.method), []).append(pt)
+            by_method.setdefault(str(r.method), []).append((*pt, int(r.id)))
         series = [
             PointSeries(method, np.array([p[0] for p in pts]), np.array([p[1] for p in pts]),
-                        METHOD_COLORS.get(method, "rgb(90,90,90)"), 6.0)
+                        METHOD_COLORS.get(method, "rgb(90,90,90)"), 6.0, tuple(p[2] for p in pts))
             for method, pts in sorted(by_method.items())
         ]
         for k, rid in enumerate(ghosts[:MAX_GHOSTS]):
             if rid in ghost_pts:
                 r, a = ghost_pts[rid]
                 series.append(PointSeries(f"ghost {k + 1} (run #{rid})", np.array([r]), np.array([a]),
-                                          _rgb(GHOST_COLORS[k]), 11.0))
+                                          _rgb(GHOST_COLORS[k]), 11.0, (int(rid),)))
         self.tradeoff.set_runs(series)
         clip = self.view._clip
         if clip.demo_id != demo_id or clip.t.size < 3:
             return
-        info = next((d for d in self.store.list_demonstrations(clip.recording_id) if d.id == demo_id), None)
-        key = ("frontier", demo_id, getattr(info, "start", None), getattr(info, "stop", None))
+        window = (windows or demo_windows(self.store)).get(demo_id, (None, None))
+        key = ("frontier", demo_id, *window)
         fc = frontier_cache(self.ctx).get(key, clip.t, clip.q, lambda: self._frontier_ready(demo_id))
         if fc is not None:
             self.tradeoff.set_frontier(fc.residual, fc.acceleration)
@@ -234,13 +247,18 @@ class ComparePanel:
             self.redraw()
 
     # ------------------------------------------------------------ runs table
-    def table_rows(self, runs: list[Any] | None = None) -> list[dict[str, Any]]:
-        """Rows of the runs table (sorted as chosen, pinned first): text and numbers."""
-        runs = self.store.list_runs() if runs is None else runs
+    def table_rows(self, runs: list[Any] | None = None,
+                   windows: dict[int, tuple[int, int]] | None = None) -> list[dict[str, Any]]:
+        """Rows of the runs table (sorted as chosen, pinned first): text and numbers.
+
+        The numbers come from the runs' cached metrics (one query); a run whose
+        numbers are not known yet shows "–" until the background thread has them."""
+        runs = self._read_runs() if runs is None else runs
         demo_id = self.view.current_demo_id()
+        numbers = metrics_for(self.ctx, [r for r in runs if r.status == "done"], demo_id, windows)
         rows = []
         for r in runs:
-            m = (run_metrics(self.ctx, r, demo_id) or {}) if r.status == "done" else {}
+            m = numbers.get(int(r.id), {})
             rows.append({
                 "id": int(r.id), "label": f"#{r.id}" + (f" {r.name}" if r.name else ""), "name": r.name,
                 "method": str(r.method), "demonstrations": self._data_text(r), "lambda1": float(r.lambda1),
@@ -262,10 +280,13 @@ class ComparePanel:
         rows.sort(key=lambda row: not row["pinned"])
         return rows
 
-    def refresh_table(self, runs: list[Any] | None = None) -> None:
-        rows = self.table_rows(runs)
+    def refresh_table(self, runs: list[Any] | None = None,
+                      windows: dict[int, tuple[int, int]] | None = None) -> None:
+        rows = self.table_rows(runs, windows)
         self.rows = rows
-        self.table.content = self.table_html(rows)
+        content = self.table_html(rows)
+        if self.table.content != content:  # an unchanged table is not sent again
+            self.table.content = content
 
     def table_html(self, rows: list[dict[str, Any]]) -> str:
         if not rows:
@@ -274,7 +295,7 @@ class ComparePanel:
         head = ("<tr><th></th><th>run</th><th>method</th><th>data</th><th>λ1</th><th>λ2</th><th>param.</th>"
                 "<th>acc.</th><th>res.</th><th>status</th></tr>")
         body = []
-        for row in rows[:200]:
+        for row in rows[:TABLE_SHOWN]:
             style = " style='font-weight:700'" if row["id"] in shown else ""
             note = f" title='{_esc(row['note'])}'" if row["note"] else ""
             body.append(
@@ -285,10 +306,26 @@ class ComparePanel:
                 f"<td>{_num(row['acceleration_norm'])}</td><td>{_num(row['residual_norm'])}</td>"
                 f"<td>{_esc(row['status'])}</td></tr>"
             )
+        more = (f"<p style='font-size:0.7em;opacity:0.7'>{TABLE_SHOWN} of {len(rows)} runs shown (sort to see "
+                "others; the CSV and LaTeX files have all)</p>" if len(rows) > TABLE_SHOWN else "")
         return ("<div style='max-height:300px;overflow:auto'><table style='width:100%;font-size:0.7em;"
-                f"border-collapse:collapse;text-align:right;white-space:nowrap'>{head}{''.join(body)}</table></div>")
+                f"border-collapse:collapse;text-align:right;white-space:nowrap'>{head}{''.join(body)}</table></div>"
+                + more)
 
     # ------------------------------------------------------------ actions
+    def load_run(self, run_id: int, client: Any = None) -> None:
+        """Load run ``run_id`` in this tab (what picking its trade-off point does):
+        the Train panel shows it (ghost, plots, ranking, export), else the ghost alone."""
+        training = self.view.panels.get("training") or getattr(self.view, "training_panel", None)
+        if training is not None and hasattr(training, "show_run"):
+            if not training.show_run(run_id, client=client):
+                raise ValueError(f"run #{run_id} has no primitive")
+        else:
+            self.view.set_ghosts([run_id])
+        label = next((lab for lab, rid in self._run_labels.items() if rid == run_id), None)
+        if label is not None:
+            self.run_pick.value = label
+
     def add_ghost(self, run_id: int) -> None:
         """Add run ``run_id`` to the ghosts (at most four)."""
         ghosts = [r for r in self.view.ghost_runs() if r is not None]

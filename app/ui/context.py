@@ -362,8 +362,8 @@ class AppContext:
                 del self._memo[key]
 
     def latest_run(self, demo_id: int | None) -> int | None:
-        """Newest finished run with a primitive trained on ``demo_id``; None when there is none."""
+        """Newest finished training run with a primitive trained on ``demo_id``
+        (never a λ sweep or a ranking check); None when there is none."""
         if demo_id is None:
             return None
-        ids = [r.id for r in self.store.list_runs("done") if demo_id in r.demo_ids and r.primitive_id is not None]
-        return max(ids) if ids else None
+        return self.store.latest_training_run(int(demo_id))

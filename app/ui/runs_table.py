@@ -45,31 +45,47 @@ class RunsTable:
         self.ctx = ctx
         self.demo = demo  # callable -> the playing demonstration id (uploads are measured on it)
 
-    def row_metrics(self, run: Any) -> tuple[Any, Any, Any]:
+    def row_metrics(self, run: Any, numbers: dict[int, dict[str, Any]] | None = None) -> tuple[Any, Any, Any]:
         """(parameters, acc. norm, res. norm) recomputed on the run's data (an
-        uploaded model: on the playing demonstration), never a file's own numbers."""
-        if run.status != "done" or self.ctx is None:
+        uploaded model: on the playing demonstration), never a file's own numbers;
+        from ``numbers`` (:func:`app.ui.run_metrics.metrics_for`) when given."""
+        if self.ctx is None or not (run.status == "done" or getattr(run, "is_partial", False)):
             return ("–", "–", "–")
-        from app.ui.run_metrics import run_metrics
+        if numbers is not None:
+            m = numbers.get(int(run.id))
+        else:
+            from app.ui.run_metrics import run_metrics
 
-        m = run_metrics(self.ctx, run, self.demo() if self.demo is not None else None)
+            m = run_metrics(self.ctx, run, self.demo() if self.demo is not None else None)
         if not m:
             return ("–", "–", "–")
         return (m.get("n_parameters"), m.get("acceleration_norm"), m.get("residual_norm"))
 
-    def html(self, runs: list[Any], shown_run: int | None = None) -> str:
-        """The runs table (paper's Table 1 columns + status), all text escaped."""
+    def html(self, runs: list[Any], shown_run: int | None = None, *, hidden: int = 0) -> str:
+        """The runs table (paper's Table 1 columns + status), all text escaped.
+
+        Metrics of all ``runs`` are read in one batch (cached in the store rows);
+        ``hidden`` analysis runs (sweeps, ranking checks) are counted under it."""
+        note = (f"<p style='font-size:0.7em;opacity:0.7'>{hidden} analysis run(s) (λ sweeps, ranking "
+                "checks) are not trainings and are not listed.</p>" if hidden else "")
         if not runs:
-            return "<p style='font-size:0.85em;opacity:0.7'>No runs yet.</p>"
+            return "<p style='font-size:0.85em;opacity:0.7'>No runs yet.</p>" + note
+        numbers = None
+        if self.ctx is not None:
+            from app.ui.run_metrics import metrics_for
+
+            numbers = metrics_for(self.ctx, runs, self.demo() if self.demo is not None else None)
         colors = {"done": "#2b8a3e", "failed": "#c92a2a", "cancelled": "#868e96",
                   "running": "#1971c2", "queued": "#e67700"}
         head = ("<tr><th>#</th><th>method</th><th>λ1</th><th>λ2</th><th>param.</th>"
                 "<th>acc. norm</th><th>res. norm</th><th>time (s)</th><th>status</th></tr>")
         rows = []
         for r in runs:
-            n_par, acc, res = self.row_metrics(r)
+            n_par, acc, res = self.row_metrics(r, numbers)
             secs = _run_seconds(r) if r.status in TERMINAL_STATUSES else None
             status = str(r.status)
+            if getattr(r, "is_partial", False):
+                status = "cancelled (partial model)"
             if status == "running":
                 try:
                     status = f"running {float(r.progress):.0f}%"
@@ -92,6 +108,6 @@ class RunsTable:
             "<div style='max-height:260px;overflow-y:auto'>"
             "<style>.lsdp-runs td,.lsdp-runs th{padding:1px 3px}</style>"
             "<table class='lsdp-runs' style='width:100%;font-size:0.72em;border-collapse:collapse;text-align:right'>"
-            f"{head}{''.join(rows)}</table></div>"
+            f"{head}{''.join(rows)}</table></div>" + note
         )
 

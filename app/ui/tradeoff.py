@@ -8,6 +8,16 @@ The frontier of a demonstration takes about a second: it is computed once
 per window on a background thread (shared by every tab) and drawn when ready.
 Other panels add point series with :meth:`TradeoffPlot.set_points` (the
 sweep panel's λ grid, for example).
+
+Picking a point: viser 1.1.1's uPlot and Plotly handles send no click
+events to the server, so a click *on* the canvas cannot reach Python.
+Under the plot, **Trade-off point** lists every point drawn (run, method,
+residual, acceleration; the uPlot legend shows the values under the cursor)
+and **Nearest to** takes a position typed as ``residual, acceleration`` and
+selects the point closest to it on the log axes; **Load point** loads the
+selected point's run in this tab (a sweep point goes to the Tuning panel,
+which shows its stored run or fits it). :meth:`TradeoffPlot.on_point_click`
+is the hook both use.
 """
 
 from __future__ import annotations
@@ -26,6 +36,7 @@ FloatArray = NDArray[np.float64]
 
 TITLE = "Trade-off and frontier"
 FRONTIER_STROKE = "rgb(70,70,70)"
+NO_POINT = "—"
 METHOD_COLORS = {"lsdp": "rgb(235,120,30)", "clsdp": "rgb(200,60,160)", "dmp": "rgb(120,120,120)",
                  "ridge": "rgb(20,150,160)"}
 
@@ -43,6 +54,8 @@ class PointSeries:
         CSS colour.
     size : float
         Point diameter (px).
+    run_ids : tuple of int
+        The run of each point (empty: the points are not runs, e.g. a sweep's).
     """
 
     label: str
@@ -50,6 +63,7 @@ class PointSeries:
     acceleration: FloatArray
     color: str
     size: float = 7.0
+    run_ids: tuple[int, ...] = ()
 
 
 class FrontierCache:
@@ -132,11 +146,15 @@ class TradeoffPlot:
     points only; the frontier line spans the gaps).
     """
 
-    def __init__(self, gui: Any) -> None:
+    def __init__(self, gui: Any, guard: Callable[..., Any] | None = None) -> None:
         self._lock = threading.RLock()
         self.frontier: tuple[FloatArray, FloatArray] | None = None
         self.runs: list[PointSeries] = []
         self.extra: dict[str, PointSeries] = {}
+        #: the points listed in the picker: (series key or None for runs, index in series, run id, r, a)
+        self.points: list[tuple[str | None, int, int | None, float, float]] = []
+        self._labels: list[str] = []
+        self._on_click: dict[str | None, Callable[..., Any]] = {}
         self.status = gui.add_markdown("")
         self.plot = gui.add_uplot(
             data=(np.array([1e-3, 1.0]), np.full(2, np.nan)),
@@ -148,6 +166,14 @@ class TradeoffPlot:
             height=240,
         )
         self._series_key: tuple[Any, ...] = ()
+        self.pick = gui.add_dropdown("Trade-off point", (NO_POINT,), initial_value=NO_POINT,
+                                     hint="Every point of the plot (the plot itself sends no clicks)")
+        self.near = gui.add_text("Nearest to", "", hint="'residual, acceleration' (as the legend shows them "
+                                                        "under the cursor): selects the closest point")
+        self.load = gui.add_button("Load point", hint="Show the selected point's run in this tab")
+        wrap = guard if guard is not None else (lambda fn, **_: fn)
+        self.near.on_update(wrap(lambda e: self._on_near(e), title="No point"))
+        self.load.on_click(wrap(lambda e: self.load_selected(client=e.client), title="Not loaded"))
 
     # --- content ------------------------------------------------------------
     def set_frontier(self, residual: FloatArray | None, acceleration: FloatArray | None) -> None:
@@ -182,6 +208,82 @@ class TradeoffPlot:
             else:
                 self.extra[str(key)] = PointSeries(label or str(key), r, a, color, size)
             self._push()
+
+    # --- picking ------------------------------------------------------------
+    def on_point_click(self, key: str | None, callback: Callable[..., Any]) -> None:
+        """Call ``callback(index, client=...)`` when a point of series ``key`` is
+        picked (``index``: its position in that series); ``key`` None: the runs'
+        points, called as ``callback(run_id, client=...)``."""
+        with self._lock:
+            self._on_click[key] = callback
+
+    def nearest(self, residual: float, acceleration: float) -> int | None:
+        """Index into :attr:`points` of the point closest to (``residual`` rad,
+        ``acceleration`` rad/s²) on the log axes; None when there are none."""
+        with self._lock:
+            pts = list(self.points)
+        if not pts or not (residual > 0 and acceleration > 0):
+            return None
+        xy = np.log10(np.array([[p[3], p[4]] for p in pts]))
+        d = np.hypot(xy[:, 0] - np.log10(residual), xy[:, 1] - np.log10(acceleration))
+        return int(np.nanargmin(d)) if np.isfinite(d).any() else None
+
+    def _on_near(self, event: Any) -> None:
+        if event.client is None:
+            return
+        text = str(self.near.value).replace(";", ",").split(",")
+        try:
+            r, a = (float(x) for x in text)
+        except ValueError:
+            raise ValueError(f"Nearest to: expected 'residual, acceleration' (two numbers), got {self.near.value!r}")
+        k = self.nearest(r, a)
+        if k is None:
+            raise ValueError("no point on the plot to pick")
+        self.pick.value = self._labels[k]
+
+    def load_selected(self, client: Any = None) -> Any:
+        """Load the point selected in **Trade-off point** (see :meth:`load_point`)."""
+        with self._lock:
+            labels = list(self._labels)
+        if self.pick.value not in labels:
+            raise ValueError("pick a point of the trade-off plot first")
+        return self.load_point(labels.index(self.pick.value), client=client)
+
+    def load_point(self, k: int, client: Any = None) -> Any:
+        """Hand point ``k`` of :attr:`points` to its series' callback."""
+        with self._lock:
+            key, index, run_id, _, _ = self.points[k]
+            cb = self._on_click.get(key)
+        if cb is None:
+            raise ValueError("this point cannot be loaded here" if key is not None
+                             else "runs cannot be loaded from this plot")
+        return cb(run_id, client=client) if key is None else cb(index, client=client)
+
+    def _update_picker(self) -> None:
+        pts: list[tuple[str | None, int, int | None, float, float]] = []
+        labels: list[str] = []
+        seen: set[int] = set()
+        for key, s in [(None, s) for s in self.runs] + list(self.extra.items()):
+            for i, (r, a) in enumerate(zip(s.residual, s.acceleration, strict=True)):
+                if not (np.isfinite(r) and np.isfinite(a) and r > 0 and a > 0):
+                    continue
+                rid = int(s.run_ids[i]) if i < len(s.run_ids) else None
+                if key is None and rid is not None:
+                    if rid in seen:  # a ghost is drawn twice (its method and its colour)
+                        continue
+                    seen.add(rid)
+                name = f"run #{rid} {s.label}" if rid is not None else f"{s.label} point {i + 1}"
+                pts.append((key, i, rid, float(r), float(a)))
+                labels.append(f"{name} · res. {r:.3g} · acc. {a:.3g}")
+        order = sorted(range(len(pts)), key=lambda j: pts[j][3])
+        self.points = [pts[j] for j in order]
+        self._labels = [labels[j] for j in order]
+        options = tuple(self._labels) or (NO_POINT,)
+        if tuple(self.pick.options) != options:
+            current = self.pick.value
+            self.pick.options = options
+            if current in options:
+                self.pick.value = current
 
     def all_series(self) -> list[PointSeries]:
         with self._lock:
@@ -232,6 +334,7 @@ class TradeoffPlot:
             self._series_key = key
             self.plot.series = tuple(spec)
         self.plot.data = tuple(cols)
+        self._update_picker()
         n = sum(int(np.isfinite(c).sum()) for c in cols[2:])
         self.status.content = (
             f"{n} run(s) over the frontier" if self.frontier is not None

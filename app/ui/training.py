@@ -220,6 +220,10 @@ class TrainingPanel:
         except AttributeError:  # pragma: no cover - older dashboards
             pass
         self._unsubscribe: Callable[[], None] | None = None
+        ctx = getattr(dashboard, "ctx", None)
+        #: the store changed (another tab, the background metrics): re-read the table
+        self._unsub_store: Callable[[], None] = (
+            ctx.subscribe(lambda: self._submit_result_work(self.refresh_runs)) if ctx is not None else (lambda: None))
         if self.jobs is not None:
             self._unsubscribe = self.jobs.subscribe(self._on_event)
         else:  # a dashboard without a worker: everything but training works
@@ -490,7 +494,7 @@ class TrainingPanel:
             return None
         ids = self.demo_ids_for(s.method)
         try:
-            runs = self.store.list_runs("done")
+            runs = self.store.list_runs("done", history=False, kind="training")
         except Exception:
             return None
         for r in reversed(runs):  # newest first
@@ -776,11 +780,12 @@ class TrainingPanel:
         return None
 
     def _restore_last_run(self) -> None:
-        """After a restart: remember the newest finished run as the warm-start
-        source, and say so in the status line (defect 8: "No run yet." while
-        runs were listed)."""
+        """After a restart: remember the newest finished training run as the
+        warm-start source, and say so in the status line (defect 8: "No run
+        yet." while runs were listed). Analysis runs (sweeps, ranking checks)
+        are never the "newest run"."""
         try:
-            runs = self.store.list_runs()
+            runs = self.store.list_runs(history=False, kind="training")
         except Exception:
             return
         done = [r for r in runs if r.status == "done"]
@@ -802,22 +807,26 @@ class TrainingPanel:
     def _selector_label(self, run: Any) -> str:
         return (
             f"#{int(run.id)} {run.method} λ1={format_lambda(float(run.lambda1))} "
-            f"λ2={format_lambda(float(run.lambda2))}"
+            f"λ2={format_lambda(float(run.lambda2))}" + (" (partial)" if getattr(run, "is_partial", False) else "")
         )
 
     def refresh_runs(self) -> None:
-        """Re-read the runs from the store into the table and the selector."""
+        """Re-read the runs from the store into the table and the selector (one
+        query, no histories; analysis runs are counted, not listed)."""
         try:
-            runs = sorted(self.store.list_runs(), key=lambda r: -int(r.id))
+            every = self.store.list_runs(history=False)
         except Exception:
             return
+        runs = sorted((r for r in every if r.kind == "training"), key=lambda r: -int(r.id))
         with self._lock:
             for r in runs:
                 # the store is the truth for runs this panel has no newer word on
                 if self._status.get(int(r.id)) not in TERMINAL_STATUSES:
                     self._status[int(r.id)] = str(r.status)
-        self.runs_html.content = self.runs_table_html(runs[:TABLE_ROWS])
-        done = [r for r in runs if r.status == "done"]
+        html = self.table.html(runs[:TABLE_ROWS], self.shown_run, hidden=len(every) - len(runs))
+        if self.runs_html.content != html:
+            self.runs_html.content = html
+        done = [r for r in runs if r.status == "done" or r.is_partial]
         labels = tuple(self._selector_label(r) for r in done[:200]) or ("—",)
         with self._lock:
             self._selector_busy = True
@@ -873,6 +882,7 @@ class TrainingPanel:
             if self._refit_timer is not None:
                 self._refit_timer.cancel()
         self.ranking.close()  # rank's hook: the Ranking tab's tools unsubscribe
+        self._unsub_store()
         if self._unsubscribe is not None:
             try:
                 self._unsubscribe()

@@ -301,7 +301,7 @@ class TuningPanel:
             playing = self.view.current_demo_id()
             demos = [playing if playing in demos else demos[0]]
         estimator = dict(opts.get("estimator") or {})
-        for r in reversed(self.store.list_runs()):
+        for r in reversed(self.store.list_runs("done", history=False, kind="training")):
             if (r.method == method and list(r.demo_ids) == demos and r.status == "done"
                     and math.isclose(r.lambda1, l1) and math.isclose(r.lambda2, l2)
                     and {k: v for k, v in r.options.items() if k != "label"} == estimator):
