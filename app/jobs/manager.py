@@ -63,6 +63,9 @@ SHUTDOWN_QUEUED = "server shut down before the run started"
 CANCELLED_RUNNING = "cancelled by the user"
 CANCELLED_QUEUED = "cancelled by the user before it started"
 CANCELLED_KILLED = "cancelled by the user (worker did not stop within {grace:.2g} s and was killed)"
+CANCELLED_PARTIAL = "cancelled by the user; partial model kept (the best reached so far)"
+#: Seconds a worker gets to hand over its partial model before it is killed.
+PARTIAL_GRACE = 10.0
 
 
 def describe_exit(exitcode: int | None) -> str:
@@ -247,14 +250,17 @@ class JobManager:
         self.submit(run_id)
         return run_id
 
-    def cancel(self, run_id: int) -> None:
+    def cancel(self, run_id: int, *, keep_partial: bool = False) -> None:
         """Cancel run ``run_id``: a queued run at once, a running one within ~1 s.
 
-        The run ends ``"cancelled"``. Cancelling a finished or unknown run, or
-        cancelling after :meth:`shutdown`, does nothing.
+        The run ends ``"cancelled"``. With ``keep_partial`` a running fit stops at
+        its next iteration and the model reached so far is stored as the run's
+        primitive (a note in it says so; ``RunInfo.is_partial``), as ``lsdp train
+        --keep-partial`` does; the worker then gets :data:`PARTIAL_GRACE` seconds.
+        Cancelling a finished or unknown run, or after :meth:`shutdown`, does nothing.
         """
         try:
-            self._command("cancel", int(run_id))
+            self._command("cancel", int(run_id), bool(keep_partial))
         except RuntimeError:
             pass  # shut down: every run is finished already
 
@@ -471,7 +477,7 @@ class JobManager:
             if cmd[0] == "submit":
                 self._on_submit(cmd[1], cmd[2], cmd[3])
             elif cmd[0] == "cancel":
-                self._on_cancel(cmd[1])
+                self._on_cancel(cmd[1], keep_partial=bool(cmd[2]) if len(cmd) > 2 else False)
             elif cmd[0] == "shutdown":
                 stop = True
         if stop:
@@ -525,7 +531,7 @@ class JobManager:
                 if w is None or w.state == "dead":
                     self._spawn(i)
 
-    def _on_cancel(self, run_id: int) -> None:
+    def _on_cancel(self, run_id: int, *, keep_partial: bool = False) -> None:
         job = self._jobs.get(run_id)
         if job is None:
             run = self._try_get_run(run_id)
@@ -539,7 +545,11 @@ class JobManager:
             return
         for w in self._workers:
             if w is not None and w.state == "busy" and w.run_id == run_id:
-                if w.cancel_deadline is None:
+                if keep_partial and w.cancel.value != -run_id:  # also after a plain cancel still pending
+                    w.cancel.value = -run_id
+                    w.cancel_deadline = time.perf_counter() + max(self.cancel_grace, PARTIAL_GRACE)
+                    w.cancel_reason = CANCELLED_RUNNING
+                elif w.cancel_deadline is None:
                     w.cancel.value = run_id
                     w.cancel_deadline = time.perf_counter() + self.cancel_grace
                     w.cancel_reason = CANCELLED_RUNNING
@@ -607,6 +617,9 @@ class JobManager:
         elif kind == "cancelled":
             reason = w.cancel_reason or CANCELLED_RUNNING
             self._release(w)
+            if msg.get("partial_json"):
+                self._keep_partial(run_id, str(msg["partial_json"]), job, history, timings)
+                return
             self._finish(run_id, "cancelled", error=reason, job=job, history=history,
                          timings=timings)
         elif kind == "failed":
@@ -616,6 +629,21 @@ class JobManager:
                 log.info("run %d failed in the worker:\n%s", run_id, msg["traceback"])
             self._finish(run_id, "failed", error=message, job=job, history=history,
                          timings=timings)
+
+    def _keep_partial(self, run_id: int, text: str, job: _Job, history: list[dict[str, Any]],
+                      timings: dict[str, Any]) -> None:
+        """Store a cancelled fit's partial model with the run (status "cancelled")."""
+        try:
+            with self._store.transaction():
+                prim_id = self._store.save_primitive(run_id, text)
+                self._store.update_run(run_id, status="cancelled", error=CANCELLED_PARTIAL,
+                                       history=history, timings=timings)
+        except Exception as exc:  # noqa: BLE001 - an unusable partial model: cancelled without it
+            self._finish(run_id, "cancelled", error=f"{CANCELLED_RUNNING} (partial model not kept: {exc})",
+                         job=job, history=history, timings=timings)
+            return
+        self._finish(run_id, "cancelled", job=job, stored=True, primitive_id=prim_id,
+                     message=CANCELLED_PARTIAL, info=history[-1] if history else {})
 
     def _release(self, w: _Worker) -> None:
         w.state = "idle"

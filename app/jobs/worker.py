@@ -9,12 +9,15 @@ pickled dict per message on ``events`` (worker to parent):
 - ``{"kind": "progress", "run_id", "info"}`` at most every ``progress_interval``
   seconds (info: iteration, cost, residual, n_features, seconds, progress, ...);
 - ``{"kind": "done", "run_id", "primitive_json", "history", "fit_seconds", "notes"}``;
-- ``{"kind": "cancelled", "run_id", "history", "fit_seconds"}``;
+- ``{"kind": "cancelled", "run_id", "history", "fit_seconds"}``, plus
+  ``"partial_json"`` (the model reached so far, noted as partial) when the
+  cancel asked to keep it and the method returned one;
 - ``{"kind": "failed", "run_id", "message", "traceback", "history", "fit_seconds"}``.
 
 ``tasks`` (parent to worker) carries a :class:`~app.jobs.spec.JobSpec` per job
 and ``None`` to stop. ``cancel`` is a shared integer: when it equals the
-running job's ``run_id`` the fit callback returns False.
+running job's ``run_id`` the fit callback returns False; ``-run_id`` does the
+same and asks for the partial model (``JobManager.cancel(..., keep_partial=True)``).
 """
 
 from __future__ import annotations
@@ -94,15 +97,17 @@ def run_job(spec: Any, events: Any, cancel: Any, progress_interval: float) -> No
         if now - last_sent[0] >= progress_interval:
             last_sent[0] = now
             _send(events, {"kind": "progress", "run_id": run_id, "info": entry})
-        return cancel.value != run_id
+        return cancel.value not in (run_id, -run_id)
 
     try:
         fn = resolve_target(spec.target)
         result = fn(spec, callback)
         fit_seconds = time.perf_counter() - start
-        if cancel.value == run_id:
-            _send(events, {"kind": "cancelled", "run_id": run_id, "history": history,
-                           "fit_seconds": fit_seconds})
+        if cancel.value in (run_id, -run_id):
+            msg = {"kind": "cancelled", "run_id": run_id, "history": history, "fit_seconds": fit_seconds}
+            if cancel.value == -run_id and result is not None:
+                msg["partial_json"] = _partial(result, spec, len(history))
+            _send(events, msg)
             return
         if isinstance(result, str):
             text = result
@@ -113,7 +118,7 @@ def run_job(spec: Any, events: Any, cancel: Any, progress_interval: float) -> No
                        "notes": list(getattr(spec, "notes", []))})
     except Exception as exc:  # noqa: BLE001 - every failure is reported, the worker lives on
         fit_seconds = time.perf_counter() - start
-        if cancel.value == run_id:
+        if cancel.value in (run_id, -run_id):  # stopped by the cancel: nothing to keep
             _send(events, {"kind": "cancelled", "run_id": run_id, "history": history,
                            "fit_seconds": fit_seconds})
             return
@@ -121,6 +126,20 @@ def run_job(spec: Any, events: Any, cancel: Any, progress_interval: float) -> No
                        "message": f"{type(exc).__name__}: {exc}",
                        "traceback": traceback.format_exc(limit=20),
                        "history": history, "fit_seconds": fit_seconds})
+
+
+#: Note a kept partial model carries (``lsdp train --keep-partial`` writes the same kind of note).
+PARTIAL_NOTE = "training cancelled after {n} iteration(s); partial model (the best reached so far)"
+
+
+def _partial(result: Any, spec: Any, n_iterations: int) -> str:
+    """JSON of the model a cancelled fit reached, with :data:`PARTIAL_NOTE`."""
+    from app.core.primitive import Primitive
+    from app.jobs.spec import finish_primitive
+
+    prim = Primitive.from_json(result) if isinstance(result, str) else finish_primitive(result, spec)
+    prim.notes = [*prim.notes, PARTIAL_NOTE.format(n=n_iterations)]
+    return prim.to_json()
 
 
 def _plain(v: Any) -> Any:

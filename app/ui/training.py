@@ -428,17 +428,50 @@ class TrainingPanel:
         self._submit_result_work(self.refresh_runs)
         return run_id
 
-    def cancel(self, run_id: int | None = None) -> int | None:
-        """Cancel ``run_id`` (default: the running one, else the newest queued). Returns it."""
-        with self._lock:
-            if run_id is None:
-                live = [r for r in self.submitted if self._status.get(r) not in TERMINAL_STATUSES]
-                running = [r for r in live if self._status.get(r) == "running"]
-                run_id = running[-1] if running else (live[-1] if live else None)
+    def cancel(self, run_id: int | None = None, *, keep_partial: bool = False) -> int | None:
+        """Cancel ``run_id`` (default: the running one, else the newest queued). Returns it.
+
+        ``keep_partial``: a running fit stops at its next iteration and the model
+        reached so far is stored with the run (status "cancelled", shown as
+        "cancelled (partial model)"), as ``lsdp train --keep-partial`` does.
+        """
+        run_id = self._cancel_target() if run_id is None else int(run_id)
         if run_id is None:
             return None
-        self.jobs.cancel(int(run_id))
+        self.jobs.cancel(int(run_id), keep_partial=keep_partial)
         return int(run_id)
+
+    def _cancel_target(self) -> int | None:
+        with self._lock:
+            live = [r for r in self.submitted if self._status.get(r) not in TERMINAL_STATUSES]
+            running = [r for r in live if self._status.get(r) == "running"]
+            return running[-1] if running else (live[-1] if live else None)
+
+    def ask_cancel(self, run_id: int, client: Any) -> Any:
+        """Ask ``client`` whether to keep the partial model of running run ``run_id``
+        (defect 11); returns the modal. **Keep partial model** / **Discard** cancel,
+        **Keep training** closes the question."""
+        gui = client.gui
+        with gui.add_modal(f"Cancel run #{run_id}?") as modal:
+            gui.add_markdown("The fit stops at its next iteration. **Keep partial model** stores the model "
+                             "reached so far with the run (*cancelled (partial model)*, as `lsdp train "
+                             "--keep-partial` does); **Discard** keeps nothing.")
+            keep = gui.add_button("Keep partial model")
+            drop = gui.add_button("Discard", color="red")
+            going = gui.add_button("Keep training")
+
+        def answer(keep_partial: bool | None) -> Callable[[Any], None]:
+            def on_click(_e: Any) -> None:
+                modal.close()
+                if keep_partial is not None:
+                    self.dashboard.run_guarded(lambda: self.cancel(run_id, keep_partial=keep_partial), client,
+                                               title="Not cancelled")
+            return on_click
+
+        keep.on_click(answer(True))
+        drop.on_click(answer(False))
+        going.on_click(answer(None))
+        return modal
 
     def lambda_changed(self, *, from_user: bool = True) -> None:
         """A λ slider moved: update the λ boxes and line; schedule a re-fit if enabled.
@@ -507,9 +540,14 @@ class TrainingPanel:
         self.train(client=event.client)
 
     def _on_cancel_click(self, event: viser.GuiEvent) -> None:
-        if self.cancel() is None:
+        run_id = self._cancel_target()
+        if run_id is None:
             self.dashboard.notify("Nothing to cancel", "No run is queued or running.", color="yellow",
                                   client=event.client)
+        elif event.client is not None and self._status.get(run_id) == "running":
+            self.ask_cancel(run_id, event.client)  # a running fit has a model so far: keep it?
+        else:
+            self.cancel(run_id)
 
     def _on_method(self, event: viser.GuiEvent) -> None:
         """A user picked another method: load that estimator's defaults."""
@@ -661,8 +699,12 @@ class TrainingPanel:
                 self._show_progress(run_id, None, f"run #{run_id} failed: {_esc(reason)}")
             self.dashboard.notify(f"Run #{run_id} failed", str(reason), color="red")
         elif kind == "cancelled":
+            if event.get("primitive_id") is not None:  # stopped with "Keep partial model"
+                primitive = self.store.primitive_for_run(run_id)
             if is_active:
-                self._show_progress(run_id, 0.0, f"run #{run_id} cancelled")
+                line = (self._result_line(run_id, primitive).replace(" done ·", " cancelled · partial model kept ·")
+                        if primitive is not None else f"run #{run_id} cancelled")
+                self._show_progress(run_id, None if primitive is not None else 0.0, line)
         with self._lock:
             any_live = any(self._status.get(r) not in TERMINAL_STATUSES for r in self.submitted)
         self.cancel_button.disabled = not any_live
