@@ -41,6 +41,8 @@ FloatArray = NDArray[np.float64]
 #: first block (samples) of the forward/backward scans; blocks double, so a
 #: scan costs time proportional to the distance it travels
 _BLOCK = 256
+#: rows of q differentiated at a time by :func:`speed_of`
+_SPEED_BLOCK = 1 << 16
 
 
 @dataclass(frozen=True)
@@ -345,11 +347,23 @@ def speed_of(q: FloatArray, rate: float, smooth: float = 0.05) -> FloatArray:
     if n < 2:
         return np.zeros(n)
     w = _sg_window(smooth, dt)
-    if w and n >= w:
-        v = savgol_filter(q, w, 2, deriv=1, delta=dt, axis=0, mode="interp")
-    else:
+    if not (w and n >= w):
         v = np.gradient(q, dt, axis=0)
-    return np.sqrt(np.einsum("ij,ij->i", v, v))
+        return np.sqrt(np.einsum("ij,ij->i", v, v))
+    # In blocks of _SPEED_BLOCK rows, each with half a window of neighbours on either side: the
+    # derivative never exists for the whole stream at once (a session's q in memory, not twice), and
+    # each sample's value is the whole stream's (the same window, the same arithmetic).
+    h = w // 2
+    edges = list(range(0, n, _SPEED_BLOCK))
+    if len(edges) > 1 and n - edges[-1] < w:
+        edges.pop()  # a last block shorter than a window joins the one before
+    edges.append(n)
+    out = np.empty(n)
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        a, b = max(0, lo - h), min(n, hi + h)
+        v = savgol_filter(q[a:b], w, 2, deriv=1, delta=dt, axis=0, mode="interp")[lo - a : hi - a]
+        out[lo:hi] = np.sqrt(np.einsum("ij,ij->i", v, v))
+    return out
 
 
 def _sg_window(smooth: float, dt: float) -> int:

@@ -9,19 +9,16 @@
 - a 1-hour recording (1.8 M samples, pushed faster than real time): flush,
   detection and Stop (store + demonstrations) times.
 - a ROS 2 MCAP bag of 10 minutes at 500 Hz: import time.
-- ``lsdp segment`` on 1 hour of 500 Hz x 7 SL text against a plain numpy pass
-  (``np.loadtxt`` + speed + threshold), time and peak memory, each in its own process;
-  SL text reading speed in MB/s.
+
+``lsdp segment`` on an hour of SL text and the SL reading speed are in bench_segment.py.
 """
 
 from __future__ import annotations
 
 import os
-import resource
 import socket
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -183,73 +180,6 @@ def test_mcap_import_10_minutes(tmp_path: Path) -> None:
     print(f"\n[bench_live] ROS 2 MCAP bag, 10 min at 500 Hz x 7 (300 000 JointState messages, "
           f"{sum(f.stat().st_size for f in path.iterdir()) / 1e6:.0f} MB): import {took:.2f} s "
           f"(target <= 5 s; writing it with rosbags took {wrote:.1f} s)")
-
-
-PLAIN = """
-import sys, time, resource, numpy as np
-from scipy.signal import find_peaks
-a = time.perf_counter()
-arr = np.loadtxt(sys.argv[1])
-q = arr[:, 1:]
-v = np.gradient(q, 0.002, axis=0)
-s = np.sqrt(np.einsum("ij,ij->i", v, v))
-peaks, _ = find_peaks(s, height=0.5, distance=500)
-print(time.perf_counter() - a, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e3, len(peaks))
-"""
-
-SEGMENT = """
-import sys, time, resource, tempfile
-from app.cli import main
-import app.cli.segment, app.data.segment, app.data.formats, scipy.signal  # imports outside the timing, as above
-a = time.perf_counter()
-code = main(["segment", sys.argv[1], "-d", "20", "-o", tempfile.mkdtemp(), "--robot", "none"])
-assert code == 0
-print(time.perf_counter() - a, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e3)
-"""
-
-
-@pytest.fixture(scope="module")
-def hour_of_text() -> Path:
-    rec, _ = moves_with_rests(10, n_joints=7, rate=500.0, seed=2)
-    reps = int(np.ceil(1_800_000 / rec.n_samples))
-    q = np.tile(rec.q, (reps, 1))[:1_800_000]
-    data = np.column_stack([np.full(q.shape[0], 1.5351e9), q])
-    tmp = Path(tempfile.mkdtemp(prefix="lsdp-bench-"))
-    path = tmp / "hour.txt"
-    with path.open("w") as fh:
-        np.savetxt(fh, data, delimiter="\t", fmt="%.4e")
-    yield path
-    path.unlink()
-    tmp.rmdir()
-
-
-def _run(code: str, path: Path) -> list[float]:
-    out = subprocess.run([sys.executable, "-c", code, str(path)], env=ENV, capture_output=True, text=True,
-                         cwd=REPO, timeout=900)
-    assert out.returncode == 0, out.stderr
-    return [float(x) for x in out.stdout.strip().splitlines()[-1].split()[:2]]
-
-
-@pytest.mark.timeout(1200)
-def test_segment_an_hour_of_text_against_plain_numpy(hour_of_text: Path) -> None:
-    plain_s, plain_mb = _run(PLAIN, hour_of_text)
-    seg_s, seg_mb = _run(SEGMENT, hour_of_text)
-    size = hour_of_text.stat().st_size / 1e6
-    print(f"\n[bench_live] lsdp segment, 1 h of 500 Hz x 7 SL text ({size:.0f} MB): {seg_s:.1f} s, peak "
-          f"{seg_mb:.0f} MB; plain numpy pass (loadtxt + speed + find_peaks): {plain_s:.1f} s, {plain_mb:.0f} MB; "
-          f"ratio {seg_s / plain_s:.2f}x time, {seg_mb / plain_mb:.2f}x memory (target <= 1.5x)")
-
-
-def test_sl_read_speed(hour_of_text: Path) -> None:
-    from app.data.formats import read_recording
-
-    size = hour_of_text.stat().st_size / 1e6
-    best = np.inf
-    for _ in range(2):
-        a = time.perf_counter()
-        read_recording(hour_of_text)
-        best = min(best, time.perf_counter() - a)
-    print(f"\n[bench_live] SL text read: {size:.0f} MB in {best:.2f} s = {size / best:.0f} MB/s (target >= 50 MB/s)")
 
 
 def test_packet_to_browser_pose(tmp_path: Path) -> None:

@@ -258,13 +258,10 @@ def _read(
     else:
         final_names = tuple(f"q{i + 1}" for i in range(n))
 
-    # finite values
-    bad = ~np.isfinite(q)
-    if ts_ok:
-        bad_t = ~np.isfinite(t)
-    else:
-        bad_t = np.zeros(t.shape, dtype=bool)
-    if bad.any() or bad_t.any():
+    # finite values (min/max carry a NaN or inf through without a mask the size of q; the mask is made on failure)
+    if not (_all_finite(q) and (not ts_ok or _all_finite(t))):
+        bad = ~np.isfinite(q)
+        bad_t = ~np.isfinite(t) if ts_ok else np.zeros(t.shape, dtype=bool)
         rows = np.flatnonzero(bad.any(axis=1) | bad_t)
         r = int(rows[0])
         if bad_t[r]:
@@ -326,12 +323,17 @@ def _check_plausible(
     if math.isfinite(target) and duration * target * q.shape[1] > MAX_VALUES:
         raise RecordingError(f"{label}: {duration:.4g} s at {target:.4g} Hz × {q.shape[1]} joints is more than "
                              f"{MAX_VALUES:,} values; give a lower --rate or a shorter recording")
-    big = np.abs(q) > MAX_ABS_ANGLE
-    if big.any():
+    if q.size and max(-float(q.min()), float(q.max())) > MAX_ABS_ANGLE:
+        big = np.abs(q) > MAX_ABS_ANGLE
         r, c = (int(x) for x in np.argwhere(big)[0])
         raise RecordingError(f"{label}, {_loc(fmt, lines, r, f'joint {names[c]!r}')}: {q[r, c]:.6g} rad is more "
                              f"than four turns (±{MAX_ABS_ANGLE:.4g} rad); expected joint angles in radians "
                              "(degrees? convert them to radians)")
+
+
+def _all_finite(a: FloatArray) -> bool:
+    """Whether every value of ``a`` is finite, without a temporary of its size (NaN propagates through min)."""
+    return a.size == 0 or bool(np.isfinite(a.min()) and np.isfinite(a.max()))
 
 
 def _warn_notes(label: str, notes: list[str]) -> None:

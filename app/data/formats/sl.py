@@ -20,7 +20,7 @@ def _read_sl(label: str, data: bytes) -> tuple[FloatArray, FloatArray, Sequence[
     fast = _parse_fast(data)
     if fast is not None and fast[0].shape[1] >= 2:
         arr, numbers = fast
-        return arr[:, 0].copy(), arr[:, 1:].copy(), numbers
+        return (*_split_time(arr), numbers)
     text = _decode(label, data)
     numbers, contents = _data_lines(text)
     if not contents:
@@ -32,7 +32,29 @@ def _read_sl(label: str, data: bytes) -> tuple[FloatArray, FloatArray, Sequence[
     if arr.shape[1] < 2:
         raise RecordingError(f"{label}, line {numbers[0]}: {arr.shape[1]} column; "
                              "expected a time column and at least one joint column")
-    return arr[:, 0].copy(), arr[:, 1:].copy(), numbers
+    return (*_split_time(arr), numbers)
+
+
+def _split_time(arr: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """The time column (N,) and the joint columns (N, c − 1) of a parsed table (N, c), both C-contiguous.
+
+    The joint columns are moved to the front of ``arr``'s own buffer, in place
+    (``arr`` is consumed): no second copy of the table is ever made, which
+    saves its size in memory and the time to touch it. Blocks grow with the
+    rows already moved so that a block never overlaps its own destination
+    (numpy would buffer an overlapping copy).
+    """
+    arr = np.ascontiguousarray(arr, dtype=float)
+    n, c = arr.shape
+    t = arr[:, 0].copy()
+    m = c - 1
+    flat = arr.reshape(-1)
+    r0 = 0
+    while r0 < n:
+        r1 = min(n, r0 + max(1, (r0 + 1) // max(m, 1)))
+        flat[r0 * m : r1 * m].reshape(r1 - r0, m)[...] = arr[r0:r1, 1:]
+        r0 = r1
+    return t, flat[: n * m].reshape(n, m)
 
 
 def _parse_fast(data: bytes) -> tuple[FloatArray, Sequence[int]] | None:
@@ -71,9 +93,8 @@ def read_sl_file(path: str | os.PathLike[str]) -> tuple[FloatArray, FloatArray, 
         return None
     if arr.size == 0 or arr.shape[1] < 2:
         return None
-    t, q = arr[:, 0].copy(), arr[:, 1:].copy()
     n = arr.shape[0]
-    del arr
+    t, q = _split_time(arr)
     return t, q, _LineNumbers(lambda: Path(path).read_bytes(), n)
 
 

@@ -32,18 +32,19 @@ def _sl_time(label: str, t: FloatArray, lines: list[int], rate: float | None) ->
         k = int(back[0]) + 1
         raise RecordingError(f"{label}, line {lines[k]}, column 1 (time): time goes backwards "
                              f"({t[k]:.9g} after {t[k - 1]:.9g}); expected non-decreasing time stamps")
-    repeats = np.flatnonzero(dt == 0)
-    if repeats.size == 0:
+    same = dt == 0
+    n_repeats = int(np.count_nonzero(same))  # a count, not an index array of (nearly) every row
+    if n_repeats == 0:
         return t, []
-    if repeats.size >= _DEGENERATE_SHARE * dt.size:
+    if n_repeats >= _DEGENERATE_SHARE * dt.size:
         r = DEFAULT_RATE if rate is None else rate
         how = "from --rate/rate" if rate is not None else "the default"
         # a row repeats when its stamp equals the previous row's: rows 2..N can, so count of N rows
-        why = "constant" if t[0] == t[-1] else f"repeated on {repeats.size} of {t.size} rows"
+        why = "constant" if t[0] == t[-1] else f"repeated on {n_repeats} of {t.size} rows"
         note = (f"assumed a sample rate of {r:g} Hz ({how}): the time column is {why} "
                 f"(printed with too few digits) and cannot be used as a time axis")
         return np.arange(t.size, dtype=float) / r, [note]  # exactly uniform: _uniform keeps it
-    k = int(repeats[0]) + 1
+    k = int(np.argmax(same)) + 1
     raise RecordingError(f"{label}, line {lines[k]}, column 1 (time): repeated time stamp {t[k]:.9g} "
                          f"(same as line {lines[k - 1]}); expected strictly increasing time stamps")
 
