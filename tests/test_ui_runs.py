@@ -98,6 +98,13 @@ def test_analysis_runs_stay_out_of_the_tables_and_are_never_the_latest_run(tmp_p
         assert "2 analysis run(s)" in html
         assert all(not o.startswith((f"#{sweep} ", f"#{check} ")) for o in panel.run_selector.options)
         assert panel.follow_selection() == train
+        # a sweep or a ranking check running or finishing is not the Train tab's run
+        before = (panel.active_run, panel.last_done_run, panel.live_line.content)
+        panel._on_event({"run_id": sweep, "kind": "started", "progress": 0.0})
+        panel._on_event({"run_id": check, "kind": "done", "primitive_id": 1})
+        assert panel.wait_idle(10)
+        assert (panel.active_run, panel.last_done_run, panel.live_line.content) == before
+        assert panel.shown_run == train
     # a restart (defect 8): the status line names the stored training runs, never "No run yet."
     from app.jobs import JobManager
 
@@ -131,7 +138,7 @@ def test_trade_off_points_load_their_run_in_this_tab(tmp_path: Path) -> None:
         plot.pick.value = plot.pick.options[k]
         plot.load_selected()
         panel = panel_of(ds)
-        assert panel.shown_run == far[2] and view.ghost_runs()[0] == far[2]
+        assert panel.wait_shown(far[2], 20) and view.ghost_runs()[0] == far[2]
         assert compare.selected_run() == far[2]
 
         # a sweep's point: the Tuning panel loads the stored run at exactly those λ's
@@ -157,5 +164,5 @@ def test_trade_off_points_load_their_run_in_this_tab(tmp_path: Path) -> None:
         assert plot.points[k][0] == "sweep" and math.isclose(tune.points[plot.points[k][1]]["lambda1"], lam1)
         plot.load_point(k)
         assert wait_for(lambda: tune.loaded_run == point_run, 10)
-        assert panel.shown_run == point_run
+        assert panel.wait_shown(point_run, 20)
         tune.close()

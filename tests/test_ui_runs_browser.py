@@ -64,7 +64,8 @@ def test_pick_a_trade_off_point_and_keep_a_partial_model(tmp_path: Path) -> None
             assert panel.wait_shown(run_id, 20)
             page.get_by_text(f"run #{run_id} cancelled · partial model kept").first.wait_for(timeout=10_000)
             assert "cancelled (partial model)" in panel.runs_html.content
-            assert any(o.startswith(f"#{run_id} ") and o.endswith("(partial)") for o in panel.run_selector.options)
+            options = panel.run_selector.options
+            assert any(o.startswith(f"#{run_id} ") and o.endswith("(partial)") for o in options)
             prim = ds.store.primitive_for_run(run_id)
             assert any("partial model" in n for n in prim.notes)
     finally:

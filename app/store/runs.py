@@ -174,10 +174,11 @@ class RunsMixin(StoreBase):
             metrics=json.loads(r[18]) if r[18] else {},
         )
 
-    def get_run(self, run_id: int) -> RunInfo:
-        """Return run ``run_id``."""
+    def get_run(self, run_id: int, *, history: bool = True) -> RunInfo:
+        """Return run ``run_id`` (``history=False``: with an empty history, faster)."""
+        sql = self._RUN_SQL if history else self._RUN_SQL_LIGHT
         with self._read() as conn:
-            row = conn.execute(self._RUN_SQL + " WHERE r.id = ?", (int(run_id),)).fetchone()
+            row = conn.execute(sql + " WHERE r.id = ?", (int(run_id),)).fetchone()
         if row is None:
             raise KeyError(f"no run with id {run_id} in {self.path}")
         return self._run_from_row(row)

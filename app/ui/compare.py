@@ -71,6 +71,10 @@ class ComparePanel:
         self._lock = threading.RLock()
         self._run_labels: dict[str, int] = {}
         self.rows: list[dict[str, Any]] = []  # the runs table as shown (sorted)
+        #: the training runs and demonstration windows of the last store read
+        #: (refresh() runs on every store change, so a redraw or a sort never reads again)
+        self._runs: list[Any] | None = None
+        self._windows: dict[int, tuple[int, int]] | None = None
 
         self.legend = gui.add_html("")
         self.run_pick = gui.add_dropdown("Run", (NONE,), hint="A finished run: add it as a ghost, or act on it below")
@@ -91,7 +95,7 @@ class ComparePanel:
         guard = view.guard
         self.ghost_actions.on_click(guard(self._on_ghost_action, title="Ghosts not changed"))
         self.run_pick.on_update(guard(self._on_pick))
-        self.sort_by.on_update(guard(lambda _e: self.refresh_table()))
+        self.sort_by.on_update(guard(lambda _e: self.resort()))
         self.run_actions.on_click(guard(self._on_run_action, title="Run not changed"))
         self.undo_button.on_click(guard(lambda e: self.undo(client=e.client), title="Nothing undone"))
         self.tradeoff_download.on_click(guard(self._on_tradeoff_download, title="No figure"))
@@ -126,6 +130,7 @@ class ComparePanel:
         """Re-read the runs (store changed): dropdown, table, points."""
         runs = self._read_runs()
         windows = demo_windows(self.store)
+        self._runs, self._windows = runs, windows
         done = [r for r in runs if r.status == "done" and r.primitive_id is not None]
         labels = {self._label(r): int(r.id) for r in reversed(done)}
         with self._lock:
@@ -147,7 +152,7 @@ class ComparePanel:
         """Legend, side-by-side numbers and trade-off points for the view's clip
         (under the view's lock: a late redraw never shows an older clip)."""
         with self.view.lock:
-            self._redraw(runs, windows)
+            self._redraw(self._runs if runs is None else runs, self._windows if windows is None else windows)
 
     def _redraw(self, runs: list[Any] | None, windows: dict[int, tuple[int, int]] | None = None) -> None:
         view = self.view
@@ -172,7 +177,7 @@ class ComparePanel:
         cols = []
         for k, rid in enumerate(run_ids):
             try:
-                run = self.store.get_run(rid)
+                run = self.store.get_run(rid, history=False)
             except KeyError:
                 continue
             m = run_metrics(self.ctx, run, demo_id) or {}
@@ -267,6 +272,10 @@ class ComparePanel:
                 "acceleration_norm": m.get("acceleration_norm"), "residual_norm": m.get("residual_norm"),
                 "time": r.timings.get("fit") if isinstance(r.timings, dict) else None,
             })
+        return self.sorted_rows(rows)
+
+    def sorted_rows(self, rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+        """``rows`` in the chosen order (missing numbers last), pinned first."""
         key, desc = SORTS.get(str(self.sort_by.value), ("id", True))
 
         def sort_key(row: dict[str, Any]) -> Any:
@@ -274,17 +283,27 @@ class ComparePanel:
             missing = v is None or (isinstance(v, float) and not math.isfinite(v))
             return (missing, v if not missing else 0)
 
-        rows.sort(key=sort_key, reverse=desc)
+        rows = sorted(rows, key=sort_key, reverse=desc)
         if desc:  # keep "missing" last when descending
             rows.sort(key=lambda row: row.get(key) is None)
         rows.sort(key=lambda row: not row["pinned"])
         return rows
 
+    def resort(self) -> None:
+        """The Sort by callback: the rows already read, in the new order (no store read)."""
+        if not self.rows:
+            self.refresh_table()
+            return
+        self.rows = self.sorted_rows(self.rows)
+        self._send_table()
+
     def refresh_table(self, runs: list[Any] | None = None,
                       windows: dict[int, tuple[int, int]] | None = None) -> None:
-        rows = self.table_rows(runs, windows)
-        self.rows = rows
-        content = self.table_html(rows)
+        self.rows = self.table_rows(runs, windows)  # runs None: read them now
+        self._send_table()
+
+    def _send_table(self) -> None:
+        content = self.table_html(self.rows)
         if self.table.content != content:  # an unchanged table is not sent again
             self.table.content = content
 
@@ -315,11 +334,15 @@ class ComparePanel:
     # ------------------------------------------------------------ actions
     def load_run(self, run_id: int, client: Any = None) -> None:
         """Load run ``run_id`` in this tab (what picking its trade-off point does):
-        the Train panel shows it (ghost, plots, ranking, export), else the ghost alone."""
+        the Train panel shows it (ghost, plots, ranking, export; ``wait_shown``
+        tells when), else the ghost alone."""
         training = self.view.panels.get("training") or getattr(self.view, "training_panel", None)
+        if self.ctx.primitive(run_id) is None:
+            raise ValueError(f"run #{run_id} has no primitive")
         if training is not None and hasattr(training, "show_run"):
-            if not training.show_run(run_id, client=client):
-                raise ValueError(f"run #{run_id} has no primitive")
+            # on the Train panel's result thread, as its run selector does: the ghost comes
+            # first (tens of ms), the Ranking and Export tabs after it; the callback returns now
+            training.show_run_later(run_id, client=client)
         else:
             self.view.set_ghosts([run_id])
         label = next((lab for lab, rid in self._run_labels.items() if rid == run_id), None)
@@ -356,7 +379,7 @@ class ComparePanel:
         run_id = self.selected_run()
         if run_id is None:
             return
-        run = self.store.get_run(run_id)
+        run = self.store.get_run(run_id, history=False)
         self.run_name.value = run.name
         self.run_note.value = run.note
 
@@ -373,7 +396,7 @@ class ComparePanel:
         elif action == "Note":
             self.store.note_run(run_id, self.run_note.value)
         elif action == "Pin":
-            self.store.pin_run(run_id, not self.store.get_run(run_id).pinned)
+            self.store.pin_run(run_id, not self.store.get_run(run_id, history=False).pinned)
         elif action in ("Delete run", "Delete"):
             self._confirm_delete(run_id, client)
             return

@@ -114,6 +114,8 @@ class TrainingPanel:
 
         #: run id → last status seen (from events or the store).
         self._status: dict[int, str] = {}
+        #: run id → "training" | "analysis" (events of analysis runs are not this panel's)
+        self._kinds: dict[int, str] = {}
         #: run ids submitted from this panel, oldest first.
         self.submitted: list[int] = []
         #: the run whose result is shown when it finishes (latest Train / re-fit).
@@ -410,6 +412,7 @@ class TrainingPanel:
             return None
         with self._lock:
             self._status[run_id] = "queued"
+            self._kinds[run_id] = "training"
             self.submitted.append(run_id)
             self.follow_run = run_id
             self.timeline[run_id] = {"submitted": t0}
@@ -592,7 +595,12 @@ class TrainingPanel:
             run_id = int(value[1:].split()[0])
         except ValueError:
             return
-        self._submit_result_work(lambda: self.show_run(run_id, client=event.client))
+        self.show_run_later(run_id, client=event.client)
+
+    def show_run_later(self, run_id: int, client: Any | None = None) -> None:
+        """:meth:`show_run` on the panel's result thread (GUI callbacks return at once;
+        :meth:`wait_shown` tells when it is shown)."""
+        self._submit_result_work(lambda: self.show_run(int(run_id), client=client))
 
     def _on_selection(self) -> None:
         """Another demonstration plays: follow it in the Ranking and Export tabs."""
@@ -629,6 +637,8 @@ class TrainingPanel:
         except (KeyError, TypeError, ValueError):
             return
         kind = str(event.get("kind", ""))
+        if not self._is_training(run_id):  # a λ sweep or a ranking check: its own panel reports it
+            return
         with self._lock:
             if kind == "progress":
                 self._status[run_id] = "running"
@@ -648,6 +658,17 @@ class TrainingPanel:
             self._submit_result_work(self.refresh_runs)
         elif kind in TERMINAL_STATUSES:
             self._submit_result_work(lambda: self._on_final(run_id, kind, event))
+
+    def _is_training(self, run_id: int) -> bool:
+        """False for analysis runs (:data:`app.store.ANALYSIS_METHODS`); looked up once per run."""
+        kind = self._kinds.get(run_id)
+        if kind is None:
+            try:
+                kind = self.store.get_run(run_id, history=False).kind
+            except Exception:  # deleted meanwhile
+                return True
+            self._kinds[run_id] = kind
+        return kind == "training"
 
     def _live_text(self, run_id: int, event: dict[str, Any]) -> str:
         parts = [f"run #{run_id} running"]
@@ -717,13 +738,13 @@ class TrainingPanel:
         (a run another tab started is shown here only then)."""
         playing = self.dashboard.selected_demo_ids()[:1]
         try:
-            return bool(playing) and playing[0] in self.store.get_run(run_id).demo_ids
+            return bool(playing) and playing[0] in self.store.get_run(run_id, history=False).demo_ids
         except Exception:
             return False
 
     def _stored_error(self, run_id: int) -> str | None:
         try:
-            return self.store.get_run(run_id).error
+            return self.store.get_run(run_id, history=False).error
         except Exception:
             return None
 
@@ -734,7 +755,7 @@ class TrainingPanel:
         ctx = getattr(self.dashboard, "ctx", None)
         if ctx is not None:
             try:
-                m = run_metrics(ctx, self.store.get_run(run_id), self.dashboard.current_demo_id()) or {}
+                m = run_metrics(ctx, self.store.get_run(run_id, history=False), self.dashboard.current_demo_id()) or {}
             except KeyError:
                 m = {}
         return (
@@ -748,7 +769,7 @@ class TrainingPanel:
         primitive = self.store.primitive_for_run(int(run_id))
         if primitive is None:
             try:
-                run = self.store.get_run(int(run_id))
+                run = self.store.get_run(int(run_id), history=False)
                 why = f"status {run.status}" + (f": {run.error}" if run.error else "")
             except Exception:
                 why = "no such run"
@@ -809,7 +830,7 @@ class TrainingPanel:
                       and time.monotonic() - self.timeline.get(r, {}).get("submitted", 0.0) < TWIN_SECONDS]
         for rid in reversed(recent):
             try:
-                run = self.store.get_run(rid)
+                run = self.store.get_run(rid, history=False)
             except KeyError:
                 continue
             opts = dict(run.options)
@@ -883,7 +904,7 @@ class TrainingPanel:
 
     def _select_in_selector(self, run_id: int) -> None:
         try:
-            run = self.store.get_run(run_id)
+            run = self.store.get_run(run_id, history=False)
         except Exception:
             return
         label = self._selector_label(run)

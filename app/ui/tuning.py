@@ -320,7 +320,11 @@ class TuningPanel:
 
     def _show(self, run_id: int) -> None:
         training = self.view.panels.get("training")
-        if training is not None and hasattr(training, "show_run"):
+        if training is not None and hasattr(training, "show_run_later"):
+            if self.view.ctx.primitive(run_id) is None:
+                raise ValueError(f"run #{run_id} has no primitive")
+            training.show_run_later(run_id)  # the ghost first, the other tabs after (not in the callback)
+        elif training is not None and hasattr(training, "show_run"):
             training.show_run(run_id)
         else:
             prim = self.store.primitive_for_run(run_id)

@@ -172,19 +172,34 @@ def test_page_ready_and_callbacks_with_a_large_store(tmp_path: Path) -> None:
                 compare.sort_by.value = label
                 compare.refresh_table()
 
+            def shown(name: str, rid: int, start: Any) -> None:
+                """A run loaded on the Train panel's result thread: the callback, then
+                the time until its ghost plays and until every tab shows it."""
+                training.timeline.pop(rid, None)
+                t_mono = time.monotonic()  # the panel's timeline is in monotonic seconds
+                t0 = time.perf_counter()
+                start()
+                lat.setdefault(f"{name}: the callback", []).append(time.perf_counter() - t0)
+                assert training.wait_shown(rid, 60)
+                tl = training.timeline[rid]
+                lat.setdefault(f"{name}: until the ghost plays", []).append(tl["ghost"] - t_mono)
+                extra.setdefault(f"{name}: until Ranking and Export show it", []).append(tl["shown"] - t_mono)
+
+            extra: dict[str, list[float]] = {}
             for k in range(10):
                 rid = trainings[(37 * k) % len(trainings)]
                 timed("select a recording", lambda: view.select(recs[(7 * k + 1) % len(recs)].id, None,
                                                                  first_demo=True))
                 timed("pick a run (Compare)", lambda: pick(rid))
-                timed("show a run (Train selector)", lambda: training.show_run(rid))
+                shown("show a run (Train selector)", rid, lambda: training.show_run_later(rid))
                 timed("four ghosts", lambda: view.set_ghosts(ghosts))
                 timed("sort the runs table", lambda: sort(("res. norm", "λ2", "newest first", "acc. norm")[k % 4]))
                 timed("pin / unpin", lambda: compare.run_action("Pin"))
                 compare.run_name.value = f"name {k}"
                 timed("rename", lambda: compare.run_action("Rename"))
-                if compare.tradeoff.points:
-                    timed("load a trade-off point", lambda: compare.tradeoff.load_point(0))
+                pts = compare.tradeoff.points
+                if pts and pts[0][2] is not None:
+                    shown("load a trade-off point", pts[0][2], lambda: compare.tradeoff.load_point(0))
                 timed("Train tab runs table", training.refresh_runs)
                 ds.store.note_run(rid, f"note {k}")
                 timed("store changed (every view and panel)", view.ctx.poll)
@@ -195,6 +210,8 @@ def test_page_ready_and_callbacks_with_a_large_store(tmp_path: Path) -> None:
                 print(f"[review] callback '{name}': {_pct(v)}")
             print(f"[review] all GUI callbacks (50 recordings, 500 runs): {_pct(every)} (target < 100 ms); "
                   f"{_uptime()}")
+            for name, v in extra.items():  # not the store's size: the path of one primitive, per show
+                print(f"[review] {name}: {_pct(v)} (the Ranking tab's path; independent of the store)")
             shot = os.environ.get("LSDP_SCREENSHOT")
             if shot:
                 out = (REPO / shot) if not Path(shot).is_absolute() else Path(shot)
