@@ -617,11 +617,16 @@ class TrainingPanel:
                 run_id = self.dashboard.latest_run(playing[0])
             except Exception:
                 run_id = None
-        primitive = self.store.primitive_for_run(run_id) if run_id is not None else None
+        ctx = getattr(self.dashboard, "ctx", None)
+        primitive = None
+        if run_id is not None:
+            primitive = ctx.primitive(run_id) if ctx is not None else self.store.primitive_for_run(run_id)
         with self._lock:
             self.shown_run = run_id if primitive is not None else None
-        self.safety.show(run_id, primitive)
-        self.ranking.show(run_id, primitive)
+        if getattr(self.ranking, "run_id", None) != run_id or getattr(self.ranking, "primitive", None) is not primitive \
+                or run_id is None:  # the tabs show it already: no second path and check
+            self.safety.show(run_id, primitive)
+            self.ranking.show(run_id, primitive)
         if run_id is not None and primitive is not None:
             self._select_in_selector(run_id)
         self.refresh_runs()
