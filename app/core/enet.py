@@ -67,6 +67,11 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 
 
+#: Relative optimality violation (:func:`kkt_violation`) below which a warm
+#: start skips coordinate descent and is polished by Newton directly.
+WARM_KKT = 1e-3
+
+
 def sklearn_alpha(lambda1: float, n_rows: int) -> float:
     """scikit-learn ``alpha`` for eq. (1)'s λ1 on a matrix with ``n_rows`` rows.
 
@@ -377,9 +382,15 @@ def elastic_net(
     bs = b / w[:, None]
     n_iter = 0
     theta_s = np.zeros((k, m)) if theta0 is None else np.asarray(theta0, float) * w[:, None]
+    # a warm start that already (nearly) meets the optimality conditions, as
+    # after a feature step (whose θ is the exact optimum on its support), goes
+    # straight to the active-set Newton polish: coordinate descent would only
+    # re-confirm it, at the cost of a full scikit-learn fit
+    near = (theta0 is not None and polish and lambda1 > 0.0
+            and _kkt_g(Gs, bs, theta_s, lambda1, np.ones(k)) <= WARM_KKT)
     if lambda1 == 0.0:
         theta_s = np.linalg.lstsq(Gs, bs, rcond=None)[0]
-    else:
+    elif not near:
         if compress:
             Xs, Ys = compress_gram(Gs, bs)
         else:

@@ -84,7 +84,6 @@ from typing import Any, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from threadpoolctl import threadpool_limits
 
 from .basis import rbf_design
 from .engine import State, _cost_of, _feat, _flatten, _grads_beta, _stack  # noqa: F401 (re-exported)
@@ -94,6 +93,7 @@ from .lm import OFF_CENTRE
 from .metrics import table1
 from .primitive import Primitive
 from .scaling import penalties_record
+from .threads import one_blas_thread
 from .validation import array_provenance, check_joint_names, check_trajectory
 
 __all__ = ["LSDP", "CoupledLSDP", "FitWarning", "resample_normalised"]
@@ -182,7 +182,7 @@ class LSDP(BaseLSDP):
         self
         """
         # The matrices are small: multi-threaded BLAS only adds synchronisation overhead.
-        with threadpool_limits(limits=1, user_api="blas"):
+        with one_blas_thread():
             return self._fit(t, q, callback, warm_start_from, demonstration)
 
     def _fit(self, t: ArrayLike, q: ArrayLike, callback: Callback | None,
@@ -380,7 +380,7 @@ class CoupledLSDP(BaseLSDP):
         -------
         self
         """
-        with threadpool_limits(limits=1, user_api="blas"):
+        with one_blas_thread():
             return self._fit(t, qs, callback, warm_start_from, demonstrations)
 
     def _fit(self, t: Any, qs: Sequence[ArrayLike], callback: Callback | None,

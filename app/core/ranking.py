@@ -41,9 +41,9 @@ import numpy as np
 from numpy.typing import NDArray
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.linear_model import lars_path, lasso_path
-from threadpoolctl import threadpool_limits
 
 from app.core.enet import as_problem, compress_gram, gram
+from app.core.threads import one_blas_thread
 
 __all__ = ["Ranking", "regularisation_path", "validate_provenance", "ORDER_KINDS", "STABILITY_SCHEMES"]
 
@@ -140,7 +140,7 @@ def regularisation_path(
     Psi, Psi_dd, Y = as_problem(Psi, Psi_dd, Y)
     k = Psi.shape[1]
     m = Y.shape[1]
-    with threadpool_limits(limits=1, user_api="blas"):
+    with one_blas_thread():
         G, b, _ = gram(Psi, Psi_dd, Y, lambda2)
         Xc, Yc = compress_gram(G, b)
         n_rows = Xc.shape[0]
@@ -162,7 +162,7 @@ def regularisation_path(
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", ConvergenceWarning)
                 _, coefs, _ = lasso_path(Xc, Yc, alphas=lam / (2.0 * n_rows),
-                                         max_iter=5000, tol=1e-8)
+                                         max_iter=5000, tol=1e-6)
             coefs = np.transpose(coefs, (1, 2, 0))          # (m, k, L) -> (k, L, m)
             source = "multitask_lasso_path"
             norms = np.linalg.norm(coefs, axis=2)           # (k, L)
