@@ -54,8 +54,13 @@ _ADVICE = {
 }
 
 
-def _warn_stop(name: str, stop: str, history: list[dict], tol: float, max_iter: int) -> None:
-    """A FitWarning for a fit that did not converge (what happened and what to change)."""
+def _warn_stop(name: str, stop: str, history: list[dict], tol: float, max_iter: int,
+               cap_name: str = "max_iter") -> None:
+    """A FitWarning for a fit that did not converge (what happened and what to change).
+
+    ``cap_name`` names the cap that ended the fit: ``"max_iter"``, or
+    ``"warm_max_iter"`` for a warm-started re-fit capped below max_iter.
+    """
     if stop in ("converged", "callback", "all features pruned"):
         return
     if stop == "max_iter":
@@ -63,7 +68,10 @@ def _warn_stop(name: str, stop: str, history: list[dict], tol: float, max_iter: 
         if len(history) >= 2:
             a, b = history[-2]["cost"], history[-1]["cost"]
             change = f" (last relative change of eq. (1) {abs(a - b) / max(abs(a), 1e-300):.2g} > tol={tol:g})"
-        msg = f"{name} stopped at max_iter={max_iter} before converging{change}; {_ADVICE['max_iter']}"
+        advice = _ADVICE["max_iter"] if cap_name == "max_iter" else (
+            "a capped warm re-fit (e.g. a preview while a slider moves); re-fit without "
+            "warm_max_iter to converge")
+        msg = f"{name} stopped at {cap_name}={max_iter} before converging{change}; {advice}"
     else:
         msg = f"{name} stopped early ({stop}); {_ADVICE.get(stop, '')}"
     warnings.warn(msg, FitWarning, stacklevel=4)
@@ -222,7 +230,11 @@ class BaseLSDP:
                 "primitive is constant. Lower lambda1 (relative λ1 < 1 keeps at least one feature)",
                 FitWarning, stacklevel=4)
         else:
-            _warn_stop(name, stop, history, float(self.tol), int(self.max_iter))
+            cap, cap_name = int(self.max_iter), "max_iter"
+            if (getattr(self, "warm_started_", False) and self.warm_max_iter is not None
+                    and int(self.warm_max_iter) < cap):
+                cap, cap_name = int(self.warm_max_iter), "warm_max_iter"
+            _warn_stop(name, stop, history, float(self.tol), cap, cap_name)
 
     def _ranking(self, X: FloatArray, Xdd: FloatArray, Y: FloatArray, lambda1: float,
                  lambda2: float) -> Ranking | None:

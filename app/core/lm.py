@@ -195,7 +195,7 @@ def lm_minimise(u: FloatArray, Yb: FloatArray, C: FloatArray, S: FloatArray, the
                 reason = "no descent"
                 break
             continue
-        dbeta, pred = step
+        dbeta, _, pred = step
         if not np.isfinite(pred) or pred < 0:
             mu, nu = mu * nu, nu * 2.0
             if mu > 1e12:
@@ -307,7 +307,7 @@ def theta_star(psic: FloatArray, pdd: FloatArray, Yb: FloatArray, theta: FloatAr
 
 
 def _step(sysm: tuple, mu: float, held: NDArray[np.bool_], exact: bool
-          ) -> tuple[FloatArray, float] | None:
+          ) -> tuple[FloatArray, FloatArray, float] | None:
     """Damped Newton step of the reduced cost f(β, θ*(β)) and its predicted decrease.
 
     At θ = θ* (g_θ = 0) the β-part of the Newton step of the full system
@@ -315,7 +315,8 @@ def _step(sysm: tuple, mu: float, held: NDArray[np.bool_], exact: bool
     whose Hessian is the Schur complement H_ββ − H_βθ H_θθ⁻¹ H_θβ. It is
     solved here with β eliminated per block (B Cholesky factorisations of
     size 2k, one of size km) instead of forming that dense 2Bk × 2Bk matrix.
-    ``held`` (B, 2k) variables (log σ² at a bound) do not move. Returns None
+    ``held`` (B, 2k) variables (log σ² at a bound) do not move. Returns
+    ``(δβ (B, 2k), δθ (km,), predicted decrease of the joint step)``, or None
     when the damped matrix is not positive definite.
     """
     gB, gT, Hbb, K, Htt, dB, dT, off2, Hbb_gn, K_gn = sysm
@@ -344,7 +345,7 @@ def _step(sysm: tuple, mu: float, held: NDArray[np.bool_], exact: bool
     quad = (float(np.einsum("ba,bac,bc->", dbeta, Hs, dbeta))
             + 2.0 * float(np.einsum("ba,bai,i->", dbeta, Kf, dth)) + float(dth @ Htt @ dth))
     pred = -(float(np.sum(g * dbeta)) + float(gT @ dth) + 0.5 * quad)
-    return dbeta, pred
+    return dbeta, dth, pred
 
 
 def _system(basis: tuple, R: FloatArray, A: FloatArray, theta: FloatArray, off: NDArray[np.bool_],

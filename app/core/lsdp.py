@@ -199,6 +199,7 @@ class LSDP(BaseLSDP):
         T = float(t[-1] - t[0])
         center = self.intercept == "fit"
         self.n_init_ = 0
+        self.warm_started_ = warm_start_from is not None
         if constant:
             st = State(np.zeros((1, 0)), np.zeros((1, 0)), np.zeros((0, n)))
             stop = "constant data"
@@ -216,9 +217,11 @@ class LSDP(BaseLSDP):
                 st0 = self._warm_state(warm_start_from, n, n, False, float(t[0]), T, q_scale)
                 st0 = State(st0.C, st0.S, st0.theta[:, perm])
                 warm = True
+                self.warm_started_ = True
             else:
                 st0, self.n_init_ = self._start_state(pb["u"], pb["Ybn"], pb["l1n"], pb["l2n"], 1, n)
                 warm = False
+                self.warm_started_ = False
             st_n, history, lam1, lam2, stop = self._solve(pb, q_scale, st0, warm, callback)
             # back to the user's units and joint order: μ = t0 + T u, σ² = T² s, θ = ‖Y‖ θ̂
             st = State(t[0] + T * st_n.C, T * T * st_n.S, q_scale * st_n.theta[:, inv])
@@ -401,6 +404,7 @@ class CoupledLSDP(BaseLSDP):
         T = float(tg[-1] - tg[0])
         center = self.intercept == "fit"
         self.n_init_ = 0
+        self.warm_started_ = warm_start_from is not None
         if constant:
             st = State(np.zeros((n, 0)), np.zeros((n, 0)), np.zeros((0, d)))
             stop = "constant data"
@@ -418,9 +422,11 @@ class CoupledLSDP(BaseLSDP):
                 st0 = self._warm_state(warm_start_from, n, d, True, float(tg[0]), T, q_scale)
                 st0 = State(st0.C[perm], st0.S[perm], st0.theta)
                 warm = True
+                self.warm_started_ = True
             else:
                 st0, self.n_init_ = self._start_state(pb["u"], pb["Ybn"], pb["l1n"], pb["l2n"], n, d)
                 warm = False
+                self.warm_started_ = False
             st_n, history, lam1, lam2, stop = self._solve(pb, q_scale, st0, warm, callback)
             Cn, Sn = st_n.C[inv], st_n.S[inv]
             C = np.where(Cn < 0.5 * OFF_CENTRE, tg[0] + T * OFF_CENTRE, tg[0] + T * Cn)
