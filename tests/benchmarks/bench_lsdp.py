@@ -7,13 +7,19 @@ medians, wall clock and CPU (``process_time``): the machine is shared.
 
 from __future__ import annotations
 
+import sys
 import time
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from app.core.baselines import DMP
+sys.path.insert(0, str(Path(__file__).parent))
+
+from movements import quality  # noqa: E402
+
+from app.core.baselines import DMP, RidgeRBF
 from app.core.lsdp import LSDP, CoupledLSDP, FitWarning, _stack
 from app.core.metrics import frontier
 from app.core.ranking import regularisation_path
@@ -38,6 +44,7 @@ def _mp_dmp():
     return MPDMP
 
 
+@pytest.mark.timeout(1800)
 def test_lsdp_per_serve(serves) -> None:
     rows = []
     MPDMP = _mp_dmp()
@@ -100,12 +107,59 @@ def _twenty(serves) -> tuple[np.ndarray, list[np.ndarray]]:
     return t, out
 
 
-def test_clsdp_five_and_twenty(serves) -> None:
+@pytest.fixture(scope="module")
+def clsdp_five(serves):
+    """cLSDP's default fit of the five serves jointly (fitted once: two tables use it), its warnings, times."""
     t = serves[0][0]
     qs = [q for _, q in serves]
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", FitWarning)
         model, wall, cpu = _timed(lambda: CoupledLSDP().fit(t, qs))
+    return model, wall, cpu, list(caught)
+
+
+@pytest.mark.timeout(1800)
+def test_methods_on_serves(serves, clsdp_five) -> None:
+    """Per method on the real serves: features, relative residual, frontier ratio (median, worst), time.
+
+    LSDP, DMP and RidgeRBF per serve; cLSDP the five jointly (its parameters are shared: one row).
+    The relative residual is ‖q − q̂‖ / ‖q − mean‖ and the frontier ratio the acceleration norm over the
+    least one within the same residual, computed the same way for every method (movements.quality).
+    """
+    rows = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FitWarning)
+        LSDP().fit(*serves[0])  # warm up
+        for name, make in (("LSDP", LSDP), ("DMP", DMP), ("RidgeRBF", RidgeRBF)):
+            out = []
+            for t, q in serves:
+                times = [_timed(lambda: make().fit(t, q)) for _ in range(3)]
+                m = times[0][0]
+                rel, ratio = quality(t, q, m.primitive_)
+                out.append((m.n_features_, rel, ratio, _med([x[1] for x in times]), _med([x[2] for x in times])))
+            rows[name] = out
+    model, wall, cpu, _ = clsdp_five
+    rows["cLSDP"] = [(model.n_features_, *quality(t, q, model.primitive_, demo=j), wall, cpu)
+                     for j, (t, q) in enumerate(serves)]
+    print(f"\nper method on the serves robot_14 … robot_18 (defaults; LSDP/DMP/RidgeRBF features per serve, "
+          f"cLSDP parameters shared by the five)")
+    print(f"{'method':9s} {'features':>12s} {'rel. residual med (worst)':>26s} {'frontier ratio med (worst)':>27s} "
+          f"{'time median wall / CPU':>24s}")
+    for name in ("LSDP", "cLSDP", "DMP", "RidgeRBF"):
+        a = np.array(rows[name], float)
+        k = f"{np.median(a[:, 0]):.0f} ({a[:, 0].min():.0f}–{a[:, 0].max():.0f})"
+        when = "fit of the five" if name == "cLSDP" else "per serve"
+        print(f"{name:9s} {k:>12s} {np.median(a[:, 1]):15.4f} ({a[:, 1].max():.4f}) {np.median(a[:, 2]):17.3f} "
+              f"({a[:, 2].max():.3f}) {1e3 * np.median(a[:, 3]):12.1f} / {1e3 * np.median(a[:, 4]):.1f} ms {when}")
+
+
+@pytest.mark.timeout(1800)
+def test_clsdp_five_and_twenty(serves, clsdp_five) -> None:
+    t = serves[0][0]
+    qs = [q for _, q in serves]
+    model, wall, cpu, caught = clsdp_five
+    with warnings.catch_warnings(record=True) as more:
+        warnings.simplefilter("always", FitWarning)
         m = model.primitive_.metrics
         res = np.asarray(m["residual_norm_per_demo"])
         acc = np.asarray(m["acceleration_norm_per_demo"])
@@ -119,10 +173,11 @@ def test_clsdp_five_and_twenty(serves) -> None:
           f"(worst {ratio.max():.3f}), cost {m['cost']:.4f}, iterations {len(model.history_)}, {model.stop_reason_}")
     print(f"warm re-fit (λ1×1.5): {s_w:.2f} s, p = {warm.n_features_}; 20 demonstrations: {w20:.2f} s "
           f"(CPU {c20:.2f}), p = {m20.n_features_}, {m20.stop_reason_}")
-    for w in caught:
+    for w in [*caught, *more]:
         print("warning:", w.message)
 
 
+@pytest.mark.timeout(900)
 @pytest.mark.parametrize("idx", range(5))
 def test_cost_vs_plain_pipeline(serves, idx: int) -> None:
     """Eq. (1) cost at the same λ's: ours vs the paper's straightforward pipeline, on every serve.

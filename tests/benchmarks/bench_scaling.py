@@ -1,5 +1,12 @@
 """Issue 11 figures on ≥ 20 generated movements: per method, invariance, time vs N and d.
 
+- per method (LSDP, cLSDP on 3 demonstrations of each, DMP, RidgeRBF): features, relative
+  residual, frontier ratio (median and worst), time;
+- the invariance table: q × {1e-3, 57.3, 1000}, t × {0.5, 2, 5} (same samples), a joint's
+  sign flipped, the joints permuted: the change in features and in relative residual, per
+  method (cLSDP on the small movements only);
+- LSDP time vs N (a serve resampled) and cLSDP time vs d, with fitted exponents.
+
 Run: ``.venv/bin/python -m pytest -s -o python_files='bench_*.py' tests/benchmarks/bench_scaling.py``
 (``make bench``). Prints tables; asserts nothing about time. Times are wall
 clock and CPU (``process_time``) medians: the machine is shared.
@@ -13,14 +20,14 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from movements import movements  # noqa: E402
+from movements import movements, quality as _ratio  # noqa: E402
 
 from app.core.baselines import DMP, RidgeRBF  # noqa: E402
 from app.core.lsdp import LSDP, CoupledLSDP, FitWarning  # noqa: E402
-from app.core.metrics import frontier  # noqa: E402
 
 
 def _timed(fn):
@@ -29,17 +36,7 @@ def _timed(fn):
     return out, time.perf_counter() - w, time.process_time() - c
 
 
-def _ratio(t, q, prim, demo=0) -> tuple[float, float]:
-    """(relative residual, frontier ratio) of a primitive on (t, q)."""
-    qh = prim.evaluate(t, demo=demo)
-    res = float(np.linalg.norm(q - qh))
-    yc = q - q.mean(axis=0)
-    rel = res / max(float(np.linalg.norm(yc)), 1e-300)
-    acc = float(np.linalg.norm(prim.evaluate(t, derivative=2, demo=demo)))
-    fr = float(frontier(t, q, res))
-    return rel, acc / fr if fr > 0 else float("inf")
-
-
+@pytest.mark.timeout(1800)
 def test_methods_on_generated_movements() -> None:
     rows = {m: [] for m in ("lsdp", "clsdp", "dmp", "ridge")}
     print(f"\n{'movement':22s} {'N':>5} {'n':>3} {'T s':>6} | LSDP k  rel    ratio  ms   | cLSDP p rel    ratio  s    "
@@ -74,38 +71,83 @@ def test_methods_on_generated_movements() -> None:
               f"{1e3 * np.median(a[:, 3]):14.1f} / {1e3 * np.median(a[:, 4]):.1f} ms  {bad}")
 
 
+#: (label, what, factor): q scaled (units), t scaled (same samples, another duration), joint 0's sign flipped,
+#: joints permuted (rolled by one)
+TRANSFORMS = [("q×1e-3", "q", 1e-3), ("q×57.3", "q", 57.3), ("q×1000", "q", 1000.0), ("t×0.5", "t", 0.5),
+              ("t×2", "t", 2.0), ("t×5", "t", 5.0), ("sign flip", "flip", -1.0), ("permute", "perm", 0.0)]
+
+
+def _transform(t, qs, what, f):
+    """(t, [q...]) after one of TRANSFORMS (applied the same to every demonstration)."""
+    n = qs[0].shape[1]
+    if what == "q":
+        return t, [q * f for q in qs]
+    if what == "t":
+        return t * f, qs
+    if what == "flip":
+        sign = np.ones(n)
+        sign[0] = -1.0
+        return t, [q * sign for q in qs]
+    perm = np.roll(np.arange(n), 1)
+    return t, [q[:, perm] for q in qs]
+
+
+def _fit_k_rel(method, t, qs) -> tuple[int, float]:
+    """(features, relative residual) of a method's default fit; cLSDP: the mean over its demonstrations."""
+    if method == "clsdp":
+        m = CoupledLSDP(compute_ranking=False).fit(t, qs)
+        return m.n_features_, float(np.mean([_ratio(t, q, m.primitive_, demo=j, frontier_too=False)[0]
+                                             for j, q in enumerate(qs)]))
+    est = {"lsdp": lambda: LSDP(compute_ranking=False), "dmp": DMP, "ridge": RidgeRBF}[method]()
+    m = est.fit(t, qs[0])
+    return m.n_features_, _ratio(t, qs[0], m.primitive_, frontier_too=False)[0]
+
+
+#: cLSDP's invariance runs on the small movements only (≤ 3 joints, ≤ 800 samples, 2 demonstrations):
+#: 9 cLSDP fits per movement
+def _small(mv) -> bool:
+    return mv.q.shape[1] <= 3 and mv.t.size <= 800
+
+
+@pytest.mark.timeout(1800)
 def test_invariance_table() -> None:
-    """Units ×1000 (rad → mrad, m → mm), time ×5 (same samples), joints permuted and one flipped."""
-    print(f"\n{'movement':22s} {'k':>3} {'rel':>8} | {'Δk q×1000':>9} {'rel ratio':>9} | {'Δk t×5':>7} "
-          f"{'rel ratio':>9} | {'Δk perm/flip':>12} {'rel ratio':>9}")
-    worst = [0, 0.0]
+    """Per method: the change in features and relative residual under TRANSFORMS (target: none, ≤ 1 %)."""
+    labels = [x[0] for x in TRANSFORMS]
+    summary = {}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", FitWarning)
-        for mv in movements(d=1):
-            t, q = mv.t, mv.q
-            n = q.shape[1]
-            perm = np.roll(np.arange(n), 1)
-            sign = np.ones(n)
-            sign[0] = -1.0
-            base = LSDP(compute_ranking=False).fit(t, q)
-            rel = base.primitive_.metrics["relative_residual"]
-            out = []
-            for tt, qq in ((t, 1000 * q), (5 * t, q), (t, q[:, perm] * sign)):
-                m = LSDP(compute_ranking=False).fit(tt, qq)
-                dk = m.n_features_ - base.n_features_
-                rr = m.primitive_.metrics["relative_residual"] / rel
-                out.append((dk, rr))
-                worst[0] = max(worst[0], abs(dk))
-                worst[1] = max(worst[1], abs(rr - 1))
-            print(f"{mv.name:22s} {base.n_features_:3d} {rel:8.4f} | " + " | ".join(
-                f"{dk:+9d} {rr:9.6f}" if i < 2 else f"{dk:+12d} {rr:9.6f}" for i, (dk, rr) in enumerate(out)))
-    print(f"worst |Δ features| {worst[0]}, worst |relative residual change| {worst[1]:.2e}")
+        for method in ("lsdp", "clsdp", "dmp", "ridge"):
+            print(f"\ninvariance, {method}: Δ features / relative residual ratio (transformed ÷ original)")
+            print(f"{'movement':22s} {'k':>3} {'rel':>7} | " + " | ".join(f"{lab:>14s}" for lab in labels))
+            changed, worst, cases = 0, 0.0, 0
+            w0, c0 = time.perf_counter(), time.process_time()
+            for mv in movements(d=2 if method == "clsdp" else 1):
+                if method == "clsdp" and not _small(mv):
+                    continue
+                qs = mv.demos if method == "clsdp" else [mv.q]
+                k0, rel0 = _fit_k_rel(method, mv.t, qs)
+                cells = []
+                for _, what, f in TRANSFORMS:
+                    k, rel = _fit_k_rel(method, *_transform(mv.t, qs, what, f))
+                    ratio = rel / rel0 if rel0 > 0 else float("nan")
+                    changed += int(k != k0)
+                    worst = max(worst, abs(ratio - 1.0)) if np.isfinite(ratio) else float("inf")
+                    cases += 1
+                    cells.append(f"{k - k0:+4d} {ratio:9.6f}")
+                print(f"{mv.name:22s} {k0:3d} {rel0:7.4f} | " + " | ".join(cells))
+            summary[method] = (changed, cases, worst, time.perf_counter() - w0, time.process_time() - c0)
+    print("\ninvariance summary (q×{1e-3, 57.3, 1000}, t×{0.5, 2, 5}, joint 0 sign flip, joints permuted):")
+    print(f"{'method':8s} {'feature counts changed':>24s} {'worst |rel. residual change|':>30s} {'time':>16s}")
+    for method, (changed, cases, worst, w, c) in summary.items():
+        print(f"{method:8s} {changed:>14d} of {cases:<7d} {worst:>30.2e} {w:8.1f} s ({c:.1f} CPU)"
+              + ("   (≤ 3 joints, ≤ 800 samples, 2 demonstrations)" if method == "clsdp" else ""))
 
 
 def _exponent(x, y) -> float:
     return float(np.polyfit(np.log(x), np.log(y), 1)[0])
 
 
+@pytest.mark.timeout(1800)
 def test_lsdp_time_vs_n_and_clsdp_time_vs_d() -> None:
     from conftest import load_serve  # the serves, resampled, when present
 
@@ -118,7 +160,7 @@ def test_lsdp_time_vs_n_and_clsdp_time_vs_d() -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", FitWarning)
         LSDP().fit(t0, q0)
-        for N in (125, 250, 500, 1000, 2000, 4000):
+        for N in (125, 250, 500, 1000, 2000, 4000, 8000):
             t = np.linspace(t0[0], t0[-1], N)
             q = np.column_stack([np.interp(t, t0, q0[:, j]) for j in range(q0.shape[1])])
             ws, cs = [], []
@@ -130,7 +172,9 @@ def test_lsdp_time_vs_n_and_clsdp_time_vs_d() -> None:
     a = np.array(rows)
     print("\nLSDP time vs N (a serve resampled):  " + "  ".join(f"N={int(r[0])}: {1e3 * r[1]:.0f} ms ({1e3 * r[2]:.0f} CPU)"
                                                         for r in rows))
-    print(f"fitted exponent: time ∝ N^{_exponent(a[:, 0], a[:, 2]):.2f} (CPU), N^{_exponent(a[:, 0], a[:, 1]):.2f} (wall)")
+    big = a[:, 0] >= 1000
+    print(f"fitted exponent: time ∝ N^{_exponent(a[:, 0], a[:, 2]):.2f} (CPU), N^{_exponent(a[:, 0], a[:, 1]):.2f} (wall); "
+          f"N ≥ 1000 only (past the fixed cost): N^{_exponent(a[big, 0], a[big, 2]):.2f} (CPU)")
     demos = movements(d=20)[8].demos     # a 7-joint movement, 20 demonstrations
     t = movements(d=1)[8].t
     rows = []

@@ -52,23 +52,39 @@ def _cli(args: list[str], cwd: Path) -> tuple[dict, float]:
     return json.loads(res.stdout), wall
 
 
+def _uptime() -> str:
+    with open("/proc/loadavg") as fh:
+        return "load average " + ", ".join(fh.read().split()[:3])
+
+
+def _where(value: float, grid: list[float]) -> str:
+    """Position of a chosen λ in its grid, saying when it is an end (the rule may want a wider grid)."""
+    i = int(np.argmin(np.abs(np.log(grid) - np.log(value))))
+    end = " (bottom of the grid)" if i == 0 else " (top of the grid)" if i == len(grid) - 1 else ""
+    return f"{i + 1}/{len(grid)}{end}"
+
+
 def _report(label: str, summary: dict, wall: float, csv: Path) -> None:
     rows = read_csv(csv)
     secs = [r["seconds"] for r in rows if r["status"] == "ok"]
     print(f"{label}: {summary['fits']} fits in {summary['seconds']:.1f} s of sweep ({wall:.1f} s with start-up), "
           f"{summary['fits'] / summary['seconds']:.2f} fits/s, median fit {statistics.median(secs):.3f} s, "
-          f"{summary['failed']} failed; {summary['backend']}")
+          f"{summary['failed']} failed; {summary['backend']}; {_uptime()} after")
+    g1 = sorted({float(r["lambda1"]) for r in rows})
+    g2 = sorted({float(r["lambda2"]) for r in rows})
     for rule, c in summary["choices"].items():
-        print(f"  {rule}: lambda1 {c['lambda1']:.4g}, lambda2 {c['lambda2']:.4g} — {c['reason']}")
+        print(f"  {rule}: lambda1 {c['lambda1']:.4g} [{_where(c['lambda1'], g1)}], lambda2 {c['lambda2']:.4g} "
+              f"[{_where(c['lambda2'], g2)}] — {c['reason']}")
 
 
 @pytest.mark.timeout(7200)
 def test_sweep_20x20_on_five_serves_jobs_2(serves_dir: Path, tmp_path: Path) -> None:
     out = tmp_path / "sweep.csv"
+    before = _uptime()
     summary, wall = _cli([*_files(serves_dir), "--lambda1", f"{L1}:{N}", "--lambda2", f"{L2}:{N}",
                           "--jobs", "2", "--target-residual", "5%", "-o", str(out)], tmp_path)
     print()
-    print(f"lsdp sweep 5 serves --lambda1 {L1}:{N} --lambda2 {L2}:{N} --jobs 2 "
+    print(f"lsdp sweep 5 serves --lambda1 {L1}:{N} --lambda2 {L2}:{N} --jobs 2 [{before}] "
           f"({'scale-free' if RELATIVE else 'raw'} λ's)")
     _report("  --jobs 2", summary, wall, out)
 
@@ -77,13 +93,15 @@ def test_sweep_20x20_on_five_serves_jobs_2(serves_dir: Path, tmp_path: Path) -> 
 def test_sweep_20x20_on_five_serves_local_cluster(serves_dir: Path, tmp_path: Path) -> None:
     distributed = pytest.importorskip("distributed")
     out = tmp_path / "sweep-dask.csv"
+    before = _uptime()
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
                                   dashboard_address=None) as cluster:
         summary, wall = _cli([*_files(serves_dir), "--lambda1", f"{L1}:{N}", "--lambda2", f"{L2}:{N}",
                               "--dask", cluster.scheduler_address, "--target-residual", "5%", "-o", str(out)],
                              tmp_path)
     print()
-    print(f"lsdp sweep 5 serves --lambda1 {L1}:{N} --lambda2 {L2}:{N} --dask <LocalCluster, 2 workers>")
+    print(f"lsdp sweep 5 serves --lambda1 {L1}:{N} --lambda2 {L2}:{N} --dask <LocalCluster, 2 workers> "
+          f"[{before}]")
     _report("  LocalCluster(2)", summary, wall, out)
 
 

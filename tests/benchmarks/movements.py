@@ -87,6 +87,24 @@ def make(spec: tuple, seed: int, d: int = 3) -> Movement:
     return Movement(name, t, demos[0], demos)
 
 
+def quality(t, q, prim, demo: int = 0, frontier_too: bool = True) -> tuple[float, float]:
+    """(relative residual ‖q − q̂‖ / ‖q − mean‖, frontier ratio) of a primitive on (t, q).
+
+    The frontier ratio is the primitive's acceleration norm over the least one any trajectory within the
+    same residual has (:func:`app.core.metrics.frontier`); NaN when ``frontier_too`` is False.
+    """
+    from app.core.metrics import frontier
+
+    qh = prim.evaluate(t, demo=demo)
+    res = float(np.linalg.norm(q - qh))
+    rel = res / max(float(np.linalg.norm(q - q.mean(axis=0))), 1e-300)
+    if not frontier_too:
+        return rel, float("nan")
+    acc = float(np.linalg.norm(prim.evaluate(t, derivative=2, demo=demo)))
+    fr = float(frontier(t, q, res))
+    return rel, acc / fr if fr > 0 else float("inf")
+
+
 def movements(d: int = 3) -> list[Movement]:
     """The ≥ 20 generated movements of the benchmarks, each with d demonstrations."""
     return [make(spec, seed=100 + i, d=d) for i, spec in enumerate(SPECS)]

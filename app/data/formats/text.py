@@ -9,11 +9,15 @@ import numpy as np
 from app.data.formats.common import FloatArray, RecordingError
 
 
-def _decode(label: str, data: bytes) -> str:
+def _decode(label: str, data: bytes, *, line0: int = 0, sig: bool = True) -> str:
+    """``data`` as text (UTF-8; ``sig``: a leading byte-order mark is dropped).
+
+    ``line0`` lines come before ``data`` in its file (a block of a larger file), for the message.
+    """
     try:
-        return data.decode("utf-8-sig")
+        return data.decode("utf-8-sig" if sig else "utf-8")
     except UnicodeDecodeError as exc:
-        line = data[: exc.start].count(b"\n") + 1
+        line = line0 + data[: exc.start].count(b"\n") + 1
         raise RecordingError(f"{label}, line {line}: not a text file (byte 0x{data[exc.start]:02x}); "
                              "expected numbers as text") from None
 
