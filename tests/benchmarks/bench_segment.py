@@ -5,6 +5,7 @@
   ``%.4e`` time column, 7 joints, tab-separated), read from its path (the CLI) and from bytes (an
   upload), each in a fresh process: wall and CPU time, MB/s, peak memory (``VmHWM``, the process's
   own; ``ru_maxrss`` keeps a forking parent's across exec) above the interpreter's.
+- a dump with a typo on its last line: the time and memory its error message costs (block-wise reading);
 - ``lsdp segment -d 20`` on 15, 30 and 60 minutes of 500 Hz x 7 text against a plain numpy pass
   (``np.loadtxt`` + gradient + speed + ``find_peaks``) on the same file, each in its own process:
   time and peak memory, their ratio (target <= 1.5x) and the exponent of a fit time ~ N^k (target: linear).
@@ -62,6 +63,13 @@ elif kind == "segment":
     assert main(["segment", path, "-d", "20", "-o", out, "--robot", "none"]) == 0
 elif kind == "read":
     rec = read_recording(path)
+elif kind == "typo":
+    from app.data.formats import RecordingError
+    try:
+        read_recording(path)
+        raise SystemExit("a dump with a typo was read")
+    except RecordingError as exc:
+        assert "is not a number" in str(exc), exc
 elif kind == "upload":
     with open(path, "rb") as fh:
         rec = read_bytes("upload.txt", fh.read())
@@ -130,6 +138,25 @@ def test_sl_read_speed_and_memory(dumps: dict[int, Path]) -> None:
               f"{r['wall']:.2f} s = {size / r['wall']:.0f} MB/s wall, {size / r['cpu']:.0f} MB/s CPU "
               f"(target >= 50 MB/s); peak memory {r['peak_mb']:.0f} MB, {net:.0f} MB above the interpreter's "
               f"{r['base_mb']:.0f} MB = {net / size:.2f}x the file (target <= ~2x); {_uptime()}")
+
+
+@pytest.mark.timeout(900)
+def test_sl_typo_on_the_last_line(dumps: dict[int, Path]) -> None:
+    path = dumps[max(MINUTES)]
+    data = path.read_bytes()
+    cut = data.rfind(b"\n", 0, len(data) - 1) + 1
+    typo = path.with_name("typo.txt")
+    typo.write_bytes(data[:cut] + data[cut:].replace(b"e", b"x", 1))
+    del data
+    try:
+        r = _run("typo", typo, repeat=1)
+    finally:
+        typo.unlink()
+    size = path.stat().st_size / 1e6
+    net = r["peak_mb"] - r["base_mb"]
+    print(f"\n[bench_segment] SL text with a typo on its last line ({size:.0f} MB): error message after "
+          f"{r['wall']:.2f} s (CPU {r['cpu']:.2f} s), peak {r['peak_mb']:.0f} MB, {net:.0f} MB above the interpreter "
+          f"= {net / size:.2f}x the file; {_uptime()}")
 
 
 @pytest.mark.timeout(1800)
