@@ -99,6 +99,48 @@ def test_good_upload_adds_recording_and_selects_it(tmp_path: Path) -> None:
         assert any(label.startswith(f"{rid}:") for label in ds.dash.recordings.recording.options)
 
 
+def bumps(robot, amplitudes: tuple[float, ...], rate: float = 200.0, rest: float = 2.0,
+          joints: tuple[int, ...] = (4, 5, 6)) -> tuple[np.ndarray, np.ndarray]:
+    """Out-and-back moves (sin² bumps, 0.8 s each, one per amplitude [rad]) of a few
+    wrist joints, ``rest`` seconds apart, at ``rate`` Hz: not a serve."""
+    dur = 0.8
+    n_move, n_rest = int(dur * rate), int(rest * rate)
+    shape = np.sin(np.pi * np.arange(n_move) / n_move) ** 2
+    profile = np.concatenate([np.zeros(n_rest)] + [np.concatenate([a * shape, np.zeros(n_rest)]) for a in amplitudes])
+    q = np.repeat(robot.home[None, :], profile.size, axis=0)
+    q[:, list(joints)] += profile[:, None] * np.linspace(1.0, -0.6, len(joints))
+    return np.arange(profile.size) / rate, q
+
+
+def test_each_recording_gets_its_own_segmentation_count(tmp_path: Path) -> None:
+    """Defect 4: d is the shown recording's own (its stored demonstrations, else the
+    movements found in it), never the one viewed before."""
+    from app.data.recording import Recording
+
+    with make_dashboard(tmp_path / "s.sqlite", start_player=False) as ds:
+        panel, dash = ds.dash.recordings, ds.dash
+        builtin = dash.selected_recording_id()
+        assert int(panel.seg_d.value) == len(ds.store.list_demonstrations(builtin))
+        t, q = one_serve(ds.robot)
+        single = panel.handle_upload("serve.csv", csv_bytes(t, q, ds.robot.joint_names))
+        assert int(panel.seg_d.value) == 1  # stored as one demonstration
+        t, q = bumps(ds.robot, (0.5, 0.3, 0.45, 0.25))
+        four = panel.handle_upload("four bumps.csv", csv_bytes(t, q, ds.robot.joint_names))
+        assert int(panel.seg_d.value) == 4 and panel._preview is not None and len(panel._preview[1]) == 4
+        starts = [a / 200.0 for a, _ in panel._preview[1]]
+        assert np.allclose(np.diff(starts), 2.8, atol=0.05)  # one window per bump
+        dash.select(single, None, first_demo=True)
+        assert int(panel.seg_d.value) == 1
+        # stored elsewhere, no demonstrations yet: detected when it is first shown
+        t, q = bumps(ds.robot, (0.4, 0.6), rate=500.0, rest=1.5, joints=(0, 1))
+        other = ds.store.add_recording(Recording(t=t, q=q, joint_names=ds.robot.joint_names, sample_rate=500.0,
+                                                 name="two bumps"))
+        dash.select(other, None)
+        assert int(panel.seg_d.value) == 2 and len(panel.preview()) == 2
+        dash.select(four, None, first_demo=True)
+        assert int(panel.seg_d.value) == 4
+
+
 BAD_FILES = {
     "empty": ("empty.csv", b""),
     "one sample": ("one.csv", b"t,a,b,c,d,e,f,g\n0,1,2,3,4,5,6,7\n"),
@@ -252,7 +294,8 @@ def test_second_store_writer_is_seen_by_the_dashboard(tmp_path: Path) -> None:
 
 def test_main_binds_localhost_reports_port_and_stops_on_ctrl_c(tmp_path: Path) -> None:
     proc = subprocess.Popen(
-        [sys.executable, "-m", "app.ui.server", "--port", "0", "--store", str(tmp_path / "s.sqlite")],
+        [sys.executable, "-m", "app.ui.server", "--port", "0", "--store", str(tmp_path / "s.sqlite"),
+         "--listen", "none"],  # no live UDP port: a running dashboard holds 9870
         cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
         start_new_session=True,  # its own process group, as a terminal's foreground job
     )

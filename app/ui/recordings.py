@@ -209,6 +209,28 @@ def demo_label(k: int, name: str, start_s: float, stop_s: float, demo_id: int,
     return f"demo {demo_id}{shown} · {start_s:.2f}–{stop_s:.2f} s{mark}{tail}"
 
 
+def movement_count(rec: Any, window: float) -> int:
+    """How many movements :func:`segment_windows` can find in ``rec`` with
+    ``window``-second windows (its largest ``d``; 0 when none, or when the
+    recording is shorter than one window).
+
+    The same rule and defaults as :func:`app.data.segment.find_movements`
+    (peaks faster than 0.5 rad/s at least one window apart), so a fresh
+    upload previews all its movements (defect 4: the count no longer comes
+    from the recording viewed before).
+    """
+    from app.data.movements import MovementDetector, MovementRule
+    from app.data.segment import joint_speed
+
+    rate = float(rec.sample_rate)
+    if int(round(float(window) * rate)) > rec.n_samples:
+        return 0
+    rule = MovementRule(min_gap=float(window))
+    detector = MovementDetector(rule, rate)
+    raw = detector.push(joint_speed(rec)) + detector.finish()
+    return int(sum(rule.select(raw, rate)))
+
+
 def segment_windows(rec: Any, d: int, window: float) -> list[tuple[int, int]]:
     """The ``d`` fastest movements of ``rec`` as windows of ``window`` seconds."""
     from app.data import segment
@@ -432,14 +454,21 @@ class RecordingsPanel:
                     self._shown_rec = (info.id, info.name)
                     self.new_name.value = info.name
                     if first:
-                        if info.n_demonstrations:
-                            self.seg_d.value = min(info.n_demonstrations, 100)
+                        # each recording its own count: the one stored with it, else detected
+                        self.seg_d.value = min(max(info.n_demonstrations or self._detected_count(info.id), 1), 100)
                         with self._lock:
                             if self._preview is not None and self._preview[0] != info.id:
                                 self._preview = None
                                 self.seg_accept.disabled = True
                                 self.seg_status.content = ""
                         self.show_speed(info.id)
+
+    def _detected_count(self, rec_id: int) -> int:
+        """Movements found in recording ``rec_id`` with the current window (0 when it cannot be read)."""
+        try:
+            return movement_count(self.dash.get_recording(rec_id), float(self.seg_window.value))
+        except (ValueError, KeyError):
+            return 0
 
     def _on_recording(self, event: Any) -> None:
         if event.client is None:
