@@ -227,13 +227,31 @@ def to_image(plot: Plot, fmt: str = "svg", *, panel_size: tuple[float, float] = 
                 handles.append(h)
                 labels.append(lab)
     if handles and len(labels) <= 24:
-        fig.legend(handles, labels, loc="outside lower center", ncols=min(len(labels), 5), fontsize=7, frameon=False)
+        _fitting_legend(fig, handles, labels)
     fig.suptitle(plot.title, fontsize=10)
     buf = io.BytesIO()
     # SVG text stays text (editable and searchable in a paper's figure), and no date: same plot, same bytes
     with rc_context({"svg.fonttype": "none", "svg.hashsalt": "lsdp-studio"}):
         fig.savefig(buf, format=fmt, metadata={"Date": None} if fmt == "svg" else None)
     return buf.getvalue()
+
+
+def _fitting_legend(fig: Any, handles: list[Any], labels: list[str], *, max_cols: int = 5) -> Any:
+    """The figure legend below the panels, with as many columns (≤ ``max_cols``)
+    as fit the figure's width: a legend wider than the figure is cut at both
+    sides (the ranking path's ``#10 feature 3`` labels were)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    renderer = FigureCanvasAgg(fig).get_renderer()  # measures text; the real canvas is chosen by savefig
+    width = fig.get_figwidth() * fig.dpi
+    legend = None
+    for ncols in range(min(len(labels), max_cols), 0, -1):
+        if legend is not None:
+            legend.remove()
+        legend = fig.legend(handles, labels, loc="outside lower center", ncols=ncols, fontsize=7, frameon=False)
+        if legend.get_window_extent(renderer).width <= 0.98 * width:
+            break
+    return legend
 
 
 # --------------------------------------------------------------------------- builders

@@ -230,7 +230,7 @@ class ComparePanel:
             self.tradeoff.set_frontier(None, None)
 
     def _frontier_ready(self, demo_id: int) -> None:
-        if self.view.current_demo_id() == demo_id:
+        if not self.view.closed and self.view.current_demo_id() == demo_id:  # (view's hook: a closed tab stays still)
             self.redraw()
 
     # ------------------------------------------------------------ runs table

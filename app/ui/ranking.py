@@ -35,6 +35,7 @@ display.
 
 from __future__ import annotations
 
+import dataclasses
 import html
 import math
 import threading
@@ -402,6 +403,11 @@ class RankingPanel:
             aspect=1.4,
             visible=False,
         )
+        self.download_buttons = gui.add_button_group(
+            "Path figure", ("Download CSV", "SVG", "PNG"), visible=False,
+            hint="The regularisation path as numbers (CSV) or as an image",
+        )
+        self.download_buttons.on_click(dashboard.guard(self._on_download, title="No figure"))
         self.feature = gui.add_dropdown("Feature", (_NONE,), initial_value=_NONE,
                                         hint="Highlight a feature's path and draw its basis function on the joint plots.")
         self.feature.on_update(dashboard.guard(self._on_feature))
@@ -413,7 +419,9 @@ class RankingPanel:
 
     # ------------------------------------------------------------------
     def show(self, run_id: int | None, primitive: Primitive | None) -> None:
-        """Fill the tab for ``primitive`` (None clears it)."""
+        """Fill the tab for ``primitive`` (None clears it); nothing once the tab is gone."""
+        if getattr(self.dashboard, "closed", False):
+            return
         path = None
         rows: list[dict[str, Any]] = []
         if primitive is not None:
@@ -426,6 +434,7 @@ class RankingPanel:
             self.dashboard.show_basis(None)
         except Exception:
             pass
+        self.download_buttons.visible = path is not None
         if primitive is None:
             self.header.content = "*No primitive shown yet.*"
             self.plot.visible = False
@@ -475,8 +484,45 @@ class RankingPanel:
             self.plot.axes = ({"label": path.x_label}, {"label": "‖θ_k‖₂"})  # type: ignore[assignment]
 
     # ------------------------------------------------------------------
+    def figure(self) -> Any:
+        """The path shown, as an :class:`app.export.figures.Plot`: the stored
+        path (:func:`~app.export.figures.ranking_path_plot`, curves in rank
+        order), or the schematic one as drawn when the primitive has none.
+
+        Raises
+        ------
+        ValueError
+            No primitive with ranked features is shown.
+        """
+        from app.export import figures
+
+        with self._lock:
+            primitive, path, run_id = self.primitive, self.path, self.run_id
+        if primitive is None or path is None:
+            raise ValueError("no ranking path shown: show a primitive with ranked features first")
+        title = f" · run {run_id}" if run_id is not None else ""
+        try:
+            fig = figures.ranking_path_plot(primitive.ranking or {})
+            return dataclasses.replace(fig, title=fig.title + title)
+        except ValueError:  # no stored path (older files): the schematic path as drawn
+            curves = [figures.Curve(f"feature {j}", path.x, path.curves[j], color=_PALETTE[j % len(_PALETTE)])
+                      for j in range(path.curves.shape[0])]
+            return figures.Plot(title=path.description + title,
+                                panels=[figures.Panel("Regularisation path", path.x_label, "‖θ_k‖₂", curves)])
+
+    def download(self, fmt: str, client: Any = None) -> None:
+        """Send the path plot as ``fmt`` ("csv", "svg", "png") to ``client`` (default: this tab)."""
+        self.dashboard.download_figure("ranking-path", self.figure(), fmt, client=client)
+
+    def _on_download(self, event: Any) -> None:
+        from app.ui.compare import FORMATS, _clicked
+
+        self.download(FORMATS[_clicked(event, self.download_buttons)], client=event.client)
+
     def select_feature(self, feature: int | None) -> None:
         """Highlight ``feature`` (column index; None clears) and draw its basis."""
+        if getattr(self.dashboard, "closed", False):
+            return
         with self._lock:
             primitive, path = self.primitive, self.path
             if primitive is None or feature is None or not (0 <= int(feature) < max(primitive.n_features, 0)):

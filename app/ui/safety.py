@@ -158,7 +158,10 @@ class SafetyPanel:
         The limit check is immediate; the collision check runs in the
         background (:meth:`wait_checked`) and then updates the result, the 3D
         overlay, the shading and, on a contact, the playback time.
+        Nothing happens once the tab is gone (``dashboard.closed``).
         """
+        if getattr(self.dashboard, "closed", False):
+            return None
         report: SafetyReport | None = None
         what = ""
         scene = self.scene
@@ -217,6 +220,8 @@ class SafetyPanel:
 
     def _after_collisions(self, report: SafetyReport, *, jump: bool = False) -> None:
         """Shade the contact intervals, show the red overlay and (``jump``) move the playback there."""
+        if getattr(self.dashboard, "closed", False):
+            return
         hit = report.first_contact()
         if hit is None:
             self.dashboard.shade("collisions", None)

@@ -100,6 +100,8 @@ class ClientView:
         Messages and safe callbacks.
     :meth:`playback_time`, :attr:`player`
         Playback.
+    :meth:`download`, :meth:`download_figure`
+        Files sent to this tab.
     """
 
     def __init__(
@@ -227,6 +229,18 @@ class ClientView:
         fn = getattr(self.target, "atomic", None)
         return fn() if fn is not None else nullcontext()
 
+    @property
+    def closed(self) -> bool:
+        """True once this tab is gone (:meth:`close`, or its connection ended
+        before the disconnect callback closed the view): nothing more is
+        drawn or sent to it."""
+        if self._closed:
+            return True
+        try:
+            return bool(self.gui._websock_interface.get_message_buffer().done)
+        except AttributeError:  # a viser without these internals: close() alone tells
+            return False
+
     # ------------------------------------------------------------ shared state
     @property
     def messages(self) -> Any:
@@ -235,6 +249,9 @@ class ClientView:
 
     def notify(self, title: str, body: str, *, color: str = "blue", client: Any = None) -> None:
         """A notification to ``client`` (None: this view's tab; everybody for a headless view)."""
+        if client is None and self.client is not None and self.closed:
+            self.ctx.messages.append((title, body, color))  # logged; the tab is gone
+            return
         self.ctx.notify(title, body, color=color, client=client if client is not None else self.client)
 
     def notify_all(self, title: str, body: str, *, color: str = "blue") -> None:
@@ -263,6 +280,8 @@ class ClientView:
 
     def recording_changed(self, rec_id: int) -> None:
         """Redraw when recording ``rec_id`` is the one shown (called by the context)."""
+        if self.closed:
+            return
         with self.lock:
             if self._rec_id == rec_id:
                 self._rebuild_clip(rewind=False)
@@ -355,6 +374,8 @@ class ClientView:
     def select(self, rec_id: int | None, demo_id: int | None = None, *, first_demo: bool = False) -> None:
         """Select a recording and demonstration (None: the whole recording;
         ``first_demo`` picks the recording's first demonstration)."""
+        if self.closed:
+            return
         with self.lock:
             if rec_id is not None and first_demo and demo_id is None:
                 demos = self.store.list_demonstrations(rec_id)
@@ -373,6 +394,8 @@ class ClientView:
 
     def refresh(self, *, reselect: bool = False) -> None:
         """Re-read the store: lists, a vanished selection, new primitives."""
+        if self.closed:
+            return
         recs = self.store.list_recordings()
         ids = [r.id for r in recs]
         self.ctx.drop_stale_recordings(recs)
@@ -403,6 +426,8 @@ class ClientView:
 
     def poll_store(self) -> None:
         """Refresh when the store changed since this view last looked."""
+        if self.closed:
+            return
         with self._poll_lock:
             v = self.ctx.data_version()
             if v != self._seen_version:
@@ -477,7 +502,8 @@ class ClientView:
             One curve drawn on every joint plot, or one per joint; ``t`` in
             the playing clip's seconds, ``y`` in rad. None clears.
         """
-        self.plots.set_basis(curves)
+        if not self.closed:
+            self.plots.set_basis(curves)
 
     def shade(self, key: str, spans: list[tuple[float, float]] | None, *, color: str = "rgba(250,80,80,0.18)") -> None:
         """Shade time stretches of the per-joint plots (e.g. limit violations).
@@ -491,13 +517,14 @@ class ClientView:
         color : str
             CSS colour of the band.
         """
-        self.plots.set_shading(key, spans, color=color)
+        if not self.closed:
+            self.plots.set_shading(key, spans, color=color)
 
     def download(self, name: str, data: bytes, *, client: Any = None) -> None:
         """Send a file to ``client`` (default: this tab) to download."""
         self.downloads.append((name, bytes(data)))
         target = client if client is not None else self.client
-        if target is not None:
+        if target is not None and not (target is self.client and self.closed):
             target.send_file_download(name, bytes(data), save_immediately=True)
 
     def joint_figure(self) -> Any:
@@ -519,13 +546,17 @@ class ClientView:
 
         self.download_joint_plots(FORMATS[_clicked(event, self.plots_download)], client=event.client)
 
-    def download_joint_plots(self, fmt: str, client: Any = None) -> None:
-        """Send the joint plots as ``fmt`` ("csv", "svg", "png")."""
+    def download_figure(self, stem: str, fig: Any, fmt: str, *, client: Any = None) -> None:
+        """Send ``fig`` (an :class:`app.export.figures.Plot`) as ``<stem>.<fmt>``,
+        ``fmt`` "csv" (its numbers), "svg" or "png"."""
         from app.export import figures
 
-        fig = self.joint_figure()
         data = figures.to_csv(fig).encode() if fmt == "csv" else figures.to_image(fig, fmt)
-        self.download(f"joint-plots.{fmt}", data, client=client)
+        self.download(f"{stem}.{fmt}", data, client=client)
+
+    def download_joint_plots(self, fmt: str, client: Any = None) -> None:
+        """Send the joint plots as ``fmt`` ("csv", "svg", "png")."""
+        self.download_figure("joint-plots", self.joint_figure(), fmt, client=client)
 
     def playback_time(self) -> float:
         """Current playback time in seconds."""
@@ -629,6 +660,8 @@ class ClientView:
     def _install(self, clip: Clip, acc: tuple[Any, Any] | None, *, rewind: bool) -> None:
         """Show a new clip: static scene content and plots first, then swap
         it in for the player (so an installed clip is fully shown)."""
+        if self.closed:
+            return
         ghosts = clip.extras.get("ghosts") or []
         self.scene.set_traces(clip.path, [g["path"] for g in ghosts])
         self.scene.set_balls(clip.balls)
@@ -672,6 +705,8 @@ class ClientView:
     # ------------------------------------------------------------ player
     def _render(self, time_s: float) -> None:
         """Draw the frame at ``time_s`` (player thread)."""
+        if self.closed:
+            return
         clip = self._clip
         i = clip.index_at(time_s)
         tracks = clip.extras.get("tracks")
@@ -689,6 +724,8 @@ class ClientView:
         )
 
     def _on_tick(self, time_s: float, playing: bool) -> None:
+        if self.closed:
+            return
         value = round(time_s, 2)
         if self.time_slider.value != value:
             self.time_slider.value = min(value, self.time_slider.max)
@@ -698,6 +735,8 @@ class ClientView:
             self.plots.set_cursor(time_s)
 
     def _on_play_state(self, playing: bool) -> None:
+        if self.closed:
+            return
         self.play_button.label = "Pause" if playing else "Play"
         self.play_button.icon = viser.Icon.PLAYER_PAUSE if playing else viser.Icon.PLAYER_PLAY
 
@@ -714,13 +753,11 @@ class ClientView:
         """Playback keys as viser command-palette hotkeys of this tab: Space
         plays/pauses, ←/→ step one sample, Shift+←/→ 0.1 s, Home/End jump.
 
-        Arrow keys on a focused slider move the slider only: a small script
-        (viser runs no scripts of its own; an ``<img onerror>`` in an HTML
-        element installs it once per page) stops them at ``<body>``, after
-        the slider has handled them and before the camera's and the hotkeys'
-        document-level listeners see them. ←/→ elsewhere are the step keys:
-        they stop at ``<html>`` (where the hotkeys listen) so that they do not
-        also turn the camera (which listens on ``document``).
+        Arrow keys on a focused slider move the slider only, and no key
+        pressed on a panel control moves the camera: the page's key guard
+        (:mod:`app.ui.page`, installed with the tab-strip style in one HTML
+        element) stops them before viser's camera sees them; ←/→ stay the
+        step keys everywhere.
         """
         keys: list[tuple[str, str, Any, Callable[[], Any]]] = [
             ("Play / pause", "space", None, self.player.toggle),
@@ -739,7 +776,9 @@ class ClientView:
                 return out
             cmd.on_trigger(lambda e, fn=fn: self.run_guarded(fn, getattr(e, "client", None)))
             out[label] = cmd
-        self.gui.add_html(_SLIDER_KEY_GUARD)
+        from app.ui.page import page_extras_html
+
+        self.gui.add_html(page_extras_html())
         return out
 
     def step_samples(self, k: int) -> None:
@@ -756,12 +795,18 @@ class ClientView:
 
     # ------------------------------------------------------------ close
     def close(self) -> None:
-        """Stop the player thread and close the panels (the tab is gone)."""
+        """Stop the player thread and close the panels (the tab is gone): from
+        now on nothing is drawn or sent to the tab (:attr:`closed`), and the
+        panels' subscriptions end (their ``close()``)."""
         if self._closed:
             return
         self._closed = True
         self.player.stop()
-        for name, panel in list(self.panels.items()):
+        panels = dict(self.panels)
+        extra = getattr(self, "training_panel", None)  # attached to the view directly (scripts, tests)
+        if extra is not None and all(extra is not p for p in panels.values()):
+            panels["training (attached)"] = extra
+        for name, panel in panels.items():
             if name in ("recordings", "plots"):
                 continue
             closer = getattr(panel, "close", None)
@@ -770,17 +815,6 @@ class ClientView:
                     closer()
                 except Exception:
                     traceback.print_exc()
-
-
-#: Stops arrow keys pressed on a slider at <body> (see ClientView._add_keys).
-_SLIDER_KEY_GUARD = (
-    "<img alt='' src='data:,' style='display:none' onerror=\"if(!window.__lsdpKeys){window.__lsdpKeys=1;"
-    "document.body.addEventListener('keydown',function(e){var t=e.target;"
-    "if(t&&t.closest&&t.closest('[role=slider]')&&/^(Arrow|Home|End|Page)/.test(e.key))"
-    "{e.stopPropagation();}});"
-    "document.documentElement.addEventListener('keydown',function(e){"
-    "if(e.key==='ArrowLeft'||e.key==='ArrowRight'){e.stopPropagation();}});}\">"
-)
 
 
 def _md(text: str) -> str:
