@@ -424,11 +424,13 @@ def test_long_upload_gets_a_segmentation_preview_to_accept(tmp_path: Path) -> No
     with make_dashboard(tmp_path / "s.sqlite", load_builtin=False) as ds:
         panel = ds.dash.recordings
         path = formats.write_npz(tmp_path / "session.npz", synthetic.teach_in_session(seed=1))
-        panel.seg_d.value = 8
+        panel.seg_d.value = 3  # what another recording had: not carried over (defect 4)
         rid = panel.handle_upload("session.npz", path.read_bytes())
         assert rid is not None and ds.store.list_demonstrations(rid) == []
         assert "Accept" in ds.dash.messages[-1][1]
         assert not panel.seg_accept.disabled
+        assert len(panel._preview[1]) == int(panel.seg_d.value) == len(synthetic.SESSION_MOVES)
+        assert len(panel.preview(d=8)) == 8  # the user's own d
         ids = panel.accept()
         assert len(ids) == 8 and ds.dash.current_demo_id() == ids[0]
 

@@ -210,14 +210,17 @@ def demo_label(k: int, name: str, start_s: float, stop_s: float, demo_id: int,
 
 
 def movement_count(rec: Any, window: float) -> int:
-    """How many movements :func:`segment_windows` can find in ``rec`` with
-    ``window``-second windows (its largest ``d``; 0 when none, or when the
-    recording is shorter than one window).
+    """How many movements a fresh recording's segmentation preview asks for:
+    the clearly fastest ones :func:`segment_windows` can find in ``rec`` with
+    ``window``-second windows (0 when none, or when it is shorter than one window).
 
-    The same rule and defaults as :func:`app.data.segment.find_movements`
-    (peaks faster than 0.5 rad/s at least one window apart), so a fresh
-    upload previews all its movements (defect 4: the count no longer comes
-    from the recording viewed before).
+    Movements are found by the rule and defaults of
+    :func:`app.data.segment.find_movements` (peaks faster than 0.5 rad/s,
+    at least one window apart). Sorted by peak speed, the count stops at the
+    first drop to less than half the previous peak: in a teach-in session the
+    slow repositioning between serves (below 1 rad/s against a serve's 4–6
+    rad/s) is not counted, while movements of similar speed all are. Defect 4:
+    the count is the recording's own, never the one viewed before.
     """
     from app.data.movements import MovementDetector, MovementRule
     from app.data.segment import joint_speed
@@ -228,7 +231,9 @@ def movement_count(rec: Any, window: float) -> int:
     rule = MovementRule(min_gap=float(window))
     detector = MovementDetector(rule, rate)
     raw = detector.push(joint_speed(rec)) + detector.finish()
-    return int(sum(rule.select(raw, rate)))
+    peaks = np.sort([m.peak_speed for m, keep in zip(raw, rule.select(raw, rate), strict=True) if keep])[::-1]
+    drops = np.nonzero(peaks[1:] < 0.5 * peaks[:-1])[0]
+    return int(drops[0] + 1) if drops.size else int(peaks.size)
 
 
 def segment_windows(rec: Any, d: int, window: float) -> list[tuple[int, int]]:
