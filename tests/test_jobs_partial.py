@@ -57,8 +57,7 @@ def manager(tmp_path_factory: pytest.TempPathFactory) -> Iterator[JobManager]:
 def _running(manager: JobManager, events: Events) -> int:
     demo = manager.store.list_demonstrations()[0].id
     run_id = manager.train("slow-lsdp", 0.05, 1e-6, [demo], dict(LONG))
-    events.wait_for(run_id, "progress", timeout=60)
-    events.wait_for(run_id, "progress", timeout=60)  # a second one: an iteration is complete
+    events.wait_for(run_id, "progress", timeout=60)  # the first iteration is complete: the fit is held there
     return run_id
 
 
@@ -75,7 +74,7 @@ def test_keep_partial_stores_the_model_reached_so_far(manager: JobManager) -> No
         prim = manager.store.primitive_for_run(run_id)
         assert any("partial model" in n and "cancelled after" in n for n in prim.notes), prim.notes
         assert prim.method == "lsdp" and prim.n_features > 0
-        assert len(run.history) >= 2                              # stopped mid-way, history kept
+        assert run.history and run.history[0]["iteration"] == 1   # the history is kept
         assert prim.metrics["n_iterations"] == 1                  # the state the fit was held at
         demo = manager.store.get_demonstration(run.demo_ids[0])
         assert np.isfinite(prim.evaluate(demo.t)).all()
