@@ -70,6 +70,15 @@ class LMResult:
     reason: str
 
 
+def _kron_eye(A: FloatArray, m: int) -> FloatArray:
+    """``np.kron(A, I_m)`` for a square A (k, k), as one broadcast product (km, km)."""
+    k = A.shape[0]
+    out = np.zeros((k, m, k, m))
+    i = np.arange(m)
+    out[:, i, :, i] = A
+    return out.reshape(k * m, k * m)
+
+
 def _basis(u: FloatArray, C: FloatArray, S: FloatArray, center: bool, jac: bool):
     """Ψ (centred if ``center``) and Ψ̈, (B, N, k); with ``jac`` also their first and second
     derivatives w.r.t. (μ, ℓ = log σ²).
@@ -268,7 +277,7 @@ def theta_star(psic: FloatArray, pdd: FloatArray, Yb: FloatArray, theta: FloatAr
             return np.linalg.lstsq(G, b, rcond=None)[0], keep
     eye_m = np.eye(m)
     idx = np.arange(kk * m).reshape(kk, m)
-    H0 = np.kron(2.0 * G, eye_m)
+    H0 = _kron_eye(2.0 * G, m)
     gscale = max(float(np.max(np.abs(b))), lambda1)
 
     def fval(T: FloatArray) -> float:
@@ -291,13 +300,14 @@ def theta_star(psic: FloatArray, pdd: FloatArray, Yb: FloatArray, theta: FloatAr
         except np.linalg.LinAlgError:
             break
         a = 1.0
+        slack = 1e-13 * max(abs(f0), 1e-300)   # a full step that only rounds upwards is converged
         while True:
             trial = th - a * d
             f1 = fval(trial)
-            if f1 <= f0 or a < 1e-4:
+            if f1 <= f0 + slack or a < 1e-4:
                 break
             a *= 0.25
-        if f1 > f0:
+        if f1 > f0 + slack:
             break
         done = f0 - f1 <= 1e-13 * max(abs(f0), 1e-300)
         th, f0 = trial, f1
@@ -333,9 +343,10 @@ def _step(sysm: tuple, mu: float, held: NDArray[np.bool_], exact: bool
         np.linalg.cholesky(Hb)
         sol = np.linalg.solve(Hb, np.concatenate([g[:, :, None], Kf], axis=2))
         HiG, HiK = sol[:, :, 0], sol[:, :, 1:]
-        Sch = Htt - np.tensordot(Kf, HiK, axes=([0, 1], [0, 1]))
+        Kf2 = Kf.reshape(-1, Kf.shape[2])                     # (B·2k, km)
+        Sch = Htt - Kf2.T @ HiK.reshape(-1, HiK.shape[2])
         np.linalg.cholesky(Sch)
-        dth = np.linalg.solve(Sch, -gT + np.tensordot(Kf, HiG, axes=([0, 1], [0, 1])))
+        dth = np.linalg.solve(Sch, -gT + Kf2.T @ HiG.ravel())
     except np.linalg.LinAlgError:
         return None
     dbeta = -HiG - HiK @ dth
@@ -382,7 +393,8 @@ def _system(basis: tuple, R: FloatArray, A: FloatArray, theta: FloatArray, off: 
     Vt = V.transpose(0, 2, 1)
     Hgn = 2.0 * (Ut @ U + lambda2 * (Vt @ V)) * TT[None]      # (B, 2k, 2k)
     # second-order terms: −2 Σ_t (Rθ_j) ψ_ββ + 2λ2 Σ_t (Aθ_j) ψ̈_ββ, per feature
-    h = -2.0 * np.sum(H0 * RT[None], axis=2) + (2.0 * lambda2) * np.sum(H2 * AT[None], axis=2)  # (3, B, k)
+    h = (-2.0 * np.einsum("sbnk,bnk->sbk", H0, RT)
+         + (2.0 * lambda2) * np.einsum("sbnk,bnk->sbk", H2, AT))                    # (3, B, k)
     j = np.arange(k)
     Hbb = Hgn.copy()
     Hbb_gn = Hgn.copy()
@@ -401,7 +413,7 @@ def _system(basis: tuple, R: FloatArray, A: FloatArray, theta: FloatArray, off: 
     K[off2] = 0.0
     K_gn[off2] = 0.0
     G = X.T @ X + lambda2 * (Xdd.T @ Xdd)
-    Htt = np.kron(2.0 * G, eye_m)
+    Htt = _kron_eye(2.0 * G, m)
     curv = (lambda1 / safe)[:, None, None] * (eye_m[None] - ut[:, :, None] * ut[:, None, :])
     idx = np.arange(k * m).reshape(k, m)
     Htt[idx[:, :, None], idx[:, None, :]] += curv
