@@ -47,6 +47,7 @@ from concurrent.futures import ThreadPoolExecutor
 from typing import TYPE_CHECKING, Any, Callable
 
 from app.store import TERMINAL_STATUSES
+from app.ui import preview
 from app.ui.runs_table import TABLE_REFRESH_S, TABLE_ROWS, RunsTable, _run_seconds
 
 #: A Train press with the settings of a run queued less than this many seconds ago is a double click.
@@ -135,6 +136,8 @@ class TrainingPanel:
         self._table_stamp = 0.0
         self._selector_busy = False
         self._shown_event = threading.Condition()
+        #: warm LSDP previews while a λ slider moves (lead's hook, app.ui.preview)
+        self.preview = preview.attach(self)
 
         gui = dashboard.gui
 
@@ -483,6 +486,7 @@ class TrainingPanel:
         self.lambda_line.content = self._lambda_text()
         if not from_user or not self.refit_box.value:
             return
+        preview.request_for(self)  # the ghost follows while dragging (app.ui.preview)
         with self._lock:
             if self._refit_timer is not None:
                 self._refit_timer.cancel()
@@ -505,6 +509,7 @@ class TrainingPanel:
         method on the same demonstrations); cancels a previous re-fit still
         queued or running.
         """
+        self.preview.stop()  # released: the run replaces any preview
         s = self.settings()
         with self._lock:
             prev = self.refit_run
@@ -924,6 +929,7 @@ class TrainingPanel:
             if self._refit_timer is not None:
                 self._refit_timer.cancel()
         self.ranking.close()  # rank's hook: the Ranking tab's tools unsubscribe
+        self.preview.close()
         self._unsub_store()
         if self._unsubscribe is not None:
             try:
