@@ -23,7 +23,7 @@ import pytest
 
 from tests.test_ui_browser import file_input
 from tests.test_ui_server import csv_bytes, one_serve
-from tests.ui_helpers import chromium, make_dashboard, open_page, require_chromium, row, wait_for
+from tests.ui_helpers import chromium, make_dashboard, open_page, require_chromium, row, slider_value, wait_for
 
 pytestmark = [pytest.mark.browser, pytest.mark.timeout(240)]
 
@@ -49,6 +49,18 @@ _TABS_JS = """() => { const tabs = Array.from(document.querySelectorAll('[data-d
           cut: tabs.filter(t => { const s = t.querySelector('span'); return s.scrollWidth > s.clientWidth + 0.5; })
                    .map(t => t.textContent.trim()),
           inside: tabs.every(t => t.getBoundingClientRect().right <= strip.right + 0.5)}; }"""
+
+
+def _axis_ink(page: Any) -> list[dict[str, Any]]:
+    """:data:`_AXIS_INK_JS` once every shown plot has drawn its labels (a slow machine draws late)."""
+    got: list[dict[str, Any]] = []
+
+    def drawn() -> bool:
+        got[:] = page.evaluate(_AXIS_INK_JS)
+        return bool(got) and all(p["first"] >= 0 for p in got)
+
+    wait_for(drawn, 20, period=0.3)
+    return got
 
 
 def _camera(view: Any) -> np.ndarray:
@@ -112,15 +124,21 @@ def test_page_keys_layout_and_ranking_figures_at_1400px(tmp_path: Path, recwarn:
             page.get_by_role("tab", name="Live").first.wait_for(timeout=30_000)
 
             # --- the tab strip: one row, every label whole (defect 9)
-            tabs = page.evaluate(_TABS_JS)
-            assert len(tabs["labels"]) == 8 and "Export" in tabs["labels"], tabs
+            tabs: dict[str, Any] = {}
+
+            def laid_out() -> bool:  # the dock places a tab one render after it is registered
+                tabs.update(page.evaluate(_TABS_JS))
+                return len(tabs["labels"]) == 8
+
+            assert wait_for(laid_out, 20, period=0.3), tabs
+            assert "Export" in tabs["labels"], tabs
             assert tabs["rows"] == 1 and not tabs["cut"] and tabs["inside"], tabs
 
             # --- keys on panel controls leave the camera alone
             cam = _settle(page, view)
             speed = row(page, "Speed ×")
             speed.locator(".mantine-Slider-root").first.click()  # a click focuses the track, not the thumb
-            page.wait_for_timeout(300)
+            assert wait_for(lambda: view.player.speed == slider_value(page, "Speed ×"), 10)
             before = view.player.speed
             for key, step in (("ArrowUp", 0.25), ("ArrowDown", -0.25), ("ArrowRight", 0.25), ("ArrowLeft", -0.25)):
                 _hold(page, key)
@@ -152,14 +170,14 @@ def test_page_keys_layout_and_ranking_figures_at_1400px(tmp_path: Path, recwarn:
             page.wait_for_timeout(300)
             assert np.allclose(_camera(view), cam, atol=1e-6)
             # ... while ↑ turns the camera, as viser intends, when the 3D view has the focus
-            _hold(page, "ArrowUp", 500)
+            _hold(page, "ArrowUp", 1000)
             assert wait_for(lambda: not np.allclose(_camera(view), cam, atol=1e-3), 5)
 
             # --- y tick labels are whole: no ink in a plot's first columns (defect 9)
             shown: list[dict[str, Any]] = []
             page.get_by_role("tab", name="Recordings").first.click()
             page.wait_for_timeout(800)
-            shown += page.evaluate(_AXIS_INK_JS)
+            shown += _axis_ink(page)
             page.get_by_role("tab", name="Plots").first.click()
             page.wait_for_timeout(800)
             # accelerations have the widest labels
@@ -167,7 +185,7 @@ def test_page_keys_layout_and_ranking_figures_at_1400px(tmp_path: Path, recwarn:
             page.get_by_role("option", name="acceleration [rad/s²]").first.click()
             assert wait_for(lambda: view.plots.quantity.value == "acceleration [rad/s²]", 10)
             page.wait_for_timeout(800)
-            shown += page.evaluate(_AXIS_INK_JS)
+            shown += _axis_ink(page)
 
             # --- the ranking path: plot, then CSV / SVG / PNG of it
             rid, prim = _lsdp_run(ds, view.current_demo_id())
@@ -176,11 +194,11 @@ def test_page_keys_layout_and_ranking_figures_at_1400px(tmp_path: Path, recwarn:
             page.get_by_role("tab", name="Ranking").first.click()
             page.get_by_text("Path figure").first.wait_for(timeout=20_000)
             page.wait_for_timeout(800)
-            shown += page.evaluate(_AXIS_INK_JS)
+            shown += _axis_ink(page)
             titles = [p["title"] for p in shown]
             assert any(t.startswith("q1") for t in titles) and any("Elastic Net path" in t for t in titles), titles
             assert any("joint speed" in t for t in titles), titles
-            cut = [p for p in shown if p["first"] < 2]
+            cut = [p for p in shown if p["first"] < 2]  # -1: no labels drawn at all
             assert not cut, cut  # every y-axis band has its labels inside the canvas
 
             group = row(page, "Path figure")
