@@ -88,6 +88,19 @@ def test_stop_abandons_the_rest() -> None:
     assert res.cancelled and 1 <= len(res.rows) < len(tasks)
 
 
+def test_a_sweep_stopped_early_has_points_across_the_grid() -> None:
+    """Tasks go out in a shuffled order: the first rows of a stopped sweep are not the grid's first row."""
+    demos = _demos(1, n=40)
+    l1, l2 = [0.01, 0.1, 1.0, 10.0], [1e-8, 1e-7, 1e-6, 1e-5]
+    tasks = crossval.plan("lsdp", 1, l1, l2, options=FAST, frontier=False)
+    seen: list[int] = []
+    res = run_sweep(demos, tasks, n_jobs=1, on_row=lambda row, done, total: seen.append(row["task"]),
+                    should_stop=lambda: len(seen) >= 6)
+    assert res.cancelled and len(res.rows) == 6
+    assert [r["task"] for r in res.rows] == sorted(seen) != list(range(6))
+    assert len({r["lambda1"] for r in res.rows}) >= 3 and len({r["lambda2"] for r in res.rows}) >= 3
+
+
 def test_an_unreachable_scheduler_is_a_clear_error() -> None:
     with pytest.raises(SweepError, match="cannot reach the Dask scheduler at tcp://127.0.0.1:9"):
         run_sweep(_demos(1), crossval.plan("lsdp", 1, [1.0], [1e-6]), dask="tcp://127.0.0.1:9",

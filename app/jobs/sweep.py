@@ -6,7 +6,8 @@ workers, or, given a scheduler address, joblib's ``dask`` backend on a
 :class:`distributed.Client` connected to it (every worker of the cluster; no
 scheduling of our own). Rows come back as fits finish (``on_row``), so
 progress is live and a stop request (``should_stop``) abandons the tasks not
-yet done.
+yet done. Tasks are handed out in a fixed shuffled order (:func:`_spread`), so that a sweep stopped
+early has points across the whole grid.
 
 :func:`fit_sweep` is the job method ``"sweep"`` of the
 :class:`~app.jobs.manager.JobManager`: a sweep run's options say what to
@@ -157,7 +158,7 @@ def run_sweep(
     total = len(tasks)
     with _backend(int(n_jobs), dask, float(connect_timeout)) as (kwargs, described):
         parallel = joblib.Parallel(return_as="generator_unordered", **kwargs)
-        gen = parallel(joblib.delayed(_run)(task, _needed(task, demos)) for task in tasks)
+        gen = parallel(joblib.delayed(_run)(tasks[i], _needed(tasks[i], demos)) for i in _spread(total))
         try:
             for row in gen:
                 rows.append(row)
@@ -175,6 +176,18 @@ def run_sweep(
     rows.sort(key=lambda r: int(r["task"]))
     return SweepResult(rows=rows, n_tasks=total, cancelled=cancelled,
                        seconds=time.perf_counter() - start, backend=described)
+
+
+def _spread(n: int) -> list[int]:
+    """The order tasks are handed out in: a fixed shuffle of the plan.
+
+    A sweep stopped early (Ctrl-C, Cancel, a time budget) then has points all over the grid, not
+    its first rows only, and the costly corner of a grid (small λ's: many features) does not all
+    come at once; the rows are put back in plan order at the end.
+    """
+    import numpy as np
+
+    return [int(i) for i in np.random.default_rng(n).permutation(n)]
 
 
 def choices(rows: Sequence[Row], *, tolerance: str | None = None, cv_rule: str = "1se") -> dict[str, Choice]:

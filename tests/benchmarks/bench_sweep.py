@@ -9,7 +9,9 @@
   LSDP's demonstration-transfer CV (scored on the other serves, no extra
   fits), with their wall times.
 
-``LSDP_BENCH_SWEEP_N`` (default 20) sets the grid side, for a quicker look.
+``LSDP_BENCH_SWEEP_N`` (default 20) sets the grid side, for a quicker look; a sweep still running
+after ``LSDP_BENCH_SWEEP_BUDGET_S`` (default 600) seconds is interrupted as a user would (Ctrl-C:
+it keeps the fits done) and its throughput extrapolated to the whole grid.
 Figures only: no timed assertions.
 """
 
@@ -18,6 +20,7 @@ from __future__ import annotations
 import inspect
 import json
 import os
+import signal
 import statistics
 import subprocess
 import sys
@@ -33,6 +36,8 @@ from app.jobs.sweep import choices, read_csv, run_sweep
 
 REPO = Path(__file__).resolve().parents[2]
 N = int(os.environ.get("LSDP_BENCH_SWEEP_N", "20"))
+#: seconds a sweep may run before it is interrupted (then its throughput is extrapolated to the grid)
+BUDGET = float(os.environ.get("LSDP_BENCH_SWEEP_BUDGET_S", "600"))
 RELATIVE = "penalty" in inspect.signature(LSDP.__init__).parameters
 L1 = "1e-4:1e-1" if RELATIVE else "1e-2:10"
 L2 = "1e-8:1e-4"
@@ -43,13 +48,23 @@ def _files(serves_dir: Path) -> list[str]:
 
 
 def _cli(args: list[str], cwd: Path) -> tuple[dict, float]:
+    """``lsdp sweep ... --json`` in its own process; interrupted (Ctrl-C, as a user would) after BUDGET s.
+
+    An interrupted sweep writes the fits done and exits 130 (its summary says ``cancelled``): the
+    figures are then its throughput and the extrapolated time of the whole grid.
+    """
     env = {**os.environ, "PYTHONPATH": str(REPO), "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
     start = time.perf_counter()
-    res = subprocess.run([sys.executable, "-m", "app.cli", "sweep", *args, "--json", "--quiet"], cwd=cwd, env=env,
-                         capture_output=True, text=True, timeout=7200)
+    proc = subprocess.Popen([sys.executable, "-m", "app.cli", "sweep", *args, "--json", "--quiet"], cwd=cwd,
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        out, err = proc.communicate(timeout=BUDGET)
+    except subprocess.TimeoutExpired:
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=600)
     wall = time.perf_counter() - start
-    assert res.returncode == 0, res.stderr
-    return json.loads(res.stdout), wall
+    assert proc.returncode in (0, 130), err[-2000:]
+    return json.loads(out), wall
 
 
 def _uptime() -> str:
@@ -67,9 +82,12 @@ def _where(value: float, grid: list[float]) -> str:
 def _report(label: str, summary: dict, wall: float, csv: Path) -> None:
     rows = read_csv(csv)
     secs = [r["seconds"] for r in rows if r["status"] == "ok"]
+    rate = summary["fits"] / summary["seconds"]
+    done = (f"interrupted after {BUDGET:.0f} s: {summary['fits']} of {summary['planned']} fits, whole grid "
+            f"≈ {summary['planned'] / rate:.0f} s at this rate" if summary.get("cancelled") else "complete")
     print(f"{label}: {summary['fits']} fits in {summary['seconds']:.1f} s of sweep ({wall:.1f} s with start-up), "
-          f"{summary['fits'] / summary['seconds']:.2f} fits/s, median fit {statistics.median(secs):.3f} s, "
-          f"{summary['failed']} failed; {summary['backend']}; {_uptime()} after")
+          f"{rate:.2f} fits/s, median fit {statistics.median(secs):.3f} s, {summary['failed']} failed; "
+          f"{summary['backend']}; {done}; {_uptime()} after")
     g1 = sorted({float(r["lambda1"]) for r in rows})
     g2 = sorted({float(r["lambda2"]) for r in rows})
     for rule, c in summary["choices"].items():
