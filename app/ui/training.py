@@ -111,6 +111,10 @@ class TrainingPanel:
         self.jobs = dashboard.jobs
         self._lock = threading.RLock()
         self._results = ThreadPoolExecutor(max_workers=1, thread_name_prefix="lsdp-train-results")
+        #: the Ranking and Export tabs are filled on their own thread (a path takes ~0.5 s):
+        #: the result thread shows the next ghost meanwhile; the newest request wins
+        self._tabs = ThreadPoolExecutor(max_workers=1, thread_name_prefix="lsdp-train-tabs")
+        self._tabs_next: tuple[int | None, Any] | None = None
         self._closed = False
 
         #: run id → last status seen (from events or the store).
@@ -605,7 +609,7 @@ class TrainingPanel:
     def show_run_later(self, run_id: int, client: Any | None = None) -> None:
         """:meth:`show_run` on the panel's result thread (GUI callbacks return at once;
         :meth:`wait_shown` tells when it is shown)."""
-        self._submit_result_work(lambda: self.show_run(int(run_id), client=client))
+        self._submit_result_work(lambda: self.show_run(int(run_id), client=client, wait=False))
 
     def _on_selection(self) -> None:
         """Another demonstration plays: follow it in the Ranking and Export tabs."""
@@ -628,10 +632,7 @@ class TrainingPanel:
             primitive = ctx.primitive(run_id) if ctx is not None else self.store.primitive_for_run(run_id)
         with self._lock:
             self.shown_run = run_id if primitive is not None else None
-        if getattr(self.ranking, "run_id", None) != run_id or getattr(self.ranking, "primitive", None) is not primitive \
-                or run_id is None:  # the tabs show it already: no second path and check
-            self.safety.show(run_id, primitive)
-            self.ranking.show(run_id, primitive)
+        self._fill_tabs(run_id, primitive)
         if run_id is not None and primitive is not None:
             self._select_in_selector(run_id)
         self.refresh_runs()
@@ -774,9 +775,13 @@ class TrainingPanel:
         )
 
     # ================================================================== showing results
-    def show_run(self, run_id: int, client: Any | None = None) -> bool:
-        """Show a stored run's primitive (ghost, plots, ranking, export). False if it has none."""
-        primitive = self.store.primitive_for_run(int(run_id))
+    def show_run(self, run_id: int, client: Any | None = None, *, wait: bool = True) -> bool:
+        """Show a stored run's primitive (ghost, plots, ranking, export). False if it has none.
+
+        ``wait`` False returns once the ghost plays; the Ranking and Export tabs
+        follow on their thread (:meth:`wait_shown`)."""
+        ctx = getattr(self.dashboard, "ctx", None)
+        primitive = ctx.primitive(int(run_id)) if ctx is not None else self.store.primitive_for_run(int(run_id))
         if primitive is None:
             try:
                 run = self.store.get_run(int(run_id), history=False)
@@ -785,26 +790,59 @@ class TrainingPanel:
                 why = "no such run"
             self.dashboard.notify(f"Run #{run_id} has no result", why, color="yellow", client=client)
             return False
-        self._show(int(run_id), primitive)
+        self._show(int(run_id), primitive, wait=wait)
         return True
 
-    def _show(self, run_id: int, primitive: Primitive) -> None:
+    def _show(self, run_id: int, primitive: Primitive, *, wait: bool = False) -> None:
+        """Ghost and plots now; the Ranking and Export tabs on their thread (``wait``: until filled)."""
         self.dashboard.show_primitive(primitive, run_id=run_id)
         with self._lock:
             self.shown_run = run_id
-            self.timeline.setdefault(run_id, {})["ghost"] = time.monotonic()
+            stamps = self.timeline.setdefault(run_id, {})
+            stamps.pop("shown", None)  # wait_shown waits for this showing's tabs
+            stamps["ghost"] = time.monotonic()
         self._select_in_selector(run_id)
-        try:
-            self.safety.show(run_id, primitive)
-        except Exception as exc:  # a broken check must not hide the result
-            self.dashboard.notify("Safety check failed", str(exc), color="red")
-        try:
-            self.ranking.show(run_id, primitive)
-        except Exception as exc:
-            self.dashboard.notify("Ranking not shown", str(exc), color="yellow")
-        with self._shown_event:
-            self.timeline.setdefault(run_id, {})["shown"] = time.monotonic()
-            self._shown_event.notify_all()
+        self._fill_tabs(run_id, primitive)
+        if wait:
+            try:
+                self._tabs.submit(lambda: None).result(timeout=120)
+            except Exception:  # closed meanwhile
+                pass
+
+    def _fill_tabs(self, run_id: int | None, primitive: Primitive | None) -> None:
+        """Show ``primitive`` in the Ranking and Export tabs, on the tabs thread
+        (the newest request wins; a run they show already is not checked again)."""
+        with self._lock:
+            idle = self._tabs_next is None
+            self._tabs_next = (run_id, primitive)
+        if idle and not self._closed:
+            try:
+                self._tabs.submit(self._tabs_work)
+            except RuntimeError:  # closed
+                pass
+
+    def _tabs_work(self) -> None:
+        while True:
+            with self._lock:
+                job, self._tabs_next = self._tabs_next, None
+            if job is None or self._closed:
+                return
+            run_id, primitive = job
+            fresh = (run_id is None or getattr(self.ranking, "run_id", None) != run_id
+                     or getattr(self.ranking, "primitive", None) is not primitive)
+            if fresh:
+                try:
+                    self.safety.show(run_id, primitive)
+                except Exception as exc:  # a broken check must not hide the result
+                    self.dashboard.notify("Safety check failed", str(exc), color="red")
+                try:
+                    self.ranking.show(run_id, primitive)
+                except Exception as exc:
+                    self.dashboard.notify("Ranking not shown", str(exc), color="yellow")
+            if run_id is not None and primitive is not None:
+                with self._shown_event:
+                    self.timeline.setdefault(run_id, {})["shown"] = time.monotonic()
+                    self._shown_event.notify_all()
 
     def wait_shown(self, run_id: int, timeout: float = 30.0) -> bool:
         """Block until ``run_id`` has been shown (tests, benchmarks). True if it was."""
@@ -818,10 +856,11 @@ class TrainingPanel:
         return True
 
     def wait_idle(self, timeout: float = 30.0) -> bool:
-        """Block until queued result work is handled (tests)."""
-        fut = self._results.submit(lambda: None)
+        """Block until queued result work (and the tabs it fills) is handled (tests)."""
+        deadline = time.monotonic() + timeout
         try:
-            fut.result(timeout=timeout)
+            self._results.submit(lambda: None).result(timeout=timeout)
+            self._tabs.submit(lambda: None).result(timeout=max(0.0, deadline - time.monotonic()))
         except Exception:
             return False
         return True
@@ -829,7 +868,7 @@ class TrainingPanel:
     def _on_uploaded(self, run_id: int, primitive: Primitive) -> None:
         with self._lock:
             self._status[run_id] = "done"
-        self._show(run_id, primitive)
+        self._show(run_id, primitive, wait=True)  # the upload's check result is shown before it returns
         self.refresh_runs()
 
     def _twin(self, s: TrainSettings, demo_ids: list[int], warm: int | None) -> int | None:
@@ -964,6 +1003,7 @@ class TrainingPanel:
                 pass
             self._unsubscribe = None
         self._results.shutdown(wait=True, cancel_futures=True)
+        self._tabs.shutdown(wait=True, cancel_futures=True)
 
 
 def attach(dashboard: Any) -> TrainingPanel:
