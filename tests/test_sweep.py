@@ -101,6 +101,19 @@ def test_a_sweep_stopped_early_has_points_across_the_grid() -> None:
     assert len({r["lambda1"] for r in res.rows}) >= 3 and len({r["lambda2"] for r in res.rows}) >= 3
 
 
+def test_a_choice_at_the_end_of_its_grid_says_so() -> None:
+    from app.core.selection import Choice
+    from app.jobs.sweep import at_edge
+
+    l1, l2 = [1e-3, 1e-2, 1e-1], [1e-8, 1e-6, 1e-4]
+    top = Choice("knee", 0, {"lambda1": 1e-2, "lambda2": 1e-4}, "")
+    assert at_edge(top, l1, l2) == ["λ2 at the top of its grid"]
+    assert at_edge(Choice("cv", 0, {"lambda1": 1e-3, "lambda2": 1e-8}, ""), l1, l2) == [
+        "λ1 at the bottom of its grid", "λ2 at the bottom of its grid"]
+    assert at_edge(Choice("target", 0, {"lambda1": 1e-2, "lambda2": 1e-6}, ""), l1, l2) == []
+    assert at_edge(top, l1, [1e-6, 1e-4]) == []  # two values: no inside to speak of
+
+
 def test_an_unreachable_scheduler_is_a_clear_error() -> None:
     with pytest.raises(SweepError, match="cannot reach the Dask scheduler at tcp://127.0.0.1:9"):
         run_sweep(_demos(1), crossval.plan("lsdp", 1, [1.0], [1e-6]), dask="tcp://127.0.0.1:9",

@@ -123,7 +123,7 @@ def _describe(choice: Any, labels: tuple[str, str]) -> str:
 def run(args: argparse.Namespace) -> int:
     """``lsdp sweep``: fit the grid in parallel and write the CSV."""
     from app.core import crossval, selection
-    from app.jobs.sweep import SweepError, choices, run_sweep, write_csv
+    from app.jobs.sweep import SweepError, at_edge, choices, run_sweep, write_csv
 
     if args.target_residual is not None:
         try:
@@ -175,7 +175,8 @@ def run(args: argparse.Namespace) -> int:
             "failed": len(failed), "seconds": result.seconds, "backend": result.backend,
             "cancelled": result.cancelled,
             "choices": {k: {"lambda1": c.lambda1, "lambda2": c.lambda2, "reason": c.reason,
-                            "reached": c.reached} for k, c in picked.items()},
+                            "reached": c.reached, "at_edge": at_edge(c, args.lambda1, args.lambda2)}
+                        for k, c in picked.items()},
         }
         if args.cv != "none":
             try:
@@ -188,6 +189,9 @@ def run(args: argparse.Namespace) -> int:
         for rule in ("knee", "target", "cv"):
             if rule in picked:
                 print(f"{rule}: {_describe(picked[rule], labels)}")
+                edges = at_edge(picked[rule], args.lambda1, args.lambda2)
+                if edges:
+                    print(f"  note: {' and '.join(edges)}: the best point may lie beyond it; widen the range")
         if "knee" not in picked:
             print("knee: none (the trade-off front of this grid has no bend; widen the λ ranges)")
         if args.cv != "none" and "cv" in picked:

@@ -41,7 +41,7 @@ if TYPE_CHECKING:
     from app.core.selection import Choice
     from app.jobs.spec import Callback, JobSpec
 
-__all__ = ["SweepResult", "run_sweep", "choices", "write_csv", "read_csv", "fit_sweep", "submit_sweep",
+__all__ = ["SweepResult", "run_sweep", "choices", "at_edge", "write_csv", "read_csv", "fit_sweep", "submit_sweep",
            "SweepError"]
 
 Row = dict[str, Any]
@@ -176,6 +176,23 @@ def run_sweep(
     rows.sort(key=lambda r: int(r["task"]))
     return SweepResult(rows=rows, n_tasks=total, cancelled=cancelled,
                        seconds=time.perf_counter() - start, backend=described)
+
+
+def at_edge(choice: Choice, lambda1s: Sequence[float], lambda2s: Sequence[float]) -> list[str]:
+    """Which λ's of a choice sit at an end of their grid (of 3 values or more): the rule may want beyond it.
+
+    Returns phrases such as ``"λ2 at the top of its grid"`` (empty when both are inside).
+    """
+    out = []
+    for name, value, values in (("λ1", choice.lambda1, lambda1s), ("λ2", choice.lambda2, lambda2s)):
+        g = sorted({float(v) for v in values})
+        if len(g) < 3 or not math.isfinite(value):
+            continue
+        if math.isclose(value, g[0], rel_tol=1e-9):
+            out.append(f"{name} at the bottom of its grid")
+        elif math.isclose(value, g[-1], rel_tol=1e-9):
+            out.append(f"{name} at the top of its grid")
+    return out
 
 
 def _spread(n: int) -> list[int]:
