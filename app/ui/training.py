@@ -47,6 +47,7 @@ from concurrent.futures import ThreadPoolExecutor
 from typing import TYPE_CHECKING, Any, Callable
 
 from app.store import TERMINAL_STATUSES
+from app.ui import preview
 from app.ui.runs_table import TABLE_REFRESH_S, TABLE_ROWS, RunsTable, _run_seconds
 
 #: A Train press with the settings of a run queued less than this many seconds ago is a double click.
@@ -114,6 +115,8 @@ class TrainingPanel:
 
         #: run id → last status seen (from events or the store).
         self._status: dict[int, str] = {}
+        #: run id → "training" | "analysis" (events of analysis runs are not this panel's)
+        self._kinds: dict[int, str] = {}
         #: run ids submitted from this panel, oldest first.
         self.submitted: list[int] = []
         #: the run whose result is shown when it finishes (latest Train / re-fit).
@@ -135,6 +138,8 @@ class TrainingPanel:
         self._table_stamp = 0.0
         self._selector_busy = False
         self._shown_event = threading.Condition()
+        #: warm LSDP previews while a λ slider moves (lead's hook, app.ui.preview)
+        self.preview = preview.attach(self)
 
         gui = dashboard.gui
 
@@ -410,6 +415,7 @@ class TrainingPanel:
             return None
         with self._lock:
             self._status[run_id] = "queued"
+            self._kinds[run_id] = "training"
             self.submitted.append(run_id)
             self.follow_run = run_id
             self.timeline[run_id] = {"submitted": t0}
@@ -483,6 +489,7 @@ class TrainingPanel:
         self.lambda_line.content = self._lambda_text()
         if not from_user or not self.refit_box.value:
             return
+        preview.request_for(self)  # the ghost follows while dragging (app.ui.preview)
         with self._lock:
             if self._refit_timer is not None:
                 self._refit_timer.cancel()
@@ -505,6 +512,7 @@ class TrainingPanel:
         method on the same demonstrations); cancels a previous re-fit still
         queued or running.
         """
+        self.preview.stop()  # released: the run replaces any preview
         s = self.settings()
         with self._lock:
             prev = self.refit_run
@@ -592,7 +600,12 @@ class TrainingPanel:
             run_id = int(value[1:].split()[0])
         except ValueError:
             return
-        self._submit_result_work(lambda: self.show_run(run_id, client=event.client))
+        self.show_run_later(run_id, client=event.client)
+
+    def show_run_later(self, run_id: int, client: Any | None = None) -> None:
+        """:meth:`show_run` on the panel's result thread (GUI callbacks return at once;
+        :meth:`wait_shown` tells when it is shown)."""
+        self._submit_result_work(lambda: self.show_run(int(run_id), client=client))
 
     def _on_selection(self) -> None:
         """Another demonstration plays: follow it in the Ranking and Export tabs."""
@@ -609,11 +622,16 @@ class TrainingPanel:
                 run_id = self.dashboard.latest_run(playing[0])
             except Exception:
                 run_id = None
-        primitive = self.store.primitive_for_run(run_id) if run_id is not None else None
+        ctx = getattr(self.dashboard, "ctx", None)
+        primitive = None
+        if run_id is not None:
+            primitive = ctx.primitive(run_id) if ctx is not None else self.store.primitive_for_run(run_id)
         with self._lock:
             self.shown_run = run_id if primitive is not None else None
-        self.safety.show(run_id, primitive)
-        self.ranking.show(run_id, primitive)
+        if getattr(self.ranking, "run_id", None) != run_id or getattr(self.ranking, "primitive", None) is not primitive \
+                or run_id is None:  # the tabs show it already: no second path and check
+            self.safety.show(run_id, primitive)
+            self.ranking.show(run_id, primitive)
         if run_id is not None and primitive is not None:
             self._select_in_selector(run_id)
         self.refresh_runs()
@@ -629,6 +647,8 @@ class TrainingPanel:
         except (KeyError, TypeError, ValueError):
             return
         kind = str(event.get("kind", ""))
+        if not self._is_training(run_id):  # a λ sweep or a ranking check: its own panel reports it
+            return
         with self._lock:
             if kind == "progress":
                 self._status[run_id] = "running"
@@ -648,6 +668,17 @@ class TrainingPanel:
             self._submit_result_work(self.refresh_runs)
         elif kind in TERMINAL_STATUSES:
             self._submit_result_work(lambda: self._on_final(run_id, kind, event))
+
+    def _is_training(self, run_id: int) -> bool:
+        """False for analysis runs (:data:`app.store.ANALYSIS_METHODS`); looked up once per run."""
+        kind = self._kinds.get(run_id)
+        if kind is None:
+            try:
+                kind = self.store.get_run(run_id, history=False).kind
+            except Exception:  # deleted meanwhile
+                return True
+            self._kinds[run_id] = kind
+        return kind == "training"
 
     def _live_text(self, run_id: int, event: dict[str, Any]) -> str:
         parts = [f"run #{run_id} running"]
@@ -717,13 +748,13 @@ class TrainingPanel:
         (a run another tab started is shown here only then)."""
         playing = self.dashboard.selected_demo_ids()[:1]
         try:
-            return bool(playing) and playing[0] in self.store.get_run(run_id).demo_ids
+            return bool(playing) and playing[0] in self.store.get_run(run_id, history=False).demo_ids
         except Exception:
             return False
 
     def _stored_error(self, run_id: int) -> str | None:
         try:
-            return self.store.get_run(run_id).error
+            return self.store.get_run(run_id, history=False).error
         except Exception:
             return None
 
@@ -734,7 +765,7 @@ class TrainingPanel:
         ctx = getattr(self.dashboard, "ctx", None)
         if ctx is not None:
             try:
-                m = run_metrics(ctx, self.store.get_run(run_id), self.dashboard.current_demo_id()) or {}
+                m = run_metrics(ctx, self.store.get_run(run_id, history=False), self.dashboard.current_demo_id()) or {}
             except KeyError:
                 m = {}
         return (
@@ -748,7 +779,7 @@ class TrainingPanel:
         primitive = self.store.primitive_for_run(int(run_id))
         if primitive is None:
             try:
-                run = self.store.get_run(int(run_id))
+                run = self.store.get_run(int(run_id), history=False)
                 why = f"status {run.status}" + (f": {run.error}" if run.error else "")
             except Exception:
                 why = "no such run"
@@ -809,7 +840,7 @@ class TrainingPanel:
                       and time.monotonic() - self.timeline.get(r, {}).get("submitted", 0.0) < TWIN_SECONDS]
         for rid in reversed(recent):
             try:
-                run = self.store.get_run(rid)
+                run = self.store.get_run(rid, history=False)
             except KeyError:
                 continue
             opts = dict(run.options)
@@ -883,7 +914,7 @@ class TrainingPanel:
 
     def _select_in_selector(self, run_id: int) -> None:
         try:
-            run = self.store.get_run(run_id)
+            run = self.store.get_run(run_id, history=False)
         except Exception:
             return
         label = self._selector_label(run)
@@ -924,6 +955,7 @@ class TrainingPanel:
             if self._refit_timer is not None:
                 self._refit_timer.cancel()
         self.ranking.close()  # rank's hook: the Ranking tab's tools unsubscribe
+        self.preview.close()
         self._unsub_store()
         if self._unsubscribe is not None:
             try:
