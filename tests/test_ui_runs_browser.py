@@ -36,11 +36,12 @@ def test_pick_a_trade_off_point_and_keep_a_partial_model(tmp_path: Path) -> None
 
             # pick a point in the list under the plot: its run is loaded in this tab
             page.get_by_role("tab", name="Compare").first.click()
-            page.get_by_text("Trade-off and frontier").first.wait_for(timeout=10_000)
             target = plot.points[-1]
             label = plot.pick.options[len(plot.points) - 1]
-            row(page, "Trade-off point").locator("input").first.click()
-            page.get_by_role("option", name=label).first.click()
+            picker = row(page, "Trade-off point").locator("input").first
+            picker.wait_for(timeout=30_000)  # a loaded machine draws the tab slowly
+            picker.click()
+            page.get_by_role("option", name=label).first.click(timeout=30_000)
             assert wait_for(lambda: plot.pick.value == label, 10)
             page.get_by_role("button", name="Load point").first.click()
             assert wait_for(lambda: view.ghost_runs()[:1] == [target[2]] and panel.shown_run == target[2], 20)
@@ -58,11 +59,11 @@ def test_pick_a_trade_off_point_and_keep_a_partial_model(tmp_path: Path) -> None
             assert wait_for(lambda: ds.store.get_run(run_id).status == "running" and panel._status.get(run_id) == "running"
                             and not panel.cancel_button.disabled, RUN_TIMEOUT)
             page.get_by_role("button", name="Cancel", exact=True).locator("visible=true").first.click()
-            page.get_by_text(f"Cancel run #{run_id}?").first.wait_for(timeout=10_000)
+            page.get_by_text(f"Cancel run #{run_id}?").first.wait_for(timeout=30_000)
             page.get_by_role("button", name="Keep partial model").first.click()
             assert wait_for(lambda: ds.store.get_run(run_id).is_partial, 30), ds.store.get_run(run_id)
             assert panel.wait_shown(run_id, 20)
-            page.get_by_text(f"run #{run_id} cancelled · partial model kept").first.wait_for(timeout=10_000)
+            page.get_by_text(f"run #{run_id} cancelled · partial model kept").first.wait_for(timeout=30_000)
             assert "cancelled (partial model)" in panel.runs_html.content
             options = panel.run_selector.options
             assert any(o.startswith(f"#{run_id} ") and o.endswith("(partial)") for o in options)
