@@ -124,6 +124,8 @@ class ComparePanel:
     # ------------------------------------------------------------ drawing
     def refresh(self) -> None:
         """Re-read the runs (store changed): dropdown, table, points."""
+        if self.view.closed:  # (view's hook: the tab is gone, its poller callback may still come)
+            return
         runs = self._read_runs()
         windows = demo_windows(self.store)
         done = [r for r in runs if r.status == "done" and r.primitive_id is not None]
