@@ -4,7 +4,8 @@
   never move the 3D camera, while ←/→ still step the playback and ↑ still
   turns the camera when the 3D view has the focus;
 - the tab strip is one row and no tab label is cut; no plot's y tick labels
-  are cut at the plot's left edge (defect 9);
+  are cut at the plot's left or top edge (joint plots, segmentation, ranking
+  path and tools, trade-off; defect 9);
 - the Ranking tab's path plot downloads as CSV, SVG and PNG;
 - a fresh upload of seven real serves previews seven windows, whatever the
   recording viewed before had (defect 4).
@@ -27,19 +28,20 @@ from tests.ui_helpers import chromium, make_dashboard, open_page, require_chromi
 
 pytestmark = [pytest.mark.browser, pytest.mark.timeout(240)]
 
-#: Per uPlot canvas: the first canvas column holding ink in the y-axis band
-#: (left of the plot area), and whether that band holds ink at all.
+#: Per shown uPlot canvas: in its y-axis band (left of the plot area, full
+#: height), the first column and the first row holding ink of the tick labels (-1: none drawn).
 _AXIS_INK_JS = """() => Array.from(document.querySelectorAll('.uplot')).filter(u => u.offsetParent !== null).map(u => {
   const c = u.querySelector('canvas'), over = u.querySelector('.u-over');
   const left = Math.round(parseFloat(over.style.left) * devicePixelRatio);
-  const top = Math.round(parseFloat(over.style.top) * devicePixelRatio);
-  const h = Math.round(parseFloat(over.style.height) * devicePixelRatio);
-  const px = c.getContext('2d').getImageData(0, top, Math.max(left, 1), Math.max(h, 1)).data;
-  let first = -1;
+  const h = Math.round((parseFloat(over.style.top) + parseFloat(over.style.height)) * devicePixelRatio);
+  const px = c.getContext('2d').getImageData(0, 0, Math.max(left, 1), Math.max(h, 1)).data;
+  let first = -1, top = -1;
   for (let x = 0; x < left && first < 0; x++)
     for (let y = 0; y < h; y++) if (px[(y * left + x) * 4 + 3] > 40) { first = x; break; }
+  for (let y = 0; y < h && top < 0; y++)  // the tick labels, not the 10 px tick marks next to the plot
+    for (let x = 0; x < left - 12; x++) if (px[(y * left + x) * 4 + 3] > 40) { top = y; break; }
   const title = u.querySelector('.u-title');
-  return {title: title ? title.textContent : '', first: first, band: left};
+  return {title: title ? title.textContent : '', first: first, top: top, band: left};
 })"""
 
 _TABS_JS = """() => { const tabs = Array.from(document.querySelectorAll('[data-dock-strip] > [data-dock-tab]'));
@@ -195,12 +197,21 @@ def test_page_keys_layout_and_ranking_figures_at_1400px(tmp_path: Path, recwarn:
             page.get_by_text("Path figure").first.wait_for(timeout=20_000)
             page.wait_for_timeout(800)
             shown += _axis_ink(page)
+            page.get_by_role("tab", name="Compare").first.click()
+            view.set_ghosts([rid])
+            compare = view.panels["compare"]
+            assert wait_for(lambda: compare.tradeoff.frontier is not None, 120)
+            page.get_by_text("Trade-off and frontier").first.wait_for(timeout=20_000)
+            page.wait_for_timeout(800)
+            shown += _axis_ink(page)
             titles = [p["title"] for p in shown]
             assert any(t.startswith("q1") for t in titles) and any("Elastic Net path" in t for t in titles), titles
             assert any("joint speed" in t for t in titles), titles
-            cut = [p for p in shown if p["first"] < 2]  # -1: no labels drawn at all
+            cut = [p for p in shown if p["first"] < 2 or p["top"] < 1]  # -1: no labels drawn at all
             assert not cut, cut  # every y-axis band has its labels inside the canvas
 
+            assert any("Trade-off" in t for t in titles), titles
+            page.get_by_role("tab", name="Ranking").first.click()
             group = row(page, "Path figure")
             name, data = _download(page, group.get_by_role("button", name="Download CSV"))
             assert name == "ranking-path.csv"

@@ -26,6 +26,9 @@ GHOST_STROKES = ("rgb(40,120,255)", "rgb(30,160,70)", "rgb(150,70,200)", "rgb(21
 MAX_GHOSTS = 4
 #: uPlot axes with room for the y tick labels (defect 9: "-0.125" was cut off).
 Y_AXIS_ROOM = ({}, {"size": 58})
+#: uPlot padding (top, right, bottom, left) px: room above the plot for half of the
+#: highest y tick label, which is centred on the top grid line (defect 9: "10,000" was cut).
+PLOT_PADDING = (12, 24, 0, 0)
 POSITION = "position [rad]"
 ACCELERATION = "acceleration [rad/s²]"
 BASIS_STROKE = "rgb(20,160,90)"
@@ -147,6 +150,7 @@ class JointPlots:
                     legend={"show": i == 0},
                     height=118 if i else 140,
                     axes=Y_AXIS_ROOM,
+                    padding=PLOT_PADDING,
                 )
             )
         self.acc_plot = gui.add_uplot(
@@ -157,6 +161,7 @@ class JointPlots:
             legend={"show": True},
             height=150,
             axes=Y_AXIS_ROOM,
+            padding=PLOT_PADDING,
         )
 
     def _title(self, i: int) -> str:

@@ -44,6 +44,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from app.ui.plots import PLOT_PADDING
+
 if TYPE_CHECKING:  # pragma: no cover
     import viser
 
@@ -402,6 +404,7 @@ class RankingPanel:
             legend={"show": False},
             aspect=1.4,
             visible=False,
+            padding=PLOT_PADDING,
         )
         self.download_buttons = gui.add_button_group(
             "Path figure", ("Download CSV", "SVG", "PNG"), visible=False,

@@ -32,6 +32,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from app.ui.plots import PLOT_PADDING
+
 if TYPE_CHECKING:  # pragma: no cover
     from app.core import Primitive
 
@@ -179,7 +181,7 @@ class RankingTools:
             self.curve_plot = gui.add_uplot(
                 data=(np.array([1.0, 2.0]), np.array([np.nan, np.nan])),
                 series=({"label": "k"}, {"label": "–", "stroke": "#adb5bd"}),
-                title="residual against k", legend={"show": True}, aspect=1.6, visible=False,
+                title="residual against k", legend={"show": True}, aspect=1.6, visible=False, padding=PLOT_PADDING,
                 scales={"x": {"time": False}, "y": {"distr": 3}},
                 axes=({"label": "features kept k"}, {"label": "‖q − q̂‖_F [rad]"}),
             )
@@ -194,7 +196,7 @@ class RankingTools:
             self.family_plot = gui.add_uplot(
                 data=(np.array([0.0, 1.0]), np.array([np.nan, np.nan])),
                 series=({"label": "t [s]"}, {"label": "–", "stroke": "#adb5bd"}),
-                title="perturbed movements", legend={"show": False}, aspect=1.8, visible=False,
+                title="perturbed movements", legend={"show": False}, aspect=1.8, visible=False, padding=PLOT_PADDING,
                 scales={"x": {"time": False}},
             )
         with gui.add_folder("Ranking stability", expand_by_default=True):
@@ -207,7 +209,7 @@ class RankingTools:
             self.stab_plot = gui.add_uplot(
                 data=(np.array([1.0, 2.0]), np.array([np.nan, np.nan])),
                 series=({"label": "rank"}, {"label": "–", "stroke": "#adb5bd"}),
-                title="ranking stability", legend={"show": True}, aspect=1.6, visible=False,
+                title="ranking stability", legend={"show": True}, aspect=1.6, visible=False, padding=PLOT_PADDING,
                 scales={"x": {"time": False}, "y": {"range": (0.0, 105.0)}},
                 axes=({"label": "rank / top s"}, {"label": "% of resamples"}),
             )

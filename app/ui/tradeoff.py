@@ -32,6 +32,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from app.ui.plots import PLOT_PADDING
+
 FloatArray = NDArray[np.float64]
 
 TITLE = "Trade-off and frontier"
@@ -164,6 +166,7 @@ class TradeoffPlot:
             axes=({"label": "residual norm [rad]"}, {"label": "acc. norm [rad/s²]", "size": 60}),
             legend={"show": True},
             height=240,
+            padding=PLOT_PADDING,  # (view's hook: the top tick label is not cut, defect 9)
         )
         self._series_key: tuple[Any, ...] = ()
         self.pick = gui.add_dropdown("Trade-off point", (NO_POINT,), initial_value=NO_POINT,
