@@ -45,7 +45,7 @@ def main(out: Path) -> int:
 
     with tempfile.TemporaryDirectory() as tmp, \
             make_dashboard(Path(tmp) / "s.sqlite", per_client=True, attach=True) as ds, \
-            chromium((1400, 900)) as ctx:
+            chromium((1400, 1060)) as ctx:
         live = start_for(ds.app, argparse.Namespace(listen="none", zmq=None, watch=None))
         try:
             lsdp = train_builtin(ds.app)  # what a first start queues
