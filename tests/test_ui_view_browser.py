@@ -171,7 +171,13 @@ def test_page_keys_layout_and_ranking_figures_at_1400px(tmp_path: Path, recwarn:
             assert wait_for(lambda: view.player.time == 0.0, 5), view.player.time
             page.wait_for_timeout(300)
             assert np.allclose(_camera(view), cam, atol=1e-6)
-            # ... while ↑ turns the camera, as viser intends, when the 3D view has the focus
+            # the 3D view clicked: ←/→ still step; ↑ turns the camera, as viser intends
+            page.locator("canvas[data-engine]").click(position={"x": 300, "y": 700})
+            cam = _settle(page, view)
+            page.keyboard.press("ArrowRight")
+            assert wait_for(lambda: abs(view.player.time - dt) < 1e-9, 5), view.player.time
+            page.wait_for_timeout(300)
+            assert np.allclose(_camera(view), cam, atol=1e-6)
             _hold(page, "ArrowUp", 1000)
             assert wait_for(lambda: not np.allclose(_camera(view), cam, atol=1e-3), 5)
 
