@@ -128,6 +128,8 @@ class ComparePanel:
     # ------------------------------------------------------------ drawing
     def refresh(self) -> None:
         """Re-read the runs (store changed): dropdown, table, points."""
+        if self.view.closed:  # (view's hook: the tab is gone, its poller callback may still come)
+            return
         runs = self._read_runs()
         windows = demo_windows(self.store)
         self._runs, self._windows = runs, windows
