@@ -22,9 +22,14 @@ class StoreWarning(UserWarning):
     """Something about the store file the user should know (e.g. an empty file was initialised)."""
 
 
-def _damaged(path: Path, exc: sqlite3.Error) -> StoreError:
-    """A StoreError naming the file for an SQLite error met while using it."""
-    if isinstance(exc, sqlite3.OperationalError):
+#: What reading a damaged store can raise: SQLite's errors, and a text column
+#: whose bytes are not UTF-8 (sqlite3 decodes TEXT with Python's codec).
+_DB_ERRORS = (sqlite3.Error, UnicodeDecodeError)
+
+
+def _damaged(path: Path, exc: Exception) -> StoreError:
+    """A StoreError naming the file for an SQLite (or text decoding) error met while using it."""
+    if isinstance(exc, sqlite3.OperationalError) and "decode" not in str(exc):
         return StoreError(f"{path}: the store cannot be used right now ({exc})")
     return StoreError(f"{path}: the store file is damaged ({exc}); `lsdp doctor --store {path}` "
                       "checks it and repairs what it can")
@@ -131,7 +136,7 @@ class StoreBase:
                         f"{where}: store has schema version {self.schema_version}; "
                         "open it once for writing to migrate it"
                     )
-        except sqlite3.DatabaseError as exc:
+        except (sqlite3.DatabaseError, UnicodeDecodeError) as exc:
             conn.close()
             raise StoreError(f"{where}: not an lsdp-studio store ({exc})") from exc
         except BaseException:
@@ -234,7 +239,7 @@ class StoreBase:
                     "WHERE key = 'data_version'"
                 )
                 conn.execute("COMMIT")
-            except sqlite3.Error as exc:
+            except _DB_ERRORS as exc:
                 _rollback(conn)
                 if isinstance(exc, sqlite3.IntegrityError):
                     raise
@@ -259,7 +264,7 @@ class StoreBase:
                 raise _damaged(self.path, exc) from None
             try:
                 yield conn
-            except sqlite3.Error as exc:
+            except _DB_ERRORS as exc:
                 if isinstance(exc, sqlite3.IntegrityError):
                     raise
                 raise _damaged(self.path, exc) from None
@@ -282,7 +287,7 @@ class StoreBase:
                 row = self._conn.execute(
                     "SELECT value FROM meta WHERE key = 'data_version'"
                 ).fetchone()
-            except sqlite3.Error as exc:
+            except _DB_ERRORS as exc:
                 raise _damaged(self.path, exc) from None
         return int(row[0])
 

@@ -173,7 +173,7 @@ def _examine(p: Path, report: DoctorReport, *, repair: bool, server_gone: bool) 
         conn = sqlite3.connect(uri, uri=True, isolation_level=None, timeout=10.0)
         conn.execute("PRAGMA busy_timeout = 10000")
         tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
-    except sqlite3.Error as exc:
+    except (sqlite3.Error, UnicodeDecodeError) as exc:
         report.add("file", f"not an SQLite database ({exc}); nothing can be checked", "error")
         return
     try:
@@ -197,7 +197,7 @@ def _examine(p: Path, report: DoctorReport, *, repair: bool, server_gone: bool) 
             _repair_rows(conn, problems)
             for f in problems["findings"]:
                 f.repaired = True
-    except sqlite3.Error as exc:
+    except (sqlite3.Error, UnicodeDecodeError) as exc:
         report.add("integrity", f"reading the store failed ({exc})", "error")
     finally:
         conn.close()
@@ -207,7 +207,7 @@ def _check_integrity(conn: sqlite3.Connection, p: Path, report: DoctorReport, *,
     report.checked.append("PRAGMA integrity_check")
     try:
         rows = [r[0] for r in conn.execute("PRAGMA integrity_check(50)")]
-    except sqlite3.DatabaseError as exc:
+    except (sqlite3.DatabaseError, UnicodeDecodeError) as exc:
         rows = [str(exc)]
     if rows == ["ok"]:
         return
@@ -222,7 +222,7 @@ def _check_integrity(conn: sqlite3.Connection, p: Path, report: DoctorReport, *,
     try:
         conn.execute("REINDEX")
         again = [r[0] for r in conn.execute("PRAGMA integrity_check(50)")]
-    except sqlite3.DatabaseError as exc:
+    except (sqlite3.DatabaseError, UnicodeDecodeError) as exc:
         again = [str(exc)]
     if again == ["ok"]:
         finding.repaired = True
@@ -249,15 +249,15 @@ def _salvage(conn: sqlite3.Connection, p: Path) -> tuple[Path, dict[str, int]]:
             rows: list[tuple[Any, ...]] = []
             try:
                 rows = conn.execute(f"SELECT {col_sql} FROM {table}").fetchall()
-            except sqlite3.DatabaseError:
+            except (sqlite3.DatabaseError, UnicodeDecodeError):
                 try:
                     top = int(conn.execute(f"SELECT max(rowid) FROM {table}").fetchone()[0] or 0)
-                except sqlite3.DatabaseError:
+                except (sqlite3.DatabaseError, UnicodeDecodeError):
                     top = 100_000
                 for rowid in range(1, min(top, 1_000_000) + 1):  # one b-tree lookup each
                     try:
                         row = conn.execute(f"SELECT {col_sql} FROM {table} WHERE rowid = ?", (rowid,)).fetchone()
-                    except sqlite3.DatabaseError:
+                    except (sqlite3.DatabaseError, UnicodeDecodeError):
                         continue
                     if row is not None:
                         rows.append(row)

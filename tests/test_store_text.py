@@ -1,0 +1,47 @@
+"""A store whose text is not UTF-8 (a damaged file) gives a StoreError naming the file."""
+
+from __future__ import annotations
+
+import sqlite3
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from app.data.recording import Recording
+from app.store import Store, StoreError
+
+
+def _store_with_bad_text(path: Path) -> None:
+    with Store(path) as s:
+        t = np.arange(50) * 0.01
+        s.add_recording(Recording(t=t, q=np.zeros((50, 2)), joint_names=("a", "b"), sample_rate=100.0,
+                                  name="fine"))
+    conn = sqlite3.connect(path)
+    conn.execute("UPDATE recordings SET name = CAST(X'80ff' AS TEXT)")
+    conn.commit()
+    conn.close()
+
+
+def test_undecodable_text_in_a_table_is_a_store_error_naming_the_file(tmp_path: Path) -> None:
+    path = tmp_path / "s.sqlite"
+    _store_with_bad_text(path)
+    with Store(path) as s:
+        with pytest.raises(StoreError, match=str(path)) as info:
+            s.list_recordings()
+        assert "damaged" in str(info.value)
+        s.list_runs()                      # the rest of the store still reads
+
+
+def test_undecodable_schema_text_is_refused_at_open(tmp_path: Path) -> None:
+    path = tmp_path / "s.sqlite"
+    with Store(path):
+        pass
+    conn = sqlite3.connect(path)
+    conn.execute("PRAGMA writable_schema = ON")
+    conn.execute("UPDATE sqlite_master SET sql = CAST(X'80ff' AS TEXT) WHERE name = 'meta'")
+    conn.commit()
+    conn.close()
+    with pytest.raises(StoreError, match=str(path)):
+        with Store(path) as s:
+            s.list_runs()
