@@ -240,7 +240,8 @@ def test_page_keys_layout_and_ranking_figures_at_1400px(tmp_path: Path, recwarn:
             other = [d.id for d in ds.store.list_demonstrations(rec_id) if d.id != demo_id][0]
             page.close()
             assert wait_for(lambda: view not in ds.app.views(), 20)
-            assert view.closed and not view.player.alive
+            # the view leaves the list before its teardown has stopped the player: wait for both
+            assert wait_for(lambda: view.closed and not view.player.alive, 20)
             view.select(rec_id, other)
             view.show_primitive(prim, rid)
             view.shade("limits", [(0.1, 0.2)])
