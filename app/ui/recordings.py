@@ -18,12 +18,20 @@ import dataclasses
 import html
 import re
 import threading
-import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+from app.ui.uploads import (  # noqa: F401 (re-exported: the panel's upload functions)
+    UploadError,
+    format_size,
+    install_upload_guard,
+    parse_ball_upload,
+    parse_upload,
+    upload_stem,
+)
 
 if TYPE_CHECKING:
     from app.ui.view import ClientView
@@ -38,20 +46,6 @@ DEFAULT_D = 5
 DEFAULT_WINDOW = 1.0
 
 
-def format_size(n_bytes: int | float) -> str:
-    """``51.2 MB`` / ``40.1 kB`` / ``12 bytes`` (decimal units)."""
-    n = float(n_bytes)
-    if n >= 1e6:
-        return f"{n / 1e6:.3g} MB"
-    if n >= 1e3:
-        return f"{n / 1e3:.3g} kB"
-    return f"{int(n)} bytes"
-
-
-class UploadError(ValueError):
-    """An uploaded file that is refused; the message says what is wrong."""
-
-
 def escape_md(text: str) -> str:
     """Text safe to put into viser markdown (no HTML, no markdown syntax).
 
@@ -64,134 +58,6 @@ def escape_md(text: str) -> str:
     for ch in "\\`*_[]()#|~!{}":
         out = out.replace(ch, "\\" + ch)
     return html.escape(out, quote=False)
-
-
-def parse_upload(name: str, content: bytes, robot: Any, *, limit_bytes: int) -> Any:
-    """Validate and read an uploaded recording.
-
-    Parameters
-    ----------
-    name : str
-        The file name as uploaded (its extension picks the format).
-    content : bytes
-        The file.
-    robot : app.robots.Robot
-        The joint count and names the recording must match.
-    limit_bytes : int
-        Largest accepted upload.
-
-    Returns
-    -------
-    Recording
-        With its columns in the robot's joint order.
-
-    Raises
-    ------
-    UploadError
-        Naming the file and what is wrong (size, format, NaN, ragged rows,
-        too few samples, wrong joint count ...).
-    """
-    from app.data import formats
-    from app.data.recording import Recording
-
-    label = _check_size(name, content, limit_bytes)
-    try:
-        # What the reader assumed (rate, resampling) is in rec.notes and
-        # shown to the user; do not also print it as a Python warning.
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", formats.RecordingWarning)
-            bag = Path(label).suffix.lower() in formats.bag.BAG_SUFFIXES  # a bag's joints are matched by name
-            rec = formats.read_bytes(label, bytes(content), n_joints=robot.n_joints,
-                                     joint_names=tuple(robot.joint_names) if bag else None)
-    except ValueError as err:
-        raise UploadError(str(err)) from None
-    if rec.n_samples < 2:
-        raise UploadError(f"{label}: has {rec.n_samples} sample(s), expected at least 2")
-    if not np.all(np.isfinite(rec.q)):
-        raise UploadError(f"{label}: joint values contain NaN or inf")
-    try:
-        order = robot.column_order(rec.joint_names, label)
-    except ValueError:
-        # Generic column names (q1..q7, unnamed): take the columns as given.
-        robot.check_joint_count(rec.n_joints, label)
-        order = np.arange(rec.n_joints)
-    return Recording(
-        t=rec.t, q=np.ascontiguousarray(rec.q[:, order]), joint_names=tuple(robot.joint_names),
-        sample_rate=rec.sample_rate, source=rec.source or label, name=upload_stem(label),
-        notes=rec.notes, balls=rec.balls,
-    )
-
-
-def upload_stem(label: str) -> str:
-    """The recording name of an upload: its file name without the extension,
-    whole (a ``/`` in it is kept: defect 3 cut ``serve 1/2.txt`` to ``2``)."""
-    return re.sub(r"\.[A-Za-z0-9]{1,5}$", "", label) or label
-
-
-def _check_size(name: str, content: bytes, limit_bytes: int) -> str:
-    """The upload's display name (as the browser sent it, control characters
-    dropped; never used as a path); UploadError when empty or over the limit."""
-    label = "".join(ch for ch in str(name or "") if ch.isprintable()).strip()[:200] or "upload"
-    size = len(content)
-    if size > limit_bytes:
-        raise UploadError(
-            f"{label}: {format_size(size)} is larger than the upload limit of {format_size(limit_bytes)}"
-        )
-    if size == 0:
-        raise UploadError(f"{label}: the file is empty")
-    return label
-
-
-def parse_ball_upload(name: str, content: bytes, rec: Any, *, limit_bytes: int) -> tuple[FloatArray, str]:
-    """Validate and read an uploaded ball file for recording ``rec``.
-
-    Ball files (``ball_*.txt``) are stamped by the vision system's clock.
-    When their times do not overlap the recording's at all (the lab's serve
-    dumps restart the robot clock at 0 while the vision clock runs on), they
-    are shifted so that the first observation falls on the recording's
-    first sample; the returned note says so. Overlapping times are kept.
-
-    Parameters
-    ----------
-    name : str
-        File name as uploaded.
-    content : bytes
-        Whitespace-separated text, four columns: time [s], x, y, z [m].
-    rec : Recording
-        The recording the balls are attached to (its ``t`` (N,) in s).
-    limit_bytes : int
-        Largest accepted upload.
-
-    Returns
-    -------
-    balls : ndarray, shape (M, 4)
-        ``(t [s] on the recording's clock, x, y, z [m])``.
-    note : str
-        What was done to the times ("" when nothing).
-
-    Raises
-    ------
-    UploadError
-        Naming the file and what is wrong (size, columns, text, NaN, time
-        going backwards ...).
-    """
-    from app.data import formats
-
-    label = _check_size(name, content, limit_bytes)
-    try:
-        balls = formats.read_balls_bytes(label, bytes(content))
-    except ValueError as err:
-        raise UploadError(str(err)) from None
-    t0, t1 = float(rec.t[0]), float(rec.t[-1])
-    b0, b1 = float(balls[0, 0]), float(balls[-1, 0])
-    if b1 < t0 or b0 > t1:
-        shift = t0 - b0
-        balls = balls.copy()
-        balls[:, 0] += shift
-        note = (f"ball times {b0:g}–{b1:g} s do not overlap the recording's {t0:g}–{t1:g} s: "
-                f"shifted by {shift:+g} s to start with it")
-        return balls, note
-    return balls, ""
 
 
 def demo_label(k: int, name: str, start_s: float, stop_s: float, demo_id: int,
@@ -242,58 +108,6 @@ def segment_windows(rec: Any, d: int, window: float) -> list[tuple[int, int]]:
 
     demos = segment.segment(rec, int(d), duration=float(window))
     return [(int(x.start), int(x.stop)) for x in demos]
-
-
-def install_upload_guard(target: Any, button: Any, refuse: Any) -> Any:
-    """Refuse an over-large upload as soon as it starts.
-
-    ``target`` is whose GUI the button is in: a ``viser.ClientHandle`` (a
-    view's tab) or the ``ViserServer`` (server-wide GUI).
-
-    viser buffers an upload whole in memory before ``on_upload`` fires, with
-    no size limit. This handler runs after viser's own for the start message
-    (it knows the declared size): when ``refuse(client_id, filename, size)``
-    returns True it drops viser's buffer for that transfer, so the parts that
-    follow are discarded, and acknowledges the transfer so the browser's
-    progress spinner ends. The size is checked again on arrival
-    (:func:`parse_upload`), so this is an optimisation, never the only check.
-
-    Returns
-    -------
-    callable or None
-        The registered handler (None if viser's internals differ).
-    """
-    try:
-        from viser import _messages
-
-        gui = target.gui
-        states = gui._current_file_upload_states
-        ws = gui._websock_interface
-        uuid = button._impl.uuid
-    except AttributeError:
-        return None
-
-    def _on_start(client_id: int, message: Any) -> None:
-        # Runs on viser's event loop: never let an exception escape into it.
-        try:
-            if message.source_component_uuid != uuid:
-                return
-            if not refuse(client_id, message.filename, int(message.size_bytes)):
-                return
-            states.pop(message.transfer_uuid, None)
-            ws.queue_message(
-                _messages.FileTransferPartAck(
-                    source_component_uuid=uuid, transfer_uuid=message.transfer_uuid,
-                    transferred_bytes=int(message.size_bytes), total_bytes=int(message.size_bytes),
-                )
-            )
-        except Exception:  # the size is checked again when the upload completes
-            import traceback
-
-            traceback.print_exc()
-
-    ws.register_handler(_messages.FileTransferStartUpload, _on_start)
-    return _on_start
 
 
 def _set_options(dropdown: Any, options: tuple[str, ...]) -> None:

@@ -139,7 +139,7 @@ class SafetyPanel:
         )
         self.upload_button = gui.add_upload_button("Upload model", mime_type="application/json")
         self.upload_button.on_upload(dashboard.guard(self._on_upload, title="Model not loaded"))
-        from app.ui.recordings import install_upload_guard
+        from app.ui.uploads import install_upload_guard
 
         # an over-large model is refused when its upload starts, before viser buffers it
         self.early_guard = install_upload_guard(dashboard.target, self.upload_button, self._refuse_early)
