@@ -656,7 +656,8 @@ class JobManager:
         if w.state == "dead":
             return
         was_starting = w.state == "starting"
-        reason = describe_exit(w.process.exitcode)
+        exitcode = w.process.exitcode  # read before _close_worker: a closed process object raises
+        reason = describe_exit(exitcode)
         run_id = w.run_id
         w.state = "dead"
         if run_id is not None and run_id in self._jobs:
@@ -672,7 +673,7 @@ class JobManager:
             return
         if was_starting:
             self._startup_failures += 1
-            if w.process.exitcode == 1:
+            if exitcode == 1:
                 reason += (" while starting; see its traceback on stderr (a script that starts "
                            "a JobManager needs an `if __name__ == '__main__':` guard)")
             log.error("worker %s could not start: %s", w.pid, reason)

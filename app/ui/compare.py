@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from app.ui.run_metrics import demo_windows, metrics_for, run_metrics
+from app.ui.run_metrics import demo_windows, metrics_for
 from app.ui.scene import GHOST_COLORS, MAX_GHOSTS
 from app.ui.train_settings import format_lambda
 from app.ui.tradeoff import METHOD_COLORS, PointSeries, TradeoffPlot, frontier_cache
@@ -176,14 +176,18 @@ class ComparePanel:
         """Table-1 numbers of ``run_ids`` (recomputed on ``demo_id``) in columns."""
         if not run_ids:
             return ""
-        cols = []
+        known = {int(r.id): r for r in (self._runs or [])}
+        runs: list[tuple[int, Any]] = []  # (ghost index: its colour, run)
         for k, rid in enumerate(run_ids):
-            try:
-                run = self.store.get_run(rid, history=False)
-            except KeyError:
-                continue
-            m = run_metrics(self.ctx, run, demo_id) or {}
-            cols.append((k, run, m))
+            run = known.get(int(rid))
+            if run is None:  # not read yet (or an upload shown from another tab): one lookup
+                try:
+                    run = self.store.get_run(rid, history=False)
+                except KeyError:
+                    continue
+            runs.append((k, run))
+        numbers = metrics_for(self.ctx, [r for _, r in runs], demo_id, self._windows)
+        cols = [(k, run, numbers.get(int(run.id), {})) for k, run in runs]
         head = "".join(f"<th style='color:{_rgb(GHOST_COLORS[k])}'>#{run.id} {_esc(run.method)}</th>"
                        for k, run, _ in cols)
         def line(title: str, cells: list[str]) -> str:

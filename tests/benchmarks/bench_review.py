@@ -3,7 +3,7 @@
 - server frame work with four ghosts at 30 fps (robot + 4 ghosts + markers;
   target <= 2 ms mean);
 - page ready in headless Chromium with a store of 50 recordings and 500 runs
-  against the built-in store (target <= 1.5x; the median of
+  against an empty store (target <= 1.5x; the median of
   ``LSDP_BENCH_REPEATS`` interleaved loads, default 3, with ``uptime``), and
   the GUI callbacks on that store, p50 / p95 / max (select a recording, pick /
   show a run, four ghosts, sort, pin, rename, a trade-off point, the Train
@@ -128,24 +128,24 @@ def test_page_ready_and_callbacks_with_a_large_store(tmp_path: Path) -> None:
         return
     repeats = int(os.environ.get("LSDP_BENCH_REPEATS", "3"))
     print(f"\n[review] load before: {_uptime()}")
-    with make_dashboard(tmp_path / "empty.sqlite", per_client=True, attach=True) as small, \
+    with make_dashboard(tmp_path / "empty.sqlite", per_client=True, attach=True, load_builtin=False) as small, \
             make_dashboard(tmp_path / "big.sqlite", per_client=True, attach=True) as big:
         for ds in (small, big):
             assert ds.jobs is None or ds.jobs.wait_ready(120)
         t0 = time.perf_counter()
         _big_store(big)
-        print(f"[review] stores: built-in {len(small.store.list_recordings())} recording(s), "
+        print(f"[review] stores: empty {len(small.store.list_recordings())} recording(s), "
               f"{len(small.store.list_runs())} runs; large {len(big.store.list_recordings())} recordings, "
               f"{len(big.store.list_demonstrations())} demonstrations, {len(big.store.list_runs())} runs "
               f"({len(big.store.list_runs(kind='analysis'))} of them sweeps / ranking checks), metrics cached "
               f"(built in {time.perf_counter() - t0:.1f} s)")
-        ready: dict[str, list[float]] = {"built-in": [], "large": []}
+        ready: dict[str, list[float]] = {"empty": [], "large": []}
         for _ in range(repeats):  # interleaved: a load spike hits both alike
-            ready["built-in"].append(_page_ready(small.url))
+            ready["empty"].append(_page_ready(small.url))
             ready["large"].append(_page_ready(big.url))
-        e, b = float(np.median(ready["built-in"])), float(np.median(ready["large"]))
-        print(f"[review] page ready (robot on the canvas), median of {repeats}: built-in store {e:.2f} s "
-              f"{[round(x, 2) for x in ready['built-in']]}, 50 recordings + 500 runs {b:.2f} s "
+        e, b = float(np.median(ready["empty"])), float(np.median(ready["large"]))
+        print(f"[review] page ready (robot on the canvas), median of {repeats}: empty store {e:.2f} s "
+              f"{[round(x, 2) for x in ready['empty']]}, 50 recordings + 500 runs {b:.2f} s "
               f"{[round(x, 2) for x in ready['large']]} = {b / e:.2f}x (target <= 1.5x); {_uptime()}")
 
         ds = big
