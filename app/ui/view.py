@@ -27,15 +27,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import viser
 
-from app.ui.clips import (
-    balls_in_window,
-    demo_column,
-    display_acceleration,
-    evaluate_on,
-    to_robot_order,
-)
 from app.ui.playback import Player
 from app.ui.state import Clip, empty_clip
+from app.ui.view_clip import ClipBuilding
 
 if TYPE_CHECKING:  # pragma: no cover
     from app.ui.context import AppContext, PanelSpec
@@ -68,7 +62,7 @@ class Selection:
     set_name: str | None = None
 
 
-class ClientView:
+class ClientView(ClipBuilding):
     """The dashboard as one browser tab sees it.
 
     Parameters
@@ -561,146 +555,6 @@ class ClientView:
     def playback_time(self) -> float:
         """Current playback time in seconds."""
         return self.player.time
-
-    # ------------------------------------------------------------ clip building
-    def _rebuild_clip(self, *, rewind: bool) -> None:
-        """Build the clip for the current selection (caller holds the lock)."""
-        ctx, robot = self.ctx, self.robot
-        rec_id, demo_id = self._rec_id, self._demo_id
-        if rec_id is None:
-            self._balls_shown = None
-            self._install(empty_clip(robot.n_joints, robot.home), None, rewind=rewind)
-            return
-        rec = ctx.get_recording(rec_id)
-        self._balls_shown = rec.balls is not None and len(rec.balls) > 0
-        try:
-            if demo_id is None:
-                t = rec.t - rec.t[0]
-                q = to_robot_order(rec.q, rec.joint_names, robot, f"recording {rec_id}")
-                start, stop = 0, rec.n_samples
-                label = f"{rec.name or 'recording'} (whole recording)"
-                demo = None
-            else:
-                demo = self.store.get_demonstration(demo_id)
-                self._window = (demo.start, demo.stop)
-                t = np.asarray(demo.t, dtype=np.float64)
-                q = to_robot_order(demo.q, demo.joint_names, robot, f"demonstration {demo_id}")
-                start, stop = demo.start, demo.stop
-                label = f"demo {demo_id} of {rec.name or 'recording'}"
-        except ValueError as err:
-            # a recording of another robot (e.g. a WAM session opened with --urdf):
-            # it stays in the store; the robot waits at home and the status says why
-            clip = dataclasses.replace(
-                empty_clip(robot.n_joints, robot.home),
-                label=f"cannot play {rec.name or 'this recording'} on this robot: {err}",
-            )
-            self._install(clip, None, rewind=rewind)
-            return
-        balls = balls_in_window(rec, start, stop)
-        path = ctx.fk_path(("demo", rec_id, demo_id, start, stop), q)
-
-        # The primitive: pinned by show_primitive, else the latest stored one.
-        prim, run_id = (None, None)
-        if self._pinned is not None:
-            prim, run_id = self._pinned
-        elif demo is not None:
-            run_id = self.latest_run()
-            if run_id is not None:
-                try:
-                    prim = self.store.primitive_for_run(run_id)
-                except Exception:
-                    prim = None
-        candidates: list[tuple[Any, int | None]] = [] if prim is None else [(prim, run_id)]
-        if demo is not None:
-            for rid in self._extra_ghosts:
-                if rid != run_id:
-                    p = self.ctx.primitive(rid)
-                    if p is not None:
-                        candidates.append((p, rid))
-        ghosts: list[dict[str, Any]] = []
-        for k, (p, rid) in enumerate(candidates[:4]):
-            try:
-                j = self._column(p, rid, demo) if demo is not None else 0
-                gq, gacc = evaluate_on(p, t, j, robot)
-            except Exception as err:
-                if k == 0:
-                    self.notify("Cannot show the primitive", str(err), color="red")
-                continue
-            ghosts.append({
-                "run_id": rid, "q": gq, "acc": gacc,
-                "label": (f"run #{rid} " if rid is not None else "") + str(p.method),
-                "path": ctx.fk_path(("prim", id(p), rec_id, demo_id, start, stop), gq),
-            })
-        prim_label = ""
-        if ghosts:
-            prim_label = f" · ghost: {prim.method}" + (f" (run {run_id})" if run_id is not None else "")
-            if len(ghosts) > 1:
-                prim_label += f" + {len(ghosts) - 1} more"
-        if self._pinned is None:
-            self._shown_run = run_id
-        q_ghost = ghosts[0]["q"] if ghosts else None
-        clip = Clip(
-            t=t, q=q, q_ghost=q_ghost, path=path,
-            ghost_path=ghosts[0]["path"] if ghosts else None, balls=balls,
-            label=label + prim_label, recording_id=rec_id, demo_id=demo_id,
-            extras={"tracks": self.scene.tracks(q, [g["q"] for g in ghosts]), "ghosts": ghosts},
-        )
-        acc_demo = display_acceleration(t, q)
-        self._install(clip, (acc_demo, ghosts), rewind=rewind)
-
-    def _column(self, primitive: Any, run_id: int | None, demo: Any) -> int:
-        ids = None
-        if run_id is not None:
-            try:
-                ids = list(self.store.get_run(run_id).demo_ids)
-            except Exception:
-                ids = None
-        return demo_column(primitive, ids, self._demo_id, demo)
-
-    def _install(self, clip: Clip, acc: tuple[Any, Any] | None, *, rewind: bool) -> None:
-        """Show a new clip: static scene content and plots first, then swap
-        it in for the player (so an installed clip is fully shown)."""
-        if self.closed:
-            return
-        ghosts = clip.extras.get("ghosts") or []
-        self.scene.set_traces(clip.path, [g["path"] for g in ghosts])
-        self.scene.set_balls(clip.balls)
-        self.scene.show_ghosts(len(ghosts))
-        acc_demo = acc[0] if acc is not None else None
-        self.plots.set_curves(clip.t, clip.q, acc_demo=acc_demo,
-                              ghosts=[(g["label"], g["q"], g["acc"]) for g in ghosts])
-        duration = clip.duration
-        self.time_slider.max = max(round(duration, 2), 0.01)
-        self.player.set_duration(duration, rewind=rewind)
-        self.status.content = f"{_md(clip.label)} · {duration:.2f} s"
-        self._clip = clip
-        self.player.request_render()
-        for cb in list(self._clip_listeners):
-            try:
-                cb()
-            except Exception:
-                traceback.print_exc()
-
-    def _update_all_traces(self) -> None:
-        """Faint traces of every demonstration of the selected recording."""
-        if not self.show_all.value:
-            self.scene.set_all_traces(None)
-            return
-        with self.lock:
-            if self._all_paths is None and self._rec_id is not None:
-                paths = []
-                for d in self.store.list_demonstrations(self._rec_id):
-                    demo = self.store.get_demonstration(d.id)
-                    try:
-                        q = to_robot_order(demo.q, demo.joint_names, self.robot, f"demonstration {d.id}")
-                    except ValueError:  # another robot's recording: no trace
-                        continue
-                    p = self.ctx.fk_path(("demo", self._rec_id, d.id, demo.start, demo.stop), q)
-                    if p is not None:
-                        paths.append(p)
-                self._all_paths = paths
-            paths = self._all_paths
-        self.scene.set_all_traces(paths)
 
     # ------------------------------------------------------------ player
     def _render(self, time_s: float) -> None:
