@@ -45,3 +45,24 @@ def test_undecodable_schema_text_is_refused_at_open(tmp_path: Path) -> None:
     with pytest.raises(StoreError, match=str(path)):
         with Store(path) as s:
             s.list_runs()
+
+
+def test_publish_takes_training_runs_only(tmp_path: Path) -> None:
+    """`lsdp publish` without run ids hands off trained primitives, not analysis runs' results."""
+    from app.core.lsdp import LSDP
+    from app.export.publish import runs_from_store
+
+    t = np.linspace(0.0, 1.0, 200)
+    q = np.column_stack([np.sin(2 * np.pi * t), np.cos(3 * t)])
+    prim = LSDP(compute_ranking=False).fit(t, q).primitive_
+    with Store(tmp_path / "s.sqlite") as s:
+        rec = s.add_recording(Recording(t=t, q=q, joint_names=("a", "b"), sample_rate=200.0, name="m"))
+        (demo,) = s.add_demonstrations(rec, [(0, 200)])
+        ids = {}
+        for method in ("lsdp", "ranking-stability"):
+            rid = s.create_run(method, 0.1, 0.0, [demo], {})
+            s.save_primitive(rid, prim)
+            s.update_run(rid, status="done")
+            ids[method] = rid
+        published = runs_from_store(s)
+    assert [p.key for p in published] == [f"run-{ids['lsdp']}"]

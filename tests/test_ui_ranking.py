@@ -102,3 +102,18 @@ def test_stability_job_progress_verdict_and_plot(shown: Any) -> None:
     # a shown primitive that carries stability figures shows them at once
     tools.show(stab, ds.store.primitive_for_run(stab))
     assert tools.stab_plot.visible and tools.stability["n_resamples"] == 6
+
+
+def test_showing_a_run_again_reuses_its_analysis(shown: Any) -> None:
+    """The keep-top-k analysis (orders, curves, exhaustive best, θ spread) is computed once per run."""
+    ds, panel, run_id = shown
+    tools = panel.ranking.tools
+    prim = ds.store.primitive_for_run(run_id)
+    tools.show(run_id, prim)
+    first = (tools.problem, tools.orders, tools.std)
+    again = ds.store.primitive_for_run(run_id)          # a fresh object from the store, same run
+    assert again is not prim
+    tools.show(run_id, again)
+    assert tools.problem is first[0] and tools.orders is first[1] and tools.std is first[2]
+    assert tools.primitive is again                     # but the tab shows the object it was given
+    assert tools.k.max == max(prim.n_features, 2) and not tools.keep.disabled

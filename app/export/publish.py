@@ -96,7 +96,8 @@ def runs_from_store(store: Any, run_ids: Sequence[int] | None = None) -> list[Pu
         A run id that is not in the store, or one without a primitive.
     """
     if run_ids is None:
-        runs = [r for r in store.list_runs("done") if r.primitive_id is not None]
+        # training runs only: sweeps and ranking checks are analyses, not primitives to hand off
+        runs = [r for r in store.list_runs("done", history=False, kind="training") if r.primitive_id is not None]
         if not runs:
             raise PublishError(f"{store.path}: no finished runs to publish")
     else:

@@ -42,6 +42,12 @@ __all__ = ["RankingTools", "curve_plot_arrays", "stability_plot_arrays", "family
 _ORDERS = {"entry (paper: path entry)": "entry", "contribution (backward elimination)": "contribution"}
 _MODES = {"re-fit each resample": "refit", "features fixed": "fixed"}
 _EXHAUSTIVE_CAP = 5000  # subsets per k tried for the "exhaustive best" curve
+#: Per run (id, hash of its θ): the keep-top-k problem, orders, residual curves, exhaustive
+#: best subsets and θ spread, computed once (0.4–0.75 s for a serve) and reused when the run
+#: is shown again, in any tab; at most this many runs, oldest dropped first.
+_ANALYSIS_CACHE: dict[tuple[int, int], tuple] = {}
+_ANALYSIS_LOCK = threading.Lock()
+_ANALYSIS_CACHE_SIZE = 16
 _LARGEST = "largest change"
 
 
@@ -267,17 +273,30 @@ class RankingTools:
         from app.core.rank_stability import theta_std
         from app.core.topk import best_subset, feature_order, residual_curve
 
-        pr = problem_for_run(self.view.store, run_id, primitive)
-        orders = {kind: feature_order(pr, kind) for kind in ("entry", "contribution")}
-        curves = {kind: residual_curve(pr, o, kind) for kind, o in orders.items()}
+        key = None if run_id is None else (
+            int(run_id), hash(np.ascontiguousarray(primitive.theta, dtype=float).tobytes()))
+        with _ANALYSIS_LOCK:
+            hit = _ANALYSIS_CACHE.get(key) if key is not None else None
+        if hit is not None:  # a run shown again: its analysis does not change
+            pr, orders, curves, best, std = hit
+        else:
+            pr = problem_for_run(self.view.store, run_id, primitive)
+            orders = {kind: feature_order(pr, kind) for kind in ("entry", "contribution")}
+            curves = {kind: residual_curve(pr, o, kind) for kind, o in orders.items()}
+            K = pr.n_features
+            best = np.full(K, np.nan)
+            for s in range(1, K + 1):
+                fit = best_subset(pr, s, max_subsets=_EXHAUSTIVE_CAP)
+                if fit is not None:
+                    best[s - 1] = fit.residual_norm
+            std = theta_std(primitive, pr.t, pr.qs) if pr.target == "demonstrations" else \
+                theta_std(primitive, None, None)
+            if key is not None:
+                with _ANALYSIS_LOCK:
+                    _ANALYSIS_CACHE[key] = (pr, orders, curves, best, std)
+                    while len(_ANALYSIS_CACHE) > _ANALYSIS_CACHE_SIZE:
+                        _ANALYSIS_CACHE.pop(next(iter(_ANALYSIS_CACHE)))
         K = pr.n_features
-        best = np.full(K, np.nan)
-        for s in range(1, K + 1):
-            fit = best_subset(pr, s, max_subsets=_EXHAUSTIVE_CAP)
-            if fit is not None:
-                best[s - 1] = fit.residual_norm
-        std = theta_std(primitive, pr.t, pr.qs) if pr.target == "demonstrations" else \
-            theta_std(primitive, None, None)
         with self._lock:
             self.problem, self.orders, self.curves, self.best, self.std = pr, orders, curves, best, std
         k0 = min(3, K)
