@@ -104,9 +104,21 @@ def test_tradeoff_plot_has_every_run_over_the_frontier(ds: Any) -> None:
     x = data[0]
     for i in np.flatnonzero(np.isfinite(ridge)):
         assert ridge[i] >= 0.98 * np.interp(np.log(x[i]), np.log(fr), fa)
+    # the status counts points, once each: a run drawn twice (e.g. highlighted as a ghost) is one run
+    def counted() -> int:
+        return int(compare.tradeoff.status.content.split(" run(s)")[0].split()[-1])
+
+    before = counted()
+    pairs = {(x[i], c[i]) for c in data[2:] for i in np.flatnonzero(np.isfinite(c))}
+    assert before == len(pairs)
+    rx = x[np.isfinite(ridge)]
+    compare.tradeoff.set_points("again", rx, ridge[np.isfinite(ridge)], label="the same runs highlighted")
+    assert counted() == before
+    compare.tradeoff.set_points("again", [], [])
     # another panel's points (a sweep) join the plot under their own label
     compare.tradeoff.set_points("sweep", [0.01, 0.02], [500.0, 300.0], label="λ sweep", color="rgb(0,0,0)")
     assert "λ sweep" in [s["label"] for s in plot.series]
+    assert counted() == before + 2
     # figure out: CSV and SVG through app.export.figures
     compare.download_tradeoff("csv")
     name, body = view.downloads[-1]

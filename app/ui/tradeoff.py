@@ -338,7 +338,11 @@ class TradeoffPlot:
             self.plot.series = tuple(spec)
         self.plot.data = tuple(cols)
         self._update_picker()
-        n = sum(int(np.isfinite(c).sum()) for c in cols[2:])
+        # one count per point on the plot: a run that is also highlighted (a compared
+        # run, the loaded sweep point) is drawn twice at the same place, counted once
+        pts = {(float(r), float(a)) for s in series for r, a in zip(s.residual, s.acceleration, strict=True)
+               if np.isfinite(r) and np.isfinite(a) and r > 0 and a > 0}
+        n = len(pts)
         self.status.content = (
             f"{n} run(s) over the frontier" if self.frontier is not None
             else f"{n} run(s) · frontier: computing…" if n else "*No finished run on this demonstration yet.*"
