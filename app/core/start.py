@@ -20,6 +20,10 @@ joints q2 = −q1 sum to zero, and shared features alone then see nothing).
 
 from __future__ import annotations
 
+import hashlib
+import threading
+from collections import OrderedDict
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -52,6 +56,36 @@ def _design(u: FloatArray, c: FloatArray, s: FloatArray, center: bool) -> tuple[
     return psi, pdd
 
 
+#: Candidate designs kept (a fit asks for its grid's twice: λ1_max, then the start; a sweep
+#: or a dashboard session fits the same grid again and again), and the largest one kept.
+_DESIGN_CACHE_SIZE = 4
+_DESIGN_CACHE_MAX_VALUES = 4_000_000
+_design_cache: "OrderedDict[tuple[bytes, bool], FloatArray]" = OrderedDict()
+_design_lock = threading.Lock()
+
+
+def _candidate_design(u: FloatArray, center: bool) -> FloatArray:
+    """Ψ (N, K) of every candidate start feature at the normalised times ``u``
+    (columns centred over time if ``center``), read-only, cached per grid."""
+    key = (hashlib.sha1(np.ascontiguousarray(u, dtype=float).tobytes()).digest(), bool(center))
+    with _design_lock:
+        hit = _design_cache.get(key)
+        if hit is not None:
+            _design_cache.move_to_end(key)
+            return hit
+    _, c_all, s_all, _ = candidate_features(u.size)
+    psi = rbf_design(u, c_all, s_all)
+    if center:
+        psi = psi - psi.mean(axis=0)
+    psi.flags.writeable = False
+    if psi.size <= _DESIGN_CACHE_MAX_VALUES:
+        with _design_lock:
+            _design_cache[key] = psi
+            while len(_design_cache) > _DESIGN_CACHE_SIZE:
+                _design_cache.popitem(last=False)
+    return psi
+
+
 def candidate_scores(u: FloatArray, Y: FloatArray, center: bool, coupled: bool = False
                      ) -> tuple[FloatArray, FloatArray | None]:
     """‖2 x_jᵀY‖ of every candidate start feature x_j (see :func:`candidate_features`).
@@ -59,10 +93,7 @@ def candidate_scores(u: FloatArray, Y: FloatArray, center: bool, coupled: bool =
     LSDP: ``Y`` (N, m) → scores (K,), None. cLSDP: ``Y`` (n, N, d) → shared
     scores (K,) (the feature in every joint) and private ones (K, n) (one joint).
     """
-    _, c_all, s_all, _ = candidate_features(u.size)
-    psi = rbf_design(u, c_all, s_all)
-    if center:
-        psi = psi - psi.mean(axis=0)
+    psi = _candidate_design(u, center)
     if not coupled:
         return 2.0 * np.linalg.norm(psi.T @ Y, axis=1), None
     proj = np.einsum("nk,inj->kij", psi, Y)                   # (K, n, d)
