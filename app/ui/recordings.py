@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 
 from app.ui.uploads import (  # noqa: F401 (re-exported: the panel's upload functions)
     UploadError,
+    _check_size,
     format_size,
     install_upload_guard,
     parse_ball_upload,
