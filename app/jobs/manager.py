@@ -36,6 +36,7 @@ Event dicts passed to subscribers always have the keys ``run_id``, ``kind``
 from __future__ import annotations
 
 import collections
+import contextlib
 import logging
 import multiprocessing as mp
 import os
@@ -47,7 +48,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from multiprocessing.connection import Connection, wait
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
 
 from app.jobs.spec import build_spec
 from app.store.store import TERMINAL_STATUSES, RunInfo, Store
@@ -111,6 +112,19 @@ class _Job:
     warm_start_run: int | None = None
     notes: list[str] = field(default_factory=list)
     last_write: float = 0.0  # perf_counter of the last progress write to the store
+
+
+@contextlib.contextmanager
+def _sigint_ignored() -> Iterator[None]:
+    """SIGINT ignored in this process for the block (main thread only; else a no-op)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
 
 
 class JobManager:
@@ -393,7 +407,13 @@ class JobManager:
             name=f"lsdp-worker-{index}",
             daemon=True,
         )
-        proc.start()
+        # Ctrl-C goes to the whole process group; a worker still starting (re-importing
+        # modules before worker_main can ignore SIGINT) would die with a traceback. An
+        # ignored signal stays ignored across fork + exec: start the child with SIGINT
+        # ignored (worker_main keeps it so; the parent stops its workers). Only the main
+        # thread may change a disposition; a respawn from another thread starts as before.
+        with _sigint_ignored():
+            proc.start()
         task_r.close()  # the child has its copies
         event_w.close()
         w = _Worker(index=index, process=proc, tasks=task_w, events=event_r, cancel=cancel,
