@@ -37,3 +37,17 @@ def test_workers_start_with_sigint_ignored_and_the_parent_keeps_its_handler(tmp_
         assert signal.getsignal(signal.SIGINT) is before   # the parent's Ctrl-C handling is unchanged
     finally:
         jm.shutdown()
+
+
+def test_a_worker_does_not_re_run_the_parents_main_module() -> None:
+    """The spawn's preparation names no main module to re-import, and __main__ is restored."""
+    import multiprocessing.spawn as mp_spawn
+
+    from app.jobs.manager import _no_main_reimport
+
+    main = sys.modules["__main__"]
+    spec, path = getattr(main, "__spec__", None), vars(main).get("__file__")
+    with _no_main_reimport():
+        prep = mp_spawn.get_preparation_data("lsdp-worker-test")
+    assert "init_main_from_name" not in prep and "init_main_from_path" not in prep
+    assert getattr(main, "__spec__", None) is spec and vars(main).get("__file__") == path

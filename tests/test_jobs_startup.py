@@ -1,5 +1,6 @@
-"""A worker that cannot start (a script without a ``__main__`` guard) fails the
-waiting run with the reason instead of wedging the JobManager's loop."""
+"""A worker that cannot start fails the waiting run with the reason instead of
+wedging the JobManager's loop; a script without a ``__main__`` guard is fine
+(workers do not re-run the parent's main module)."""
 
 from __future__ import annotations
 
@@ -26,7 +27,13 @@ def test_workers_that_cannot_start_fail_the_run_with_the_reason(tmp_path: Path) 
         path = {str(tmp_path / "s.sqlite")!r}
         with Store(path) as s:
             demo = s.add_demonstrations(s.add_recording(_recording()), [(0, 100)])[0]
-        # no `if __name__ == "__main__":` guard: every spawned worker dies while starting
+        # no `if __name__ == "__main__":` guard: workers do not re-run this script
+        with JobManager(path, spare_workers=0, warm_up=False) as m:
+            run = m.wait(m.train("ridge", 0.0, 1e-6, [demo], {{}}), 60)
+            print("STATUS", run.status, "|", run.error, flush=True)
+        # an interpreter that cannot start (a broken PYTHONHOME): every worker dies while starting
+        import os
+        os.environ["PYTHONHOME"] = {str(tmp_path / "no-such-python-home")!r}
         with JobManager(path, spare_workers=0, warm_up=False) as m:
             run = m.wait(m.train("ridge", 0.0, 1e-6, [demo], {{}}), 60)
             print("STATUS", run.status, "|", run.error, flush=True)
@@ -34,6 +41,7 @@ def test_workers_that_cannot_start_fail_the_run_with_the_reason(tmp_path: Path) 
     out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=100, cwd=tmp_path)
     status = [line for line in out.stdout.splitlines() if line.startswith("STATUS")]
     assert status, (out.stdout[-2000:], out.stderr[-3000:])
+    assert len(status) == 2 and status[0].startswith("STATUS done"), status
     assert status[-1].startswith("STATUS failed | no worker process could start"), status
-    assert "__main__" in status[-1]
+    assert "while starting" in status[-1]
     assert "job manager loop error" not in out.stderr, out.stderr[-3000:]

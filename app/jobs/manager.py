@@ -42,6 +42,7 @@ import multiprocessing as mp
 import os
 import queue
 import signal
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -112,6 +113,39 @@ class _Job:
     warm_start_run: int | None = None
     notes: list[str] = field(default_factory=list)
     last_write: float = 0.0  # perf_counter of the last progress write to the store
+
+
+_main_lock = threading.Lock()
+
+
+@contextlib.contextmanager
+def _no_main_reimport() -> Iterator[None]:
+    """Spawn a worker without multiprocessing's re-import of ``__main__``.
+
+    A worker needs only :mod:`app.jobs.worker` (and the method modules it
+    imports by path); re-running the parent's main module in it (the whole
+    dashboard for ``python -m app.ui.server``) costs seconds of start-up, during
+    which a Ctrl-C to the process group kills it with a traceback. The spawn
+    reads ``__main__.__spec__`` / ``__file__`` while it prepares the child; they
+    are hidden for that moment and restored.
+    """
+    main = sys.modules.get("__main__")
+    if main is None:
+        yield
+        return
+    with _main_lock:
+        spec = getattr(main, "__spec__", None)
+        has_file = "__file__" in vars(main)
+        path = vars(main).get("__file__")
+        try:
+            main.__spec__ = None
+            if has_file:
+                del main.__file__
+            yield
+        finally:
+            main.__spec__ = spec
+            if has_file:
+                main.__file__ = path
 
 
 @contextlib.contextmanager
@@ -412,7 +446,7 @@ class JobManager:
         # ignored signal stays ignored across fork + exec: start the child with SIGINT
         # ignored (worker_main keeps it so; the parent stops its workers). Only the main
         # thread may change a disposition; a respawn from another thread starts as before.
-        with _sigint_ignored():
+        with _sigint_ignored(), _no_main_reimport():
             proc.start()
         task_r.close()  # the child has its copies
         event_w.close()
@@ -694,8 +728,7 @@ class JobManager:
         if was_starting:
             self._startup_failures += 1
             if exitcode == 1:
-                reason += (" while starting; see its traceback on stderr (a script that starts "
-                           "a JobManager needs an `if __name__ == '__main__':` guard)")
+                reason += " while starting; see its traceback on stderr"
             log.error("worker %s could not start: %s", w.pid, reason)
         if self._startup_failures >= 3 * len(self._workers):
             # Do not spin: fail what waits; the next submit tries again.
