@@ -8,7 +8,6 @@ Other panels reach the trade-off plot as ``view.panels["compare"].tradeoff``.
 
 from __future__ import annotations
 
-import html
 import math
 import threading
 from typing import Any
@@ -17,7 +16,7 @@ import numpy as np
 
 from app.ui.run_metrics import demo_windows, metrics_for
 from app.ui.scene import GHOST_COLORS, MAX_GHOSTS
-from app.ui.train_settings import format_lambda
+from app.ui.train_settings import _esc, _num, format_lambda
 from app.ui.tradeoff import METHOD_COLORS, PointSeries, TradeoffPlot, frontier_cache
 
 #: Sort orders of the runs table: label → (key, descending).
@@ -44,16 +43,6 @@ def _clicked(event: Any, group: Any) -> str:
     return str(getattr(getattr(event, "target", None), "value", None) or group.value)
 
 
-def _esc(x: Any) -> str:
-    return html.escape(str(x), quote=True)
-
-
-def _num(x: Any, fmt: str = ".3g") -> str:
-    try:
-        v = float(x)
-    except (TypeError, ValueError):
-        return "–"
-    return format(v, fmt) if math.isfinite(v) else "–"
 
 
 def _rgb(c: tuple[int, int, int]) -> str:

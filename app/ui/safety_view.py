@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from app.export.obstacles import CollisionScene, Obstacle, SceneError, Workspace, default_scene
+from app.export.recording import _link_meshes
 
 __all__ = ["ContactOverlay", "ObstacleEditor", "shared_scene", "set_shared_scene", "violation_spans"]
 
@@ -72,16 +73,6 @@ def violation_spans(primitive: Any, t: np.ndarray, limits: dict[str, np.ndarray]
     for a, b in zip(edges[::2], edges[1::2], strict=True):
         spans.append((float(t[a]), float(t[max(b - 1, a)])))
     return spans
-
-
-def _link_meshes(viser_urdf: Any) -> dict[str, list[Any]]:
-    """Mesh handles of a ViserUrdf per link (a mesh is named ``.../<link>/<geometry>``)."""
-    out: dict[str, list[Any]] = {}
-    for handle in getattr(viser_urdf, "_meshes", []):
-        parts = str(getattr(handle, "name", "")).split("/")
-        if len(parts) >= 2:
-            out.setdefault(parts[-2], []).append(handle)
-    return out
 
 
 class ContactOverlay:
