@@ -100,3 +100,37 @@ def test_version_2_store_gains_the_metrics_column(tmp_path: Path) -> None:
     with Store(path) as s:
         assert s.schema_version == SCHEMA_VERSION == 3
         assert s.get_run(rid).metrics == {} and s.list_runs(history=False)[0].id == rid
+
+
+def test_listings_are_parsed_once_per_change_and_see_every_writer(store: Store, tmp_path: Path) -> None:
+    """The light listings are kept until the next write, by this Store, another
+    connection or a transaction, and never show a rolled-back write."""
+    rec = store.add_recording(make_recording())
+    d1, d2 = store.add_demonstrations(rec, [(0, 40), (40, 80)])
+    a, b = _done(store, "lsdp", [d1]), _done(store, "ridge", [d2])
+    first = store.list_runs(history=False)
+    again = store.list_runs(history=False)
+    assert [r.id for r in again] == [a, b] and all(x is y for x, y in zip(first, again, strict=True))
+    store.pin_run(a, True)  # a write here: a's row is read again, b's kept as parsed
+    after = store.list_runs(history=False)
+    assert after[0].pinned and after[0] is not first[0] and after[1] is first[1]
+    assert store.latest_training_run(d1) == a and store.get_run(a, history=False).pinned
+    with Store(tmp_path / "s.sqlite") as other:  # another connection (a worker, another process)
+        other.rename_run(b, "from the worker")
+        c = other.create_run("lsdp", 0.1, 1e-6, [d1], {})
+        other.save_primitive(c, make_primitive())
+        other.update_run(c, status="done")
+        other.flag_demonstration(d2, "reject", "shaky")
+    assert store.get_run(b, history=False).name == "from the worker"
+    assert [r.id for r in store.list_runs("done", history=False, kind="training")] == [a, b, c]
+    assert store.latest_training_run(d1) == c
+    assert [(d.id, d.flag, d.note) for d in store.list_demonstrations(rec)][1] == (d2, "reject", "shaky")
+    with pytest.raises(RuntimeError), store.transaction():
+        store.rename_recording(rec, "inside")
+        assert store.list_recordings()[0].name == "inside"  # the transaction's own write
+        raise RuntimeError("roll back")
+    assert store.list_recordings()[0].name != "inside"
+    store.delete_run(c)
+    assert [r.id for r in store.list_runs(history=False)] == [a, b] and store.latest_training_run(d1) == a
+    with pytest.raises(KeyError):
+        store.get_run(c)

@@ -10,7 +10,7 @@ import os
 import sqlite3
 import threading
 import warnings
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -84,6 +84,10 @@ class StoreBase:
         self.read_only = read_only
         self._lock = threading.RLock()
         self._tx_depth = 0  # > 0 inside transaction(): inner writes join it
+        #: parsed results of list reads, by key: (data_version they were read at, value)
+        self._snapshots: dict[tuple[Any, ...], tuple[int, Any]] = {}
+        self._snapshot_version = -1
+        self._building: dict[tuple[Any, ...], threading.Lock] = {}
         self._closed = False
         #: What opening the file found worth saying (also emitted as StoreWarning).
         self.notes: list[str] = []
@@ -273,6 +277,50 @@ class StoreBase:
                     conn.execute("COMMIT")
                 except sqlite3.Error:
                     pass
+
+    def _snapshot(
+        self, key: tuple[Any, ...], fetch: Callable[[sqlite3.Connection], Any], build: Callable[[Any], Any],
+    ) -> Any:
+        """``build(fetch(conn))``, kept until the next write (by anyone).
+
+        ``fetch`` reads the rows (under the lock, in one read transaction with
+        ``data_version``); ``build`` parses them (outside the lock). While
+        ``data_version`` stays the same (no write from this or any other
+        connection or process since) the parsed value is returned again;
+        inside :meth:`transaction` nothing is kept (it may roll back). The
+        value is shared: callers get it as it is and must not change it
+        (frozen rows, tuples; list results are copied by the callers here).
+        Concurrent misses of one key wait for the first to build it (no
+        thundering herd after a write).
+        """
+        if self._tx_depth:  # in (or waiting for) a transaction: read it as it is, keep nothing
+            with self._read() as conn:
+                rows = fetch(conn)
+            return build(rows)
+        with self._lock:
+            gate = self._building.setdefault(key, threading.Lock())
+        with gate:  # one thread builds a key at a time; the others then find it built
+            version: int | None = None
+            with self._read() as conn:
+                if not self._tx_depth:
+                    try:
+                        version = int(conn.execute("SELECT value FROM meta WHERE key = 'data_version'").fetchone()[0])
+                    except _DB_ERRORS as exc:
+                        raise _damaged(self.path, exc) from None
+                    hit = self._snapshots.get(key)
+                    if hit is not None and hit[0] == version:
+                        return hit[1]
+                rows = fetch(conn)
+            value = build(rows)
+            if version is not None:
+                with self._lock:
+                    if version < self._snapshot_version:  # read before a newer write another thread saw
+                        return value
+                    if version > self._snapshot_version or len(self._snapshots) >= 512:
+                        self._snapshots = {}
+                        self._snapshot_version = version
+                    self._snapshots[key] = (version, value)
+            return value
 
     def _check_open(self) -> None:
         if self._closed:

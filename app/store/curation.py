@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
+from typing import Any
 
 from app.store.base import StoreBase
 from app.store.rows import SetInfo
@@ -127,13 +128,18 @@ class CurationMixin(StoreBase):
 
     def list_sets(self) -> list[SetInfo]:
         """All sets, oldest first, with their members in order."""
-        with self._read() as conn:
-            sets = conn.execute("SELECT id, name, note, created FROM sets ORDER BY id").fetchall()
-            members = conn.execute("SELECT set_id, demo_id FROM set_members ORDER BY set_id, position").fetchall()
-        by_set: dict[int, list[int]] = {}
-        for sid, did in members:
-            by_set.setdefault(int(sid), []).append(int(did))
-        return [SetInfo(int(r[0]), r[1], r[2], tuple(by_set.get(int(r[0]), [])), float(r[3])) for r in sets]
+        def fetch(conn: Any) -> tuple[list[Any], list[Any]]:
+            return (conn.execute("SELECT id, name, note, created FROM sets ORDER BY id").fetchall(),
+                    conn.execute("SELECT set_id, demo_id FROM set_members ORDER BY set_id, position").fetchall())
+
+        def build(rows: tuple[list[Any], list[Any]]) -> tuple[SetInfo, ...]:
+            sets, members = rows
+            by_set: dict[int, list[int]] = {}
+            for sid, did in members:
+                by_set.setdefault(int(sid), []).append(int(did))
+            return tuple(SetInfo(int(r[0]), r[1], r[2], tuple(by_set.get(int(r[0]), [])), float(r[3])) for r in sets)
+
+        return list(self._snapshot(("sets",), fetch, build))
 
     def get_set(self, set_id: int) -> SetInfo:
         """Set ``set_id``."""

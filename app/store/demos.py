@@ -130,25 +130,9 @@ class DemosMixin(StoreBase):
         if rec_id is not None:
             sql += " WHERE d.recording_id = ?"
             args = (int(rec_id),)
-        with self._read() as conn:
-            rows = conn.execute(sql + " ORDER BY d.id", args).fetchall()
-        return [
-            DemoInfo(
-                id=int(r[0]),
-                recording_id=int(r[1]),
-                start=int(r[2]),
-                stop=int(r[3]),
-                name=r[4],
-                n_samples=int(r[3]) - int(r[2]),
-                duration=(int(r[3]) - int(r[2])) / float(r[6]) if float(r[6]) > 0 else math.nan,
-                created=float(r[5]),
-                flag=r[7],
-                note=r[8],
-                recording_name=r[9],
-                recording_samples=int(r[10]),
-            )
-            for r in rows
-        ]
+        return list(self._snapshot(("demonstrations", rec_id if rec_id is None else int(rec_id)),
+                                   lambda conn: conn.execute(sql + " ORDER BY d.id", args).fetchall(),
+                                   _demo_infos))
 
     def get_demonstration(self, demo_id: int) -> Demonstration:
         """Return demonstration ``demo_id``: its window of the recording, t shifted to 0."""
@@ -173,3 +157,24 @@ class DemosMixin(StoreBase):
             recording_id=int(rec_id),
             source=source,
         )
+
+
+def _demo_infos(rows: list[Any]) -> tuple[DemoInfo, ...]:
+    return tuple(
+        DemoInfo(
+            id=int(r[0]),
+            recording_id=int(r[1]),
+            start=int(r[2]),
+            stop=int(r[3]),
+            name=r[4],
+            n_samples=int(r[3]) - int(r[2]),
+            duration=(int(r[3]) - int(r[2])) / float(r[6]) if float(r[6]) > 0 else math.nan,
+            created=float(r[5]),
+            flag=r[7],
+            note=r[8],
+            recording_name=r[9],
+            recording_samples=int(r[10]),
+        )
+        for r in rows
+    )
+

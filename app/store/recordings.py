@@ -92,30 +92,12 @@ class RecordingsMixin(StoreBase):
 
     def list_recordings(self) -> list[RecordingInfo]:
         """All recordings, oldest first (no arrays are decoded)."""
-        with self._read() as conn:
-            rows = conn.execute(
-                "SELECT r.id, r.name, r.source, r.n_samples, r.n_joints, r.sample_rate, "
-                "r.joint_names, r.notes, r.balls IS NOT NULL, r.created, "
-                "(SELECT count(*) FROM demonstrations d WHERE d.recording_id = r.id) "
-                "FROM recordings r ORDER BY r.id"
-            ).fetchall()
-        return [
-            RecordingInfo(
-                id=int(r[0]),
-                name=r[1],
-                source=r[2],
-                n_samples=int(r[3]),
-                n_joints=int(r[4]),
-                sample_rate=float(r[5]),
-                duration=(int(r[3]) - 1) / float(r[5]) if float(r[5]) > 0 else math.nan,
-                joint_names=tuple(json.loads(r[6])),
-                notes=tuple(json.loads(r[7])),
-                has_balls=bool(r[8]),
-                n_demonstrations=int(r[10]),
-                created=float(r[9]),
-            )
-            for r in rows
-        ]
+        return list(self._snapshot(("recordings",), lambda conn: conn.execute(
+            "SELECT r.id, r.name, r.source, r.n_samples, r.n_joints, r.sample_rate, "
+            "r.joint_names, r.notes, r.balls IS NOT NULL, r.created, "
+            "(SELECT count(*) FROM demonstrations d WHERE d.recording_id = r.id) "
+            "FROM recordings r ORDER BY r.id"
+        ).fetchall(), _recording_infos))
 
     def rename_recording(self, rec_id: int, name: str) -> None:
         """Rename recording ``rec_id``; ``name`` must not be blank."""
@@ -172,3 +154,23 @@ class RecordingsMixin(StoreBase):
                 ("set_members", demos, (rid,)),
             ])
             conn.execute("DELETE FROM recordings WHERE id = ?", (rid,))
+
+
+def _recording_infos(rows: list[Any]) -> tuple[RecordingInfo, ...]:
+    return tuple(
+        RecordingInfo(
+            id=int(r[0]),
+            name=r[1],
+            source=r[2],
+            n_samples=int(r[3]),
+            n_joints=int(r[4]),
+            sample_rate=float(r[5]),
+            duration=(int(r[3]) - 1) / float(r[5]) if float(r[5]) > 0 else math.nan,
+            joint_names=tuple(json.loads(r[6])),
+            notes=tuple(json.loads(r[7])),
+            has_balls=bool(r[8]),
+            n_demonstrations=int(r[10]),
+            created=float(r[9]),
+        )
+        for r in rows
+    )

@@ -174,14 +174,27 @@ class RunsMixin(StoreBase):
             metrics=json.loads(r[18]) if r[18] else {},
         )
 
+    def _runs_from_rows(self, rows: list[Sequence[Any]]) -> tuple[RunInfo, ...]:
+        """Parsed light rows; a row unchanged since the last parse keeps its RunInfo
+        (after a write to one run, one row is parsed again, not all)."""
+        last: dict[int, tuple[Sequence[Any], RunInfo]] = getattr(self, "_parsed_runs", {})
+        parsed: dict[int, tuple[Sequence[Any], RunInfo]] = {}
+        for r in rows:
+            old = last.get(r[0])
+            parsed[r[0]] = old if old is not None and old[0] == r else (r, self._run_from_row(r))
+        self._parsed_runs = parsed
+        return tuple(p[1] for p in parsed.values())
+
     def get_run(self, run_id: int, *, history: bool = True) -> RunInfo:
         """Return run ``run_id`` (``history=False``: with an empty history, faster)."""
         sql = self._RUN_SQL if history else self._RUN_SQL_LIGHT
-        with self._read() as conn:
-            row = conn.execute(sql + " WHERE r.id = ?", (int(run_id),)).fetchone()
-        if row is None:
+        run: RunInfo | None = self._snapshot(
+            ("run", int(run_id), bool(history)),
+            lambda conn: conn.execute(sql + " WHERE r.id = ?", (int(run_id),)).fetchone(),
+            lambda row: None if row is None else self._run_from_row(row))
+        if run is None:
             raise KeyError(f"no run with id {run_id} in {self.path}")
-        return self._run_from_row(row)
+        return run
 
     def list_runs(
         self,
@@ -201,16 +214,23 @@ class RunsMixin(StoreBase):
         kind : {"training", "analysis"}, optional
             Only trainings, or only analyses (:data:`~app.store.rows.ANALYSIS_METHODS`).
         """
-        sql = self._RUN_SQL if history else self._RUN_SQL_LIGHT
+        if kind is not None and kind not in ("training", "analysis"):
+            raise ValueError(f"list_runs: kind must be 'training' or 'analysis', got {kind!r}")
+        if not history:  # every run's row, parsed once per store change; filtered here
+            every: tuple[RunInfo, ...] = self._snapshot(
+                ("runs",), lambda conn: conn.execute(self._RUN_SQL_LIGHT + " ORDER BY r.id").fetchall(),
+                self._runs_from_rows)
+            wanted = None if status is None else {status} if isinstance(status, str) else set(status)
+            return [r for r in every if (wanted is None or r.status in wanted)
+                    and (kind is None or (r.method in ANALYSIS_METHODS) == (kind == "analysis"))]
+        sql = self._RUN_SQL
         where: list[str] = []
         args: list[Any] = []
         if status is not None:
-            wanted = (status,) if isinstance(status, str) else tuple(status)
-            where.append(f"r.status IN ({','.join('?' * len(wanted))})")
-            args += wanted
+            wanted_t = (status,) if isinstance(status, str) else tuple(status)
+            where.append(f"r.status IN ({','.join('?' * len(wanted_t))})")
+            args += wanted_t
         if kind is not None:
-            if kind not in ("training", "analysis"):
-                raise ValueError(f"list_runs: kind must be 'training' or 'analysis', got {kind!r}")
             neg = "NOT " if kind == "training" else ""
             where.append(f"r.method {neg}IN ({','.join('?' * len(ANALYSIS_METHODS))})")
             args += ANALYSIS_METHODS
@@ -224,18 +244,21 @@ class RunsMixin(StoreBase):
         """The newest finished training run with a primitive that used
         demonstration ``demo_id`` (analysis runs never count); None when none."""
         marks = ",".join("?" * len(ANALYSIS_METHODS))
-        with self._read() as conn:
-            rows = conn.execute(
-                "SELECT r.id, r.demo_ids FROM runs r WHERE r.status = 'done' "
-                f"AND r.method NOT IN ({marks}) "
-                "AND EXISTS (SELECT 1 FROM primitives p WHERE p.run_id = r.id) ORDER BY r.id DESC",
-                ANALYSIS_METHODS,
-            ).fetchall()
-        want = int(demo_id)
-        for rid, ids in rows:
-            if want in json.loads(ids):
-                return int(rid)
-        return None
+
+        def latest(rows: list[Any]) -> dict[int, int]:  # demonstration id -> its newest run
+            out: dict[int, int] = {}
+            for rid, ids in rows:  # newest first
+                for d in json.loads(ids):
+                    out.setdefault(int(d), int(rid))
+            return out
+
+        by_demo: dict[int, int] = self._snapshot(("latest training",), lambda conn: conn.execute(
+            "SELECT r.id, r.demo_ids FROM runs r WHERE r.status = 'done' "
+            f"AND r.method NOT IN ({marks}) "
+            "AND EXISTS (SELECT 1 FROM primitives p WHERE p.run_id = r.id) ORDER BY r.id DESC",
+            ANALYSIS_METHODS,
+        ).fetchall(), latest)
+        return by_demo.get(int(demo_id))
 
     def set_run_metrics(self, metrics: dict[int, dict[str, dict[str, Any]]]) -> None:
         """Merge cached Table-1 numbers into runs' ``metrics`` in one transaction.

@@ -59,9 +59,9 @@ class TrashMixin(StoreBase):
 
     def list_trash(self) -> list[TrashInfo]:
         """Deleted items that can be brought back, newest first."""
-        with self._read() as conn:
-            rows = conn.execute("SELECT id, kind, label, deleted FROM trash ORDER BY id DESC").fetchall()
-        return [TrashInfo(int(r[0]), r[1], r[2], float(r[3])) for r in rows]
+        return list(self._snapshot(
+            ("trash",), lambda conn: conn.execute("SELECT id, kind, label, deleted FROM trash ORDER BY id DESC").fetchall(),
+            lambda rows: tuple(TrashInfo(int(r[0]), r[1], r[2], float(r[3])) for r in rows)))
 
     def undo_delete(self, trash_id: int | None = None) -> TrashInfo:
         """Bring back the newest deleted item (or entry ``trash_id``) with its old ids.

@@ -480,7 +480,9 @@ class RecordingsPanel:
         from app.data.segment import joint_speed
 
         rec = self.dash.get_recording(rec_id)
-        speed = joint_speed(rec)
+        ctx = getattr(self.dash, "ctx", None)  # a recording's samples never change: its speed neither
+        speed = joint_speed(rec) if ctx is None else ctx.memo(("speed", int(rec_id), rec.n_samples),
+                                                               lambda: joint_speed(rec))
         t = rec.t - rec.t[0]
         shade = np.zeros_like(speed)
         top = float(np.max(speed)) if speed.size else 1.0

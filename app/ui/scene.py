@@ -9,6 +9,7 @@ content (traces, balls) is replaced when the selection changes.
 
 from __future__ import annotations
 
+import threading
 from typing import Any
 
 import numpy as np
@@ -104,6 +105,20 @@ class PoseTrack:
             impl.api._queue_scene_message(_messages.SetPositionMessage(impl.name, tuple(row.tolist())))
 
 
+_SHARED_MODELS: dict[str, Any] = {}
+_SHARED_LOCK = threading.Lock()
+
+
+def _shared_model(robot: Any) -> Any:
+    """One extra yourdfpy model of ``robot``'s URDF file per process (ghosts 2..4 of every view)."""
+    key = str(getattr(robot, "urdf_path", id(robot)))
+    with _SHARED_LOCK:
+        model = _SHARED_MODELS.get(key)
+        if model is None:
+            model = _SHARED_MODELS[key] = robot.fresh_urdf()
+        return model
+
+
 class _Body:
     """One ViserUrdf under its own frame, fed in robot (recording) joint order."""
 
@@ -114,12 +129,14 @@ class _Body:
         root: str,
         color: tuple[float, float, float, float] | None,
         *,
-        own_model: bool,
+        own_model: bool | str,
     ) -> None:
         self.robot = robot
         self.frame = target.scene.add_frame(root, show_axes=False)
-        # ViserUrdf.update_cfg mutates its model: the ghost gets its own copy.
-        model = robot.fresh_urdf() if own_model else robot.urdf
+        # ViserUrdf.update_cfg mutates its model: ghost 1 (posed by set_pose) gets its own
+        # copy; ghosts 2..4 are only ever posed by tracks (read-only) and share one model
+        # of the robot's file (loaded once per process: tens of ms each).
+        model = (robot.fresh_urdf() if own_model is True else _shared_model(robot)) if own_model else robot.urdf
         self.model = model
         self.urdf = ViserUrdf(target, model, root_node_name=root, mesh_color_override=color)
 
@@ -290,21 +307,43 @@ class RobotScene:
         self.ghosts: list[_Body] = [self.ghost]
         self.ghost_traces: list[Any] = [self.ghost_trace]
         self.n_ghosts_shown = 0
+        self._ghosts_lock = threading.Lock()
+        self._prewarm: threading.Thread | None = None
 
     def ensure_ghosts(self, k: int) -> None:
         """Make sure ghost bodies 1..k exist (k <= 4); extra ones start hidden."""
         k = min(int(k), MAX_GHOSTS)
-        while len(self.ghosts) < k:
-            j = len(self.ghosts)
-            r, g, b = GHOST_COLORS[j]
-            body = _Body(self.target, self.robot, f"/ghost{j + 1}", (r / 255, g / 255, b / 255, 0.35),
-                         own_model=True)
-            body.frame.visible = False
-            body.update(self.home)
-            self.ghosts.append(body)
-            self.ghost_traces.append(self.target.scene.add_line_segments(
-                f"/traces/ghost{j + 1}", np.zeros((1, 2, 3)), GHOST_COLORS[j], thickness=0.005, visible=False
-            ))
+        if len(self.ghosts) >= k:
+            return
+        with self._ghosts_lock:  # (the prewarm thread may be making one right now)
+            while len(self.ghosts) < k:
+                j = len(self.ghosts)
+                r, g, b = GHOST_COLORS[j]
+                body = _Body(self.target, self.robot, f"/ghost{j + 1}", (r / 255, g / 255, b / 255, 0.35),
+                             own_model="shared")
+                body.frame.visible = False
+                body.update(self.home)
+                trace = self.target.scene.add_line_segments(
+                    f"/traces/ghost{j + 1}", np.zeros((1, 2, 3)), GHOST_COLORS[j], thickness=0.005, visible=False
+                )
+                self.ghost_traces.append(trace)
+                self.ghosts.append(body)
+
+    def prewarm_ghosts(self) -> None:
+        """Make ghost bodies 2..4 on a background thread (once): a first "four
+        ghosts" then only shows them (making one is ~0.2 s of meshes)."""
+        if self._prewarm is not None or len(self.ghosts) >= MAX_GHOSTS:
+            return
+
+        def run() -> None:
+            for k in range(2, MAX_GHOSTS + 1):  # one at a time: a callback waits for one body at most
+                try:
+                    self.ensure_ghosts(k)
+                except Exception:  # the tab closed meanwhile: nothing to make
+                    return
+
+        self._prewarm = threading.Thread(target=run, name="lsdp-ghost-prewarm", daemon=True)
+        self._prewarm.start()
 
     # --- static content ----------------------------------------------------
     def set_traces(self, path: FloatArray | None, ghost_path: FloatArray | list[FloatArray | None] | None) -> None:

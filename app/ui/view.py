@@ -370,6 +370,10 @@ class ClientView(ClipBuilding):
         ``first_demo`` picks the recording's first demonstration)."""
         if self.closed:
             return
+        with self.atomic():  # one message batch (the tab applies it at once; no wake-up per widget)
+            self._select(rec_id, demo_id, first_demo=first_demo)
+
+    def _select(self, rec_id: int | None, demo_id: int | None, *, first_demo: bool) -> None:
         with self.lock:
             if rec_id is not None and first_demo and demo_id is None:
                 demos = self.store.list_demonstrations(rec_id)
@@ -426,7 +430,8 @@ class ClientView(ClipBuilding):
             v = self.ctx.data_version()
             if v != self._seen_version:
                 self._seen_version = v
-                self.refresh()
+                with self.atomic():
+                    self.refresh()
 
     # ------------------------------------------------------------ showing
     def show_primitive(self, primitive: Any | None, run_id: int | None = None) -> None:
@@ -440,7 +445,7 @@ class ClientView(ClipBuilding):
             The run it came from (picks the demonstration column of a cLSDP
             primitive and labels the status line).
         """
-        with self.lock:
+        with self.atomic(), self.lock:
             self._pinned = None if primitive is None else (primitive, run_id)
             if primitive is not None:
                 self._shown_run = run_id
@@ -465,7 +470,7 @@ class ClientView(ClipBuilding):
         missing = [r for r, p in zip(ids, prims, strict=True) if p is None]
         if missing:
             raise ValueError(f"run(s) {missing} have no primitive to show")
-        with self.lock:
+        with self.atomic(), self.lock:
             self._pinned = (prims[0], ids[0]) if ids else None
             self._shown_run = ids[0] if ids else None
             self._extra_ghosts = ids[1:]

@@ -77,7 +77,7 @@ class ClipBuilding:
             run_id = self.latest_run()
             if run_id is not None:
                 try:
-                    prim = self.store.primitive_for_run(run_id)
+                    prim = ctx.primitive(run_id)  # (shared cache: a run's primitive never changes)
                 except Exception:
                     prim = None
         candidates: list[tuple[Any, int | None]] = [] if prim is None else [(prim, run_id)]
@@ -145,6 +145,8 @@ class ClipBuilding:
         self.status.content = f"{_md(clip.label)} · {duration:.2f} s"
         self._clip = clip
         self.player.request_render()
+        if ghosts and self.client is not None:  # a tab that shows a ghost may compare next
+            self.scene.prewarm_ghosts()
         for cb in list(self._clip_listeners):
             try:
                 cb()
