@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from app.ui.latest import Latest
 from app.ui.run_metrics import demo_windows, metrics_for
 from app.ui.scene import GHOST_COLORS, MAX_GHOSTS
 from app.ui.train_settings import _esc, _num, format_lambda
@@ -89,7 +90,9 @@ class ComparePanel:
         self.undo_button.on_click(guard(lambda e: self.undo(client=e.client), title="Nothing undone"))
         self.tradeoff_download.on_click(guard(self._on_tradeoff_download, title="No figure"))
         self.table_download.on_click(guard(self._on_table_download, title="No table"))
-        view.on_clip(self.redraw)
+        #: legend, side-by-side numbers and trade-off points follow the clip on their own thread
+        self._later = Latest(f"lsdp-compare-{id(self):x}")
+        view.on_clip(self._redraw_soon)
         self._unsubscribe = self.ctx.subscribe(self.refresh)
         self.refresh()
 
@@ -119,6 +122,10 @@ class ComparePanel:
         """Re-read the runs (store changed): dropdown, table, points."""
         if self.view.closed:  # (view's hook: the tab is gone, its poller callback may still come)
             return
+        with self.view.gui_batch():
+            self._refresh()
+
+    def _refresh(self) -> None:
         runs = self._read_runs()
         windows = demo_windows(self.store)
         self._runs, self._windows = runs, windows
@@ -138,6 +145,14 @@ class ComparePanel:
         self.undo_button.label = f"Undo delete of {undo[0].label}" if undo else "Undo delete"
         self.refresh_table(runs, windows)
         self.redraw(runs, windows)
+
+    def _redraw_soon(self) -> None:
+        """The view shows a new clip: redraw after the callback returned (the newest clip wins)."""
+        self._later.submit(lambda: None if self.view.closed else self.redraw())
+
+    def wait_idle(self, timeout: float = 30.0) -> bool:
+        """Block until the redraws asked for are done (tests); False on timeout."""
+        return self._later.wait_idle(timeout)
 
     def redraw(self, runs: list[Any] | None = None, windows: dict[int, tuple[int, int]] | None = None) -> None:
         """Legend, side-by-side numbers and trade-off points for the view's clip
@@ -177,20 +192,28 @@ class ComparePanel:
             runs.append((k, run))
         numbers = metrics_for(self.ctx, [r for _, r in runs], demo_id, self._windows)
         cols = [(k, run, numbers.get(int(run.id), {})) for k, run in runs]
+        # A fixed layout inside the panel's padding (the scroll bar overlays the last few
+        # pixels): the label column and up to four run columns share the width, and a long
+        # cell (a set's name) wraps instead of pushing the last column out of the panel.
         head = "".join(f"<th style='color:{_rgb(GHOST_COLORS[k])}'>#{run.id} {_esc(run.method)}</th>"
                        for k, run, _ in cols)
+
         def line(title: str, cells: list[str]) -> str:
             return f"<tr><td style='text-align:left'>{title}</td>{''.join(f'<td>{c}</td>' for c in cells)}</tr>"
         rows = [
             line("λ1", [_esc(format_lambda(r.lambda1)) for _, r, _ in cols]),
             line("λ2", [_esc(format_lambda(r.lambda2)) for _, r, _ in cols]),
-            line("parameters", [_esc(m.get("parameters", "–")) for _, _, m in cols]),
+            line("param.", [_esc(m.get("parameters", "–")) for _, _, m in cols]),
             line("acc. norm", [_num(m.get("acceleration_norm")) for _, _, m in cols]),
             line("res. norm", [_num(m.get("residual_norm")) for _, _, m in cols]),
             line("data", [_esc(self._data_text(r)) for _, r, _ in cols]),
         ]
-        return ("<table style='width:100%;font-size:0.75em;text-align:right;border-collapse:collapse'>"
-                f"<tr><th></th>{head}</tr>{''.join(rows)}</table>")
+        label_width = 22 if len(cols) > 2 else 28  # percent
+        return ("<div class='lsdp-side' style='padding:0 0.75em 0 0.75em;box-sizing:border-box;width:100%'>"
+                "<style>.lsdp-side td,.lsdp-side th{padding:1px 2px;overflow-wrap:anywhere;word-break:break-word}"
+                "</style><table style='width:100%;table-layout:fixed;font-size:0.75em;text-align:right;"
+                f"border-collapse:collapse'><colgroup><col style='width:{label_width}%'></colgroup>"
+                f"<tr><th></th>{head}</tr>{''.join(rows)}</table></div>")
 
     def _data_text(self, run: Any) -> str:
         opts = run.options or {}
@@ -452,6 +475,7 @@ class ComparePanel:
         self.view.download(f"runs.{fmt}", text.encode(), client=client)
 
     def close(self) -> None:
+        self._later.close()
         if self._unsubscribe is not None:
             self._unsubscribe()
             self._unsubscribe = None

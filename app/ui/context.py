@@ -15,10 +15,12 @@ told.
 from __future__ import annotations
 
 import collections
+import contextlib
 import functools
 import threading
+import time
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -34,6 +36,12 @@ if TYPE_CHECKING:  # pragma: no cover
 
 #: Seconds between two looks at ``store.data_version``.
 POLL_PERIOD_S = 0.5
+
+#: Background fills (ranking path, collision check, frontier, metrics) start
+#: once no GUI callback has run for this long (s) ...
+QUIET_S = 0.25
+#: ... or after this long at the latest (s): a busy GUI never starves them.
+QUIET_MAX_WAIT_S = 3.0
 
 
 @dataclass(frozen=True)
@@ -113,6 +121,54 @@ class AppContext:
         self._stop = threading.Event()
         self._poll_lock = threading.Lock()
         self._poller: threading.Thread | None = None
+        self._quiet = threading.Condition()
+        self._gui_calls = 0  # GUI callbacks running now
+        self._gui_last = 0.0  # monotonic end of the last one
+        self._awaited = 0  # callbacks waiting for background work right now
+
+    # ------------------------------------------------------------ GUI vs background work
+    @contextlib.contextmanager
+    def gui_call(self) -> Iterator[None]:
+        """Mark a GUI callback (or what one does) running: background fills
+        wait (:meth:`wait_quiet`) instead of taking the CPU and the GIL from it."""
+        with self._quiet:
+            self._gui_calls += 1
+        try:
+            yield
+        finally:
+            with self._quiet:
+                self._gui_calls -= 1
+                self._gui_last = time.monotonic()
+                self._quiet.notify_all()
+
+    @contextlib.contextmanager
+    def awaiting_background(self) -> Iterator[None]:
+        """A GUI callback waits for background work (e.g. an upload's check
+        result): meanwhile background fills do not wait for it to end."""
+        with self._quiet:
+            self._awaited += 1
+            self._quiet.notify_all()
+        try:
+            yield
+        finally:
+            with self._quiet:
+                self._awaited -= 1
+
+    def wait_quiet(self, quiet_s: float = QUIET_S, max_wait_s: float = QUIET_MAX_WAIT_S) -> None:
+        """Block (a background thread) until no GUI callback runs and none has for
+        ``quiet_s`` seconds, or ``max_wait_s`` passed: heavy work for a panel the
+        user may not look at waits for a pause in the clicking (the newest request
+        then wins), and GUI callbacks keep the machine to themselves."""
+        deadline = time.monotonic() + max_wait_s
+        with self._quiet:
+            while not self._stop.is_set() and not self._awaited:
+                now = time.monotonic()
+                if now >= deadline:
+                    return
+                if self._gui_calls == 0 and now - self._gui_last >= quiet_s:
+                    return
+                left = (self._gui_last + quiet_s - now) if self._gui_calls == 0 else deadline - now
+                self._quiet.wait(max(min(left, deadline - now), 0.001))
 
     # ------------------------------------------------------------ views
     def views(self) -> list[ClientView]:
@@ -178,7 +234,8 @@ class AppContext:
             What ``fn`` returned, None when it raised.
         """
         try:
-            return fn()
+            with self.gui_call():
+                return fn()
         except (ValueError, KeyError) as err:
             text = str(err.args[0]) if isinstance(err, KeyError) and err.args else str(err)
             self.notify(title, text, color="red", client=client)
@@ -260,6 +317,8 @@ class AppContext:
     def close(self) -> None:
         """Stop the poller and close every view."""
         self._stop.set()
+        with self._quiet:
+            self._quiet.notify_all()
         if self._poller is not None:
             self._poller.join(2.0)
             self._poller = None

@@ -210,6 +210,9 @@ class BackgroundMetrics:
                 if self._closed or not self._queue:
                     break
                 (run_id, demo_id, window), run = self._queue.popitem()
+            wait = getattr(self.ctx, "wait_quiet", None)
+            if wait is not None:  # (a pause in the GUI callbacks first)
+                wait()
             try:
                 found.setdefault(run_id, {})[str(demo_id)] = compute(self.ctx, run, demo_id, window)
             except Exception:

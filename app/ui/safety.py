@@ -30,6 +30,7 @@ drive exactly what a click does.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import html
 import threading
@@ -203,6 +204,9 @@ class SafetyPanel:
     def _check_collisions(self, generation: int, report: SafetyReport, primitive: Primitive,
                           run_id: int | None, scene: Any) -> SafetyReport:
         """Background: the collision check, then show it if the primitive is still the one shown."""
+        ctx = getattr(self.dashboard, "ctx", None)
+        if ctx is not None:  # the Export tab's check waits for a pause in the GUI callbacks
+            ctx.wait_quiet()
         done = dataclasses.replace(report)
         add_collisions(done, primitive, self.dashboard.robot, scene)
         if run_id is not None:
@@ -264,7 +268,9 @@ class SafetyPanel:
         """Wait for the background collision check of the shown primitive; the report."""
         future = self._pending
         if future is not None:
-            future.result(timeout=timeout)
+            ctx = getattr(self.dashboard, "ctx", None)  # (a download callback waits: the check must not)
+            with ctx.awaiting_background() if ctx is not None else contextlib.nullcontext():
+                future.result(timeout=timeout)
         with self._lock:
             return self.report
 

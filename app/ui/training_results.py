@@ -14,6 +14,7 @@ maps) and is only meaningful as part of :class:`~app.ui.training.TrainingPanel`.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from typing import TYPE_CHECKING, Any
@@ -200,8 +201,10 @@ class TrainingResults:
         self._select_in_selector(run_id)
         self._fill_tabs(run_id, primitive)
         if wait:
+            ctx = getattr(self.dashboard, "ctx", None)
             try:
-                self._tabs.submit(lambda: None).result(timeout=120)
+                with ctx.awaiting_background() if ctx is not None else contextlib.nullcontext():
+                    self._tabs.submit(lambda: None).result(timeout=120)
             except Exception:  # closed meanwhile
                 pass
 
@@ -224,6 +227,12 @@ class TrainingResults:
             if job is None or self._closed:
                 return
             run_id, primitive = job
+            ctx = getattr(self.dashboard, "ctx", None)
+            if ctx is not None and primitive is not None:  # a path takes ~0.5 s: after the clicking pauses
+                ctx.wait_quiet()
+                with self._lock:
+                    if self._tabs_next is not None:  # a newer request came meanwhile: it wins
+                        continue
             fresh = (run_id is None or getattr(self.ranking, "run_id", None) != run_id
                      or getattr(self.ranking, "primitive", None) is not primitive)
             if fresh:

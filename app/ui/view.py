@@ -15,11 +15,12 @@ private to the view.
 from __future__ import annotations
 
 import collections
+import contextlib
 import dataclasses
 import threading
 import time
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from contextlib import nullcontext
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -223,6 +224,15 @@ class ClientView(ClipBuilding):
         fn = getattr(self.target, "atomic", None)
         return fn() if fn is not None else nullcontext()
 
+    @contextlib.contextmanager
+    def gui_batch(self) -> Iterator[None]:
+        """What a GUI callback changes, as one: one message batch (:meth:`atomic`:
+        the tab applies it at once, the event loop wakes once), and background
+        fills wait until it is done (:meth:`AppContext.gui_call
+        <app.ui.context.AppContext.gui_call>`)."""
+        with self.ctx.gui_call(), self.atomic():
+            yield
+
     @property
     def closed(self) -> bool:
         """True once this tab is gone (:meth:`close`, or its connection ended
@@ -370,7 +380,7 @@ class ClientView(ClipBuilding):
         ``first_demo`` picks the recording's first demonstration)."""
         if self.closed:
             return
-        with self.atomic():  # one message batch (the tab applies it at once; no wake-up per widget)
+        with self.gui_batch():
             self._select(rec_id, demo_id, first_demo=first_demo)
 
     def _select(self, rec_id: int | None, demo_id: int | None, *, first_demo: bool) -> None:
@@ -430,7 +440,7 @@ class ClientView(ClipBuilding):
             v = self.ctx.data_version()
             if v != self._seen_version:
                 self._seen_version = v
-                with self.atomic():
+                with self.gui_batch():
                     self.refresh()
 
     # ------------------------------------------------------------ showing
@@ -445,7 +455,7 @@ class ClientView(ClipBuilding):
             The run it came from (picks the demonstration column of a cLSDP
             primitive and labels the status line).
         """
-        with self.atomic(), self.lock:
+        with self.gui_batch(), self.lock:
             self._pinned = None if primitive is None else (primitive, run_id)
             if primitive is not None:
                 self._shown_run = run_id
@@ -470,7 +480,7 @@ class ClientView(ClipBuilding):
         missing = [r for r, p in zip(ids, prims, strict=True) if p is None]
         if missing:
             raise ValueError(f"run(s) {missing} have no primitive to show")
-        with self.atomic(), self.lock:
+        with self.gui_batch(), self.lock:
             self._pinned = (prims[0], ids[0]) if ids else None
             self._shown_run = ids[0] if ids else None
             self._extra_ghosts = ids[1:]
