@@ -53,6 +53,7 @@ def test_four_ghosts_with_legend_and_the_same_colours_on_the_plots(ds: Any) -> N
     # the legend names the demonstration and every ghost, in the scene's colours
     legend = view.ghost_legend()
     assert legend[0][0].startswith("demonstration") and [c for _, c in legend[1:]] == list(GHOST_COLORS)
+    assert view.panels["compare"].wait_idle(30)  # the Compare tab follows the clip after the callback
     html = view.panels["compare"].legend.content
     assert all(f"run #{r} ridge" in html for r in runs[:4]) and "rgb(30,160,70)" in html
     # the joint plots overlay the same runs in the same colours
@@ -81,6 +82,20 @@ def test_four_ghosts_with_legend_and_the_same_colours_on_the_plots(ds: Any) -> N
     view._render(0.3)
 
 
+def test_log_axis_ticks_label_decades_and_2_5_on_a_short_range() -> None:
+    from app.ui.tradeoff import MAX_DECADE_LABELS, log_ticks
+
+    (lo, hi), splits, labels = log_ticks([120.0, 130.0])  # within one decade: 100, 200, 500, 1000
+    assert (lo, hi) == (100.0, 1000.0) and [t for t in labels if t] == ["100", "200", "500", "1000"]
+    assert splits == sorted(splits) and len(splits) == 10
+    (lo, hi), splits, labels = log_ticks([3e-3, 0.0, np.nan, 800.0])  # six decades: each labelled once
+    assert (lo, hi) == (1e-3, 1e3) and [t for t in labels if t] == ["0.001", "0.01", "0.1", "1", "10", "100", "1000"]
+    (lo, hi), splits, labels = log_ticks([1e-12, 3e4])  # seventeen: grid at decades, few labels
+    assert (lo, hi) == (1e-12, 1e5) and len(splits) == 18
+    assert 2 <= sum(t is not None for t in labels) <= MAX_DECADE_LABELS + 1 and labels[-1] == "1e5"
+    assert log_ticks([])[0] == (1.0, 10.0)
+
+
 def test_tradeoff_plot_has_every_run_over_the_frontier(ds: Any) -> None:
     from app.ui.tradeoff import frontier_cache
 
@@ -104,6 +119,14 @@ def test_tradeoff_plot_has_every_run_over_the_frontier(ds: Any) -> None:
     x = data[0]
     for i in np.flatnonzero(np.isfinite(ridge)):
         assert ridge[i] >= 0.98 * np.interp(np.log(x[i]), np.log(fr), fa)
+    # the log acceleration axis: whole decades around every point and the frontier, a grid line
+    # at each 1..9 x 10^k, labels at the decades only (uPlot's own labels every one of them)
+    axis, (lo, hi) = plot.axes[1], plot.scales["y"]["range"]
+    ys = np.concatenate([c[np.isfinite(c) & (c > 0)] for c in data[1:]])
+    assert lo <= ys.min() and ys.max() <= hi and hi / lo >= 10 and np.log10(hi / lo) % 1 == 0
+    assert len(axis["splits"]) == len(axis["values"]) and axis["splits"][0] == lo and axis["splits"][-1] == hi
+    labelled = [v for v, text in zip(axis["splits"], axis["values"], strict=True) if text is not None]
+    assert labelled and all(abs(np.log10(v) - round(np.log10(v))) < 1e-9 for v in labelled)
     # the status counts points, once each: a run drawn twice (e.g. highlighted as a ghost) is one run
     def counted() -> int:
         return int(compare.tradeoff.status.content.split(" run(s)")[0].split()[-1])
@@ -162,7 +185,7 @@ def test_runs_table_sorts_renames_pins_deletes_and_undoes(ds: Any) -> None:
     assert "\\begin{tabular}{lccc}" in tex and "smooth-ish" in tex
     # two runs side by side
     view.set_ghosts([a, b])
-    assert view.ghost_runs() == [a, b]
+    assert view.ghost_runs() == [a, b] and compare.wait_idle(30)
     side = compare.side_by_side.content
     assert f"#{a} ridge" in side, side
     assert f"#{b} ridge" in side and "res. norm" in side, side

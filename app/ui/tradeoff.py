@@ -37,6 +37,12 @@ from app.ui.plots import PLOT_PADDING
 FloatArray = NDArray[np.float64]
 
 TITLE = "Trade-off and frontier"
+#: at most this many decades are labelled on a log axis (one in 2, 3 ... on a longer one)
+MAX_DECADE_LABELS = 6
+#: the acceleration axis (uPlot "axes"[1]) without its ticks, which every push completes
+Y_AXIS = {"label": "acc. norm [rad/s²]", "size": 60, "ticks": {"size": 3}}
+#: the residual axis (uPlot draws its ticks at 1..9 per decade too: short ones)
+X_AXIS = {"label": "residual norm [rad]", "ticks": {"size": 3}}
 FRONTIER_STROKE = "rgb(70,70,70)"
 NO_POINT = "—"
 METHOD_COLORS = {"lsdp": "rgb(235,120,30)", "clsdp": "rgb(200,60,160)", "dmp": "rgb(120,120,120)",
@@ -71,7 +77,8 @@ class PointSeries:
 class FrontierCache:
     """Frontier curves per demonstration window, computed on one background thread."""
 
-    def __init__(self) -> None:
+    def __init__(self, ctx: Any = None) -> None:
+        self.ctx = ctx  # its wait_quiet: a frontier waits for a pause in the GUI callbacks
         self._lock = threading.Lock()
         self._done: dict[tuple[Any, ...], Any] = {}
         self._pending: set[tuple[Any, ...]] = set()
@@ -91,6 +98,8 @@ class FrontierCache:
         def work() -> None:
             from app.core.metrics import frontier_curve
 
+            if self.ctx is not None:
+                self.ctx.wait_quiet()
             try:
                 fc = frontier_curve(t, q, n_lams=33)
             except Exception:
@@ -130,7 +139,7 @@ def frontier_cache(ctx: Any) -> FrontierCache:
     with ctx.lock:
         cache = ctx.extras.get("frontiers")
         if cache is None:
-            cache = ctx.extras["frontiers"] = FrontierCache()
+            cache = ctx.extras["frontiers"] = FrontierCache(ctx)
         return cache
 
 
@@ -163,12 +172,13 @@ class TradeoffPlot:
             series=({"label": "residual [rad]"}, {"label": "frontier", "stroke": FRONTIER_STROKE}),
             title=TITLE,
             scales={"x": {"time": False, "distr": 3}, "y": {"distr": 3}},
-            axes=({"label": "residual norm [rad]"}, {"label": "acc. norm [rad/s²]", "size": 60}),
+            axes=(dict(X_AXIS), dict(Y_AXIS)),
             legend={"show": True},
             height=240,
             padding=PLOT_PADDING,  # (view's hook: the top tick label is not cut, defect 9)
         )
         self._series_key: tuple[Any, ...] = ()
+        self._y_ticks: tuple[Any, ...] = ()
         self.pick = gui.add_dropdown("Trade-off point", (NO_POINT,), initial_value=NO_POINT,
                                      hint="Every point of the plot (the plot itself sends no clicks)")
         self.near = gui.add_text("Nearest to", "", hint="'residual, acceleration' (as the legend shows them "
@@ -336,6 +346,12 @@ class TradeoffPlot:
         if key != self._series_key:
             self._series_key = key
             self.plot.series = tuple(spec)
+        (lo, hi), splits, labels = log_ticks(np.concatenate([c for c in cols[1:]]) if len(cols) > 1 else [])
+        ticks = (lo, hi, tuple(labels))
+        if ticks != self._y_ticks:  # (a new axis makes the browser build the chart again: only on a change)
+            self._y_ticks = ticks
+            self.plot.scales = {"x": {"time": False, "distr": 3}, "y": {"distr": 3, "range": [lo, hi]}}
+            self.plot.axes = (dict(X_AXIS), {**Y_AXIS, "splits": splits, "values": labels})
         self.plot.data = tuple(cols)
         self._update_picker()
         # one count per point on the plot: a run that is also highlighted (a compared
@@ -347,6 +363,50 @@ class TradeoffPlot:
             f"{n} run(s) over the frontier" if self.frontier is not None
             else f"{n} run(s) · frontier: computing…" if n else "*No finished run on this demonstration yet.*"
         )
+
+
+def log_ticks(values: Any) -> tuple[tuple[float, float], list[float], list[str | None]]:
+    """Range, tick positions and labels of a log axis holding ``values`` (> 0).
+
+    uPlot's own log axis labels every minor tick (1..9 per decade: a black
+    block of text for a few decades), and the function options that would
+    filter them cannot travel through viser's JSON; these static ``splits``
+    and ``values`` can. The range is whole decades around the values; every
+    1..9 × 10^k is a tick (grid line), labelled at the decades only (past
+    :data:`MAX_DECADE_LABELS` decades the ticks are the decades, every 2nd,
+    3rd ... labelled), and at 2 and 5
+    too when the range is two decades or less.
+
+    Returns
+    -------
+    (lo, hi) : the axis range; splits : tick positions; labels : text or None (unlabelled).
+    """
+    v = np.asarray(values, dtype=np.float64).ravel()
+    v = v[np.isfinite(v) & (v > 0)]
+    if v.size == 0:
+        k0, k1 = 0, 1
+    else:
+        k0 = int(np.floor(np.log10(v.min()) + 1e-9))
+        k1 = int(np.ceil(np.log10(v.max()) - 1e-9))
+        k1 = max(k1, k0 + 1)
+    k1 = min(k1, k0 + 40)  # (a wild value: a readable axis still)
+    short = k1 - k0 <= 2
+    every = -(-(k1 - k0) // MAX_DECADE_LABELS)  # label every decade, or every 2nd, 3rd ... on a long axis
+    splits: list[float] = []
+    labels: list[str | None] = []
+    for k in range(k0, k1 + 1):
+        for m in (range(1, 10) if k < k1 and every == 1 else (1,)):  # (a long axis: grid at decades)
+            splits.append(float(m * 10.0 ** k))
+            decade = m == 1 and (k1 - k) % every == 0
+            labels.append(_tick(m, k) if decade or (short and m in (2, 5)) else None)
+    return (10.0 ** k0, 10.0 ** k1), splits, labels
+
+
+def _tick(m: int, k: int) -> str:
+    """``m`` × 10^``k`` as a short tick label: 0.002, 50, 1000, 2e4, 1e-5."""
+    if -3 <= k <= 3:
+        return f"{m * 10.0 ** k:.{max(0, -k)}f}"
+    return f"{m}e{k}"
 
 
 def _hex(color: str) -> str | None:
