@@ -1,12 +1,15 @@
-"""Workers start with Ctrl-C ignored: a terminal's SIGINT to the process group cannot
+"""Workers start with Ctrl-C held off: a terminal's SIGINT to the process group cannot
 kill a worker that is still importing (it would print a traceback); the parent stops it.
-(Workers spawned later from the manager's own thread, spares and respawns, cannot be
-given this: only the main thread may change a signal's disposition.)"""
+From the main thread the child starts with SIGINT ignored; spares and respawns, started
+from the manager's own thread (which may not change a disposition), start with SIGINT
+blocked (the spawning thread's mask, inherited across exec) until worker_main ignores it."""
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -51,3 +54,38 @@ def test_a_worker_does_not_re_run_the_parents_main_module() -> None:
         prep = mp_spawn.get_preparation_data("lsdp-worker-test")
     assert "init_main_from_name" not in prep and "init_main_from_path" not in prep
     assert getattr(main, "__spec__", None) is spec and vars(main).get("__file__") == path
+
+
+def test_a_worker_respawned_from_the_managers_thread_starts_with_sigint_blocked(tmp_path: Path) -> None:
+    before = signal.getsignal(signal.SIGINT)
+    main_mask = signal.pthread_sigmask(signal.SIG_BLOCK, set())
+    jm = JobManager(tmp_path / "s.sqlite", n_workers=1, spare_workers=0, warm_up=False)
+    try:
+        bit = 1 << (signal.SIGINT - 1)
+        assert jm.wait_ready(60)
+        old = jm.worker_pids[0]
+        first_blk, _ = _masks(old)
+        assert not first_blk & bit  # spawned from the main thread: ignored, not blocked
+        os.kill(old, signal.SIGKILL)  # the manager's thread starts the next one
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and (not jm.worker_pids or jm.worker_pids[0] == old):
+            time.sleep(0.01)
+        new = jm.worker_pids[0]
+        assert new != old
+        blk, _ = _masks(new)
+        assert blk & bit, f"respawned worker {new} can be interrupted while it starts"
+        assert jm.wait_ready(60)  # and it works: blocked and then ignored by worker_main
+        _, ign = _masks(new)
+        assert ign & bit
+        assert signal.getsignal(signal.SIGINT) is before
+        assert signal.pthread_sigmask(signal.SIG_BLOCK, set()) == main_mask  # this thread's mask unchanged
+        supervisor = next(t for t in __import__("threading").enumerate() if t.name == "lsdp-jobs")
+        assert not _masks_of_thread(supervisor.native_id)[0] & bit  # the manager's thread unblocked again
+    finally:
+        jm.shutdown()
+
+
+def _masks_of_thread(tid: int) -> tuple[int, int]:
+    fields = dict(line.split(":", 1) for line in Path(f"/proc/self/task/{tid}/status").read_text().splitlines()
+                  if ":" in line)
+    return int(fields["SigBlk"].strip(), 16), int(fields["SigIgn"].strip(), 16)

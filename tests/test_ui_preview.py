@@ -83,7 +83,10 @@ def test_a_preview_is_a_warm_lsdp_at_the_slider_value(trained: Any) -> None:
     assert r == req and seconds > 0
     assert prim.method == "lsdp" and prim.n_features > 0
     assert prim.ranking is None                        # previews skip the path
-    assert prim.penalties is None or prim.penalties.get("lambda1_relative") == pytest.approx(0.3)
+    # the λ's of the slider, as given (relative, LSDP's default), are the ones the preview used
+    assert prim.penalties is not None and prim.penalties["mode"] == "relative"
+    assert prim.penalties["lambda1_relative"] == pytest.approx(0.3)
+    assert prim.penalties["lambda2_relative"] == pytest.approx(1e-6)
 
 
 def test_a_bad_request_is_reported_and_the_thread_goes_on(trained: Any) -> None:
