@@ -65,9 +65,9 @@ def test_playback_play_pause_seek_step(tmp_path: Path) -> None:
     with make_dashboard(tmp_path / "s.sqlite") as ds:
         dash, player = ds.dash, ds.dash.player
         player.loop = False
-        dash.speed.value = 2.0  # server-side set runs the same callback
-        assert wait_for(lambda: player.speed == 2.0)
-        player.play()
+        dash.speed.value = 0.5  # server-side set runs the same callback
+        assert wait_for(lambda: player.speed == 0.5)
+        player.play()  # (at 0.5x the clip lasts 2 s: a loaded machine cannot finish it before the next line)
         assert dash.play_button.label == "Pause"
         assert wait_for(lambda: dash.time_slider.value > 0.1, 5)
         # no loop: it stops at the end and the button reads Play again
