@@ -13,10 +13,11 @@ Which path
   (method="lasso")``; ``source = "lars_path"``.
 - Several output columns (the usual case: 7 joints for LSDP, d demos for
   cLSDP): the *multi-task* (group) Lasso path over a log grid of λ1 from λ1_max
-  (where the first feature enters) down to half the fitted λ1, solved with
-  warm starts by ``sklearn.linear_model.lasso_path`` (multi-output coordinate
-  descent); entry points are refined between grid points by interpolating
-  the optimality measure ‖g_j(λ)‖ − λ in log λ; ``source =
+  (where the first feature enters) down to half the fitted λ1, followed
+  exactly on the k × k Gram by :func:`app.core.ranking_path.group_lasso_path`
+  (reduced Newton on the active rows' norms, warm-started along the path);
+  each feature's entry λ1 is the root of its optimality measure ‖g_j(λ)‖ − λ
+  between the points it was solved at, not a grid point; ``source =
   "multitask_lasso_path"``.
 
 **The dashboard shows the multi-task path** (the ``Ranking`` stored in
@@ -26,23 +27,20 @@ exactly as the fit prunes it. Per-column LARS paths (METHOD-NOTES #10) rank
 per joint and their orders differ (8 of the top 10 shared); neither equals
 the order of ‖θ_k‖.
 
-To keep the path cheap, the 2N × k augmented problem is replaced by the
-equivalent k × k problem with the same XᵀX and XᵀY (see
-:func:`app.core.enet.elastic_net`, ``compress=True``); scikit-learn's alpha is
-then λ1 / (2k).
+Both work on the k × k problem with the same XᵀX and XᵀY as the 2N × k
+augmented one (see :func:`app.core.enet.elastic_net`, ``compress=True``).
 """
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
-from sklearn.exceptions import ConvergenceWarning
-from sklearn.linear_model import lars_path, lasso_path
+from sklearn.linear_model import lars_path
 
 from app.core.enet import as_problem, compress_gram, gram
+from app.core.ranking_path import group_lasso_path
 from app.core.threads import one_blas_thread
 
 __all__ = ["Ranking", "regularisation_path", "validate_provenance", "ORDER_KINDS", "STABILITY_SCHEMES"]
@@ -142,10 +140,10 @@ def regularisation_path(
     m = Y.shape[1]
     with one_blas_thread():
         G, b, _ = gram(Psi, Psi_dd, Y, lambda2)
-        Xc, Yc = compress_gram(G, b)
-        n_rows = Xc.shape[0]
-        lam_max = float(np.max(np.linalg.norm(2.0 * b, axis=1)))
+        lam_max = float(np.max(np.linalg.norm(2.0 * b, axis=1))) if k else 0.0
         if m == 1:
+            Xc, Yc = compress_gram(G, b)
+            n_rows = Xc.shape[0]
             alphas, _, coefs = lars_path(Xc, Yc[:, 0], method="lasso")
             lam = 2.0 * n_rows * alphas
             coefs = coefs[:, :, None]                       # (k, L, 1)
@@ -156,32 +154,15 @@ def regularisation_path(
             nonzero = norms > 0
             first = np.argmax(nonzero, axis=1)
             entry = np.where(nonzero.any(axis=1), lam[np.maximum(first - 1, 0)], 0.0)
-        else:
+        elif lam_max > 0.0:
             lo = max(min(low * lambda1, lam_max * 0.999), lam_max * 1e-6)
             lam = np.geomspace(lam_max, lo, n_grid)
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", ConvergenceWarning)
-                _, coefs, _ = lasso_path(Xc, Yc, alphas=lam / (2.0 * n_rows),
-                                         max_iter=5000, tol=1e-6)
-            coefs = np.transpose(coefs, (1, 2, 0))          # (m, k, L) -> (k, L, m)
+            norms, entry, _ = group_lasso_path(G, b, lam)
             source = "multitask_lasso_path"
-            norms = np.linalg.norm(coefs, axis=2)           # (k, L)
-            tiny = 1e-9 * max(float(norms.max()), 1e-300)
-            # per feature j: i = first grid point where it is non-zero
-            entered = norms > tiny
-            i = np.argmax(entered, axis=1)
-            rows = np.arange(k)
-            i_next = np.minimum(i + 1, lam.size - 1)
-            n_i, n_next = norms[rows, i], norms[rows, i_next]
-            hi = lam[np.maximum(i - 1, 0)]
-            # Near its entry a row's norm grows about linearly in (λ_e − λ):
-            # extrapolate the first two non-zero points to norm 0, clipped
-            # to the bracket [lam[i], lam[i-1]].
-            rising = (i + 1 < lam.size) & (n_next > n_i)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                slope = (n_next - n_i) / (lam[i] - lam[i_next])
-                est = np.clip(lam[i] + n_i / slope, lam[i], hi)
-            entry = np.where(entered.any(axis=1), np.where(rising, est, lam[i]), 0.0)
+        else:                                               # Y ⟂ every feature: nothing enters
+            lam = np.zeros(1)
+            norms, entry = np.zeros((k, 1)), np.zeros(k)
+            source = "multitask_lasso_path"
     order = sorted(range(k), key=lambda j: (-entry[j], -float(norms[j, -1])))
     tot = norms.sum(axis=0)
     x_norm = tot / max(float(tot.max()), 1e-300)

@@ -1,0 +1,480 @@
+"""The multi-task (group) Lasso path of eq. (1) on its Gram, solved exactly along a λ1 grid.
+
+For fixed features eq. (1) is, up to a constant, the group Lasso on the Gram
+``G = ΨᵀΨ + λ2 Ψ̈ᵀΨ̈`` (k × k) and ``b = ΨᵀY`` (k × m):
+
+    f(θ) = tr(θᵀGθ) − 2 tr(θᵀb) + λ Σ_j ‖θ_j‖₂ .
+
+This module follows its solution θ(λ) from λ_max = max_j ‖2 b_j‖ (θ = 0)
+down a decreasing grid, and finds the *entry* λ of each row exactly.
+
+Restricted solutions (reduced Newton)
+-------------------------------------
+On an active set A with row norms n_j = ‖θ_j‖ > 0 the optimality conditions
+``2(Gθ − b)_j + λ θ_j / n_j = 0`` say ``θ_A = M(n)⁻¹ b_A`` with
+``M(n) = G_AA + diag(λ / (2 n))``: given the |A| norms, θ is one SPD solve.
+The norms are the root of the |A| equations ``F(s) = log ‖θ_j(s)‖ − s_j = 0``
+in ``s = log n``, solved by Newton with the exact Jacobian
+``∂F/∂s = K − I``, ``K_ji = c_i (M⁻¹)_ji (θ_i · θ_j) / n_j²``,
+``c = λ / (2n)`` — an |A| × |A| system instead of the |A|·m one of a Newton
+step on θ. The tangent of the restricted path in ``x = log λ`` is
+``ds/dx = (K − I)⁻¹ K 1``; it predicts the next grid point, where one Newton
+step (relative step ≤ 3e-3, so the error left is ~1e-5) usually suffices.
+
+Entries
+-------
+An inactive row j is optimal at zero while ``φ_j(λ) = ‖g_j‖ − λ ≤ 0``,
+``g = 2(Gθ − b)``. When φ_j turns positive between two grid points, the
+restricted path is smooth across the interval, so φ_j is interpolated by the
+cubic Hermite polynomial through its values and exact derivatives
+(``dφ_j/dx = u_j · 2 G_jA dθ_A/dx − λ``) at both ends and its root is the
+entry (error ~h⁴, h the log step). The row joins A (its norm started from
+the Schur-complement estimate ``φ_j / (2 (G_jj − G_jA M⁻¹ G_Aj))``) and the
+path is re-solved; when several rows enter in one interval the march restarts
+just below the first entry. A row whose norm collapses (log norm 40 below the
+largest) leaves A. Should Newton stall, the point is solved by
+:func:`app.core.enet.elastic_net` on the compressed problem (exact, slower).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.linalg import lapack
+
+__all__ = ["group_lasso_path"]
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+
+#: Relative sub-step below an entry where the march restarts (several entries in one interval).
+_DELTA = 1e-6
+#: A row whose log norm falls this far below the largest one has left the active set.
+_DROP = 40.0
+#: A Newton step (in log norms) below this is the last one: the error left is ~its square.
+_ACCEPT = 3e-3
+#: Inactive rows with φ_j > _VIOLATION · λ have entered.
+_VIOLATION = 1e-7
+_MAX_NEWTON = 40
+#: Grid points per solved step at most, and the first Newton step the stride aims at.
+_MAX_STRIDE = 3
+_TARGET_STEP = 1.5e-3
+#: The march's grid spacing in log λ at most (a coarser grid is refined).
+_MAX_H = 0.15
+
+
+class _Stall(RuntimeError):
+    """Newton did not converge on a restricted problem."""
+
+
+class _Point:
+    """A restricted solution at λ = e^x: active rows A (sorted), their log norms and derivatives."""
+
+    __slots__ = ("x", "lam", "A", "I", "s", "ds", "Th", "Minv", "c", "gI", "gn2", "GIA", "age", "violated", "_phi", "u0")
+
+    @property
+    def phi(self) -> FloatArray:
+        """φ_j = ‖g_j‖ − λ of the inactive rows (positive: the row has entered)."""
+        if self._phi is None:
+            self._phi = np.sqrt(self.gn2) - self.lam
+        return self._phi
+
+    @property
+    def fresh(self) -> NDArray[np.bool_]:
+        """Rows that entered within the last two points (their log norm is far from linear)."""
+        return self.age < 3
+
+
+class _Restricted:
+    """The group Lasso on (G, b) restricted to an active set, solved at any λ."""
+
+    def __init__(self, G: FloatArray, b: FloatArray) -> None:
+        self.G, self.b = G, b
+        self.k, self.m = b.shape
+        self._key: bytes | None = None
+        self.A: IntArray | None = None
+        self.n_newton = 0
+
+    def _use(self, A: IntArray) -> None:
+        key = A.tobytes()
+        if key == self._key:
+            return
+        self._key = key
+        G, b = self.G, self.b
+        a = A.size
+        inactive = np.ones(self.k, bool)
+        inactive[A] = False
+        self.A = A
+        self.I = np.flatnonzero(inactive)
+        self.GA = G[np.ix_(A, A)]
+        self.GIA = G[np.ix_(self.I, A)]
+        self.bI = b[self.I]
+        self.eye = np.eye(a)
+        self.rhs = np.asfortranarray(np.hstack([b[A], self.eye]))
+        self.buf = np.empty((a, 2), order="F")
+
+    def solve(self, A: IntArray, x: float, s: FloatArray, age: NDArray[np.intp]) -> _Point:
+        """Restricted optimum at λ = e^x on A, Newton from the log norms s.
+
+        Rows that collapse leave A (the returned point's A may be smaller).
+        Raises :class:`_Stall` when Newton does not converge.
+        """
+        m = self.m
+        lam = math.exp(x)
+        half = 0.5 * lam
+        if A is not self.A:
+            self._use(A)
+        u0 = -1.0
+        for _ in range(_MAX_NEWTON):
+            self.n_newton += 1
+            c = half * np.exp(-s)
+            M = self.GA + self.eye * c
+            # M is symmetric: its transpose is the Fortran-ordered array LAPACK wants
+            _, X, info = lapack.dposv(M.T, self.rhs, overwrite_a=1)
+            if info != 0:
+                raise _Stall(f"restricted matrix not positive definite (info {info})")
+            Th = X[:, :m]
+            Minv = X[:, m:]
+            W = Th @ Th.T
+            nn2 = W.diagonal().copy()
+            K = Minv * W.T
+            K *= c / nn2[:, None]
+            F = 0.5 * np.log(nn2) - s
+            # Newton in mixed coordinates: rows whose norm is too small (F > 0)
+            # step in n (their equation is nearly linear in n: one step from
+            # any positive start), the others in log n (nearly linear there)
+            buf = self.buf
+            mixed = abs(F).max() > 0.05
+            if mixed:
+                up = F > 0.0
+                buf[:, 0] = np.minimum(F, 0.0) - np.expm1(-np.maximum(F, 0.0))
+            else:
+                buf[:, 0] = F
+            buf[:, 1] = K.sum(axis=1)
+            K -= self.eye
+            _, _, sol, info = lapack.dgesv(K, buf, overwrite_a=1)
+            if info != 0:
+                raise _Stall(f"singular Newton system (info {info})")
+            u = -sol[:, 0]
+            if mixed and up.any():
+                u = np.where(up, np.log1p(np.maximum(u, -0.99)), u)
+            umax = abs(u).max()
+            if u0 < 0.0:
+                u0 = umax
+            if umax <= _ACCEPT:
+                Th = Th + Minv @ ((c * u)[:, None] * Th)
+                s = s + u
+                break
+            s = s + np.minimum(u, 10.0)
+            low = s < s.max() - _DROP
+            if low.any():
+                keep = ~low
+                A, s = A[keep], s[keep]
+                age = age[keep]
+                self._use(A)
+        else:
+            raise _Stall("Newton did not converge")
+        p = _Point()
+        p.x, p.lam, p.A, p.I, p.s, p.ds, p.c = x, lam, A, self.I, s, sol[:, 1].copy(), c
+        p.Th, p.Minv = Th, Minv
+        gI = 2.0 * (self.GIA @ Th - self.bI)
+        p.gI, p.GIA, p.age, p._phi, p.u0 = gI, self.GIA, age, None, float(u0)
+        p.gn2 = (gI * gI).sum(axis=1)
+        p.violated = bool(gI.size) and float(p.gn2.max()) > (lam * (1.0 + _VIOLATION)) ** 2
+        return p
+
+    def dphi(self, p: _Point, v: IntArray) -> FloatArray:
+        """dφ/dx of the inactive rows at positions v of ``p.I``, along p's restricted path."""
+        dc = p.c * (1.0 - p.ds)
+        dth = -(p.Minv @ (dc[:, None] * p.Th))
+        dg = 2.0 * (p.GIA[v] @ dth)
+        gv = p.gI[v]
+        return np.einsum("ij,ij->i", gv, dg) / np.sqrt(np.einsum("ij,ij->i", gv, gv)) - p.lam
+
+
+def _cubic(t: float, h: float, p0: float, d0: float, p1: float, d1: float) -> tuple[float, float]:
+    """Cubic Hermite on [0, 1] (values p, x-derivatives d, h = x1 − x0): value and d/dt at t."""
+    t2 = t * t
+    t3 = t2 * t
+    v = (2 * t3 - 3 * t2 + 1) * p0 + (t3 - 2 * t2 + t) * h * d0 + (3 * t2 - 2 * t3) * p1 + (t3 - t2) * h * d1
+    dv = (6 * t2 - 6 * t) * (p0 - p1) + (3 * t2 - 4 * t + 1) * h * d0 + (3 * t2 - 2 * t) * h * d1
+    return v, dv
+
+
+def _root(h: float, p0: float, d0: float, p1: float, d1: float) -> float:
+    """t in [0, 1] where the cubic Hermite (p0 ≤ 0 < p1) crosses zero (safeguarded Newton)."""
+    if p0 >= 0.0:
+        return 0.0
+    lo, hi = 0.0, 1.0
+    t = p0 / (p0 - p1)
+    for _ in range(60):
+        v, dv = _cubic(t, h, p0, d0, p1, d1)
+        if v > 0.0:
+            hi = t
+        else:
+            lo = t
+        tn = t - v / dv if dv != 0.0 else 0.5 * (lo + hi)
+        if not lo < tn < hi:
+            tn = 0.5 * (lo + hi)
+        if abs(tn - t) <= 1e-14:
+            return tn
+        t = tn
+    return t
+
+
+def _interp_s(S: _Point, T: _Point, x: float) -> FloatArray:
+    """Log norms at x between two points of one restricted path (Hermite in the norms)."""
+    h = T.x - S.x
+    t = (x - S.x) / h
+    n0, n1 = np.exp(S.s), np.exp(T.s)
+    t2 = t * t
+    t3 = t2 * t
+    n = ((2 * t3 - 3 * t2 + 1) * n0 + (t3 - 2 * t2 + t) * h * n0 * S.ds
+         + (3 * t2 - 2 * t3) * n1 + (t3 - t2) * h * n1 * T.ds)
+    return np.log(np.maximum(n, 1e-300 + 1e-12 * np.minimum(n0, n1)))
+
+
+def _predict(S: _Point, prev: _Point | None, x: float) -> FloatArray:
+    """Log norms at x from S, extrapolated in the norms (smooth through an entry, where log n is not).
+
+    Second order with the previous point of the same restricted path, else
+    linear in λ (exact for a row just entered).
+    """
+    dx = x - S.x
+    n = np.exp(S.s)
+    dn = n * S.ds
+    if prev is not None:
+        pred = n + dx * dn + (0.5 * dx * dx / (S.x - prev.x)) * (dn - np.exp(prev.s) * prev.ds)
+    else:
+        pred = n + math.expm1(dx) * dn
+    if pred.min() > 1e-3 * n.max():
+        return np.log(pred)
+    return np.where(pred > 1e-3 * n, np.log(np.maximum(pred, 1e-300)), S.s + dx * S.ds)
+
+
+class _Path:
+    """The march along the grid; records each row's first entry λ."""
+
+    def __init__(self, G: FloatArray, b: FloatArray) -> None:
+        self.P = _Restricted(G, b)
+        self.G = G
+        self.k = G.shape[0]
+        self.entry = np.zeros(self.k)
+        self._compressed: tuple[FloatArray, FloatArray] | None = None
+
+    def _enter(self, j: int, lam: float) -> None:
+        if self.entry[j] == 0.0:
+            self.entry[j] = lam
+
+    def _new_row(self, T: _Point, v: int, phi_j: float) -> float:
+        """Log norm estimate of inactive row I[v] just after it entered at T (Schur complement)."""
+        j = int(T.I[v])
+        gcj = T.GIA[v]
+        schur = self.G[j, j] - float(gcj @ (T.Minv @ gcj))
+        return math.log(max(phi_j, 1e-300) / (2.0 * max(schur, 1e-12 * self.G[j, j], 1e-300)))
+
+    def _add(self, T: _Point, v: int, x: float, s_old: FloatArray, phi_j: float) -> _Point:
+        j = int(T.I[v])
+        A2 = np.sort(np.append(T.A, j))
+        pos = int(np.searchsorted(A2, j))
+        s2 = np.insert(s_old, pos, self._new_row(T, v, phi_j))
+        age = np.insert(T.age, pos, 0)
+        return self.P.solve(A2, x, s2, age)
+
+    def exact(self, x: float) -> _Point:
+        """The point at λ = e^x from the exact solver (fallback when Newton stalls)."""
+        from app.core.enet import compress_gram, elastic_net
+
+        if self._compressed is None:
+            self._compressed = compress_gram(self.G, self.P.b)
+        Xc, Yc = self._compressed
+        lam = math.exp(x)
+        res = elastic_net(Xc, np.zeros_like(Xc), Yc, lam, 0.0)
+        A = np.flatnonzero(res.active)
+        for j in A:
+            self._enter(int(j), lam)
+        s = np.log(np.linalg.norm(res.theta[A], axis=1))
+        return self.P.solve(A, x, s, np.zeros(A.size, np.intp))
+
+    def advance(self, S: _Point, prev: _Point | None, xs: FloatArray, lt: int, depth: int = 0,
+                single: bool = True) -> tuple[_Point, _Point | None, int, list[tuple[_Point, _Point, float]]] | None:
+        """March from S towards grid point lt, recording entries.
+
+        Stops at the first grid point after an entry. Returns ``(T, prev, l,
+        pieces)``: the point at grid point l ≤ lt, the point it was predicted
+        from when both lie on one smooth restricted path (else None), and the
+        smooth pieces ``(P0, P1, x_lo)`` crossed: on [x_lo, P0.x] the path is
+        the restricted path through P0 and P1 (same rows). A row that leaves
+        on the way is accepted when ``single`` (no grid point in between) and
+        nothing enters; else, or when Newton stalls, None (march in smaller steps).
+        """
+        P = self.P
+        xb = float(xs[lt])
+        try:
+            T = P.solve(S.A, xb, _predict(S, prev, xb), S.age + 1)
+        except _Stall:
+            return None
+        if T.A.size != S.A.size:
+            return (T, None, lt, []) if single and not T.violated else None
+        if not T.violated:
+            return T, S, lt, [(S, T, T.x)]
+        V = np.flatnonzero(T.phi > _VIOLATION * T.lam)
+        if S.x - xb <= 4.0 * _DELTA or depth > 4 * self.k:
+            # entries within a sub-step of xb: the strongest violator enters at xb
+            v = int(V[np.argmax(T.phi[V])])
+            self._enter(int(T.I[v]), T.lam)
+            try:
+                T2 = self._add(T, v, xb, T.s, float(T.phi[v]))
+            except _Stall:
+                return None
+            if not T2.violated:
+                return T2, None, lt, []
+            out = self.advance(T2, None, xs, lt, depth + 1, single)
+            return None if out is None else (out[0], out[1], out[2], [])
+        d0, d1 = P.dphi(S, V), P.dphi(T, V)
+        h = T.x - S.x
+        roots = [_root(h, float(S.phi[v]), float(d0[i]), float(T.phi[v]), float(d1[i]))
+                 for i, v in enumerate(V)]
+        i = int(np.argmin(roots))   # the first along the path (largest λ)
+        v, t = int(V[i]), roots[i]
+        p0, dp0, p1, dp1 = float(S.phi[v]), float(d0[i]), float(T.phi[v]), float(d1[i])
+        xe = S.x + t * h
+        self._enter(int(T.I[v]), math.exp(xe))
+        pieces = [(S, T, xe)]
+        # the first grid point below the entry
+        le = lt
+        while le > 0 and xs[le - 1] < xe:
+            le -= 1
+        try:
+            if le < lt:
+                xl = float(xs[le])
+                phi_l, _ = _cubic((xl - S.x) / h, h, p0, dp0, p1, dp1)
+                T2 = self._add(T, v, xl, _interp_s(S, T, xl), max(phi_l, 1e-12 * T.lam))
+            else:
+                T2 = self._add(T, v, xb, T.s, p1)
+            if not T2.violated:
+                return T2, None, le, pieces
+            # several entries before that grid point: restart just below the first one
+            xe2 = xe + math.log1p(-_DELTA)
+            if xe2 <= float(xs[le]) + 4.0 * _DELTA:
+                out = self.advance(T2, None, xs, le, depth + 1, single)
+            else:
+                _, dv = _cubic(t, h, p0, dp0, p1, dp1)
+                S2 = self._add(T, v, xe2, _interp_s(S, T, xe2), max(dv / h * (xe2 - xe), 1e-12 * T.lam))
+                out = self.advance(S2, None, xs, le, depth + 1, True)
+        except _Stall:
+            return None
+        if out is None:
+            return None
+        return out[0], out[1], out[2], pieces + out[3]
+
+
+    def submarch(self, S: _Point, xb: float, depth: int = 1) -> _Point:
+        """The point at xb from S through four sub-steps (where a row leaves while others enter)."""
+        sub = np.linspace(S.x, xb, 5)
+        prev: _Point | None = None
+        for l in range(4):
+            out = self.advance(S, prev, sub, l + 1)
+            if out is not None:
+                S, prev = out[0], out[1]
+            elif depth < 6:
+                S, prev = self.submarch(S, float(sub[l + 1]), depth + 1), None
+            else:
+                S, prev = self.exact(float(sub[l + 1])), None
+        return S
+
+
+def _fill(norms: FloatArray, xs: FloatArray, lo: int, hi: int, pieces: list[tuple[_Point, _Point, float]]) -> None:
+    """Norms at the grid points lo … hi−1 from the smooth pieces (Hermite in the norms)."""
+    l = lo
+    for P0, P1, x_lo in pieces:
+        e = l
+        while e < hi and xs[e] >= x_lo:
+            e += 1
+        if e > l:
+            h = P1.x - P0.x
+            t = ((xs[l:e] - P0.x) / h)[:, None]
+            t2 = t * t
+            t3 = t2 * t
+            n0, n1 = np.exp(P0.s), np.exp(P1.s)
+            n = ((2 * t3 - 3 * t2 + 1) * n0 + (t3 - 2 * t2 + t) * (h * n0 * P0.ds)
+                 + (3 * t2 - 2 * t3) * n1 + (t3 - t2) * (h * n1 * P1.ds))
+            norms[P0.A, l:e] = np.maximum(n, 0.0).T
+            l = e
+    # grid points in the sub-steps below an entry (if any) take the next piece's start
+    if l < hi:
+        P0 = pieces[-1][1]
+        norms[P0.A, l:hi] = np.exp(P0.s)[:, None]
+
+
+def group_lasso_path(G: FloatArray, b: FloatArray, lam: FloatArray) -> tuple[FloatArray, FloatArray, int]:
+    """Row norms along the path and each row's entry λ, exactly (to ~1e-5 relative).
+
+    The path is solved at every ``stride``-th grid point (1 … 3, chosen from
+    how well the previous step was predicted) and at each entry; the norms at
+    the grid points in between are the cubic Hermite interpolant of the smooth
+    restricted path through its neighbours (values and exact tangents).
+
+    Parameters
+    ----------
+    G : ndarray, shape (k, k)
+        ``ΨᵀΨ + λ2 Ψ̈ᵀΨ̈`` (positive semi-definite).
+    b : ndarray, shape (k, m)
+        ``ΨᵀY``.
+    lam : ndarray, shape (L,)
+        Decreasing λ grid (eq. (1) scale) with ``lam[0] = max_j ‖2 b_j‖ > 0``.
+
+    Returns
+    -------
+    norms : ndarray, shape (k, L)
+        ‖θ_j(λ_l)‖₂ of the optimum of eq. (1) at each grid point.
+    entry : ndarray, shape (k,)
+        The largest λ ≥ ``lam[-1]`` at which row j becomes non-zero (0 if it
+        never does on the grid).
+    n_newton : int
+        Newton iterations used (for diagnostics).
+    """
+    k, _ = b.shape
+    x_grid = np.log(lam)
+    # march on a grid no coarser than _MAX_H in log λ (Hermite is exact to ~h⁴)
+    split = np.maximum(np.ceil((x_grid[:-1] - x_grid[1:]) / _MAX_H).astype(int), 1)
+    keep = np.concatenate([[0], np.cumsum(split)])
+    xs = np.concatenate([np.linspace(x_grid[i], x_grid[i + 1], split[i] + 1)[:-1] for i in range(lam.size - 1)]
+                        + [x_grid[-1:]]) if lam.size > 1 else x_grid
+    L = xs.size
+    path = _Path(G, b)
+    norms = np.zeros((k, L))
+    b2 = 2.0 * np.sqrt(np.einsum("ij,ij->i", b, b))
+    lam_max = float(b2.max())
+    A = np.flatnonzero(b2 >= lam_max * (1.0 - 1e-12))
+    path.entry[A] = lam_max
+    x0 = math.log(lam_max) + math.log1p(-_DELTA)
+    n0 = np.maximum(b2[A] - math.exp(x0), 1e-300) / (2.0 * np.maximum(np.diag(G)[A], 1e-300))
+    try:
+        S = path.P.solve(A, x0, np.log(n0), np.zeros(A.size, np.intp))
+    except _Stall:
+        S = path.exact(x0)
+    prev: _Point | None = None
+    l, stride = 0, 1
+    while l < L - 1:
+        lt = min(l + stride, L - 1)
+        out = path.advance(S, prev, xs, lt, single=lt == l + 1)
+        if out is None and lt > l + 1:
+            stride = 1
+            continue
+        if out is None:
+            T, prev, le = path.submarch(S, float(xs[lt])), None, lt
+        else:
+            T, prev, le, pieces = out
+            if le > l + 1:
+                _fill(norms, xs, l + 1, le, pieces)
+        norms[T.A, le] = np.exp(T.s)
+        if prev is None:
+            stride = 1
+        else:
+            # the first Newton step measures the prediction error (∝ stride³)
+            stride = int(min(_MAX_STRIDE, max(1, round(stride * (_TARGET_STEP / max(T.u0, 1e-12)) ** (1 / 3)))))
+        S, l = T, le
+    return norms[:, keep], path.entry, path.P.n_newton
