@@ -312,6 +312,8 @@ class _Path:
         """
         P = self.P
         xb = float(xs[lt])
+        if depth > 2 * self.k + 4:
+            return None      # entries and exits that the violation test and Newton disagree on
         try:
             T = P.solve(S.A, xb, _predict(S, prev, xb), S.age + 1)
         except _Stall:
@@ -321,7 +323,7 @@ class _Path:
         if not T.violated:
             return T, S, lt, [(S, T, T.x)]
         V = np.flatnonzero(T.phi > _VIOLATION * T.lam)
-        if S.x - xb <= 4.0 * _DELTA or depth > 4 * self.k:
+        if S.x - xb <= 4.0 * _DELTA:
             # entries within a sub-step of xb: the strongest violator enters at xb
             v = int(V[np.argmax(T.phi[V])])
             self._enter(int(T.I[v]), T.lam)
