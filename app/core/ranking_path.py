@@ -61,6 +61,8 @@ _MAX_NEWTON = 40
 #: Grid points per solved step at most, and the first Newton step the stride aims at.
 _MAX_STRIDE = 3
 _TARGET_STEP = 1.5e-3
+#: An entry whose |dφ/dx| is below this (× λ) is refined by tight solves (φ's error is amplified).
+_SHALLOW = 0.2
 #: The march's grid spacing in log λ at most (a coarser grid is refined).
 _MAX_H = 0.15
 
@@ -115,7 +117,8 @@ class _Restricted:
         self.rhs = np.asfortranarray(np.hstack([b[A], self.eye]))
         self.buf = np.empty((a, 2), order="F")
 
-    def solve(self, A: IntArray, x: float, s: FloatArray, age: NDArray[np.intp]) -> _Point:
+    def solve(self, A: IntArray, x: float, s: FloatArray, age: NDArray[np.intp],
+              accept: float = _ACCEPT) -> _Point:
         """Restricted optimum at λ = e^x on A, Newton from the log norms s.
 
         Rows that collapse leave A (the returned point's A may be smaller).
@@ -163,7 +166,7 @@ class _Restricted:
             umax = abs(u).max()
             if u0 < 0.0:
                 u0 = umax
-            if umax <= _ACCEPT:
+            if umax <= accept:
                 Th = Th + Minv @ ((c * u)[:, None] * Th)
                 s = s + u
                 break
@@ -283,6 +286,25 @@ class _Path:
         age = np.insert(T.age, pos, 0)
         return self.P.solve(A2, x, s2, age)
 
+    def _refine(self, S: _Point, T: _Point, v: int, x: float, hi: float, lo: float) -> float:
+        """Root of φ_v on the restricted path through S and T, from x (Newton, tight solves)."""
+        P = self.P
+        for _ in range(6):
+            Q = P.solve(S.A, x, _interp_s(S, T, x), S.age + 1, accept=1e-9)
+            if Q.A.size != S.A.size:
+                break
+            phi = float(Q.phi[v])
+            if phi > 0.0:
+                lo = x
+            else:
+                hi = x
+            d = float(P.dphi(Q, np.array([v]))[0])
+            xn = x - phi / d if d != 0.0 else 0.5 * (lo + hi)
+            if abs(xn - x) <= 1e-10:
+                return xn
+            x = xn if lo <= xn <= hi else 0.5 * (lo + hi)
+        return x
+
     def exact(self, x: float) -> _Point:
         """The point at λ = e^x from the exact solver (fallback when Newton stalls)."""
         from app.core.enet import compress_gram, elastic_net
@@ -343,6 +365,14 @@ class _Path:
         v, t = int(V[i]), roots[i]
         p0, dp0, p1, dp1 = float(S.phi[v]), float(d0[i]), float(T.phi[v]), float(d1[i])
         xe = S.x + t * h
+        _, dv = _cubic(t, h, p0, dp0, p1, dp1)
+        if abs(dv / h) < _SHALLOW * T.lam:
+            # a shallow crossing amplifies the error of φ: Newton on φ(x) with tight solves
+            try:
+                xe = self._refine(S, T, v, xe, S.x, T.x)
+            except _Stall:
+                pass
+            t = (xe - S.x) / h
         self._enter(int(T.I[v]), math.exp(xe))
         pieces = [(S, T, xe)]
         # the first grid point below the entry
