@@ -93,7 +93,8 @@ class ComparePanel:
         #: legend, side-by-side numbers and trade-off points follow the clip on their own thread
         self._later = Latest(f"lsdp-compare-{id(self):x}")
         view.on_clip(self._redraw_soon)
-        self._unsubscribe = self.ctx.subscribe(self.refresh)
+        self._version = -1  # data_version the table was last read at
+        self._unsubscribe = self.ctx.subscribe(self._on_store_change)
         self.refresh()
 
     # ------------------------------------------------------------ reading
@@ -125,7 +126,14 @@ class ComparePanel:
         with self.view.gui_batch():
             self._refresh()
 
+    def _on_store_change(self) -> None:
+        """The poller saw a write: re-read, unless this panel read that version already
+        (its own pin / rename / note refreshed it in the callback)."""
+        if self.ctx.data_version() != self._version:
+            self.refresh()
+
     def _refresh(self) -> None:
+        self._version = self.ctx.data_version()  # (before reading: a write meanwhile reads again)
         runs = self._read_runs()
         windows = demo_windows(self.store)
         self._runs, self._windows = runs, windows

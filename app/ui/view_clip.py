@@ -51,7 +51,7 @@ class ClipBuilding:
                 label = f"{rec.name or 'recording'} (whole recording)"
                 demo = None
             else:
-                demo = self.store.get_demonstration(demo_id)
+                demo = _window_of(rec, rec_id, demo_id, self.store)
                 self._window = (demo.start, demo.stop)
                 t = np.asarray(demo.t, dtype=np.float64)
                 q = to_robot_order(demo.q, demo.joint_names, robot, f"demonstration {demo_id}")
@@ -173,6 +173,21 @@ class ClipBuilding:
                 self._all_paths = paths
             paths = self._all_paths
         self.scene.set_all_traces(paths)
+
+
+def _window_of(rec: Any, rec_id: int, demo_id: int, store: Any) -> Any:
+    """Demonstration ``demo_id`` as ``store.get_demonstration`` gives it, cut from
+    the cached recording ``rec`` (its window from the store's cached listing: no
+    blob read while a callback waits)."""
+    from app.data.recording import Demonstration
+
+    info = next((d for d in store.list_demonstrations(rec_id) if d.id == demo_id), None)
+    if info is None or info.stop > rec.n_samples:
+        return store.get_demonstration(demo_id)  # (not of this recording, or gone: the store says so)
+    t = rec.t[info.start:info.stop]
+    return Demonstration(t=np.ascontiguousarray(t - t[0]), q=np.ascontiguousarray(rec.q[info.start:info.stop]),
+                         joint_names=tuple(rec.joint_names), start=int(info.start), stop=int(info.stop),
+                         recording_id=int(rec_id), source=rec.source)
 
 
 def _md(text: str) -> str:
