@@ -243,22 +243,11 @@ class RunsMixin(StoreBase):
     def latest_training_run(self, demo_id: int) -> int | None:
         """The newest finished training run with a primitive that used
         demonstration ``demo_id`` (analysis runs never count); None when none."""
-        marks = ",".join("?" * len(ANALYSIS_METHODS))
-
-        def latest(rows: list[Any]) -> dict[int, int]:  # demonstration id -> its newest run
-            out: dict[int, int] = {}
-            for rid, ids in rows:  # newest first
-                for d in json.loads(ids):
-                    out.setdefault(int(d), int(rid))
-            return out
-
-        by_demo: dict[int, int] = self._snapshot(("latest training",), lambda conn: conn.execute(
-            "SELECT r.id, r.demo_ids FROM runs r WHERE r.status = 'done' "
-            f"AND r.method NOT IN ({marks}) "
-            "AND EXISTS (SELECT 1 FROM primitives p WHERE p.run_id = r.id) ORDER BY r.id DESC",
-            ANALYSIS_METHODS,
-        ).fetchall(), latest)
-        return by_demo.get(int(demo_id))
+        want = int(demo_id)  # (from the parsed listing: after a write, one row is parsed again, not 500 id lists)
+        for r in reversed(self.list_runs("done", history=False, kind="training")):  # newest first
+            if r.primitive_id is not None and want in r.demo_ids:
+                return int(r.id)
+        return None
 
     def set_run_metrics(self, metrics: dict[int, dict[str, dict[str, Any]]]) -> None:
         """Merge cached Table-1 numbers into runs' ``metrics`` in one transaction.
