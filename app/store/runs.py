@@ -188,10 +188,18 @@ class RunsMixin(StoreBase):
     def get_run(self, run_id: int, *, history: bool = True) -> RunInfo:
         """Return run ``run_id`` (``history=False``: with an empty history, faster)."""
         sql = self._RUN_SQL if history else self._RUN_SQL_LIGHT
-        run: RunInfo | None = self._snapshot(
-            ("run", int(run_id), bool(history)),
-            lambda conn: conn.execute(sql + " WHERE r.id = ?", (int(run_id),)).fetchone(),
-            lambda row: None if row is None else self._run_from_row(row))
+
+        def fetch(conn: Any) -> Any:
+            return conn.execute(sql + " WHERE r.id = ?", (int(run_id),)).fetchone()
+
+        def build(row: Any) -> RunInfo | None:
+            return None if row is None else self._run_from_row(row)
+
+        if history:  # (not kept: a sweep's history is thousands of rows)
+            with self._read() as conn:
+                run = build(fetch(conn))
+        else:
+            run = self._snapshot(("run", int(run_id)), fetch, build)
         if run is None:
             raise KeyError(f"no run with id {run_id} in {self.path}")
         return run
