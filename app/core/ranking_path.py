@@ -60,7 +60,7 @@ _VIOLATION = 1e-7
 _MAX_NEWTON = 40
 #: Grid points per solved step at most, and the first Newton step the stride aims at.
 _MAX_STRIDE = 3
-_TARGET_STEP = 1.5e-3
+_TARGET_STEP = 2.5e-3
 #: An entry whose |dφ/dx| is below this (× λ) is refined by tight solves (φ's error is amplified).
 _SHALLOW = 0.2
 #: The march's grid spacing in log λ at most (a coarser grid is refined).
@@ -74,7 +74,7 @@ class _Stall(RuntimeError):
 class _Point:
     """A restricted solution at λ = e^x: active rows A (sorted), their log norms and derivatives."""
 
-    __slots__ = ("x", "lam", "A", "I", "s", "ds", "Th", "Minv", "c", "gI", "gn2", "GIA", "age", "violated", "_phi", "u0")
+    __slots__ = ("x", "lam", "A", "I", "s", "ds", "Th", "Minv", "c", "gI", "gn2", "GIA", "age", "violated", "_phi", "u0", "lu", "piv")
 
     @property
     def phi(self) -> FloatArray:
@@ -102,19 +102,25 @@ class _Restricted:
     def _use(self, A: IntArray) -> None:
         key = A.tobytes()
         if key == self._key:
+            self.A = A
             return
         self._key = key
         G, b = self.G, self.b
-        a = A.size
+        a, m = A.size, self.m
         inactive = np.ones(self.k, bool)
         inactive[A] = False
-        self.A = A
-        self.I = np.flatnonzero(inactive)
-        self.GA = G[np.ix_(A, A)]
-        self.GIA = G[np.ix_(self.I, A)]
-        self.bI = b[self.I]
+        I = inactive.nonzero()[0]
+        GA = G[A]
+        self.A, self.I = A, I
+        self.GA = GA[:, A]
+        self.GIA = G[I][:, A]
+        self.bI = b[I]
+        self.GIA2, self.bI2 = 2.0 * self.GIA, 2.0 * self.bI
         self.eye = np.eye(a)
-        self.rhs = np.asfortranarray(np.hstack([b[A], self.eye]))
+        rhs = np.empty((a, m + a), order="F")
+        rhs[:, :m] = b[A]
+        rhs[:, m:] = self.eye
+        self.rhs = rhs
         self.buf = np.empty((a, 2), order="F")
 
     def solve(self, A: IntArray, x: float, s: FloatArray, age: NDArray[np.intp],
@@ -126,13 +132,13 @@ class _Restricted:
         """
         m = self.m
         lam = math.exp(x)
-        half = 0.5 * lam
+        lhalf = x + math.log(0.5)
         if A is not self.A:
             self._use(A)
         u0 = -1.0
         for _ in range(_MAX_NEWTON):
             self.n_newton += 1
-            c = half * np.exp(-s)
+            c = np.exp(lhalf - s)                # λ / (2 n)
             M = self.GA + self.eye * c
             # M is symmetric: its transpose is the Fortran-ordered array LAPACK wants
             _, X, info = lapack.dposv(M.T, self.rhs, overwrite_a=1)
@@ -142,8 +148,9 @@ class _Restricted:
             Minv = X[:, m:]
             W = Th @ Th.T
             nn2 = W.diagonal().copy()
-            K = Minv * W.T
-            K *= c / nn2[:, None]
+            K = Minv * W
+            K *= c
+            K /= nn2[:, None]
             F = 0.5 * np.log(nn2) - s
             # Newton in mixed coordinates: rows whose norm is too small (F > 0)
             # step in n (their equation is nearly linear in n: one step from
@@ -157,7 +164,7 @@ class _Restricted:
                 buf[:, 0] = F
             buf[:, 1] = K.sum(axis=1)
             K -= self.eye
-            _, _, sol, info = lapack.dgesv(K, buf, overwrite_a=1)
+            lu, piv, sol, info = lapack.dgesv(K, buf, overwrite_a=1)
             if info != 0:
                 raise _Stall(f"singular Newton system (info {info})")
             u = -sol[:, 0]
@@ -180,9 +187,9 @@ class _Restricted:
         else:
             raise _Stall("Newton did not converge")
         p = _Point()
-        p.x, p.lam, p.A, p.I, p.s, p.ds, p.c = x, lam, A, self.I, s, sol[:, 1].copy(), c
-        p.Th, p.Minv = Th, Minv
-        gI = 2.0 * (self.GIA @ Th - self.bI)
+        p.x, p.lam, p.A, p.I, p.s, p.ds, p.c = x, lam, A, self.I, s, sol[:, 1], c
+        p.Th, p.Minv, p.lu, p.piv = Th, Minv, lu, piv
+        gI = self.GIA2 @ Th - self.bI2
         p.gI, p.GIA, p.age, p._phi, p.u0 = gI, self.GIA, age, None, float(u0)
         p.gn2 = (gI * gI).sum(axis=1)
         p.violated = bool(gI.size) and float(p.gn2.max()) > (lam * (1.0 + _VIOLATION)) ** 2
@@ -242,14 +249,21 @@ def _interp_s(S: _Point, T: _Point, x: float) -> FloatArray:
 def _predict(S: _Point, prev: _Point | None, x: float) -> FloatArray:
     """Log norms at x from S, extrapolated in the norms (smooth through an entry, where log n is not).
 
-    Second order with the previous point of the same restricted path, else
-    linear in λ (exact for a row just entered).
+    Third order (the cubic Hermite through the previous point of the same
+    restricted path and S), else linear in λ (exact for a row just entered).
     """
     dx = x - S.x
     n = np.exp(S.s)
     dn = n * S.ds
     if prev is not None:
-        pred = n + dx * dn + (0.5 * dx * dx / (S.x - prev.x)) * (dn - np.exp(prev.s) * prev.ds)
+        # the cubic Hermite through prev and S (values and tangents), extrapolated
+        h = S.x - prev.x
+        t = (x - prev.x) / h
+        t2 = t * t
+        t3 = t2 * t
+        n0 = np.exp(prev.s)
+        pred = ((2 * t3 - 3 * t2 + 1) * n0 + ((t3 - 2 * t2 + t) * h) * (n0 * prev.ds)
+                + (3 * t2 - 2 * t3) * n + ((t3 - t2) * h) * dn)
     else:
         pred = n + math.expm1(dx) * dn
     if pred.min() > 1e-3 * n.max():
@@ -271,19 +285,29 @@ class _Path:
         if self.entry[j] == 0.0:
             self.entry[j] = lam
 
-    def _new_row(self, T: _Point, v: int, phi_j: float) -> float:
-        """Log norm estimate of inactive row I[v] just after it entered at T (Schur complement)."""
+    def _add(self, T: _Point, v: int, x: float, s_old: FloatArray, phi_j: float) -> _Point:
+        """Solve at x with inactive row I[v] of T added, started from the first-order response.
+
+        The new row θ_j = n_j u_j (u_j = −g_j/‖g_j‖) shifts b_A by −G_Aj θ_j; the old
+        rows answer through the reduced system (``δs = −J⁻¹ ∂F/∂b δb``) and θ_j's
+        own condition ``n_j (G_jj − γ) = φ_j / 2`` takes that answer (γ) into account.
+        """
         j = int(T.I[v])
         gcj = T.GIA[v]
-        schur = self.G[j, j] - float(gcj @ (T.Minv @ gcj))
-        return math.log(max(phi_j, 1e-300) / (2.0 * max(schur, 1e-12 * self.G[j, j], 1e-300)))
-
-    def _add(self, T: _Point, v: int, x: float, s_old: FloatArray, phi_j: float) -> _Point:
-        j = int(T.I[v])
-        A2 = np.sort(np.append(T.A, j))
-        pos = int(np.searchsorted(A2, j))
-        s2 = np.insert(s_old, pos, self._new_row(T, v, phi_j))
-        age = np.insert(T.age, pos, 0)
+        gv = T.gI[v]
+        u = -gv / math.sqrt(float(gv @ gv))
+        w = T.Minv @ gcj
+        Thu = T.Th @ u
+        f = w * Thu * np.exp(-2.0 * T.s)
+        ds = -lapack.dgetrs(T.lu, T.piv, f)[0]
+        dth_u = w + T.Minv @ (T.c * ds * Thu)      # (response to δb = G_Aj ⊗ u) · u
+        stiff = self.G[j, j] - float(gcj @ dth_u)
+        n_j = max(phi_j, 1e-300) / (2.0 * max(stiff, 1e-12 * self.G[j, j], 1e-300))
+        pos = int(np.searchsorted(T.A, j))
+        A2 = np.concatenate((T.A[:pos], [j], T.A[pos:]))
+        s1 = s_old - n_j * ds
+        s2 = np.concatenate((s1[:pos], [math.log(n_j)], s1[pos:]))
+        age = np.concatenate((T.age[:pos], [0], T.age[pos:]))
         return self.P.solve(A2, x, s2, age)
 
     def _refine(self, S: _Point, T: _Point, v: int, x: float, hi: float, lo: float) -> float:
@@ -506,7 +530,7 @@ def group_lasso_path(G: FloatArray, b: FloatArray, lam: FloatArray) -> tuple[Flo
         if prev is None:
             stride = 1
         else:
-            # the first Newton step measures the prediction error (∝ stride³)
-            stride = int(min(_MAX_STRIDE, max(1, round(stride * (_TARGET_STEP / max(T.u0, 1e-12)) ** (1 / 3)))))
+            # the first Newton step measures the prediction error (∝ stride⁴)
+            stride = int(min(_MAX_STRIDE, max(1, stride * (_TARGET_STEP / max(T.u0, 1e-12)) ** 0.25)))
         S, l = T, le
     return norms[:, keep], path.entry, path.P.n_newton
