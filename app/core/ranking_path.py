@@ -497,8 +497,12 @@ def group_lasso_path(G: FloatArray, b: FloatArray, lam: FloatArray) -> tuple[Flo
     # march on a grid no coarser than _MAX_H in log λ (Hermite is exact to ~h⁴)
     split = np.maximum(np.ceil((x_grid[:-1] - x_grid[1:]) / _MAX_H).astype(int), 1)
     keep = np.concatenate([[0], np.cumsum(split)])
-    xs = np.concatenate([np.linspace(x_grid[i], x_grid[i + 1], split[i] + 1)[:-1] for i in range(lam.size - 1)]
-                        + [x_grid[-1:]]) if lam.size > 1 else x_grid
+    if split.size and split.max() > 1:
+        seg = np.repeat(np.arange(split.size), split)
+        frac = (np.arange(seg.size) - keep[seg]) / split[seg]
+        xs = np.append(x_grid[seg] + frac * (x_grid[seg + 1] - x_grid[seg]), x_grid[-1])
+    else:
+        xs = x_grid
     L = xs.size
     path = _Path(G, b)
     norms = np.zeros((k, L))
