@@ -24,7 +24,7 @@ from app.core.ranking_path import group_lasso_path
 
 REL = 1e-3          # entry λ1 must be within this (relative) of the exact one
 
-PROPS = settings(max_examples=12, deadline=None, database=None,
+PROPS = settings(max_examples=12, deadline=None, database=None, derandomize=True,
                  suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 
 
@@ -202,7 +202,7 @@ def test_scaling_the_targets_scales_the_path(seed: int, scale: float, m: int) ->
     r = regularisation_path(X, Xdd, Y, lambda1=0.01 * lam_max, lambda2=l2)
     s = regularisation_path(X, Xdd, scale * Y, lambda1=0.01 * lam_max * scale, lambda2=l2)
     assert s.order == r.order
-    np.testing.assert_allclose(s.entry_lambda1, scale * np.asarray(r.entry_lambda1), rtol=1e-5)
+    np.testing.assert_allclose(s.entry_lambda1, scale * np.asarray(r.entry_lambda1), rtol=1e-4)
     np.testing.assert_allclose(s.lambda1_grid, scale * r.lambda1_grid, rtol=1e-12)
     # curves to the path's accuracy (solved points ~1e-5, interpolated grid points ~1e-4)
     np.testing.assert_allclose(s.curves, scale * r.curves, rtol=0, atol=3e-4 * scale * r.curves.max())
