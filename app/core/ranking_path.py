@@ -74,7 +74,7 @@ class _Stall(RuntimeError):
 class _Point:
     """A restricted solution at λ = e^x: active rows A (sorted), their log norms and derivatives."""
 
-    __slots__ = ("x", "lam", "A", "I", "s", "ds", "Th", "Minv", "c", "gI", "gn2", "GIA", "age", "violated", "_phi", "u0", "lu", "piv")
+    __slots__ = ("x", "lam", "A", "I", "s", "ds", "Th", "Minv", "c", "gI", "gn2", "GIA", "age", "violated", "_phi", "u0", "lu", "piv", "n", "dn")
 
     @property
     def phi(self) -> FloatArray:
@@ -188,6 +188,8 @@ class _Restricted:
             raise _Stall("Newton did not converge")
         p = _Point()
         p.x, p.lam, p.A, p.I, p.s, p.ds, p.c = x, lam, A, self.I, s, sol[:, 1], c
+        p.n = np.exp(s)
+        p.dn = p.n * p.ds
         p.Th, p.Minv, p.lu, p.piv = Th, Minv, lu, piv
         gI = self.GIA2 @ Th - self.bI2
         p.gI, p.GIA, p.age, p._phi, p.u0 = gI, self.GIA, age, None, float(u0)
@@ -238,12 +240,11 @@ def _interp_s(S: _Point, T: _Point, x: float) -> FloatArray:
     """Log norms at x between two points of one restricted path (Hermite in the norms)."""
     h = T.x - S.x
     t = (x - S.x) / h
-    n0, n1 = np.exp(S.s), np.exp(T.s)
     t2 = t * t
     t3 = t2 * t
-    n = ((2 * t3 - 3 * t2 + 1) * n0 + (t3 - 2 * t2 + t) * h * n0 * S.ds
-         + (3 * t2 - 2 * t3) * n1 + (t3 - t2) * h * n1 * T.ds)
-    return np.log(np.maximum(n, 1e-300 + 1e-12 * np.minimum(n0, n1)))
+    n = ((2 * t3 - 3 * t2 + 1) * S.n + ((t3 - 2 * t2 + t) * h) * S.dn
+         + (3 * t2 - 2 * t3) * T.n + ((t3 - t2) * h) * T.dn)
+    return np.log(np.maximum(n, 1e-300 + 1e-12 * np.minimum(S.n, T.n)))
 
 
 def _predict(S: _Point, prev: _Point | None, x: float) -> FloatArray:
@@ -253,19 +254,17 @@ def _predict(S: _Point, prev: _Point | None, x: float) -> FloatArray:
     restricted path and S), else linear in λ (exact for a row just entered).
     """
     dx = x - S.x
-    n = np.exp(S.s)
-    dn = n * S.ds
+    n = S.n
     if prev is not None:
         # the cubic Hermite through prev and S (values and tangents), extrapolated
         h = S.x - prev.x
         t = (x - prev.x) / h
         t2 = t * t
         t3 = t2 * t
-        n0 = np.exp(prev.s)
-        pred = ((2 * t3 - 3 * t2 + 1) * n0 + ((t3 - 2 * t2 + t) * h) * (n0 * prev.ds)
-                + (3 * t2 - 2 * t3) * n + ((t3 - t2) * h) * dn)
+        pred = ((2 * t3 - 3 * t2 + 1) * prev.n + ((t3 - 2 * t2 + t) * h) * prev.dn
+                + (3 * t2 - 2 * t3) * n + ((t3 - t2) * h) * S.dn)
     else:
-        pred = n + math.expm1(dx) * dn
+        pred = n + math.expm1(dx) * S.dn
     if pred.min() > 1e-3 * n.max():
         return np.log(pred)
     return np.where(pred > 1e-3 * n, np.log(np.maximum(pred, 1e-300)), S.s + dx * S.ds)
@@ -454,15 +453,14 @@ def _fill(norms: FloatArray, xs: FloatArray, lo: int, hi: int, pieces: list[tupl
             t = ((xs[l:e] - P0.x) / h)[:, None]
             t2 = t * t
             t3 = t2 * t
-            n0, n1 = np.exp(P0.s), np.exp(P1.s)
-            n = ((2 * t3 - 3 * t2 + 1) * n0 + (t3 - 2 * t2 + t) * (h * n0 * P0.ds)
-                 + (3 * t2 - 2 * t3) * n1 + (t3 - t2) * (h * n1 * P1.ds))
+            n = ((2 * t3 - 3 * t2 + 1) * P0.n + (t3 - 2 * t2 + t) * (h * P0.dn)
+                 + (3 * t2 - 2 * t3) * P1.n + (t3 - t2) * (h * P1.dn))
             norms[P0.A, l:e] = np.maximum(n, 0.0).T
             l = e
     # grid points in the sub-steps below an entry (if any) take the next piece's start
     if l < hi:
         P0 = pieces[-1][1]
-        norms[P0.A, l:hi] = np.exp(P0.s)[:, None]
+        norms[P0.A, l:hi] = P0.n[:, None]
 
 
 def group_lasso_path(G: FloatArray, b: FloatArray, lam: FloatArray) -> tuple[FloatArray, FloatArray, int]:
@@ -530,7 +528,7 @@ def group_lasso_path(G: FloatArray, b: FloatArray, lam: FloatArray) -> tuple[Flo
             T, prev, le, pieces = out
             if le > l + 1:
                 _fill(norms, xs, l + 1, le, pieces)
-        norms[T.A, le] = np.exp(T.s)
+        norms[T.A, le] = T.n
         if prev is None:
             stride = 1
         else:
