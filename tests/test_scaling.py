@@ -6,7 +6,7 @@ import warnings
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, Phase, given, settings
+from hypothesis import HealthCheck, Phase, example, given, settings
 from hypothesis import strategies as st
 
 from app.core.lsdp import LSDP, CoupledLSDP, FitWarning
@@ -90,10 +90,14 @@ def _demos(seed: int, d: int = 3, n_joints: int = 3, n: int = 120):
 
 @settings(max_examples=3, deadline=None, derandomize=True, phases=[Phase.explicit, Phase.generate],
           suppress_health_check=[HealthCheck.too_slow])
-@given(seed=st.integers(0, 10_000), a=st.floats(1e-2, 1e2), b=st.floats(1e-1, 1e1))
-def test_clsdp_is_invariant_to_units_duration_and_joint_order(seed: int, a: float, b: float) -> None:
-    t, qs = _demos(seed)
+@given(seed=st.integers(0, 10_000), a=st.floats(1e-2, 1e2), b=st.floats(1e-1, 1e1),
+       n=st.sampled_from([120, 400]))
+@example(seed=7, a=25.0, b=3.0, n=400)
+def test_clsdp_is_invariant_to_units_duration_and_joint_order(seed: int, a: float, b: float, n: int) -> None:
+    """Also for a multi-resolution fit (n = 400: a coarse phase runs first)."""
+    t, qs = _demos(seed, n=n)
     base = CoupledLSDP(compute_ranking=False).fit(t, qs)
+    assert any(h["samples"] < n for h in base.history_) == (n == 400)
     scaled = CoupledLSDP(compute_ranking=False).fit(b * t, [a * q for q in qs])
     assert scaled.n_features_ == base.n_features_
     assert _rel(scaled) == pytest.approx(_rel(base), rel=0.01)

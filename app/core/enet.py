@@ -62,6 +62,7 @@ __all__ = [
     "compress_gram",
     "as_problem",
     "newton_active",
+    "group_newton_solve",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -199,6 +200,58 @@ def _block_update(G: FloatArray, grad: FloatArray, theta: FloatArray, j: int,
     return -gj * (1.0 - lambda1 * w[j] / gn) / (2.0 * G[j, j])
 
 
+#: Above this many unknowns (rows × columns) a Newton step of the group-lasso problem is
+#: solved with its Kronecker structure (:func:`group_newton_solve`) instead of densely.
+STRUCTURED_SIZE = 256
+
+
+def group_newton_solve(G2: FloatArray, c: FloatArray, U: FloatArray, g: FloatArray) -> FloatArray:
+    """Solve the Newton system of eq. (1) on non-zero rows, using its structure.
+
+    The Hessian of ‖Y − Ψθ‖² + λ2‖Ψ̈θ‖² + λ1 Σ_l w_l ‖θ_l‖ over the non-zero
+    rows (θ raveled row by row) is ``H = G2 ⊗ I_m + blockdiag_l c_l (I − u_l u_lᵀ)``
+    with G2 = 2(ΨᵀΨ + λ2 Ψ̈ᵀΨ̈) (k, k), c_l = λ1 w_l / ‖θ_l‖ and u_l = θ_l / ‖θ_l‖.
+    With M = G2 + diag(c), H = M ⊗ I_m − V diag(c) Vᵀ where V's column l is
+    e_l ⊗ u_l, so by the Woodbury identity a solve costs O(k³ + k² m) instead
+    of the dense O(k³ m³). Small systems (k·m ≤ :data:`STRUCTURED_SIZE`) are
+    solved densely.
+
+    Parameters
+    ----------
+    G2 : ndarray, shape (k, k)
+    c : ndarray, shape (k,)
+        Curvature of the group norm per row (≥ 0).
+    U : ndarray, shape (k, m)
+        Unit rows u_l.
+    g : ndarray, shape (k, m)
+        Right-hand side.
+
+    Returns
+    -------
+    ndarray, shape (k, m)
+        H⁻¹ g. Raises ``numpy.linalg.LinAlgError`` when H is singular.
+    """
+    k, m = g.shape
+    if k * m <= STRUCTURED_SIZE or m == 1:
+        if m == 1:  # (I − u uᵀ) = 0: the group norm has no curvature
+            return np.linalg.solve(G2, g)
+        H = np.kron(G2, np.eye(m))
+        idx = np.arange(k * m).reshape(k, m)
+        H[idx[:, :, None], idx[:, None, :]] += c[:, None, None] * (np.eye(m)[None] - U[:, :, None] * U[:, None, :])
+        return np.linalg.solve(H, g.ravel()).reshape(k, m)
+    M = G2 + np.diag(c)
+    Mi = np.linalg.inv(M)
+    x = Mi @ g
+    on = c > 0
+    if not np.any(on):
+        return x
+    Uo = U[on]
+    W = Mi[np.ix_(on, on)] * (Uo @ Uo.T)
+    r = np.sum(Uo * x[on], axis=1)
+    z = np.linalg.solve(np.diag(1.0 / c[on]) - W, r)
+    return x + Mi[:, on] @ (Uo * z[:, None])
+
+
 def newton_active(G: FloatArray, b: FloatArray, theta: FloatArray, lambda1: float,
                   w: FloatArray, *, tol: float = 1e-10, max_steps: int = 20,
                   max_newton_size: int = 1500) -> tuple[FloatArray, int, bool]:
@@ -217,7 +270,6 @@ def newton_active(G: FloatArray, b: FloatArray, theta: FloatArray, lambda1: floa
     ba = b[act]
     wa = w[act]
     Ta = theta[act]
-    kron = np.kron(2.0 * Ga, eye)
     idx = np.arange(act.size * m).reshape(act.size, m)
 
     def fval(T: FloatArray) -> float:
@@ -238,12 +290,12 @@ def newton_active(G: FloatArray, b: FloatArray, theta: FloatArray, lambda1: floa
             converged = True
             break
         steps += 1
-        H = kron.copy()
-        H[idx[:, :, None], idx[:, None, :]] += (lambda1 * wa / na)[:, None, None] * (
-            eye[None] - U[:, :, None] * U[:, None, :])
         try:
-            step = np.linalg.solve(H, g.ravel()).reshape(Ta.shape)
+            step = group_newton_solve(2.0 * Ga, lambda1 * wa / na, U, g)
         except np.linalg.LinAlgError:
+            H = np.kron(2.0 * Ga, eye)
+            H[idx[:, :, None], idx[:, None, :]] += (lambda1 * wa / na)[:, None, None] * (
+                eye[None] - U[:, :, None] * U[:, None, :])
             step = np.linalg.lstsq(H, g.ravel(), rcond=None)[0].reshape(Ta.shape)
         a = 1.0
         slack = 1e-13 * max(abs(f0), 1.0)
@@ -265,7 +317,6 @@ def newton_active(G: FloatArray, b: FloatArray, theta: FloatArray, lambda1: floa
             act, Ta, wa = act[keep], Ta[keep], wa[keep]
             Ga = G[np.ix_(act, act)]
             ba = b[act]
-            kron = np.kron(2.0 * Ga, eye)
             idx = np.arange(act.size * m).reshape(act.size, m)
             f0 = fval(Ta)
         if a * float(np.max(np.abs(step))) <= tol * max(float(np.max(np.abs(Ta))) if Ta.size else 0.0, 1e-300):

@@ -207,11 +207,15 @@ class Engine:
         ``(q_scale, T)``: the history reports eq. (1) and the residual in
         the user's units (cost × q_scale², residual × q_scale, λ1 × q_scale,
         λ2 × T⁴).
+    optimizer : str, optional
+        The feature step's optimizer, if not ``est.optimizer`` (the
+        full-resolution phase of a multi-resolution cLSDP fit uses "lm").
     """
 
     def __init__(self, est: Any, u: FloatArray, Yb: FloatArray,
-                 units: tuple[float, float] = (1.0, 1.0)) -> None:
+                 units: tuple[float, float] = (1.0, 1.0), optimizer: str | None = None) -> None:
         self.est = est
+        self.optimizer = str(est.optimizer if optimizer is None else optimizer).lower()
         self.t = u
         self.Yb = Yb
         self.B, self.N, self.m = Yb.shape
@@ -235,7 +239,7 @@ class Engine:
         """The feature step of the configured optimizer: (new state, how it ended)."""
         if st.C.shape[1] == 0:
             return st, "converged"
-        if str(self.est.optimizer).lower() == "lm":
+        if self.optimizer == "lm":
             cap = 100 if self.est.beta_max_iter is None else int(self.est.beta_max_iter)
             r = lm_minimise(self.t, self.Yb, st.C, st.S, st.theta, lambda1, lambda2,
                             center=self.center, logS_bounds=self.logS_bounds,
@@ -364,7 +368,7 @@ class Engine:
             return fv, g / D
 
         y0 = x0 * D
-        if self.est.optimizer.lower() == "l-bfgs-b":
+        if self.optimizer == "l-bfgs-b":
             # bounds only on the log σ² block (scaled like the variables)
             bounds = ([(None, None)] * nb
                       + list(zip(lo * D[nb:2 * nb], hi * D[nb:2 * nb]))

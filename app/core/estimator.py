@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .engine import Engine, State
-from .lm import OFF_CENTRE
+from .lm import OFF_CENTRE, is_off
 from .ranking import Ranking, regularisation_path
 from .scaling import canonical_order, check_penalty_mode, normalised, normalised_lambda1_max
 from .start import clsdp_start, lsdp_start
@@ -29,6 +29,45 @@ Callback = Callable[[dict], Any]
 #: Default relative penalties (λ1/λ1_max, λ2/T⁴) per estimator.
 LSDP_DEFAULTS = (1e-3, 2.7e-6)
 CLSDP_DEFAULTS = (5e-3, 3e-6)
+
+
+#: A multi-resolution fit's coarse phase has about this many samples …
+COARSE_SAMPLES = 100
+#: … and at least this many per start feature.
+COARSE_PER_FEATURE = 3
+
+
+def coarse_indices(n_samples: int, n_features: int) -> NDArray[np.int_] | None:
+    """Sample indices of a multi-resolution fit's coarse phase, or None for none.
+
+    Every s-th sample (s ≥ 2, the first and the last kept, spacing s or s − 1)
+    with s = ⌊N / max(COARSE_SAMPLES, COARSE_PER_FEATURE · k)⌋ for N samples
+    and a start of k features: a start feature spans several coarse samples,
+    so the coarse problem has the fine one's minimiser to within a sample
+    spacing. None when s < 2 (too few samples to gain).
+    """
+    s = n_samples // max(COARSE_SAMPLES, COARSE_PER_FEATURE * max(int(n_features), 1))
+    if s < 2:
+        return None
+    n_c = (n_samples - 1) // s + 1
+    return np.unique(np.round(np.linspace(0, n_samples - 1, n_c)).astype(int))
+
+
+def _full_scale(h: dict, lambda1: float, samples: int) -> dict:
+    """A coarse phase's history entry in full-resolution terms (in place).
+
+    Cost and residual are on the full-resolution scale already (the coarse
+    data is renormalised); λ1 is the full problem's, and the fit goes on
+    (``stop`` None; how the phase ended is kept as ``coarse_stop``).
+    """
+    if "samples" in h:  # already done
+        return h
+    h["lambda1"] = lambda1
+    h["samples"] = samples
+    if h.get("stop") is not None:
+        h["coarse_stop"] = h["stop"]
+    h["stop"] = None
+    return h
 
 
 class FitWarning(UserWarning):
@@ -211,11 +250,51 @@ class BaseLSDP:
 
     def _solve(self, pb: dict[str, Any], q_scale: float, st0: Any, warm: bool,
                callback: Callback | None) -> tuple[State, list[dict], float, float, str]:
-        """Run the engine on the normalised problem; returns the normalised state and raw λ's."""
+        """Run the engine on the normalised problem; returns the normalised state and raw λ's.
+
+        A cold multi-resolution fit (``multires``, cLSDP) runs first on a
+        subsample (:func:`coarse_indices`) and then at full resolution from
+        its result; the history holds both phases (``"samples"`` says which).
+        """
         T = pb["T"]
-        eng = Engine(self, pb["u"], pb["Ybn"], units=(q_scale, T))
-        st, history, l1n, l2n, stop = eng.run(st0, callback, warm, pb["l1n"], pb["l2n"])
-        return st, history, l1n * q_scale, l2n * T ** 4, stop
+        u, Ybn, l1n, l2n = pb["u"], pb["Ybn"], pb["l1n"], pb["l2n"]
+        history: list[dict] = []
+        fine_optimizer = None
+        idx = None
+        if getattr(self, "multires", False) and not warm and not self.rescale:
+            idx = coarse_indices(u.size, int(np.max(np.sum(~is_off(st0.C), axis=1), initial=0)))
+        if idx is not None:
+            # the coarse problem, renormalised to ‖Y‖_F = 1 as the engine expects: with the
+            # sums over samples r = N/N_c times smaller, Y·√r, θ·√r and λ1/√r give the same
+            # minimiser as the full problem (to within the coarse sampling of Ψ)
+            ratio = u.size / idx.size
+            g = float(np.sqrt(ratio))
+            Yc = Ybn[:, idx]
+            Yc = Yc - Yc.mean(axis=1, keepdims=True)   # centred again: the engine needs it
+            coarse = Engine(self, u[idx], Yc * g, units=(q_scale, T))
+            relay = None if callback is None else (
+                lambda h: callback(_full_scale(dict(h), l1n * q_scale, idx.size)))
+            st0 = State(st0.C, st0.S, st0.theta * g)
+            st0, history, _, _, stop = coarse.run(st0, relay, False, l1n / g, l2n)
+            st0 = State(st0.C, st0.S, st0.theta / g)
+            for h in history:
+                _full_scale(h, l1n * q_scale, idx.size)
+            if stop == "callback" or st0.C.shape[1] == 0:
+                return st0, history, l1n * q_scale, l2n * T ** 4, stop
+            warm, fine_optimizer = True, "lm"
+        eng = Engine(self, u, Ybn, units=(q_scale, T), optimizer=fine_optimizer)
+        it0 = len(history)
+        s0 = history[-1]["seconds"] if history else 0.0
+
+        def renumber(h: dict) -> dict:
+            h["iteration"] += it0
+            h["seconds"] += s0
+            h["samples"] = int(u.size)
+            return h
+
+        cb = None if callback is None else (lambda h: callback(renumber(h)))
+        st, more, l1n, l2n, stop = eng.run(st0, cb, warm, l1n, l2n)
+        return st, history + [renumber(h) for h in more], l1n * q_scale, l2n * T ** 4, stop
 
     def _finish(self, stop: str, history: list[dict], penalties: dict, constant: bool) -> None:
         self.stop_reason_ = stop

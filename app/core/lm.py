@@ -29,6 +29,9 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.linalg import cho_factor, cho_solve
+
+from .enet import group_newton_solve
 
 __all__ = ["LMResult", "lm_minimise", "OFF_CENTRE", "is_off"]
 
@@ -275,9 +278,7 @@ def theta_star(psic: FloatArray, pdd: FloatArray, Yb: FloatArray, theta: FloatAr
             return np.linalg.solve(G, b), keep
         except np.linalg.LinAlgError:
             return np.linalg.lstsq(G, b, rcond=None)[0], keep
-    eye_m = np.eye(m)
-    idx = np.arange(kk * m).reshape(kk, m)
-    H0 = _kron_eye(2.0 * G, m)
+    G2 = 2.0 * G
     gscale = max(float(np.max(np.abs(b))), lambda1)
 
     def fval(T: FloatArray) -> float:
@@ -292,11 +293,8 @@ def theta_star(psic: FloatArray, pdd: FloatArray, Yb: FloatArray, theta: FloatAr
         g = 2.0 * (G @ th - b) + lambda1 * ut
         if float(np.max(np.abs(g))) <= 1e-9 * gscale:
             break
-        H = H0.copy()
-        H[idx[:, :, None], idx[:, None, :]] += (lambda1 / nrm)[:, None, None] * (
-            eye_m[None] - ut[:, :, None] * ut[:, None, :])
         try:
-            d = np.linalg.solve(H, g.ravel()).reshape(kk, m)
+            d = group_newton_solve(G2, lambda1 / nrm, ut, g)
         except np.linalg.LinAlgError:
             break
         a = 1.0
@@ -345,8 +343,8 @@ def _step(sysm: tuple, mu: float, held: NDArray[np.bool_], exact: bool
         HiG, HiK = sol[:, :, 0], sol[:, :, 1:]
         Kf2 = Kf.reshape(-1, Kf.shape[2])                     # (B·2k, km)
         Sch = Htt - Kf2.T @ HiK.reshape(-1, HiK.shape[2])
-        np.linalg.cholesky(Sch)
-        dth = np.linalg.solve(Sch, -gT + Kf2.T @ HiG.ravel())
+        dth = cho_solve(cho_factor(Sch, check_finite=False), -gT + Kf2.T @ HiG.ravel(),
+                        check_finite=False)   # one factorisation; raises if not positive definite
     except np.linalg.LinAlgError:
         return None
     dbeta = -HiG - HiK @ dth

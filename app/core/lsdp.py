@@ -149,7 +149,10 @@ class LSDP(BaseLSDP):
     history_ : list of dict
         One dict per iteration: iteration, cost, residual, relative_residual,
         n_features, seconds, lambda1, lambda2 (raw), stop (None, or why the
-        fit ended).
+        fit ended), samples (the samples that iteration fitted: fewer in the
+        coarse phase of a multi-resolution cLSDP fit, whose cost and
+        residuals are then on the full data's scale and whose last entry
+        says how that phase ended in ``coarse_stop``).
     stop_reason_ : str
         "converged", "max_iter", "stalled", "non-finite", "callback",
         "all features pruned" or "constant data".
@@ -294,8 +297,18 @@ class CoupledLSDP(BaseLSDP):
 
     private_start : bool, default True
         Give every joint that the shared start explains less than a tenth of a
-        private copy of the grid, so that joints that cancel (q2 = −q1) are
-        fitted too (:func:`app.core.start.clsdp_start`).
+        private grid (sized for that joint), so that joints that cancel
+        (q2 = −q1) are fitted too (:func:`app.core.start.clsdp_start`).
+    multires : bool, default True
+        Multi-resolution fit: a cold fit runs first on every s-th sample
+        (about 100 samples, at least 3 per start feature and joint;
+        :func:`app.core.estimator.coarse_indices`; λ1 scaled by the sample
+        ratio so that the coarse problem approximates the same eq. (1)),
+        then at full resolution from that result with Levenberg–Marquardt.
+        About 5× faster on the WAM serves at an equal or lower eq. (1) cost;
+        ``history_`` entries say which phase they belong to (``"samples"``).
+        No effect on warm starts, ``rescale=True`` or short demonstrations
+        (s < 2).
 
     Attributes
     ----------
@@ -317,8 +330,9 @@ class CoupledLSDP(BaseLSDP):
     _method = "clsdp"
 
     def __init__(self, lambda1: float | None = None, lambda2: float | None = None, *,
-                 private_start: bool = True, **kwargs: Any) -> None:
+                 private_start: bool = True, multires: bool = True, **kwargs: Any) -> None:
         self.private_start = private_start
+        self.multires = multires
         # L-BFGS-B on (μ, log σ², θ) jointly, preconditioned: from the shared start its long
         # line-search steps switch shared coefficients off per joint, where LM's trust region
         # stalls in a poor local minimum (measured on the serves: eq. (1) 8.4 against 42)

@@ -183,8 +183,8 @@ def clsdp_start(u: FloatArray, Yb: FloatArray, lambda1: float, lambda2: float, c
     The shared grid (:data:`COUPLED_FACTOR` times the adaptive grid of the
     busiest demonstration) is fitted first (Elastic Net at λ1, λ2); a joint of
     which it explains less than :data:`PRIVATE_BELOW` of the energy (it
-    cancels against the others, e.g. q2 = −q1) also gets a private copy of
-    the grid (``private=True``). The candidate feature that sets λ1_max
+    cancels against the others, e.g. q2 = −q1) also gets a private grid, of
+    the adaptive size for that joint's own data (``private=True``). The candidate feature that sets λ1_max
     (shared or private) is always included.
     """
     from .enet import elastic_net  # start → enet → (no cycle back)
@@ -220,10 +220,15 @@ def clsdp_start(u: FloatArray, Yb: FloatArray, lambda1: float, lambda2: float, c
         res = elastic_net(psi.reshape(n * N, -1), pdd.reshape(n * N, -1), Yb.reshape(n * N, d),
                           lambda1, lambda2)
         R = Yb - psi @ res.theta
-        explained = 1.0 - np.sum(R * R, axis=(1, 2)) / np.maximum(np.sum(Yb * Yb, axis=(1, 2)), 1e-300)
+        energy = np.sum(Yb * Yb, axis=(1, 2))
+        explained = 1.0 - np.sum(R * R, axis=(1, 2)) / np.maximum(energy, 1e-300)
         for i in np.flatnonzero(explained < PRIVATE_BELOW):
-            Ci = np.full((n, k), OFF_CENTRE)
-            Ci[i] = c
+            # a private grid sized for that joint alone (its own adaptive grid over the demos)
+            Yi = Yb[i] / max(float(np.sqrt(energy[i])), 1e-300)
+            ki = adaptive_grid_size(u, Yi, lambda2, center, sizes, slack) if n_init is None else k
+            ci, si = grid_features(ki, width_factor)
+            Ci = np.full((n, ki), OFF_CENTRE)
+            Ci[i] = ci
             C.append(Ci)
-            S.append(np.tile(s, (n, 1)))
+            S.append(np.tile(si, (n, 1)))
     return np.hstack(C), np.hstack(S), k
