@@ -141,8 +141,8 @@ def test_methods_on_serves(serves, clsdp_five) -> None:
     model, wall, cpu, _ = clsdp_five
     rows["cLSDP"] = [(model.n_features_, *quality(t, q, model.primitive_, demo=j), wall, cpu)
                      for j, (t, q) in enumerate(serves)]
-    print(f"\nper method on the serves robot_14 … robot_18 (defaults; LSDP/DMP/RidgeRBF features per serve, "
-          f"cLSDP parameters shared by the five)")
+    print("\nper method on the serves robot_14 … robot_18 (defaults; LSDP/DMP/RidgeRBF features per serve, "
+          "cLSDP parameters shared by the five)")
     print(f"{'method':9s} {'features':>12s} {'rel. residual med (worst)':>26s} {'frontier ratio med (worst)':>27s} "
           f"{'time median wall / CPU':>24s}")
     for name in ("LSDP", "cLSDP", "DMP", "RidgeRBF"):
@@ -167,12 +167,25 @@ def test_clsdp_five_and_twenty(serves, clsdp_five) -> None:
         warm, s_w, _ = _timed(lambda: CoupledLSDP(lambda1=model.lambda1 * 1.5).fit(t, qs, warm_start_from=model))
         t20, q20 = _twenty(serves)
         m20, w20, c20 = _timed(lambda: CoupledLSDP().fit(t20, q20))
+        # the single-resolution fit (multires=False): what the multi-resolution one saves, at what cost
+        s5, w5s, c5s = _timed(lambda: CoupledLSDP(multires=False).fit(t, qs))
+        s20, w20s, c20s = _timed(lambda: CoupledLSDP(multires=False).fit(t20, q20))
     print(f"\ncLSDP on the five, defaults lambda1={model.lambda1:g} lambda2={model.lambda2:g} (relative)")
     print(f"fit {wall:.2f} s (CPU {cpu:.2f}), parameters p = {model.n_features_} (start {model.n_init_}), residual "
           f"{res.mean():.3f} ± {res.std():.3f}, acc {acc.mean():.1f}, frontier ratio {np.median(ratio):.3f} median "
           f"(worst {ratio.max():.3f}), cost {m['cost']:.4f}, iterations {len(model.history_)}, {model.stop_reason_}")
     print(f"warm re-fit (λ1×1.5): {s_w:.2f} s, p = {warm.n_features_}; 20 demonstrations: {w20:.2f} s "
-          f"(CPU {c20:.2f}), p = {m20.n_features_}, {m20.stop_reason_}")
+          f"(CPU {c20:.2f}), p = {m20.n_features_}, cost {m20.primitive_.metrics['cost']:.4f}, {m20.stop_reason_}")
+    for name, mm in (("five", model), ("20", m20)):
+        h = mm.history_
+        n_c = sum(1 for e in h if e["samples"] < h[-1]["samples"])
+        sec_c = h[n_c - 1]["seconds"] if n_c else 0.0
+        print(f"  {name}: coarse phase {n_c} iterations on {h[0]['samples']} samples, {sec_c:.2f} s; full "
+              f"resolution {len(h) - n_c} iterations, {h[-1]['seconds'] - sec_c:.2f} s")
+    for name, mm, ss, cm, cs in (("five", model, s5, cpu, c5s), ("20", m20, s20, c20, c20s)):
+        a, b = mm.primitive_.metrics["cost"], ss.primitive_.metrics["cost"]
+        print(f"  {name}: single-resolution fit (multires=False) CPU {cs:.2f} s, p = {ss.n_features_}, cost "
+              f"{b:.4f}; multi-resolution / single: CPU {cm / cs:.2f}×, cost {a / b:.4f}")
     for w in [*caught, *more]:
         print("warning:", w.message)
 
