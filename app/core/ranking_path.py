@@ -97,6 +97,7 @@ class _Restricted:
         self.k, self.m = b.shape
         self._key: bytes | None = None
         self.A: IntArray | None = None
+        self._eye = np.eye(self.k)
         self.n_newton = 0
 
     def _use(self, A: IntArray) -> None:
@@ -116,7 +117,7 @@ class _Restricted:
         self.GIA = G[I][:, A]
         self.bI = b[I]
         self.GIA2, self.bI2 = 2.0 * self.GIA, 2.0 * self.bI
-        self.eye = np.eye(a)
+        self.eye = self._eye[:a, :a]
         rhs = np.empty((a, m + a), order="F")
         rhs[:, :m] = b[A]
         rhs[:, m:] = self.eye
