@@ -15,7 +15,8 @@ import warnings
 import numpy as np
 
 from app.core.baselines import DMP
-from app.core.lsdp import LSDP, FitWarning
+from app.core.lsdp import LSDP, FitWarning, _stack
+from app.core.ranking import regularisation_path
 from app.ui.preview import PREVIEW_ITERATIONS
 
 
@@ -48,7 +49,7 @@ def test_fit_warm_refit_and_preview(serves) -> None:
         "LSDP fit (defaults, with ranking)", "LSDP fit without the ranking path",
         "warm re-fit λ1×2 (converged, with ranking)", "warm re-fit λ1×2, no ranking",
         f"live preview (warm, {PREVIEW_ITERATIONS} iteration, no ranking)", "app DMP fit",
-        "movement_primitives DMP fit")}
+        "movement_primitives DMP fit", "ranking path alone (final features)")}
     quality = []
     for t, q in serves:
         cold = LSDP().fit(t, q)
@@ -65,6 +66,9 @@ def test_fit_warm_refit_and_preview(serves) -> None:
         rows[keys[5]].append(_best(lambda: DMP().fit(t, q)))
         mp = _mp_dmp_fit(t, q)
         rows[keys[6]].append(_best(mp) if mp is not None else (float("nan"), float("nan")))
+        X, Xdd = _stack(t, cold.state_)
+        rows[keys[7]].append(_best(lambda: regularisation_path(X, Xdd, q - q.mean(0), lambda1=cold.lambda1_,
+                                                               lambda2=cold.lambda2_), repeats=9))
     print(f"\nLSDP on the serves robot_14 … robot_18 (500 × 7), load average {os.getloadavg()[0]:.1f}; "
           f"features {[k for k, _ in quality]}, relative residual ≤ {max(r for _, r in quality):.3f}")
     print(f"{'what':52s} {'CPU ms':>8s} {'wall ms':>8s} {'fits/s (wall)':>14s}")
