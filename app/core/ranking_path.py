@@ -17,22 +17,31 @@ The norms are the root of the |A| equations ``F(s) = log ‖θ_j(s)‖ − s_j =
 in ``s = log n``, solved by Newton with the exact Jacobian
 ``∂F/∂s = K − I``, ``K_ji = c_i (M⁻¹)_ji (θ_i · θ_j) / n_j²``,
 ``c = λ / (2n)`` — an |A| × |A| system instead of the |A|·m one of a Newton
-step on θ. The tangent of the restricted path in ``x = log λ`` is
-``ds/dx = (K − I)⁻¹ K 1``; it predicts the next grid point, where one Newton
-step (relative step ≤ 3e-3, so the error left is ~1e-5) usually suffices.
+step on θ (rows whose norm is too small step in n instead of log n, where
+their equation is nearly linear). The tangent of the restricted path in
+``x = log λ`` is ``ds/dx = (K − I)⁻¹ K 1``; the cubic Hermite through the last
+two points (in the norms, which stay smooth through an entry) predicts the
+next one, where one Newton step (relative step ≤ 3e-3, so the error left is
+~1e-5) usually suffices. The march solves every 1st … 3rd grid point (as the
+last prediction error allows; a grid coarser than 0.15 in log λ is refined)
+and fills the points in between by the same Hermite interpolant (~1e-4).
 
 Entries
 -------
 An inactive row j is optimal at zero while ``φ_j(λ) = ‖g_j‖ − λ ≤ 0``,
-``g = 2(Gθ − b)``. When φ_j turns positive between two grid points, the
+``g = 2(Gθ − b)``. When φ_j turns positive between two solved points, the
 restricted path is smooth across the interval, so φ_j is interpolated by the
 cubic Hermite polynomial through its values and exact derivatives
 (``dφ_j/dx = u_j · 2 G_jA dθ_A/dx − λ``) at both ends and its root is the
-entry (error ~h⁴, h the log step). The row joins A (its norm started from
-the Schur-complement estimate ``φ_j / (2 (G_jj − G_jA M⁻¹ G_Aj))``) and the
-path is re-solved; when several rows enter in one interval the march restarts
-just below the first entry. A row whose norm collapses (log norm 40 below the
-largest) leaves A. Should Newton stall, the point is solved by
+entry (error ~h⁴, h the log step); a shallow crossing (|dφ/dx| < 0.2 λ, which
+amplifies φ's error) is refined by Newton on φ with tight solves. The row
+joins A at the first grid point below its entry, its norm from
+``n_j (G_jj − γ) = φ_j / 2`` where γ is the old rows' first-order answer to it
+(through the reduced system), and the old rows shifted by that answer. When
+several rows enter before that grid point the march restarts just below the
+first entry. A row whose norm collapses (log norm 40 below the largest)
+leaves A; an interval where one leaves while another enters is marched in
+sub-steps. Should Newton stall, the point is solved by
 :func:`app.core.enet.elastic_net` on the compressed problem (exact, slower).
 """
 
@@ -74,7 +83,7 @@ class _Stall(RuntimeError):
 class _Point:
     """A restricted solution at λ = e^x: active rows A (sorted), their log norms and derivatives."""
 
-    __slots__ = ("x", "lam", "A", "I", "s", "ds", "Th", "Minv", "c", "gI", "gn2", "GIA", "age", "violated", "_phi", "u0", "lu", "piv", "n", "dn")
+    __slots__ = ("x", "lam", "A", "I", "s", "ds", "Th", "Minv", "c", "gI", "gn2", "GIA", "violated", "_phi", "u0", "lu", "piv", "n", "dn")
 
     @property
     def phi(self) -> FloatArray:
@@ -83,10 +92,6 @@ class _Point:
             self._phi = np.sqrt(self.gn2) - self.lam
         return self._phi
 
-    @property
-    def fresh(self) -> NDArray[np.bool_]:
-        """Rows that entered within the last two points (their log norm is far from linear)."""
-        return self.age < 3
 
 
 class _Restricted:
@@ -124,8 +129,7 @@ class _Restricted:
         self.rhs = rhs
         self.buf = np.empty((a, 2), order="F")
 
-    def solve(self, A: IntArray, x: float, s: FloatArray, age: NDArray[np.intp],
-              accept: float = _ACCEPT) -> _Point:
+    def solve(self, A: IntArray, x: float, s: FloatArray, accept: float = _ACCEPT) -> _Point:
         """Restricted optimum at λ = e^x on A, Newton from the log norms s.
 
         Rows that collapse leave A (the returned point's A may be smaller).
@@ -183,7 +187,6 @@ class _Restricted:
             if low.any():
                 keep = ~low
                 A, s = A[keep], s[keep]
-                age = age[keep]
                 self._use(A)
         else:
             raise _Stall("Newton did not converge")
@@ -193,7 +196,7 @@ class _Restricted:
         p.dn = p.n * p.ds
         p.Th, p.Minv, p.lu, p.piv = Th, Minv, lu, piv
         gI = self.GIA2 @ Th - self.bI2
-        p.gI, p.GIA, p.age, p._phi, p.u0 = gI, self.GIA, age, None, float(u0)
+        p.gI, p.GIA, p._phi, p.u0 = gI, self.GIA, None, float(u0)
         p.gn2 = (gI * gI).sum(axis=1)
         p.violated = bool(gI.size) and float(p.gn2.max()) > (lam * (1.0 + _VIOLATION)) ** 2
         return p
@@ -307,14 +310,13 @@ class _Path:
         A2 = np.concatenate((T.A[:pos], [j], T.A[pos:]))
         s1 = s_old - n_j * ds
         s2 = np.concatenate((s1[:pos], [math.log(n_j)], s1[pos:]))
-        age = np.concatenate((T.age[:pos], [0], T.age[pos:]))
-        return self.P.solve(A2, x, s2, age)
+        return self.P.solve(A2, x, s2)
 
     def _refine(self, S: _Point, T: _Point, v: int, x: float, hi: float, lo: float) -> float:
         """Root of φ_v on the restricted path through S and T, from x (Newton, tight solves)."""
         P = self.P
         for _ in range(6):
-            Q = P.solve(S.A, x, _interp_s(S, T, x), S.age + 1, accept=1e-9)
+            Q = P.solve(S.A, x, _interp_s(S, T, x), accept=1e-9)
             if Q.A.size != S.A.size:
                 break
             phi = float(Q.phi[v])
@@ -342,7 +344,7 @@ class _Path:
         for j in A:
             self._enter(int(j), lam)
         s = np.log(np.linalg.norm(res.theta[A], axis=1))
-        return self.P.solve(A, x, s, np.zeros(A.size, np.intp))
+        return self.P.solve(A, x, s)
 
     def advance(self, S: _Point, prev: _Point | None, xs: FloatArray, lt: int, depth: int = 0,
                 single: bool = True) -> tuple[_Point, _Point | None, int, list[tuple[_Point, _Point, float]]] | None:
@@ -361,7 +363,7 @@ class _Path:
         if depth > 2 * self.k + 4:
             return None      # entries and exits that the violation test and Newton disagree on
         try:
-            T = P.solve(S.A, xb, _predict(S, prev, xb), S.age + 1)
+            T = P.solve(S.A, xb, _predict(S, prev, xb))
         except _Stall:
             return None
         if T.A.size != S.A.size:
@@ -512,7 +514,7 @@ def group_lasso_path(G: FloatArray, b: FloatArray, lam: FloatArray) -> tuple[Flo
     x0 = math.log(lam_max) + math.log1p(-_DELTA)
     n0 = np.maximum(b2[A] - math.exp(x0), 1e-300) / (2.0 * np.maximum(np.diag(G)[A], 1e-300))
     try:
-        S = path.P.solve(A, x0, np.log(n0), np.zeros(A.size, np.intp))
+        S = path.P.solve(A, x0, np.log(n0))
     except _Stall:
         S = path.exact(x0)
     prev: _Point | None = None
