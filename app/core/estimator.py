@@ -262,7 +262,8 @@ class BaseLSDP:
         fine_optimizer = None
         idx = None
         if getattr(self, "multires", False) and not warm and not self.rescale:
-            idx = coarse_indices(u.size, int(np.max(np.sum(~is_off(st0.C), axis=1), initial=0)))
+            # the densest start grid sets the resolution (private grids are never denser)
+            idx = coarse_indices(u.size, self.n_init_ or int(np.max(np.sum(~is_off(st0.C), axis=1), initial=0)))
         if idx is not None:
             # the coarse problem, renormalised to ‖Y‖_F = 1 as the engine expects: with the
             # sums over samples r = N/N_c times smaller, Y·√r, θ·√r and λ1/√r give the same

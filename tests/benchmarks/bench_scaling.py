@@ -71,6 +71,34 @@ def test_methods_on_generated_movements() -> None:
               f"{1e3 * np.median(a[:, 3]):14.1f} / {1e3 * np.median(a[:, 4]):.1f} ms  {bad}")
 
 
+@pytest.mark.timeout(1800)
+def test_clsdp_multires_against_single_resolution() -> None:
+    """cLSDP's two-resolution fit (the default) against ``multires=False`` on the generated movements.
+
+    Per movement (3 demonstrations; those up to 8000 samples × joints): eq. (1) cost, parameters and
+    CPU time of both; the cost ratio says whether the faster fit finds as good an optimum.
+    """
+    print(f"\n{'movement':22s} {'N':>5} {'n':>3} | multires p  cost        CPU s | single p  cost        CPU s "
+          f"| cost ratio  CPU ratio")
+    cost_r, cpu_r, cpu_m, cpu_s = [], [], [], []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FitWarning)
+        for mv in movements(d=3):
+            if mv.t.size * mv.q.shape[1] > 8000:
+                continue
+            a, _, ca = _timed(lambda: CoupledLSDP(compute_ranking=False).fit(mv.t, mv.demos))
+            b, _, cb = _timed(lambda: CoupledLSDP(compute_ranking=False, multires=False).fit(mv.t, mv.demos))
+            fa, fb = a.primitive_.metrics["cost"], b.primitive_.metrics["cost"]
+            cost_r.append(fa / fb)
+            cpu_r.append(ca / cb)
+            cpu_m.append(ca)
+            cpu_s.append(cb)
+            print(f"{mv.name:22s} {mv.t.size:5d} {mv.q.shape[1]:3d} | {a.n_features_:10d} {fa:11.5g} {ca:5.1f} | "
+                  f"{b.n_features_:8d} {fb:11.5g} {cb:5.1f} | {fa / fb:10.4f} {ca / cb:9.2f}")
+    print(f"cost ratio median {np.median(cost_r):.4f} (best {min(cost_r):.4f}, worst {max(cost_r):.4f}); CPU "
+          f"{sum(cpu_m):.1f} s vs {sum(cpu_s):.1f} s in all, ratio median {np.median(cpu_r):.2f}")
+
+
 #: (label, what, factor): q scaled (units), t scaled (same samples, another duration), joint 0's sign flipped,
 #: joints permuted (rolled by one)
 TRANSFORMS = [("q×1e-3", "q", 1e-3), ("q×57.3", "q", 57.3), ("q×1000", "q", 1000.0), ("t×0.5", "t", 0.5),
