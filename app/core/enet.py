@@ -205,7 +205,8 @@ def _block_update(G: FloatArray, grad: FloatArray, theta: FloatArray, j: int,
 STRUCTURED_SIZE = 256
 
 
-def group_newton_solve(G2: FloatArray, c: FloatArray, U: FloatArray, g: FloatArray) -> FloatArray:
+def group_newton_solve(G2: FloatArray, c: FloatArray, U: FloatArray, g: FloatArray,
+                       structured: bool = False) -> FloatArray:
     """Solve the Newton system of eq. (1) on non-zero rows, using its structure.
 
     The Hessian of ‖Y − Ψθ‖² + λ2‖Ψ̈θ‖² + λ1 Σ_l w_l ‖θ_l‖ over the non-zero
@@ -225,6 +226,9 @@ def group_newton_solve(G2: FloatArray, c: FloatArray, U: FloatArray, g: FloatArr
         Unit rows u_l.
     g : ndarray, shape (k, m)
         Right-hand side.
+    structured : bool
+        Use the Woodbury form at any size (it is also the cheaper one for
+        small k·m when every c_l > 0, as on the non-zero rows of θ).
 
     Returns
     -------
@@ -232,7 +236,7 @@ def group_newton_solve(G2: FloatArray, c: FloatArray, U: FloatArray, g: FloatArr
         H⁻¹ g. Raises ``numpy.linalg.LinAlgError`` when H is singular.
     """
     k, m = g.shape
-    if k * m <= STRUCTURED_SIZE or m == 1:
+    if (k * m <= STRUCTURED_SIZE and not structured) or m == 1:
         if m == 1:  # (I − u uᵀ) = 0: the group norm has no curvature
             return np.linalg.solve(G2, g)
         H = np.kron(G2, np.eye(m))

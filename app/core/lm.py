@@ -97,6 +97,16 @@ def _basis(u: FloatArray, C: FloatArray, S: FloatArray, center: bool, jac: bool)
     (centred like Ψ), V = [ψ̈_μ, ψ̈_ℓ] (B, N, 2k) and H0 = [ψ_μμ, ψ_μℓ, ψ_ℓℓ],
     H2 = [ψ̈_μμ, ψ̈_μℓ, ψ̈_ℓℓ] (3, B, N, k) (uncentred: they only meet centred residuals).
     """
+    psic, pdd, parts = _basis_parts(u, C, S, center)
+    if not jac:
+        return psic, pdd
+    return _basis_jac(psic, pdd, parts, center)
+
+
+def _basis_parts(u: FloatArray, C: FloatArray, S: FloatArray, center: bool):
+    """Ψ (centred if ``center``), Ψ̈ (B, N, k) and the intermediates (1/σ², w, z, ψ, ψ/σ²)
+    that :func:`_basis_jac` turns into the derivatives, so an accepted trial point
+    does not evaluate its Gaussians twice."""
     a = u[None, :, None] - C[:, None, :]            # (B, N, k)
     inv = 1.0 / S[:, None, :]
     w = a * inv
@@ -105,8 +115,12 @@ def _basis(u: FloatArray, C: FloatArray, S: FloatArray, center: bool, jac: bool)
     pi = psi * inv
     pdd = (z - 1.0) * pi
     psic = psi - psi.mean(axis=1, keepdims=True) if center else psi
-    if not jac:
-        return psic, pdd
+    return psic, pdd, (inv, w, z, psi, pi)
+
+
+def _basis_jac(psic: FloatArray, pdd: FloatArray, parts: tuple, center: bool):
+    """``_basis(..., jac=True)`` from :func:`_basis_parts`' output (same arrays, same order)."""
+    inv, w, z, psi, pi = parts
     z2 = z * z
     Dm = w * psi
     Dl = 0.5 * z * psi
@@ -220,9 +234,12 @@ def lm_minimise(u: FloatArray, Yb: FloatArray, C: FloatArray, S: FloatArray, the
         db = dbeta
         Cn = np.where(off, C, C + db[:, :k])
         Ln = np.clip(L + db[:, k:], lo, hi)
-        psic_n, pdd_n = _basis(u, Cn, np.exp(Ln), center, jac=False)
+        psic_n, pdd_n, parts_n = _basis_parts(u, Cn, np.exp(Ln), center)
         thn, keep = theta_star(psic_n, pdd_n, Yb, theta, lambda1, lambda2)
-        fn = _cost(Yb, psic_n[:, :, keep], pdd_n[:, :, keep], thn, lambda1, lambda2)[0]
+        if not keep.all():
+            psic_n, pdd_n = psic_n[:, :, keep], pdd_n[:, :, keep]
+            parts_n = tuple(p[:, :, keep] for p in parts_n)
+        fn, Rn, An = _cost(Yb, psic_n, pdd_n, thn, lambda1, lambda2)
         n_eval += 1
         rho = (f - fn) / pred if np.isfinite(fn) else -1.0
         if rho <= 0:
@@ -239,8 +256,8 @@ def lm_minimise(u: FloatArray, Yb: FloatArray, C: FloatArray, S: FloatArray, the
             f = fn
             reason = "converged"
             break
-        basis = _basis(u, C, np.exp(L), center, jac=True)
-        f, R, A = _cost(Yb, basis[0], basis[1], theta, lambda1, lambda2)
+        basis = _basis_jac(psic_n, pdd_n, parts_n, center)
+        f, R, A = fn, Rn, An
         sysm = _system(basis, R, A, theta, off, lambda1, lambda2, eye_m)
         if small and keep.all():
             reason = "converged"
@@ -255,7 +272,8 @@ def theta_star(psic: FloatArray, pdd: FloatArray, Yb: FloatArray, theta: FloatAr
 
     Rows whose optimum (the others fixed) is zero are dropped first; the
     rest get damped Newton steps (the problem is convex and smooth on
-    non-zero rows). Returns ``(θ* of the kept rows, keep (k,))``.
+    non-zero rows), each solved in Woodbury form (:func:`group_newton_solve`).
+    Returns ``(θ* of the kept rows, keep (k,))``.
     """
     k, m = theta.shape
     X = psic.reshape(-1, k)
@@ -294,7 +312,7 @@ def theta_star(psic: FloatArray, pdd: FloatArray, Yb: FloatArray, theta: FloatAr
         if float(np.max(np.abs(g))) <= 1e-9 * gscale:
             break
         try:
-            d = group_newton_solve(G2, lambda1 / nrm, ut, g)
+            d = group_newton_solve(G2, lambda1 / nrm, ut, g, structured=True)
         except np.linalg.LinAlgError:
             break
         a = 1.0
