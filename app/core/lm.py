@@ -300,11 +300,12 @@ def theta_star(psic: FloatArray, pdd: FloatArray, Yb: FloatArray, theta: FloatAr
     gscale = max(float(np.max(np.abs(b))), lambda1)
 
     def fval(T: FloatArray) -> float:
-        return float(np.sum(T * (G @ T - 2.0 * b)) + lambda1 * np.sum(np.linalg.norm(T, axis=1)))
+        return float(np.einsum("ij,ij->", T, G @ T - 2.0 * b)
+                     + lambda1 * np.sqrt(np.einsum("ij,ij->i", T, T)).sum())
 
     f0 = fval(th)
     for _ in range(max_steps):
-        nrm = np.linalg.norm(th, axis=1)
+        nrm = np.sqrt(np.einsum("ij,ij->i", th, th))
         if np.any(nrm <= 0):
             break
         ut = th / nrm[:, None]
@@ -356,8 +357,12 @@ def _step(sysm: tuple, mu: float, held: NDArray[np.bool_], exact: bool
     Kf = np.where(fix[:, :, None], 0.0, K)
     g = np.where(fix, 0.0, gB)
     try:
-        np.linalg.cholesky(Hb)
-        sol = np.linalg.solve(Hb, np.concatenate([g[:, :, None], Kf], axis=2))
+        rhs = np.concatenate([g[:, :, None], Kf], axis=2)
+        if B == 1:   # one factorisation serves the check and the solve
+            sol = cho_solve(cho_factor(Hb[0], check_finite=False), rhs[0], check_finite=False)[None]
+        else:
+            np.linalg.cholesky(Hb)
+            sol = np.linalg.solve(Hb, rhs)
         HiG, HiK = sol[:, :, 0], sol[:, :, 1:]
         Kf2 = Kf.reshape(-1, Kf.shape[2])                     # (B·2k, km)
         Sch = Htt - Kf2.T @ HiK.reshape(-1, HiK.shape[2])
