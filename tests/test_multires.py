@@ -119,6 +119,10 @@ def test_warm_starts_and_short_movements_fit_at_full_resolution_only() -> None:
     base = CoupledLSDP(compute_ranking=False).fit(t, qs)
     warm = CoupledLSDP(lambda1=1.5 * base.lambda1, compute_ranking=False).fit(t, qs, warm_start_from=base)
     assert all(h["samples"] == t.size for h in warm.history_)
+    # the warm fit (Levenberg–Marquardt) is no worse than the single-resolution one (L-BFGS-B)
+    lbfgs = CoupledLSDP(lambda1=1.5 * base.lambda1, compute_ranking=False, multires=False).fit(
+        t, qs, warm_start_from=base)
+    assert _cost(warm) <= 1.02 * _cost(lbfgs)
     ts, qss = demos(5, n=150)
     short = CoupledLSDP(compute_ranking=False).fit(ts, qss)
     assert all(h["samples"] == ts.size for h in short.history_)

@@ -255,15 +255,21 @@ class BaseLSDP:
         A cold multi-resolution fit (``multires``, cLSDP) runs first on a
         subsample (:func:`coarse_indices`) and then at full resolution from
         its result; the history holds both phases (``"samples"`` says which).
+        With ``multires`` the full-resolution phase (also of a warm start)
+        uses Levenberg–Marquardt.
         """
         T = pb["T"]
         u, Ybn, l1n, l2n = pb["u"], pb["Ybn"], pb["l1n"], pb["l2n"]
         history: list[dict] = []
-        fine_optimizer = None
+        multires = bool(getattr(self, "multires", False)) and not self.rescale
         idx = None
-        if getattr(self, "multires", False) and not warm and not self.rescale:
+        if multires and not warm:
             # the densest start grid sets the resolution (private grids are never denser)
             idx = coarse_indices(u.size, self.n_init_ or int(np.max(np.sum(~is_off(st0.C), axis=1), initial=0)))
+        # at full resolution from a near-optimal start (a warm start or the coarse phase's
+        # result) Levenberg–Marquardt needs a few steps where L-BFGS-B needs hundreds; from a
+        # cold start it stalls (a shared coefficient is not switched off per joint)
+        fine_optimizer = "lm" if multires and (warm or idx is not None) else None
         if idx is not None:
             # the coarse problem, renormalised to ‖Y‖_F = 1 as the engine expects: with the
             # sums over samples r = N/N_c times smaller, Y·√r, θ·√r and λ1/√r give the same
@@ -282,7 +288,7 @@ class BaseLSDP:
                 _full_scale(h, l1n * q_scale, idx.size)
             if stop == "callback" or st0.C.shape[1] == 0:
                 return st0, history, l1n * q_scale, l2n * T ** 4, stop
-            warm, fine_optimizer = True, "lm"
+            warm = True
         eng = Engine(self, u, Ybn, units=(q_scale, T), optimizer=fine_optimizer)
         it0 = len(history)
         s0 = history[-1]["seconds"] if history else 0.0

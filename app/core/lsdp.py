@@ -307,8 +307,8 @@ class CoupledLSDP(BaseLSDP):
         then at full resolution from that result with Levenberg–Marquardt.
         About 5× faster on the WAM serves at an equal or lower eq. (1) cost;
         ``history_`` entries say which phase they belong to (``"samples"``).
-        No effect on warm starts, ``rescale=True`` or short demonstrations
-        (s < 2).
+        A warm start fits at full resolution only, with Levenberg–Marquardt;
+        short demonstrations (s < 2) too. No effect with ``rescale=True``.
 
     Attributes
     ----------
