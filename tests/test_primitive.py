@@ -117,6 +117,9 @@ BAD = {
     "ranking order": (lambda d: d["ranking"].update(order=[0, 9, 1, 2, 3]), "ranking.order"),
     "ranking entries": (lambda d: d["ranking"].update(entry_lambda1=[1.0]), "ranking.entry_lambda1"),
     "metric NaN": (lambda d: d["metrics"].update(residual_norm=float("nan")), "metrics"),
+    # the path to a nested non-finite number is named exactly
+    "nested metric inf": (lambda d: d["metrics"].update(per_demo=[[0.1, 0.2], [0.3, float("inf")]]),
+                          r"metrics'\.per_demo\[1\]\[1\]: is inf"),
     "notes": (lambda d: d.update(notes="just one"), "notes"),
     "demonstrations": (lambda d: d.update(demonstrations=[1, 2]), "demonstrations"),
     "dmp on lsdp": (lambda d: d.update(dmp={"tau": 1.0}), "dmp"),

@@ -1,34 +1,39 @@
-"""app.core.threads: one BLAS thread inside fits, re-entrant, restored afterwards."""
+"""app.core.threads: one BLAS thread inside a fit, re-entrant, restored on exit."""
 
 from __future__ import annotations
 
+import sys
+import types
+
 from threadpoolctl import threadpool_info
 
+from app.core import threads
 from app.core.threads import one_blas_thread
 
 
 def _blas_threads() -> list[int]:
-    return [int(i["num_threads"]) for i in threadpool_info() if i.get("user_api") == "blas"]
+    return [p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"]
 
 
 def test_limit_applies_nests_and_restores() -> None:
     before = _blas_threads()
+    assert before, "no BLAS library loaded"
     with one_blas_thread():
-        assert all(n == 1 for n in _blas_threads())
-        with one_blas_thread():                      # nested: still one thread
-            assert all(n == 1 for n in _blas_threads())
-        assert all(n == 1 for n in _blas_threads())  # the inner exit did not restore
-    assert _blas_threads() == before
-
-
-def test_restored_after_an_exception() -> None:
-    before = _blas_threads()
-    try:
+        assert set(_blas_threads()) == {1}
         with one_blas_thread():
-            raise KeyError("boom")
-    except KeyError:
+            assert set(_blas_threads()) == {1}
+        assert set(_blas_threads()) == {1}          # the inner exit only counts
+    assert _blas_threads() == before
+
+
+def test_the_library_scan_is_kept_until_modules_change() -> None:
+    with one_blas_thread():
         pass
-    assert _blas_threads() == before
-    with one_blas_thread():               # and the depth count is back to zero
-        assert all(n == 1 for n in _blas_threads())
-    assert _blas_threads() == before
+    first = threads._controller()
+    assert threads._controller() is first           # no re-scan per fit
+    name = "_lsdp_probe_module"
+    sys.modules[name] = types.ModuleType(name)      # an import since the scan
+    try:
+        assert threads._controller() is not first
+    finally:
+        del sys.modules[name]

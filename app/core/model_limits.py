@@ -147,18 +147,44 @@ def _jsonable(value: Any, where: str) -> Any:
 
 
 def _check_finite_tree(value: Any, where: str) -> None:
-    """Raise if any number inside a nested JSON-like value is NaN or infinite."""
+    """Raise if any number inside a nested JSON-like value is NaN or infinite.
+
+    The path of the offending value (``where.key[3]``) is built only when one
+    is found: a model's ranking holds thousands of numbers.
+    """
+    bad = _nonfinite(value)
+    if bad is None:
+        return
+    parts, found = bad
+    path = where + "".join(reversed(parts))
+    if isinstance(found, np.ndarray):
+        raise PrimitiveError(f"{path}: contains a non-finite value (NaN or infinity)")
+    raise PrimitiveError(f"{path}: is {found}, expected a finite number")
+
+
+def _nonfinite(value: Any) -> tuple[list[str], Any] | None:
+    """(reversed path parts, value) of the first non-finite number in ``value``, or None."""
     if isinstance(value, dict):
         for k, v in value.items():
-            _check_finite_tree(v, f"{where}.{k}")
+            bad = _nonfinite(v)
+            if bad is not None:
+                bad[0].append(f".{k}")
+                return bad
     elif isinstance(value, (list, tuple)):
         for i, v in enumerate(value):
-            _check_finite_tree(v, f"{where}[{i}]")
+            if type(v) is float or type(v) is int:   # the common case, without a call
+                if type(v) is int or math.isfinite(v):
+                    continue
+            bad = _nonfinite(v)
+            if bad is not None:
+                bad[0].append(f"[{i}]")
+                return bad
     elif isinstance(value, np.ndarray):
         if value.dtype.kind in "fc" and not np.all(np.isfinite(value)):
-            raise PrimitiveError(f"{where}: contains a non-finite value (NaN or infinity)")
+            return [], value
     elif isinstance(value, (float, np.floating)) and not math.isfinite(float(value)):
-        raise PrimitiveError(f"{where}: is {value}, expected a finite number")
+        return [], value
+    return None
 
 
 def _scalar(value: Any, name: str, *, minimum: float | None = None, maximum: float | None = None) -> float:
