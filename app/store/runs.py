@@ -188,10 +188,18 @@ class RunsMixin(StoreBase):
     def get_run(self, run_id: int, *, history: bool = True) -> RunInfo:
         """Return run ``run_id`` (``history=False``: with an empty history, faster)."""
         sql = self._RUN_SQL if history else self._RUN_SQL_LIGHT
-        run: RunInfo | None = self._snapshot(
-            ("run", int(run_id), bool(history)),
-            lambda conn: conn.execute(sql + " WHERE r.id = ?", (int(run_id),)).fetchone(),
-            lambda row: None if row is None else self._run_from_row(row))
+
+        def fetch(conn: Any) -> Any:
+            return conn.execute(sql + " WHERE r.id = ?", (int(run_id),)).fetchone()
+
+        def build(row: Any) -> RunInfo | None:
+            return None if row is None else self._run_from_row(row)
+
+        if history:  # (not kept: a sweep's history is thousands of rows)
+            with self._read() as conn:
+                run = build(fetch(conn))
+        else:
+            run = self._snapshot(("run", int(run_id)), fetch, build)
         if run is None:
             raise KeyError(f"no run with id {run_id} in {self.path}")
         return run
@@ -243,22 +251,11 @@ class RunsMixin(StoreBase):
     def latest_training_run(self, demo_id: int) -> int | None:
         """The newest finished training run with a primitive that used
         demonstration ``demo_id`` (analysis runs never count); None when none."""
-        marks = ",".join("?" * len(ANALYSIS_METHODS))
-
-        def latest(rows: list[Any]) -> dict[int, int]:  # demonstration id -> its newest run
-            out: dict[int, int] = {}
-            for rid, ids in rows:  # newest first
-                for d in json.loads(ids):
-                    out.setdefault(int(d), int(rid))
-            return out
-
-        by_demo: dict[int, int] = self._snapshot(("latest training",), lambda conn: conn.execute(
-            "SELECT r.id, r.demo_ids FROM runs r WHERE r.status = 'done' "
-            f"AND r.method NOT IN ({marks}) "
-            "AND EXISTS (SELECT 1 FROM primitives p WHERE p.run_id = r.id) ORDER BY r.id DESC",
-            ANALYSIS_METHODS,
-        ).fetchall(), latest)
-        return by_demo.get(int(demo_id))
+        want = int(demo_id)  # (from the parsed listing: after a write, one row is parsed again, not 500 id lists)
+        for r in reversed(self.list_runs("done", history=False, kind="training")):  # newest first
+            if r.primitive_id is not None and want in r.demo_ids:
+                return int(r.id)
+        return None
 
     def set_run_metrics(self, metrics: dict[int, dict[str, dict[str, Any]]]) -> None:
         """Merge cached Table-1 numbers into runs' ``metrics`` in one transaction.
