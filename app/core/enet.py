@@ -235,10 +235,11 @@ def group_newton_solve(G2: FloatArray, c: FloatArray, U: FloatArray, g: FloatArr
     if k * m <= STRUCTURED_SIZE or m == 1:
         if m == 1:  # (I − u uᵀ) = 0: the group norm has no curvature
             return np.linalg.solve(G2, g)
-        H = np.kron(G2, np.eye(m))
-        idx = np.arange(k * m).reshape(k, m)
-        H[idx[:, :, None], idx[:, None, :]] += c[:, None, None] * (np.eye(m)[None] - U[:, :, None] * U[:, None, :])
-        return np.linalg.solve(H, g.ravel()).reshape(k, m)
+        eye = np.eye(m)
+        H = G2[:, None, :, None] * eye[None, :, None, :]          # G2 ⊗ I_m as (k, m, k, m)
+        rows = np.arange(k)
+        H[rows, :, rows, :] += c[:, None, None] * (eye[None] - U[:, :, None] * U[:, None, :])
+        return np.linalg.solve(H.reshape(k * m, k * m), g.ravel()).reshape(k, m)
     M = G2 + np.diag(c)
     Mi = np.linalg.inv(M)
     x = Mi @ g
