@@ -186,8 +186,11 @@ def test_train_segment_pick_one(tmp_path: Path) -> None:
 
 def test_train_ctrl_c_keeps_partial_model(short_demo: Path, tmp_path: Path) -> None:
     out = tmp_path / "partial.json"
+    # cLSDP with tol 1e-300 runs all 200 iterations (~1 s); LSDP's feature step converges after 2
+    # (~40 ms), so its fit could end before the signal arrives (then it hits the interpreter's exit)
     proc = subprocess.Popen(
-        [*LSDP, "train", str(short_demo), "--max-iter", "200", "--tol", "1e-300", "--keep-partial", "-o", str(out)],
+        [*LSDP, "train", str(short_demo), "--method", "clsdp", "--max-iter", "200", "--tol", "1e-300",
+         "--keep-partial", "-o", str(out)],
         cwd=tmp_path, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )
     assert proc.stderr is not None
