@@ -156,7 +156,12 @@ class ComparePanel:
 
     def _redraw_soon(self) -> None:
         """The view shows a new clip: redraw after the callback returned (the newest clip wins)."""
-        self._later.submit(lambda: None if self.view.closed else self.redraw())
+        def later() -> None:
+            self.ctx.wait_quiet(0.0)  # after the callback that changed the clip returned
+            if not self.view.closed:
+                self.redraw()
+
+        self._later.submit(later)
 
     def wait_idle(self, timeout: float = 30.0) -> bool:
         """Block until the redraws asked for are done (tests); False on timeout."""
@@ -267,7 +272,8 @@ class ComparePanel:
             return
         window = (windows or demo_windows(self.store)).get(demo_id, (None, None))
         key = ("frontier", demo_id, *window)
-        fc = frontier_cache(self.ctx).get(key, clip.t, clip.q, lambda: self._frontier_ready(demo_id))
+        fc = frontier_cache(self.ctx).get(key, clip.t, clip.q, lambda: self._frontier_ready(demo_id),
+                                          wanted=lambda: not self.view.closed and self.view.current_demo_id() == demo_id)
         if fc is not None:
             self.tradeoff.set_frontier(fc.residual, fc.acceleration)
         else:

@@ -207,6 +207,9 @@ class SafetyPanel:
         ctx = getattr(self.dashboard, "ctx", None)
         if ctx is not None:  # the Export tab's check waits for a pause in the GUI callbacks
             ctx.wait_quiet()
+            with self._lock:
+                if generation != self._generation:  # another primitive is shown meanwhile: it wins
+                    return report
         done = dataclasses.replace(report)
         add_collisions(done, primitive, self.dashboard.robot, scene)
         if run_id is not None:

@@ -81,39 +81,50 @@ class FrontierCache:
         self.ctx = ctx  # its wait_quiet: a frontier waits for a pause in the GUI callbacks
         self._lock = threading.Lock()
         self._done: dict[tuple[Any, ...], Any] = {}
-        self._pending: set[tuple[Any, ...]] = set()
+        #: pending key -> who waits: (still wanted?, on ready) of each asking view
+        self._pending: dict[tuple[Any, ...], list[tuple[Callable[[], bool], Callable[[], None]]]] = {}
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="lsdp-frontier")
 
     def get(self, key: tuple[Any, ...], t: FloatArray, q: FloatArray,
-            on_ready: Callable[[], None]) -> Any | None:
+            on_ready: Callable[[], None], wanted: Callable[[], bool] | None = None) -> Any | None:
         """The frontier of ``(t, q)`` when known; else None, and ``on_ready()`` is
-        called (on the background thread) once it is."""
+        called (on the background thread) once it is. ``wanted()`` (default: always)
+        says whether the asker still shows it when its turn comes: a frontier no
+        asker wants any more (the tab moved on to another demonstration) is dropped
+        (newest wins), and computed when asked for again."""
+        asker = (wanted or (lambda: True), on_ready)
         with self._lock:
             if key in self._done:
                 return self._done[key]
             if key in self._pending:
+                self._pending[key].append(asker)
                 return None
-            self._pending.add(key)
+            self._pending[key] = [asker]
 
         def work() -> None:
-            from app.core.metrics import frontier_curve
-
             if self.ctx is not None:
                 self.ctx.wait_quiet()
+            with self._lock:
+                askers = list(self._pending.get(key, []))
+            if not any(_true(w) for w, _ in askers):
+                with self._lock:
+                    self._pending.pop(key, None)
+                return
             try:
-                fc = frontier_curve(t, q, n_lams=33)
+                fc = _frontier_yielding(t, q, self.ctx)
             except Exception:
                 traceback.print_exc()
                 fc = None
             with self._lock:
                 self._done[key] = fc
-                self._pending.discard(key)
+                askers = self._pending.pop(key, [])
                 if len(self._done) > 256:
                     self._done.pop(next(iter(self._done)))
-            try:
-                on_ready()
-            except Exception:
-                traceback.print_exc()
+            for _, ready in askers:
+                try:
+                    ready()
+                except Exception:
+                    traceback.print_exc()
 
         try:
             self._pool.submit(work)
@@ -132,6 +143,39 @@ class FrontierCache:
         except Exception:
             return False
         return True
+
+
+#: λ's of the trade-off plot's frontier (app.core.metrics.frontier_curve's default grid, coarser)
+FRONTIER_LAMS = 33
+
+
+def _frontier_yielding(t: FloatArray, q: FloatArray, ctx: Any) -> Any:
+    """``frontier_curve(t, q, n_lams=FRONTIER_LAMS)``, computed one λ at a time;
+    between them a GUI callback running right now goes first
+    (``ctx.wait_quiet(0)``): a frontier under way never holds the GIL against a
+    click (~0.7 s of splines in all)."""
+    from app.core.metrics import FrontierCurve, frontier_curve
+
+    tt = np.asarray(t, dtype=np.float64)
+    span = float(tt[-1] - tt[0]) if tt.size else 0.0
+    grid = 2e-6 * tt.shape[0] * span**3 * np.logspace(-6.0, 5.0, FRONTIER_LAMS)  # (frontier_curve's own)
+    if ctx is None or not np.all(grid > 0):
+        return frontier_curve(t, q, n_lams=FRONTIER_LAMS)
+    parts = []
+    for chunk in np.array_split(grid, FRONTIER_LAMS):  # one λ at a time (~20 ms each)
+        ctx.wait_quiet(0.0)
+        parts.append(frontier_curve(t, q, chunk))
+    return FrontierCurve(lam=np.concatenate([p.lam for p in parts]),
+                         residual=np.concatenate([p.residual for p in parts]),
+                         acceleration=np.concatenate([p.acceleration for p in parts]),
+                         velocity=np.concatenate([p.velocity for p in parts]))
+
+
+def _true(fn: Callable[[], bool]) -> bool:
+    try:
+        return bool(fn())
+    except Exception:  # (a closed view)
+        return False
 
 
 def frontier_cache(ctx: Any) -> FrontierCache:

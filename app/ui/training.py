@@ -639,7 +639,11 @@ class TrainingPanel(TrainingResults):
         if self._closed:
             return
 
+        ctx = getattr(self.dashboard, "ctx", None)
+
         def run() -> None:
+            if ctx is not None:  # (after the GUI callback that asked for it returned)
+                ctx.wait_quiet(0.0)
             try:
                 fn()
             except Exception as exc:  # keep the thread alive; tell the user

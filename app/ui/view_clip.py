@@ -12,6 +12,7 @@ the view's lock held.
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import traceback
 from typing import Any
@@ -87,11 +88,13 @@ class ClipBuilding:
                     p = self.ctx.primitive(rid)
                     if p is not None:
                         candidates.append((p, rid))
+        window = (rec_id, demo_id, start, stop)
         ghosts: list[dict[str, Any]] = []
         for k, (p, rid) in enumerate(candidates[:4]):
             try:
                 j = self._column(p, rid, demo) if demo is not None else 0
-                gq, gacc = evaluate_on(p, t, j, robot)
+                gq, gacc = self._part(None if rid is None else ("ghost", rid, window, j),
+                                      lambda p=p, j=j: evaluate_on(p, t, j, robot))
             except Exception as err:
                 if k == 0:
                     self.notify("Cannot show the primitive", str(err), color="red")
@@ -109,14 +112,35 @@ class ClipBuilding:
         if self._pinned is None:
             self._shown_run = run_id
         q_ghost = ghosts[0]["q"] if ghosts else None
+        # (a run's ghost on this window, the demonstration's own track and accelerations:
+        # made once while the window stays, e.g. for every Add / Remove of a ghost)
+        body_track, acc_demo = self._part(("demo", window), lambda: (self.scene.body.track(q),
+                                                                    display_acceleration(t, q)))
+        self.scene.ensure_ghosts(len(ghosts))
+        tracks = (body_track, [self._part(None if g["run_id"] is None else ("track", k, g["run_id"], window),
+                                          lambda k=k, g=g: self.scene.ghosts[k].track(g["q"]))
+                               for k, g in enumerate(ghosts)])
         clip = Clip(
             t=t, q=q, q_ghost=q_ghost, path=path,
             ghost_path=ghosts[0]["path"] if ghosts else None, balls=balls,
             label=label + prim_label, recording_id=rec_id, demo_id=demo_id,
-            extras={"tracks": self.scene.tracks(q, [g["q"] for g in ghosts]), "ghosts": ghosts},
+            extras={"tracks": tracks, "ghosts": ghosts},
         )
-        acc_demo = display_acceleration(t, q)
         self._install(clip, (acc_demo, ghosts), rewind=rewind)
+
+    def _part(self, key: tuple[Any, ...] | None, make: Any) -> Any:
+        """``make()`` kept for ``key`` (None: not kept) among this view's last few
+        clip parts (a run's primitive and a demonstration window never change)."""
+        if key is None:
+            return make()
+        parts = self.__dict__.setdefault("_clip_parts", collections.OrderedDict())
+        if key in parts:
+            parts.move_to_end(key)
+            return parts[key]
+        value = parts[key] = make()
+        while len(parts) > 24:
+            parts.popitem(last=False)
+        return value
 
     def _column(self, primitive: Any, run_id: int | None, demo: Any) -> int:
         ids = None
