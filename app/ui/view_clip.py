@@ -93,14 +93,13 @@ class ClipBuilding:
         for k, (p, rid) in enumerate(candidates[:4]):
             try:
                 j = self._column(p, rid, demo) if demo is not None else 0
-                gq, gacc = self._part(None if rid is None else ("ghost", rid, window, j),
-                                      lambda p=p, j=j: evaluate_on(p, t, j, robot))
+                gq, gacc = self._part(("ghost", id(p), window, j), lambda p=p, j=j: evaluate_on(p, t, j, robot), p)
             except Exception as err:
                 if k == 0:
                     self.notify("Cannot show the primitive", str(err), color="red")
                 continue
             ghosts.append({
-                "run_id": rid, "q": gq, "acc": gacc,
+                "run_id": rid, "q": gq, "acc": gacc, "primitive": p,
                 "label": (f"run #{rid} " if rid is not None else "") + str(p.method),
                 "path": ctx.fk_path(("prim", id(p), rec_id, demo_id, start, stop), gq),
             })
@@ -117,8 +116,8 @@ class ClipBuilding:
         body_track, acc_demo = self._part(("demo", window), lambda: (self.scene.body.track(q),
                                                                     display_acceleration(t, q)))
         self.scene.ensure_ghosts(len(ghosts))
-        tracks = (body_track, [self._part(None if g["run_id"] is None else ("track", k, g["run_id"], window),
-                                          lambda k=k, g=g: self.scene.ghosts[k].track(g["q"]))
+        tracks = (body_track, [self._part(("track", k, id(g["primitive"]), window),
+                                          lambda k=k, g=g: self.scene.ghosts[k].track(g["q"]), g["primitive"])
                                for k, g in enumerate(ghosts)])
         clip = Clip(
             t=t, q=q, q_ghost=q_ghost, path=path,
@@ -128,16 +127,18 @@ class ClipBuilding:
         )
         self._install(clip, (acc_demo, ghosts), rewind=rewind)
 
-    def _part(self, key: tuple[Any, ...] | None, make: Any) -> Any:
-        """``make()`` kept for ``key`` (None: not kept) among this view's last few
-        clip parts (a run's primitive and a demonstration window never change)."""
-        if key is None:
-            return make()
+    def _part(self, key: tuple[Any, ...], make: Any, owner: Any = None) -> Any:
+        """``make()`` kept for ``key`` among this view's last few clip parts (a
+        demonstration window's samples never change; a primitive object neither).
+        ``owner``: the object whose ``id`` is in ``key``, kept with the value (its id
+        cannot be reused by another object while the part is kept)."""
         parts = self.__dict__.setdefault("_clip_parts", collections.OrderedDict())
-        if key in parts:
+        hit = parts.get(key)
+        if hit is not None and hit[0] is owner:
             parts.move_to_end(key)
-            return parts[key]
-        value = parts[key] = make()
+            return hit[1]
+        value = make()
+        parts[key] = (owner, value)
         while len(parts) > 24:
             parts.popitem(last=False)
         return value
