@@ -12,6 +12,7 @@ the view's lock held.
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import traceback
 from typing import Any
@@ -87,17 +88,18 @@ class ClipBuilding:
                     p = self.ctx.primitive(rid)
                     if p is not None:
                         candidates.append((p, rid))
+        window = (rec_id, demo_id, start, stop)
         ghosts: list[dict[str, Any]] = []
         for k, (p, rid) in enumerate(candidates[:4]):
             try:
                 j = self._column(p, rid, demo) if demo is not None else 0
-                gq, gacc = evaluate_on(p, t, j, robot)
+                gq, gacc = self._part(("ghost", id(p), window, j), lambda p=p, j=j: evaluate_on(p, t, j, robot), p)
             except Exception as err:
                 if k == 0:
                     self.notify("Cannot show the primitive", str(err), color="red")
                 continue
             ghosts.append({
-                "run_id": rid, "q": gq, "acc": gacc,
+                "run_id": rid, "q": gq, "acc": gacc, "primitive": p,
                 "label": (f"run #{rid} " if rid is not None else "") + str(p.method),
                 "path": ctx.fk_path(("prim", id(p), rec_id, demo_id, start, stop), gq),
             })
@@ -109,14 +111,37 @@ class ClipBuilding:
         if self._pinned is None:
             self._shown_run = run_id
         q_ghost = ghosts[0]["q"] if ghosts else None
+        # (a run's ghost on this window, the demonstration's own track and accelerations:
+        # made once while the window stays, e.g. for every Add / Remove of a ghost)
+        body_track, acc_demo = self._part(("demo", window), lambda: (self.scene.body.track(q),
+                                                                    display_acceleration(t, q)))
+        self.scene.ensure_ghosts(len(ghosts))
+        tracks = (body_track, [self._part(("track", k, id(g["primitive"]), window),
+                                          lambda k=k, g=g: self.scene.ghosts[k].track(g["q"]), g["primitive"])
+                               for k, g in enumerate(ghosts)])
         clip = Clip(
             t=t, q=q, q_ghost=q_ghost, path=path,
             ghost_path=ghosts[0]["path"] if ghosts else None, balls=balls,
             label=label + prim_label, recording_id=rec_id, demo_id=demo_id,
-            extras={"tracks": self.scene.tracks(q, [g["q"] for g in ghosts]), "ghosts": ghosts},
+            extras={"tracks": tracks, "ghosts": ghosts},
         )
-        acc_demo = display_acceleration(t, q)
         self._install(clip, (acc_demo, ghosts), rewind=rewind)
+
+    def _part(self, key: tuple[Any, ...], make: Any, owner: Any = None) -> Any:
+        """``make()`` kept for ``key`` among this view's last few clip parts (a
+        demonstration window's samples never change; a primitive object neither).
+        ``owner``: the object whose ``id`` is in ``key``, kept with the value (its id
+        cannot be reused by another object while the part is kept)."""
+        parts = self.__dict__.setdefault("_clip_parts", collections.OrderedDict())
+        hit = parts.get(key)
+        if hit is not None and hit[0] is owner:
+            parts.move_to_end(key)
+            return hit[1]
+        value = make()
+        parts[key] = (owner, value)
+        while len(parts) > 24:
+            parts.popitem(last=False)
+        return value
 
     def _column(self, primitive: Any, run_id: int | None, demo: Any) -> int:
         ids = None
