@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from app.core.basis import rbf_design
-from app.core.enet import elastic_net, enet_cost, kkt_violation, sklearn_alpha
+from app.core.enet import elastic_net, enet_cost, group_newton_solve, kkt_violation, sklearn_alpha
 
 
 def _problem(k: int = 15, m: int = 3, seed: int = 0):
@@ -105,3 +105,22 @@ def test_bad_lambdas() -> None:
     Psi, Pdd, Y = _problem()
     with pytest.raises(ValueError, match="lambda"):
         elastic_net(Psi, Pdd, Y, -1.0, 0.0)
+
+
+@pytest.mark.parametrize("k, m", [(1, 3), (4, 2), (10, 7)])
+def test_structured_group_newton_solve_matches_the_dense_hessian_at_small_sizes(k: int, m: int) -> None:
+    # H = G2 ⊗ I_m + blockdiag_l c_l (I − u_l u_lᵀ), built here term by term, against the Woodbury form
+    rng = np.random.default_rng(k * 31 + m)
+    X = rng.standard_normal((40, k))
+    G2 = 2.0 * (X.T @ X) / 40 + 1e-3 * np.eye(k)
+    th = rng.standard_normal((k, m))
+    nrm = np.linalg.norm(th, axis=1)
+    U, c = th / nrm[:, None], 0.7 / nrm
+    g = rng.standard_normal((k, m))
+    H = np.kron(G2, np.eye(m))
+    for l in range(k):
+        H[l * m:(l + 1) * m, l * m:(l + 1) * m] += c[l] * (np.eye(m) - np.outer(U[l], U[l]))
+    ref = np.linalg.solve(H, g.ravel()).reshape(k, m)
+    for structured in (False, True):
+        d = group_newton_solve(G2, c, U, g, structured=structured)
+        assert np.allclose(d, ref, rtol=1e-9, atol=1e-12 * np.abs(ref).max())
