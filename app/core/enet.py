@@ -244,10 +244,16 @@ def group_newton_solve(G2: FloatArray, c: FloatArray, U: FloatArray, g: FloatArr
         rows = np.arange(k)
         H[rows, :, rows, :] += c[:, None, None] * (eye[None] - U[:, :, None] * U[:, None, :])
         return np.linalg.solve(H.reshape(k * m, k * m), g.ravel()).reshape(k, m)
-    M = G2 + np.diag(c)
+    M = G2.copy()
+    M.flat[::k + 1] += c
     Mi = np.linalg.inv(M)
     x = Mi @ g
     on = c > 0
+    if on.all():   # every row curved (θ* on its support): no masks, fewer small calls
+        W = Mi * (U @ U.T)
+        W.flat[::k + 1] -= 1.0 / c
+        z = np.linalg.solve(W, -np.einsum("ij,ij->i", U, x))
+        return x + Mi @ (U * z[:, None])
     if not np.any(on):
         return x
     Uo = U[on]

@@ -114,7 +114,7 @@ def _basis_parts(u: FloatArray, C: FloatArray, S: FloatArray, center: bool):
     psi = np.exp(-0.5 * z)
     pi = psi * inv
     pdd = (z - 1.0) * pi
-    psic = psi - psi.mean(axis=1, keepdims=True) if center else psi
+    psic = psi - psi.sum(axis=1, keepdims=True) / psi.shape[1] if center else psi
     return psic, pdd, (inv, w, z, psi, pi)
 
 
@@ -129,10 +129,10 @@ def _basis_jac(psic: FloatArray, pdd: FloatArray, parts: tuple, center: bool):
     H0 = np.stack([(z - 1.0) * pi, w * (0.5 * z - 1.0) * psi, (0.25 * z2 - 0.5 * z) * psi])
     H2 = np.stack([(z2 - 6.0 * z + 3.0) * pi * inv, w * (0.5 * z2 - 4.5 * z + 6.0) * pi,
                    (0.25 * z2 * z - 2.75 * z2 + 5.5 * z - 1.0) * pi])
+    D = np.concatenate([Dm, Dl], axis=2)
     if center:
-        Dm = Dm - Dm.mean(axis=1, keepdims=True)
-        Dl = Dl - Dl.mean(axis=1, keepdims=True)
-    return psic, pdd, np.concatenate([Dm, Dl], axis=2), np.concatenate([Em, El], axis=2), H0, H2
+        D -= D.sum(axis=1, keepdims=True) / D.shape[1]
+    return psic, pdd, D, np.concatenate([Em, El], axis=2), H0, H2
 
 
 def _cost(Yb: FloatArray, psic: FloatArray, pdd: FloatArray, theta: FloatArray,
@@ -233,7 +233,7 @@ def lm_minimise(u: FloatArray, Yb: FloatArray, C: FloatArray, S: FloatArray, the
             break
         db = dbeta
         Cn = np.where(off, C, C + db[:, :k])
-        Ln = np.clip(L + db[:, k:], lo, hi)
+        Ln = np.minimum(np.maximum(L + db[:, k:], lo), hi)
         psic_n, pdd_n, parts_n = _basis_parts(u, Cn, np.exp(Ln), center)
         thn, keep = theta_star(psic_n, pdd_n, Yb, theta, lambda1, lambda2)
         if not keep.all():
