@@ -196,7 +196,7 @@ def run(args: argparse.Namespace) -> int:
             print("knee: none (the trade-off front of this grid has no bend; widen the λ ranges)")
         if args.cv != "none" and "cv" in picked:
             curve = selection.cv_curve(result.rows)
-            print(f"cross-validation curve (held-out relative residual, mean ± s.e. over folds):")
+            print("cross-validation curve (held-out relative residual, mean ± s.e. over folds):")
             print(f"  {labels[0]:>22}  {labels[1]:>22}  features  held-out")
             for r in curve.rows():
                 print(f"  {r['lambda1']:>22.4g}  {r['lambda2']:>22.4g}  {r['n_features']:>8.3g}  "
