@@ -331,8 +331,9 @@ class ComparePanel:
 
     def refresh_table(self, runs: list[Any] | None = None,
                       windows: dict[int, tuple[int, int]] | None = None) -> None:
-        self.rows = self.table_rows(runs, windows)  # runs None: read them now
-        self._send_table()
+        with self.view.gui_batch():
+            self.rows = self.table_rows(runs, windows)  # runs None: read them now
+            self._send_table()
 
     def _send_table(self) -> None:
         content = self.table_html(self.rows)
