@@ -107,15 +107,18 @@ def test_bad_lambdas() -> None:
         elastic_net(Psi, Pdd, Y, -1.0, 0.0)
 
 
-@pytest.mark.parametrize("k, m", [(1, 3), (4, 2), (10, 7)])
-def test_structured_group_newton_solve_matches_the_dense_hessian_at_small_sizes(k: int, m: int) -> None:
-    # H = G2 ⊗ I_m + blockdiag_l c_l (I − u_l u_lᵀ), built here term by term, against the Woodbury form
+@pytest.mark.parametrize("k, m, flat", [(1, 3, 0), (4, 2, 0), (10, 7, 0), (10, 7, 3)])
+def test_structured_group_newton_solve_matches_the_dense_hessian_at_small_sizes(k: int, m: int,
+                                                                                flat: int) -> None:
+    # H = G2 ⊗ I_m + blockdiag_l c_l (I − u_l u_lᵀ), built here term by term, against the Woodbury
+    # form (every row curved, and with ``flat`` rows of c_l = 0)
     rng = np.random.default_rng(k * 31 + m)
     X = rng.standard_normal((40, k))
     G2 = 2.0 * (X.T @ X) / 40 + 1e-3 * np.eye(k)
     th = rng.standard_normal((k, m))
     nrm = np.linalg.norm(th, axis=1)
     U, c = th / nrm[:, None], 0.7 / nrm
+    c[:flat] = 0.0
     g = rng.standard_normal((k, m))
     H = np.kron(G2, np.eye(m))
     for l in range(k):
