@@ -117,6 +117,11 @@ def test_tradeoff_plot_has_every_run_over_the_frontier(ds: Any) -> None:
     # no run beats the physical limit: each point sits on or above the frontier
     fr, fa = compare.tradeoff.frontier
     x = data[0]
+    # the frontier line has a value at every x inside its range (runs' x too): no gap for the
+    # browser to draw as a drop to the axis floor
+    fcol = data[1]
+    inside = (x >= fr[fa > 0].min()) & (x <= fr[fa > 0].max())
+    assert np.all(np.isfinite(fcol[inside]))
     for i in np.flatnonzero(np.isfinite(ridge)):
         assert ridge[i] >= 0.98 * np.interp(np.log(x[i]), np.log(fr), fa)
     # the log acceleration axis: whole decades around every point and the frontier, a grid line

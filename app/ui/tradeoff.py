@@ -375,7 +375,17 @@ class TradeoffPlot:
         spec: list[dict[str, Any]] = [{"label": "residual [rad]"}]
         fy = np.full(allx.shape, np.nan)
         if self.frontier is not None:
-            fy[np.searchsorted(allx, self.frontier[0])] = self.frontier[1]
+            fx, fa = self.frontier
+            fy[np.searchsorted(allx, fx)] = fa
+            # the runs' x values inside the frontier's range get the frontier's value there
+            # (log-log interpolation): the browser draws a NaN inside a line as a drop to the
+            # axis floor, whatever spanGaps says
+            ok = np.isfinite(fx) & np.isfinite(fa) & (fx > 0) & (fa > 0)
+            if np.count_nonzero(ok) >= 2:
+                order = np.argsort(fx[ok])
+                lx, la = np.log(fx[ok][order]), np.log(fa[ok][order])
+                fill = np.isnan(fy) & (allx >= np.exp(lx[0])) & (allx <= np.exp(lx[-1]))
+                fy[fill] = np.exp(np.interp(np.log(allx[fill]), lx, la))
         cols.append(fy)
         spec.append({"label": "frontier", "stroke": FRONTIER_STROKE, "width": 1.5, "spanGaps": True,
                      "points": {"show": False}})
