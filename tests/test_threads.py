@@ -26,6 +26,19 @@ def test_limit_applies_nests_and_restores() -> None:
     assert _blas_threads() == before
 
 
+def test_restored_after_an_exception() -> None:
+    before = _blas_threads()
+    try:
+        with one_blas_thread():
+            raise KeyError("boom")
+    except KeyError:
+        pass
+    assert _blas_threads() == before
+    with one_blas_thread():               # and the depth count is back to zero
+        assert set(_blas_threads()) == {1}
+    assert _blas_threads() == before
+
+
 def test_the_library_scan_is_kept_until_modules_change() -> None:
     with one_blas_thread():
         pass

@@ -249,18 +249,16 @@ def group_newton_solve(G2: FloatArray, c: FloatArray, U: FloatArray, g: FloatArr
     Mi = np.linalg.inv(M)
     x = Mi @ g
     on = c > 0
-    if on.all():   # every row curved (θ* on its support): no masks, fewer small calls
-        W = Mi * (U @ U.T)
-        W.flat[::k + 1] -= 1.0 / c
-        z = np.linalg.solve(W, -np.einsum("ij,ij->i", U, x))
-        return x + Mi @ (U * z[:, None])
     if not np.any(on):
         return x
-    Uo = U[on]
-    W = Mi[np.ix_(on, on)] * (Uo @ Uo.T)
-    r = np.sum(Uo * x[on], axis=1)
-    z = np.linalg.solve(np.diag(1.0 / c[on]) - W, r)
-    return x + Mi[:, on] @ (Uo * z[:, None])
+    if on.all():   # every row curved (θ* on its support): no masks
+        Mo, Uo, W = Mi, U, Mi * (U @ U.T)
+    else:
+        Mo, Uo = Mi[:, on], U[on]
+        W = Mi[np.ix_(on, on)] * (Uo @ Uo.T)
+    W.flat[::W.shape[0] + 1] -= 1.0 / c[on]
+    z = np.linalg.solve(W, -np.einsum("ij,ij->i", Uo, x[on]))
+    return x + Mo @ (Uo * z[:, None])
 
 
 def newton_active(G: FloatArray, b: FloatArray, theta: FloatArray, lambda1: float,

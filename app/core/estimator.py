@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .engine import Engine, State
-from .lm import OFF_CENTRE, is_off
+from .lm import OFF_CENTRE
 from .ranking import Ranking, regularisation_path
 from .scaling import canonical_order, check_penalty_mode, normalised, normalised_lambda1_max
 from .start import clsdp_start, lsdp_start
@@ -60,8 +60,6 @@ def _full_scale(h: dict, lambda1: float, samples: int) -> dict:
     data is renormalised); λ1 is the full problem's, and the fit goes on
     (``stop`` None; how the phase ended is kept as ``coarse_stop``).
     """
-    if "samples" in h:  # already done
-        return h
     h["lambda1"] = lambda1
     h["samples"] = samples
     if h.get("stop") is not None:
@@ -123,6 +121,8 @@ class BaseLSDP:
 
     _defaults = LSDP_DEFAULTS
     _method = "lsdp"
+    #: Multi-resolution fit (:meth:`_solve`); CoupledLSDP's ``multires`` option.
+    multires = False
 
     def __init__(
         self,
@@ -261,11 +261,9 @@ class BaseLSDP:
         T = pb["T"]
         u, Ybn, l1n, l2n = pb["u"], pb["Ybn"], pb["l1n"], pb["l2n"]
         history: list[dict] = []
-        multires = bool(getattr(self, "multires", False)) and not self.rescale
-        idx = None
-        if multires and not warm:
-            # the densest start grid sets the resolution (private grids are never denser)
-            idx = coarse_indices(u.size, self.n_init_ or int(np.max(np.sum(~is_off(st0.C), axis=1), initial=0)))
+        multires = bool(self.multires) and not self.rescale
+        # the shared start grid (the densest: private grids are never denser) sets the resolution
+        idx = coarse_indices(u.size, self.n_init_) if multires and not warm else None
         # at full resolution from a near-optimal start (a warm start or the coarse phase's
         # result) Levenberg–Marquardt needs a few steps where L-BFGS-B needs hundreds; from a
         # cold start it stalls (a shared coefficient is not switched off per joint)

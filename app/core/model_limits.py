@@ -295,3 +295,44 @@ def _array(value: Any, name: str, shape: tuple[int | None, ...]) -> FloatArray:
 
 def _shape_str(shape: tuple[int | None, ...]) -> str:
     return "(" + ", ".join("?" if s is None else str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
+
+
+def validate_dmp(params: Any, n: int) -> dict:
+    """The ``dmp`` field of a model file for n joints, typed and bounded (raises :class:`PrimitiveError`)."""
+    if not isinstance(params, dict):
+        raise PrimitiveError("field 'dmp': expected an object (dict)")
+    for key in (*_DMP_SCALARS, *_DMP_ARRAYS, "substeps"):
+        if key not in params:
+            raise PrimitiveError(f"field 'dmp.{key}': missing")
+    out = dict(params)
+    for key in _DMP_SCALARS:
+        out[key] = _scalar(params[key], f"dmp.{key}")
+    for key in ("tau", "alpha_z", "alpha_x", "dt"):
+        if not out[key] > 0:
+            raise PrimitiveError(f"field 'dmp.{key}': is {out[key]}, expected > 0")
+    for key in ("alpha_z", "beta_z", "alpha_x"):
+        _scalar(out[key], f"dmp.{key}", minimum=-MAX_DMP_GAIN, maximum=MAX_DMP_GAIN)
+    _scalar(out["tau"], "dmp.tau", minimum=MIN_TAU, maximum=MAX_DURATION)
+    _scalar(out["dt"], "dmp.dt", minimum=MIN_DT, maximum=MAX_DT)
+    _scalar(out["t_start"], "dmp.t_start", minimum=-MAX_ABS_TIME, maximum=MAX_ABS_TIME)
+    out["substeps"] = _integer(params["substeps"], "dmp.substeps", minimum=1, maximum=MAX_SUBSTEPS)
+    c = _array(params["basis_centers"], "dmp.basis_centers", (None,))
+    b = c.shape[0]
+    if b < 1:
+        raise PrimitiveError("field 'dmp.basis_centers': needs at least one basis function")
+    if b > MAX_DMP_BASIS:
+        raise PrimitiveError(f"field 'dmp.basis_centers': {b:,} basis functions, at most "
+                             f"{MAX_DMP_BASIS:,} are supported")
+    out["basis_centers"] = c
+    out["basis_widths"] = _array(params["basis_widths"], "dmp.basis_widths", (b,))
+    if not np.all(out["basis_widths"] > 0):
+        raise PrimitiveError("field 'dmp.basis_widths': every width must be > 0")
+    out["weights"] = _array(params["weights"], "dmp.weights", (b, n))
+    for key in ("start", "start_velocity", "goal"):
+        out[key] = _array(params[key], f"dmp.{key}", (n,))
+    if "n_basis" in out:
+        nb = _integer(out["n_basis"], "dmp.n_basis", minimum=1)
+        if nb != b:
+            raise PrimitiveError(f"field 'dmp.n_basis': is {nb} but dmp.basis_centers has {b} entries")
+        out["n_basis"] = nb
+    return out
