@@ -79,7 +79,8 @@ def test_recovers_known_sparse_signal() -> None:
     costs = [h["cost"] for h in model.history_]
     assert all(b <= a + 1e-12 for a, b in zip(costs, costs[1:]))
     assert set(model.history_[0]) == {"iteration", "cost", "residual", "relative_residual",
-                                      "n_features", "seconds", "lambda1", "lambda2", "stop", "samples"}
+                                      "n_features", "seconds", "lambda1", "lambda2", "stop", "samples",
+                                      "steps"}
     assert all(h["samples"] == t.size for h in model.history_)
     assert model.history_[-1]["stop"] == model.stop_reason_ == "converged"
 

@@ -128,6 +128,29 @@ def test_warm_starts_and_short_movements_fit_at_full_resolution_only() -> None:
     assert all(h["samples"] == ts.size for h in short.history_)
 
 
+def test_the_full_resolution_phase_stops_at_the_fit_tolerance() -> None:
+    """LM at full resolution stops once a step lowers eq. (1) by less than ``tol`` (relative).
+
+    One iteration from the same warm start: with a tighter tol the same LM
+    path goes on for more steps (``steps`` in the history) and ends no higher;
+    the looser stop costs little.
+    """
+    t, qs = demos(7)
+    base = CoupledLSDP(compute_ranking=False).fit(t, qs)
+    kw = dict(lambda1=1.5 * base.lambda1, compute_ranking=False, max_iter=1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FitWarning)   # max_iter = 1 is warned about
+        loose = CoupledLSDP(tol=1e-3, **kw).fit(t, qs, warm_start_from=base)
+        tight = CoupledLSDP(tol=1e-9, **kw).fit(t, qs, warm_start_from=base)
+    (a,), (b,) = loose.history_, tight.history_
+    assert 1 <= a["steps"] < b["steps"]
+    assert _cost(tight) <= _cost(loose) * (1.0 + 1e-9)
+    assert _cost(loose) <= _cost(tight) * 1.02
+    # history: the coarse phase's L-BFGS-B iterations are counted too
+    assert all(isinstance(h["steps"], int) and h["steps"] >= 0 for h in base.history_)
+    assert max(h["steps"] for h in base.history_ if h["samples"] < t.size) > 1
+
+
 # --------------------------------------------------------------------------- the start
 def _normalised(qs: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     Y = np.stack(qs, axis=2)                        # (N, n, d)

@@ -110,36 +110,56 @@ def _grads_beta(t: FloatArray, Yb: FloatArray, C: FloatArray, S: FloatArray,
                 center: bool = True) -> tuple[float, FloatArray, FloatArray, FloatArray]:
     """Eq. (1) and its gradient w.r.t. μ, log σ² (and θ) at the given features.
 
-    ``theta_of(psi, pdd)`` returns the θ to use (fixed, or the Elastic Net
-    optimum for these features, i.e. variable projection).
+    ``t`` (N,) times, ``Yb`` (B, N, m) centred data, ``C``, ``S`` (B, k)
+    centres and widths σ². ``theta_of(psi, pdd)`` returns the θ (k, m) to
+    use (fixed, or the Elastic Net optimum for these features, i.e.
+    variable projection); it gets Ψ (centred if ``center``) and Ψ̈ in the
+    layout (B, k, N), Ψ not centred. Returns (f, ∂f/∂μ (B, k), ∂f/∂log σ² (B, k), ∂f/∂θ (k, m)).
+
+    Fused evaluation in the (B, k, N) layout: the parameter derivatives of
+    ψ and ψ̈ are stacked per block and contracted with the residual R and
+    the acceleration A in two batched products over the samples, so every
+    sum over N is a matrix product (no strided reductions), and the six
+    derivative arrays of :func:`basis.rbf_features` are never contracted
+    one by one.
     """
-    # fused evaluation: the six derivative arrays of basis.rbf_features are
-    # never formed, only their contractions with the residual terms
-    d = t[:, None] - C[:, None, :]                 # (B, N, k)
-    inv = 1.0 / S[:, None, :]
-    u = d * inv
-    psi = np.exp(-0.5 * d * u)
+    B, k = C.shape
+    inv = (1.0 / S)[:, :, None]                    # (B, k, 1)
+    u = t[None, None, :] - C[:, :, None]           # (B, k, N): d, then d/σ²
+    u *= inv
     u2 = u * u
-    pdd = (u2 - inv) * psi
-    psi_c = psi - psi.mean(axis=1, keepdims=True) if center else psi
-    theta = theta_of(psi_c, pdd)
-    R = Yb - psi_c @ theta        # (B, N, m)
-    A = pdd @ theta               # (B, N, m)
+    XR = np.empty((B, 3 * k, t.size))              # [ψ_c; ∂ψ/∂μ; 2∂ψ/∂σ²]: contracted with R
+    XA = np.empty((B, 3 * k, t.size))              # [ψ̈; ∂ψ̈/∂μ; 2∂ψ̈/∂σ²]: with A
+    psi, F1, F2 = XR[:, :k], XR[:, k:2 * k], XR[:, 2 * k:]
+    pdd, G1, G2 = XA[:, :k], XA[:, k:2 * k], XA[:, 2 * k:]
+    np.multiply(u2, (-0.5 * S)[:, :, None], out=psi)   # −d²/(2σ²)
+    np.exp(psi, out=psi)
+    np.subtract(u2, inv, out=pdd)
+    pdd *= psi                                     # ψ̈ = (u² − 1/σ²) ψ
+    np.multiply(u, psi, out=F1)                    # ∂ψ/∂μ = uψ
+    np.multiply(u, F1, out=F2)                     # 2 ∂ψ/∂σ² = u²ψ (½ below)
+    np.subtract(u2, 3.0 * inv, out=G1)
+    G1 *= F1                                       # ∂ψ̈/∂μ = (u² − 3/σ²) uψ
+    np.multiply(u, G1, out=G2)
+    np.multiply(pdd, 2.0 * inv, out=u2)
+    G2 -= u2                                       # 2 ∂ψ̈/∂σ² = u·∂ψ̈/∂μ − 2ψ̈/σ² (½ below)
+    theta = theta_of(psi, pdd)
+    R = Yb.transpose(0, 2, 1) - theta.T @ psi      # (B, m, N)
+    if center:
+        # Ψ centred over time ⇔ R centred (Y is): the products with R below need no
+        # centred Ψ, since a constant column is orthogonal to a centred R
+        R -= R.mean(axis=2, keepdims=True)
+    A = theta.T @ pdd
     nrm = np.linalg.norm(theta, axis=1)
-    f = float(np.sum(R * R) + lambda2 * np.sum(A * A) + lambda1 * np.sum(nrm))
-    P = psi * (R @ (-2.0 * theta.T))             # ψ ∘ (−2 R θᵀ)
-    Qm = psi * (A @ ((2.0 * lambda2) * theta.T))  # ψ ∘ (2λ2 A θᵀ)
-    uP = u * P
-    W = u * Qm
-    inv2 = inv[:, 0, :]
-    # ∂ψ/∂μ = uψ, ∂ψ̈/∂μ = (u² − 3/s) uψ
-    gC = uP.sum(axis=1) + (u2 * W).sum(axis=1) - 3.0 * inv2 * W.sum(axis=1)
-    # ∂ψ/∂s = ½u²ψ, ∂ψ̈/∂s = (½u⁴ − 5/2 u²/s + 1/s²) ψ
-    gS = (0.5 * (u * uP).sum(axis=1) + ((0.5 * u2 - 2.5 * inv) * u2 * Qm).sum(axis=1)
-          + inv2 * inv2 * Qm.sum(axis=1)) * S
-    k = psi_c.shape[2]
-    gT = (psi_c.reshape(-1, k).T @ (-2.0 * R.reshape(-1, R.shape[2]))
-          + pdd.reshape(-1, k).T @ ((2.0 * lambda2) * A.reshape(-1, A.shape[2])))
+    r, a = R.ravel(), A.ravel()
+    f = float(np.dot(r, r) + lambda2 * np.dot(a, a) + lambda1 * np.sum(nrm))
+    MR = XR @ R.transpose(0, 2, 1)                 # (B, 3k, m)
+    MA = XA @ A.transpose(0, 2, 1)
+    MR *= -2.0
+    MA *= 2.0 * lambda2
+    gC = np.sum((MR[:, k:2 * k] + MA[:, k:2 * k]) * theta, axis=2)
+    gS = np.sum((MR[:, 2 * k:] + MA[:, 2 * k:]) * theta, axis=2) * (0.5 * S)
+    gT = MR[:, :k].sum(axis=0) + MA[:, :k].sum(axis=0)
     safe = np.where(nrm > 0, nrm, 1.0)
     gT += lambda1 * np.where(nrm[:, None] > 0, theta / safe[:, None], 0.0)
     return f, gC, gS, gT
@@ -161,15 +181,15 @@ def _objective(t: FloatArray, Yb: FloatArray, lambda1: float, lambda2: float,
     warm start of the next projection).
     """
     nb = B * k
-    Y2 = Yb.reshape(-1, m)
     warm = {"theta": theta0.copy()}
     ones = np.ones(k)
 
     def project(psi: FloatArray, pdd: FloatArray) -> FloatArray:
-        X = psi.reshape(-1, k)
-        Xdd = pdd.reshape(-1, k)
-        G = X.T @ X + lambda2 * (Xdd.T @ Xdd)
-        b = X.T @ Y2
+        # psi, pdd: (B, k, N), psi not centred
+        if center:
+            psi = psi - psi.mean(axis=2, keepdims=True)
+        G = (psi @ psi.transpose(0, 2, 1) + lambda2 * (pdd @ pdd.transpose(0, 2, 1))).sum(axis=0)
+        b = (psi @ Yb).sum(axis=0)
         th, _, _ = newton_active(G, b, warm["theta"], lambda1, ones, tol=1e-10, max_steps=8)
         warm["theta"] = th
         return th
@@ -210,12 +230,18 @@ class Engine:
     optimizer : str, optional
         The feature step's optimizer, if not ``est.optimizer`` (the
         full-resolution phase of a multi-resolution cLSDP fit uses "lm").
+    ftol : float, optional
+        The feature step's tolerance, if not ``est.beta_ftol`` (relative to
+        eq. (1) for "lm"; scipy's ``ftol`` for the quasi-Newton methods).
     """
 
     def __init__(self, est: Any, u: FloatArray, Yb: FloatArray,
-                 units: tuple[float, float] = (1.0, 1.0), optimizer: str | None = None) -> None:
+                 units: tuple[float, float] = (1.0, 1.0), optimizer: str | None = None,
+                 ftol: float | None = None) -> None:
         self.est = est
         self.optimizer = str(est.optimizer if optimizer is None else optimizer).lower()
+        self.ftol = float(est.beta_ftol if ftol is None else ftol)
+        self.last_steps = 0
         self.t = u
         self.Yb = Yb
         self.B, self.N, self.m = Yb.shape
@@ -236,14 +262,19 @@ class Engine:
         return st.select(res.active), res
 
     def beta_step(self, st: State, lambda1: float, lambda2: float) -> tuple[State, str]:
-        """The feature step of the configured optimizer: (new state, how it ended)."""
+        """The feature step of the configured optimizer: (new state, how it ended).
+
+        Sets ``last_steps``, the optimizer's iterations in this step.
+        """
+        self.last_steps = 0
         if st.C.shape[1] == 0:
             return st, "converged"
         if self.optimizer == "lm":
             cap = 100 if self.est.beta_max_iter is None else int(self.est.beta_max_iter)
             r = lm_minimise(self.t, self.Yb, st.C, st.S, st.theta, lambda1, lambda2,
                             center=self.center, logS_bounds=self.logS_bounds,
-                            max_iter=cap, ftol=float(self.est.beta_ftol))
+                            max_iter=cap, ftol=self.ftol)
+            self.last_steps = int(r.n_iter)
             if not np.isfinite(r.cost):
                 return st, "non-finite"
             return State(r.C, r.S, r.theta), r.reason
@@ -255,7 +286,8 @@ class Engine:
         return {"iteration": it, "cost": f * qs * qs, "residual": r * qs,
                 "relative_residual": r, "n_features": int(k),
                 "seconds": time.perf_counter() - t0,
-                "lambda1": lambda1 * qs, "lambda2": lambda2 * T ** 4, "stop": stop}
+                "lambda1": lambda1 * qs, "lambda2": lambda2 * T ** 4, "stop": stop,
+                "steps": int(self.last_steps)}
 
     def run(self, st: State, callback: Callback | None, warm: bool, lambda1: float,
             lambda2: float) -> tuple[State, list[dict], float, float, str]:
@@ -275,6 +307,7 @@ class Engine:
         for it in range(1, n_iter + 1):
             if st.C.shape[1] == 0:  # everything pruned: report the (constant) model once
                 stop = "all features pruned"
+                self.last_steps = 0
                 info = self._info(it, f_prev, r_prev, 0, t0, lambda1, lambda2, stop)
                 history.append(info)
                 if callback is not None:
@@ -375,10 +408,11 @@ class Engine:
                       + ([(None, None)] * (k * m) if joint else []))
             r = minimize(fun_y, y0, jac=True, method="L-BFGS-B", bounds=bounds,
                          options={"maxiter": maxiter, "maxfun": 2 * maxiter,
-                                  "ftol": self.est.beta_ftol, "gtol": 1e-12, "maxcor": 20})
+                                  "ftol": self.ftol, "gtol": 1e-12, "maxcor": 20})
         else:  # "bfgs" (checked by _validate_params)
             r = minimize(fun_y, y0, jac=True, method="BFGS",
                          options={"maxiter": maxiter, "gtol": 1e-8})
+        self.last_steps = int(r.nit)
         r.x = r.x / D
         x = r.x if np.isfinite(r.fun) and r.fun <= f0 else x0
         C = x[:nb].reshape(B, k)

@@ -268,6 +268,10 @@ class BaseLSDP:
         # result) Levenberg–Marquardt needs a few steps where L-BFGS-B needs hundreds; from a
         # cold start it stalls (a shared coefficient is not switched off per joint)
         fine_optimizer = "lm" if multires and (warm or idx is not None) else None
+        # … and it stops once a step lowers eq. (1) by less than tol relative, the outer stop
+        # rule's tolerance: past that, LM creeps along the flat directions of weak features
+        # (small ‖θ_j‖) for a fraction of a per cent at many times the fit's time
+        fine_ftol = max(float(self.beta_ftol), float(self.tol)) if fine_optimizer else None
         if idx is not None:
             # the coarse problem, renormalised to ‖Y‖_F = 1 as the engine expects: with the
             # sums over samples r = N/N_c times smaller, Y·√r, θ·√r and λ1/√r give the same
@@ -287,7 +291,7 @@ class BaseLSDP:
             if stop == "callback" or st0.C.shape[1] == 0:
                 return st0, history, l1n * q_scale, l2n * T ** 4, stop
             warm = True
-        eng = Engine(self, u, Ybn, units=(q_scale, T), optimizer=fine_optimizer)
+        eng = Engine(self, u, Ybn, units=(q_scale, T), optimizer=fine_optimizer, ftol=fine_ftol)
         it0 = len(history)
         s0 = history[-1]["seconds"] if history else 0.0
 
@@ -423,7 +427,9 @@ PARAMS_DOC = """
     precondition : bool, default False
         Quasi-Newton optimizers: scale the variables by the Gauss–Newton diagonal.
     beta_ftol : float, default 1e-9
-        The feature step stops when it predicts a decrease below ``beta_ftol`` × f.
+        The feature step stops when it predicts a decrease below ``beta_ftol`` × f
+        (the full-resolution LM phase of a multi-resolution cLSDP fit and its
+        warm starts: below max(beta_ftol, tol) × f).
     enet_max_iter, enet_tol : int, float
         Coordinate-descent cap and tolerance of the Elastic Net.
     compute_ranking : bool, default True

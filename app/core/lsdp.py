@@ -149,7 +149,8 @@ class LSDP(BaseLSDP):
     history_ : list of dict
         One dict per iteration: iteration, cost, residual, relative_residual,
         n_features, seconds, lambda1, lambda2 (raw), stop (None, or why the
-        fit ended), samples (the samples that iteration fitted: fewer in the
+        fit ended), steps (iterations of the feature step's optimizer: LM
+        steps or L-BFGS-B iterations), samples (the samples that iteration fitted: fewer in the
         coarse phase of a multi-resolution cLSDP fit, whose cost and
         residuals are then on the full data's scale and whose last entry
         says how that phase ended in ``coarse_stop``).
@@ -209,7 +210,8 @@ class LSDP(BaseLSDP):
             lam1, lam2 = self._given_penalties(t)
             l1max = 0.0
             history = [{"iteration": 1, "cost": 0.0, "residual": 0.0, "relative_residual": 0.0,
-                        "n_features": 0, "seconds": 0.0, "lambda1": lam1, "lambda2": lam2, "stop": stop}]
+                        "n_features": 0, "seconds": 0.0, "lambda1": lam1, "lambda2": lam2, "stop": stop,
+                        "steps": 0}]
             if callback is not None:
                 callback(dict(history[0]))
         else:
@@ -304,8 +306,11 @@ class CoupledLSDP(BaseLSDP):
         (about 100 samples, at least 3 per start feature and joint;
         :func:`app.core.estimator.coarse_indices`; λ1 scaled by the sample
         ratio so that the coarse problem approximates the same eq. (1)),
-        then at full resolution from that result with Levenberg–Marquardt.
-        About 5× faster on the WAM serves at an equal or lower eq. (1) cost;
+        then at full resolution from that result with Levenberg–Marquardt,
+        whose steps stop once one lowers eq. (1) by less than ``tol``
+        relative (lower ``tol`` to go on: past it, LM mostly moves weak
+        features, for a fraction of a per cent of eq. (1)).
+        About 10× faster on the WAM serves at an equal or lower eq. (1) cost;
         ``history_`` entries say which phase they belong to (``"samples"``).
         A warm start fits at full resolution only, with Levenberg–Marquardt;
         short demonstrations (s < 2) too. No effect with ``rescale=True``.
@@ -425,7 +430,8 @@ class CoupledLSDP(BaseLSDP):
             lam1, lam2 = self._given_penalties(tg)
             l1max = 0.0
             history = [{"iteration": 1, "cost": 0.0, "residual": 0.0, "relative_residual": 0.0,
-                        "n_features": 0, "seconds": 0.0, "lambda1": lam1, "lambda2": lam2, "stop": stop}]
+                        "n_features": 0, "seconds": 0.0, "lambda1": lam1, "lambda2": lam2, "stop": stop,
+                        "steps": 0}]
             if callback is not None:
                 callback(dict(history[0]))
         else:
