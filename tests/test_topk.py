@@ -25,7 +25,7 @@ from tests.rank_helpers import STRONG, T, ranked_primitive, signal
 def _brute_refit(p: Primitive, t, qs, features, lambda2):
     """θ of J_S by lstsq on the augmented matrix [Ψ_c; √λ2 Ψ̈] (an independent implementation)."""
     S = list(features)
-    out_r, out_a = [], []
+    out_r = []
     qs = [qs] if p.coupling == "joint" else qs
     for j, q in enumerate(qs):
         for i in range(p.n_joints):

@@ -6,7 +6,6 @@ download needs a confirmation; an obstacle added in the editor is hit by a passi
 from __future__ import annotations
 
 import dataclasses
-from pathlib import Path
 from typing import Any
 
 import numpy as np

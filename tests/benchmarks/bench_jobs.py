@@ -174,7 +174,6 @@ def test_cancel_and_kill_latency(session: tuple[Path, list[int]]) -> None:
         assert m.wait(m.train("bench_noop", 0, 0, ids[:1], {}), 60).status == "done"
         print(f"[jobs] next run after the kill (the spare worker takes it while a new one "
               f"starts), submit to done: {(time.perf_counter() - t1) * 1000:.0f} ms")
-        t2 = time.perf_counter()
         assert m.wait_ready(120, spares=True)
         print(f"[jobs] replacement worker warm again, since the kill: "
               f"{(time.perf_counter() - t1) * 1000:.0f} ms")
