@@ -56,6 +56,40 @@ def test_cost_gradient_clsdp_blocks_match_finite_differences(center: bool) -> No
     _fd_check(B=3, seed=1, center=center)
 
 
+@pytest.mark.parametrize("mode", ["joint", "fixed", "varpro"])
+@pytest.mark.parametrize("center", [True, False])
+def test_feature_step_objective_matches_finite_differences(mode: str, center: bool) -> None:
+    """The quasi-Newton objective of every theta_step mode (varpro: the envelope gradient at θ*)."""
+    from app.core.engine import _objective
+    from app.core.lm import OFF_CENTRE
+
+    rng = np.random.default_rng(7)
+    t = np.linspace(0.0, 1.0, 60)
+    B, k, m = 2, 3, 2
+    C = rng.uniform(0.2, 0.8, (B, k))
+    C[1, 0] = OFF_CENTRE                          # a switched-off pair: exactly zero, no NaN
+    logS = np.log(rng.uniform(0.005, 0.03, (B, k)))
+    theta = rng.normal(size=(k, m))
+    Yb = rng.normal(size=(B, t.size, m))
+    Yb -= Yb.mean(axis=1, keepdims=True)
+    fun, _ = _objective(t, Yb, 0.05, 1e-5, B, k, m, mode, theta, center)
+    x = np.concatenate([C.ravel(), logS.ravel()] + ([theta.ravel()] if mode == "joint" else []))
+    with np.errstate(over="raise", invalid="raise", divide="raise"):   # underflow is exp's zero
+        f0, g = fun(x)
+    assert np.isfinite(f0) and np.all(np.isfinite(g))
+    assert g[k] == 0.0 and g[B * k + k] == 0.0   # (μ, log σ²) of the off pair C[1, 0]
+    fd = np.zeros_like(x)
+    for i in range(x.size):
+        if i in (k, B * k + k):
+            continue                              # the off pair's variables
+        e = np.zeros_like(x)
+        e[i] = 1e-6
+        fd[i] = (fun(x + e)[0] - fun(x - e)[0]) / 2e-6
+    on = np.ones(x.size, bool)
+    on[[k, B * k + k]] = False
+    assert np.max(np.abs(g[on] - fd[on])) / np.max(np.abs(fd[on])) < 1e-5
+
+
 def _sparse_signal(seed: int = 0, noise: float = 0.005):
     rng = np.random.default_rng(seed)
     t = 0.004 * np.arange(250)
