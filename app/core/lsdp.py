@@ -310,7 +310,8 @@ class CoupledLSDP(BaseLSDP):
         whose steps stop once one lowers eq. (1) by less than ``tol``
         relative (lower ``tol`` to go on: past it, LM mostly moves weak
         features, for a fraction of a per cent of eq. (1)).
-        About 10× faster on the WAM serves at an equal or lower eq. (1) cost;
+        About 3× faster than ``multires=False`` on the WAM serves (2.2 s
+        against 6.8 s CPU, ``bench_lsdp.py``) at a 1.3 % lower eq. (1) cost;
         ``history_`` entries say which phase they belong to (``"samples"``).
         A warm start fits at full resolution only, with Levenberg–Marquardt;
         short demonstrations (s < 2) too. No effect with ``rescale=True``.
