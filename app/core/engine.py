@@ -113,8 +113,9 @@ def _grads_beta(t: FloatArray, Yb: FloatArray, C: FloatArray, S: FloatArray,
     ``t`` (N,) times, ``Yb`` (B, N, m) centred data, ``C``, ``S`` (B, k)
     centres and widths σ². ``theta_of(psi, pdd)`` returns the θ (k, m) to
     use (fixed, or the Elastic Net optimum for these features, i.e.
-    variable projection); it gets Ψ (centred if ``center``) and Ψ̈ in the
-    layout (B, k, N), Ψ not centred. Returns (f, ∂f/∂μ (B, k), ∂f/∂log σ² (B, k), ∂f/∂θ (k, m)).
+    variable projection); it gets Ψ (not centred, even with ``center``) and
+    Ψ̈ in the layout (B, k, N). Returns (f, ∂f/∂μ (B, k), ∂f/∂log σ² (B, k),
+    ∂f/∂θ (k, m)).
 
     Fused evaluation in the (B, k, N) layout: the parameter derivatives of
     ψ and ψ̈ are stacked per block and contracted with the residual R and
@@ -128,7 +129,7 @@ def _grads_beta(t: FloatArray, Yb: FloatArray, C: FloatArray, S: FloatArray,
     u = t[None, None, :] - C[:, :, None]           # (B, k, N): d, then d/σ²
     u *= inv
     u2 = u * u
-    XR = np.empty((B, 3 * k, t.size))              # [ψ_c; ∂ψ/∂μ; 2∂ψ/∂σ²]: contracted with R
+    XR = np.empty((B, 3 * k, t.size))              # [ψ; ∂ψ/∂μ; 2∂ψ/∂σ²]: contracted with R
     XA = np.empty((B, 3 * k, t.size))              # [ψ̈; ∂ψ̈/∂μ; 2∂ψ̈/∂σ²]: with A
     psi, F1, F2 = XR[:, :k], XR[:, k:2 * k], XR[:, 2 * k:]
     pdd, G1, G2 = XA[:, :k], XA[:, k:2 * k], XA[:, 2 * k:]
