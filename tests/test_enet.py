@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from app.core.basis import rbf_design
-from app.core.enet import elastic_net, enet_cost, group_newton_solve, kkt_violation, sklearn_alpha
+from app.core.enet import STRUCTURED_SIZE, elastic_net, enet_cost, group_newton_solve, kkt_violation, sklearn_alpha
 
 
 def _problem(k: int = 15, m: int = 3, seed: int = 0):
@@ -120,10 +122,50 @@ def test_structured_group_newton_solve_matches_the_dense_hessian_at_small_sizes(
     U, c = th / nrm[:, None], 0.7 / nrm
     c[:flat] = 0.0
     g = rng.standard_normal((k, m))
-    H = np.kron(G2, np.eye(m))
-    for l in range(k):
-        H[l * m:(l + 1) * m, l * m:(l + 1) * m] += c[l] * (np.eye(m) - np.outer(U[l], U[l]))
-    ref = np.linalg.solve(H, g.ravel()).reshape(k, m)
+    ref = _dense(G2, c, U, g)
     for structured in (False, True):
         d = group_newton_solve(G2, c, U, g, structured=structured)
         assert np.allclose(d, ref, rtol=1e-9, atol=1e-12 * np.abs(ref).max())
+
+
+# --------------------------------------------------------------------------- the structured Newton solve
+# (H = G2 ⊗ I_m + blockdiag_l c_l (I − u_l u_lᵀ), built here term by term)
+def _dense(G2: np.ndarray, c: np.ndarray, U: np.ndarray, g: np.ndarray) -> np.ndarray:
+    k, m = g.shape
+    H = np.kron(G2, np.eye(m))
+    for lrow in range(k):
+        sl = slice(lrow * m, (lrow + 1) * m)
+        H[sl, sl] += c[lrow] * (np.eye(m) - np.outer(U[lrow], U[lrow]))
+    return np.linalg.solve(H, g.ravel()).reshape(k, m)
+
+
+@settings(max_examples=40, deadline=None, derandomize=True)
+@given(seed=st.integers(0, 10_000), k=st.integers(1, 40), m=st.integers(1, 30),
+       log_c=st.floats(-3, 6), zero_rows=st.integers(0, 3))
+def test_group_newton_solve_matches_the_dense_solve(seed: int, k: int, m: int, log_c: float, zero_rows: int) -> None:
+    rng = np.random.default_rng(seed)
+    X = rng.normal(size=(3 * k + 5, k))
+    G2 = 2.0 * (X.T @ X)
+    T = rng.normal(size=(k, m))
+    U = T / np.linalg.norm(T, axis=1)[:, None]
+    c = 10.0 ** log_c * rng.uniform(0.1, 1.0, k)
+    c[:zero_rows] = 0.0
+    g = rng.normal(size=(k, m))
+    x = group_newton_solve(G2, c, U, g)
+    ref = _dense(G2, c, U, g)
+    assert np.max(np.abs(x - ref)) <= 1e-8 * max(float(np.max(np.abs(ref))), 1e-300)
+
+
+def test_group_newton_solve_is_exact_above_the_structured_size() -> None:
+    """At the sizes where it matters (cLSDP with 20 demonstrations: k·m in the hundreds, above
+    STRUCTURED_SIZE, so the Woodbury form runs) with curvatures over four decades."""
+    rng = np.random.default_rng(0)
+    k, m = 30, 20
+    assert k * m > STRUCTURED_SIZE
+    X = rng.normal(size=(200, k))
+    T = rng.normal(size=(k, m))
+    U = T / np.linalg.norm(T, axis=1)[:, None]
+    c = rng.uniform(0.1, 1e4, k)
+    g = rng.normal(size=(k, m))
+    np.testing.assert_allclose(group_newton_solve(2 * X.T @ X, c, U, g), _dense(2 * X.T @ X, c, U, g),
+                               rtol=1e-9, atol=1e-12)

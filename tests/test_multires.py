@@ -1,4 +1,4 @@
-"""Multi-resolution cLSDP fits and the structured Newton solve (issue 11, cLSDP speed).
+"""Multi-resolution cLSDP fits (issue 11, cLSDP speed).
 
 A cold cLSDP fit runs first on a subsample and then at full resolution from
 that result. These tests check what that must not change: the fit's eq. (1)
@@ -14,10 +14,9 @@ import warnings
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import given
 from hypothesis import strategies as st
 
-from app.core.enet import STRUCTURED_SIZE, group_newton_solve
 from app.core.estimator import coarse_indices
 from app.core.lsdp import CoupledLSDP, FitWarning
 from app.core.lm import is_off
@@ -185,44 +184,3 @@ def test_private_grids_only_for_joints_the_shared_start_cannot_explain() -> None
         warnings.simplefilter("error", FitWarning)
         model = CoupledLSDP().fit(t, cases["mirrored"])
     assert model.n_features_ >= 1 and _rel(model) < 0.1
-
-
-# --------------------------------------------------------------------------- the structured Newton solve
-def _dense(G2: np.ndarray, c: np.ndarray, U: np.ndarray, g: np.ndarray) -> np.ndarray:
-    k, m = g.shape
-    H = np.kron(G2, np.eye(m))
-    for lrow in range(k):
-        sl = slice(lrow * m, (lrow + 1) * m)
-        H[sl, sl] += c[lrow] * (np.eye(m) - np.outer(U[lrow], U[lrow]))
-    return np.linalg.solve(H, g.ravel()).reshape(k, m)
-
-
-@settings(max_examples=40, deadline=None, derandomize=True)
-@given(seed=st.integers(0, 10_000), k=st.integers(1, 40), m=st.integers(1, 30),
-       log_c=st.floats(-3, 6), zero_rows=st.integers(0, 3))
-def test_group_newton_solve_matches_the_dense_solve(seed: int, k: int, m: int, log_c: float, zero_rows: int) -> None:
-    rng = np.random.default_rng(seed)
-    X = rng.normal(size=(3 * k + 5, k))
-    G2 = 2.0 * (X.T @ X)
-    T = rng.normal(size=(k, m))
-    U = T / np.linalg.norm(T, axis=1)[:, None]
-    c = 10.0 ** log_c * rng.uniform(0.1, 1.0, k)
-    c[:zero_rows] = 0.0
-    g = rng.normal(size=(k, m))
-    x = group_newton_solve(G2, c, U, g)
-    ref = _dense(G2, c, U, g)
-    assert np.max(np.abs(x - ref)) <= 1e-8 * max(float(np.max(np.abs(ref))), 1e-300)
-
-
-def test_group_newton_solve_takes_the_structured_path_on_large_systems() -> None:
-    """The sizes where it matters (cLSDP with 20 demonstrations: k·m in the hundreds) use Woodbury."""
-    rng = np.random.default_rng(0)
-    k, m = 30, 20
-    assert k * m > STRUCTURED_SIZE
-    X = rng.normal(size=(200, k))
-    T = rng.normal(size=(k, m))
-    U = T / np.linalg.norm(T, axis=1)[:, None]
-    c = rng.uniform(0.1, 1e4, k)
-    g = rng.normal(size=(k, m))
-    np.testing.assert_allclose(group_newton_solve(2 * X.T @ X, c, U, g), _dense(2 * X.T @ X, c, U, g),
-                               rtol=1e-9, atol=1e-12)

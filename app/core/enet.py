@@ -205,6 +205,17 @@ def _block_update(G: FloatArray, grad: FloatArray, theta: FloatArray, j: int,
 STRUCTURED_SIZE = 256
 
 
+def group_hessian(G2: FloatArray, c: FloatArray, U: FloatArray) -> FloatArray:
+    """The dense (k·m, k·m) Hessian ``G2 ⊗ I_m + blockdiag_l c_l (I − u_l u_lᵀ)`` of
+    :func:`group_newton_solve` (θ raveled row by row)."""
+    k, m = U.shape
+    eye = np.eye(m)
+    H = G2[:, None, :, None] * eye[None, :, None, :]          # G2 ⊗ I_m as (k, m, k, m)
+    rows = np.arange(k)
+    H[rows, :, rows, :] += c[:, None, None] * (eye[None] - U[:, :, None] * U[:, None, :])
+    return H.reshape(k * m, k * m)
+
+
 def group_newton_solve(G2: FloatArray, c: FloatArray, U: FloatArray, g: FloatArray,
                        structured: bool = False) -> FloatArray:
     """Solve the Newton system of eq. (1) on non-zero rows, using its structure.
@@ -239,11 +250,7 @@ def group_newton_solve(G2: FloatArray, c: FloatArray, U: FloatArray, g: FloatArr
     if (k * m <= STRUCTURED_SIZE and not structured) or m == 1:
         if m == 1:  # (I − u uᵀ) = 0: the group norm has no curvature
             return np.linalg.solve(G2, g)
-        eye = np.eye(m)
-        H = G2[:, None, :, None] * eye[None, :, None, :]          # G2 ⊗ I_m as (k, m, k, m)
-        rows = np.arange(k)
-        H[rows, :, rows, :] += c[:, None, None] * (eye[None] - U[:, :, None] * U[:, None, :])
-        return np.linalg.solve(H.reshape(k * m, k * m), g.ravel()).reshape(k, m)
+        return np.linalg.solve(group_hessian(G2, c, U), g.ravel()).reshape(k, m)
     M = G2.copy()
     M.flat[::k + 1] += c
     Mi = np.linalg.inv(M)
@@ -272,14 +279,12 @@ def newton_active(G: FloatArray, b: FloatArray, theta: FloatArray, lambda1: floa
     """
     theta = theta.copy()
     m = theta.shape[1]
-    eye = np.eye(m)
     steps = 0
     act = np.flatnonzero(np.any(theta != 0, axis=1))
     Ga = G[np.ix_(act, act)]
     ba = b[act]
     wa = w[act]
     Ta = theta[act]
-    idx = np.arange(act.size * m).reshape(act.size, m)
 
     def fval(T: FloatArray) -> float:
         return float(np.sum(T * (Ga @ T - 2.0 * ba)) + lambda1 * np.sum(wa * np.linalg.norm(T, axis=1)))
@@ -302,9 +307,7 @@ def newton_active(G: FloatArray, b: FloatArray, theta: FloatArray, lambda1: floa
         try:
             step = group_newton_solve(2.0 * Ga, lambda1 * wa / na, U, g)
         except np.linalg.LinAlgError:
-            H = np.kron(2.0 * Ga, eye)
-            H[idx[:, :, None], idx[:, None, :]] += (lambda1 * wa / na)[:, None, None] * (
-                eye[None] - U[:, :, None] * U[:, None, :])
+            H = group_hessian(2.0 * Ga, lambda1 * wa / na, U)
             step = np.linalg.lstsq(H, g.ravel(), rcond=None)[0].reshape(Ta.shape)
         a = 1.0
         slack = 1e-13 * max(abs(f0), 1.0)
@@ -326,7 +329,6 @@ def newton_active(G: FloatArray, b: FloatArray, theta: FloatArray, lambda1: floa
             act, Ta, wa = act[keep], Ta[keep], wa[keep]
             Ga = G[np.ix_(act, act)]
             ba = b[act]
-            idx = np.arange(act.size * m).reshape(act.size, m)
             f0 = fval(Ta)
         if a * float(np.max(np.abs(step))) <= tol * max(float(np.max(np.abs(Ta))) if Ta.size else 0.0, 1e-300):
             converged = True

@@ -242,7 +242,6 @@ class Engine:
         self.est = est
         self.optimizer = str(est.optimizer if optimizer is None else optimizer).lower()
         self.ftol = float(est.beta_ftol if ftol is None else ftol)
-        self.last_steps = 0
         self.t = u
         self.Yb = Yb
         self.B, self.N, self.m = Yb.shape
@@ -262,33 +261,29 @@ class Engine:
         st = State(st.C, st.S, res.theta)
         return st.select(res.active), res
 
-    def beta_step(self, st: State, lambda1: float, lambda2: float) -> tuple[State, str]:
-        """The feature step of the configured optimizer: (new state, how it ended).
-
-        Sets ``last_steps``, the optimizer's iterations in this step.
-        """
-        self.last_steps = 0
+    def beta_step(self, st: State, lambda1: float, lambda2: float) -> tuple[State, str, int]:
+        """The feature step of the configured optimizer: (new state, how it ended, its iterations)."""
         if st.C.shape[1] == 0:
-            return st, "converged"
+            return st, "converged", 0
         if self.optimizer == "lm":
             cap = 100 if self.est.beta_max_iter is None else int(self.est.beta_max_iter)
             r = lm_minimise(self.t, self.Yb, st.C, st.S, st.theta, lambda1, lambda2,
                             center=self.center, logS_bounds=self.logS_bounds,
                             max_iter=cap, ftol=self.ftol)
-            self.last_steps = int(r.n_iter)
             if not np.isfinite(r.cost):
-                return st, "non-finite"
-            return State(r.C, r.S, r.theta), r.reason
-        return self.quasi_newton_step(st, lambda1, lambda2), "quasi-newton"
+                return st, "non-finite", int(r.n_iter)
+            return State(r.C, r.S, r.theta), r.reason, int(r.n_iter)
+        cand, steps = self.quasi_newton_step(st, lambda1, lambda2)
+        return cand, "quasi-newton", steps
 
     def _info(self, it: int, f: float, r: float, k: int, t0: float, lambda1: float,
-              lambda2: float, stop: str | None) -> dict:
+              lambda2: float, stop: str | None, steps: int) -> dict:
         qs, T = self.units
         return {"iteration": it, "cost": f * qs * qs, "residual": r * qs,
                 "relative_residual": r, "n_features": int(k),
                 "seconds": time.perf_counter() - t0,
                 "lambda1": lambda1 * qs, "lambda2": lambda2 * T ** 4, "stop": stop,
-                "steps": int(self.last_steps)}
+                "steps": int(steps), "samples": int(self.N)}
 
     def run(self, st: State, callback: Callback | None, warm: bool, lambda1: float,
             lambda2: float) -> tuple[State, list[dict], float, float, str]:
@@ -308,13 +303,12 @@ class Engine:
         for it in range(1, n_iter + 1):
             if st.C.shape[1] == 0:  # everything pruned: report the (constant) model once
                 stop = "all features pruned"
-                self.last_steps = 0
-                info = self._info(it, f_prev, r_prev, 0, t0, lambda1, lambda2, stop)
+                info = self._info(it, f_prev, r_prev, 0, t0, lambda1, lambda2, stop, 0)
                 history.append(info)
                 if callback is not None:
                     callback(dict(info))
                 break
-            cand, how = self.beta_step(st, lambda1, lambda2)
+            cand, how, steps = self.beta_step(st, lambda1, lambda2)
             if how == "non-finite":
                 stop = "non-finite"
                 f, r = f_prev, r_prev
@@ -335,7 +329,7 @@ class Engine:
                         stop = "converged"
             if stop is None and it == n_iter:
                 stop = "max_iter"
-            info = self._info(it, f, r, st.C.shape[1], t0, lambda1, lambda2, stop)
+            info = self._info(it, f, r, st.C.shape[1], t0, lambda1, lambda2, stop, steps)
             history.append(info)
             if callback is not None and callback(dict(info)) is False:
                 if stop is None:
@@ -369,15 +363,16 @@ class Engine:
         floor = float(np.median(pos)) * 1e-6 if pos.size else 1.0
         return np.sqrt(np.maximum(h, floor))
 
-    def quasi_newton_step(self, st: State, lambda1: float, lambda2: float) -> State:
+    def quasi_newton_step(self, st: State, lambda1: float, lambda2: float) -> tuple[State, int]:
         """Quasi-Newton step on the features (μ, log σ²) (and θ for ``theta_step="joint"``).
 
         A result whose cost is not finite or above the start's is rejected
         (the start is returned, with θ re-projected for ``"varpro"``).
+        Returns the state and the optimizer's iterations.
         """
         B, k = st.C.shape
         if k == 0:
-            return st
+            return st, 0
         m = self.m
         nb = B * k
         mode = self.est.theta_step
@@ -413,7 +408,6 @@ class Engine:
         else:  # "bfgs" (checked by _validate_params)
             r = minimize(fun_y, y0, jac=True, method="BFGS",
                          options={"maxiter": maxiter, "gtol": 1e-8})
-        self.last_steps = int(r.nit)
         r.x = r.x / D
         x = r.x if np.isfinite(r.fun) and r.fun <= f0 else x0
         C = x[:nb].reshape(B, k)
@@ -425,5 +419,5 @@ class Engine:
             theta = warm["theta"]
         else:
             theta = st.theta
-        return State(C, S, np.array(theta, copy=True))
+        return State(C, S, np.array(theta, copy=True)), int(r.nit)
 

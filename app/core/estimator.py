@@ -53,7 +53,7 @@ def coarse_indices(n_samples: int, n_features: int) -> NDArray[np.int_] | None:
     return np.unique(np.round(np.linspace(0, n_samples - 1, n_c)).astype(int))
 
 
-def _full_scale(h: dict, lambda1: float, samples: int) -> dict:
+def _full_scale(h: dict, lambda1: float) -> dict:
     """A coarse phase's history entry in full-resolution terms (in place).
 
     Cost and residual are on the full-resolution scale already (the coarse
@@ -61,7 +61,6 @@ def _full_scale(h: dict, lambda1: float, samples: int) -> dict:
     (``stop`` None; how the phase ended is kept as ``coarse_stop``).
     """
     h["lambda1"] = lambda1
-    h["samples"] = samples
     if h.get("stop") is not None:
         h["coarse_stop"] = h["stop"]
     h["stop"] = None
@@ -241,6 +240,19 @@ class BaseLSDP:
             return 0.0, float(self.lambda2) * T ** 4
         return float(self.lambda1), float(self.lambda2)
 
+    def _constant_history(self, t: FloatArray, callback: Callback | None
+                          ) -> tuple[str, float, float, float, list[dict]]:
+        """The fit of constant data: (stop, raw λ1, λ2, λ1_max = 0, its one history entry),
+        the entry also sent to ``callback``."""
+        lam1, lam2 = self._given_penalties(t)
+        stop = "constant data"
+        h = {"iteration": 1, "cost": 0.0, "residual": 0.0, "relative_residual": 0.0,
+             "n_features": 0, "seconds": 0.0, "lambda1": lam1, "lambda2": lam2, "stop": stop,
+             "steps": 0}
+        if callback is not None:
+            callback(dict(h))
+        return stop, lam1, lam2, 0.0, [h]
+
     def _jitter(self, C: FloatArray, spacing: float) -> FloatArray:
         if self.init_jitter <= 0:
             return C
@@ -282,12 +294,12 @@ class BaseLSDP:
             Yc = Yc - Yc.mean(axis=1, keepdims=True)   # centred again: the engine needs it
             coarse = Engine(self, u[idx], Yc * g, units=(q_scale, T))
             relay = None if callback is None else (
-                lambda h: callback(_full_scale(dict(h), l1n * q_scale, idx.size)))
+                lambda h: callback(_full_scale(dict(h), l1n * q_scale)))
             st0 = State(st0.C, st0.S, st0.theta * g)
             st0, history, _, _, stop = coarse.run(st0, relay, False, l1n / g, l2n)
             st0 = State(st0.C, st0.S, st0.theta / g)
             for h in history:
-                _full_scale(h, l1n * q_scale, idx.size)
+                _full_scale(h, l1n * q_scale)
             if stop == "callback" or st0.C.shape[1] == 0:
                 return st0, history, l1n * q_scale, l2n * T ** 4, stop
             warm = True
@@ -298,7 +310,6 @@ class BaseLSDP:
         def renumber(h: dict) -> dict:
             h["iteration"] += it0
             h["seconds"] += s0
-            h["samples"] = int(u.size)
             return h
 
         cb = None if callback is None else (lambda h: callback(renumber(h)))

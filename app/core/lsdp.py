@@ -206,14 +206,7 @@ class LSDP(BaseLSDP):
         self.warm_started_ = warm_start_from is not None
         if constant:
             st = State(np.zeros((1, 0)), np.zeros((1, 0)), np.zeros((0, n)))
-            stop = "constant data"
-            lam1, lam2 = self._given_penalties(t)
-            l1max = 0.0
-            history = [{"iteration": 1, "cost": 0.0, "residual": 0.0, "relative_residual": 0.0,
-                        "n_features": 0, "seconds": 0.0, "lambda1": lam1, "lambda2": lam2, "stop": stop,
-                        "steps": 0}]
-            if callback is not None:
-                callback(dict(history[0]))
+            stop, lam1, lam2, l1max, history = self._constant_history(t, callback)
         else:
             pb = self._problem(t, Y[None], q_scale)
             perm, l1max = pb["perm"], pb["l1max"]
@@ -303,7 +296,7 @@ class CoupledLSDP(BaseLSDP):
         (q2 = −q1) are fitted too (:func:`app.core.start.clsdp_start`).
     multires : bool, default True
         Multi-resolution fit: a cold fit runs first on every s-th sample
-        (about 100 samples, at least 3 per start feature and joint;
+        (about 100 samples, at least 3 per feature of the shared start grid;
         :func:`app.core.estimator.coarse_indices`; λ1 scaled by the sample
         ratio so that the coarse problem approximates the same eq. (1)),
         then at full resolution from that result with Levenberg–Marquardt,
@@ -427,14 +420,7 @@ class CoupledLSDP(BaseLSDP):
         self.warm_started_ = warm_start_from is not None
         if constant:
             st = State(np.zeros((n, 0)), np.zeros((n, 0)), np.zeros((0, d)))
-            stop = "constant data"
-            lam1, lam2 = self._given_penalties(tg)
-            l1max = 0.0
-            history = [{"iteration": 1, "cost": 0.0, "residual": 0.0, "relative_residual": 0.0,
-                        "n_features": 0, "seconds": 0.0, "lambda1": lam1, "lambda2": lam2, "stop": stop,
-                        "steps": 0}]
-            if callback is not None:
-                callback(dict(history[0]))
+            stop, lam1, lam2, l1max, history = self._constant_history(tg, callback)
         else:
             pb = self._problem(tg, Yb, q_scale)
             perm, l1max = pb["perm"], pb["l1max"]
