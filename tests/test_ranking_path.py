@@ -87,10 +87,22 @@ def _reference_curves(X, Xdd, Y, lambda2, lam, curves=None):
 
 
 def _order_consistent(r, tol=2 * REL):
-    """Entries decrease along the order (ties broken by the final norm)."""
+    """The order, the entries and the curves agree: entries decrease along the order (ties broken
+    by the final norm), and each curve is zero on the grid above its feature's entry (an entry
+    within ``tol`` of a grid point may fall on either side of it; a row may leave again below)."""
     e = np.asarray(r.entry_lambda1)
     assert np.all(np.diff(e) <= 0.0)
     assert sorted(r.order) == list(range(len(r.order)))
+    for a, b in zip(r.order, r.order[1:]):
+        if r.entry_lambda1[r.order.index(a)] == r.entry_lambda1[r.order.index(b)]:
+            assert r.curves[a, -1] >= r.curves[b, -1]
+    grid = np.asarray(r.lambda1_grid)
+    for j, lam in zip(r.order, e):
+        c = r.curves[j]
+        if lam <= 0.0:
+            assert np.all(c == 0.0)
+            continue
+        assert np.all(c[grid > lam * (1 + tol)] == 0.0)
 
 
 def _rbf_problem(rng, N, k, m, width, lambda2):
@@ -178,7 +190,7 @@ def test_a_feature_that_never_enters() -> None:
     assert r.order[-1] == 4
     assert r.entry_lambda1[-1] == 0.0
     assert np.all(r.curves[4] == 0.0)
-    assert r.entry_x_norm[4] == pytest.approx(0.0, abs=1e-12) or r.entry_x_norm[4] <= r.x_norm[-1]
+    assert r.entry_x_norm[4] == pytest.approx(r.x_norm[-1])   # never entered: the path's end
     _check_entries(X, np.zeros_like(X), Y, r, 0.0)
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 import types
 
-from threadpoolctl import threadpool_info
+from threadpoolctl import threadpool_info, threadpool_limits
 
 from app.core import threads
 from app.core.threads import one_blas_thread
@@ -16,7 +16,13 @@ def _blas_threads() -> list[int]:
 
 
 def test_limit_applies_nests_and_restores() -> None:
+    with threadpool_limits(limits=2, user_api="blas"):   # so that a limit of 1 is visible on any machine
+        _limit_applies_nests_and_restores()
+
+
+def _limit_applies_nests_and_restores() -> None:
     before = _blas_threads()
+    assert set(before) == {2}
     assert before, "no BLAS library loaded"
     with one_blas_thread():
         assert set(_blas_threads()) == {1}
@@ -27,7 +33,13 @@ def test_limit_applies_nests_and_restores() -> None:
 
 
 def test_restored_after_an_exception() -> None:
+    with threadpool_limits(limits=2, user_api="blas"):
+        _restored_after_an_exception()
+
+
+def _restored_after_an_exception() -> None:
     before = _blas_threads()
+    assert set(before) == {2}
     try:
         with one_blas_thread():
             raise KeyError("boom")

@@ -140,7 +140,6 @@ def regularisation_path(
     m = Y.shape[1]
     with one_blas_thread():
         G, b, _ = gram(Psi, Psi_dd, Y, lambda2)
-        lam_max = float(np.max(np.linalg.norm(2.0 * b, axis=1))) if k else 0.0
         if m == 1:
             Xc, Yc = compress_gram(G, b)
             n_rows = Xc.shape[0]
@@ -154,15 +153,16 @@ def regularisation_path(
             nonzero = norms > 0
             first = np.argmax(nonzero, axis=1)
             entry = np.where(nonzero.any(axis=1), lam[np.maximum(first - 1, 0)], 0.0)
-        elif lam_max > 0.0:
-            lo = max(min(low * lambda1, lam_max * 0.999), lam_max * 1e-6)
-            lam = np.geomspace(lam_max, lo, n_grid)
-            norms, entry, _ = group_lasso_path(G, b, lam)
+        else:
             source = "multitask_lasso_path"
-        else:                                               # Y ⟂ every feature: nothing enters
-            lam = np.zeros(1)
-            norms, entry = np.zeros((k, 1)), np.zeros(k)
-            source = "multitask_lasso_path"
+            lam_max = float(np.max(np.linalg.norm(2.0 * b, axis=1))) if k else 0.0
+            if lam_max > 0.0:
+                lo = max(min(low * lambda1, lam_max * 0.999), lam_max * 1e-6)
+                lam = np.geomspace(lam_max, lo, n_grid)
+                norms, entry, _ = group_lasso_path(G, b, lam)
+            else:                                           # Y ⟂ every feature: nothing enters
+                lam = np.zeros(1)
+                norms, entry = np.zeros((k, 1)), np.zeros(k)
     order = sorted(range(k), key=lambda j: (-entry[j], -float(norms[j, -1])))
     tot = norms.sum(axis=0)
     x_norm = tot / max(float(tot.max()), 1e-300)

@@ -120,8 +120,7 @@ class _Restricted:
         self.A, self.I = A, I
         self.GA = GA[:, A]
         self.GIA = G[I][:, A]
-        self.bI = b[I]
-        self.GIA2, self.bI2 = 2.0 * self.GIA, 2.0 * self.bI
+        self.GIA2, self.bI2 = 2.0 * self.GIA, 2.0 * b[I]
         self.eye = self._eye[:a, :a]
         rhs = np.empty((a, m + a), order="F")
         rhs[:, :m] = b[A]
@@ -144,7 +143,8 @@ class _Restricted:
         for _ in range(_MAX_NEWTON):
             self.n_newton += 1
             c = np.exp(lhalf - s)                # λ / (2 n)
-            M = self.GA + self.eye * c
+            M = self.GA.copy()
+            M.flat[::M.shape[0] + 1] += c
             # M is symmetric: its transpose is the Fortran-ordered array LAPACK wants
             _, X, info = lapack.dposv(M.T, self.rhs, overwrite_a=1)
             if info != 0:
@@ -210,11 +210,17 @@ class _Restricted:
         return np.einsum("ij,ij->i", gv, dg) / np.sqrt(np.einsum("ij,ij->i", gv, gv)) - p.lam
 
 
-def _cubic(t: float, h: float, p0: float, d0: float, p1: float, d1: float) -> tuple[float, float]:
-    """Cubic Hermite on [0, 1] (values p, x-derivatives d, h = x1 − x0): value and d/dt at t."""
+def _hermite(t, h: float, p0, d0, p1, d1):
+    """Cubic Hermite on [0, 1] (values p, x-derivatives d, h = x1 − x0) at t; broadcasts."""
     t2 = t * t
     t3 = t2 * t
-    v = (2 * t3 - 3 * t2 + 1) * p0 + (t3 - 2 * t2 + t) * h * d0 + (3 * t2 - 2 * t3) * p1 + (t3 - t2) * h * d1
+    return (2 * t3 - 3 * t2 + 1) * p0 + (t3 - 2 * t2 + t) * h * d0 + (3 * t2 - 2 * t3) * p1 + (t3 - t2) * h * d1
+
+
+def _cubic(t: float, h: float, p0: float, d0: float, p1: float, d1: float) -> tuple[float, float]:
+    """:func:`_hermite` and its d/dt at a scalar t."""
+    t2 = t * t
+    v = _hermite(t, h, p0, d0, p1, d1)
     dv = (6 * t2 - 6 * t) * (p0 - p1) + (3 * t2 - 4 * t + 1) * h * d0 + (3 * t2 - 2 * t) * h * d1
     return v, dv
 
@@ -243,11 +249,7 @@ def _root(h: float, p0: float, d0: float, p1: float, d1: float) -> float:
 def _interp_s(S: _Point, T: _Point, x: float) -> FloatArray:
     """Log norms at x between two points of one restricted path (Hermite in the norms)."""
     h = T.x - S.x
-    t = (x - S.x) / h
-    t2 = t * t
-    t3 = t2 * t
-    n = ((2 * t3 - 3 * t2 + 1) * S.n + ((t3 - 2 * t2 + t) * h) * S.dn
-         + (3 * t2 - 2 * t3) * T.n + ((t3 - t2) * h) * T.dn)
+    n = _hermite((x - S.x) / h, h, S.n, S.dn, T.n, T.dn)
     return np.log(np.maximum(n, 1e-300 + 1e-12 * np.minimum(S.n, T.n)))
 
 
@@ -262,11 +264,7 @@ def _predict(S: _Point, prev: _Point | None, x: float) -> FloatArray:
     if prev is not None:
         # the cubic Hermite through prev and S (values and tangents), extrapolated
         h = S.x - prev.x
-        t = (x - prev.x) / h
-        t2 = t * t
-        t3 = t2 * t
-        pred = ((2 * t3 - 3 * t2 + 1) * prev.n + ((t3 - 2 * t2 + t) * h) * prev.dn
-                + (3 * t2 - 2 * t3) * n + ((t3 - t2) * h) * S.dn)
+        pred = _hermite((x - prev.x) / h, h, prev.n, prev.dn, n, S.dn)
     else:
         pred = n + math.expm1(dx) * S.dn
     if pred.min() > 1e-3 * n.max():
@@ -279,9 +277,7 @@ class _Path:
 
     def __init__(self, G: FloatArray, b: FloatArray) -> None:
         self.P = _Restricted(G, b)
-        self.G = G
-        self.k = G.shape[0]
-        self.entry = np.zeros(self.k)
+        self.entry = np.zeros(self.P.k)
         self._compressed: tuple[FloatArray, FloatArray] | None = None
 
     def _enter(self, j: int, lam: float) -> None:
@@ -304,8 +300,9 @@ class _Path:
         f = w * Thu * np.exp(-2.0 * T.s)
         ds = -lapack.dgetrs(T.lu, T.piv, f)[0]
         dth_u = w + T.Minv @ (T.c * ds * Thu)      # (response to δb = G_Aj ⊗ u) · u
-        stiff = self.G[j, j] - float(gcj @ dth_u)
-        n_j = max(phi_j, 1e-300) / (2.0 * max(stiff, 1e-12 * self.G[j, j], 1e-300))
+        Gjj = self.P.G[j, j]
+        stiff = Gjj - float(gcj @ dth_u)
+        n_j = max(phi_j, 1e-300) / (2.0 * max(stiff, 1e-12 * Gjj, 1e-300))
         pos = int(np.searchsorted(T.A, j))
         A2 = np.concatenate((T.A[:pos], [j], T.A[pos:]))
         s1 = s_old - n_j * ds
@@ -336,7 +333,7 @@ class _Path:
         from app.core.enet import compress_gram, elastic_net
 
         if self._compressed is None:
-            self._compressed = compress_gram(self.G, self.P.b)
+            self._compressed = compress_gram(self.P.G, self.P.b)
         Xc, Yc = self._compressed
         lam = math.exp(x)
         res = elastic_net(Xc, np.zeros_like(Xc), Yc, lam, 0.0)
@@ -360,7 +357,7 @@ class _Path:
         """
         P = self.P
         xb = float(xs[lt])
-        if depth > 2 * self.k + 4:
+        if depth > 2 * self.P.k + 4:
             return None      # entries and exits that the violation test and Newton disagree on
         try:
             T = P.solve(S.A, xb, _predict(S, prev, xb))
@@ -453,11 +450,7 @@ def _fill(norms: FloatArray, xs: FloatArray, lo: int, hi: int, pieces: list[tupl
             e += 1
         if e > l:
             h = P1.x - P0.x
-            t = ((xs[l:e] - P0.x) / h)[:, None]
-            t2 = t * t
-            t3 = t2 * t
-            n = ((2 * t3 - 3 * t2 + 1) * P0.n + (t3 - 2 * t2 + t) * (h * P0.dn)
-                 + (3 * t2 - 2 * t3) * P1.n + (t3 - t2) * (h * P1.dn))
+            n = _hermite(((xs[l:e] - P0.x) / h)[:, None], h, P0.n, P0.dn, P1.n, P1.dn)
             norms[P0.A, l:e] = np.maximum(n, 0.0).T
             l = e
     # grid points in the sub-steps below an entry (if any) take the next piece's start
