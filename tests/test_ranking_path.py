@@ -265,6 +265,31 @@ def test_group_lasso_path_directly() -> None:
             assert np.all(norms[j, lam > entry[j] * (1 + 1e-9)] == 0.0)
 
 
+@pytest.mark.parametrize("L", [50, 200, 2000])
+def test_a_fine_grid_just_below_lambda_max(L: int) -> None:
+    """Four rows whose ‖b_j‖ differ by 3e-5 relative on grids of up to 2000 points within 2e-4 of
+    λ_max: several entries fall inside one sub-step of a grid point (this crashed with an
+    IndexError for L ≥ 200); the curves match the exact solver and the entries do not depend on L
+    beyond the path's accuracy (1e-5 relative)."""
+    rng = np.random.default_rng(0)
+    k, m = 4, 3
+    X = rng.normal(size=(50, k))
+    G = X.T @ X
+    b = rng.normal(size=(k, m))
+    b *= ((1.0 + 3e-5 * np.arange(k)) / np.linalg.norm(b, axis=1))[:, None]
+    lam_max = float(2.0 * np.linalg.norm(b, axis=1).max())
+    lam = np.geomspace(lam_max, lam_max * (1 - 2e-4), L)
+    norms, entry, _ = group_lasso_path(G, b, lam)
+    coarse = group_lasso_path(G, b, np.geomspace(lam_max, lam_max * (1 - 2e-4), 10))[1]
+    assert np.all(entry > 0) and np.all(coarse > 0)
+    np.testing.assert_allclose(entry, coarse, rtol=1e-5)
+    Xc, Yc = compress_gram(G, b)
+    for i in (L // 3, L - 1):
+        res = elastic_net(Xc, np.zeros_like(Xc), Yc, float(lam[i]), 0.0)
+        ref = np.linalg.norm(res.theta, axis=1)
+        assert np.abs(norms[:, i] - ref).max() <= 1e-3 * ref.max()
+
+
 def test_serves_match_the_exact_solver(serves) -> None:
     """On the five WAM serves (skipped without the data): entries exact to 1e-3, curves to the reference."""
     from app.core.lsdp import LSDP, FitWarning, _stack

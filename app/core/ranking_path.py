@@ -376,10 +376,11 @@ class _Path:
                 T2 = self._add(T, v, xb, T.s, float(T.phi[v]))
             except _Stall:
                 return None
+            # the grid points above xb lie on S's restricted path, which T (on S's rows) closes
             if not T2.violated:
-                return T2, None, lt, []
+                return T2, None, lt, [(S, T, xb)]
             out = self.advance(T2, None, xs, lt, depth + 1, single)
-            return None if out is None else (out[0], out[1], out[2], [])
+            return None if out is None else (out[0], out[1], out[2], [(S, T, xb)])
         d0, d1 = P.dphi(S, V), P.dphi(T, V)
         h = T.x - S.x
         roots = [_root(h, float(S.phi[v]), float(d0[i]), float(T.phi[v]), float(d1[i]))
