@@ -9,6 +9,7 @@ from __future__ import annotations
 import os
 import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -20,7 +21,8 @@ pytestmark = [pytest.mark.timeout(120),
               pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")]
 
 
-def _masks(pid: int) -> tuple[int, int]:
+def _masks(pid: int | str) -> tuple[int, int]:
+    """(SigBlk, SigIgn) of /proc/<pid>/status (``pid`` may be ``"self/task/<tid>"``)."""
     fields = dict(line.split(":", 1) for line in Path(f"/proc/{pid}/status").read_text().splitlines()
                   if ":" in line)
     return int(fields["SigBlk"].strip(), 16), int(fields["SigIgn"].strip(), 16)
@@ -46,7 +48,7 @@ def test_a_worker_does_not_re_run_the_parents_main_module() -> None:
     """The spawn's preparation names no main module to re-import, and __main__ is restored."""
     import multiprocessing.spawn as mp_spawn
 
-    from app.jobs.manager import _no_main_reimport
+    from app.jobs.spawn import _no_main_reimport
 
     main = sys.modules["__main__"]
     spec, path = getattr(main, "__spec__", None), vars(main).get("__file__")
@@ -79,13 +81,7 @@ def test_a_worker_respawned_from_the_managers_thread_starts_with_sigint_blocked(
         assert ign & bit
         assert signal.getsignal(signal.SIGINT) is before
         assert signal.pthread_sigmask(signal.SIG_BLOCK, set()) == main_mask  # this thread's mask unchanged
-        supervisor = next(t for t in __import__("threading").enumerate() if t.name == "lsdp-jobs")
-        assert not _masks_of_thread(supervisor.native_id)[0] & bit  # the manager's thread unblocked again
+        supervisor = next(t for t in threading.enumerate() if t.name == "lsdp-jobs")
+        assert not _masks(f"self/task/{supervisor.native_id}")[0] & bit  # the manager's thread unblocked again
     finally:
         jm.shutdown()
-
-
-def _masks_of_thread(tid: int) -> tuple[int, int]:
-    fields = dict(line.split(":", 1) for line in Path(f"/proc/self/task/{tid}/status").read_text().splitlines()
-                  if ":" in line)
-    return int(fields["SigBlk"].strip(), 16), int(fields["SigIgn"].strip(), 16)

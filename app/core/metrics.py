@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -224,7 +224,8 @@ def _spline_norms(t: FloatArray, q: FloatArray, lam: float, spl: Any = None) -> 
 
 
 def frontier_curve(
-    t: ArrayLike, q: ArrayLike, lams: ArrayLike | None = None, *, n_lams: int = 49
+    t: ArrayLike, q: ArrayLike, lams: ArrayLike | None = None, *, n_lams: int = 49,
+    between: Callable[[], Any] | None = None,
 ) -> FrontierCurve:
     """Sweep the common smoothing λ and trace (residual, acceleration) of the spline.
 
@@ -241,6 +242,9 @@ def frontier_curve(
         straight line's (λ ≈ 1e-3 gives a residual of about 0.6 rad).
     n_lams : int
         Grid size when ``lams`` is not given.
+    between : callable, optional
+        Called before each λ's spline (~20 ms each on a serve): a caller on a
+        background thread lets other work go first there.
     """
     tt, qq = check_trajectory(t, q, min_samples=3)
     if lams is None:
@@ -250,7 +254,12 @@ def frontier_curve(
         grid = np.sort(np.asarray(lams, dtype=np.float64))
         if grid.ndim != 1 or grid.size == 0 or np.any(grid <= 0):
             raise ValueError("lams: expected a non-empty 1-D array of positive values")
-    out = np.array([_spline_norms(tt, qq, float(lam)) for lam in grid])
+    rows = []
+    for lam in grid:
+        if between is not None:
+            between()
+        rows.append(_spline_norms(tt, qq, float(lam)))
+    out = np.array(rows)
     return FrontierCurve(lam=grid, residual=out[:, 0], acceleration=out[:, 1], velocity=out[:, 2])
 
 

@@ -51,7 +51,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from app.jobs.spawn import _no_main_reimport, _sigint_ignored, _Worker, describe_exit, preload_modules, spawn_worker
+from app.jobs.spawn import _Worker, close_worker, describe_exit, preload_modules, spawn_worker
 from app.jobs.supervisor import (
     CANCELLED_KILLED,
     CANCELLED_PARTIAL,
@@ -72,7 +72,6 @@ log = logging.getLogger(__name__)
 __all__ = [
     "CANCELLED_KILLED", "CANCELLED_PARTIAL", "CANCELLED_QUEUED", "CANCELLED_RUNNING", "PARTIAL_GRACE",
     "SHUTDOWN_QUEUED", "SHUTDOWN_RUNNING", "Event", "JobManager", "Subscriber", "describe_exit",
-    "_Job", "_Worker", "_no_main_reimport", "_sigint_ignored",
 ]
 
 class JobManager(Supervisor):
@@ -158,7 +157,7 @@ class JobManager(Supervisor):
         if recover:
             for run_id in self._store.fail_interrupted_runs():
                 log.warning("run %d was left unfinished by a previous server: marked failed", run_id)
-        self._preload = self._preload_modules()
+        self._preload = preload_modules()
         for i in range(self.n_workers):  # spares follow once one worker is warm
             self._spawn(i)
         self._thread = threading.Thread(target=self._loop, name="lsdp-jobs", daemon=True)
@@ -314,7 +313,7 @@ class JobManager(Supervisor):
             if w.process.is_alive():
                 w.process.kill()
                 w.process.join(1.0)
-            self._close_worker(w)
+            close_worker(w)
         with self._lock:
             self._stopped = True
         for conn in (self._wake_r, self._wake_w):
@@ -333,11 +332,6 @@ class JobManager(Supervisor):
             self._wake_w.send_bytes(b"!")
         except OSError:  # pragma: no cover - closing
             pass
-
-    @staticmethod
-    def _preload_modules() -> list[str]:
-        """Modules of the registered methods, imported by workers while warming up."""
-        return preload_modules()
 
     def _spawn(self, index: int) -> _Worker:
         w = spawn_worker(self._ctx, index, threads=self._threads, warm_up=self._warm_up,

@@ -78,8 +78,6 @@ class Supervisor:
     def _spawn(self, index: int) -> _Worker:  # pragma: no cover - JobManager's
         raise NotImplementedError
 
-    _close_worker = staticmethod(close_worker)
-
     def _emit(self, run_id: int, kind: str, **fields: Any) -> None:
         event: Event = {
             "run_id": run_id, "kind": kind, "progress": None, "iteration": None, "cost": None,
@@ -315,7 +313,7 @@ class Supervisor:
         if w.state == "dead":
             return
         was_starting = w.state == "starting"
-        exitcode = w.process.exitcode  # read before _close_worker: a closed process object raises
+        exitcode = w.process.exitcode  # read before close_worker: a closed process object raises
         reason = describe_exit(exitcode)
         run_id = w.run_id
         w.state = "dead"
@@ -327,7 +325,7 @@ class Supervisor:
                              job=job, timings=timings)
             else:
                 self._finish(run_id, "failed", error=reason, job=job, timings=timings)
-        self._close_worker(w)
+        close_worker(w)
         if self._stopping:
             return
         if was_starting:

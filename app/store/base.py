@@ -300,27 +300,29 @@ class StoreBase:
         with self._lock:
             gate = self._building.setdefault(key, threading.Lock())
         with gate:  # one thread builds a key at a time; the others then find it built
-            version: int | None = None
+            # (_read holds the lock that a transaction holds throughout: none is open here)
             with self._read() as conn:
-                if not self._tx_depth:
-                    try:
-                        version = int(conn.execute("SELECT value FROM meta WHERE key = 'data_version'").fetchone()[0])
-                    except _DB_ERRORS as exc:
-                        raise _damaged(self.path, exc) from None
-                    hit = self._snapshots.get(key)
-                    if hit is not None and hit[0] == version:
-                        return hit[1]
+                version = self._version(conn)
+                hit = self._snapshots.get(key)
+                if hit is not None and hit[0] == version:
+                    return hit[1]
                 rows = fetch(conn)
             value = build(rows)
-            if version is not None:
-                with self._lock:
-                    if version < self._snapshot_version:  # read before a newer write another thread saw
-                        return value
-                    if version > self._snapshot_version or len(self._snapshots) >= 512:
-                        self._snapshots = {}
-                        self._snapshot_version = version
-                    self._snapshots[key] = (version, value)
+            with self._lock:
+                if version < self._snapshot_version:  # read before a newer write another thread saw
+                    return value
+                if version > self._snapshot_version or len(self._snapshots) >= 512:
+                    self._snapshots = {}
+                    self._snapshot_version = version
+                self._snapshots[key] = (version, value)
             return value
+
+    def _version(self, conn: sqlite3.Connection) -> int:
+        """``data_version`` as ``conn`` sees it (the caller holds the lock)."""
+        try:
+            return int(conn.execute("SELECT value FROM meta WHERE key = 'data_version'").fetchone()[0])
+        except _DB_ERRORS as exc:
+            raise _damaged(self.path, exc) from None
 
     def _check_open(self) -> None:
         if self._closed:
@@ -331,13 +333,7 @@ class StoreBase:
         """Monotone counter bumped by every write (from any connection or process)."""
         with self._lock:
             self._check_open()
-            try:
-                row = self._conn.execute(
-                    "SELECT value FROM meta WHERE key = 'data_version'"
-                ).fetchone()
-            except _DB_ERRORS as exc:
-                raise _damaged(self.path, exc) from None
-        return int(row[0])
+            return self._version(self._conn)
 
     def _to_trash(self, conn: sqlite3.Connection, kind: str, label: str,
                   selections: Sequence[tuple[str, str, tuple[Any, ...]]]) -> int:

@@ -149,6 +149,8 @@ class RunsMixin(StoreBase):
     _RUN_SQL = "SELECT " + _RUN_COLUMNS.format(history="r.history") + " FROM runs r"
     #: The same without the history (the runs table needs none; a sweep's is thousands of rows).
     _RUN_SQL_LIGHT = "SELECT " + _RUN_COLUMNS.format(history="'[]'") + " FROM runs r"
+    #: The last parse of the light rows, by run id (replaced, never changed in place).
+    _parsed_runs: dict[int, tuple[Sequence[Any], RunInfo]] = {}
 
     @staticmethod
     def _run_from_row(r: Sequence[Any]) -> RunInfo:
@@ -177,7 +179,7 @@ class RunsMixin(StoreBase):
     def _runs_from_rows(self, rows: list[Sequence[Any]]) -> tuple[RunInfo, ...]:
         """Parsed light rows; a row unchanged since the last parse keeps its RunInfo
         (after a write to one run, one row is parsed again, not all)."""
-        last: dict[int, tuple[Sequence[Any], RunInfo]] = getattr(self, "_parsed_runs", {})
+        last = self._parsed_runs
         parsed: dict[int, tuple[Sequence[Any], RunInfo]] = {}
         for r in rows:
             old = last.get(r[0])
@@ -224,20 +226,19 @@ class RunsMixin(StoreBase):
         """
         if kind is not None and kind not in ("training", "analysis"):
             raise ValueError(f"list_runs: kind must be 'training' or 'analysis', got {kind!r}")
+        wanted = None if status is None else (status,) if isinstance(status, str) else tuple(status)
         if not history:  # every run's row, parsed once per store change; filtered here
             every: tuple[RunInfo, ...] = self._snapshot(
                 ("runs",), lambda conn: conn.execute(self._RUN_SQL_LIGHT + " ORDER BY r.id").fetchall(),
                 self._runs_from_rows)
-            wanted = None if status is None else {status} if isinstance(status, str) else set(status)
             return [r for r in every if (wanted is None or r.status in wanted)
                     and (kind is None or (r.method in ANALYSIS_METHODS) == (kind == "analysis"))]
         sql = self._RUN_SQL
         where: list[str] = []
         args: list[Any] = []
-        if status is not None:
-            wanted_t = (status,) if isinstance(status, str) else tuple(status)
-            where.append(f"r.status IN ({','.join('?' * len(wanted_t))})")
-            args += wanted_t
+        if wanted is not None:
+            where.append(f"r.status IN ({','.join('?' * len(wanted))})")
+            args += wanted
         if kind is not None:
             neg = "NOT " if kind == "training" else ""
             where.append(f"r.method {neg}IN ({','.join('?' * len(ANALYSIS_METHODS))})")

@@ -44,8 +44,6 @@ def _clicked(event: Any, group: Any) -> str:
     return str(getattr(getattr(event, "target", None), "value", None) or group.value)
 
 
-
-
 def _rgb(c: tuple[int, int, int]) -> str:
     return f"rgb({c[0]},{c[1]},{c[2]})"
 

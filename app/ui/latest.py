@@ -33,15 +33,24 @@ class Latest:
         self._closed = False
         self._thread: threading.Thread | None = None
 
-    def submit(self, fn: Callable[[], Any]) -> None:
-        """Run ``fn()`` soon on the thread; replaces a request not started yet."""
+    def submit(self, fn: Callable[[], Any]) -> bool:
+        """Run ``fn()`` soon on the thread; replaces a request not started yet
+        (then returns True)."""
         with self._cond:
             if self._closed:
-                return
+                return False
+            replaced = self._next is not None
             self._next = fn
             if self._thread is None:
                 self._thread = threading.Thread(target=self._loop, name=self.name, daemon=True)
                 self._thread.start()
+            self._cond.notify_all()
+            return replaced
+
+    def clear(self) -> None:
+        """Drop the request not started yet (the thread goes on)."""
+        with self._cond:
+            self._next = None
             self._cond.notify_all()
 
     def _loop(self) -> None:

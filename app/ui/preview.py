@@ -22,6 +22,8 @@ import warnings
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
+from app.ui.latest import Latest
+
 __all__ = ["LivePreview", "PreviewRequest", "PREVIEW_ITERATIONS", "attach", "request_for"]
 
 #: Outer iterations of a preview fit (one feature step + Elastic Net; the
@@ -70,9 +72,9 @@ class LivePreview:
         self.store = store
         self._show = show
         self._fail = fail
-        self._cond = threading.Condition()
-        self._pending: PreviewRequest | None = None
-        self._generation = 0
+        self._worker = Latest("lsdp-preview")
+        self._lock = threading.Lock()
+        self._generation = 0      # bumped by stop() and close(): a fit in flight is then not shown
         self._closed = False
         self._demo_cache: dict[int, tuple[Any, Any, Any]] = {}
         self._warm_cache: dict[int, Any] = {}
@@ -80,8 +82,6 @@ class LivePreview:
         self.fits = 0
         self.dropped = 0
         self.last_seconds = float("nan")
-        self._thread = threading.Thread(target=self._loop, name="lsdp-preview", daemon=True)
-        self._thread.start()
 
     # ------------------------------------------------------------------ API
     def request(self, req: "PreviewRequest | Callable[[], PreviewRequest | None]") -> None:
@@ -91,75 +91,51 @@ class LivePreview:
         thread (None: nothing to preview), so that a GUI callback does no
         store reads.
         """
-        with self._cond:
-            if self._closed:
-                return
-            if self._pending is not None:
-                self.dropped += 1
-            self._pending = req
-            self._cond.notify()
+        with self._lock:
+            gen = self._generation
+        if self._worker.submit(lambda: self._run(req, gen)):
+            self.dropped += 1
 
     def stop(self) -> None:
         """Drop the pending request and discard a fit in flight (the slider was released)."""
-        with self._cond:
-            self._pending = None
+        self._worker.clear()
+        with self._lock:
             self._generation += 1
 
     def close(self) -> None:
-        with self._cond:
+        self._worker.close()
+        with self._lock:
             self._closed = True
-            self._pending = None
             self._generation += 1
-            self._cond.notify_all()
 
     def wait_idle(self, timeout: float = 10.0) -> bool:
         """Block until no request is pending or being fitted (tests)."""
-        deadline = time.monotonic() + timeout
-        with self._cond:
-            while self._pending is not None or self._busy:
-                left = deadline - time.monotonic()
-                if left <= 0:
-                    return False
-                self._cond.wait(min(left, 0.05))
-        return True
+        return self._worker.wait_idle(timeout)
 
     # ------------------------------------------------------------------ the thread
-    _busy = False
-
-    def _loop(self) -> None:
-        while True:
-            with self._cond:
-                while self._pending is None and not self._closed:
-                    self._cond.wait()
-                if self._closed:
-                    return
-                req, self._pending = self._pending, None
-                gen = self._generation
-                self._busy = True
-            try:
-                if callable(req):
-                    req = req()
-                prim, seconds = (None, 0.0) if req is None else self._fit(req)
-            except Exception as exc:  # a preview never takes the server down
-                prim, seconds = None, 0.0
-                if self._fail is not None:
-                    try:
-                        self._fail(f"preview not fitted: {exc}")
-                    except Exception:
-                        pass
-            with self._cond:
-                current = gen == self._generation and not self._closed
-            if prim is not None and current:
+    def _run(self, req: "PreviewRequest | Callable[[], PreviewRequest | None]", gen: int) -> None:
+        """Fit ``req`` and show it unless stop() or close() came since it was requested."""
+        try:
+            if callable(req):
+                req = req()
+            prim, seconds = (None, 0.0) if req is None else self._fit(req)
+        except Exception as exc:  # a preview never takes the server down
+            prim, seconds = None, 0.0
+            if self._fail is not None:
                 try:
-                    self._show(prim, req, seconds)
-                    self.fits += 1
-                    self.last_seconds = seconds
-                except Exception as exc:
-                    if self._fail is not None:
-                        self._fail(f"preview not shown: {exc}")
-            with self._cond:
-                self._busy = False
-                self._cond.notify_all()
+                    self._fail(f"preview not fitted: {exc}")
+                except Exception:
+                    pass
+        with self._lock:
+            current = gen == self._generation and not self._closed
+        if prim is not None and current:
+            try:
+                self._show(prim, req, seconds)
+                self.fits += 1
+                self.last_seconds = seconds
+            except Exception as exc:
+                if self._fail is not None:
+                    self._fail(f"preview not shown: {exc}")
 
     def _data(self, demo_id: int) -> tuple[Any, Any, Any]:
         demo = self.store.get_demonstration(int(demo_id))

@@ -134,8 +134,9 @@ class _Body:
         self.robot = robot
         self.frame = target.scene.add_frame(root, show_axes=False)
         # ViserUrdf.update_cfg mutates its model: ghost 1 (posed by set_pose) gets its own
-        # copy; ghosts 2..4 are only ever posed by tracks (read-only) and share one model
-        # of the robot's file (loaded once per process: tens of ms each).
+        # copy; ghosts 2..4 are posed by tracks (read-only) and, once each, at the home pose
+        # (ensure_ghosts: the same pose from any thread, so sharing is harmless); they share
+        # one model of the robot's file (loaded once per process: tens of ms each).
         model = (robot.fresh_urdf() if own_model is True else _shared_model(robot)) if own_model else robot.urdf
         self.model = model
         self.urdf = ViserUrdf(target, model, root_node_name=root, mesh_color_override=color)
@@ -394,15 +395,6 @@ class RobotScene:
         self.n_ghosts_shown = k
 
     # --- per frame (player thread only) -------------------------------------
-    def tracks(
-        self, q: FloatArray, q_ghost: FloatArray | list[FloatArray] | None
-    ) -> tuple[PoseTrack, list[PoseTrack]]:
-        """Precompute robot and ghost joint-frame poses for a clip (``q_ghost``:
-        one trajectory or a list, one per ghost)."""
-        ghosts = [] if q_ghost is None else (list(q_ghost) if isinstance(q_ghost, list) else [q_ghost])
-        self.ensure_ghosts(len(ghosts))
-        return self.body.track(q), [self.ghosts[k].track(g) for k, g in enumerate(ghosts[:MAX_GHOSTS])]
-
     def set_frame(
         self,
         tracks: tuple[PoseTrack, Any],

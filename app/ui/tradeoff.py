@@ -150,25 +150,13 @@ FRONTIER_LAMS = 33
 
 
 def _frontier_yielding(t: FloatArray, q: FloatArray, ctx: Any) -> Any:
-    """``frontier_curve(t, q, n_lams=FRONTIER_LAMS)``, computed one λ at a time;
-    between them a GUI callback running right now goes first
-    (``ctx.wait_quiet(0)``): a frontier under way never holds the GIL against a
-    click (~0.7 s of splines in all)."""
-    from app.core.metrics import FrontierCurve, frontier_curve
+    """``frontier_curve(t, q, n_lams=FRONTIER_LAMS)``; before each λ a GUI
+    callback running right now goes first (``ctx.wait_quiet(0)``): a frontier
+    under way never holds the GIL against a click (~0.7 s of splines in all)."""
+    from app.core.metrics import frontier_curve
 
-    tt = np.asarray(t, dtype=np.float64)
-    span = float(tt[-1] - tt[0]) if tt.size else 0.0
-    grid = 2e-6 * tt.shape[0] * span**3 * np.logspace(-6.0, 5.0, FRONTIER_LAMS)  # (frontier_curve's own)
-    if ctx is None or not np.all(grid > 0):
-        return frontier_curve(t, q, n_lams=FRONTIER_LAMS)
-    parts = []
-    for chunk in np.array_split(grid, FRONTIER_LAMS):  # one λ at a time (~20 ms each)
-        ctx.wait_quiet(0.0)
-        parts.append(frontier_curve(t, q, chunk))
-    return FrontierCurve(lam=np.concatenate([p.lam for p in parts]),
-                         residual=np.concatenate([p.residual for p in parts]),
-                         acceleration=np.concatenate([p.acceleration for p in parts]),
-                         velocity=np.concatenate([p.velocity for p in parts]))
+    return frontier_curve(t, q, n_lams=FRONTIER_LAMS,
+                          between=None if ctx is None else (lambda: ctx.wait_quiet(0.0)))
 
 
 def _true(fn: Callable[[], bool]) -> bool:
@@ -400,7 +388,7 @@ class TradeoffPlot:
         if key != self._series_key:
             self._series_key = key
             self.plot.series = tuple(spec)
-        (lo, hi), splits, labels = log_ticks(np.concatenate([c for c in cols[1:]]) if len(cols) > 1 else [])
+        (lo, hi), splits, labels = log_ticks(np.concatenate(cols[1:]) if len(cols) > 1 else [])
         ticks = (lo, hi, tuple(labels))
         if ticks != self._y_ticks:  # (a new axis makes the browser build the chart again: only on a change)
             self._y_ticks = ticks

@@ -204,15 +204,12 @@ def _window_of(rec: Any, rec_id: int, demo_id: int, store: Any) -> Any:
     """Demonstration ``demo_id`` as ``store.get_demonstration`` gives it, cut from
     the cached recording ``rec`` (its window from the store's cached listing: no
     blob read while a callback waits)."""
-    from app.data.recording import Demonstration
+    from app.data.segment import cut
 
     info = next((d for d in store.list_demonstrations(rec_id) if d.id == demo_id), None)
     if info is None or info.stop > rec.n_samples:
         return store.get_demonstration(demo_id)  # (not of this recording, or gone: the store says so)
-    t = rec.t[info.start:info.stop]
-    return Demonstration(t=np.ascontiguousarray(t - t[0]), q=np.ascontiguousarray(rec.q[info.start:info.stop]),
-                         joint_names=tuple(rec.joint_names), start=int(info.start), stop=int(info.stop),
-                         recording_id=int(rec_id), source=rec.source)
+    return cut(rec, info.start, info.stop, recording_id=int(rec_id))
 
 
 def _md(text: str) -> str:
