@@ -10,7 +10,8 @@ duration), and the optimisers' tolerances are relative to the cost.
 One iteration (one ``history_`` entry): a feature step (Levenberg–Marquardt
 on (μ, log σ², θ) by default, :mod:`app.core.lm`; or scipy's L-BFGS-B / BFGS
 on (μ, log σ²) with ``theta_step`` saying what θ does), then the Elastic Net
-for θ at the new features, solved to its optimality conditions, and Prune.
+for θ at the new features, solved to its optimality conditions, and Prune;
+features the step moved onto each other are merged (:func:`merge_coincident`).
 A step that raises eq. (1) is rejected; a rejected step is *not* taken for
 convergence (the fit stops as "stalled" and says so). Every entry carries
 ``stop``: None while the fit goes on, else why it ended ("converged",
@@ -29,7 +30,8 @@ from scipy.optimize import minimize
 
 from .basis import rbf_features
 from .enet import ENetResult, elastic_net, newton_active
-from .lm import lm_minimise
+from .kernels import objective_kernel
+from .lm import is_off, lm_minimise
 
 __all__ = ["Engine", "State"]
 
@@ -40,6 +42,12 @@ Callback = Callable[[dict], Any]
 #: spacings can fit a single sample while its acceleration, seen only at the
 #: samples, stays small (Ψ̈ is aliased): the spiky primitives of issue 11.
 MIN_WIDTH_SAMPLES = 2.0
+
+#: Two features coincide when, in every block, both are switched off or their
+#: centres differ by at most this fraction of the smaller σ and their log σ² by
+#: at most twice it: their columns of Ψ and Ψ̈ are then the same to about this
+#: relative accuracy, and one feature with the summed coefficients fits as well.
+COINCIDENT = 1e-3
 
 
 # --------------------------------------------------------------------------- the engine
@@ -106,64 +114,35 @@ def _cost_parts(t: FloatArray, Yb: FloatArray, st: State, lambda1: float, lambda
 
 
 def _grads_beta(t: FloatArray, Yb: FloatArray, C: FloatArray, S: FloatArray,
-                lambda1: float, lambda2: float, theta_of: Callable[[FloatArray, FloatArray], FloatArray],
+                lambda1: float, lambda2: float,
+                theta: FloatArray | Callable[[FloatArray, FloatArray], FloatArray],
                 center: bool = True) -> tuple[float, FloatArray, FloatArray, FloatArray]:
     """Eq. (1) and its gradient w.r.t. μ, log σ² (and θ) at the given features.
 
     ``t`` (N,) times, ``Yb`` (B, N, m) centred data, ``C``, ``S`` (B, k)
-    centres and widths σ². ``theta_of(psi, pdd)`` returns the θ (k, m) to
-    use (fixed, or the Elastic Net optimum for these features, i.e.
-    variable projection); it gets Ψ (not centred, even with ``center``) and
-    Ψ̈ in the layout (B, k, N). Returns (f, ∂f/∂μ (B, k), ∂f/∂log σ² (B, k),
-    ∂f/∂θ (k, m)).
+    centres and widths σ². ``theta`` is the θ (k, m) to use, or a function
+    ``theta(psi, pdd)`` that returns it (the Elastic Net optimum for these
+    features, i.e. variable projection); it gets Ψ (not centred, even with
+    ``center``) and Ψ̈ in the layout (B, k, N). Returns (f, ∂f/∂μ (B, k),
+    ∂f/∂log σ² (B, k), ∂f/∂θ (k, m)).
 
-    Fused evaluation in the (B, k, N) layout: the parameter derivatives of
-    ψ and ψ̈ are stacked per block and contracted with the residual R and
-    the acceleration A in two batched products over the samples, so every
-    sum over N is a matrix product (no strided reductions), and the six
-    derivative arrays of :func:`basis.rbf_features` are never contracted
-    one by one.
+    numpy forms u = (t − μ)/σ² and the Gaussians (its vectorised exp); the
+    compiled :func:`app.core.kernels.objective_kernel` does the rest in one
+    pass per block and feature (about 3× faster than numpy's passes over
+    (B, k, N) temporaries at the sizes of cLSDP's coarse phase).
     """
-    B, k = C.shape
     inv = (1.0 / S)[:, :, None]                    # (B, k, 1)
     u = t[None, None, :] - C[:, :, None]           # (B, k, N): d, then d/σ²
     u *= inv
-    u2 = u * u
-    XR = np.empty((B, 3 * k, t.size))              # [ψ; ∂ψ/∂μ; 2∂ψ/∂σ²]: contracted with R
-    XA = np.empty((B, 3 * k, t.size))              # [ψ̈; ∂ψ̈/∂μ; 2∂ψ̈/∂σ²]: with A
-    psi, F1, F2 = XR[:, :k], XR[:, k:2 * k], XR[:, 2 * k:]
-    pdd, G1, G2 = XA[:, :k], XA[:, k:2 * k], XA[:, 2 * k:]
-    np.multiply(u2, (-0.5 * S)[:, :, None], out=psi)   # −d²/(2σ²)
+    psi = u * u
+    psi *= (-0.5 * S)[:, :, None]                  # −d²/(2σ²)
     np.exp(psi, out=psi)
-    np.subtract(u2, inv, out=pdd)
-    pdd *= psi                                     # ψ̈ = (u² − 1/σ²) ψ
-    np.multiply(u, psi, out=F1)                    # ∂ψ/∂μ = uψ
-    np.multiply(u, F1, out=F2)                     # 2 ∂ψ/∂σ² = u²ψ (½ below)
-    np.subtract(u2, 3.0 * inv, out=G1)
-    G1 *= F1                                       # ∂ψ̈/∂μ = (u² − 3/σ²) uψ
-    np.multiply(u, G1, out=G2)
-    np.multiply(pdd, 2.0 * inv, out=u2)
-    G2 -= u2                                       # 2 ∂ψ̈/∂σ² = u·∂ψ̈/∂μ − 2ψ̈/σ² (½ below)
-    theta = theta_of(psi, pdd)
-    R = Yb.transpose(0, 2, 1) - theta.T @ psi      # (B, m, N)
-    if center:
-        # Ψ centred over time ⇔ R centred (Y is): the products with R below need no
-        # centred Ψ, since a constant column is orthogonal to a centred R
-        R -= R.mean(axis=2, keepdims=True)
-    A = theta.T @ pdd
-    nrm = np.linalg.norm(theta, axis=1)
-    r, a = R.ravel(), A.ravel()
-    f = float(np.dot(r, r) + lambda2 * np.dot(a, a) + lambda1 * np.sum(nrm))
-    MR = XR @ R.transpose(0, 2, 1)                 # (B, 3k, m)
-    MA = XA @ A.transpose(0, 2, 1)
-    MR *= -2.0
-    MA *= 2.0 * lambda2
-    gC = np.sum((MR[:, k:2 * k] + MA[:, k:2 * k]) * theta, axis=2)
-    gS = np.sum((MR[:, 2 * k:] + MA[:, 2 * k:]) * theta, axis=2) * (0.5 * S)
-    gT = MR[:, :k].sum(axis=0) + MA[:, :k].sum(axis=0)
-    safe = np.where(nrm > 0, nrm, 1.0)
-    gT += lambda1 * np.where(nrm[:, None] > 0, theta / safe[:, None], 0.0)
-    return f, gC, gS, gT
+    if callable(theta):
+        theta = theta(psi, (u * u - inv) * psi)    # ψ̈ = (u² − 1/σ²) ψ
+    return objective_kernel(u, psi, np.ascontiguousarray(S, dtype=float),
+                            np.ascontiguousarray(Yb, dtype=float),
+                            np.ascontiguousarray(theta, dtype=float),
+                            float(lambda1), float(lambda2), bool(center))
 
 
 def _objective(t: FloatArray, Yb: FloatArray, lambda1: float, lambda2: float,
@@ -200,10 +179,10 @@ def _objective(t: FloatArray, Yb: FloatArray, lambda1: float, lambda2: float,
         S = np.exp(x[nb:2 * nb].reshape(B, k))
         if mode == "joint":
             th = x[2 * nb:].reshape(k, m)
-            f, gC, gS, gT = _grads_beta(t, Yb, C, S, lambda1, lambda2, lambda p, d: th, center)
+            f, gC, gS, gT = _grads_beta(t, Yb, C, S, lambda1, lambda2, th, center)
             return f, np.concatenate([gC.ravel(), gS.ravel(), gT.ravel()])
         if mode == "fixed":
-            f, gC, gS, _ = _grads_beta(t, Yb, C, S, lambda1, lambda2, lambda p, d: theta0, center)
+            f, gC, gS, _ = _grads_beta(t, Yb, C, S, lambda1, lambda2, theta0, center)
         else:
             f, gC, gS, _ = _grads_beta(t, Yb, C, S, lambda1, lambda2, project, center)
         return f, np.concatenate([gC.ravel(), gS.ravel()])
@@ -211,6 +190,38 @@ def _objective(t: FloatArray, Yb: FloatArray, lambda1: float, lambda2: float,
     return fun, warm
 
 
+
+
+def merge_coincident(st: State, tol: float = COINCIDENT) -> State | None:
+    """``st`` with its coincident features merged, or None when no two coincide.
+
+    Two features that the feature step has moved onto the same centre and
+    width (to within ``tol``, see :data:`COINCIDENT`) are one feature twice:
+    the group penalty λ1(‖θ_a‖ + ‖θ_b‖) ≥ λ1‖θ_a + θ_b‖ makes the pair never
+    cheaper than one feature with the summed coefficients, and the Elastic
+    Net cannot tell them apart (equal columns). Each feature joins the first
+    one it coincides with; the merged θ row is the sum.
+    """
+    B, k = st.C.shape
+    if k < 2:
+        return None
+    off = is_off(st.C)
+    sig = np.sqrt(st.S)
+    logS = np.log(st.S)
+    near = ((np.abs(st.C[:, :, None] - st.C[:, None, :])
+             <= tol * np.minimum(sig[:, :, None], sig[:, None, :]))
+            & (np.abs(logS[:, :, None] - logS[:, None, :]) <= 2.0 * tol))
+    both_off = off[:, :, None] & off[:, None, :]
+    both_on = ~off[:, :, None] & ~off[:, None, :]
+    same = np.triu(np.all(both_off | (both_on & near), axis=0), 1)      # (k, k), a < b
+    if not same.any():
+        return None
+    root = np.where(same.any(axis=0), np.argmax(same, axis=0), np.arange(k))
+    while np.any(root[root] != root):      # a chain a ~ b ~ c joins its first feature
+        root = root[root]
+    theta = np.zeros_like(st.theta)
+    np.add.at(theta, root, st.theta)
+    return State(st.C, st.S, theta).select(root == np.arange(k))
 
 
 class Engine:
@@ -315,6 +326,7 @@ class Engine:
             else:
                 cand, _ = self.enet(cand, lambda1, lambda2, warm=True)
                 f, r, _ = _cost_parts(self.t, self.Yb, cand, lambda1, lambda2, self.center)
+                cand, f, r = self._merged(cand, f, r, f_prev, lambda1, lambda2)
                 if not np.isfinite(f):
                     stop = "non-finite"
                     f, r = f_prev, r_prev
@@ -347,6 +359,25 @@ class Engine:
         if stop is None:  # no iteration ran (max_iter reached at once)
             stop = "max_iter"
         return st, history, lambda1, lambda2, stop
+
+    def _merged(self, st: State, f: float, r: float, f_prev: float, lambda1: float,
+                lambda2: float) -> tuple[State, float, float]:
+        """``st`` with coincident features merged (:func:`merge_coincident`) and θ re-solved.
+
+        Kept when eq. (1) rises by at most ``tol`` relative to ``f`` (the fit's
+        own resolution: two nearly coincident features are one feature to
+        within what the fit can tell) and stays at most ``f_prev``, so the
+        iteration remains a descent step. Returns (state, its cost, its
+        residual norm): the merged one, or ``st``, ``f``, ``r``.
+        """
+        merged = merge_coincident(st) if np.isfinite(f) else None
+        if merged is None:
+            return st, f, r
+        merged, _ = self.enet(merged, lambda1, lambda2, warm=True)
+        fm, rm, _ = _cost_parts(self.t, self.Yb, merged, lambda1, lambda2, self.center)
+        if np.isfinite(fm) and fm <= f + float(self.est.tol) * abs(f) and fm <= f_prev:
+            return merged, fm, rm
+        return st, f, r
 
     def _scaling(self, st: State, lambda2: float, joint: bool) -> FloatArray:
         """sqrt of the Gauss–Newton Hessian diagonal of eq. (1) at ``st``."""
