@@ -132,3 +132,38 @@ def test_fits_end_without_coincident_features(seed: int) -> None:
     assert merge_coincident(m.state_) is None
     mc = CoupledLSDP(max_iter=8).fit(t, [q, 1.1 * q[::-1]])
     assert merge_coincident(mc.state_) is None
+
+
+def test_kernel_compiles_without_a_writable_cache(read_only_dir) -> None:
+    """Where numba finds no writable cache location the kernel is compiled per process, with
+    the same values (a read-only install, a read-only home)."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "import json, numpy as np\n"
+        "import app.core.kernels as K\n"
+        "from app.core.engine import _grads_beta\n"
+        "rng = np.random.default_rng(3)\n"
+        "t = np.linspace(0, 1, 30); Y = rng.normal(size=(2, 30, 2)); Y -= Y.mean(1, keepdims=True)\n"
+        "C = rng.uniform(0.2, 0.8, (2, 3)); S = np.full((2, 3), 0.01); th = rng.normal(size=(3, 2))\n"
+        "f, gC, gS, gT = _grads_beta(t, Y, C, S, 0.1, 1e-5, th)\n"
+        "print(json.dumps([type(K.objective_kernel._cache).__name__, f, gC.tolist()]))\n")
+    env = dict(os.environ, NUMBA_CACHE_LOCATOR_CLASSES="UserProvidedCacheLocator",
+               NUMBA_CACHE_DIR=str(read_only_dir / "numba"))
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                         timeout=300, check=True)
+    cache, f, gC = json.loads(out.stdout.strip().splitlines()[-1])
+    assert cache == "NullCache"
+    rng = np.random.default_rng(3)
+    t = np.linspace(0, 1, 30)
+    Y = rng.normal(size=(2, 30, 2))
+    Y -= Y.mean(1, keepdims=True)
+    C = rng.uniform(0.2, 0.8, (2, 3))
+    S = np.full((2, 3), 0.01)
+    th = rng.normal(size=(3, 2))
+    ref = _grads_beta(t, Y, C, S, 0.1, 1e-5, th)
+    assert f == pytest.approx(ref[0], rel=1e-12)
+    np.testing.assert_allclose(gC, ref[1], rtol=1e-10)
