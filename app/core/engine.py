@@ -30,7 +30,7 @@ from scipy.optimize import minimize
 
 from .basis import rbf_features
 from .enet import ENetResult, elastic_net, newton_active
-from .kernels import objective_kernel
+from .kernels import objective_kernel, offsets_kernel
 from .lm import is_off, lm_minimise
 
 __all__ = ["Engine", "State"]
@@ -126,21 +126,22 @@ def _grads_beta(t: FloatArray, Yb: FloatArray, C: FloatArray, S: FloatArray,
     ``center``) and Ψ̈ in the layout (B, k, N). Returns (f, ∂f/∂μ (B, k),
     ∂f/∂log σ² (B, k), ∂f/∂θ (k, m)).
 
-    numpy forms u = (t − μ)/σ² and the Gaussians (its vectorised exp); the
-    compiled :func:`app.core.kernels.objective_kernel` does the rest in one
-    pass per block and feature (about 3× faster than numpy's passes over
-    (B, k, N) temporaries at the sizes of cLSDP's coarse phase).
+    Compiled kernels (:mod:`app.core.kernels`) form u = (t − μ)/σ² and the
+    exponents, numpy's vectorised exp the Gaussians, and the objective
+    kernel the rest in one pass per block and feature (about 3× faster than
+    numpy's passes over (B, k, N) temporaries at the sizes of cLSDP's coarse
+    phase).
     """
-    inv = (1.0 / S)[:, :, None]                    # (B, k, 1)
-    u = t[None, None, :] - C[:, :, None]           # (B, k, N): d, then d/σ²
-    u *= inv
-    psi = u * u
-    psi *= (-0.5 * S)[:, :, None]                  # −d²/(2σ²)
+    B, k = C.shape
+    t = np.ascontiguousarray(t, dtype=float)
+    S = np.ascontiguousarray(S, dtype=float)
+    u = np.empty((B, k, t.size))
+    psi = np.empty((B, k, t.size))
+    offsets_kernel(t, np.ascontiguousarray(C, dtype=float), S, u, psi)   # u, −d²/(2σ²)
     np.exp(psi, out=psi)
     if callable(theta):
-        theta = theta(psi, (u * u - inv) * psi)    # ψ̈ = (u² − 1/σ²) ψ
-    return objective_kernel(u, psi, np.ascontiguousarray(S, dtype=float),
-                            np.ascontiguousarray(Yb, dtype=float),
+        theta = theta(psi, (u * u - 1.0 / S[:, :, None]) * psi)         # ψ̈ = (u² − 1/σ²) ψ
+    return objective_kernel(u, psi, S, np.ascontiguousarray(Yb, dtype=float),
                             np.ascontiguousarray(theta, dtype=float),
                             float(lambda1), float(lambda2), bool(center))
 

@@ -30,7 +30,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-__all__ = ["objective_kernel"]
+__all__ = ["objective_kernel", "offsets_kernel"]
 
 FloatArray = NDArray[np.float64]
 
@@ -140,6 +140,27 @@ def _objective_kernel(U: FloatArray, P: FloatArray, S: FloatArray, Yb: FloatArra
     return f, gC, gS, gT
 
 
+def _offsets_kernel(t: FloatArray, C: FloatArray, S: FloatArray, U: FloatArray,
+                    E: FloatArray) -> None:
+    """Fill ``U`` with u = (t − μ)/σ² and ``E`` with the exponent −u²σ²/2 = −(t − μ)²/(2σ²).
+
+    ``t`` (N,), ``C``, ``S`` (B, k); ``U``, ``E`` (B, k, N), written in place.
+    The exponential itself is left to numpy, whose vectorised exp is several
+    times faster than the scalar one compiled code calls.
+    """
+    B, k = C.shape
+    N = t.shape[0]
+    for b in range(B):
+        for j in range(k):
+            inv = 1.0 / S[b, j]
+            h = -0.5 * S[b, j]
+            c = C[b, j]
+            for n in range(N):
+                u = (t[n] - c) * inv
+                U[b, j, n] = u
+                E[b, j, n] = h * u * u
+
+
 def _compile(fn: Callable[..., Any]) -> Callable[..., Any]:
     """``fn`` compiled with caching, or without it where no cache location is writable."""
     try:
@@ -149,3 +170,4 @@ def _compile(fn: Callable[..., Any]) -> Callable[..., Any]:
 
 
 objective_kernel = _compile(_objective_kernel)
+offsets_kernel = _compile(_offsets_kernel)
