@@ -358,11 +358,9 @@ def _step(sysm: tuple, mu: float, held: NDArray[np.bool_], exact: bool
     g = np.where(fix, 0.0, gB)
     try:
         rhs = np.concatenate([g[:, :, None], Kf], axis=2)
-        if B == 1:   # one factorisation serves the check and the solve
-            sol = cho_solve(cho_factor(Hb[0], check_finite=False), rhs[0], check_finite=False)[None]
-        else:
-            np.linalg.cholesky(Hb)
-            sol = np.linalg.solve(Hb, rhs)
+        # per block, one factorisation serves the check and the solve (B small solves)
+        sol = np.stack([cho_solve(cho_factor(Hb[b], check_finite=False), rhs[b], check_finite=False)
+                        for b in range(B)])
         HiG, HiK = sol[:, :, 0], sol[:, :, 1:]
         Kf2 = Kf.reshape(-1, Kf.shape[2])                     # (B·2k, km)
         Sch = Htt - Kf2.T @ HiK.reshape(-1, HiK.shape[2])
