@@ -134,29 +134,31 @@ def test_fits_end_without_coincident_features(seed: int) -> None:
     assert merge_coincident(mc.state_) is None
 
 
-def test_kernel_compiles_without_a_writable_cache(read_only_dir) -> None:
-    """Where numba finds no writable cache location the kernel is compiled per process, with
-    the same values (a read-only install, a read-only home)."""
+_KERNEL_CALL = (
+    "import json, numpy as np\n"
+    "import app.core.kernels as K\n"
+    "from app.core.engine import _grads_beta\n"
+    "rng = np.random.default_rng(3)\n"
+    "t = np.linspace(0, 1, 30); Y = rng.normal(size=(2, 30, 2)); Y -= Y.mean(1, keepdims=True)\n"
+    "C = rng.uniform(0.2, 0.8, (2, 3)); S = np.full((2, 3), 0.01); th = rng.normal(size=(3, 2))\n"
+    "f, gC, gS, gT = _grads_beta(t, Y, C, S, 0.1, 1e-5, th)\n"
+    "print(json.dumps([K.objective_kernel.cached, f, gC.tolist()]))\n")
+
+
+def _kernel_in_subprocess(env_extra: dict) -> tuple[bool, float, list]:
     import json
     import os
     import subprocess
     import sys
 
-    code = (
-        "import json, numpy as np\n"
-        "import app.core.kernels as K\n"
-        "from app.core.engine import _grads_beta\n"
-        "rng = np.random.default_rng(3)\n"
-        "t = np.linspace(0, 1, 30); Y = rng.normal(size=(2, 30, 2)); Y -= Y.mean(1, keepdims=True)\n"
-        "C = rng.uniform(0.2, 0.8, (2, 3)); S = np.full((2, 3), 0.01); th = rng.normal(size=(3, 2))\n"
-        "f, gC, gS, gT = _grads_beta(t, Y, C, S, 0.1, 1e-5, th)\n"
-        "print(json.dumps([type(K.objective_kernel._cache).__name__, f, gC.tolist()]))\n")
-    env = dict(os.environ, NUMBA_CACHE_LOCATOR_CLASSES="UserProvidedCacheLocator",
-               NUMBA_CACHE_DIR=str(read_only_dir / "numba"))
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
-                         timeout=300, check=True)
-    cache, f, gC = json.loads(out.stdout.strip().splitlines()[-1])
-    assert cache == "NullCache"
+    out = subprocess.run([sys.executable, "-c", _KERNEL_CALL], capture_output=True, text=True,
+                         env=dict(os.environ, **env_extra), timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    cached, f, gC = json.loads(out.stdout.strip().splitlines()[-1])
+    return cached, f, gC
+
+
+def _reference() -> tuple:
     rng = np.random.default_rng(3)
     t = np.linspace(0, 1, 30)
     Y = rng.normal(size=(2, 30, 2))
@@ -164,6 +166,32 @@ def test_kernel_compiles_without_a_writable_cache(read_only_dir) -> None:
     C = rng.uniform(0.2, 0.8, (2, 3))
     S = np.full((2, 3), 0.01)
     th = rng.normal(size=(3, 2))
-    ref = _grads_beta(t, Y, C, S, 0.1, 1e-5, th)
+    return _grads_beta(t, Y, C, S, 0.1, 1e-5, th)
+
+
+def test_kernel_compiles_without_a_writable_cache(read_only_dir) -> None:
+    """Where numba finds no writable cache location the kernel is compiled per process, with
+    the same values (a read-only install, a read-only home)."""
+    cached, f, gC = _kernel_in_subprocess({"NUMBA_CACHE_LOCATOR_CLASSES": "UserProvidedCacheLocator",
+                                           "NUMBA_CACHE_DIR": str(read_only_dir / "numba")})
+    assert cached is False
+    ref = _reference()
     assert f == pytest.approx(ref[0], rel=1e-12)
     np.testing.assert_allclose(gC, ref[1], rtol=1e-10)
+
+
+def test_kernel_recovers_from_a_damaged_cache(tmp_path) -> None:
+    """A cache file truncated by a killed process (numba raises EOFError on it, numba#10434)
+    costs one recompilation, not a crashed fit; the cache is rewritten for the next process."""
+    env = {"NUMBA_CACHE_LOCATOR_CLASSES": "UserProvidedCacheLocator", "NUMBA_CACHE_DIR": str(tmp_path)}
+    cached, f0, _ = _kernel_in_subprocess(env)
+    files = sorted(p for p in tmp_path.rglob("*") if p.suffix in (".nbi", ".nbc"))
+    assert cached is True and {p.suffix for p in files} == {".nbi", ".nbc"}
+    for damage in ("index", "data"):
+        for p in files:
+            if (p.suffix == ".nbi") == (damage == "index"):
+                p.write_bytes(p.read_bytes()[:7])
+        cached, f, _ = _kernel_in_subprocess(env)
+        assert f == f0 and cached is True
+        assert all(p.stat().st_size > 7 for p in files)      # rewritten
+    assert _kernel_in_subprocess(env)[1] == f0

@@ -18,8 +18,8 @@ floating-point warning.
 
 The compiled code is cached next to this file (or in numba's user cache
 directory) so that only the first fit on a machine pays the compilation
-(about 1.5 s); where no cache location is writable the kernel is compiled
-per process instead.
+(about 1.5 s); where no cache location is writable, or the cache is damaged
+and cannot be rewritten, the kernels are compiled per process instead.
 """
 
 from __future__ import annotations
@@ -161,13 +161,53 @@ def _offsets_kernel(t: FloatArray, C: FloatArray, S: FloatArray, U: FloatArray,
                 E[b, j, n] = h * u * u
 
 
-def _compile(fn: Callable[..., Any]) -> Callable[..., Any]:
-    """``fn`` compiled with caching, or without it where no cache location is writable."""
-    try:
-        return njit(cache=True, nogil=True, fastmath=_FASTMATH)(fn)
-    except RuntimeError:   # numba: "cannot cache function …: no locator available"
-        return njit(cache=False, nogil=True, fastmath=_FASTMATH)(fn)
+def _compile(fn: Callable[..., Any], cache: bool = True) -> Callable[..., Any]:
+    """``fn`` compiled, with caching unless ``cache`` is False or no cache location is writable."""
+    if cache:
+        try:
+            return njit(cache=True, nogil=True, fastmath=_FASTMATH)(fn)
+        except RuntimeError:   # numba: "cannot cache function …: no locator available"
+            pass
+    return njit(cache=False, nogil=True, fastmath=_FASTMATH)(fn)
 
 
-objective_kernel = _compile(_objective_kernel)
-offsets_kernel = _compile(_offsets_kernel)
+class _Kernel:
+    """A compiled function that survives a damaged on-disk cache.
+
+    numba raises (``EOFError``, an unpickling error) instead of recompiling
+    when a cache file is truncated or corrupt, e.g. after a process was
+    killed while writing it (numba issue #10434). On the first call such an
+    error empties the cache index and compiles afresh (saving a good copy for
+    later processes); if that fails too, this process compiles without cache.
+    """
+
+    def __init__(self, fn: Callable[..., Any]) -> None:
+        self.py_func = fn
+        self._fn = _compile(fn)
+        self._checked = False
+        self.__doc__ = fn.__doc__
+
+    def __call__(self, *args: Any) -> Any:
+        if self._checked:
+            return self._fn(*args)
+        try:
+            out = self._fn(*args)
+        except Exception:
+            try:
+                self._fn._cache.flush()          # type: ignore[attr-defined]
+                self._fn = _compile(self.py_func)
+                out = self._fn(*args)
+            except Exception:
+                self._fn = _compile(self.py_func, cache=False)
+                out = self._fn(*args)
+        self._checked = True
+        return out
+
+    @property
+    def cached(self) -> bool:
+        """Whether the compiled code is cached on disk."""
+        return type(getattr(self._fn, "_cache", None)).__name__ not in ("NullCache", "NoneType")
+
+
+objective_kernel = _Kernel(_objective_kernel)
+offsets_kernel = _Kernel(_offsets_kernel)
