@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
 
 from app.core.baselines import DMP, RidgeRBF
@@ -209,6 +209,7 @@ STORE = _store_bytes()
                                                                   HealthCheck.function_scoped_fixture])
 @given(flips=st.lists(st.tuples(st.integers(0, 10**6), st.integers(0, 255)), max_size=12),
        raw=st.booleans(), junk=st.binary(max_size=600))
+@example(flips=[(524287, 0)], raw=False, junk=b"")   # a NUL in meta.data_version (a past failure)
 def test_any_store_file(tmp_path_factory: pytest.TempPathFactory, flips: list[tuple[int, int]], raw: bool,
                         junk: bytes) -> None:
     data = bytearray(junk if raw else STORE)

@@ -128,6 +128,24 @@ def test_damaged_pages_are_a_store_error_naming_the_file(tmp_path: Path) -> None
             s.list_recordings()
 
 
+@pytest.mark.parametrize("damage", ["UPDATE meta SET value = char(0) WHERE key = 'data_version'",
+                                    "UPDATE meta SET value = 'seven' WHERE key = 'data_version'",
+                                    "DELETE FROM meta WHERE key = 'data_version'"])
+def test_a_damaged_write_counter_is_a_store_error_naming_the_file(tmp_path: Path, damage: str) -> None:
+    """The store's data_version row holding a NUL byte (found by the fuzz run), text, or gone:
+    a StoreError that names the file and points to lsdp doctor, not a ValueError/TypeError."""
+    path = tmp_path / "s.sqlite"
+    with Store(path) as s:
+        s.add_recording(_recording())
+    conn = sqlite3.connect(path)
+    conn.execute(damage)
+    conn.commit()
+    conn.close()
+    with pytest.raises(StoreError, match=rf"{path}: .*damaged.*data_version.*lsdp doctor"):
+        with Store(path) as s:
+            s.list_recordings()
+
+
 def test_a_read_only_store_is_refused_without_leaving_journal_files() -> None:
     if os.getuid() != 0 and not hasattr(os, "setuid"):
         pytest.skip("needs a second user")

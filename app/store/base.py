@@ -318,11 +318,21 @@ class StoreBase:
             return value
 
     def _version(self, conn: sqlite3.Connection) -> int:
-        """``data_version`` as ``conn`` sees it (the caller holds the lock)."""
+        """``data_version`` as ``conn`` sees it (the caller holds the lock).
+
+        A damaged file whose counter is gone or is not an integer is a StoreError
+        naming the file, like any other damage.
+        """
         try:
-            return int(conn.execute("SELECT value FROM meta WHERE key = 'data_version'").fetchone()[0])
+            row = conn.execute("SELECT value FROM meta WHERE key = 'data_version'").fetchone()
         except _DB_ERRORS as exc:
             raise _damaged(self.path, exc) from None
+        try:
+            return int(row[0])
+        except (TypeError, ValueError, OverflowError):
+            raise _damaged(self.path, ValueError(
+                f"meta.data_version is {'missing' if row is None else repr(row[0])[:40]}, "
+                "expected an integer")) from None
 
     def _check_open(self) -> None:
         if self._closed:
