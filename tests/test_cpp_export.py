@@ -5,6 +5,8 @@ outside the domain."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import shutil
 import subprocess
 from pathlib import Path
@@ -71,6 +73,10 @@ def primitives() -> dict[str, Primitive]:
         "clsdp": CoupledLSDP(max_iter=5).fit(t, [q, q2]).primitive_,
     }
     assert out["clsdp"].n_demos == 2
+    # the same model with joints 0 and 3 flipped in the model's signs: the header applies them too
+    flipped = out["clsdp"].joint_signs
+    flipped[[0, 3]] *= -1.0
+    out["clsdp-signs"] = replace(out["clsdp"], signs=flipped)
     return out
 
 
@@ -111,7 +117,7 @@ def _run(exe: Path, times: np.ndarray, demo: int) -> tuple[np.ndarray, str]:
 
 
 @needs_gxx
-@pytest.mark.parametrize("method", ["lsdp", "clsdp", "dmp", "ridge"])
+@pytest.mark.parametrize("method", ["lsdp", "clsdp", "clsdp-signs", "dmp", "ridge"])
 def test_header_matches_python(method: str, primitives: dict[str, Primitive], tmp_path: Path) -> None:
     prim = primitives[method]
     header = cpp_header(prim, namespace="lab::serve_1", source="serve.json")

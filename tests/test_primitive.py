@@ -123,7 +123,45 @@ BAD = {
     "notes": (lambda d: d.update(notes="just one"), "notes"),
     "demonstrations": (lambda d: d.update(demonstrations=[1, 2]), "demonstrations"),
     "dmp on lsdp": (lambda d: d.update(dmp={"tau": 1.0}), "dmp"),
+    "signs on coupling joint": (lambda d: d.update(signs=[1.0, -1.0, 1.0]), "signs': only coupling 'demo'"),
 }
+
+BAD_SIGNS = {
+    "signs shape": ([1.0, -1.0, 1.0], "signs"),
+    "signs not ±1": ([1.0, -0.5], r"signs': expected 2 values, each \+1 or -1"),
+    "signs zero": ([0.0, 1.0], "signs"),
+    "signs NaN": ([float("nan"), 1.0], "signs"),
+    "signs not numbers": (["+", "-"], "signs"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_SIGNS))
+def test_signs_are_validated(case: str) -> None:
+    value, field = BAD_SIGNS[case]
+    doc = _clsdp_like().to_dict()
+    doc["signs"] = value
+    with pytest.raises(PrimitiveError, match=f"'{field}"):
+        Primitive.from_json(json.dumps(doc))
+
+
+def test_signs_enter_the_model_and_round_trip() -> None:
+    """q_i = intercept + signs[i] · Σ θ ψ: a −1 flips joint i's movement around its intercept, in q,
+    q̇ and q̈; the file keeps the signs, and a file without them (older, or the paper's model) reads
+    as all +1."""
+    plain = _clsdp_like()
+    assert "signs" not in plain.to_dict() and plain.joint_signs.tolist() == [1.0, 1.0]
+    signed = Primitive.from_dict({**plain.to_dict(), "signs": [1, -1]})
+    assert signed.joint_signs.tolist() == [1.0, -1.0]
+    t = np.linspace(0.0, 0.998, 50)
+    for demo in range(3):
+        for der in (0, 1, 2):
+            a, b = plain.evaluate(t, der, demo), signed.evaluate(t, der, demo)
+            np.testing.assert_array_equal(b[:, 0], a[:, 0])
+            off = plain.intercepts[1, demo] if der == 0 else 0.0
+            np.testing.assert_allclose(b[:, 1] - off, -(a[:, 1] - off), rtol=1e-13, atol=1e-15)
+    back = Primitive.from_json(signed.to_json())
+    assert back == signed and back.to_dict()["signs"] == [1.0, -1.0]
+    assert back != plain
 
 
 @pytest.mark.parametrize("case", sorted(BAD))

@@ -107,6 +107,44 @@ def test_clsdp_is_invariant_to_units_duration_and_joint_order(seed: int, a: floa
     assert _rel(permuted) == pytest.approx(_rel(base), rel=1e-6)
 
 
+@settings(max_examples=4, deadline=None, derandomize=True, phases=[Phase.explicit, Phase.generate],
+          suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), flip_seed=st.integers(0, 100), n=st.sampled_from([120, 400]))
+@example(seed=3, flip_seed=1, n=400)
+def test_clsdp_sign_flip_changes_nothing(seed: int, flip_seed: int, n: int) -> None:
+    """Flipping any joints' signs (also together with a permutation) gives the same fit: the
+    canonical signs align the data identically, so features, residual and the movement agree."""
+    t, qs = _demos(seed, n=n)
+    rng = np.random.default_rng(flip_seed)
+    signs = rng.choice([-1.0, 1.0], size=3)
+    signs[rng.integers(3)] *= -1.0                   # at least one joint flips … not all unflipped
+    base = CoupledLSDP(compute_ranking=False).fit(t, qs)
+    for perm in ([0, 1, 2], [2, 0, 1]):
+        other = CoupledLSDP(compute_ranking=False).fit(t, [q[:, perm] * signs for q in qs])
+        assert other.n_features_ == base.n_features_
+        assert _rel(other) == pytest.approx(_rel(base), rel=1e-6)
+        assert np.all(other.signs_ * signs == base.signs_[perm]) or np.all(other.signs_ * signs == -base.signs_[perm])
+        for j in range(len(qs)):
+            np.testing.assert_allclose(other.predict(t, demo=j), base.predict(t, demo=j)[:, perm] * signs,
+                                       atol=1e-6 * max(np.abs(q).max() for q in qs))
+
+
+def test_clsdp_without_sign_alignment_is_the_papers_model() -> None:
+    """``align_signs=False``: every sign +1 and no ``signs`` in the model file; a flipped joint then
+    changes the fit (θ is shared by the joints), which alignment removes."""
+    t, qs = _demos(11, n=120)
+    flipped = [q * np.array([1.0, -1.0, 1.0]) for q in qs]
+    plain = CoupledLSDP(compute_ranking=False, align_signs=False).fit(t, qs)
+    assert np.all(plain.signs_ == 1.0) and plain.primitive_.signs is None
+    assert "signs" not in plain.primitive_.to_dict()
+    other = CoupledLSDP(compute_ranking=False, align_signs=False).fit(t, flipped)
+    a = CoupledLSDP(compute_ranking=False).fit(t, qs)
+    b = CoupledLSDP(compute_ranking=False).fit(t, flipped)
+    assert a.primitive_.to_dict()["signs"] == a.signs_.tolist()
+    assert _rel(b) == pytest.approx(_rel(a), rel=1e-9)
+    assert abs(_rel(other) - _rel(plain)) > 1e-6 * _rel(plain) or other.n_features_ != plain.n_features_
+
+
 def test_clsdp_mirrored_joints_are_fitted() -> None:
     """Issue 11: q2 = −q1 made every joint-average feature vanish (0 features, residual 1.0)."""
     t, qs = _demos(5, n_joints=1)

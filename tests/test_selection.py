@@ -325,3 +325,23 @@ def test_plan_refuses_what_it_cannot_do():
         crossval.plan("clsdp", 1, [1], [1], cv="demos")
     with pytest.raises(ValueError, match="cv"):
         crossval.plan("lsdp", 1, [1], [1], cv="loo")
+
+
+def test_project_applies_a_clsdp_models_joint_signs():
+    """Held-out scoring re-fits θ on the model's features: a joint with sign −1 in the model is
+    explained with its sign (a flipped demonstration is explained exactly, the unflipped one not)."""
+    from app.core.lsdp import CoupledLSDP
+
+    demos = _gauss_demos(3, 0.0, seed=4)
+    t = demos[0][0]
+    qs = [q for _, q in demos]
+    flip = np.ones(qs[0].shape[1])
+    flip[0] = -1.0
+    prim = CoupledLSDP(max_iter=3, compute_ranking=False).fit(t, [q * flip for q in qs[:2]] + qs[2:]).primitive_
+    assert prim.signs is not None and (prim.signs == -1.0).any()
+    # a demonstration made of the model's own features, with its joint signs: explained exactly
+    theta = np.random.default_rng(3).standard_normal((prim.n_features, 1))
+    target = prim.__class__(**{**_fields(prim), "theta": theta, "intercepts": prim.intercepts[:, :1]}).evaluate(t, 0)
+    assert crossval.project(prim, t, target, lambda2=0.0)["relative_residual"] < 1e-6
+    unsigned = prim.__class__(**{**_fields(prim), "signs": None})
+    assert crossval.project(unsigned, t, target, lambda2=0.0)["relative_residual"] > 1e-3

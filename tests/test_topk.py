@@ -209,3 +209,26 @@ def test_provenance_is_validated_on_load(lsdp_case) -> None:
     bad = {**d, "ranking": {**d["ranking"], "contribution_order": [0, 1]}}
     with pytest.raises(PrimitiveError, match="ranking.contribution_order"):
         Primitive.from_dict(bad)
+
+
+def test_clsdp_joint_signs_enter_the_subset_problem(clsdp_case) -> None:
+    """A cLSDP primitive whose joint 1 has sign −1, on data with joint 1 flipped, is the same subset
+    problem as the unsigned one on the original data: the same curve, the same kept movement."""
+    from dataclasses import replace
+
+    p, qs = clsdp_case
+    flip = np.array([1.0, -1.0])
+    # the same movement around flipped means: q_1 → −q_1, so intercept_1 → −intercept_1
+    signed = replace(p, signs=flip, intercepts=p.intercepts * flip[:, None])
+    flipped = [q * flip for q in qs]
+    np.testing.assert_allclose(signed.evaluate(T, 0, 1), p.evaluate(T, 0, 1) * flip, atol=1e-12)
+    order = p.ranking["order"]
+    a = residual_curve(subset_problem(p, T, qs), order, "entry")
+    b = residual_curve(subset_problem(signed, T, flipped), order, "entry")
+    np.testing.assert_allclose(b.residual, a.residual, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(b.acceleration, a.acceleration, rtol=1e-9, atol=1e-12)
+    ka = keep_top_k(subset_problem(p, T, qs), 3)
+    kb = keep_top_k(subset_problem(signed, T, flipped), 3)
+    assert kb.signs.tolist() == flip.tolist()
+    for j in range(len(qs)):
+        np.testing.assert_allclose(kb.evaluate(T, 0, j), ka.evaluate(T, 0, j) * flip, atol=1e-9)

@@ -117,3 +117,30 @@ def test_showing_a_run_again_reuses_its_analysis(shown: Any) -> None:
     assert tools.problem is first[0] and tools.orders is first[1] and tools.std is first[2]
     assert tools.primitive is again                     # but the tab shows the object it was given
     assert tools.k.max == max(prim.n_features, 2) and not tools.keep.disabled
+
+
+def test_feature_curves_carry_a_clsdp_joints_sign() -> None:
+    """The per-joint bump of a feature is what the feature adds to that joint's curve: with the
+    model's sign −1 for a joint, the bump points the other way (and sums back to the movement)."""
+    from dataclasses import replace
+
+    from app.core.primitive import Primitive
+    from app.ui.ranking import feature_basis_curves
+
+    rng = np.random.default_rng(0)
+    n, k, d = 2, 3, 2
+    p = Primitive(method="clsdp", joint_names=("a", "b"), t_start=0.0, t_end=1.0, lambda1=0.1,
+                  lambda2=1e-6, centers=rng.uniform(0.2, 0.8, (n, k)), widths=np.full((n, k), 0.01),
+                  theta=rng.normal(size=(k, d)), intercepts=rng.normal(size=(n, d)), coupling="demo")
+    signed = replace(p, signs=np.array([1.0, -1.0]))
+    t = np.linspace(0.0, 1.0, 101)
+    for demo in range(d):
+        total = np.zeros((t.size, n))
+        for f in range(k):
+            a = feature_basis_curves(p, f, t, demo=demo)
+            b = feature_basis_curves(signed, f, t, demo=demo)
+            np.testing.assert_array_equal(b[0][1], a[0][1])
+            off = p.intercepts[1, demo]
+            np.testing.assert_allclose(b[1][1] - off, -(a[1][1] - off), atol=1e-14)
+            total += np.column_stack([b[i][1] - signed.intercepts[i, demo] for i in range(n)])
+        np.testing.assert_allclose(total + signed.intercepts[:, demo], signed.evaluate(t, 0, demo), atol=1e-12)

@@ -338,7 +338,8 @@ def project(primitive: Primitive, t: ArrayLike, q: ArrayLike, *,
         theta = elastic_net(pc, pdd, Y, 0.0, lam2).theta
         fit, acc = pc @ theta, (pdd @ theta) * s**2
     else:
-        blocks, bdd = rbf_design(tau, C, S, 0), rbf_design(tau, C, S, 2)   # (n, N, k)
+        sg = primitive.joint_signs[:, None, None]                            # joint i's sign
+        blocks, bdd = sg * rbf_design(tau, C, S, 0), sg * rbf_design(tau, C, S, 2)   # (n, N, k)
         pc = (blocks - blocks.mean(axis=1, keepdims=True)).reshape(n * N, k)
         theta = elastic_net(pc, bdd.reshape(n * N, k), Y.T.reshape(n * N, 1), 0.0, lam2).theta
         fit = (pc @ theta).reshape(n, N).T

@@ -51,7 +51,6 @@ COINCIDENT = 1e-3
 
 
 # --------------------------------------------------------------------------- the engine
-# --------------------------------------------------------------------------- the engine
 @dataclass
 class State:
     """Features and coefficients of a (blocked) model.
@@ -189,8 +188,6 @@ def _objective(t: FloatArray, Yb: FloatArray, lambda1: float, lambda2: float,
         return f, np.concatenate([gC.ravel(), gS.ravel()])
 
     return fun, warm
-
-
 
 
 def merge_coincident(st: State, tol: float = COINCIDENT) -> State | None:

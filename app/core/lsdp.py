@@ -92,7 +92,7 @@ from .estimator import (CLSDP_DEFAULTS, LSDP_DEFAULTS, PARAMS_DOC, BaseLSDP, Cal
 from .lm import OFF_CENTRE
 from .metrics import table1
 from .primitive import Primitive
-from .scaling import penalties_record
+from .scaling import canonical_signs, penalties_record
 from .threads import one_blas_thread
 from .validation import array_provenance, check_joint_names, check_trajectory
 
@@ -290,6 +290,15 @@ class CoupledLSDP(BaseLSDP):
     each of the p features; θ (p × d) has one column per demonstration, and
     the parameter count p is independent of the number of joints.
 
+    align_signs : bool, default True
+        Fit every joint with a canonical sign (:func:`app.core.scaling.canonical_signs`:
+        the sign of its loading on the joints' first principal component) and
+        keep the signs in the model (``signs_``, the model file's ``signs``):
+        q_i = signs[i] · Σ_k θ_k ψ_ik + c_i. θ is shared by the joints and the
+        Gaussians are positive, so without it a joint whose sign is flipped
+        cannot take −θ and the fit changes; with it, flipping a joint changes
+        nothing (λ1_max too is computed on the aligned data). ``False`` fits
+        the paper's model (all signs +1).
     private_start : bool, default True
         Give every joint that the shared start explains less than a tenth of a
         private grid (sized for that joint), so that joints that cancel
@@ -317,6 +326,8 @@ class CoupledLSDP(BaseLSDP):
         A centre far before the data (1000 durations) switches that feature
         off for that joint.
     theta_ : ndarray, shape (p, d)
+    signs_ : ndarray, shape (n,)
+        Each joint's sign (+1 or −1) in the model (all +1 with ``align_signs=False``).
     intercepts_ : ndarray, shape (n, d)
     t_ : ndarray, shape (N,)
         The common time grid the demonstrations were fitted on.
@@ -329,7 +340,9 @@ class CoupledLSDP(BaseLSDP):
     _method = "clsdp"
 
     def __init__(self, lambda1: float | None = None, lambda2: float | None = None, *,
-                 private_start: bool = True, multires: bool = True, **kwargs: Any) -> None:
+                 align_signs: bool = True, private_start: bool = True, multires: bool = True,
+                 **kwargs: Any) -> None:
+        self.align_signs = align_signs
         self.private_start = private_start
         self.multires = multires
         # L-BFGS-B on (μ, log σ², θ) jointly, preconditioned: from the shared start its long
@@ -413,6 +426,8 @@ class CoupledLSDP(BaseLSDP):
         Qa = np.stack(Q, axis=2)                     # (N, n, d)
         means = Qa.mean(axis=0)                      # (n, d)
         Yb = np.transpose(Qa - means[None], (1, 0, 2)).copy()   # (n, N, d)
+        signs = canonical_signs(Yb) if self.align_signs else np.ones(n)
+        Yb *= signs[:, None, None]                   # the aligned data every step below fits
         constant, q_scale = is_constant(Yb, Qa)
         T = float(tg[-1] - tg[0])
         center = self.intercept == "fit"
@@ -427,6 +442,9 @@ class CoupledLSDP(BaseLSDP):
             inv = np.argsort(perm)
             if warm_start_from is not None:
                 st0 = self._warm_state(warm_start_from, n, d, True, float(tg[0]), T, q_scale)
+                source = getattr(warm_start_from, "primitive_", warm_start_from)
+                if np.all(getattr(source, "joint_signs", np.ones(n)) == -signs):
+                    st0.theta = -st0.theta           # the same model, aligned the other way round
                 st0 = State(st0.C[perm], st0.S[perm], st0.theta)
                 warm = True
                 self.warm_started_ = True
@@ -444,8 +462,9 @@ class CoupledLSDP(BaseLSDP):
         self.resampled_ = bool(notes)
         if center and st.C.shape[1]:
             # (n, p) mean over time of each joint's features, times θ (p, d)
-            means = means - rbf_design(tg, st.C, st.S).mean(axis=1) @ st.theta
+            means = means - signs[:, None] * (rbf_design(tg, st.C, st.S).mean(axis=1) @ st.theta)
         self.intercepts_ = means
+        self.signs_ = signs
         self.centers_ = st.C.copy()
         self.widths_ = st.S.copy()
         self.theta_ = st.theta.copy()
@@ -465,6 +484,7 @@ class CoupledLSDP(BaseLSDP):
             method="clsdp", joint_names=names, t_start=float(tg[0]), t_end=float(tg[-1]),
             lambda1=self.lambda1_, lambda2=self.lambda2_, centers=self.centers_, widths=self.widths_,
             theta=self.theta_, intercepts=means, coupling="demo",
+            signs=signs.copy() if self.align_signs else None,
             ranking=None if self.ranking_ is None else self.ranking_.to_dict(),
             demonstrations=[dict(p) for p in demonstrations] if demonstrations is not None else
             [array_provenance(L) for L in lengths],
@@ -496,7 +516,7 @@ class CoupledLSDP(BaseLSDP):
         if not (0 <= int(demo) < d):
             raise ValueError(f"demo must be in 0..{d - 1}, got {demo}")
         blocks = rbf_design(t, self.centers_, self.widths_, derivative)   # (n, N, p)
-        out = (blocks @ self.theta_[:, int(demo)]).T                       # (N, n)
+        out = (blocks @ self.theta_[:, int(demo)]).T * self.signs_         # (N, n)
         if derivative == 0:
             out = out + self.intercepts_[:, int(demo)]
         return out

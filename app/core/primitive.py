@@ -17,7 +17,9 @@ exponential features ψ(t; μ, σ²) = exp(−(t − μ)² / (2σ²)):
 
 * coupling ``"demo"`` (cLSDP; θ column j is demonstration j, shared by all joints)::
 
-      q_i(t) = intercepts[i, j] + Σ_k theta[k, j] · ψ(t; centers[i, k], widths[i, k])
+      q_i(t) = intercepts[i, j] + signs[i] · Σ_k theta[k, j] · ψ(t; centers[i, k], widths[i, k])
+
+  with ``signs[i]`` = ±1 (all +1 when the file has no ``signs``: the paper's model).
 
 Derivatives are analytic (the intercept drops out). For ``"dmp"`` the
 trajectory is the open-loop rollout of the DMP stored under ``"dmp"``
@@ -63,6 +65,10 @@ key                   value
                       values, ``lambda1 = lambda1_relative · lambda1_max`` and
                       ``lambda2 = lambda2_relative · time_scale⁴`` (see
                       :mod:`app.core.scaling`)
+``signs``             optional, coupling ``"demo"`` only (absent or ``null``: all
+                      +1): n values, each +1 or −1, joint i's sign in the model
+                      above (cLSDP's canonical joint signs, which make the fit
+                      invariant to flipping a joint; see ``CoupledLSDP``)
 ====================  ==========================================================
 
 For ``"dmp"`` the RBF arrays are empty (k = 0: ``centers`` and ``widths`` are
@@ -275,6 +281,9 @@ class Primitive:
     penalties : dict or None
         How the λ's were given (relative or raw) and the scales that convert
         them exactly (:mod:`app.core.scaling`); None when not recorded.
+    signs : ndarray, shape (n,), or None
+        Coupling "demo" only: each joint's sign (+1 or −1) in the model; None
+        means all +1 (see :attr:`joint_signs`).
     schema_version : int
         Always :data:`SCHEMA_VERSION` for objects built here.
 
@@ -300,6 +309,7 @@ class Primitive:
     notes: list[str] = field(default_factory=list)
     schema_version: int = SCHEMA_VERSION
     penalties: dict | None = None
+    signs: FloatArray | None = None
 
     def __post_init__(self) -> None:
         self._validate()
@@ -383,6 +393,15 @@ class Primitive:
             raise PrimitiveError("field 'notes': expected a list of strings")
         self.notes = list(self.notes)
         self.penalties = _validate_penalties(self.penalties)
+        if self.signs is not None:
+            if self.coupling != "demo":
+                raise PrimitiveError(f"field 'signs': only coupling 'demo' has joint signs, "
+                                     f"this primitive has coupling {self.coupling!r}")
+            signs = _array(self.signs, "signs", (n,))
+            if not np.all(np.abs(signs) == 1.0):
+                raise PrimitiveError(f"field 'signs': expected {n} values, each +1 or -1, got "
+                                     f"{_short(signs.tolist())}")
+            self.signs = signs
 
         if self.method == "dmp":
             if self.dmp is None:
@@ -500,6 +519,11 @@ class Primitive:
 
     # ------------------------------------------------------------------ sizes
     @property
+    def joint_signs(self) -> FloatArray:
+        """Joint i's sign in the model (n,): ``signs``, or all +1 when there are none."""
+        return np.ones(self.n_joints) if self.signs is None else self.signs.copy()
+
+    @property
     def n_joints(self) -> int:
         """Number of joints n."""
         return len(self.joint_names)
@@ -567,6 +591,8 @@ class Primitive:
                     out[lo:lo + chunk] = np.einsum("Nik,ki->Ni", psi, self.theta)
                 else:
                     out[lo:lo + chunk] = psi @ self.theta[:, demo]
+                    if self.signs is not None:
+                        out[lo:lo + chunk] *= self.signs
         if derivative == 0:
             out = out + self.intercepts[:, demo if self.coupling == "demo" else 0]
         return out
@@ -595,6 +621,7 @@ class Primitive:
             "dmp": _jsonable(self.dmp, "dmp"),
             "notes": list(self.notes),
             "penalties": None if self.penalties is None else dict(self.penalties),
+            **({} if self.signs is None else {"signs": self.signs.tolist()}),
         }
 
     def to_json(self, indent: int | None = None) -> str:
@@ -651,6 +678,7 @@ class Primitive:
             notes=data["notes"],
             schema_version=version,
             penalties=data.get("penalties"),
+            signs=data.get("signs"),
         )
 
     @classmethod

@@ -51,6 +51,7 @@ __all__ = [
     "to_raw",
     "to_relative",
     "data_scale",
+    "canonical_signs",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -261,3 +262,30 @@ def canonical_order(Y: FloatArray) -> NDArray[np.intp]:
     e2 = np.array([float(np.sum(c * c)) for c in cols])
     e4 = np.array([float(np.sum((c * c) ** 2)) for c in cols])
     return np.lexsort((e4, e2))
+
+
+def canonical_signs(Yb: FloatArray) -> FloatArray:
+    """A sign per joint (n,) that makes cLSDP's data the same however the joints were signed.
+
+    ``Yb`` (n, N, d): centred data, joints × samples × demonstrations. Joint
+    i's sign is that of its loading on the first principal component of the
+    joints (the leading eigenvector of the n × n Gram Σ_t,j y_i y_l over
+    samples and demonstrations), relative to the joint with the largest
+    loading, which keeps +1. Flipping a joint of the input flips its sign
+    here (the Gram of the flipped data is D G D exactly, D = diag(±1)), so
+    ``signs[:, None, None] · Yb`` does not change, and neither does the fit;
+    flipping the joint with the largest loading flips all the others, which
+    negates all the aligned data: the same fit with −θ. A joint that is
+    (numerically) orthogonal to the component, or constant, keeps +1.
+    """
+    n = Yb.shape[0]
+    if n == 1:
+        return np.ones(1)
+    M = Yb.reshape(n, -1)
+    G = M @ M.T
+    if not np.any(G):
+        return np.ones(n)
+    v = np.linalg.eigh(G)[1][:, -1]
+    big = int(np.argmax(np.abs(v)))
+    v = v * np.sign(v[big])
+    return np.where(np.abs(v) > 1e-8 * abs(v[big]), np.sign(v), 1.0)

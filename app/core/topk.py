@@ -269,6 +269,9 @@ def subset_problem(
         raise ValueError(f"lambda2: expected a finite number >= 0, got {lambda2!r}")
     raw = rbf_design(tt, p.centers, p.widths)            # (n, N, k)
     pdd = rbf_design(tt, p.centers, p.widths, 2)         # (n, N, k)
+    if p.signs is not None:                              # cLSDP: joint i's features times its sign
+        raw *= p.signs[:, None, None]
+        pdd *= p.signs[:, None, None]
     psi_mean = raw.mean(axis=1)                          # (n, k)
     Xc = raw - psi_mean[:, None, :]
     Qa = np.stack(Q, axis=2)                             # (N, n, d)

@@ -19,9 +19,10 @@ primitive (0 otherwise; a larger value is clamped). Outside
 with zero derivatives.
 
 The RBF methods (LSDP, cLSDP, ridge) evaluate the model-file formula
-``q_i(t) = intercepts[i][c] + Σ_k theta[k][c'] ψ(t; μ_ik, σ²_ik)`` with the
-analytic derivatives, exactly as :meth:`Primitive.evaluate` does (same
-operations, same order). A DMP is stored as its rollout on the DMP's own
+``q_i(t) = intercepts[i][c] + s_i Σ_k theta[k][c'] ψ(t; μ_ik, σ²_ik)`` with the
+analytic derivatives (s_i the joint's sign of a cLSDP model with ``signs``,
+else 1), exactly as :meth:`Primitive.evaluate` does (same operations, same
+order). A DMP is stored as its rollout on the DMP's own
 grid (y, ẏ, ÿ at every ``dt``) with the same quintic Hermite interpolation
 between nodes as :func:`app.core.baselines.dmp_rollout`, so the controller
 reproduces the Python rollout without integrating.
@@ -257,6 +258,10 @@ constexpr std::size_t n_features = {k};
 // intercepts[joint][demo] [rad]
 constexpr double intercepts[n_joints][{prim.intercepts.shape[1]}] = {_array(prim.intercepts)};
 """]
+    if prim.signs is not None:
+        parts.append(f"""// each joint's sign in the model (cLSDP): q_i = intercept + sign_i * sum_j theta_j psi_ij
+constexpr double signs[n_joints] = {_array(prim.signs)};
+""")
     if k:
         parts.append(f"""// centres mu [s] and 1 / sigma^2 [1/s^2] per joint and feature
 constexpr double centers[n_joints][n_features] = {_array(prim.centers)};
@@ -276,9 +281,11 @@ constexpr double theta[n_features][{prim.theta.shape[1]}] = {_array(prim.theta)}
       a += (d * d * inv - 1.0) * inv * w;
     }}
 """
+    sign = ("    p *= detail::signs[i];\n    v *= detail::signs[i];\n    a *= detail::signs[i];\n"
+            if k and prim.signs is not None else "")
     parts.append(_EVAL_HEAD + f"""  for (std::size_t i = 0; i < n_joints; ++i) {{
     double p = 0.0, v = 0.0, a = 0.0;
-{loop}    q[i] = p + detail::intercepts[i][{intercept}];
+{loop}{sign}    q[i] = p + detail::intercepts[i][{intercept}];
     if (qd) qd[i] = v;
     if (qdd) qdd[i] = a;
   }}

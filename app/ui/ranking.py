@@ -249,9 +249,9 @@ def feature_basis_curves(
     Returns
     -------
     list of (t (N,), y (N,)), one per joint
-        ``y_i(t) = θ[feature, c] · ψ(t; μ_i, σ²_i) + intercept_i`` (c = joint i
-        for LSDP/ridge, the demonstration for cLSDP), so the bump sits on the
-        joint's curve level; radians.
+        ``y_i(t) = s_i θ[feature, c] · ψ(t; μ_i, σ²_i) + intercept_i`` (c = joint i
+        for LSDP/ridge, the demonstration for cLSDP; s_i the joint's sign in a
+        cLSDP model, else 1), so the bump sits on the joint's curve level; radians.
     """
     from app.core.basis import rbf_design
 
@@ -264,9 +264,10 @@ def feature_basis_curves(
     theta = np.asarray(primitive.theta, dtype=float)
     inter = np.asarray(primitive.intercepts, dtype=float)
     out = []
+    signs = primitive.joint_signs
     for i in range(primitive.n_joints):
         if primitive.coupling == "demo":
-            coef, off = theta[feature, demo], inter[i, demo]
+            coef, off = signs[i] * theta[feature, demo], inter[i, demo]
         else:
             coef, off = theta[feature, i], inter[i, 0]
         out.append((t, coef * psi[:, i] + off))

@@ -215,3 +215,38 @@ def test_lsdp_time_vs_n_and_clsdp_time_vs_d() -> None:
     print("cLSDP time vs d (7 joints, 500 samples): " + "  ".join(
         f"d={int(r[0])}: {r[1]:.2f} s ({r[2]:.2f} CPU, p={int(r[3])})" for r in rows))
     print(f"fitted exponent: time ∝ d^{_exponent(a[:, 0], a[:, 2]):.2f} (CPU), d^{_exponent(a[:, 0], a[:, 1]):.2f} (wall)")
+
+
+@pytest.mark.timeout(1800)
+def test_clsdp_canonical_signs_against_the_given_ones() -> None:
+    """cLSDP's canonical joint signs (``align_signs=True``, the default) against the signs the data
+    came with (``align_signs=False``, the paper's model), eq. (1) at the same raw λ's (the
+    given-sign fit's: λ1_max itself depends on the signs, so relative λ1's would not compare)."""
+    from conftest import load_serve
+
+    problems = []
+    try:
+        serves = [load_serve(i) for i in (14, 15, 16, 17, 18)]
+        t = serves[0][0]
+        qs = [q for _, q in serves]
+        problems.append(("five serves", t, qs))
+        problems += [(f"four serves (without robot_{14 + i})", t, qs[:i] + qs[i + 1:]) for i in range(3)]
+    except OSError:
+        pass
+    problems += [(mv.name, mv.t, mv.demos) for mv in movements(d=3)]
+    print(f"\n{'problem':36s} signs         | given: p  cost        | aligned: p  cost        | ratio")
+    ratios = []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FitWarning)
+        for name, t, qs in problems:
+            a = CoupledLSDP(compute_ranking=False, align_signs=False).fit(t, qs)
+            b = CoupledLSDP(compute_ranking=False, penalty="raw", lambda1=a.lambda1_,
+                            lambda2=a.lambda2_).fit(t, qs)
+            s = b.signs_
+            ca, cb = a.primitive_.metrics["cost"], b.primitive_.metrics["cost"]
+            ratios.append(cb / ca)
+            pattern = "".join("+" if x > 0 else "-" for x in s)
+            print(f"{name:36s} {pattern:13s} | {a.n_features_:8d} {ca:11.5g} | {b.n_features_:10d} {cb:11.5g} | "
+                  f"{cb / ca:.3f}")
+    r = np.array(ratios)
+    print(f"aligned / given eq. (1): median {np.median(r):.3f}, best {r.min():.3f}, worst {r.max():.3f}")
