@@ -442,9 +442,6 @@ class CoupledLSDP(BaseLSDP):
             inv = np.argsort(perm)
             if warm_start_from is not None:
                 st0 = self._warm_state(warm_start_from, n, d, True, float(tg[0]), T, q_scale)
-                source = getattr(warm_start_from, "primitive_", warm_start_from)
-                if np.all(getattr(source, "joint_signs", np.ones(n)) == -signs):
-                    st0.theta = -st0.theta           # the same model, aligned the other way round
                 st0 = State(st0.C[perm], st0.S[perm], st0.theta)
                 warm = True
                 self.warm_started_ = True
