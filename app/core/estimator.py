@@ -28,7 +28,7 @@ Callback = Callable[[dict], Any]
 
 #: Default relative penalties (λ1/λ1_max, λ2/T⁴) per estimator.
 LSDP_DEFAULTS = (1e-3, 2.7e-6)
-CLSDP_DEFAULTS = (5e-3, 3e-6)
+CLSDP_DEFAULTS = (2e-3, 3e-6)
 
 
 #: A multi-resolution fit's coarse phase has about this many samples …

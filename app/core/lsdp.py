@@ -68,9 +68,9 @@ Design choices (measured, see tests/benchmarks/bench_lsdp.py)
 
 Default λ's (relative)
 ----------------------
-LSDP: ``lambda1 = 1e-3``, ``lambda2 = 2.7e-6``; cLSDP: ``lambda1 = 5e-3``,
+LSDP: ``lambda1 = 1e-3``, ``lambda2 = 2.7e-6``; cLSDP: ``lambda1 = 2e-3``,
 ``lambda2 = 3e-6``. On the WAM serves (T ≈ 1 s, q in rad, N = 500) these are
-close to the former raw defaults (λ1 = 0.1 / 1.0 raw, λ1_max ≈ 90–180):
+close to the former raw defaults (λ1 = 0.1 / 1.0 raw, λ1_max ≈ 90–490):
 λ2 sets where on the residual/acceleration frontier the fit lands, a small
 λ1 keeps the group-lasso shrinkage from pushing the fit off it while
 pruning what the adaptive start does not need.
