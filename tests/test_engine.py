@@ -195,3 +195,18 @@ def test_kernel_recovers_from_a_damaged_cache(tmp_path) -> None:
         assert f == f0 and cached is True
         assert all(p.stat().st_size > 7 for p in files)      # rewritten
     assert _kernel_in_subprocess(env)[1] == f0
+
+
+def test_a_kernel_compile_error_is_raised_not_taken_for_a_damaged_cache() -> None:
+    from numba.core.errors import NumbaError
+
+    from app.core import kernels
+
+    k = kernels._Kernel(kernels._offsets_kernel)
+    with pytest.raises(NumbaError):
+        k(np.zeros((2, 2)), np.zeros((1, 1)), np.ones((1, 1)), np.zeros((1, 1, 2)), np.zeros((1, 1, 2)))
+    assert k.cached                      # the cache was left alone
+    U, E = np.zeros((1, 1, 3)), np.zeros((1, 1, 3))
+    k(np.array([0.0, 0.5, 1.0]), np.array([[0.5]]), np.array([[0.25]]), U, E)
+    np.testing.assert_allclose(U[0, 0], [-2.0, 0.0, 2.0])
+    np.testing.assert_allclose(E[0, 0], [-0.5, 0.0, -0.5])

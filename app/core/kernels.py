@@ -28,6 +28,7 @@ from typing import Any, Callable
 
 import numpy as np
 from numba import njit
+from numba.core.errors import NumbaError
 from numpy.typing import NDArray
 
 __all__ = ["objective_kernel", "offsets_kernel"]
@@ -192,6 +193,8 @@ class _Kernel:
             return self._fn(*args)
         try:
             out = self._fn(*args)
+        except NumbaError:           # a compile error is a bug here, not a damaged cache
+            raise
         except Exception:
             try:
                 self._fn._cache.flush()          # type: ignore[attr-defined]
