@@ -163,3 +163,43 @@ def test_rates_and_sizes_that_set_work_are_bounded() -> None:
     with pytest.raises(RecordingError, match="65 joint columns, more than the 64"):
         read_bytes("wide.txt", wide.encode())
     assert reader_mod.MAX_ABS_ANGLE == pytest.approx(8 * np.pi)
+
+
+def _newer_version(data: bytes) -> bytes:
+    """The archive with every central-directory entry's "version needed to extract" set to 6.4."""
+    out = bytearray(data)
+    at = out.find(b"PK\x01\x02")
+    while at >= 0:
+        out[at + 6:at + 8] = struct.pack("<H", 64)
+        at = out.find(b"PK\x01\x02", at + 4)
+    return bytes(out)
+
+
+def test_an_archive_needing_a_newer_zip_version_is_a_clear_error() -> None:
+    """Found by the fuzz run: zipfile raises NotImplementedError ("zip file version 6.4")."""
+    with pytest.raises(RecordingError, match=r"rec\.npz: not a readable \.npz archive \(zip file version 6\.4\)"):
+        read_bytes("rec.npz", _newer_version(_zip(GOOD)))
+
+
+def _csv(seed: int) -> bytes:
+    t = np.arange(50) * 0.002
+    q = np.column_stack([np.sin(t + seed), np.cos(t)])
+    return ("t,j1,j2\n" + "\n".join(f"{a!r},{b!r},{c!r}" for a, b, c in zip(t.tolist(), q[:, 0].tolist(), q[:, 1].tolist()))).encode()
+
+
+def test_a_damaged_member_of_an_upload_archive_is_refused_on_its_own() -> None:
+    """A zip of recordings with one member's data damaged (CRC mismatch): that member is named and
+    refused, the others are read; an archive needing a newer zip version is refused as a whole."""
+    from app.data.formats.archive import read_archive_bytes
+
+    good = _zip({"a.csv": _csv(0), "b.csv": _csv(1), "c.csv": _csv(2)}, compression=zipfile.ZIP_STORED)
+    damaged = bytearray(good)
+    at = damaged.find(b"b.csv") + len("b.csv") + 20      # inside b.csv's stored data
+    damaged[at] ^= 0x55
+    items = read_archive_bytes("s.zip", bytes(damaged), read_bytes, lambda path, label: None)
+    labels = [label for label, _ in items]
+    assert labels == ["s.zip/a.csv", "s.zip/b.csv", "s.zip/c.csv"]
+    assert not isinstance(items[0][1], str) and not isinstance(items[2][1], str)
+    assert isinstance(items[1][1], str) and "s.zip/b.csv" in items[1][1] and "damaged" in items[1][1]
+    with pytest.raises(RecordingError, match=r"s\.zip: not a readable zip archive \(zip file version 6\.4\)"):
+        read_archive_bytes("s.zip", _newer_version(good), read_bytes, lambda path, label: None)

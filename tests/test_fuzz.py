@@ -166,6 +166,7 @@ def test_any_bytes_as_a_recording(name: str, data: bytes) -> None:
 @given(name=st.sampled_from(sorted(VALID)), flips=st.lists(st.tuples(st.integers(0, 10**6), st.integers(0, 255)),
                                                           min_size=1, max_size=8),
        cut=st.integers(0, 10**6), unit=st.sampled_from(["s", "ms", "us", "ns"]))
+@example(name="rec.npz", flips=[(20162, 64)], cut=1, unit="s")   # zip "version 6.4" (a past failure)
 def test_damaged_valid_recordings(name: str, flips: list[tuple[int, int]], cut: int, unit: str) -> None:
     data = bytearray(VALID[name])
     for at, byte in flips:

@@ -16,7 +16,7 @@ from collections.abc import Callable
 from pathlib import Path, PurePosixPath
 
 from app.data.formats.bag import BAG_SUFFIXES
-from app.data.formats.common import RecordingError
+from app.data.formats.common import ZIP_ERRORS, RecordingError
 from app.data.recording import Recording
 
 __all__ = ["ARCHIVE_SUFFIXES", "MEMBER_SUFFIXES", "is_archive", "read_archive_bytes"]
@@ -64,7 +64,7 @@ def read_archive_bytes(name: str, data: bytes, read_file: Callable[[str, bytes],
     """
     try:
         zf = zipfile.ZipFile(io.BytesIO(data))
-    except (zipfile.BadZipFile, OSError) as exc:
+    except ZIP_ERRORS as exc:
         raise RecordingError(f"{name}: not a readable zip archive ({exc})") from None
     with zf:
         infos = [i for i in zf.infolist() if not i.is_dir() and not _hidden(i.filename)]
@@ -85,7 +85,7 @@ def read_archive_bytes(name: str, data: bytes, read_file: Callable[[str, bytes],
         for info in files:
             label = f"{name}/{info.filename}"
             try:
-                out.append((label, read_file(label, zf.read(info))))
+                out.append((label, read_file(label, _member(zf, info, label))))
             except ValueError as exc:
                 out.append((label, str(exc)))
         for folder in bag_dirs:
@@ -93,19 +93,28 @@ def read_archive_bytes(name: str, data: bytes, read_file: Callable[[str, bytes],
             with tempfile.TemporaryDirectory(prefix="lsdp-zip-") as tmp:
                 root = Path(tmp) / PurePosixPath(folder).name
                 root.mkdir()
-                for info in infos:
-                    if _inside(info.filename, folder):
-                        rel = PurePosixPath(info.filename).relative_to(folder)
-                        if ".." in rel.parts:
-                            continue
-                        target = root / Path(*rel.parts)
-                        target.parent.mkdir(parents=True, exist_ok=True)
-                        target.write_bytes(zf.read(info))
                 try:
+                    for info in infos:
+                        if _inside(info.filename, folder):
+                            rel = PurePosixPath(info.filename).relative_to(folder)
+                            if ".." in rel.parts:
+                                continue
+                            target = root / Path(*rel.parts)
+                            target.parent.mkdir(parents=True, exist_ok=True)
+                            target.write_bytes(_member(zf, info, f"{name}/{info.filename}"))
                     out.append((label, _relabel(read_folder(root, label), label)))
                 except ValueError as exc:
                     out.append((label, str(exc).replace(str(root), label)))
         return out
+
+
+def _member(zf: zipfile.ZipFile, info: zipfile.ZipInfo, label: str) -> bytes:
+    """The bytes of one member; a RecordingError naming it when the archive is damaged there."""
+    try:
+        return zf.read(info)
+    except ZIP_ERRORS as exc:
+        raise RecordingError(f"{label}: cannot be read from the archive ({exc}); the archive is "
+                             "damaged") from None
 
 
 def _hidden(member: str) -> bool:

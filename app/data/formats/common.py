@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import logging
+import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -38,6 +40,13 @@ _DEGENERATE_SHARE = 0.5
 
 class RecordingError(ValueError):
     """A recording file that cannot be read; the message names file and place."""
+
+
+#: What :mod:`zipfile` raises on a damaged or unsupported archive or member: a bad central
+#: directory or CRC, a "version needed to extract" newer than Python's, a compression or
+#: encryption it does not do, a name that is not valid UTF-8 (a ValueError), a truncated stream.
+ZIP_ERRORS = (zipfile.BadZipFile, zipfile.LargeZipFile, NotImplementedError, RuntimeError, OSError,
+              ValueError, EOFError, zlib.error)
 
 
 class RecordingWarning(UserWarning):

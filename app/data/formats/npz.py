@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from app.data.formats.balls import _check_balls
-from app.data.formats.common import FloatArray, RecordingError
+from app.data.formats.common import ZIP_ERRORS, FloatArray, RecordingError
 from app.data.recording import Demonstration, Recording
 from app.io import atomic_writer
 
@@ -60,7 +60,7 @@ def _npz_arrays(label: str, data: bytes) -> dict[str, NDArray[Any]]:
                              "an .npz recording can have; expected arrays 't' and 'q'")
     try:
         archive = zipfile.ZipFile(io.BytesIO(data))
-    except (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, ValueError, EOFError) as exc:
+    except ZIP_ERRORS as exc:
         raise RecordingError(f"{label}: not a readable .npz archive ({exc}); "
                              "expected arrays 't' and 'q' saved with numpy.savez") from None
     with archive:
@@ -87,7 +87,7 @@ def _npz_arrays(label: str, data: bytes) -> dict[str, NDArray[Any]]:
                     arr = _npy_member(label, name, fh, int(info.file_size), read=wanted)
             except RecordingError:
                 raise
-            except (zipfile.BadZipFile, OSError, EOFError, NotImplementedError, RuntimeError, ValueError) as exc:
+            except ZIP_ERRORS as exc:
                 raise RecordingError(f"{label}: member {name[:80]!r} cannot be read ({exc}); "
                                      "the archive is damaged") from None
             if arr is not None:
