@@ -266,3 +266,15 @@ def test_fitted_lsdp_primitives_round_trip(coupled: bool) -> None:
             np.testing.assert_array_equal(back.evaluate(t, der, demo), prim.evaluate(t, der, demo))
         kwargs = {"demo": demo} if coupled else {}
         np.testing.assert_allclose(back.evaluate(t, 0, demo), model.predict(t, **kwargs), atol=1e-12)
+
+
+def test_design_is_the_signed_feature_blocks_evaluate_sums() -> None:
+    """design(t, d)[i] @ θ[:, j] + intercept (d = 0) is evaluate(t, d, j)[:, i], signs included."""
+    signed = Primitive.from_dict({**_clsdp_like().to_dict(), "signs": [1, -1]})
+    t = np.linspace(0.0, 0.998, 40)
+    for der in (0, 1, 2):
+        X = signed.design(t, der)
+        assert X.shape == (2, 40, 4)
+        for j in range(3):
+            q = np.einsum("ink,k->ni", X, signed.theta[:, j]) + (signed.intercepts[:, j] if der == 0 else 0.0)
+            np.testing.assert_allclose(q, signed.evaluate(t, der, j), rtol=1e-12, atol=1e-12)

@@ -338,8 +338,7 @@ def project(primitive: Primitive, t: ArrayLike, q: ArrayLike, *,
         theta = elastic_net(pc, pdd, Y, 0.0, lam2).theta
         fit, acc = pc @ theta, (pdd @ theta) * s**2
     else:
-        sg = primitive.joint_signs[:, None, None]                            # joint i's sign
-        blocks, bdd = sg * rbf_design(tau, C, S, 0), sg * rbf_design(tau, C, S, 2)   # (n, N, k)
+        blocks, bdd = primitive.design(tau, 0), primitive.design(tau, 2)   # (n, N, k), signed
         pc = (blocks - blocks.mean(axis=1, keepdims=True)).reshape(n * N, k)
         theta = elastic_net(pc, bdd.reshape(n * N, k), Y.T.reshape(n * N, 1), 0.0, lam2).theta
         fit = (pc @ theta).reshape(n, N).T

@@ -52,7 +52,6 @@ from typing import Any, Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from app.core.basis import rbf_design
 from app.core.metrics import table1
 from app.core.primitive import Primitive
 from app.core.ranking import regularisation_path
@@ -267,11 +266,8 @@ def subset_problem(
     lam2 = float(p.lambda2 if lambda2 is None else lambda2)
     if not (math.isfinite(lam2) and lam2 >= 0):
         raise ValueError(f"lambda2: expected a finite number >= 0, got {lambda2!r}")
-    raw = rbf_design(tt, p.centers, p.widths)            # (n, N, k)
-    pdd = rbf_design(tt, p.centers, p.widths, 2)         # (n, N, k)
-    if p.signs is not None:                              # cLSDP: joint i's features times its sign
-        raw *= p.signs[:, None, None]
-        pdd *= p.signs[:, None, None]
+    raw = p.design(tt)                                   # (n, N, k), times each joint's sign
+    pdd = p.design(tt, 2)
     psi_mean = raw.mean(axis=1)                          # (n, k)
     Xc = raw - psi_mean[:, None, :]
     Qa = np.stack(Q, axis=2)                             # (N, n, d)
