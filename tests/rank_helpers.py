@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from app.core.basis import rbf_design
-from app.core.primitive import Primitive
-from app.core.ranking import regularisation_path
+from app.core.fit.basis import rbf_design
+from app.core.model.primitive import Primitive
+from app.core.rank.ranking import regularisation_path
 
 T = np.linspace(0.0, 1.2, 240)
 CENTERS = np.linspace(0.05, 1.15, 8)

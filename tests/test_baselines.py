@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 import scipy.optimize
 
-from app.core import metrics
-from app.core.baselines import DMP, RidgeRBF, dmp_imitate, dmp_rollout, ridge_solve
-from app.core.basis import rbf_design
-from app.core.primitive import Primitive
+from app.core.model import metrics
+from app.core.baselines.dmp import DMP, RidgeRBF, dmp_imitate, dmp_rollout, ridge_solve
+from app.core.fit.basis import rbf_design
+from app.core.model.primitive import Primitive
 
 
 def _minimum_jerk(n_samples: int = 500, duration: float = 0.998) -> tuple[np.ndarray, np.ndarray]:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.core.basis import (
+from app.core.fit.basis import (
     rbf_design,
     rbf_design_blocks,
     rbf_features,

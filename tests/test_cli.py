@@ -150,7 +150,7 @@ def test_segment_too_few_movements(tmp_path: Path) -> None:
 
 
 def test_train_lsdp_writes_a_valid_model(lsdp_model: Path) -> None:
-    from app.core.primitive import Primitive
+    from app.core.model.primitive import Primitive
 
     prim = Primitive.from_json(lsdp_model.read_text())
     assert prim.method == "lsdp" and prim.n_joints == 7

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from app.core.primitive import Primitive
+from app.core.model.primitive import Primitive
 from conftest import SERVE_IDS
 from test_cli import assert_user_error, run_here
 

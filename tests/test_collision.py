@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from app.core import RidgeRBF
-from app.core.primitive import Primitive
+from app.core.model.primitive import Primitive
 from app.data.synthetic import SESSION_MOVES, teach_in_session
 from app.export.check import check_export
 from app.export.collision import check_collisions, check_trajectory

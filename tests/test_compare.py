@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.core.compare import compare, format_table
+from app.core.evaluate.compare import compare, format_table
 
 KEYS = {"method", "label", "parameters", "n_demos", "lambda1", "lambda2", "per_demo"} | {
     f"{k}_{s}" for k in ("n_parameters", "velocity_norm", "acceleration_norm", "residual_norm",

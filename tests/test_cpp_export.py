@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from app.core import DMP, LSDP, CoupledLSDP, RidgeRBF
-from app.core.primitive import Primitive
+from app.core.model.primitive import Primitive
 from app.data.synthetic import SESSION_MOVES, teach_in_session
 from app.export.cpp import cpp_header, namespace_from
 
@@ -91,7 +91,7 @@ def _tolerance(prim: Primitive, t: np.ndarray, derivative: int, want: np.ndarray
 
 def _term_magnitude(prim: Primitive, t: np.ndarray, derivative: int) -> float:
     """max over t and joints of sum_k |theta_k psi_k^(r)(t)|: the scale of the sum's rounding."""
-    from app.core.basis import rbf_design
+    from app.core.fit.basis import rbf_design
 
     psi = np.abs(rbf_design(t, prim.centers, prim.widths, derivative))  # (n, N, k)
     return float(np.max(np.einsum("iNk,ki->Ni", psi, np.abs(prim.theta))))

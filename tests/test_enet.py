@@ -7,8 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from app.core.basis import rbf_design
-from app.core.enet import STRUCTURED_SIZE, elastic_net, enet_cost, group_newton_solve, kkt_violation, sklearn_alpha
+from app.core.fit.basis import rbf_design
+from app.core.fit.enet import STRUCTURED_SIZE, elastic_net, enet_cost, group_newton_solve, kkt_violation, sklearn_alpha
 
 
 def _problem(k: int = 15, m: int = 3, seed: int = 0):

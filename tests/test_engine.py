@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.core.engine import State, _cost_parts, _grads_beta, merge_coincident
-from app.core.lm import OFF_CENTRE
+from app.core.fit.engine import State, _cost_parts, _grads_beta, merge_coincident
+from app.core.fit.lm import OFF_CENTRE
 from app.core.lsdp import LSDP, CoupledLSDP
 
 
@@ -119,7 +119,7 @@ def test_merge_coincident_follows_chains_and_leaves_distinct_features() -> None:
 def _sparse_three(noise: float, seed: int):
     rng = np.random.default_rng(seed)
     t = 0.004 * np.arange(250)
-    from app.core.basis import rbf_design
+    from app.core.fit.basis import rbf_design
     q = rbf_design(t, [0.2, 0.5, 0.8], [0.01, 0.015, 0.008]) @ np.array(
         [[0.8, -0.4], [-0.6, 0.9], [0.5, 0.3]])
     return t, q + noise * rng.normal(size=q.shape)
@@ -136,8 +136,8 @@ def test_fits_end_without_coincident_features(seed: int) -> None:
 
 _KERNEL_CALL = (
     "import json, numpy as np\n"
-    "import app.core.kernels as K\n"
-    "from app.core.engine import _grads_beta\n"
+    "import app.core.fit.kernels as K\n"
+    "from app.core.fit.engine import _grads_beta\n"
     "rng = np.random.default_rng(3)\n"
     "t = np.linspace(0, 1, 30); Y = rng.normal(size=(2, 30, 2)); Y -= Y.mean(1, keepdims=True)\n"
     "C = rng.uniform(0.2, 0.8, (2, 3)); S = np.full((2, 3), 0.01); th = rng.normal(size=(3, 2))\n"
@@ -200,7 +200,7 @@ def test_kernel_recovers_from_a_damaged_cache(tmp_path) -> None:
 def test_a_kernel_compile_error_is_raised_not_taken_for_a_damaged_cache() -> None:
     from numba.core.errors import NumbaError
 
-    from app.core import kernels
+    from app.core.fit import kernels
 
     k = kernels._Kernel(kernels._offsets_kernel)
     with pytest.raises(NumbaError):

@@ -29,7 +29,7 @@ def model(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def _lamp_scene(model: Path, tmp_path: Path) -> Path:
     """A scene file with a box where the racket passes lowest."""
-    from app.core.primitive import Primitive
+    from app.core.model.primitive import Primitive
 
     prim = Primitive.from_json(model.read_text())
     robot = get_robot("wam7", "lab", load_meshes=False)

@@ -9,8 +9,9 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
-from app.core import LSDP, metrics
-from app.core.compare import compare
+from app.core import LSDP
+from app.core.model import metrics
+from app.core.evaluate.compare import compare
 from app.export import figures as F
 
 

@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from app.core import metrics
-from app.core.primitive import Primitive
+from app.core.model import metrics
+from app.core.model.primitive import Primitive
 
 
 def _tiny_widths_primitive() -> Primitive:

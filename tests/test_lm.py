@@ -1,4 +1,4 @@
-"""Levenberg–Marquardt internals (app.core.lm) against finite differences.
+"""Levenberg–Marquardt internals (app.core.fit.lm) against finite differences.
 
 The feature step rests on the gradient and the Hessian blocks that
 ``_system`` assembles analytically (Gauss–Newton part, the second-order
@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.core.lm import OFF_CENTRE, _basis, _cost, _step, _system, lm_minimise, theta_star
+from app.core.fit.lm import OFF_CENTRE, _basis, _cost, _step, _system, lm_minimise, theta_star
 
 
 def _problem(B: int, seed: int, k: int = 4, m: int = 3, N: int = 60):

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.core.basis import rbf_design
+from app.core.fit.basis import rbf_design
 from app.core.lsdp import LSDP, CoupledLSDP, _grads_beta
-from app.core.primitive import Primitive
+from app.core.model.primitive import Primitive
 
 
 def _fd_check(B: int, seed: int, center: bool = True) -> None:
@@ -60,8 +60,8 @@ def test_cost_gradient_clsdp_blocks_match_finite_differences(center: bool) -> No
 @pytest.mark.parametrize("center", [True, False])
 def test_feature_step_objective_matches_finite_differences(mode: str, center: bool) -> None:
     """The quasi-Newton objective of every theta_step mode (varpro: the envelope gradient at θ*)."""
-    from app.core.engine import _objective
-    from app.core.lm import OFF_CENTRE
+    from app.core.fit.engine import _objective
+    from app.core.fit.lm import OFF_CENTRE
 
     rng = np.random.default_rng(7)
     t = np.linspace(0.0, 1.0, 60)
@@ -190,7 +190,7 @@ def test_bad_input_raises_value_error(t, q, kwargs, match) -> None:
     ],
 )
 def test_all_estimators_reject_bad_input_with_the_same_message(t, q, message) -> None:
-    from app.core.baselines import DMP, RidgeRBF
+    from app.core.baselines.dmp import DMP, RidgeRBF
 
     for est in (LSDP(), DMP(), RidgeRBF()):
         with pytest.raises(ValueError) as info:

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from scipy.interpolate import make_smoothing_spline
 
-from app.core import metrics
-from app.core.baselines import DMP, RidgeRBF
-from app.core.primitive import Primitive
+from app.core.model import metrics
+from app.core.baselines.dmp import DMP, RidgeRBF
+from app.core.model.primitive import Primitive
 
 
 def _single_gaussian(a: float = 0.8, s: float = 0.004, n_joints: int = 1) -> Primitive:

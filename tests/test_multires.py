@@ -19,8 +19,8 @@ from hypothesis import strategies as st
 
 from app.core.estimator import coarse_indices
 from app.core.lsdp import CoupledLSDP, FitWarning
-from app.core.lm import is_off
-from app.core.start import clsdp_start
+from app.core.fit.lm import is_off
+from app.core.fit.start import clsdp_start
 
 
 def demos(seed: int, n_demos: int = 3, n_joints: int = 3, n: int = 400,

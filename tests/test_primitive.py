@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from app.core.baselines import DMP, RidgeRBF
-from app.core.primitive import Primitive, PrimitiveError
+from app.core.baselines.dmp import DMP, RidgeRBF
+from app.core.model.primitive import Primitive, PrimitiveError
 
 
 def _lsdp_like(seed: int = 0) -> Primitive:

@@ -10,9 +10,9 @@ import tracemalloc
 import numpy as np
 import pytest
 
-from app.core import primitive as pm
-from app.core.baselines import DMP, RidgeRBF
-from app.core.primitive import Primitive, PrimitiveError
+from app.core.model import primitive as pm
+from app.core.baselines.dmp import DMP, RidgeRBF
+from app.core.model.primitive import Primitive, PrimitiveError
 
 
 def _demo(n_samples: int = 201, n_joints: int = 3) -> tuple[np.ndarray, np.ndarray]:

@@ -17,7 +17,7 @@ import pytest
 
 from app.cli import main
 from app.core import DMP, LSDP
-from app.core.metrics import parameter_label
+from app.core.model.metrics import parameter_label
 from app.data.synthetic import SESSION_MOVES, teach_in_session
 from app.store import Store
 
@@ -60,7 +60,7 @@ def test_folder_layout(published: dict) -> None:
     assert "Serves &amp; &lt;tests&gt;" in page and "<tests>" not in page  # escaped
     assert f"viewer/index.html?playbackPath=../scenes/{key}.viser" in page
     # the published model file is the run's primitive
-    from app.core.primitive import Primitive
+    from app.core.model.primitive import Primitive
 
     assert Primitive.from_json((out / "data" / f"{key}.json").read_text()) == published["prim"]
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from app.core import LSDP, CoupledLSDP, Primitive
-from app.core.rank_stability import (
+from app.core.evaluate.stability import (
     block_indices,
     block_length,
     match_features,
@@ -151,7 +151,7 @@ def test_theta_std_scales_with_the_residuals_and_perturbation_moves_one_row() ->
 
 def test_verdict_names_a_neighbouring_stable_set() -> None:
     """Two features trading places across the top-3 boundary: the top-4 set is still stable."""
-    from app.core.rank_stability import Stability, _summarise
+    from app.core.evaluate.stability import Stability, _summarise
 
     rng = np.random.default_rng(8)
     ranks = np.tile(np.arange(6), (40, 1))

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.core.basis import rbf_design
-from app.core.enet import elastic_net
-from app.core.ranking import Ranking, regularisation_path
+from app.core.fit.basis import rbf_design
+from app.core.fit.enet import elastic_net
+from app.core.rank.ranking import Ranking, regularisation_path
 
 
 def _problem(m: int):

@@ -1,6 +1,6 @@
-"""The exact multi-task Lasso path (app.core.ranking_path) against independent references.
+"""The exact multi-task Lasso path (app.core.rank.path) against independent references.
 
-References: the exact solver of eq. (1) (:func:`app.core.enet.elastic_net`,
+References: the exact solver of eq. (1) (:func:`app.core.fit.enet.elastic_net`,
 coordinate descent + active-set Newton polish until the optimality
 conditions hold) just above and just below each reported entry λ1, and
 scikit-learn's ``lasso_path`` at tol 1e-10 for the norm curves on the grid.
@@ -17,10 +17,10 @@ from hypothesis import strategies as st
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.linear_model import lasso_path
 
-from app.core.basis import rbf_design
-from app.core.enet import compress_gram, elastic_net, gram
-from app.core.ranking import regularisation_path
-from app.core.ranking_path import group_lasso_path
+from app.core.fit.basis import rbf_design
+from app.core.fit.enet import compress_gram, elastic_net, gram
+from app.core.rank.ranking import regularisation_path
+from app.core.rank.path import group_lasso_path
 
 REL = 1e-3          # entry λ1 must be within this (relative) of the exact one
 

@@ -10,7 +10,7 @@ from hypothesis import HealthCheck, Phase, example, given, settings
 from hypothesis import strategies as st
 
 from app.core.lsdp import LSDP, CoupledLSDP, FitWarning
-from app.core.scaling import lambda1_max, to_raw, to_relative
+from app.core.fit.scaling import lambda1_max, to_raw, to_relative
 
 # fits are slow-ish: few examples, no shrinking (a failure prints its example as it is)
 SETTINGS = settings(max_examples=6, deadline=None, derandomize=True, phases=[Phase.explicit, Phase.generate],

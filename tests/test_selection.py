@@ -1,4 +1,4 @@
-"""λ chosen for the user (app.core.selection) and the fits behind it (app.core.crossval).
+"""λ chosen for the user (app.core.evaluate.selection) and the fits behind it (app.core.evaluate.crossval).
 
 Each rule is tested on signals where the answer is known: a trade-off curve
 with a known corner, the smoothing-spline frontier of a noisy signal (whose
@@ -16,9 +16,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from app.core import crossval, metrics, selection
+from app.core.evaluate import crossval
+from app.core.model import metrics
+from app.core.evaluate import selection
 from app.core.lsdp import LSDP
-from app.core.selection import Tolerance, parse_tolerance
+from app.core.evaluate.selection import Tolerance, parse_tolerance
 
 #: The tests give eq. (1)'s raw λ's (the estimators' relative λ's are core's business).
 RAW = {"penalty": "raw"} if "penalty" in __import__("inspect").signature(LSDP.__init__).parameters else {}

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.core import start
-from app.core.basis import rbf_design
+from app.core.fit import start
+from app.core.fit.basis import rbf_design
 
 
 def test_cached_design_is_shared_read_only_and_exact() -> None:

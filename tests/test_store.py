@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from app.core.primitive import Primitive
+from app.core.model.primitive import Primitive
 from app.data.recording import Recording
 from app.store import (
     INTERRUPTED_QUEUED,

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from app.core import crossval
+from app.core.evaluate import crossval
 from app.core.lsdp import LSDP
 from app.data.formats import write_npz
 from app.data.recording import Demonstration, Recording
@@ -102,7 +102,7 @@ def test_a_sweep_stopped_early_has_points_across_the_grid() -> None:
 
 
 def test_a_choice_at_the_end_of_its_grid_says_so() -> None:
-    from app.core.selection import Choice
+    from app.core.evaluate.selection import Choice
     from app.jobs.sweep import at_edge
 
     l1, l2 = [1e-3, 1e-2, 1e-1], [1e-8, 1e-6, 1e-4]

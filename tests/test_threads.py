@@ -1,4 +1,4 @@
-"""app.core.threads: one BLAS thread inside a fit, re-entrant, restored on exit."""
+"""app.core.fit.threads: one BLAS thread inside a fit, re-entrant, restored on exit."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import types
 
 from threadpoolctl import threadpool_info, threadpool_limits
 
-from app.core import threads
-from app.core.threads import one_blas_thread
+from app.core.fit import threads
+from app.core.fit.threads import one_blas_thread
 
 
 def _blas_threads() -> list[int]:

@@ -7,9 +7,9 @@ import itertools
 import numpy as np
 import pytest
 
-from app.core.basis import rbf_design
-from app.core.primitive import Primitive, PrimitiveError
-from app.core.topk import (
+from app.core.fit.basis import rbf_design
+from app.core.model.primitive import Primitive, PrimitiveError
+from app.core.rank.topk import (
     best_subset,
     contribution_order,
     feature_order,

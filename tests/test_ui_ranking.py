@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from app.core.topk import feature_order
+from app.core.rank.topk import feature_order
 from tests.test_ui_training import RUN_TIMEOUT, add_small_demo, fast_lsdp_settings, panel_of
 from tests.ui_helpers import make_dashboard, wait_for
 
@@ -124,7 +124,7 @@ def test_feature_curves_carry_a_clsdp_joints_sign() -> None:
     model's sign −1 for a joint, the bump points the other way (and sums back to the movement)."""
     from dataclasses import replace
 
-    from app.core.primitive import Primitive
+    from app.core.model.primitive import Primitive
     from app.ui.ranking import feature_basis_curves
 
     rng = np.random.default_rng(0)

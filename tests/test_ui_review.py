@@ -316,7 +316,7 @@ def test_train_form_defects_tolerance_double_click_status_and_metrics(tmp_path: 
         liar = replace(prim, metrics={"n_parameters": 1, "residual_norm": 123.0, "acceleration_norm": 0.5})
         up = store_uploaded(ds.store, liar, "liar.json")
         n_par, acc, res = panel.table.row_metrics(ds.store.get_run(up))
-        from app.core.metrics import n_parameters
+        from app.core.model.metrics import n_parameters
 
         assert res != 123.0 and acc != 0.5 and n_par == n_parameters(prim)
         assert abs(res - float(np.linalg.norm(demo.q - prim.evaluate(demo.t)))) < 1e-6

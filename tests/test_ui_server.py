@@ -33,7 +33,7 @@ def one_serve(robot, seconds: float = 1.0, rate: float = 500.0) -> tuple[np.ndar
 
 
 def ridge_primitive(t: np.ndarray, q: np.ndarray, names: tuple[str, ...]):
-    from app.core.baselines import RidgeRBF
+    from app.core.baselines.dmp import RidgeRBF
 
     model = RidgeRBF(n_features=10).fit(t, q)
     prim = model.primitive_
@@ -518,7 +518,7 @@ def test_oversized_upload_is_refused_when_it_starts(tmp_path: Path) -> None:
 
 
 def test_coupled_primitive_ghost_uses_the_playing_demos_column(tmp_path: Path) -> None:
-    from app.core.primitive import Primitive
+    from app.core.model.primitive import Primitive
 
     with make_dashboard(tmp_path / "s.sqlite", start_player=False) as ds:
         dash = ds.dash

@@ -54,7 +54,7 @@ def _bracket(raw: bool, t: Any, qs: Sequence[Any], method: str) -> tuple[float, 
     if not raw:
         return 1e-5, 0.95
     try:
-        from app.core.scaling import lambda1_max  # type: ignore[import-not-found]
+        from app.core.fit.scaling import lambda1_max  # type: ignore[import-not-found]
 
         top = float(lambda1_max(t, list(qs) if method == "clsdp" else qs[0], method=method))
         return top * 1e-5, top * 0.95
@@ -80,7 +80,8 @@ def choose_lambdas(args: argparse.Namespace, demos: Sequence[Any], method: str) 
     if target is not None and rule is not None:
         raise UserError("give either --target-residual or --choose, not both")
     from app.cli.sweep import estimator_options, lambda_labels
-    from app.core import crossval, selection
+    from app.core.evaluate import crossval
+    from app.core.evaluate import selection
 
     raw = bool(getattr(args, "raw_lambdas", False)) or not _relative()
     opts = estimator_options(args)

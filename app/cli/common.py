@@ -285,9 +285,9 @@ def read_model(path: str | Any) -> Any:
     """Load and validate a JSON model file; a :class:`UserError` naming the file otherwise."""
     from pathlib import Path
 
-    from app.core.primitive import Primitive
+    from app.core.model.primitive import Primitive
 
-    from app.core.primitive import MAX_MODEL_BYTES
+    from app.core.model.primitive import MAX_MODEL_BYTES
     from app.io import FileError, read_regular_text
 
     p = Path(path)

@@ -38,7 +38,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     """``lsdp compare``: print the paper's Table 1 on the demonstrations."""
-    from app.core.compare import compare, format_table
+    from app.core.evaluate.compare import compare, format_table
 
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     recs = read_files(args.files, args.rate, args.robot, topic=args.topic, joint_map=args.joint_map,

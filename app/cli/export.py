@@ -49,10 +49,10 @@ def register(sub: Any) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     """``lsdp export``: check a model file against a robot's limits, optionally write it."""
-    from app.core.primitive import Primitive
+    from app.core.model.primitive import Primitive
     from app.export.check import check_export
 
-    from app.core.primitive import MAX_MODEL_BYTES
+    from app.core.model.primitive import MAX_MODEL_BYTES
     from app.io import read_regular_text
 
     path = Path(args.model)

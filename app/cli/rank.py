@@ -204,8 +204,8 @@ def _write(path: Path, text: str) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """``lsdp rank``: print the ranking; with --top/-o write a model file; --stability."""
-    from app.core.rank_stability import ranking_stability
-    from app.core.topk import feature_order, keep_top_k, order_report, residual_curve, subset_problem
+    from app.core.evaluate.stability import ranking_stability
+    from app.core.rank.topk import feature_order, keep_top_k, order_report, residual_curve, subset_problem
 
     path = Path(args.model)
     prim = _load_model(path)

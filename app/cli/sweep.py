@@ -18,7 +18,7 @@ SWEEP_METHODS = ("lsdp", "clsdp")
 
 def grid(text: str) -> list[float]:
     """An argparse type: ``A:B:n`` (n values log-spaced from A to B), ``A,B,C`` or one value ``A``."""
-    from app.core.selection import parse_grid
+    from app.core.evaluate.selection import parse_grid
 
     try:
         return parse_grid(text)
@@ -122,7 +122,8 @@ def _describe(choice: Any, labels: tuple[str, str]) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """``lsdp sweep``: fit the grid in parallel and write the CSV."""
-    from app.core import crossval, selection
+    from app.core.evaluate import crossval
+    from app.core.evaluate import selection
     from app.jobs.sweep import SweepError, at_edge, choices, run_sweep, write_csv
 
     if args.target_residual is not None:

@@ -2,23 +2,23 @@
 
 Everything here is pure numerics (no files, GUI or processes):
 
-- :mod:`~app.core.basis` — Gaussian RBF design matrices Ψ, Ψ̇, Ψ̈ (:func:`rbf_design`).
-- :mod:`~app.core.enet` — the multi-task Elastic Net of eq. (1) (:func:`elastic_net`).
+- :mod:`~app.core.fit.basis` — Gaussian RBF design matrices Ψ, Ψ̇, Ψ̈ (:func:`rbf_design`).
+- :mod:`~app.core.fit.enet` — the multi-task Elastic Net of eq. (1) (:func:`elastic_net`).
 - :mod:`~app.core.lsdp` — :class:`LSDP` (Algorithm 1) and :class:`CoupledLSDP` (Algorithm 2).
-- :mod:`~app.core.ranking` — :func:`regularisation_path` → :class:`Ranking` of the features.
-- :mod:`~app.core.baselines` — :class:`DMP` and :class:`RidgeRBF`.
-- :mod:`~app.core.primitive` — :class:`Primitive`, the learned model and its JSON file.
-- :mod:`~app.core.metrics` — Table-1 metrics, the smoothness :func:`frontier`, :func:`check_limits`.
-- :mod:`~app.core.compare` — :func:`compare` (Table 1 rows) and :func:`format_table`.
-- :mod:`~app.core.validation` — the one ``(t, q)`` input check all estimators use.
+- :mod:`~app.core.rank.ranking` — :func:`regularisation_path` → :class:`Ranking` of the features.
+- :mod:`~app.core.baselines.dmp` — :class:`DMP` and :class:`RidgeRBF`.
+- :mod:`~app.core.model.primitive` — :class:`Primitive`, the learned model and its JSON file.
+- :mod:`~app.core.model.metrics` — Table-1 metrics, the smoothness :func:`frontier`, :func:`check_limits`.
+- :mod:`~app.core.evaluate.compare` — :func:`compare` (Table 1 rows) and :func:`format_table`.
+- :mod:`~app.core.model.validation` — the one ``(t, q)`` input check all estimators use.
 """
 
-from app.core.baselines import DMP, RidgeRBF, dmp_imitate, dmp_rollout
-from app.core.basis import rbf_design
-from app.core.compare import compare, format_table
-from app.core.enet import elastic_net
+from app.core.baselines.dmp import DMP, RidgeRBF, dmp_imitate, dmp_rollout
+from app.core.fit.basis import rbf_design
+from app.core.evaluate.compare import compare, format_table
+from app.core.fit.enet import elastic_net
 from app.core.lsdp import LSDP, CoupledLSDP
-from app.core.metrics import (
+from app.core.model.metrics import (
     FrontierCurve,
     LimitReport,
     LimitViolation,
@@ -36,8 +36,8 @@ from app.core.metrics import (
     table1,
     velocity_norm,
 )
-from app.core.primitive import Primitive, PrimitiveError
-from app.core.ranking import Ranking, regularisation_path
+from app.core.model.primitive import Primitive, PrimitiveError
+from app.core.rank.ranking import Ranking, regularisation_path
 
 __all__ = [
     "LSDP",

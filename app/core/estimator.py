@@ -1,8 +1,8 @@
 """Shared options and machinery of :class:`~app.core.lsdp.LSDP` and :class:`~app.core.lsdp.CoupledLSDP`.
 
 The constructor (scikit-learn conventions: arguments stored as given), the
-validation of the options, the normalised problem (:mod:`app.core.scaling`),
-the start (:mod:`app.core.start`), warm starts and the FitWarnings that say
+validation of the options, the normalised problem (:mod:`app.core.fit.scaling`),
+the start (:mod:`app.core.fit.start`), warm starts and the FitWarnings that say
 how a fit ended.
 """
 
@@ -14,11 +14,11 @@ from typing import Any, Callable, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from .engine import Engine, State
-from .lm import OFF_CENTRE
-from .ranking import Ranking, regularisation_path
-from .scaling import canonical_order, check_penalty_mode, normalised, normalised_lambda1_max
-from .start import clsdp_start, lsdp_start
+from app.core.fit.engine import Engine, State
+from app.core.fit.lm import OFF_CENTRE
+from app.core.rank.ranking import Ranking, regularisation_path
+from app.core.fit.scaling import canonical_order, check_penalty_mode, normalised, normalised_lambda1_max
+from app.core.fit.start import clsdp_start, lsdp_start
 
 __all__ = ["FitWarning", "LSDP_DEFAULTS", "CLSDP_DEFAULTS", "BaseLSDP", "PARAMS_DOC", "is_constant"]
 
@@ -199,7 +199,7 @@ class BaseLSDP:
         ``Yb`` (B, N, m): centred data, blocks × samples × columns (LSDP:
         (1, N, n), the joints are columns; cLSDP: (n, N, d), the joints are
         blocks). Returns u (N,), Ybn (normalised, quantised, joints in their
-        canonical order :func:`~app.core.scaling.canonical_order`), ``perm``
+        canonical order :func:`~app.core.fit.scaling.canonical_order`), ``perm``
         (internal joint j is the user's joint ``perm[j]``), the normalised
         λ's ``l1n``, ``l2n`` and ``l1max`` [raw].
         """
@@ -405,7 +405,7 @@ PARAMS_DOC = """
         Acceleration penalty. Relative: λ2 / T⁴ (T = duration [s]; default
         {l2:g}); raw: eq. (1)'s λ2 [s⁴].
     penalty : {{"relative", "raw"}}, default "relative"
-        Which λ's are given (module docstring; :mod:`app.core.scaling`).
+        Which λ's are given (module docstring; :mod:`app.core.fit.scaling`).
     tol : float, default 1e-4
         Stop when eq. (1) changes by less than ``tol`` relative.
     max_iter : int, default 30
@@ -415,7 +415,7 @@ PARAMS_DOC = """
     init : {{"grid", "per-sample"}}, default "grid"
         Over-parameterised start: a uniform grid, or one centre per sample.
     n_init : int or None, default None
-        Grid size; None adapts it to the movement (:mod:`app.core.start`).
+        Grid size; None adapts it to the movement (:mod:`app.core.fit.start`).
     init_slack : float, default 0.05
         The adaptive grid grows until its ridge cost at λ2 is within
         (1 + slack) of the densest candidate grid's.

@@ -20,7 +20,7 @@ means of q (METHOD-NOTES #7).
 
 Which λ's (``penalty``)
 -----------------------
-``penalty="relative"`` (default): the λ's are scale-free (:mod:`app.core.scaling`):
+``penalty="relative"`` (default): the λ's are scale-free (:mod:`app.core.fit.scaling`):
 ``lambda1`` is λ1 / λ1_max (λ1_max = the λ1 at which every start feature
 leaves), ``lambda2`` is λ2 / T⁴ (T = duration [s]: the penalty in normalised
 time). A fit is then the same for q in rad, deg, mm or m, for any duration
@@ -33,12 +33,12 @@ the model file's ``penalties`` give the other side, exactly.
 The algorithm
 -------------
 The fit runs in normalised units (u = (t − t0)/T, ‖Y‖_F = 1), so every
-tolerance and bound is relative (:mod:`app.core.engine`). Start: a uniform
+tolerance and bound is relative (:mod:`app.core.fit.engine`). Start: a uniform
 grid of Gaussians (σ = 1.5 × spacing) whose size adapts to the movement
-(:mod:`app.core.start`: the grid grows while its ridge fit at λ2 is above
+(:mod:`app.core.fit.start`: the grid grows while its ridge fit at λ2 is above
 what the penalty allows), one Elastic Net solved to its optimality
-conditions (:func:`app.core.enet.elastic_net`), Prune. Each iteration then
-moves the survivors' (μ, log σ², θ) by Levenberg–Marquardt (:mod:`app.core.lm`;
+conditions (:func:`app.core.fit.enet.elastic_net`), Prune. Each iteration then
+moves the survivors' (μ, log σ², θ) by Levenberg–Marquardt (:mod:`app.core.fit.lm`;
 ``optimizer="l-bfgs-b"``/``"bfgs"`` run scipy's quasi-Newton methods instead),
 solves the Elastic Net at the new features and prunes, and optionally
 rescales the λ's (``rescale=True``, Algorithm 1 line 12, unstable:
@@ -85,16 +85,16 @@ from typing import Any, Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .basis import rbf_design
-from .engine import State, _cost_of, _feat, _flatten, _grads_beta, _stack  # noqa: F401 (re-exported)
-from .estimator import (CLSDP_DEFAULTS, LSDP_DEFAULTS, PARAMS_DOC, BaseLSDP, Callback, FitWarning,
+from app.core.fit.basis import rbf_design
+from app.core.fit.engine import State, _cost_of, _feat, _flatten, _grads_beta, _stack  # noqa: F401 (re-exported)
+from app.core.estimator import (CLSDP_DEFAULTS, LSDP_DEFAULTS, PARAMS_DOC, BaseLSDP, Callback, FitWarning,
                         is_constant)
-from .lm import OFF_CENTRE
-from .metrics import table1
-from .primitive import Primitive
-from .scaling import canonical_signs, penalties_record
-from .threads import one_blas_thread
-from .validation import array_provenance, check_joint_names, check_trajectory
+from app.core.fit.lm import OFF_CENTRE
+from app.core.model.metrics import table1
+from app.core.model.primitive import Primitive
+from app.core.fit.scaling import canonical_signs, penalties_record
+from app.core.fit.threads import one_blas_thread
+from app.core.model.validation import array_provenance, check_joint_names, check_trajectory
 
 __all__ = ["LSDP", "CoupledLSDP", "FitWarning", "resample_normalised"]
 
@@ -291,7 +291,7 @@ class CoupledLSDP(BaseLSDP):
     the parameter count p is independent of the number of joints.
 
     align_signs : bool, default True
-        Fit every joint with a canonical sign (:func:`app.core.scaling.canonical_signs`:
+        Fit every joint with a canonical sign (:func:`app.core.fit.scaling.canonical_signs`:
         the sign of its loading on the joints' first principal component) and
         keep the signs in the model (``signs_``, the model file's ``signs``):
         q_i = signs[i] · Σ_k θ_k ψ_ik + c_i. θ is shared by the joints and the
@@ -302,7 +302,7 @@ class CoupledLSDP(BaseLSDP):
     private_start : bool, default True
         Give every joint that the shared start explains less than a tenth of a
         private grid (sized for that joint), so that joints that cancel
-        (q2 = −q1) are fitted too (:func:`app.core.start.clsdp_start`).
+        (q2 = −q1) are fitted too (:func:`app.core.fit.start.clsdp_start`).
     multires : bool, default True
         Multi-resolution fit: a cold fit runs first on every s-th sample
         (about 100 samples, at least 3 per feature of the shared start grid;

@@ -48,7 +48,7 @@ import numpy as np
 from numpy.typing import NDArray
 from trimesh.collision import CollisionManager
 
-from app.core.primitive import Primitive
+from app.core.model.primitive import Primitive
 from app.export.bodies import Body, RobotBodies, robot_bodies
 from app.export.obstacles import CollisionScene, Obstacle, default_scene
 

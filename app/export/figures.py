@@ -13,7 +13,7 @@ scripts share one implementation. A plot is described once as a
 
 Builders for the dashboard's plots: :func:`joint_plot` (Figure 3 of the
 paper: one panel per joint), :func:`ranking_path_plot` (the regularisation
-path of :class:`app.core.ranking.Ranking`) and :func:`tradeoff_plot`
+path of :class:`app.core.rank.ranking.Ranking`) and :func:`tradeoff_plot`
 ("Trade-off and frontier": runs as points over the least acceleration any
 trajectory can have at each residual). :func:`runs_table_csv` and
 :func:`runs_table_latex` write the runs table, the latter in the paper's
@@ -313,7 +313,7 @@ def ranking_path_plot(ranking: Any, *, top: int | None = None) -> Plot:
 
     Parameters
     ----------
-    ranking : app.core.ranking.Ranking or its ``to_dict()``
+    ranking : app.core.rank.ranking.Ranking or its ``to_dict()``
         Needs ``order``, ``x_norm`` (L,) and ``curves`` (k, L).
     top : int, optional
         Draw only the ``top`` best-ranked features (all by default).
@@ -348,7 +348,7 @@ def tradeoff_plot(
         One per run: ``label``, ``residual_norm`` [rad], ``acceleration_norm``
         [rad/s²], optional ``color``. Runs sharing a label (e.g. a method)
         become one series.
-    frontier : app.core.metrics.FrontierCurve or mapping, optional
+    frontier : app.core.model.metrics.FrontierCurve or mapping, optional
         ``residual`` and ``acceleration`` arrays: the least acceleration any
         trajectory can have at each residual, drawn as a line under the points.
     """
@@ -408,7 +408,7 @@ def runs_table_csv(rows: Sequence[Mapping[str, Any]]) -> str:
     ``velocity_norm``, ``acceleration_norm``, ``residual_norm``,
     ``frontier_ratio``, ``time`` — each a value, a list of per-demonstration
     values, or ``<metric>_mean`` / ``<metric>_std`` (rows of
-    :func:`app.core.compare.compare`). Units: rad, rad/s, rad/s², s.
+    :func:`app.core.evaluate.compare.compare`). Units: rad, rad/s, rad/s², s.
     """
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")

@@ -31,8 +31,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from app.core.metrics import parameter_label, table1
-from app.core.primitive import Primitive
+from app.core.model.metrics import parameter_label, table1
+from app.core.model.primitive import Primitive
 from app.export.assets import asset_path, read_asset
 
 FloatArray = NDArray[np.float64]

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from app.core.primitive import Primitive
+from app.core.model.primitive import Primitive
 
 FloatArray = NDArray[np.float64]
 

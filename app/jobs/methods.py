@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 from app.jobs.spec import Callback, JobSpec
 
 if TYPE_CHECKING:
-    from app.core.primitive import Primitive
+    from app.core.model.primitive import Primitive
 
 
 def _init_parameters(cls: type) -> tuple[set[str], bool]:
@@ -130,7 +130,7 @@ def _core(name: str) -> Callable[..., Any]:
     """The estimator class ``name`` from ``app.core`` (or its defining module)."""
     import importlib
 
-    for module in ("app.core", "app.core.lsdp", "app.core.baselines"):
+    for module in ("app.core", "app.core.lsdp", "app.core.baselines.dmp"):
         try:
             return getattr(importlib.import_module(module), name)  # type: ignore[no-any-return]
         except (ImportError, AttributeError):

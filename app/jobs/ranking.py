@@ -1,4 +1,4 @@
-"""The ranking-stability job: :func:`app.core.rank_stability.ranking_stability` in a worker.
+"""The ranking-stability job: :func:`app.core.evaluate.stability.ranking_stability` in a worker.
 
 A stability run is a run of method ``"ranking-stability"`` whose option
 ``warm_start_run`` names the run whose primitive is assessed and whose
@@ -18,7 +18,7 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from app.core.primitive import Primitive
+    from app.core.model.primitive import Primitive
     from app.jobs.spec import Callback, JobSpec
 
 __all__ = ["METHOD", "fit_ranking_stability", "submit_stability", "stability_inputs"]
@@ -55,8 +55,8 @@ def fit_ranking_stability(spec: JobSpec, callback: Callback) -> Primitive:
     """Job method ``"ranking-stability"`` (module docstring)."""
     from dataclasses import replace
 
-    from app.core.rank_stability import ranking_stability
-    from app.core.topk import contribution_order, feature_order, subset_problem
+    from app.core.evaluate.stability import ranking_stability
+    from app.core.rank.topk import contribution_order, feature_order, subset_problem
 
     prim = spec.warm_start()
     if prim is None:

@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     import numpy as np
 
-    from app.core.primitive import Primitive
+    from app.core.model.primitive import Primitive
     from app.store.store import RunInfo, Store
 
 #: Run options that configure the job, not the estimator.
@@ -57,7 +57,7 @@ def register_method(name: str, target: str | MethodFn) -> None:
         ``"package.module:function"`` or a module-level function (its
         ``__module__`` and ``__qualname__`` give the path). The function is
         called in the worker as ``fn(spec, callback)`` and returns a
-        :class:`~app.core.primitive.Primitive` or its JSON text.
+        :class:`~app.core.model.primitive.Primitive` or its JSON text.
     """
     if callable(target):
         module, qualname = target.__module__, target.__qualname__
@@ -167,7 +167,7 @@ class JobSpec:
         """The warm-start primitive, decoded (None for a cold start)."""
         if self.warm_start_json is None:
             return None
-        from app.core.primitive import Primitive
+        from app.core.model.primitive import Primitive
 
         return Primitive.from_json(self.warm_start_json)
 

@@ -1,6 +1,6 @@
 """λ sweeps in parallel: joblib processes on one machine, the same code on a Dask cluster.
 
-:func:`run_sweep` hands the tasks of :func:`app.core.crossval.plan` to
+:func:`run_sweep` hands the tasks of :func:`app.core.evaluate.crossval.plan` to
 :class:`joblib.Parallel` — its ``loky`` process backend with ``n_jobs``
 workers, or, given a scheduler address, joblib's ``dask`` backend on a
 :class:`distributed.Client` connected to it (every worker of the cluster; no
@@ -37,8 +37,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from app.core.crossval import Task
-    from app.core.selection import Choice
+    from app.core.evaluate.crossval import Task
+    from app.core.evaluate.selection import Choice
     from app.jobs.spec import Callback, JobSpec
 
 __all__ = ["SweepResult", "run_sweep", "choices", "at_edge", "write_csv", "read_csv", "fit_sweep", "submit_sweep",
@@ -58,7 +58,7 @@ class SweepResult:
     Attributes
     ----------
     rows : list of dict
-        One per finished task (see :mod:`app.core.crossval`), sorted by ``task``.
+        One per finished task (see :mod:`app.core.evaluate.crossval`), sorted by ``task``.
     n_tasks : int
         Tasks planned.
     cancelled : bool
@@ -83,7 +83,7 @@ def _needed(task: Task, demos: Sequence[Any]) -> dict[int, Any]:
 
 
 def _run(task: Task, demos: dict[int, Any]) -> Row:
-    from app.core.crossval import run_task
+    from app.core.evaluate.crossval import run_task
 
     return run_task(task, demos)
 
@@ -129,7 +129,7 @@ def run_sweep(
     demos : sequence of (t, q)
         The demonstrations the tasks index.
     tasks : sequence of Task
-        From :func:`app.core.crossval.plan`.
+        From :func:`app.core.evaluate.crossval.plan`.
     n_jobs : int
         joblib worker processes (loky backend; 1 runs in this process; -1 all
         cores). Ignored with ``dask``.
@@ -214,7 +214,7 @@ def choices(rows: Sequence[Row], *, tolerance: str | None = None, cv_rule: str =
     (when ``tolerance`` is given) and ``"cv"`` (when the rows carry held-out
     scores); a rule that cannot decide is left out.
     """
-    from app.core import selection
+    from app.core.evaluate import selection
 
     points = selection.aggregate(rows)
     out: dict[str, Choice] = {}
@@ -240,14 +240,14 @@ def _cell(v: Any) -> str:
 
 
 def write_csv(rows: Sequence[Row], path: str | Path) -> Path:
-    """Write the rows as CSV (header :data:`app.core.crossval.ROW_KEYS`), atomically.
+    """Write the rows as CSV (header :data:`app.core.evaluate.crossval.ROW_KEYS`), atomically.
 
     The file appears complete or not at all (a temporary file in the same
     directory, then an atomic rename); NaN is an empty cell.
     """
     import csv
 
-    from app.core.crossval import ROW_KEYS
+    from app.core.evaluate.crossval import ROW_KEYS
 
     target = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent or ".")
@@ -306,7 +306,7 @@ def fit_sweep(spec: JobSpec, callback: Callback) -> Any:
     all demonstrations (cLSDP) or on the first one (LSDP); its notes say
     which rule chose it and why.
     """
-    from app.core import crossval
+    from app.core.evaluate import crossval
 
     opts = dict(spec.options)
     method = str(opts.get("sweep_method", "lsdp"))
@@ -360,7 +360,7 @@ def submit_sweep(manager: Any, demo_ids: Sequence[int], *, method: str = "lsdp",
     The run's own λ's are the grid's smallest (the chosen pair is in its
     primitive); the options carry the grid (see the module docstring).
     """
-    from app.core import crossval
+    from app.core.evaluate import crossval
 
     # fail here, in the caller, for a sweep that cannot be planned
     crossval.plan(method, len(demo_ids), lambda1s, lambda2s, cv=cv, options=estimator)

@@ -43,8 +43,8 @@ def _warm_up(preload: tuple[str, ...] | list[str] = ()) -> None:
     import numpy as np
 
     for module in ("scipy.optimize", "scipy.linalg", "sklearn.linear_model", "app.core",
-                   "app.core.primitive", "app.core.basis", "app.core.enet", "app.core.lsdp",
-                   "app.core.baselines", "app.core.metrics", "app.core.ranking",
+                   "app.core.model.primitive", "app.core.fit.basis", "app.core.fit.enet", "app.core.lsdp",
+                   "app.core.baselines.dmp", "app.core.model.metrics", "app.core.rank.ranking",
                    *preload):
         try:
             importlib.import_module(module)
@@ -134,7 +134,7 @@ PARTIAL_NOTE = "training cancelled after {n} iteration(s); partial model (the be
 
 def _partial(result: Any, spec: Any, n_iterations: int) -> str:
     """JSON of the model a cancelled fit reached, with :data:`PARTIAL_NOTE`."""
-    from app.core.primitive import Primitive
+    from app.core.model.primitive import Primitive
     from app.jobs.spec import finish_primitive
 
     prim = Primitive.from_json(result) if isinstance(result, str) else finish_primitive(result, spec)

@@ -12,7 +12,7 @@ would refuse to open it):
 * runs left ``running`` / ``queued`` by a server that is gone (only when no
   server holds the store's lock: :mod:`app.store.lock`);
 * runs ``done`` without a primitive, and stored primitives that no longer load
-  (:meth:`app.core.primitive.Primitive.from_json`, e.g. over the cost budget).
+  (:meth:`app.core.model.primitive.Primitive.from_json`, e.g. over the cost budget).
 
 Repairs (never while a server holds the store, and only after a byte copy of
 the file and its ``-wal`` journal to ``<store>.backup-YYYYmmdd-HHMMSS``):
@@ -272,7 +272,7 @@ def _salvage(conn: sqlite3.Connection, p: Path) -> tuple[Path, dict[str, int]]:
 
 def _check_rows(conn: sqlite3.Connection, report: DoctorReport, *, server_gone: bool) -> dict[str, Any]:
     """Orphans, interrupted runs, done runs without a primitive, primitives that do not load."""
-    from app.core.primitive import Primitive
+    from app.core.model.primitive import Primitive
 
     problems: dict[str, Any] = {"findings": [], "orphan_demos": [], "orphan_prims": [], "interrupted": []}
     report.checked.append("PRAGMA foreign_key_check (orphaned rows)")

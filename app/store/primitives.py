@@ -9,7 +9,7 @@ from app.store.base import StoreBase
 from app.store.rows import PrimitiveInfo
 
 if TYPE_CHECKING:  # app.core is imported lazily: the store must open without it
-    from app.core.primitive import Primitive
+    from app.core.model.primitive import Primitive
 
 
 class PrimitivesMixin(StoreBase):
@@ -22,7 +22,7 @@ class PrimitivesMixin(StoreBase):
         Returns the primitive id. ``run_id`` may be None for an uploaded model.
         """
         if isinstance(primitive, str):
-            from app.core.primitive import Primitive
+            from app.core.model.primitive import Primitive
 
             text = primitive
             try:
@@ -53,7 +53,7 @@ class PrimitivesMixin(StoreBase):
 
     def get_primitive(self, prim_id: int) -> Primitive:
         """Return primitive ``prim_id`` (``Primitive.from_json`` of the stored text)."""
-        from app.core.primitive import Primitive
+        from app.core.model.primitive import Primitive
 
         return Primitive.from_json(self.get_primitive_json(prim_id))
 

@@ -23,7 +23,7 @@ For the primitive shown, the tab draws
   its plot and verdict).
 
 Which path (METHOD-NOTES #10): the **multi-task (group) Lasso path** stored in
-``Primitive.ranking`` by :func:`app.core.ranking.regularisation_path`
+``Primitive.ranking`` by :func:`app.core.rank.ranking.regularisation_path`
 (``source = "multitask_lasso_path"``; ``"lars_path"`` when there is a single
 output column). It is the path of eq. (1) itself: a feature enters for all
 joints (or demonstrations) at once, as the fit prunes it. The per-joint LARS
@@ -192,7 +192,7 @@ def _path_from_entries(primitive: Primitive) -> PathData | None:
 
 
 def _path_from_ranking(ranking: dict) -> PathData | None:
-    """The path stored by :func:`app.core.ranking.regularisation_path` (``Ranking.to_dict``)."""
+    """The path stored by :func:`app.core.rank.ranking.regularisation_path` (``Ranking.to_dict``)."""
     try:
         x = np.asarray(ranking["x_norm"], dtype=float).ravel()
         curves = np.abs(np.asarray(ranking["curves"], dtype=float))
@@ -228,7 +228,7 @@ def path_data(primitive: Primitive) -> PathData | None:
     Notes
     -----
     Uses the path stored with the ranking (``x_norm``, ``curves``,
-    ``entry_x_norm`` from :class:`app.core.ranking.Ranking`); primitives
+    ``entry_x_norm`` from :class:`app.core.rank.ranking.Ranking`); primitives
     without one (older files, other tools) get a schematic path drawn from
     the entry λ1's alone, and the title says so.
     """
@@ -253,7 +253,7 @@ def feature_basis_curves(
         for LSDP/ridge, the demonstration for cLSDP; s_i the joint's sign in a
         cLSDP model, else 1), so the bump sits on the joint's curve level; radians.
     """
-    from app.core.basis import rbf_design
+    from app.core.fit.basis import rbf_design
 
     if t is None:
         t = np.linspace(float(primitive.t_start), float(primitive.t_end), 300)

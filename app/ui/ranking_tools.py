@@ -1,8 +1,8 @@
 """Acting on the ranking (the lower part of the Ranking tab).
 
 Three sections under the path plot and the ranked list of
-:mod:`app.ui.ranking`, all built on :mod:`app.core.topk` and
-:mod:`app.core.rank_stability` (the UI does no numerics itself):
+:mod:`app.ui.ranking`, all built on :mod:`app.core.rank.topk` and
+:mod:`app.core.evaluate.stability` (the UI does no numerics itself):
 
 - **Keep top k**: an order chooser ("entry", the paper's, or "contribution",
   backward elimination), a checkbox and a slider k. While the box is ticked
@@ -15,7 +15,7 @@ Three sections under the path plot and the ranked list of
 - **Perturb**: for the feature selected above, the family of movements from
   moving its θ row by s standard deviations (s evenly in ± n, the standard
   deviation from a residual block bootstrap of θ,
-  :func:`app.core.rank_stability.theta_std`): their racket paths in the 3D
+  :func:`app.core.evaluate.stability.theta_std`): their racket paths in the 3D
   scene, the selected joint's curves in a plot, and the robot's limits
   checked on every member.
 - **Ranking stability**: runs the "ranking-stability" job in the worker
@@ -59,12 +59,12 @@ def _esc(x: Any) -> str:
 
 
 def problem_for_run(store: Any, run_id: int | None, primitive: Primitive) -> Any:
-    """The :class:`~app.core.topk.SubsetProblem` of ``primitive`` on its run's demonstrations.
+    """The :class:`~app.core.rank.topk.SubsetProblem` of ``primitive`` on its run's demonstrations.
 
     Falls back to the primitive's own trajectory when the run or its
     demonstrations are gone, or do not match the primitive (an uploaded model).
     """
-    from app.core.topk import subset_problem
+    from app.core.rank.topk import subset_problem
     from app.jobs.ranking import stability_inputs
 
     demos = []
@@ -270,8 +270,8 @@ class RankingTools:
             self.verdict.content = ""
             self.stab_plot.visible = False
             return
-        from app.core.rank_stability import theta_std
-        from app.core.topk import best_subset, feature_order, residual_curve
+        from app.core.evaluate.stability import theta_std
+        from app.core.rank.topk import best_subset, feature_order, residual_curve
 
         key = None if run_id is None else (
             int(run_id), hash(np.ascontiguousarray(primitive.theta, dtype=float).tobytes()))
@@ -337,7 +337,7 @@ class RankingTools:
         self._apply()
 
     def _apply(self) -> None:
-        from app.core.topk import keep_top_k
+        from app.core.rank.topk import keep_top_k
 
         with self._lock:
             pr, prim, run_id = self.problem, self.primitive, self.run_id
@@ -385,7 +385,7 @@ class RankingTools:
             self.curve_plot.data = tuple(data)  # type: ignore[assignment]
 
     def _on_download(self, event: Any) -> None:
-        from app.core.topk import keep_top_k
+        from app.core.rank.topk import keep_top_k
 
         with self._lock:
             pr, prim, run_id = self.problem, self.primitive, self.run_id
@@ -427,7 +427,7 @@ class RankingTools:
             self.clear_family()
 
     def _refresh_family(self) -> None:
-        from app.core.rank_stability import perturb_family
+        from app.core.evaluate.stability import perturb_family
 
         with self._lock:
             prim, std, feature = self.primitive, self.std, self.feature

@@ -68,7 +68,7 @@ def compute(ctx: Any, run: Any, demo_id: int, window: Window) -> dict[str, Any]:
     key = ("run", int(run.id), "metrics", int(demo_id), *window)
 
     def work() -> dict[str, Any]:
-        from app.core import metrics
+        from app.core.model import metrics
 
         head: dict[str, Any] = {"start": int(window[0]), "stop": int(window[1])}
         prim = ctx.primitive(int(run.id))

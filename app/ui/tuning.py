@@ -32,7 +32,7 @@ from concurrent.futures import ThreadPoolExecutor
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # pragma: no cover
-    from app.core.selection import Choice
+    from app.core.evaluate.selection import Choice
 
 __all__ = ["TuningPanel", "attach", "register", "SWEEP_METHODS", "CV_LABELS"]
 
@@ -119,7 +119,7 @@ class TuningPanel:
     # ------------------------------------------------------------ sweep
     def start_sweep(self, client: Any = None) -> int:
         """Queue a sweep of the grids on the selected demonstrations; returns its run id."""
-        from app.core.selection import parse_grid
+        from app.core.evaluate.selection import parse_grid
         from app.jobs.sweep import submit_sweep
 
         if self.jobs is None:
@@ -182,7 +182,7 @@ class TuningPanel:
             self._pool.submit(self._refresh, True)
 
     def _refresh(self, final: bool) -> None:
-        from app.core.selection import aggregate
+        from app.core.evaluate.selection import aggregate
 
         run_id = self.run_id
         if run_id is None or self._closed:

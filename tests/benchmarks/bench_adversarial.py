@@ -39,8 +39,8 @@ CHILD = textwrap.dedent(
     import json, os, resource, sys, time, warnings
     import numpy as np
     warnings.simplefilter("ignore")
-    from app.core.primitive import Primitive, PrimitiveError
-    from app.core.metrics import check_limits
+    from app.core.model.primitive import Primitive, PrimitiveError
+    from app.core.model.metrics import check_limits
     from app.data.formats import RecordingError, read_bytes, read_recording
     from app.store import Store, StoreError
     from app.store.doctor import examine
@@ -120,7 +120,7 @@ def _npz_bomb(rows: int) -> bytes:
 
 
 def _models() -> dict[str, Any]:
-    from app.core.baselines import DMP, RidgeRBF
+    from app.core.baselines.dmp import DMP, RidgeRBF
 
     t = np.linspace(0, 1, 501)
     q = np.column_stack([0.5 * np.sin(2 * t + j) for j in range(7)])

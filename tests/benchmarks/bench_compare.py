@@ -1,6 +1,6 @@
 """Table 1 of the paper on the real serves robot_14 ... robot_18 (``make bench``).
 
-Prints the rows of :func:`app.core.compare.compare` for LSDP (per serve),
+Prints the rows of :func:`app.core.evaluate.compare.compare` for LSDP (per serve),
 cLSDP (the five jointly), DMP, l2-regularised RBF regression and the frontier
 (common-λ smoothing spline at LSDP's residual), with velocity and acceleration
 norms, residual norms (mean ± std), frontier ratios and times. Figures only:
@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import time
 
-from app.core.compare import compare, format_table
-from app.core import metrics
+from app.core.evaluate.compare import compare, format_table
+from app.core.model import metrics
 
 
 def test_table1_on_serves(serves) -> None:

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from app.core.primitive import Primitive
+from app.core.model.primitive import Primitive
 from app.jobs import JobManager, JobSpec, register_method, unregister_method
 from app.store import Store
 

@@ -19,10 +19,10 @@ sys.path.insert(0, str(Path(__file__).parent))
 
 from movements import quality  # noqa: E402
 
-from app.core.baselines import DMP, RidgeRBF
+from app.core.baselines.dmp import DMP, RidgeRBF
 from app.core.lsdp import LSDP, CoupledLSDP, FitWarning, _stack
-from app.core.metrics import frontier
-from app.core.ranking import regularisation_path
+from app.core.model.metrics import frontier
+from app.core.rank.ranking import regularisation_path
 
 
 def _timed(fn):

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from app.core import LSDP, CoupledLSDP
-from app.core.topk import feature_order, keep_top_k, order_report, residual_curve, subset_problem
+from app.core.rank.topk import feature_order, keep_top_k, order_report, residual_curve, subset_problem
 
 
 def _timed(fn, repeat: int = 1):

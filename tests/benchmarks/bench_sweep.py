@@ -30,7 +30,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from app.core import crossval, selection
+from app.core.evaluate import crossval
+from app.core.evaluate import selection
 from app.core.lsdp import LSDP
 from app.jobs.sweep import choices, read_csv, run_sweep
 

@@ -28,7 +28,7 @@ MIN_RATE, MAX_RATE = 1.0, 100_000.0
 MAX_DURATION = 86_400.0
 #: Largest plausible |q| [rad]: four turns. Beyond it the column is not a joint angle in radians.
 MAX_ABS_ANGLE = 8.0 * math.pi
-#: Most joints (columns of q), as for a primitive (app.core.primitive.MAX_JOINTS).
+#: Most joints (columns of q), as for a primitive (app.core.model.primitive.MAX_JOINTS).
 MAX_JOINTS = 64
 #: Most values (samples × joints) of a recording after resampling (128 MB of float64).
 MAX_VALUES = 16_000_000

@@ -1,6 +1,6 @@
 """Keep the top k: a primitive re-expressed with a subset of its features.
 
-The ranking of :mod:`app.core.ranking` orders a primitive's features; this
+The ranking of :mod:`app.core.rank.ranking` orders a primitive's features; this
 module acts on an order. For a subset S of the features (centres μ and widths
 σ² held fixed) θ is *re-fitted* on S alone by minimising the smooth part of
 eq. (1),
@@ -52,9 +52,9 @@ from typing import Any, Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from app.core.metrics import table1
-from app.core.primitive import Primitive
-from app.core.ranking import regularisation_path
+from app.core.model.metrics import table1
+from app.core.model.primitive import Primitive
+from app.core.rank.ranking import regularisation_path
 
 __all__ = [
     "ORDER_KINDS",
@@ -465,7 +465,7 @@ def feature_order(pr: SubsetProblem, kind: str = "entry") -> list[int]:
 
 
 def entry_ranking(pr: SubsetProblem, lambda1: float | None = None) -> Any:
-    """The regularisation-path :class:`~app.core.ranking.Ranking` on the problem's targets."""
+    """The regularisation-path :class:`~app.core.rank.ranking.Ranking` on the problem's targets."""
     if pr.X.shape[0] != 1:
         raise ValueError("the regularisation path needs features shared by the joints "
                          "(this primitive's joints have different features)")

@@ -1,4 +1,4 @@
-"""Reading the versioned JSON model file of a :class:`~app.core.primitive.Primitive`.
+"""Reading the versioned JSON model file of a :class:`~app.core.model.primitive.Primitive`.
 
 :meth:`Primitive.from_json` bounds and parses the text here (:func:`parse_json`),
 checks the document's header here (:func:`check_header`), and then builds the
@@ -42,7 +42,7 @@ key                   value
                       ``lambda1``/``lambda2`` above are always eq. (1)'s raw
                       values, ``lambda1 = lambda1_relative · lambda1_max`` and
                       ``lambda2 = lambda2_relative · time_scale⁴`` (see
-                      :mod:`app.core.scaling`)
+                      :mod:`app.core.fit.scaling`)
 ``signs``             optional, coupling ``"demo"`` only (absent or ``null``: all
                       +1): n values, each +1 or −1, joint i's sign in the model
                       above (cLSDP's canonical joint signs, which make the fit
@@ -75,7 +75,7 @@ from __future__ import annotations
 import json
 from typing import Any
 
-from app.core.model_limits import (MAX_CONTAINERS, MAX_DEPTH, MAX_MODEL_BYTES, MAX_VALUES, PrimitiveError,
+from app.core.model.limits import (MAX_CONTAINERS, MAX_DEPTH, MAX_MODEL_BYTES, MAX_VALUES, PrimitiveError,
                                    _check_document, _precheck_sizes, _short)
 
 __all__ = ["SCHEMA_VERSION", "FORMAT", "BASIS", "REQUIRED", "parse_json", "check_header"]
@@ -93,7 +93,7 @@ def parse_json(text: Any) -> Any:
     """The JSON document of a model file, bounded before it is parsed.
 
     Size, number of arrays / objects and of values are checked on the text
-    (see "Bounds" in :mod:`app.core.primitive`), so any input costs bounded
+    (see "Bounds" in :mod:`app.core.model.primitive`), so any input costs bounded
     memory and time; anything that is not such a document is a
     :class:`PrimitiveError`.
     """

@@ -16,11 +16,11 @@ Rows
     of different lengths are measured on the model's common grid against their
     data resampled the same way (normalised time).
 ``dmp``, ``ridge``
-    :class:`~app.core.baselines.DMP` and :class:`~app.core.baselines.RidgeRBF`
+    :class:`~app.core.baselines.dmp.DMP` and :class:`~app.core.baselines.dmp.RidgeRBF`
     per demonstration.
 ``frontier``
     Per demonstration, the common-λ cubic smoothing spline
-    (:func:`app.core.metrics.smoothing_spline_at`) at the LSDP's residual on
+    (:func:`app.core.model.metrics.smoothing_spline_at`) at the LSDP's residual on
     that demonstration (or at ``frontier_residual`` when given, 0.6 rad when
     LSDP is not run): the least acceleration norm any trajectory that close to
     the data can have. Its parameters are the spline's coefficients.
@@ -34,7 +34,7 @@ std over demonstrations; 0 for single values), plus ``method``, ``label``,
 demonstration). The frontier ratio of a row is, per demonstration, its
 acceleration norm over the frontier's at the row's own residual.
 Velocity / acceleration norms are analytic for the RBF models and by finite
-differences of the rollout for the DMP (see :mod:`app.core.metrics`).
+differences of the rollout for the DMP (see :mod:`app.core.model.metrics`).
 """
 
 from __future__ import annotations
@@ -45,9 +45,9 @@ from typing import Any, Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-from app.core import metrics
-from app.core.baselines import DMP, RidgeRBF
-from app.core.validation import check_trajectory
+from app.core.model import metrics
+from app.core.baselines.dmp import DMP, RidgeRBF
+from app.core.model.validation import check_trajectory
 
 __all__ = ["compare", "format_table", "METHOD_LABELS"]
 

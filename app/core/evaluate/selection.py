@@ -2,7 +2,7 @@
 
 Numerics only (no files, processes or GUI). The functions work on *points*:
 mappings with at least the keys of a sweep row (see
-:func:`app.core.crossval.fit_row`): ``lambda1``, ``lambda2``, ``n_features``,
+:func:`app.core.evaluate.crossval.fit_row`): ``lambda1``, ``lambda2``, ``n_features``,
 ``residual_norm`` [rad], ``relative_residual``, ``rms_residual`` [rad],
 ``acceleration_norm`` [rad/s²] and, for cross-validation,
 ``cv_relative_residual``. The λ's are whatever the estimator was given (the
@@ -25,7 +25,7 @@ knee (:func:`choose_knee`, :func:`knee_index`)
     (the corner of the L-curve). The scaling makes it invariant to the units
     of q and of t.
 cross-validation (:func:`cv_curve`, :func:`choose_cv`)
-    Held-out scores per λ pair (see :mod:`app.core.crossval` for the folds)
+    Held-out scores per λ pair (see :mod:`app.core.evaluate.crossval` for the folds)
     reduced to a curve of mean ± standard error; the choice is the one-
     standard-error rule: among the λ pairs whose mean held-out score is within
     one standard error of the best, the sparsest (fewest features), then the

@@ -2,7 +2,7 @@
 
 Numerics only (no files, processes or GUI): :func:`plan` lists the fits a
 sweep needs, :func:`run_task` does one of them; :mod:`app.jobs.sweep` runs the
-tasks in parallel (joblib, or a Dask cluster) and :mod:`app.core.selection`
+tasks in parallel (joblib, or a Dask cluster) and :mod:`app.core.evaluate.selection`
 chooses from the rows.
 
 Folds
@@ -54,11 +54,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from app.core import metrics
-from app.core.basis import rbf_design
-from app.core.enet import elastic_net
-from app.core.primitive import Primitive
-from app.core.validation import check_trajectory
+from app.core.model import metrics
+from app.core.fit.basis import rbf_design
+from app.core.fit.enet import elastic_net
+from app.core.model.primitive import Primitive
+from app.core.model.validation import check_trajectory
 
 __all__ = ["METHODS", "ROW_KEYS", "Task", "plan", "run_task", "fit_model", "fit_row", "project",
            "sample_folds"]

@@ -34,7 +34,7 @@ Perturbation
 :func:`theta_std` gives the standard deviation of θ used by
 :func:`perturb_family`: the spread of θ re-fitted (on all the primitive's
 features, centres and widths fixed, the smooth part of eq. (1) as in
-:mod:`app.core.topk`) to residual block-bootstrap resamples of the
+:mod:`app.core.rank.topk`) to residual block-bootstrap resamples of the
 demonstration(s). The re-fit is linear in the data, so B resamples cost one
 matrix product: δθ_b = G⁻¹ Xᵀ R*_b.
 """
@@ -52,9 +52,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import linear_sum_assignment
 
-from app.core.metrics import LimitReport, check_limits
-from app.core.primitive import Primitive
-from app.core.topk import SubsetProblem, contribution_order, entry_ranking, feature_order, subset_problem
+from app.core.model.metrics import LimitReport, check_limits
+from app.core.model.primitive import Primitive
+from app.core.rank.topk import SubsetProblem, contribution_order, entry_ranking, feature_order, subset_problem
 
 __all__ = [
     "Stability",
@@ -170,7 +170,7 @@ def theta_std(
     Parameters
     ----------
     primitive : Primitive
-    t, qs : as for :func:`app.core.topk.subset_problem`
+    t, qs : as for :func:`app.core.rank.topk.subset_problem`
         The demonstration(s). Without them there is no residual to resample:
         the spread is then ``fallback`` × |θ| per entry, and ``source`` says so.
     n_resamples : int
@@ -262,7 +262,7 @@ def perturb_family(
     steps : int
         Members of the family (odd numbers include the primitive itself).
     limits : dict, optional
-        Keyword arguments of :func:`app.core.metrics.check_limits`
+        Keyword arguments of :func:`app.core.model.metrics.check_limits`
         (``lower``, ``upper``, ``vel_limits``, ``acc_limits``) applied to
         every member (all demonstrations of a cLSDP primitive).
     n_samples : int

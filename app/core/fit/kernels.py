@@ -7,7 +7,7 @@ numpy that is ~16 elementwise passes plus four batched products, each of which
 writes its full (B, k, N) temporary: the arithmetic is cheap, the passes over
 memory are not. This kernel, compiled by numba, does the same arithmetic in
 one pass per block and feature, without temporaries; numpy keeps the part it
-does best, the vectorised exponential (:func:`app.core.engine._grads_beta`).
+does best, the vectorised exponential (:func:`app.core.fit.engine._grads_beta`).
 
 Floating point: the loops may be reassociated and contracted (fused
 multiply–add) by the compiler, so results differ from the numpy expressions

@@ -1,5 +1,5 @@
 """Bounds of a model file and the checks of its fields (the part of
-:mod:`app.core.primitive` that does not need the :class:`~app.core.primitive.Primitive`).
+:mod:`app.core.model.primitive` that does not need the :class:`~app.core.model.primitive.Primitive`).
 
 Every number in a model file that sets how much work loading or evaluating it
 takes is bounded here (joints, features, demonstrations, durations, DMP
@@ -7,7 +7,7 @@ steps), plus the size and nesting of the JSON document; a cost estimate of
 the reference evaluation (:class:`EvaluationCost`) is checked against a
 budget before any work. The helpers turn a field into a typed value or raise
 :class:`PrimitiveError` naming the field and what was expected. The model
-file format itself is documented in :mod:`app.core.primitive`.
+file format itself is documented in :mod:`app.core.model.primitive`.
 """
 
 from __future__ import annotations

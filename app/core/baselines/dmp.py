@@ -52,10 +52,10 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
-from app.core.basis import rbf_design
-from app.core.metrics import table1
-from app.core.primitive import Primitive
-from app.core.validation import array_provenance, check_joint_names, check_trajectory
+from app.core.fit.basis import rbf_design
+from app.core.model.metrics import table1
+from app.core.model.primitive import Primitive
+from app.core.model.validation import array_provenance, check_joint_names, check_trajectory
 
 __all__ = ["DMP", "RidgeRBF", "dmp_imitate", "dmp_rollout", "ridge_solve"]
 
@@ -148,7 +148,7 @@ def dmp_imitate(
     -------
     dict
         The DMP parameters as stored in ``Primitive.dmp`` (see
-        :mod:`app.core.primitive`): ``tau, alpha_z, beta_z, alpha_x,
+        :mod:`app.core.model.primitive`): ``tau, alpha_z, beta_z, alpha_x,
         basis_centers (b,), basis_widths (b,), weights (b, n), start (n,),
         start_velocity (n,), goal (n,), dt, substeps, n_basis, t_start``.
     """

@@ -17,7 +17,7 @@ seconds and width ``σ²`` in s². With ``d = t − μ`` and ``s = σ²``:
 
 Everything is vectorised by broadcasting; there are no Python loops over
 samples or features. ``rbf_design`` is the shared evaluation routine used by
-:class:`app.core.primitive.Primitive`; the ``*_blocks`` variants evaluate the
+:class:`app.core.model.primitive.Primitive`; the ``*_blocks`` variants evaluate the
 per-joint features of the coupled model (cLSDP), where every joint ``i`` has
 its own centres ``centers[i]`` and widths ``widths[i]``.
 """

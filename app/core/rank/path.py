@@ -42,7 +42,7 @@ several rows enter before that grid point the march restarts just below the
 first entry. A row whose norm collapses (log norm 40 below the largest)
 leaves A; an interval where one leaves while another enters is marched in
 sub-steps. Should Newton stall, the point is solved by
-:func:`app.core.enet.elastic_net` on the compressed problem (exact, slower).
+:func:`app.core.fit.enet.elastic_net` on the compressed problem (exact, slower).
 """
 
 from __future__ import annotations
@@ -330,7 +330,7 @@ class _Path:
 
     def exact(self, x: float) -> _Point:
         """The point at λ = e^x from the exact solver (fallback when Newton stalls)."""
-        from app.core.enet import compress_gram, elastic_net
+        from app.core.fit.enet import compress_gram, elastic_net
 
         if self._compressed is None:
             self._compressed = compress_gram(self.P.G, self.P.b)

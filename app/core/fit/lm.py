@@ -14,7 +14,7 @@ size 2k and one of size k·m per iteration, instead of one dense solve of
 size 2Bk + km.
 
 With the data in normalised units (time in [0, 1], ‖Y‖_F = 1, see
-:mod:`app.core.scaling`) every tolerance here is relative, so the step is
+:mod:`app.core.fit.scaling`) every tolerance here is relative, so the step is
 invariant to the units of q and t. Gaussians and their derivatives are
 formed from ``w = d/σ²`` and ``ψ = exp(−d w / 2) ≤ 1`` with σ² bounded below,
 so nothing overflows.
@@ -31,7 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg import cho_factor, cho_solve
 
-from .enet import group_newton_solve
+from app.core.fit.enet import group_newton_solve
 
 __all__ = ["LMResult", "lm_minimise", "OFF_CENTRE", "is_off"]
 

@@ -17,7 +17,7 @@ for "t in s, q in rad, 500 samples over 1 s". Here the user-facing
                    Net (the group-lasso analogue of scikit-learn's
                    ``alpha_max``): ``λ1_max = max_j ‖2 x_jᵀ Y‖₂`` over the
                    candidate features x_j of
-                   :func:`app.core.start.candidate_features`
+                   :func:`app.core.fit.start.candidate_features`
                    (centred when the intercept is fitted). Dimensionless;
                    0 ≤ rel < 1 keeps features, rel ≥ 1 prunes every one.
 ``lambda2`` (rel)  λ2 / T⁴ with T = t[-1] − t[0] [s]: the acceleration
@@ -170,7 +170,7 @@ def normalised(t: ArrayLike, Yn: FloatArray) -> tuple[FloatArray, FloatArray]:
 def normalised_lambda1_max(u: FloatArray, Yn: FloatArray, method: str = "lsdp",
                            intercept: str = "fit") -> float:
     """λ1_max of normalised data: ``Yn`` (1, N, n) or (N, n) for LSDP, (d, N, n) for cLSDP."""
-    from .start import candidate_scores  # the start draws its candidate features from the same set
+    from app.core.fit.start import candidate_scores  # the start draws its candidate features from the same set
 
     Yn = np.asarray(Yn, float)
     if Yn.ndim == 2:

@@ -1,8 +1,8 @@
 """Adaptive start of LSDP / cLSDP: as many features as the movement needs.
 
 All in normalised units (u = (t − t0)/T ∈ [0, 1], ‖Y‖_F = 1; see
-:mod:`app.core.scaling`). The start is a uniform grid of Gaussians
-(σ = 1.5 × spacing) whose size k is taken from :data:`~app.core.scaling.GRID_LADDER`:
+:mod:`app.core.fit.scaling`). The start is a uniform grid of Gaussians
+(σ = 1.5 × spacing) whose size k is taken from :data:`~app.core.fit.scaling.GRID_LADDER`:
 the smallest grid that no larger grid beats significantly in the smooth part
 of eq. (1) at the fit's λ2, ``‖Y − Ψθ‖² + λ2‖Ψ̈θ‖²`` of the ridge fit (by
 more than ``slack`` relative and more than fitting noise would): the grid
@@ -13,7 +13,7 @@ so that any λ1 below λ1_max keeps at least one feature.
 
 cLSDP: the shared grid (the same features for every joint) is sized by the
 largest k any single demonstration needs; every joint also gets a private
-copy of it (switched off for the other joints, :data:`~app.core.lm.OFF_CENTRE`),
+copy of it (switched off for the other joints, :data:`~app.core.fit.lm.OFF_CENTRE`),
 so that the start does not depend on the joints not cancelling (two mirrored
 joints q2 = −q1 sum to zero, and shared features alone then see nothing).
 """
@@ -27,9 +27,9 @@ from collections import OrderedDict
 import numpy as np
 from numpy.typing import NDArray
 
-from .basis import rbf_design, rbf_features
-from .lm import OFF_CENTRE
-from .scaling import MAX_START, grid_features, grid_ladder
+from app.core.fit.basis import rbf_design, rbf_features
+from app.core.fit.lm import OFF_CENTRE
+from app.core.fit.scaling import MAX_START, grid_features, grid_ladder
 
 __all__ = ["adaptive_grid_size", "lsdp_start", "clsdp_start", "candidate_features"]
 
@@ -187,7 +187,7 @@ def clsdp_start(u: FloatArray, Yb: FloatArray, lambda1: float, lambda2: float, c
     the adaptive size for that joint's own data (``private=True``). The candidate feature that sets λ1_max
     (shared or private) is always included.
     """
-    from .enet import elastic_net  # start → enet → (no cycle back)
+    from app.core.fit.enet import elastic_net  # start → enet → (no cycle back)
 
     n, N, d = Yb.shape
     sizes, c_all, s_all, _ = candidate_features(N)

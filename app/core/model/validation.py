@@ -1,9 +1,9 @@
 """Input checks and defaults shared by the estimators of :mod:`app.core`.
 
 One validator for a demonstration ``(t, q)`` serves :class:`~app.core.lsdp.LSDP`,
-:class:`~app.core.lsdp.CoupledLSDP`, :class:`~app.core.baselines.DMP`,
-:class:`~app.core.baselines.RidgeRBF`, :func:`~app.core.compare.compare` and
-the frontier functions of :mod:`app.core.metrics`, so all of them reject bad
+:class:`~app.core.lsdp.CoupledLSDP`, :class:`~app.core.baselines.dmp.DMP`,
+:class:`~app.core.baselines.dmp.RidgeRBF`, :func:`~app.core.evaluate.compare.compare` and
+the frontier functions of :mod:`app.core.model.metrics`, so all of them reject bad
 input with the same :class:`ValueError` messages (each names the array, and
 the row / joint where that helps).
 """

@@ -40,8 +40,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.interpolate import make_smoothing_spline
 
-from app.core.primitive import Primitive
-from app.core.validation import check_trajectory
+from app.core.model.primitive import Primitive
+from app.core.model.validation import check_trajectory
 
 __all__ = [
     "n_parameters",

@@ -2,7 +2,7 @@
 
 For the final features (Ψ, Ψ̈ fixed) the Elastic Net of eq. (1) is solved for
 a decreasing sequence of λ1 at the fitted λ2 (Lasso transform, see
-:mod:`app.core.enet`). A feature's *entry λ1* is the largest λ1 at which its
+:mod:`app.core.fit.enet`). A feature's *entry λ1* is the largest λ1 at which its
 row of θ becomes non-zero; the rank order sorts the features by entry λ1
 (first to enter = most important).
 
@@ -14,7 +14,7 @@ Which path
 - Several output columns (the usual case: 7 joints for LSDP, d demos for
   cLSDP): the *multi-task* (group) Lasso path over a log grid of λ1 from λ1_max
   (where the first feature enters) down to half the fitted λ1, followed
-  exactly on the k × k Gram by :func:`app.core.ranking_path.group_lasso_path`
+  exactly on the k × k Gram by :func:`app.core.rank.path.group_lasso_path`
   (reduced Newton on the active rows' norms, warm-started along the path);
   each feature's entry λ1 is the root of its optimality measure ‖g_j(λ)‖ − λ
   between the points it was solved at, not a grid point; ``source =
@@ -28,7 +28,7 @@ per joint and their orders differ (8 of the top 10 shared); neither equals
 the order of ‖θ_k‖.
 
 Both work on the k × k problem with the same XᵀX and XᵀY as the 2N × k
-augmented one (see :func:`app.core.enet.elastic_net`, ``compress=True``).
+augmented one (see :func:`app.core.fit.enet.elastic_net`, ``compress=True``).
 """
 
 from __future__ import annotations
@@ -39,9 +39,9 @@ import numpy as np
 from numpy.typing import NDArray
 from sklearn.linear_model import lars_path
 
-from app.core.enet import as_problem, compress_gram, gram
-from app.core.ranking_path import group_lasso_path
-from app.core.threads import one_blas_thread
+from app.core.fit.enet import as_problem, compress_gram, gram
+from app.core.rank.path import group_lasso_path
+from app.core.fit.threads import one_blas_thread
 
 __all__ = ["Ranking", "regularisation_path", "validate_provenance", "ORDER_KINDS", "STABILITY_SCHEMES"]
 
@@ -187,10 +187,10 @@ def regularisation_path(
 # --------------------------------------------------------------------------- provenance in the model file
 
 #: What ``ranking.order`` of a model file is: the paper's entry order, the
-#: contribution order (backward elimination, :mod:`app.core.topk`) or an
+#: contribution order (backward elimination, :mod:`app.core.rank.topk`) or an
 #: order given otherwise (e.g. the rank order of a kept subset).
 ORDER_KINDS = ("entry", "contribution", "given")
-#: Resampling schemes of ``ranking.stability`` (:mod:`app.core.rank_stability`).
+#: Resampling schemes of ``ranking.stability`` (:mod:`app.core.evaluate.stability`).
 STABILITY_SCHEMES = ("residual-blocks", "demonstrations")
 _STABILITY_MODES = ("refit", "fixed")
 

@@ -2,13 +2,13 @@
 
 The estimators of :mod:`app.core.lsdp` hand the engine the data in
 normalised units (time u ∈ [0, 1], centred data with ‖Y‖_F = 1, penalties
-converted accordingly, see :mod:`app.core.scaling`), so every tolerance and
+converted accordingly, see :mod:`app.core.fit.scaling`), so every tolerance and
 bound here is relative: the stop rule is a relative change of eq. (1), the
 widths are bounded to σ ∈ [du/2, 2] (half a sample spacing to twice the
 duration), and the optimisers' tolerances are relative to the cost.
 
 One iteration (one ``history_`` entry): a feature step (Levenberg–Marquardt
-on (μ, log σ², θ) by default, :mod:`app.core.lm`; or scipy's L-BFGS-B / BFGS
+on (μ, log σ², θ) by default, :mod:`app.core.fit.lm`; or scipy's L-BFGS-B / BFGS
 on (μ, log σ²) with ``theta_step`` saying what θ does), then the Elastic Net
 for θ at the new features, solved to its optimality conditions, and Prune;
 features the step moved onto each other are merged (:func:`merge_coincident`).
@@ -28,10 +28,10 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import minimize
 
-from .basis import rbf_features
-from .enet import ENetResult, elastic_net, newton_active
-from .kernels import objective_kernel, offsets_kernel
-from .lm import is_off, lm_minimise
+from app.core.fit.basis import rbf_features
+from app.core.fit.enet import ENetResult, elastic_net, newton_active
+from app.core.fit.kernels import objective_kernel, offsets_kernel
+from app.core.fit.lm import is_off, lm_minimise
 
 __all__ = ["Engine", "State"]
 
@@ -125,7 +125,7 @@ def _grads_beta(t: FloatArray, Yb: FloatArray, C: FloatArray, S: FloatArray,
     ``center``) and Ψ̈ in the layout (B, k, N). Returns (f, ∂f/∂μ (B, k),
     ∂f/∂log σ² (B, k), ∂f/∂θ (k, m)).
 
-    Compiled kernels (:mod:`app.core.kernels`) form u = (t − μ)/σ² and the
+    Compiled kernels (:mod:`app.core.fit.kernels`) form u = (t − μ)/σ² and the
     exponents, numpy's vectorised exp the Gaussians, and the objective
     kernel the rest in one pass per block and feature (about 3× faster than
     numpy's passes over (B, k, N) temporaries at the sizes of cLSDP's coarse

@@ -23,11 +23,11 @@ exponential features ψ(t; μ, σ²) = exp(−(t − μ)² / (2σ²)):
 
 Derivatives are analytic (the intercept drops out). For ``"dmp"`` the
 trajectory is the open-loop rollout of the DMP stored under ``"dmp"``
-(see :func:`app.core.baselines.dmp_rollout`); q, q̇, q̈ come from the rollout
+(see :func:`app.core.baselines.dmp.dmp_rollout`); q, q̇, q̈ come from the rollout
 on its internal grid, interpolated to the requested times.
 
 The model file (its keys, the DMP's parameters, what loading checks) is
-described in :mod:`app.core.model_file`, which reads it.
+described in :mod:`app.core.model.file`, which reads it.
 
 Bounds and the cost budget
 --------------------------
@@ -84,8 +84,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from app.core.basis import rbf_design
-from app.core.model_file import BASIS, FORMAT, SCHEMA_VERSION, check_header, parse_json
+from app.core.fit.basis import rbf_design
+from app.core.model.file import BASIS, FORMAT, SCHEMA_VERSION, check_header, parse_json
 
 __all__ = [
     "Primitive",
@@ -115,7 +115,7 @@ FloatArray = NDArray[np.float64]
 METHODS = ("lsdp", "clsdp", "ridge", "dmp")
 COUPLINGS = ("joint", "demo")
 
-from app.core.model_limits import (  # noqa: F401 (the bounds are part of this module's API)
+from app.core.model.limits import (  # noqa: F401 (the bounds are part of this module's API)
     MAX_MODEL_BYTES,
     MAX_CONTAINERS,
     MAX_VALUES,
@@ -196,7 +196,7 @@ class Primitive:
         Free-text remarks (resampling, clipping, ...).
     penalties : dict or None
         How the λ's were given (relative or raw) and the scales that convert
-        them exactly (:mod:`app.core.scaling`); None when not recorded.
+        them exactly (:mod:`app.core.fit.scaling`); None when not recorded.
     signs : ndarray, shape (n,), or None
         Coupling "demo" only: each joint's sign (+1 or −1) in the model; None
         means all +1 (see :attr:`joint_signs`).
@@ -425,7 +425,7 @@ class Primitive:
                                  "(one per entry of ranking.order)")
         entries = [_scalar(v, f"ranking.entry_lambda1[{i}]", minimum=0.0) for i, v in enumerate(entry)]
         _check_finite_tree(r, "field 'ranking'")
-        from app.core.ranking import validate_provenance  # rank's hook: order kind, stability, kept
+        from app.core.rank.ranking import validate_provenance  # rank's hook: order kind, stability, kept
 
         try:
             r = validate_provenance(r, k)
@@ -498,7 +498,7 @@ class Primitive:
             raise ValueError(f"demo: expected an integer in [0, {self.n_demos}), got {demo!r}")
         n = self.n_joints
         if self.method == "dmp":
-            from app.core.baselines import dmp_rollout  # lazy: baselines imports this module
+            from app.core.baselines.dmp import dmp_rollout  # lazy: baselines imports this module
 
             if tt.size and float(tt.max()) > self.t_end:
                 cost = self.evaluation_cost(tt.shape[0], t_max=float(tt.max()))
@@ -527,7 +527,7 @@ class Primitive:
 
     # ------------------------------------------------------------------ (de)serialisation
     def to_dict(self) -> dict[str, Any]:
-        """The model file as a plain JSON-ready dict (see :mod:`app.core.model_file`)."""
+        """The model file as a plain JSON-ready dict (see :mod:`app.core.model.file`)."""
         return {
             "format": FORMAT,
             "schema_version": int(self.schema_version),
@@ -586,7 +586,7 @@ class Primitive:
     def from_json(cls, text: str | bytes) -> Primitive:
         """Parse and validate a JSON model file (:class:`PrimitiveError` naming the field).
 
-        The text is bounded before it is parsed (:func:`app.core.model_file.parse_json`),
+        The text is bounded before it is parsed (:func:`app.core.model.file.parse_json`),
         so any input costs bounded memory and time and ends either in a
         primitive or in a :class:`PrimitiveError`.
         """

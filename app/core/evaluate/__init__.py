@@ -1,0 +1,1 @@
+"""Evaluation: the smoothness frontier, limit checks, comparisons, cross-validation, λ selection, stability."""

@@ -1,0 +1,1 @@
+"""Ranking the features: the regularisation path, entry / contribution order, top-k."""
