@@ -7,7 +7,7 @@ import pytest
 import scipy.optimize
 
 from app.core.model import metrics
-from app.core.baselines.dmp import DMP, RidgeRBF, dmp_imitate, dmp_rollout, ridge_solve
+from app.core.baselines import DMP, RidgeRBF, dmp_imitate, dmp_rollout, ridge_solve
 from app.core.fit.basis import rbf_design
 from app.core.model.primitive import Primitive
 

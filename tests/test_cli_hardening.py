@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from app.core.baselines.dmp import DMP, RidgeRBF
+from app.core.baselines import DMP, RidgeRBF
 from app.data.formats import write_npz
 from app.data.synthetic import teach_in_session
 from test_cli import ENV, LSDP, assert_user_error, run_here

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from app.core.baselines.dmp import RidgeRBF
+from app.core.baselines import RidgeRBF
 from app.data.recording import Recording
 from app.store import Store
 from app.store.doctor import examine

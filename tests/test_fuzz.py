@@ -19,7 +19,7 @@ import pytest
 from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
 
-from app.core.baselines.dmp import DMP, RidgeRBF
+from app.core.baselines import DMP, RidgeRBF
 from app.core.model.primitive import Primitive, PrimitiveError
 from app.data.formats import RecordingError, read_bytes
 from app.store import Store, StoreError

@@ -190,7 +190,7 @@ def test_bad_input_raises_value_error(t, q, kwargs, match) -> None:
     ],
 )
 def test_all_estimators_reject_bad_input_with_the_same_message(t, q, message) -> None:
-    from app.core.baselines.dmp import DMP, RidgeRBF
+    from app.core.baselines import DMP, RidgeRBF
 
     for est in (LSDP(), DMP(), RidgeRBF()):
         with pytest.raises(ValueError) as info:

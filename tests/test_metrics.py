@@ -9,7 +9,7 @@ import pytest
 from scipy.interpolate import make_smoothing_spline
 
 from app.core.model import metrics
-from app.core.baselines.dmp import DMP, RidgeRBF
+from app.core.baselines import DMP, RidgeRBF
 from app.core.model.primitive import Primitive
 
 

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from app.core.model import primitive as pm
-from app.core.baselines.dmp import DMP, RidgeRBF
+from app.core.baselines import DMP, RidgeRBF
 from app.core.model.primitive import Primitive, PrimitiveError
 
 

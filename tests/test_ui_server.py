@@ -33,7 +33,7 @@ def one_serve(robot, seconds: float = 1.0, rate: float = 500.0) -> tuple[np.ndar
 
 
 def ridge_primitive(t: np.ndarray, q: np.ndarray, names: tuple[str, ...]):
-    from app.core.baselines.dmp import RidgeRBF
+    from app.core.baselines import RidgeRBF
 
     model = RidgeRBF(n_features=10).fit(t, q)
     prim = model.primitive_

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from app.core.baselines.dmp import DMP, RidgeRBF
+from app.core.baselines import DMP, RidgeRBF
 from app.ui.safety import load_model
 
 

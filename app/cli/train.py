@@ -93,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
             warn(f"--lambda1 does not apply to --method {method}; ignored")
         if args.max_iter is not None or args.tol is not None:
             warn(f"--max-iter/--tol do not apply to --method {method}; ignored")
-    from app.core.baselines.dmp import DMP, RidgeRBF
+    from app.core.baselines import DMP, RidgeRBF
     from app.core.lsdp import LSDP, CoupledLSDP, FitWarning
 
     est: Any

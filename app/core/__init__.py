@@ -6,14 +6,14 @@ Everything here is pure numerics (no files, GUI or processes):
 - :mod:`~app.core.fit.enet` — the multi-task Elastic Net of eq. (1) (:func:`elastic_net`).
 - :mod:`~app.core.lsdp` — :class:`LSDP` (Algorithm 1) and :class:`CoupledLSDP` (Algorithm 2).
 - :mod:`~app.core.rank.ranking` — :func:`regularisation_path` → :class:`Ranking` of the features.
-- :mod:`~app.core.baselines.dmp` — :class:`DMP` and :class:`RidgeRBF`.
+- :mod:`~app.core.baselines` — :class:`DMP` and :class:`RidgeRBF`.
 - :mod:`~app.core.model.primitive` — :class:`Primitive`, the learned model and its JSON file.
 - :mod:`~app.core.model.metrics` — Table-1 metrics, the smoothness :func:`frontier`, :func:`check_limits`.
 - :mod:`~app.core.evaluate.compare` — :func:`compare` (Table 1 rows) and :func:`format_table`.
 - :mod:`~app.core.model.validation` — the one ``(t, q)`` input check all estimators use.
 """
 
-from app.core.baselines.dmp import DMP, RidgeRBF, dmp_imitate, dmp_rollout
+from app.core.baselines import DMP, RidgeRBF, dmp_imitate, dmp_rollout
 from app.core.fit.basis import rbf_design
 from app.core.evaluate.compare import compare, format_table
 from app.core.fit.enet import elastic_net

@@ -24,7 +24,7 @@ analytic derivatives (s_i the joint's sign of a cLSDP model with ``signs``,
 else 1), exactly as :meth:`Primitive.evaluate` does (same operations, same
 order). A DMP is stored as its rollout on the DMP's own
 grid (y, ẏ, ÿ at every ``dt``) with the same quintic Hermite interpolation
-between nodes as :func:`app.core.baselines.dmp.dmp_rollout`, so the controller
+between nodes as :func:`app.core.model.rollout.dmp_rollout`, so the controller
 reproduces the Python rollout without integrating.
 
 The joint names, the limits the primitive was checked against (with the
@@ -294,7 +294,7 @@ constexpr double theta[n_features][{prim.theta.shape[1]}] = {_array(prim.theta)}
 
 
 def _dmp_body(prim: Primitive) -> str:
-    from app.core.baselines.dmp import _rollout_grid  # the rollout Primitive.evaluate interpolates
+    from app.core.model.rollout import _rollout_grid  # the rollout Primitive.evaluate interpolates
 
     params = prim.dmp
     assert params is not None

@@ -130,7 +130,7 @@ def _core(name: str) -> Callable[..., Any]:
     """The estimator class ``name`` from ``app.core`` (or its defining module)."""
     import importlib
 
-    for module in ("app.core", "app.core.lsdp", "app.core.baselines.dmp"):
+    for module in ("app.core", "app.core.lsdp", "app.core.baselines"):
         try:
             return getattr(importlib.import_module(module), name)  # type: ignore[no-any-return]
         except (ImportError, AttributeError):

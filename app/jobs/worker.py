@@ -44,7 +44,7 @@ def _warm_up(preload: tuple[str, ...] | list[str] = ()) -> None:
 
     for module in ("scipy.optimize", "scipy.linalg", "sklearn.linear_model", "app.core",
                    "app.core.model.primitive", "app.core.fit.basis", "app.core.fit.enet", "app.core.lsdp",
-                   "app.core.baselines.dmp", "app.core.model.metrics", "app.core.rank.ranking",
+                   "app.core.baselines", "app.core.model.metrics", "app.core.rank.ranking",
                    *preload):
         try:
             importlib.import_module(module)

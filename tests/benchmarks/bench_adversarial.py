@@ -120,7 +120,7 @@ def _npz_bomb(rows: int) -> bytes:
 
 
 def _models() -> dict[str, Any]:
-    from app.core.baselines.dmp import DMP, RidgeRBF
+    from app.core.baselines import DMP, RidgeRBF
 
     t = np.linspace(0, 1, 501)
     q = np.column_stack([0.5 * np.sin(2 * t + j) for j in range(7)])

@@ -19,7 +19,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 
 from movements import quality  # noqa: E402
 
-from app.core.baselines.dmp import DMP, RidgeRBF
+from app.core.baselines import DMP, RidgeRBF
 from app.core.lsdp import LSDP, CoupledLSDP, FitWarning, _stack
 from app.core.model.metrics import frontier
 from app.core.rank.ranking import regularisation_path

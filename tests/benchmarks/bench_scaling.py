@@ -26,7 +26,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 
 from movements import movements, quality as _ratio  # noqa: E402
 
-from app.core.baselines.dmp import DMP, RidgeRBF  # noqa: E402
+from app.core.baselines import DMP, RidgeRBF  # noqa: E402
 from app.core.lsdp import LSDP, CoupledLSDP, FitWarning  # noqa: E402
 
 

@@ -33,7 +33,7 @@ REPO = Path(__file__).resolve().parents[2]
 
 def _ghost(ds) -> None:
     """Show a quickly fitted primitive for the playing demonstration."""
-    from app.core.baselines.dmp import RidgeRBF
+    from app.core.baselines import RidgeRBF
 
     demo = ds.store.get_demonstration(ds.dash.current_demo_id())
     prim = RidgeRBF(n_features=10).fit(demo.t, demo.q).primitive_

@@ -14,7 +14,7 @@ import warnings
 
 import numpy as np
 
-from app.core.baselines.dmp import DMP
+from app.core.baselines import DMP
 from app.core.lsdp import LSDP, FitWarning, _stack
 from app.core.rank.ranking import regularisation_path
 from app.ui.preview import PREVIEW_ITERATIONS

@@ -16,7 +16,7 @@ Rows
     of different lengths are measured on the model's common grid against their
     data resampled the same way (normalised time).
 ``dmp``, ``ridge``
-    :class:`~app.core.baselines.dmp.DMP` and :class:`~app.core.baselines.dmp.RidgeRBF`
+    :class:`~app.core.baselines.dmp.DMP` and :class:`~app.core.baselines.ridge.RidgeRBF`
     per demonstration.
 ``frontier``
     Per demonstration, the common-λ cubic smoothing spline
@@ -46,7 +46,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from app.core.model import metrics
-from app.core.baselines.dmp import DMP, RidgeRBF
+from app.core.baselines import DMP, RidgeRBF
 from app.core.model.validation import check_trajectory
 
 __all__ = ["compare", "format_table", "METHOD_LABELS"]

@@ -23,7 +23,7 @@ exponential features ψ(t; μ, σ²) = exp(−(t − μ)² / (2σ²)):
 
 Derivatives are analytic (the intercept drops out). For ``"dmp"`` the
 trajectory is the open-loop rollout of the DMP stored under ``"dmp"``
-(see :func:`app.core.baselines.dmp.dmp_rollout`); q, q̇, q̈ come from the rollout
+(see :func:`app.core.model.rollout.dmp_rollout`); q, q̇, q̈ come from the rollout
 on its internal grid, interpolated to the requested times.
 
 The model file (its keys, the DMP's parameters, what loading checks) is
@@ -86,6 +86,7 @@ from numpy.typing import NDArray
 
 from app.core.fit.basis import rbf_design
 from app.core.model.file import BASIS, FORMAT, SCHEMA_VERSION, check_header, parse_json
+from app.core.model.rollout import dmp_rollout
 
 __all__ = [
     "Primitive",
@@ -498,8 +499,6 @@ class Primitive:
             raise ValueError(f"demo: expected an integer in [0, {self.n_demos}), got {demo!r}")
         n = self.n_joints
         if self.method == "dmp":
-            from app.core.baselines.dmp import dmp_rollout  # lazy: baselines imports this module
-
             if tt.size and float(tt.max()) > self.t_end:
                 cost = self.evaluation_cost(tt.shape[0], t_max=float(tt.max()))
                 if not cost.within_budget():

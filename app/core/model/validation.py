@@ -2,7 +2,7 @@
 
 One validator for a demonstration ``(t, q)`` serves :class:`~app.core.lsdp.LSDP`,
 :class:`~app.core.lsdp.CoupledLSDP`, :class:`~app.core.baselines.dmp.DMP`,
-:class:`~app.core.baselines.dmp.RidgeRBF`, :func:`~app.core.evaluate.compare.compare` and
+:class:`~app.core.baselines.ridge.RidgeRBF`, :func:`~app.core.evaluate.compare.compare` and
 the frontier functions of :mod:`app.core.model.metrics`, so all of them reject bad
 input with the same :class:`ValueError` messages (each names the array, and
 the row / joint where that helps).
