@@ -7,6 +7,7 @@ import pytest
 import scipy.optimize
 
 from app.core.model import metrics
+from app.core.evaluate import frontier
 from app.core.baselines import DMP, RidgeRBF, dmp_imitate, dmp_rollout, ridge_solve
 from app.core.fit.basis import rbf_design
 from app.core.model.primitive import Primitive
@@ -43,7 +44,7 @@ def test_dmp_on_a_real_serve(serves) -> None:
     assert prim.metrics["residual_norm"] < 0.6
     assert prim.metrics["derivative_method"] == "finite differences"
     assert metrics.n_parameters(prim) == 11 * 7
-    ratio = metrics.frontier_ratio(t, q, prim.metrics["residual_norm"], prim.metrics["acceleration_norm"])
+    ratio = frontier.frontier_ratio(t, q, prim.metrics["residual_norm"], prim.metrics["acceleration_norm"])
     assert 1.0 < ratio < 1.5  # above the frontier, as any feasible trajectory
     # finite-difference and ODE accelerations of the rollout agree
     fd = prim.metrics["acceleration_norm"]

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from app.core import LSDP
-from app.core.model import metrics
+from app.core.evaluate import frontier
 from app.core.evaluate.compare import compare
 from app.export import figures as F
 
@@ -90,7 +90,7 @@ def test_ranking_path_plot_follows_the_rank_order() -> None:
 
 def test_tradeoff_plot_draws_runs_over_the_frontier() -> None:
     t, q = _wave(n=150, joints=2)
-    fc = metrics.frontier_curve(t, q, n_lams=15)
+    fc = frontier.frontier_curve(t, q, n_lams=15)
     runs = [{"label": "LSDP", "residual_norm": 0.5, "acceleration_norm": 300.0},
             {"label": "LSDP", "residual_norm": 0.2, "acceleration_norm": 400.0},
             {"label": "DMP", "residual_norm": 0.3, "acceleration_norm": 500.0}]

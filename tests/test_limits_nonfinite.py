@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from app.core.model import metrics
+from app.core.evaluate import joint_limits
 from app.core.model.primitive import Primitive
 
 
@@ -21,16 +21,16 @@ def _tiny_widths_primitive() -> Primitive:
 
 def test_nan_velocities_fail_the_check_whatever_the_limits() -> None:
     prim = _tiny_widths_primitive()
-    report = metrics.check_limits(prim, lower=-3.0, upper=3.0, vel_limits=10.0, acc_limits=100.0)
+    report = joint_limits.check_limits(prim, lower=-3.0, upper=3.0, vel_limits=10.0, acc_limits=100.0)
     assert not report.ok and not bool(report)
     bad = [v for v in report.violations if v.side == "non-finite"]
     assert "acceleration" in {v.quantity for v in bad}
     assert {v.joint for v in bad} == {"a", "b"}
     assert "not a finite number" in report.summary()
     # no limits at all: still a failure
-    assert not metrics.check_limits(prim).ok
+    assert not joint_limits.check_limits(prim).ok
     # the model file round trip keeps the failure (what `lsdp export` and the dashboard load)
-    assert not metrics.check_limits(Primitive.from_json(prim.to_json()), vel_limits=10.0).ok
+    assert not joint_limits.check_limits(Primitive.from_json(prim.to_json()), vel_limits=10.0).ok
 
 
 @pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
@@ -39,7 +39,7 @@ def test_a_single_non_finite_sample_in_any_array_fails(bad: float, which: int) -
     t = np.linspace(0, 1, 50)
     arrays = [np.zeros((50, 3)) for _ in range(3)]
     arrays[which][17, 1] = bad
-    report = metrics.check_limits(tuple(arrays), t, lower=-1, upper=1, vel_limits=1, acc_limits=1)
+    report = joint_limits.check_limits(tuple(arrays), t, lower=-1, upper=1, vel_limits=1, acc_limits=1)
     assert not report.ok
     (v,) = [v for v in report.violations if v.side == "non-finite"]
     assert v.joint == "q2" and v.time == pytest.approx(t[17])
@@ -50,7 +50,7 @@ def test_nan_fails_even_where_the_joint_has_an_infinite_limit() -> None:
     t = np.linspace(0, 1, 20)
     q = np.zeros((20, 2))
     q[5, 0] = np.nan
-    report = metrics.check_limits(q, t, upper=[np.inf, np.inf])
+    report = joint_limits.check_limits(q, t, upper=[np.inf, np.inf])
     assert not report.ok
     assert report.violations[0].joint == "q1"
 
@@ -60,7 +60,7 @@ def test_finite_violations_are_still_reported_beside_the_non_finite_ones() -> No
     q = np.zeros((30, 2))
     q[3, 0] = 5.0
     q[20, 1] = np.nan
-    report = metrics.check_limits((q, np.zeros_like(q), np.zeros_like(q)), t, upper=1.0)
+    report = joint_limits.check_limits((q, np.zeros_like(q), np.zeros_like(q)), t, upper=1.0)
     kinds = {(v.joint, v.side) for v in report.violations}
     assert kinds == {("q1", "upper"), ("q2", "non-finite")}
     upper = next(v for v in report.violations if v.side == "upper")
@@ -70,15 +70,15 @@ def test_finite_violations_are_still_reported_beside_the_non_finite_ones() -> No
 def test_a_clean_primitive_still_passes_and_limits_of_nan_are_an_error() -> None:
     t = np.linspace(0, 1, 101)
     q = np.column_stack([0.1 * np.sin(t), 0.2 * t])
-    assert metrics.check_limits(q, t, lower=-1, upper=1, vel_limits=5, acc_limits=50).ok
+    assert joint_limits.check_limits(q, t, lower=-1, upper=1, vel_limits=5, acc_limits=50).ok
     with pytest.raises(ValueError, match="vel_limits: contains NaN"):
-        metrics.check_limits(q, t, vel_limits=[np.nan, 1.0])
+        joint_limits.check_limits(q, t, vel_limits=[np.nan, 1.0])
 
 
 def test_sample_counts_and_times_are_bounded() -> None:
     prim = _tiny_widths_primitive()
     with pytest.raises(ValueError, match="n_samples"):
-        metrics.check_limits(prim, n_samples=10**9)
+        joint_limits.check_limits(prim, n_samples=10**9)
     with pytest.raises(ValueError, match="t: contains NaN"):
-        metrics.check_limits(prim, [0.0, np.nan])
-    json.dumps(metrics.MAX_CHECK_SAMPLES)
+        joint_limits.check_limits(prim, [0.0, np.nan])
+    json.dumps(joint_limits.MAX_CHECK_SAMPLES)

@@ -9,6 +9,8 @@ import pytest
 from scipy.interpolate import make_smoothing_spline
 
 from app.core.model import metrics
+from app.core.evaluate import frontier
+from app.core.evaluate import joint_limits
 from app.core.baselines import DMP, RidgeRBF
 from app.core.model.primitive import Primitive
 
@@ -83,40 +85,40 @@ def _wiggle() -> tuple[np.ndarray, np.ndarray]:
 
 def test_frontier_is_monotone_and_splines_sit_on_it() -> None:
     t, q = _wiggle()
-    curve = metrics.frontier_curve(t, q)
+    curve = frontier.frontier_curve(t, q)
     assert np.all(np.diff(curve.residual) >= -1e-9)
     assert np.all(np.diff(curve.acceleration) <= 1e-9)
     r = np.array([0.05, 0.1, 0.3, 0.6])
-    acc = metrics.frontier(t, q, r)
+    acc = frontier.frontier(t, q, r)
     assert np.all(np.diff(acc) < 0)
     # any common-λ smoothing spline lies on the frontier
     spl = make_smoothing_spline(t, q, lam=1e-7)
     res_s = np.linalg.norm(q - spl(t))
     acc_s = np.linalg.norm(spl(t, 2))
-    assert metrics.frontier(t, q, res_s) == pytest.approx(acc_s, rel=1e-6)
-    assert metrics.frontier_ratio(t, q, res_s, acc_s) == pytest.approx(1.0, rel=1e-6)
+    assert frontier.frontier(t, q, res_s) == pytest.approx(acc_s, rel=1e-6)
+    assert frontier.frontier_ratio(t, q, res_s, acc_s) == pytest.approx(1.0, rel=1e-6)
     # a per-joint different smoothing (not common λ) is not better than the frontier
     other = np.column_stack([make_smoothing_spline(t, q[:, 0], lam=1e-8)(t, 2),
                              make_smoothing_spline(t, q[:, 1], lam=1e-6)(t, 2)])
     res_o = np.linalg.norm(q - np.column_stack([make_smoothing_spline(t, q[:, 0], lam=1e-8)(t),
                                                 make_smoothing_spline(t, q[:, 1], lam=1e-6)(t)]))
-    assert metrics.frontier_ratio(t, q, res_o, np.linalg.norm(other)) >= 0.999
+    assert frontier.frontier_ratio(t, q, res_o, np.linalg.norm(other)) >= 0.999
     # beyond the straight-line fit the frontier is 0
-    assert metrics.frontier(t, q, 1e3) == pytest.approx(0.0, abs=1e-6)
-    at = metrics.smoothing_spline_at(t, q, 0.1)
+    assert frontier.frontier(t, q, 1e3) == pytest.approx(0.0, abs=1e-6)
+    at = frontier.smoothing_spline_at(t, q, 0.1)
     assert at["residual_norm"] == pytest.approx(0.1, rel=1e-8)
 
 
 def test_frontier_on_serves_matches_the_issue(serves) -> None:
-    at06 = [metrics.frontier(t, q, 0.6) for t, q in serves]
-    at10 = [metrics.frontier(t, q, 1.0) for t, q in serves]
+    at06 = [frontier.frontier(t, q, 0.6) for t, q in serves]
+    at10 = [frontier.frontier(t, q, 1.0) for t, q in serves]
     # issue 2: res <= 0.6 -> acc >= 451 ± 122; res <= 1.0 -> acc >= 377 ± 108
     assert abs(np.mean(at06) - 451) < 20 and abs(np.std(at06) - 122) < 15
     assert abs(np.mean(at10) - 377) < 20 and abs(np.std(at10) - 108) < 15
     # l2 regression with λ = 1e-4 sits on the frontier
     t, q = serves[0]
     m = RidgeRBF().fit(t, q).primitive_.metrics
-    assert metrics.frontier_ratio(t, q, m["residual_norm"], m["acceleration_norm"]) == pytest.approx(1.0, abs=0.02)
+    assert frontier.frontier_ratio(t, q, m["residual_norm"], m["acceleration_norm"]) == pytest.approx(1.0, abs=0.02)
 
 
 def _bump_trajectory() -> tuple[np.ndarray, np.ndarray]:
@@ -133,7 +135,7 @@ def test_check_limits_flags_the_right_joint_and_time() -> None:
     names = ("base", "shoulder", "elbow")
     qd = np.gradient(q, t, axis=0)
     # |q̇| of the bump peaks at 2 e^-1/2 / 0.05 ≈ 24.3 rad/s at t = 0.55 and 0.65
-    report = metrics.check_limits(q, t, lower=-1.0, upper=[1.0, 1.5, 1.0], vel_limits=20.0,
+    report = joint_limits.check_limits(q, t, lower=-1.0, upper=[1.0, 1.5, 1.0], vel_limits=20.0,
                                   joint_names=names)
     assert not report.ok and not bool(report)
     kinds = {(v.joint, v.quantity, v.side) for v in report.violations}
@@ -151,19 +153,19 @@ def test_check_limits_flags_the_right_joint_and_time() -> None:
     bump = 2.0 * np.exp(-(d**2) / (2 * 0.05**2))
     qd_exact = np.column_stack([np.full_like(t, 0.1), -d / 0.05**2 * bump, -t])
     qdd_exact = np.column_stack([np.zeros_like(t), (d**2 / 0.05**4 - 1 / 0.05**2) * bump, -np.ones_like(t)])
-    rep2 = metrics.check_limits((q, qd_exact, qdd_exact), t, acc_limits=[1.0, 1e4, 0.5], joint_names=names)
+    rep2 = joint_limits.check_limits((q, qd_exact, qdd_exact), t, acc_limits=[1.0, 1e4, 0.5], joint_names=names)
     assert [(v.joint, v.quantity) for v in rep2.violations] == [("elbow", "acceleration")]
     assert rep2.violations[0].time == 0.0 and rep2.violations[0].value == pytest.approx(1.0, rel=1e-6)
 
 
 def test_check_limits_passes_and_works_on_primitives() -> None:
     prim = _single_gaussian(a=0.8, s=0.004)
-    ok = metrics.check_limits(prim, lower=-1, upper=2, vel_limits=100, acc_limits=1e3)
+    ok = joint_limits.check_limits(prim, lower=-1, upper=2, vel_limits=100, acc_limits=1e3)
     assert ok.ok and ok.violations == [] and "within limits" in ok.summary()
-    bad = metrics.check_limits(prim, np.linspace(0, 1, 2001), upper=1.0, acc_limits=150.0)
+    bad = joint_limits.check_limits(prim, np.linspace(0, 1, 2001), upper=1.0, acc_limits=150.0)
     assert {v.quantity for v in bad.violations} == {"position", "acceleration"}
     acc = next(v for v in bad.violations if v.quantity == "acceleration")
     assert acc.joint == "j0" and acc.value == pytest.approx(0.8 / 0.004, rel=1e-9)
     assert acc.time_of_worst == pytest.approx(0.5)
     with pytest.raises(ValueError, match="t"):
-        metrics.check_limits(np.zeros((5, 2)))
+        joint_limits.check_limits(np.zeros((5, 2)))

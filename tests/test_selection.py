@@ -17,7 +17,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from app.core.evaluate import crossval
-from app.core.model import metrics
+from app.core.evaluate import frontier
 from app.core.evaluate import selection
 from app.core.lsdp import LSDP
 from app.core.evaluate.selection import Tolerance, parse_tolerance
@@ -124,7 +124,7 @@ def test_knee_of_the_spline_frontier_sits_at_the_noise_level(n, sigma):
     t = np.linspace(0.0, 2.0, n)
     truth = np.stack([np.sin(2 * np.pi * t), 0.5 * np.cos(3 * t), 0.2 * t**2], axis=1)
     q = truth + sigma * rng.standard_normal(truth.shape)
-    fc = metrics.frontier_curve(t, q, n_lams=60)
+    fc = frontier.frontier_curve(t, q, n_lams=60)
     points = [{"residual_norm": r, "acceleration_norm": a, "n_features": 1,
                "relative_residual": r / np.linalg.norm(q - q.mean(0))}
               for r, a in zip(fc.residual, fc.acceleration)]
@@ -132,7 +132,7 @@ def test_knee_of_the_spline_frontier_sits_at_the_noise_level(n, sigma):
     noise = sigma * math.sqrt(q.size)
     assert 0.75 < choice.point["residual_norm"] / noise < 1.3
     # in other units (degrees) and time scale (×3 slower) the knee is the same point
-    fc2 = metrics.frontier_curve(3 * t, np.degrees(q), lams=fc.lam * 3**3)
+    fc2 = frontier.frontier_curve(3 * t, np.degrees(q), lams=fc.lam * 3**3)
     assert selection.knee_index(fc2.acceleration, fc2.residual) == choice.index
 
 
@@ -143,7 +143,7 @@ def _spline_points(t, q, lams):
     sig = np.linalg.norm(q - q.mean(0))
     out = []
     for lam in lams:
-        fc = metrics.frontier_curve(t, q, [lam])
+        fc = frontier.frontier_curve(t, q, [lam])
         out.append({"lambda1": lam, "lambda2": 0.0, "n_features": 5,
                     "residual_norm": fc.residual[0], "relative_residual": fc.residual[0] / sig,
                     "rms_residual": fc.residual[0] / math.sqrt(q.size),
@@ -176,11 +176,11 @@ def test_search_target_converges_to_the_root_on_a_monotone_family():
     target = 0.05
 
     def fit_at(lam):
-        fc = metrics.frontier_curve(t, q, [lam])
+        fc = frontier.frontier_curve(t, q, [lam])
         return {"n_features": 1, "relative_residual": fc.residual[0] / sig}
 
     s = selection.search_target(fit_at, Tolerance("relative", target), 1e-10, 1.0, max_fits=30, rtol=0.01)
-    exact = metrics.smoothing_spline_at(t, q, target * sig)["lam"]
+    exact = frontier.smoothing_spline_at(t, q, target * sig)["lam"]
     assert s.reached and s.point["relative_residual"] <= target
     assert exact / 1.02 < s.lambda1 <= exact * 1.0001
 

@@ -36,6 +36,6 @@ def test_nan_accelerations_still_load_so_that_the_check_can_show_fail() -> None:
     doc = _ridge_doc()
     doc["widths"] = [[1e-300] * 3] * 2  # positions finite, accelerations NaN: loaded, then FAIL
     prim = load_model("nan.json", json.dumps(doc).encode())
-    from app.core.model.metrics import check_limits
+    from app.core.evaluate.joint_limits import check_limits
 
     assert not check_limits(prim, vel_limits=10.0).ok

@@ -18,21 +18,21 @@ from app.core.fit.basis import rbf_design
 from app.core.evaluate.compare import compare, format_table
 from app.core.fit.enet import elastic_net
 from app.core.lsdp import LSDP, CoupledLSDP
-from app.core.model.metrics import (
+from app.core.evaluate.frontier import (
     FrontierCurve,
-    LimitReport,
-    LimitViolation,
-    acceleration_norm,
-    check_limits,
     frontier,
     frontier_curve,
     frontier_ratio,
+    smoothing_spline_at,
+)
+from app.core.evaluate.joint_limits import LimitReport, LimitViolation, check_limits
+from app.core.model.metrics import (
+    acceleration_norm,
     n_parameters,
     parameter_label,
     peak_acceleration,
     peak_velocity,
     residual_norm,
-    smoothing_spline_at,
     table1,
     velocity_norm,
 )

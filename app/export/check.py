@@ -4,7 +4,7 @@ One call, :func:`check_export`, used by ``lsdp export``, ``lsdp publish``
 and the dashboard's Export tab, so all three say the same:
 
 * the joint position / velocity / acceleration limits
-  (:func:`app.core.model.metrics.check_limits`, with the robot's limits mapped to
+  (:func:`app.core.evaluate.joint_limits.check_limits`, with the robot's limits mapped to
   the primitive's joints by name, :meth:`Robot.limits_for`);
 * the collision and workspace check (:func:`app.export.collision.check_collisions`)
   against the scene's obstacles, when the robot has collision geometry.
@@ -15,7 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from app.core.model.metrics import LimitReport, check_limits
+from app.core.evaluate.joint_limits import LimitReport, check_limits
 from app.core.model.primitive import Primitive
 from app.export.collision import CollisionReport, check_collisions
 from app.export.obstacles import CollisionScene

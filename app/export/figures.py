@@ -348,7 +348,7 @@ def tradeoff_plot(
         One per run: ``label``, ``residual_norm`` [rad], ``acceleration_norm``
         [rad/s²], optional ``color``. Runs sharing a label (e.g. a method)
         become one series.
-    frontier : app.core.model.metrics.FrontierCurve or mapping, optional
+    frontier : app.core.evaluate.frontier.FrontierCurve or mapping, optional
         ``residual`` and ``acceleration`` arrays: the least acceleration any
         trajectory can have at each residual, drawn as a line under the points.
     """

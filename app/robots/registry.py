@@ -176,7 +176,7 @@ class Robot:
         joint_names : tuple of str
             The robot's names of the n columns.
         limits : dict
-            :func:`app.core.model.metrics.check_limits` keywords ``lower``, ``upper``
+            :func:`app.core.metrics.check_limits` keywords ``lower``, ``upper``
             [rad], ``vel_limits`` [rad/s], ``acc_limits`` [rad/s²], each (n,),
             in the data's column order.
         by_name : bool

@@ -21,7 +21,7 @@ panel lives in its own tab ("Export") and shows, for the primitive currently sho
   :meth:`Primitive.from_json`, joint count checked against the robot), stored
   as a run with its primitive (so it survives a restart) and played.
 
-The numerics (the checks themselves) live in :func:`app.core.model.metrics.check_limits`
+The numerics (the checks themselves) live in :func:`app.core.evaluate.joint_limits.check_limits`
 and :mod:`app.export.collision`; this module only formats and routes. The
 functions the GUI callbacks call are public (:meth:`SafetyPanel.request_download`,
 :meth:`SafetyPanel.confirm_download`, :meth:`SafetyPanel.upload`) so tests

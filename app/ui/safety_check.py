@@ -211,10 +211,10 @@ def check_primitive(primitive: Primitive, robot: Any, scene: Any = None, *, coll
 
     Notes
     -----
-    The checks themselves are :func:`app.core.model.metrics.check_limits` and
+    The checks themselves are :func:`app.core.evaluate.joint_limits.check_limits` and
     :func:`app.export.collision.check_collisions` (shared with ``lsdp export``).
     """
-    from app.core.model.metrics import check_limits
+    from app.core.evaluate.joint_limits import check_limits
     from app.ui.safety_view import violation_spans
 
     t = _grid(primitive)

@@ -1,7 +1,7 @@
 """The trade-off plot "Trade-off and frontier": every run of the playing
 demonstration as a point (residual norm, acceleration norm) over the
 frontier — the least acceleration any trajectory can have at each residual
-(:func:`app.core.model.metrics.frontier_curve`). This is where λ1/λ2 are chosen by
+(:func:`app.core.evaluate.frontier.frontier_curve`). This is where λ1/λ2 are chosen by
 eye: how far each run sits above the physical limit.
 
 The frontier of a demonstration takes about a second: it is computed once
@@ -145,7 +145,7 @@ class FrontierCache:
         return True
 
 
-#: λ's of the trade-off plot's frontier (app.core.model.metrics.frontier_curve's default grid, coarser)
+#: λ's of the trade-off plot's frontier (app.core.evaluate.frontier.frontier_curve's default grid, coarser)
 FRONTIER_LAMS = 33
 
 
@@ -153,7 +153,7 @@ def _frontier_yielding(t: FloatArray, q: FloatArray, ctx: Any) -> Any:
     """``frontier_curve(t, q, n_lams=FRONTIER_LAMS)``; before each λ a GUI
     callback running right now goes first (``ctx.wait_quiet(0)``): a frontier
     under way never holds the GIL against a click (~0.7 s of splines in all)."""
-    from app.core.model.metrics import frontier_curve
+    from app.core.evaluate.frontier import frontier_curve
 
     return frontier_curve(t, q, n_lams=FRONTIER_LAMS,
                           between=None if ctx is None else (lambda: ctx.wait_quiet(0.0)))

@@ -40,7 +40,7 @@ CHILD = textwrap.dedent(
     import numpy as np
     warnings.simplefilter("ignore")
     from app.core.model.primitive import Primitive, PrimitiveError
-    from app.core.model.metrics import check_limits
+    from app.core.evaluate.joint_limits import check_limits
     from app.data.formats import RecordingError, read_bytes, read_recording
     from app.store import Store, StoreError
     from app.store.doctor import examine

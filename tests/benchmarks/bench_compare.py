@@ -12,7 +12,7 @@ from __future__ import annotations
 import time
 
 from app.core.evaluate.compare import compare, format_table
-from app.core.model import metrics
+from app.core.evaluate import frontier
 
 
 def test_table1_on_serves(serves) -> None:
@@ -30,7 +30,7 @@ def test_table1_on_serves(serves) -> None:
     print(f"compare() wall time: {total:.2f} s")
     print("frontier at fixed residuals (issue 2: 0.6 -> 451 ± 122, 1.0 -> 377 ± 108):")
     for res in (0.6, 1.0):
-        vals = [metrics.frontier(t, q, res) for t, q in serves]
+        vals = [frontier.frontier(t, q, res) for t, q in serves]
         mean = sum(vals) / len(vals)
         std = (sum((v - mean) ** 2 for v in vals) / len(vals)) ** 0.5
         print(f"  res {res:.1f}: acc {mean:.1f} ± {std:.1f}")

@@ -21,7 +21,7 @@ from movements import quality  # noqa: E402
 
 from app.core.baselines import DMP, RidgeRBF
 from app.core.lsdp import LSDP, CoupledLSDP, FitWarning, _stack
-from app.core.model.metrics import frontier
+from app.core.evaluate.frontier import frontier
 from app.core.rank.ranking import regularisation_path
 
 

@@ -91,9 +91,9 @@ def quality(t, q, prim, demo: int = 0, frontier_too: bool = True) -> tuple[float
     """(relative residual ‖q − q̂‖ / ‖q − mean‖, frontier ratio) of a primitive on (t, q).
 
     The frontier ratio is the primitive's acceleration norm over the least one any trajectory within the
-    same residual has (:func:`app.core.model.metrics.frontier`); NaN when ``frontier_too`` is False.
+    same residual has (:func:`app.core.evaluate.frontier.frontier`); NaN when ``frontier_too`` is False.
     """
-    from app.core.model.metrics import frontier
+    from app.core.evaluate.frontier import frontier
 
     qh = prim.evaluate(t, demo=demo)
     res = float(np.linalg.norm(q - qh))

@@ -20,7 +20,7 @@ Rows
     per demonstration.
 ``frontier``
     Per demonstration, the common-λ cubic smoothing spline
-    (:func:`app.core.model.metrics.smoothing_spline_at`) at the LSDP's residual on
+    (:func:`app.core.evaluate.frontier.smoothing_spline_at`) at the LSDP's residual on
     that demonstration (or at ``frontier_residual`` when given, 0.6 rad when
     LSDP is not run): the least acceleration norm any trajectory that close to
     the data can have. Its parameters are the spline's coefficients.
@@ -46,6 +46,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from app.core.model import metrics
+from app.core.evaluate.frontier import frontier_ratio, smoothing_spline_at
 from app.core.baselines import DMP, RidgeRBF
 from app.core.model.validation import check_trajectory
 
@@ -105,7 +106,7 @@ def _metrics_entry(prim: Any, t: np.ndarray, q: np.ndarray, seconds: float, demo
         "velocity_norm": m["velocity_norm"],
         "acceleration_norm": m["acceleration_norm"],
         "residual_norm": m["residual_norm"],
-        "frontier_ratio": metrics.frontier_ratio(t, q, m["residual_norm"], m["acceleration_norm"]),
+        "frontier_ratio": frontier_ratio(t, q, m["residual_norm"], m["acceleration_norm"]),
         "time": seconds,
     }
 
@@ -239,7 +240,7 @@ def compare(
             else:
                 target = 0.6
             start = time.perf_counter()
-            spl = metrics.smoothing_spline_at(t, q, target)
+            spl = smoothing_spline_at(t, q, target)
             seconds = time.perf_counter() - start
             per.append({
                 "n_parameters": (t.shape[0] + 2) * n,  # natural cubic spline: N + 2 B-spline coefficients

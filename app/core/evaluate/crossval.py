@@ -55,6 +55,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from app.core.model import metrics
+from app.core.evaluate.frontier import frontier_ratio
 from app.core.fit.basis import rbf_design
 from app.core.fit.enet import elastic_net
 from app.core.model.primitive import Primitive
@@ -273,7 +274,7 @@ def fit_row(est: Any, ts: Sequence[FloatArray], qs: Sequence[FloatArray], *,
     size = 0
     for j, (t, q) in enumerate(_targets(est, ts, qs)):
         m = metrics.table1(prim, t, q, demo=j if prim.coupling == "demo" else 0)
-        fr = metrics.frontier_ratio(t, q, m["residual_norm"], m["acceleration_norm"]) if frontier else math.nan
+        fr = frontier_ratio(t, q, m["residual_norm"], m["acceleration_norm"]) if frontier else math.nan
         per.append((m["residual_norm"], m["velocity_norm"], m["acceleration_norm"], fr))
         res2 += m["residual_norm"] ** 2
         sig2 += float(np.sum((q - q.mean(axis=0)) ** 2))

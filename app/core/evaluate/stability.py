@@ -52,7 +52,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import linear_sum_assignment
 
-from app.core.model.metrics import LimitReport, check_limits
+from app.core.evaluate.joint_limits import LimitReport, check_limits
 from app.core.model.primitive import Primitive
 from app.core.rank.topk import SubsetProblem, contribution_order, entry_ranking, feature_order, subset_problem
 
@@ -262,7 +262,7 @@ def perturb_family(
     steps : int
         Members of the family (odd numbers include the primitive itself).
     limits : dict, optional
-        Keyword arguments of :func:`app.core.model.metrics.check_limits`
+        Keyword arguments of :func:`app.core.evaluate.joint_limits.check_limits`
         (``lower``, ``upper``, ``vel_limits``, ``acc_limits``) applied to
         every member (all demonstrations of a cLSDP primitive).
     n_samples : int
