@@ -41,12 +41,11 @@ from typing import Any, Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from app.core.fit.start import candidate_scores  # the start draws its candidate features from the same set
 
 __all__ = [
     "PENALTY_MODES",
-    "GRID_LADDER",
     "Scale",
-    "grid_features",
     "lambda1_max",
     "to_raw",
     "to_relative",
@@ -58,16 +57,6 @@ FloatArray = NDArray[np.float64]
 
 #: The two ways a user may give λ1, λ2.
 PENALTY_MODES = ("relative", "raw")
-
-#: Sizes of the uniform start grids (centres including both ends) an adaptive
-#: start chooses from; λ1_max is taken over all of them that the sampling supports.
-GRID_LADDER = (5, 7, 9, 11, 13, 17, 21, 25, 33, 41, 49, 65, 81, 97, 129)
-
-#: Initial σ = this × grid spacing (the start's width factor).
-GRID_WIDTH_FACTOR = 1.5
-
-#: Largest ladder grid a start (and hence λ1_max) draws candidate features from.
-MAX_START = 65
 
 
 @dataclass(frozen=True)
@@ -95,19 +84,6 @@ class Scale:
         """u = (t − t0) / T."""
         return (np.asarray(t, float) - self.t0) / self.T
 
-
-def grid_ladder(n_samples: int) -> tuple[int, ...]:
-    """Grid sizes of :data:`GRID_LADDER` (≤ :data:`MAX_START`) with a spacing of at least two samples."""
-    top = min(max(5, (int(n_samples) - 1) // 2 + 1), MAX_START)
-    return tuple(k for k in GRID_LADDER if k <= top) or (GRID_LADDER[0],)
-
-
-def grid_features(k: int, width_factor: float = GRID_WIDTH_FACTOR) -> tuple[FloatArray, FloatArray]:
-    """Centres (k,) and widths σ² (k,) of a uniform grid on normalised time [0, 1]."""
-    if k <= 1:
-        return np.array([0.5]), np.array([(0.5 * width_factor) ** 2])
-    c = np.linspace(0.0, 1.0, k)
-    return c, np.full(k, (width_factor / (k - 1)) ** 2)
 
 
 def _as_blocks(q: Any) -> tuple[FloatArray, bool]:
@@ -170,8 +146,6 @@ def normalised(t: ArrayLike, Yn: FloatArray) -> tuple[FloatArray, FloatArray]:
 def normalised_lambda1_max(u: FloatArray, Yn: FloatArray, method: str = "lsdp",
                            intercept: str = "fit") -> float:
     """λ1_max of normalised data: ``Yn`` (1, N, n) or (N, n) for LSDP, (d, N, n) for cLSDP."""
-    from app.core.fit.start import candidate_scores  # the start draws its candidate features from the same set
-
     Yn = np.asarray(Yn, float)
     if Yn.ndim == 2:
         Yn = Yn[None]

@@ -2,7 +2,7 @@
 
 All in normalised units (u = (t − t0)/T ∈ [0, 1], ‖Y‖_F = 1; see
 :mod:`app.core.fit.scaling`). The start is a uniform grid of Gaussians
-(σ = 1.5 × spacing) whose size k is taken from :data:`~app.core.fit.scaling.GRID_LADDER`:
+(σ = 1.5 × spacing) whose size k is taken from :data:`~app.core.fit.grid.GRID_LADDER`:
 the smallest grid that no larger grid beats significantly in the smooth part
 of eq. (1) at the fit's λ2, ``‖Y − Ψθ‖² + λ2‖Ψ̈θ‖²`` of the ridge fit (by
 more than ``slack`` relative and more than fitting noise would): the grid
@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 
 from app.core.fit.basis import rbf_design, rbf_features
 from app.core.fit.lm import OFF_CENTRE
-from app.core.fit.scaling import MAX_START, grid_features, grid_ladder
+from app.core.fit.grid import MAX_START, grid_features, grid_ladder
 
 __all__ = ["adaptive_grid_size", "lsdp_start", "clsdp_start", "candidate_features"]
 
