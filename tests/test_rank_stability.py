@@ -6,14 +6,9 @@ import numpy as np
 import pytest
 
 from app.core import LSDP, CoupledLSDP, Primitive
-from app.core.evaluate.stability import (
-    block_indices,
-    block_length,
-    match_features,
-    perturb_family,
-    ranking_stability,
-    theta_std,
-)
+from app.core.evaluate.perturb import perturb_family, theta_std
+from app.core.evaluate.resample import block_indices, block_length
+from app.core.evaluate.stability import match_features, ranking_stability
 from tests.rank_helpers import STRONG, T, coupled_signals, ranked_primitive, signal
 
 

@@ -15,7 +15,7 @@ Three sections under the path plot and the ranked list of
 - **Perturb**: for the feature selected above, the family of movements from
   moving its θ row by s standard deviations (s evenly in ± n, the standard
   deviation from a residual block bootstrap of θ,
-  :func:`app.core.evaluate.stability.theta_std`): their racket paths in the 3D
+  :func:`app.core.evaluate.perturb.theta_std`): their racket paths in the 3D
   scene, the selected joint's curves in a plot, and the robot's limits
   checked on every member.
 - **Ranking stability**: runs the "ranking-stability" job in the worker
@@ -270,7 +270,7 @@ class RankingTools:
             self.verdict.content = ""
             self.stab_plot.visible = False
             return
-        from app.core.evaluate.stability import theta_std
+        from app.core.evaluate.perturb import theta_std
         from app.core.rank.topk import best_subset, feature_order, residual_curve
 
         key = None if run_id is None else (
@@ -427,7 +427,7 @@ class RankingTools:
             self.clear_family()
 
     def _refresh_family(self) -> None:
-        from app.core.evaluate.stability import perturb_family
+        from app.core.evaluate.perturb import perturb_family
 
         with self._lock:
             prim, std, feature = self.primitive, self.std, self.feature
