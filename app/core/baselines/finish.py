@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import time
-from typing import TYPE_CHECKING, Any, Callable
+from typing import Any, Callable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -11,10 +11,6 @@ from numpy.typing import NDArray
 from app.core.model.metrics import table1
 from app.core.model.primitive import Primitive
 from app.core.model.validation import array_provenance
-
-if TYPE_CHECKING:
-    from app.core.baselines import DMP
-    from app.core.baselines.ridge import RidgeRBF
 
 FloatArray = NDArray[np.float64]
 
@@ -28,11 +24,13 @@ def provenance(t: FloatArray, demonstration: dict | None) -> list[dict]:
 
 
 def finish_fit(
-    est: DMP | RidgeRBF, prim: Primitive, t: FloatArray, q: FloatArray, start: float,
+    est: Any, prim: Primitive, t: FloatArray, q: FloatArray, start: float,
     lambda2: float | None, callback: Callable[[dict], Any] | None,
 ) -> None:
     """Fill ``prim.metrics`` (Table 1 on the training data), set ``est.primitive_`` and
     the one-entry ``est.history_``, then call ``callback`` with a copy of that entry.
+
+    ``est`` is the baseline being fitted (a DMP or a RidgeRBF).
 
     ``start`` is ``time.perf_counter()`` at the start of the fit. The cost is
     the squared residual norm, plus ``lambda2`` × the squared acceleration
