@@ -23,7 +23,7 @@ test: venv
 	$(PY) -m pytest -q
 
 bench: venv
-	$(PY) -m pytest -q -s tests/benchmarks -o python_files='bench_*.py test_*.py' -p no:cacheprovider
+	HYPOTHESIS_PROFILE=bench $(PY) -m pytest -q -s tests/benchmarks -o python_files='bench_*.py test_*.py' -p no:cacheprovider
 
 clean:
 	rm -rf $(VENV) build *.egg-info

@@ -1,4 +1,18 @@
-"""Shared fixtures: the real WAM serves (skipped cleanly when absent)."""
+"""Shared fixtures: the real WAM serves (skipped cleanly when absent), and the
+hypothesis profiles.
+
+Hypothesis profiles (``HYPOTHESIS_PROFILE`` picks one; ``--hypothesis-profile``
+on the pytest command line overrides it):
+
+``ci`` (the default, ``make test``)
+    Derandomized: every run draws the same examples, so a fresh clone passes or
+    fails the same way each time; no example database (nothing written to the
+    work tree, nothing replayed from an earlier run); the failing example's blob
+    is printed so a failure can be reproduced with ``@reproduce_failure``.
+``bench`` (``make bench``)
+    Random draws and many examples (tests that leave ``max_examples`` unset get
+    :data:`BENCH_EXAMPLES`): the long search that finds what the fixed CI draws miss.
+"""
 
 from __future__ import annotations
 
@@ -8,6 +22,18 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import settings
+
+#: Examples per property test under the ``bench`` profile (where a test does not set its own).
+BENCH_EXAMPLES = 2000
+
+settings.register_profile("ci", derandomize=True, database=None, deadline=None, print_blob=True)
+settings.register_profile("bench", derandomize=False, database=None, deadline=None, print_blob=True,
+                          max_examples=BENCH_EXAMPLES)
+#: The profile this session runs under (every module's ``settings(...)`` inherits it:
+#: conftest is imported before any test module builds its settings).
+HYPOTHESIS_PROFILE = os.environ.get("HYPOTHESIS_PROFILE") or "ci"
+settings.load_profile(HYPOTHESIS_PROFILE)
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = Path(os.environ.get("LSDP_SHARED", REPO.parent / "shared"))
