@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 from app.data.segment import find_movements
 from app.live.hub import LiveHub
 from app.live.online import OnlineSegmenter
-from app.live.packets import encode_packet
+from app.live.packets import RESTART_GAP_S, encode_packet
 from app.live.sources import LiveSourceError
 from app.store import live as store_live
 from app.store.store import Store
@@ -75,7 +75,8 @@ def test_udp_takes_good_packets_in_order_and_survives_bad_ones(store: Store) -> 
         rec = store.get_recording(rec_id)
         np.testing.assert_array_equal(rec.q[:, 0], np.arange(300))
         assert rec.t[0] == pytest.approx(500.0) and rec.sample_rate == 500.0 and rec.joint_names == names
-        # the source is still alive after all of that
+        # the source is still alive after all of that (another sender, after a pause)
+        time.sleep(RESTART_GAP_S)
         send_udp(port, [encode_packet(600.0, [0, 0, 0, 0])])
         wait_for(lambda: hub.status()["samples"] == 301)
     finally:

@@ -106,10 +106,10 @@ def test_sequence_numbers_count_drops_and_reordering() -> None:
     _, extra = v.parse(encode_packet(0.5, [0, 0, 0], seq=16))  # 13, 14, 15 lost
     assert extra == {"dropped": 3}
     with pytest.raises(Reject) as e:
-        v.parse(encode_packet(0.6, [0, 0, 0], seq=16))
+        v.parse(encode_packet(0.5, [0, 0, 0], seq=16))  # the same packet again
     assert e.value.reason == "duplicate"
     with pytest.raises(Reject) as e:
-        v.parse(encode_packet(0.7, [0, 0, 0], seq=14))
+        v.parse(encode_packet(0.4, [0, 0, 0], seq=14))  # delayed: behind in both
     assert e.value.reason == "out_of_order"
 
 

@@ -13,14 +13,28 @@ equal results, in time linear in the number of samples:
    Its *onset* is found the same way backwards from where it began: the last
    sample below ``threshold`` × the peak, then on down to where ``s`` stops
    falling, never before the previous movement's offset.
-2. **Minimum gap.** Of two movements whose peaks are less than ``min_gap``
-   seconds apart only the higher counts (greedy from the highest, like
-   ``scipy.signal.find_peaks``' ``distance``): :meth:`MovementRule.select`.
-3. **Padding.** A movement is cut with a fixed-length window
+2. **Minimum gap: one movement.** Movements whose peaks follow each other
+   less than ``min_gap`` seconds apart are one movement with short stops
+   inside (an out-and-back, a backswing and its swing: the speed touches zero
+   where the direction turns): merged, from the first onset to the last
+   offset, with the higher peak (:class:`MovementStream`). Their windows
+   would overlap anyway, so they could not be two demonstrations; cutting
+   one of them away would cut the movement.
+3. **Relative speed.** A movement counts only when its peak reaches
+   ``relative_speed`` (default a quarter) of the fastest movement's peak in
+   the stream (so far, live): repetitions of one taught movement differ in
+   speed by far less than that (the five WAM serves: 3.8-5.3 rad/s), while a
+   slow repositioning between them, or a drift, is several times slower. Set
+   it to 0 to keep every movement above ``min_speed``.
+4. **Padding.** A movement is cut with a fixed-length window
    (:func:`window`): centred on the middle of [onset, offset], so the rest
    before and after it is shared equally; a movement longer than the window
    keeps its peak at least a tenth of the window from the edges; windows are
    shifted (not shrunk) to stay inside the stream.
+
+The onset is searched back at most :data:`LOOKBACK_S` seconds before the
+speed reached ``min_speed``, so detection on an endless stream keeps a
+bounded window of speeds; offline segmentation runs the same code.
 
 :class:`StreamingSpeed` computes ``s`` chunk by chunk with the same values as
 :func:`app.data.segment.joint_speed` on the whole stream.
@@ -28,13 +42,13 @@ equal results, in time linear in the number of samples:
 
 from __future__ import annotations
 
-import bisect
 from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["MovementRule", "RawMovement", "MovementDetector", "StreamingSpeed", "window", "speed_of"]
+__all__ = ["MovementRule", "RawMovement", "MovementDetector", "MovementStream", "StreamingSpeed", "window",
+           "speed_of", "detect", "LOOKBACK_S"]
 
 FloatArray = NDArray[np.float64]
 
@@ -43,6 +57,9 @@ FloatArray = NDArray[np.float64]
 _BLOCK = 256
 #: rows of q differentiated at a time by :func:`speed_of`
 _SPEED_BLOCK = 1 << 16
+#: how far (s) before the speed reached ``min_speed`` a movement's onset is searched: a minute of rest
+#: level, far more than any movement's slow start, and what bounds the speeds live detection keeps
+LOOKBACK_S = 60.0
 
 
 @dataclass(frozen=True)
@@ -56,40 +73,27 @@ class MovementRule:
     threshold : float
         Lower threshold as a fraction of the movement's peak speed, in (0, 1).
     min_gap : float
-        Least time (s) between the peaks of two movements that both count.
+        Peaks closer than this (s) belong to one movement (rule step 2).
+    relative_speed : float
+        Least peak, as a fraction of the fastest movement's, for a movement
+        to count (rule step 3), in [0, 1].
     """
 
     min_speed: float = 0.5
     threshold: float = 0.03
     min_gap: float = 1.0
+    relative_speed: float = 0.25
 
-    def select(self, movements: list[RawMovement], rate: float) -> list[bool]:
-        """Which movements count under the minimum gap (greedy from the highest peak).
+    def distance(self, rate: float) -> int:
+        """``min_gap`` in samples at ``rate`` Hz (at least 1)."""
+        return max(1, int(round(self.min_gap * rate)))
 
-        Parameters
-        ----------
-        movements : list of RawMovement
-            In time order.
-        rate : float
-            Sample rate, Hz (the gap is ``round(min_gap * rate)`` samples).
-
-        Returns
-        -------
-        list of bool
-            One per movement.
-        """
-        distance = max(1, int(round(self.min_gap * rate)))
-        keep = [False] * len(movements)
-        taken: list[int] = []  # peaks kept, sorted
-        order = sorted(range(len(movements)), key=lambda i: (-movements[i].peak_speed, movements[i].peak))
-        for i in order:
-            p = movements[i].peak
-            k = bisect.bisect_left(taken, p)
-            near = (k < len(taken) and taken[k] - p < distance) or (k > 0 and p - taken[k - 1] < distance)
-            if not near:
-                keep[i] = True
-                taken.insert(k, p)
-        return keep
+    def counts(self, movements: list[RawMovement]) -> list[bool]:
+        """Which movements count under the relative speed (peak >= ``relative_speed`` × the fastest)."""
+        if not movements:
+            return []
+        floor = self.relative_speed * max(m.peak_speed for m in movements)
+        return [m.peak_speed >= floor for m in movements]
 
 
 @dataclass(frozen=True)
@@ -178,9 +182,11 @@ class MovementDetector:
     -----
     ``push`` returns the movements whose offset is known (the speed has
     stopped falling after dropping below the lower threshold); ``finish``
-    ends a movement still going at the end of the stream there. Step 2 of the
-    rule (minimum gap) is applied by the caller with :meth:`MovementRule.select`
-    over the movements found, as it may involve a later, higher one.
+    ends a movement still going at the end of the stream there. Steps 2 and 3
+    of the rule (merging, relative speed) are :class:`MovementStream`'s. The
+    speeds kept are those the onset search can still reach: at most
+    :data:`LOOKBACK_S` s before the current movement began, and the last
+    few samples.
     """
 
     rule: MovementRule
@@ -193,6 +199,23 @@ class MovementDetector:
     _peak: int = field(default=0, init=False)
     _low: int = field(default=0, init=False)  # first sample below the lower threshold
     _floor: int = field(default=0, init=False)  # the previous movement's offset
+    _pre: _Buffer | None = field(default=None, init=False)  # speeds the onset search of this movement may reach
+
+    @property
+    def lookback(self) -> int:
+        """:data:`LOOKBACK_S` in samples."""
+        return max(1, int(round(LOOKBACK_S * self.rate)))
+
+    @property
+    def kept_samples(self) -> int:
+        """Speed samples held in memory (bounded on an endless stream; for tests)."""
+        return self._s.size + (self._pre.size if self._pre is not None else 0)
+
+    @property
+    def earliest_next_peak(self) -> int:
+        """No movement not yet returned can peak before this sample (where the current one began, or
+        the first sample not yet looked at)."""
+        return self._begin if self._mode != "idle" else self._pos
 
     @property
     def n_samples(self) -> int:
@@ -214,6 +237,7 @@ class MovementDetector:
             if m is None:
                 break
             out.append(m)
+        self._trim()
         return out
 
     def finish(self) -> list[RawMovement]:
@@ -235,9 +259,12 @@ class MovementDetector:
             i = _scan_forward(buf, self._pos, end, lambda b: b >= r.min_speed)
             if i is None:
                 self._pos = end
-                self._trim()
                 return None
             self._mode, self._begin, self._runmax, self._peak, self._pos = "moving", i, -np.inf, i, i
+            lo = max(self._floor, buf.base, i - self.lookback)
+            self._pre = _Buffer()
+            self._pre.base = lo
+            self._pre.append(buf.view(lo, i + 1))
         if self._mode == "moving":
             i = self._scan_moving(end)
             if i is None:
@@ -252,7 +279,6 @@ class MovementDetector:
                 return None
             m = self._emit(i)
             self._mode, self._pos, self._floor = "idle", i, i
-            self._trim()
             return m
         return None  # pragma: no cover
 
@@ -285,18 +311,91 @@ class MovementDetector:
     def _emit(self, offset: int) -> RawMovement:
         """The movement that ends at ``offset``: find its onset backwards from where it began."""
         level = self.rule.threshold * self._runmax
-        floor = max(self._floor, self._s.base)
-        j = _scan_backward(self._s, floor, self._begin, lambda b: b < level)
+        pre = self._pre
+        assert pre is not None
+        floor = max(self._floor, pre.base)
+        j = _scan_backward(pre, floor, self._begin, lambda b: b < level)
         onset0 = floor if j is None else j + 1
         # on down the slope: the last k < onset0 with s[k + 1] <= s[k]; onset = k + 1
-        k = _scan_backward(self._s, floor, onset0, None, falling_to=True)
+        k = _scan_backward(pre, floor, onset0, None, falling_to=True)
         onset = floor if k is None else k + 1
+        self._pre = None
         return RawMovement(onset=int(onset), peak=int(self._peak), offset=int(offset), peak_speed=self._runmax)
 
     def _trim(self) -> None:
-        """Forget speed samples no later search can reach (before the last offset)."""
-        if self._mode == "idle" and self._floor - self._s.base > 1 << 16:
-            self._s.drop_before(self._floor)
+        """Forget speed samples no later search can reach (amortised: in large steps)."""
+        keep = max(self._floor, self._pos - self.lookback) if self._mode == "idle" else self._pos - 1
+        if keep - self._s.base > max(4096, self._s.size // 2):
+            self._s.drop_before(keep)
+
+
+class MovementStream:
+    """The whole rule on a speed stream fed in chunks: detection, merging (step 2), relative speed (step 3).
+
+    Offline segmentation feeds the whole stream at once, live detection feeds
+    it as it arrives: the same code, so both find the same movements.
+
+    Parameters
+    ----------
+    rule : MovementRule
+    rate : float
+        Sample rate, Hz.
+
+    Attributes
+    ----------
+    movements : list of RawMovement
+        The movements final so far (merged), in time order; which of them
+        count is :meth:`counted` (step 3 depends on the fastest so far).
+    """
+
+    def __init__(self, rule: MovementRule, rate: float) -> None:
+        self.rule = rule
+        self.rate = float(rate)
+        self.detector = MovementDetector(rule, self.rate)
+        self.movements: list[RawMovement] = []
+        self._group: list[RawMovement] = []
+        self._distance = rule.distance(self.rate)
+
+    def push(self, speed: FloatArray) -> list[RawMovement]:
+        """Feed speeds (rad/s); returns the movements that became final.
+
+        A movement is final once no later one can peak within ``min_gap`` of
+        its last peak (it could still merge until then).
+        """
+        return self._take(self.detector.push(speed), final=False)
+
+    def finish(self) -> list[RawMovement]:
+        """End of the stream: every movement is final."""
+        return self._take(self.detector.finish(), final=True)
+
+    def counted(self) -> list[bool]:
+        """For each of :attr:`movements`, whether it counts (relative speed, over those so far)."""
+        return self.rule.counts(self.movements)
+
+    def _take(self, raw: list[RawMovement], *, final: bool) -> list[RawMovement]:
+        out: list[RawMovement] = []
+        for m in raw:
+            if self._group and m.peak - self._group[-1].peak >= self._distance:
+                out.append(self._close())
+            self._group.append(m)
+        if self._group and (final or self.detector.earliest_next_peak - self._group[-1].peak >= self._distance):
+            out.append(self._close())
+        return out
+
+    def _close(self) -> RawMovement:
+        g, self._group = self._group, []
+        top = max(g, key=lambda m: (m.peak_speed, -m.peak))  # the highest, the first of equal ones
+        merged = RawMovement(onset=g[0].onset, peak=top.peak, offset=g[-1].offset, peak_speed=top.peak_speed)
+        self.movements.append(merged)
+        return merged
+
+
+def detect(speed: FloatArray, rule: MovementRule, rate: float) -> list[RawMovement]:
+    """The rule over a whole speed stream (rad/s) at ``rate`` Hz: the movements that count, in time order."""
+    ms = MovementStream(rule, rate)
+    ms.push(speed)
+    ms.finish()
+    return [m for m, k in zip(ms.movements, ms.counted(), strict=True) if k]
 
 
 def _scan_forward(buf: _Buffer, lo: int, hi: int, test, *, rising_from: bool = False) -> int | None:  # type: ignore[no-untyped-def]

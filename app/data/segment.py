@@ -4,8 +4,9 @@ The joint-space speed ``s(t) = ‖q̇(t)‖₂`` (rad/s) is computed with a
 Savitzky-Golay derivative (:func:`joint_speed`). Movements are found by the
 rule of :mod:`app.data.movements` (speed threshold ``min_speed`` with
 hysteresis down to ``threshold`` × the peak, then on to the rest level;
-peaks at least ``min_gap`` apart; a fixed-length window centred on the
-movement) — the same code that detects movements live, in time linear in the
+peaks closer than ``min_gap`` are one movement; slower than
+``relative_speed`` × the fastest does not count; a fixed-length window
+centred on the movement) — the same code that detects movements live, in time linear in the
 length of the stream. :func:`find_movements` returns the ``d`` highest
 movements, :func:`segment` cuts each to a fixed ``duration``. Everything is
 deterministic: equal input gives equal windows.
@@ -18,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from app.data.movements import MovementDetector, MovementRule, speed_of, window
+from app.data.movements import MovementRule, detect, speed_of, window
 from app.data.recording import Demonstration, Recording
 
 __all__ = ["SegmentationError", "Movement", "joint_speed", "find_movements", "segment", "cut"]
@@ -84,6 +85,7 @@ def find_movements(
     threshold: float = 0.03,
     smooth: float = 0.05,
     speed: FloatArray | None = None,
+    relative_speed: float = 0.25,
 ) -> list[Movement]:
     """Detect the ``d`` fastest movements of a stream; see :func:`segment` for the parameters.
 
@@ -102,6 +104,8 @@ def find_movements(
         than ``duration``.
     """
     _check_args(recording, d, duration, min_gap, min_speed, threshold)
+    if not 0 <= relative_speed <= 1:
+        raise ValueError(f"relative_speed must be a fraction in [0, 1], got {relative_speed!r}")
     rate = float(recording.sample_rate)
     n = recording.n_samples
     width = int(round(duration * rate))
@@ -113,10 +117,8 @@ def find_movements(
     s = joint_speed(recording, smooth=smooth) if speed is None else np.asarray(speed, dtype=float)
     if s.shape != (n,):
         raise ValueError(f"speed has shape {s.shape}; expected ({n},)")
-    rule = MovementRule(min_speed=min_speed, threshold=threshold, min_gap=gap)
-    detector = MovementDetector(rule, rate)
-    raw = detector.push(s) + detector.finish()
-    kept = [m for m, keep in zip(raw, rule.select(raw, rate), strict=True) if keep]
+    rule = MovementRule(min_speed=min_speed, threshold=threshold, min_gap=gap, relative_speed=relative_speed)
+    kept = detect(s, rule, rate)
     kept.sort(key=lambda m: -m.peak_speed)
     chosen = [
         Movement(m.peak, m.peak_speed, m.onset, m.offset, *window(m, width, n)) for m in kept[:d]
@@ -124,8 +126,8 @@ def find_movements(
     if len(chosen) < d:
         raise SegmentationError(
             f"{_name(recording)}: found {len(chosen)} movement{'s' if len(chosen) != 1 else ''} faster than "
-            f"{min_speed:g} rad/s at least {gap:g} s apart, asked for {d}; lower min_speed or min_gap, "
-            "or ask for fewer"
+            f"{min_speed:g} rad/s and {relative_speed:g} × the fastest, at least {gap:g} s apart, asked for {d}; "
+            "lower min_speed, relative_speed or min_gap, or ask for fewer"
         )
     return sorted(chosen, key=lambda m: m.peak)
 
@@ -140,6 +142,7 @@ def segment(
     threshold: float = 0.03,
     smooth: float = 0.05,
     recording_id: int | None = None,
+    relative_speed: float = 0.25,
 ) -> list[Demonstration]:
     """Cut the ``d`` fastest movements of a stream into fixed-length demonstrations.
 
@@ -153,7 +156,9 @@ def segment(
         Window length in seconds (the paper's 1 s); each demonstration has
         ``round(duration * sample_rate)`` samples.
     min_gap : float, optional
-        Minimum time (s) between two movement peaks; default ``duration``.
+        Peaks closer than this (s) are one movement (an out-and-back, a
+        backswing and its swing); default ``duration``, as their windows
+        would overlap.
     min_speed : float, default 0.5
         Minimum peak height and prominence (rad/s) of the joint-space speed
         for a peak to count as a movement.
@@ -164,6 +169,10 @@ def segment(
         Differentiation window (s), see :func:`joint_speed`.
     recording_id : int, optional
         Store id, copied into every demonstration.
+    relative_speed : float, default 0.25
+        A movement counts only when its peak reaches this fraction of the
+        fastest movement's (a slow repositioning between fast repetitions
+        does not); 0 keeps all. See :mod:`app.data.movements`.
 
     Returns
     -------
@@ -178,7 +187,8 @@ def segment(
         recording is shorter than one window; ValueError for bad parameters.
     """
     moves = find_movements(
-        recording, d, duration=duration, min_gap=min_gap, min_speed=min_speed, threshold=threshold, smooth=smooth
+        recording, d, duration=duration, min_gap=min_gap, min_speed=min_speed, threshold=threshold, smooth=smooth,
+        relative_speed=relative_speed,
     )
     return [cut(recording, m.start, m.stop, recording_id=recording_id) for m in moves]
 

@@ -18,7 +18,7 @@ __all__ = ["Counters", "RATE_WINDOW"]
 RATE_WINDOW = 2.0
 
 #: reasons a whole packet can be refused, as counted
-REASONS = ("malformed", "wrong_joints", "out_of_order", "duplicate")
+REASONS = ("malformed", "wrong_joints", "out_of_order", "duplicate", "other_sender")
 
 
 class Counters:
@@ -41,8 +41,17 @@ class Counters:
         samples).
     rate_hz : float
         Samples taken per second over the last :data:`RATE_WINDOW` s.
+    other_sender : int
+        Packets refused because another sender was streaming.
     silent_s : float or None
         Seconds since the last sample taken (None before the first).
+    packet_silent_s : float or None
+        Seconds since the last packet arrived, taken or refused (None before the first).
+    streams : int
+        Streams seen (a new sender, a restarted numbering or clock; see
+        :mod:`app.live.packets`).
+    last_restart : str
+        Why the last new stream started.
     last_error : str
         The detail of the last refused packet.
     """
@@ -55,12 +64,23 @@ class Counters:
         self.by_reason: dict[str, int] = dict.fromkeys(REASONS, 0)
         self.last_error = ""
         self.last_sample_time: float | None = None  # monotonic
+        self.last_packet_time: float | None = None  # monotonic
+        self.streams = 0
+        self.last_restart = ""
         self._recent: deque[tuple[float, int]] = deque()
 
     def packet(self) -> None:
         """One packet arrived (counted before validation)."""
+        now = time.monotonic()
         with self._lock:
             self.packets += 1
+            self.last_packet_time = now
+
+    def new_stream(self, streams: int, why: str) -> None:
+        """A new stream started (the ``streams``-th); ``why`` says what made it new."""
+        with self._lock:
+            self.streams = streams
+            self.last_restart = why
 
     def refused(self, reason: str, detail: str) -> None:
         """A packet refused as a whole, for ``reason`` (one of REASONS)."""
@@ -94,6 +114,7 @@ class Counters:
             self._trim(now)
             n_recent = sum(n for _, n in self._recent)
             silent = None if self.last_sample_time is None else max(0.0, now - self.last_sample_time)
+            p_silent = None if self.last_packet_time is None else max(0.0, now - self.last_packet_time)
             malformed = self.by_reason["malformed"] + self.by_reason["wrong_joints"]
             return {
                 "packets": self.packets,
@@ -102,6 +123,10 @@ class Counters:
                 "out_of_order": self.by_reason["out_of_order"],
                 "duplicate": self.by_reason["duplicate"],
                 "dropped": self.dropped,
+                "other_sender": self.by_reason["other_sender"],
+                "streams": self.streams,
+                "last_restart": self.last_restart,
+                "packet_silent_s": p_silent,
                 "by_reason": dict(self.by_reason),
                 "rate_hz": n_recent / RATE_WINDOW,
                 "silent_s": silent,

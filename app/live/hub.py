@@ -182,16 +182,20 @@ class LiveHub:
 
     # -- status -----------------------------------------------------------------------------
     def status(self) -> dict[str, Any]:
-        """State and counters for the dashboard: ``state`` is "off", "listening", "receiving"
-        or "silent" (``silent_s`` s without data); plus the counters, the addresses and,
+        """State and counters for the dashboard: ``state`` is "off", "listening", "receiving",
+        "refusing" (packets arrive, every one is refused: ``last_error`` says why) or "silent"
+        (``silent_s`` s without data); plus the counters, the addresses and,
         while recording, ``recording`` {name, n_samples, duration_s, candidates}."""
         snap = self.ingest.counters.snapshot()
+        packets_arrive = snap["packet_silent_s"] is not None and snap["packet_silent_s"] < SILENT_S
         if not self.sources:
             state = "off"
+        elif snap["silent_s"] is not None and snap["silent_s"] < SILENT_S:
+            state = "receiving"
+        elif packets_arrive:
+            state = "refusing"  # packets arrive, none is taken: never "no data" then
         elif snap["silent_s"] is None:
             state = "listening"
-        elif snap["silent_s"] < SILENT_S:
-            state = "receiving"
         else:
             state = "silent"
         out: dict[str, Any] = {"state": state, "addresses": self.addresses, **snap}

@@ -3,12 +3,13 @@
 :class:`OnlineSegmenter` takes joint samples as they arrive, computes the
 joint speed with :class:`~app.data.movements.StreamingSpeed` and runs the
 :class:`~app.data.movements.MovementDetector` of offline segmentation: the
-same code, so the movements found live are the movements
-:func:`app.data.segment.find_movements` finds in the finished recording. A
-movement becomes a :class:`Candidate` as soon as its speed has settled
-(half a smoothing window after its offset, 25 ms at the defaults). The
-minimum-gap step may later set a candidate aside for a higher peak that
-follows within ``min_gap``; it is then marked ``superseded``.
+same code (:class:`~app.data.movements.MovementStream`), so the movements
+found live are the movements :func:`app.data.segment.find_movements` finds
+in the finished recording. A movement becomes a :class:`Candidate` once it
+is final: no later movement can peak within ``min_gap`` of it (they would be
+one movement), at most ``min_gap`` after its peak. The relative-speed step
+may later set a candidate aside when a movement several times faster
+follows; it is then marked ``superseded``.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from app.data.movements import MovementDetector, MovementRule, RawMovement, StreamingSpeed, window
+from app.data.movements import MovementRule, MovementStream, RawMovement, StreamingSpeed, window
 
 __all__ = ["Candidate", "OnlineSegmenter"]
 
@@ -42,7 +43,8 @@ class Candidate:
     discarded : bool
         Discarded by the user.
     superseded : bool
-        Set aside by the minimum-gap rule for a higher movement nearby.
+        Set aside by the relative-speed rule: slower than ``relative_speed``
+        × the fastest movement so far.
     """
 
     id: int
@@ -71,16 +73,18 @@ class OnlineSegmenter:
         As for :func:`app.data.segment.segment`.
     min_gap : float, optional
         Default ``duration``.
+    relative_speed : float, default 0.25
+        As for :func:`app.data.segment.segment`.
     """
 
     def __init__(self, rate: float, *, duration: float = 1.0, min_speed: float = 0.5, threshold: float = 0.03,
-                 min_gap: float | None = None, smooth: float = 0.05) -> None:
+                 min_gap: float | None = None, smooth: float = 0.05, relative_speed: float = 0.25) -> None:
         self.rate = float(rate)
         self.width = max(1, int(round(duration * self.rate)))
         self.rule = MovementRule(min_speed=min_speed, threshold=threshold,
-                                 min_gap=duration if min_gap is None else min_gap)
+                                 min_gap=duration if min_gap is None else min_gap, relative_speed=relative_speed)
         self._speed = StreamingSpeed(self.rate, smooth)
-        self._detector = MovementDetector(self.rule, self.rate)
+        self._stream = MovementStream(self.rule, self.rate)
         self._lock = threading.Lock()
         self.candidates: list[Candidate] = []
         self.n_samples = 0
@@ -90,14 +94,14 @@ class OnlineSegmenter:
         with self._lock:
             self.n_samples += int(np.asarray(q).shape[0])
             s = self._speed.push(q)
-            return s, self._add(self._detector.push(s)) if s.size else []
+            return s, self._add(self._stream.push(s)) if s.size else []
 
     def finish(self) -> list[Candidate]:
         """End of the stream (Stop recording): the last speeds, a movement still going ends here."""
         with self._lock:
             s = self._speed.finish()
-            raw = self._detector.push(s) if s.size else []
-            return self._add(raw + self._detector.finish())
+            raw = self._stream.push(s) if s.size else []
+            return self._add(raw + self._stream.finish())
 
     def discard(self, cand_id: int, discarded: bool = True) -> None:
         """Discard (or keep again) candidate ``cand_id``; KeyError when there is none."""
@@ -128,7 +132,7 @@ class OnlineSegmenter:
             self.candidates.append(c)
             new.append(c)
         if new:
-            keep = self.rule.select([c.movement for c in self.candidates], self.rate)
+            keep = self.rule.counts([c.movement for c in self.candidates])
             for c, k in zip(self.candidates, keep, strict=True):
                 c.superseded = not k
         return [c for c in new if not c.superseded]

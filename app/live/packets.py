@@ -16,6 +16,23 @@ A packet is one JSON object (one UDP datagram, or one ZeroMQ message):
     counts the samples lost in between ("dropped"); a packet whose ``seq`` is
     behind counts as out of order.
 
+Names that only number the columns (``q1 … qn``, ``j0 … jn-1``, ``joint_1 …``:
+one prefix, consecutive numbers from 0 or 1, in order) are matched by
+position, as the file readers match a CSV's columns.
+
+**A new stream.** A stream is what one sender sends with one clock and one
+numbering. A new stream starts (the time and sequence history is forgotten,
+:attr:`PacketValidator.streams` counts it, :attr:`PacketValidator.last_restart`
+says why) when
+
+- a packet comes from another sender (UDP address) than the last one taken;
+- ``seq`` goes back while ``t`` goes on (the bridge restarted, the robot's
+  clock did not): a packet the network delayed has both behind;
+- a packet that would be refused as behind (time or ``seq``) arrives after
+  :data:`RESTART_GAP_S` s without any sample taken: a sender restarted on the
+  same address, or a replay started again. Within that gap a packet behind is
+  a delayed or repeated one and is refused as before.
+
 ``t`` is kept as sent: the studio never replaces it by its receive time. A
 packet is taken or refused as a whole, except that samples of a batch whose
 time is not after the last sample taken are left out one by one (a resent or
@@ -29,18 +46,41 @@ time going backwards ("out of order"), a repeated time ("duplicate").
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+import re
+import time
+from collections.abc import Hashable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["Reject", "Samples", "PacketValidator", "encode_packet", "MAX_BATCH"]
+__all__ = ["Reject", "Samples", "PacketValidator", "encode_packet", "positional_names", "MAX_BATCH",
+           "RESTART_GAP_S"]
 
 FloatArray = NDArray[np.float64]
 
 #: most samples one packet may carry (a UDP datagram holds ~64 kB)
 MAX_BATCH = 10_000
+#: seconds (receive clock) without a sample taken after which another sender, or a packet behind the
+#: last one, starts a new stream instead of being refused: far longer than a packet is delayed on a
+#: network (milliseconds) or than a sender's period, far shorter than restarting a bridge or a replay
+RESTART_GAP_S = 0.2
+
+_NUMBERED = re.compile(r"^(.*?)(\d+)$")
+
+
+def positional_names(names: Sequence[str]) -> bool:
+    """Whether ``names`` only number the columns: one prefix (``q``, ``j``, ``joint_``, …) followed by
+    consecutive numbers from 0 or 1, in order (``q1 … qn``, ``j0 … jn-1``)."""
+    if not names:
+        return False
+    parts = [_NUMBERED.match(x) for x in names]
+    if any(m is None for m in parts):
+        return False
+    prefixes = {m.group(1) for m in parts if m is not None}
+    numbers = [int(m.group(2)) for m in parts if m is not None]
+    return len(prefixes) == 1 and numbers[0] in (0, 1) and numbers == list(range(numbers[0], numbers[0] + len(numbers)))
 
 
 class Reject(Exception):
@@ -66,6 +106,7 @@ class Samples:
 
     t: FloatArray
     q: FloatArray
+    new_stream: bool = False
 
 
 class PacketValidator:
@@ -84,6 +125,12 @@ class PacketValidator:
         Time stamp of the last sample taken, s.
     next_seq : int or None
         The ``seq`` expected next.
+    streams : int
+        Streams seen (the first one and every new stream, see the module docstring).
+    last_restart : str
+        Why the last new stream started ("" before the second one).
+    sender : hashable or None
+        Who sent the last packet taken (a UDP address).
     """
 
     def __init__(self, joint_names: Sequence[str] | None = None) -> None:
@@ -93,6 +140,10 @@ class PacketValidator:
         self.next_seq: int | None = None
         self.last_seq: int | None = None
         self._order_cache: tuple[tuple[str, ...], NDArray[np.intp]] | None = None
+        self.streams = 0
+        self.last_restart = ""
+        self.sender: Hashable | None = None
+        self._last_taken: float | None = None  # receive clock (s) of the last packet taken
 
     def reset(self) -> None:
         """Forget the time and sequence history (a new sender, a restarted robot)."""
@@ -100,13 +151,23 @@ class PacketValidator:
         self.next_seq = None
         self.last_seq = None
 
-    def parse(self, data: bytes | str) -> tuple[Samples | None, dict[str, int]]:
+    def _new_stream(self, why: str) -> None:
+        self.reset()
+        self.last_restart = why
+
+    def parse(self, data: bytes | str, sender: Hashable | None = None,
+              now: float | None = None) -> tuple[Samples | None, dict[str, int]]:
         """Validate one packet.
 
         Parameters
         ----------
         data : bytes or str
             The datagram / message, UTF-8 JSON.
+        sender : hashable, optional
+            Who sent it (a UDP source's ``(host, port)``); a packet from
+            another sender than the last one taken starts a new stream.
+        now : float, optional
+            Receive time, s (default ``time.monotonic()``).
 
         Returns
         -------
@@ -120,7 +181,8 @@ class PacketValidator:
         ------
         Reject
             For a packet refused as a whole; its ``reason`` is ``"malformed"``,
-            ``"wrong_joints"``, ``"out_of_order"`` or ``"duplicate"``.
+            ``"wrong_joints"``, ``"out_of_order"``, ``"duplicate"`` or
+            ``"other_sender"`` (a second sender while the first streams).
         """
         try:
             obj = json.loads(data)
@@ -137,16 +199,54 @@ class PacketValidator:
             raise Reject("malformed", "NaN or inf in 't' or 'q'; expected finite numbers")
         if t.size > 1 and not (np.diff(t) > 0).all():
             raise Reject("malformed", "times inside the batch are not strictly increasing")
-        counts: dict[str, int] = {}
         seq = obj.get("seq")
+        if seq is not None and (isinstance(seq, bool) or not isinstance(seq, int)):
+            raise Reject("malformed", f"'seq' is {type(seq).__name__}; expected an integer")
+        now = time.monotonic() if now is None else float(now)
+        fresh = self.last_t is None
+        gap = None if self._last_taken is None else now - self._last_taken
+        if self.last_t is not None and sender is not None and self.sender is not None and sender != self.sender:
+            if gap is not None and gap < RESTART_GAP_S:
+                raise Reject("other_sender", f"{_who(sender)} sends while {_who(self.sender)} streams; one sender "
+                             f"at a time (the other is taken after {RESTART_GAP_S:g} s of silence)")
+            self._new_stream(f"a new sender {_who(sender)} (was {_who(self.sender)})")
+        elif seq is not None and self.next_seq is not None and seq < self.next_seq and self.last_t is not None \
+                and t[0] > self.last_t:
+            self._new_stream(f"seq went back to {seq} (expected {self.next_seq}) while the time went on")
+        try:
+            counts = self._order(t, seq)
+        except Reject:
+            if gap is None or gap < RESTART_GAP_S:
+                raise
+            self._new_stream(f"time {t[0]:.6f} s / seq {seq} behind the last stream after {gap:.1f} s without "
+                             "data: a restarted sender")
+            counts = self._order(t, seq)
+        keep = counts.pop("_keep", None)
+        if keep is not None:
+            t, q = t[keep], q[keep]
+        new = fresh or self.last_t is None
+        if new:
+            self.streams += 1
         if seq is not None:
-            if isinstance(seq, bool) or not isinstance(seq, int):
-                raise Reject("malformed", f"'seq' is {type(seq).__name__}; expected an integer")
-            if self.next_seq is not None and seq < self.next_seq:
+            self.last_seq = int(seq)
+            self.next_seq = int(seq) + (len(obj["t"]) if isinstance(obj["t"], list) else 1)
+        self.last_t = float(t[-1])
+        self.sender = sender if sender is not None else self.sender
+        self._last_taken = now
+        return Samples(t=t, q=q, new_stream=new), counts
+
+    def _order(self, t: FloatArray, seq: int | None) -> dict[str, Any]:
+        """Check ``t`` and ``seq`` against the stream so far (no state changed); Reject when behind.
+
+        Returns the counts of samples left out and, under ``"_keep"``, the mask of samples kept.
+        """
+        counts: dict[str, Any] = {}
+        if seq is not None and self.next_seq is not None:
+            if seq < self.next_seq:
                 if seq == self.last_seq:
                     raise Reject("duplicate", f"seq {seq} received twice")
                 raise Reject("out_of_order", f"seq {seq} behind the expected {self.next_seq}")
-            if self.next_seq is not None and seq > self.next_seq:
+            if seq > self.next_seq:
                 counts["dropped"] = seq - self.next_seq
         if self.last_t is not None:
             keep = t > self.last_t
@@ -160,12 +260,8 @@ class PacketValidator:
                     counts["duplicate"] = dup
                 if back:
                     counts["out_of_order"] = back
-                t, q = t[keep], q[keep]
-        if seq is not None:
-            self.last_seq = int(seq)
-            self.next_seq = int(seq) + (len(obj["t"]) if isinstance(obj["t"], list) else 1)
-        self.last_t = float(t[-1])
-        return Samples(t=t, q=q), counts
+                counts["_keep"] = keep
+        return counts
 
     def _columns(self, q: FloatArray, names: object) -> FloatArray:
         """``q`` in the robot's joint order; checks the joint count and names."""
@@ -184,9 +280,13 @@ class PacketValidator:
                 return q
             if self._order_cache is None or self._order_cache[0] != key:
                 unknown = [x for x in self.joint_names if x not in key]
+                if unknown and n == self.n_joints and positional_names(key):
+                    self._order_cache = (key, np.arange(n, dtype=np.intp))  # q1 … qn: by position
+                    return q
                 if unknown or len(set(key)) != n or n != self.n_joints:
                     raise Reject("wrong_joints", f"names {list(key)} do not match the robot's "
-                                 f"{list(self.joint_names)}")
+                                 f"{list(self.joint_names)} (names that only number the columns, q1 … qn, "
+                                 "are taken by position)")
                 self._order_cache = (key, np.array([key.index(x) for x in self.joint_names], dtype=np.intp))
             return q[:, self._order_cache[1]]
         if self.n_joints is None:
@@ -194,6 +294,12 @@ class PacketValidator:
         if n != self.n_joints:
             raise Reject("wrong_joints", f"{n} joint values; expected {self.n_joints}")
         return q
+
+
+def _who(sender: Hashable) -> str:
+    if isinstance(sender, tuple) and len(sender) >= 2:
+        return f"{sender[0]}:{sender[1]}"
+    return str(sender)
 
 
 def _arrays(t_raw: object, q_raw: object) -> tuple[FloatArray, FloatArray]:

@@ -3,7 +3,8 @@
 A :class:`Recorder` is one recording in progress. Samples reach it through
 :meth:`Recorder.add` (from the hub's processing thread); every
 :data:`FLUSH_S` seconds :meth:`Recorder.flush` commits the new ones to the
-store (:mod:`app.store.live`), so a crash loses less than a second. Online
+store (:mod:`app.store.live`), so a crash loses less than a second, and
+leave memory. Online
 detection (:class:`~app.live.online.OnlineSegmenter`) starts once the sample
 rate is known from the robot's time stamps (the first
 :data:`RATE_SAMPLES` samples). :meth:`Recorder.stop` stores the recording
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import threading
 import time
+from collections import deque
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
@@ -29,7 +31,7 @@ if TYPE_CHECKING:
     from app.data.recording import Recording
     from app.store.store import Store
 
-__all__ = ["Recorder", "build_recording", "recover", "FLUSH_S", "RATE_SAMPLES"]
+__all__ = ["Recorder", "build_recording", "finish_live", "recover", "FLUSH_S", "RATE_SAMPLES"]
 
 FloatArray = NDArray[np.float64]
 
@@ -44,6 +46,16 @@ STRIP_S = 20.0
 class Recorder:
     """One live recording in progress.
 
+    Memory stays bounded however long it runs: samples are kept only until
+    they are committed to the store (every :data:`FLUSH_S` s), the online
+    segmentation keeps a bounded window of speeds, the strip the last
+    :data:`STRIP_S` s; :meth:`stop` reads the samples back from the store.
+
+    A new stream whose clock starts again (time not after the last sample:
+    another sender, a replay from the start) begins a new *part*: the
+    recording so far is stored with its demonstrations, and the rest goes into
+    a new one named ``NAME (2)``, ``NAME (3)``, ... (:attr:`stored`).
+
     Parameters
     ----------
     store : Store
@@ -53,51 +65,76 @@ class Recorder:
         The recording's name.
     segment : dict, optional
         Keyword arguments of :class:`~app.live.online.OnlineSegmenter`
-        (``duration``, ``min_speed``, ``threshold``, ``min_gap``, ``smooth``).
+        (``duration``, ``min_speed``, ``threshold``, ``min_gap``, ``smooth``,
+        ``relative_speed``).
     """
 
     def __init__(self, store: Store, joint_names: Sequence[str], name: str, *,
                  segment: dict[str, float] | None = None, source: str = "live") -> None:
         self.store = store
         self.joint_names = tuple(joint_names)
-        self.name = name
+        self.base_name = name
         self.source = source
         self.segment_options = dict(segment or {})
-        self.live_id = store_live.begin(store, name=name, joint_names=self.joint_names, source=source)
         self.started = time.monotonic()
         self._lock = threading.Lock()
-        self._t = _Rows(0)  # everything received
-        self._q = _Rows(len(self.joint_names))
-        self._flushed = 0  # samples already in the store
+        self.stored: list[tuple[int | None, int]] = []  # (recording id, demonstrations) of finished parts
+        self._begin_part()
+
+    def _begin_part(self) -> None:
+        part = len(self.stored) + 1
+        self.name = self.base_name if part == 1 else f"{self.base_name} ({part})"
+        self.live_id = store_live.begin(self.store, name=self.name, joint_names=self.joint_names, source=self.source)
+        self._pending_t: list[FloatArray] = []  # received, not yet in the store
+        self._pending_q: list[FloatArray] = []
+        self._head_t: list[FloatArray] = []  # the first RATE_SAMPLES times and rows (until the rate is known)
+        self._head_q: list[FloatArray] = []
+        self._n = 0  # samples received in this part
+        self._flushed = 0
+        self._last_t: float | None = None
         self._last_flush = time.monotonic()
         self.segmenter: OnlineSegmenter | None = None
-        self._speed: list[FloatArray] = []
+        self._speed: deque[FloatArray] = deque()
         self._speed_len = 0
-        self._windows_saved: list[tuple[float, float]] = []
+        self._windows_saved: list[tuple[int, int]] = []
 
     @property
     def n_samples(self) -> int:
-        """Samples received so far."""
-        return self._t.size
+        """Samples received so far (this part)."""
+        return self._n
+
+    @property
+    def retained_samples(self) -> int:
+        """Samples held in memory: not yet flushed, or waiting for the rate (bounded; for tests)."""
+        with self._lock:
+            return sum(x.size for x in self._pending_t) + sum(x.size for x in self._head_t)
 
     # -- samples in -----------------------------------------------------------------------
     def add(self, t: FloatArray, q: FloatArray) -> list[Candidate]:
         """Take samples ``t`` (m,) s, ``q`` (m, n) rad; returns new candidates."""
         if t.size == 0:
             return []
+        if self._last_t is not None and t[0] <= self._last_t:
+            self._next_part()
         with self._lock:
-            self._t.append(t)
-            self._q.append(q)
-            return self._detect(q)
+            self._pending_t.append(t)
+            self._pending_q.append(q)
+            self._n += t.size
+            self._last_t = float(t[-1])
+            return self._detect(t, q)
 
-    def _detect(self, q: FloatArray) -> list[Candidate]:
-        """Online detection on new samples ``q`` (called under the lock, after they are kept)."""
+    def _detect(self, t: FloatArray, q: FloatArray) -> list[Candidate]:
+        """Online detection on new samples ``q`` (called under the lock)."""
         if self.segmenter is None:
-            if self._t.size < RATE_SAMPLES:
+            self._head_t.append(t)
+            self._head_q.append(q)
+            if self._n < RATE_SAMPLES:
                 return []
-            rate = _nice_rate(1.0 / float(np.median(np.diff(self._t.view()))))
+            head_t = np.concatenate(self._head_t)
+            rate = _nice_rate(1.0 / float(np.median(np.diff(head_t))))
             self.segmenter = OnlineSegmenter(rate, **self.segment_options)
-            q = self._q.view()  # everything so far
+            q = np.concatenate(self._head_q)  # everything so far
+            self._head_t, self._head_q = [], []
         speed, cands = self.segmenter.push(q)
         if speed.size:
             self._speed.append(speed)
@@ -109,32 +146,28 @@ class Recorder:
         assert self.segmenter is not None
         limit = int(STRIP_S * self.segmenter.rate)
         while self._speed and self._speed_len - self._speed[0].size >= limit:
-            self._speed_len -= self._speed.pop(0).size
+            self._speed_len -= self._speed.popleft().size
 
     def flush(self, force: bool = False) -> bool:
         """Commit the samples not yet stored, when :data:`FLUSH_S` has passed (or ``force``)."""
         now = time.monotonic()
         with self._lock:
-            end = self._t.size
-            if end == self._flushed or (not force and now - self._last_flush < FLUSH_S):
+            if not self._pending_t or (not force and now - self._last_flush < FLUSH_S):
                 return False
-            t = self._t.view()[self._flushed:end].copy()
-            q = self._q.view()[self._flushed:end].copy()
-            self._flushed = end
+            t, q = np.concatenate(self._pending_t), np.concatenate(self._pending_q)
+            self._pending_t, self._pending_q = [], []
+            self._flushed += t.size
             self._last_flush = now
-            windows = self._kept_times()
+            windows = self._kept()
         store_live.append(self.store, self.live_id, t, q)
         if windows != self._windows_saved:
             store_live.set_windows(self.store, self.live_id, windows)
             self._windows_saved = windows
         return True
 
-    def _kept_times(self) -> list[tuple[float, float]]:
-        """Kept candidate windows as robot times (s) of their first and last sample."""
-        if self.segmenter is None:
-            return []
-        t = self._t.view()
-        return [(float(t[a]), float(t[b - 1])) for a, b in self.segmenter.kept_windows(t.size) if a < b <= t.size]
+    def _kept(self) -> list[tuple[int, int]]:
+        """Kept candidate windows as received-sample indices ``[start, stop)``."""
+        return [] if self.segmenter is None else self.segmenter.kept_windows(self._n)
 
     # -- what the dashboard shows ---------------------------------------------------------
     def strip(self) -> tuple[FloatArray, FloatArray]:
@@ -158,47 +191,53 @@ class Recorder:
         self.segmenter.discard(cand_id, discarded)
 
     # -- the end ----------------------------------------------------------------------------
+    def _finish_part(self) -> tuple[int | None, int]:
+        if self.segmenter is not None:
+            with self._lock:
+                self.segmenter.finish()
+        self.flush(force=True)
+        with self._lock:
+            windows = self._kept()
+        result = finish_live(self.store, self.live_id, self.joint_names, self.name, self.source, windows)
+        self.stored.append(result)
+        return result
+
+    def _next_part(self) -> None:
+        """The clock started again: store this part, begin the next."""
+        self._finish_part()
+        with self._lock:
+            self._begin_part()
+
     def stop(self) -> tuple[int | None, int]:
         """Stop: store the recording and its kept candidates.
 
         Returns
         -------
         rec_id : int or None
-            The stored recording (None with fewer than 2 samples: nothing stored).
+            The stored recording, the last part's when the clock started
+            again (None with fewer than 2 samples: nothing stored).
         n_demos : int
-            Demonstrations stored with it.
+            Demonstrations stored with it (all parts; :attr:`stored` has each part's).
         """
-        if self.segmenter is not None:
-            self.segmenter.finish()
-        self.flush(force=True)
-        with self._lock:
-            t, q = self._t.view(), self._q.view()
-            windows = self.segmenter.kept_windows(t.size) if self.segmenter is not None else []
-        rec = build_recording(t, q, self.joint_names, self.name, self.source)
-        wins = _map_windows(t, rec, windows) if rec is not None else []
-        rec_id = store_live.finish(self.store, self.live_id, rec, wins)
-        return rec_id, len(wins)
+        rec_id, _ = self._finish_part()
+        return rec_id, sum(n for _, n in self.stored)
 
 
-class _Rows:
-    """A growable array of rows (amortised O(1) append by doubling)."""
+def finish_live(store: Store, live_id: int, joint_names: Sequence[str], name: str, source: str,
+                windows: Sequence[tuple[int, int]], notes: Sequence[str] = ()) -> tuple[int | None, int]:
+    """Turn live recording ``live_id`` (its samples read back from the store) into a recording with
+    demonstrations at ``windows`` (received-sample indices); returns (recording id or None, demonstrations)."""
+    from dataclasses import replace
 
-    def __init__(self, width: int) -> None:
-        self.width = width
-        self.data = np.empty((1024, width) if width else 1024)
-        self.size = 0
-
-    def append(self, x: FloatArray) -> None:
-        need = self.size + x.shape[0]
-        if need > self.data.shape[0]:
-            grown = np.empty((max(need, 2 * self.data.shape[0]),) + self.data.shape[1:])
-            grown[: self.size] = self.data[: self.size]
-            self.data = grown
-        self.data[self.size : need] = x
-        self.size = need
-
-    def view(self) -> FloatArray:
-        return self.data[: self.size]
+    t, q = store_live.samples(store, live_id)
+    rec = build_recording(t, q, joint_names, name, source)
+    if rec is None:
+        store_live.abandon(store, live_id)
+        return None, 0
+    if notes:
+        rec = replace(rec, notes=(*rec.notes, *notes))
+    wins = _map_windows(t, rec, list(windows))
+    return store_live.finish(store, live_id, rec, wins), len(wins)
 
 
 def _map_windows(t: FloatArray, rec: Recording, windows: list[tuple[int, int]]) -> list[tuple[int, int]]:
@@ -242,22 +281,15 @@ def recover(store: Store) -> list[int]:
     """
     out = []
     for info in store_live.pending(store):
-        t, q = store_live.samples(store, info.id)
-        rec = build_recording(t, q, info.joint_names, info.name, info.source)
-        if rec is not None:
-            from dataclasses import replace
-
-            rec = replace(rec, notes=(*rec.notes, "recovered after the server stopped while recording"))
-            width_windows = []
+        windows = list(info.sample_windows)
+        if info.windows:  # an older server saved robot times: as received-sample indices
+            t, _ = store_live.samples(store, info.id)
             for ta, tb in info.windows:
-                a = int(round((ta - rec.t[0]) * rec.sample_rate))
-                b = int(round((tb - rec.t[0]) * rec.sample_rate)) + 1
-                a, b = max(0, a), min(rec.n_samples, b)
+                a, b = int(np.searchsorted(t, ta)), int(np.searchsorted(t, tb, side="right"))
                 if b - a >= 2:
-                    width_windows.append((a, b))
-            rec_id = store_live.finish(store, info.id, rec, width_windows)
-            if rec_id is not None:
-                out.append(rec_id)
-        else:
-            store_live.abandon(store, info.id)
+                    windows.append((a, b))
+        rec_id, _ = finish_live(store, info.id, info.joint_names, info.name, info.source, windows,
+                                notes=("recovered after the server stopped while recording",))
+        if rec_id is not None:
+            out.append(rec_id)
     return out

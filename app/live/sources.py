@@ -12,7 +12,7 @@ import logging
 import select
 import socket
 import threading
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Hashable, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -59,13 +59,16 @@ class Ingest:
         self.counters = Counters()
         self._lock = threading.Lock()
 
-    def feed(self, data: bytes) -> int:
-        """Take one packet; returns the number of samples accepted. Never raises."""
+    def feed(self, data: bytes, sender: Hashable | None = None) -> int:
+        """Take one packet from ``sender`` (a UDP address, or None); returns the number of samples
+        accepted. Never raises."""
         self.counters.packet()
         try:
             with self._lock:
-                samples, extra = self.validator.parse(data)
+                samples, extra = self.validator.parse(data, sender)
                 if samples is not None:
+                    if samples.new_stream:
+                        self.counters.new_stream(self.validator.streams, self.validator.last_restart)
                     self.sink(samples.t, samples.q)
         except Reject as exc:
             self.counters.refused(exc.reason, exc.detail)
@@ -122,16 +125,16 @@ class Source:
                 log.warning("live %s: %s", self.kind, self.error)
                 self._stop.wait(POLL_S)
                 continue
-            for data in packets:
-                self.ingest.feed(data)
+            for data, sender in packets:
+                self.ingest.feed(data, sender)
             if packets:
                 self._stop.wait(COALESCE_S)
 
     def _open(self) -> None:  # pragma: no cover - overridden
         raise NotImplementedError
 
-    def _receive(self) -> list[bytes]:  # pragma: no cover - overridden
-        """Wait up to POLL_S for packets; return all that are there (at most BATCH)."""
+    def _receive(self) -> list[tuple[bytes, Hashable | None]]:  # pragma: no cover - overridden
+        """Wait up to POLL_S for packets; return all that are there (at most BATCH), with their senders."""
         raise NotImplementedError
 
     def _close(self) -> None:  # pragma: no cover - overridden
@@ -202,16 +205,17 @@ class UdpSource(Source):
         self.port = int(sock.getsockname()[1])
         self._sock = sock
 
-    def _receive(self) -> list[bytes]:
+    def _receive(self) -> list[tuple[bytes, Hashable | None]]:
         sock = self._sock
         assert sock is not None
         ready, _, _ = select.select([sock], [], [], POLL_S)
-        out: list[bytes] = []
+        out: list[tuple[bytes, Hashable | None]] = []
         while ready and len(out) < BATCH:
             try:
-                out.append(sock.recv(65536))
+                data, addr = sock.recvfrom(65536)
             except BlockingIOError:
                 break
+            out.append((data, addr[:2]))
         return out
 
     def _close(self) -> None:
@@ -257,20 +261,20 @@ class ZmqSource(Source):
         poller.register(sock, zmq.POLLIN)
         self._sock, self._poller = sock, poller
 
-    def _receive(self) -> list[bytes]:
+    def _receive(self) -> list[tuple[bytes, Hashable | None]]:
         import zmq
 
         assert self._sock is not None and self._poller is not None
         if not dict(self._poller.poll(int(POLL_S * 1000))):  # type: ignore[attr-defined]
             return []
-        out: list[bytes] = []
+        out: list[tuple[bytes, Hashable | None]] = []
         while len(out) < BATCH:
             try:
                 frames = self._sock.recv_multipart(zmq.NOBLOCK)  # type: ignore[attr-defined]
             except zmq.Again:
                 break
             if frames:
-                out.append(frames[-1])
+                out.append((frames[-1], None))  # a SUB socket does not say which publisher sent it
         return out
 
     def _close(self) -> None:

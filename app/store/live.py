@@ -46,7 +46,8 @@ _SCHEMA = (
         name        TEXT    NOT NULL,
         source      TEXT    NOT NULL DEFAULT '',
         joint_names TEXT    NOT NULL,            -- JSON list of str
-        windows     TEXT    NOT NULL DEFAULT '[]',  -- JSON [[t_start, t_stop], ...] s, robot clock
+        windows     TEXT    NOT NULL DEFAULT '[]',  -- JSON {"samples": [[start, stop), ...]} received-sample
+                                                    -- indices (older servers: [[t_first, t_last], ...] s)
         started     REAL    NOT NULL             -- Unix time, s
     )""",
     """CREATE TABLE IF NOT EXISTS live_chunks (
@@ -68,8 +69,11 @@ class LiveInfo:
     id : int
     name, source : str
     joint_names : tuple of str
+    sample_windows : list of (int, int)
+        Kept candidate windows, ``[start, stop)`` indices of the samples as received.
     windows : list of (float, float)
-        Kept candidate windows, robot time (s) of their first and last sample.
+        The same as robot times (s) of the first and last sample, as older
+        servers saved them (empty otherwise).
     n_samples : int
         Samples stored so far.
     started : float
@@ -80,6 +84,7 @@ class LiveInfo:
     name: str
     source: str
     joint_names: tuple[str, ...]
+    sample_windows: list[tuple[int, int]]
     windows: list[tuple[float, float]]
     n_samples: int
     started: float
@@ -144,11 +149,12 @@ def append(store: Store, live_id: int, t: FloatArray, q: FloatArray) -> None:
                      (int(live_id), int(row[0]), array_to_blob(t), array_to_blob(q)))
 
 
-def set_windows(store: Store, live_id: int, windows: Sequence[tuple[float, float]]) -> None:
-    """Record the kept candidate windows (robot time, s) so far, for recovery after a crash."""
+def set_windows(store: Store, live_id: int, windows: Sequence[tuple[int, int]]) -> None:
+    """Record the kept candidate windows so far (``[start, stop)`` indices of the samples as received),
+    for recovery after a crash."""
     with _quiet_write(store) as conn:
         conn.execute("UPDATE live_recordings SET windows = ? WHERE id = ?",
-                     (json.dumps([[float(a), float(b)] for a, b in windows]), int(live_id)))
+                     (json.dumps({"samples": [[int(a), int(b)] for a, b in windows]}), int(live_id)))
 
 
 def samples(store: Store, live_id: int) -> tuple[FloatArray, FloatArray]:
@@ -177,9 +183,16 @@ def pending(store: Store) -> list[LiveInfo]:
             "(SELECT count(*) FROM live_chunks c WHERE c.live_id = r.id) FROM live_recordings r ORDER BY r.id"
         ).fetchall()
         counts = dict(_sample_counts(conn))
-    return [LiveInfo(id=int(r[0]), name=r[1], source=r[2], joint_names=tuple(json.loads(r[3])),
-                     windows=[(float(a), float(b)) for a, b in json.loads(r[4])],
-                     n_samples=counts.get(int(r[0]), 0), started=float(r[5])) for r in rows]
+    out = []
+    for r in rows:
+        w = json.loads(r[4])
+        by_index = w.get("samples", []) if isinstance(w, dict) else []
+        by_time = w if isinstance(w, list) else []
+        out.append(LiveInfo(id=int(r[0]), name=r[1], source=r[2], joint_names=tuple(json.loads(r[3])),
+                            sample_windows=[(int(a), int(b)) for a, b in by_index],
+                            windows=[(float(a), float(b)) for a, b in by_time],
+                            n_samples=counts.get(int(r[0]), 0), started=float(r[5])))
+    return out
 
 
 def _sample_counts(conn: sqlite3.Connection) -> list[tuple[int, int]]:

@@ -47,14 +47,23 @@ def _fmt_state(st: dict[str, Any]) -> str:
         head = f"**receiving** {st['rate_hz']:.0f} Hz on {where}"
     elif state == "silent":
         head = f"**no data for {st['silent_s']:.0f} s** on {where}"
+    elif state == "refusing":
+        since = st["silent_s"]
+        head = (f"**refusing every packet** on {where}" + (f" (last sample taken {since:.0f} s ago)" if since is not None
+                                                          else ", none taken yet"))
     elif state == "listening":
         head = f"**listening** on {where}, nothing received yet"
     else:
         head = "**off**: start with `--listen HOST:PORT` or `--zmq tcp://…`"
     counts = (f"packets {st['packets']} · samples {st['samples']} · malformed {st['malformed']} · "
               f"out of order {st['out_of_order']} · duplicates {st['duplicate']} · dropped {st['dropped']}")
+    if st.get("streams", 0) > 1 or st.get("other_sender"):
+        counts += f" · streams {st['streams']}" + (f" · other sender {st['other_sender']}" if st.get("other_sender")
+                                                   else "")
     out = f"{head}  \n{counts}"
-    if st.get("last_error") and st["malformed"] + st["out_of_order"] + st["duplicate"]:
+    if st.get("last_restart"):
+        out += f"  \nnew stream: {html.escape(st['last_restart'][:120])}"
+    if st.get("last_error") and st["malformed"] + st["out_of_order"] + st["duplicate"] + st.get("other_sender", 0):
         out += f"  \nlast refused: {html.escape(st['last_error'][:120])}"
     rec = st.get("recording")
     if rec is not None:

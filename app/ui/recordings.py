@@ -89,16 +89,14 @@ def movement_count(rec: Any, window: float) -> int:
     rad/s) is not counted, while movements of similar speed all are. Defect 4:
     the count is the recording's own, never the one viewed before.
     """
-    from app.data.movements import MovementDetector, MovementRule
+    from app.data.movements import MovementRule, detect
     from app.data.segment import joint_speed
 
     rate = float(rec.sample_rate)
     if int(round(float(window) * rate)) > rec.n_samples:
         return 0
-    rule = MovementRule(min_gap=float(window))
-    detector = MovementDetector(rule, rate)
-    raw = detector.push(joint_speed(rec)) + detector.finish()
-    peaks = np.sort([m.peak_speed for m, keep in zip(raw, rule.select(raw, rate), strict=True) if keep])[::-1]
+    raw = detect(joint_speed(rec), MovementRule(min_gap=float(window)), rate)
+    peaks = np.sort([m.peak_speed for m in raw])[::-1]
     drops = np.nonzero(peaks[1:] < 0.5 * peaks[:-1])[0]
     return int(drops[0] + 1) if drops.size else int(peaks.size)
 
