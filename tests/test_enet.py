@@ -169,3 +169,12 @@ def test_group_newton_solve_is_exact_above_the_structured_size() -> None:
     g = rng.normal(size=(k, m))
     np.testing.assert_allclose(group_newton_solve(2 * X.T @ X, c, U, g), _dense(2 * X.T @ X, c, U, g),
                                rtol=1e-9, atol=1e-12)
+
+
+def test_no_features_is_an_empty_solution() -> None:
+    """Issue 24 #6: an Elastic Net over zero features (all pruned) is θ of shape (0, m)."""
+    Psi, Pdd, Y = _problem()
+    res = elastic_net(Psi[:, :0], Pdd[:, :0], Y, 0.5, 1e-6)
+    assert res.theta.shape == (0, Y.shape[1]) and res.n_features == 0
+    assert res.cost == pytest.approx(float(np.sum(Y * Y))) and res.kkt == 0.0
+    assert kkt_violation(Psi[:, :0], Pdd[:, :0], Y, np.zeros((0, Y.shape[1])), 0.5, 1e-6) == 0.0

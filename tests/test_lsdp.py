@@ -287,3 +287,30 @@ def test_random_state_makes_jittered_start_reproducible() -> None:
     # ... and the seed is used at all: another seed starts (and ends) elsewhere
     c = LSDP(penalty="raw", lambda1=0.05, lambda2=1e-8, init_jitter=0.3, random_state=8).fit(t, q)
     assert a.centers_.shape != c.centers_.shape or not np.array_equal(a.centers_, c.centers_)
+
+
+def test_warm_start_from_an_empty_model_starts_cold() -> None:
+    """Issue 24 #6: λ1 at the top (every feature pruned), then a re-fit warm-started from it."""
+    t, q, _ = _sparse_signal()
+    with pytest.warns(UserWarning, match="every feature was pruned"):
+        empty = LSDP(lambda1=1.0).fit(t, q)
+    assert empty.n_features_ == 0
+    cold = LSDP(lambda1=1e-3).fit(t, q)
+    for src in (empty, empty.primitive_, Primitive.from_json(empty.primitive_.to_json())):
+        again = LSDP(lambda1=1e-3).fit(t, q, warm_start_from=src)
+        assert not again.warm_started_
+        assert again.n_features_ == cold.n_features_ > 0
+        np.testing.assert_allclose(again.theta_, cold.theta_)
+    # an empty model of other data is still refused (its joints do not match)
+    with pytest.raises(ValueError, match="joints"):
+        LSDP(lambda1=1e-3).fit(t, q[:, :1], warm_start_from=empty)
+
+
+def test_clsdp_warm_start_from_an_empty_model_starts_cold() -> None:
+    t, q, _ = _sparse_signal()
+    qs = [q, 1.2 * q + 0.05]
+    with pytest.warns(UserWarning, match="every feature was pruned"):
+        empty = CoupledLSDP(lambda1=1.0).fit(t, qs)
+    assert empty.n_features_ == 0
+    again = CoupledLSDP(lambda1=2e-3).fit(t, qs, warm_start_from=empty.primitive_)
+    assert not again.warm_started_ and again.n_features_ > 0

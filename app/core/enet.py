@@ -162,6 +162,8 @@ def enet_cost(Psi: FloatArray, Psi_dd: FloatArray, Y: FloatArray, theta: FloatAr
 
 def _kkt_g(G: FloatArray, b: FloatArray, theta: FloatArray, lambda1: float,
            w: FloatArray) -> float:
+    if theta.shape[0] == 0:  # no features: nothing to violate
+        return 0.0
     grad = 2.0 * (G @ theta - b)
     nrm = np.linalg.norm(theta, axis=1)
     act = nrm > 0
@@ -439,6 +441,9 @@ def elastic_net(
     if w.shape != (k,) or np.any(~(w > 0)):
         raise ValueError(f"weights must be positive with shape ({k},)")
     G, b, yy = gram(Psi, Psi_dd, Y, lambda2)
+    if k == 0:  # no features (all pruned): θ is empty, eq. (1) is ‖Y‖²
+        return ENetResult(theta=np.zeros((0, m)), active=np.zeros(0, bool), cost=yy, kkt=0.0,
+                          n_iter=0, n_newton=0)
     # weighted problem in scaled variables: θ̃_j = w_j θ_j, X̃_j = X_j / w_j
     Gs = G / np.outer(w, w)
     bs = b / w[:, None]

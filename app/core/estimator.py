@@ -347,8 +347,16 @@ class BaseLSDP:
             raise ValueError(f"this {type(self).__name__} is not fitted yet; call fit(t, q) first")
 
     def _warm_state(self, warm_start_from: Any, n: int, m: int, coupled: bool, t0: float,
-                    T: float, q_scale: float) -> State:
-        """The start from a fitted model or Primitive, in normalised units."""
+                    T: float, q_scale: float) -> State | None:
+        """The start from a fitted model or Primitive, in normalised units.
+
+        None when there is none: no ``warm_start_from``, or a model without
+        features (every feature pruned, or constant data), which leaves
+        nothing to start from, so the fit starts cold. A model for other
+        data (joints, demonstrations) is refused even when it is empty.
+        """
+        if warm_start_from is None:
+            return None
         src = getattr(warm_start_from, "primitive_", warm_start_from)
         try:
             C = np.asarray(src.centers, float)
@@ -362,6 +370,8 @@ class BaseLSDP:
         if theta.shape != (C.shape[1], m):
             raise ValueError(f"warm_start_from has theta of shape {theta.shape}, expected "
                              f"({C.shape[1]}, {m}) for these data")
+        if C.shape[1] == 0:
+            return None
         if not coupled:
             C, S = C[:1], S[:1]
         Cn = (C - t0) / T

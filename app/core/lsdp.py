@@ -176,7 +176,9 @@ class LSDP(BaseLSDP):
             False stops the fit (the model is then the last completed state).
         warm_start_from : Primitive or fitted LSDP, optional
             Start from its centres, widths and θ instead of the grid (used to
-            re-fit quickly after a change of λ1/λ2).
+            re-fit quickly after a change of λ1/λ2). A model without features
+            (every feature pruned) has nothing to start from: the fit starts
+            cold (``warm_started_`` is False).
         demonstration : dict, optional
             Provenance stored in ``primitive_.demonstrations`` (keys source,
             recording_id, start, stop, n_samples).
@@ -211,8 +213,8 @@ class LSDP(BaseLSDP):
             pb = self._problem(t, Y[None], q_scale)
             perm, l1max = pb["perm"], pb["l1max"]
             inv = np.argsort(perm)
-            if warm_start_from is not None:
-                st0 = self._warm_state(warm_start_from, n, n, False, float(t[0]), T, q_scale)
+            st0 = self._warm_state(warm_start_from, n, n, False, float(t[0]), T, q_scale)
+            if st0 is not None:
                 st0 = State(st0.C, st0.S, st0.theta[:, perm])
                 warm = True
                 self.warm_started_ = True
@@ -440,8 +442,8 @@ class CoupledLSDP(BaseLSDP):
             pb = self._problem(tg, Yb, q_scale)
             perm, l1max = pb["perm"], pb["l1max"]
             inv = np.argsort(perm)
-            if warm_start_from is not None:
-                st0 = self._warm_state(warm_start_from, n, d, True, float(tg[0]), T, q_scale)
+            st0 = self._warm_state(warm_start_from, n, d, True, float(tg[0]), T, q_scale)
+            if st0 is not None:
                 st0 = State(st0.C[perm], st0.S[perm], st0.theta)
                 warm = True
                 self.warm_started_ = True
