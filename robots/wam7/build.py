@@ -106,6 +106,42 @@ ACCELERATION_LIMIT = 200.0
 #: Torque limits, N m, written as the URDF effort attribute.  [TG CON.u.max]
 EFFORT_LIMITS = [75.0, 125.0, 39.0, 30.0, 3.0, 4.0, 1.0]
 
+#: Link inertial parameters, links 1..7, as published in libbarrett's
+#: config/wam7w.conf ("From inertial specifications Sept 2008"), each in the
+#: link's DH frame i (the frame after T_i, at the next joint): mass kg, centre
+#: of mass m, inertia tensor about the centre of mass kg m^2 (row-major, the
+#: upper triangle ixx ixy ixz iyy iyz izz). :func:`_inertial` moves them into
+#: the URDF link frame (which sits before the link's Tz(d) Tx(a) Rx(alpha)).
+#: The base (fixed), the tool plate and the racket have no published values
+#: and carry none: the racket's mass is left out of the dynamics.  [LB]
+INERTIALS = [
+    (10.7677, (-4.43e-3, 121.89e-3, -0.66e-3),
+     (134880.33e-6, -2130.41e-6, -124.85e-6, 113283.69e-6, 685.55e-6, 90463.30e-6)),
+    (3.8749, (-2.37e-3, 31.06e-3, 15.42e-3),
+     (21409.58e-6, 271.72e-6, 24.61e-6, 13778.75e-6, -1819.20e-6, 15589.06e-6)),
+    (1.8023, (-38.26e-3, 207.51e-3, 0.03e-3),
+     (59110.77e-6, -2496.12e-6, 7.38e-6, 3245.50e-6, -17.67e-6, 59270.43e-6)),
+    (2.17266212, (0.00553408, 0.00006822, 0.11927695),
+     (0.01067491, 0.00004503, -0.00135557, 0.01058659, -0.00011002, 0.00282036)),
+    (0.35655692, (0.00005483, 0.02886286, 0.00148493),
+     (0.00037112, -0.00000008, -0.00000003, 0.00019434, -0.00001613, 0.00038209)),
+    (0.40915886, (-0.00005923, -0.01686123, 0.02419052),
+     (0.00054889, 0.00000019, -0.00000010, 0.00023846, -0.00004430, 0.00045133)),
+    (0.07548270, (0.00014836, 0.00007252, -0.00335185),
+     (0.00003911, 0.00000019, 0.00000000, 0.00003877, 0.00000000, 0.00007614)),
+]
+#: DH (d_i, a_i, alpha_i) of link i [LB wam7w.conf kinematics]; d7 = 0.0609
+#: there (the URDF's tool plate uses the manual's 0.06, facts §1).
+DH_LINKS = [
+    (0.0, 0.0, -HALF_PI),
+    (0.0, 0.0, HALF_PI),
+    (D3, A3, -HALF_PI),
+    (0.0, -A3, HALF_PI),
+    (D5, 0.0, -HALF_PI),
+    (0.0, 0.0, HALF_PI),
+    (0.0609, 0.0, 0.0),
+]
+
 #: Postures, rad.  [TG load/initializeWAM.m; OP tests; LB wam7w.conf]
 POSTURES = {
     "rest_right": [1.0, -0.2, -0.1, 1.8, -1.57, 0.1, 0.3],
@@ -229,7 +265,7 @@ TRACE_FRAME = "racket"  # racket centre (= SL end effector)
 
 SOURCES = {
     "M": "Barrett, WAM Arm User's Manual D1001 v.AH.00 (2008): Table 5 (DH), Table 6 (joint ranges)",
-    "LB": "BarrettTechnology/libbarrett config/wam7w.conf (DH, home, masses)",
+    "LB": "BarrettTechnology/libbarrett config/wam7w.conf (DH, home; dynamics: link masses, centres of mass, inertias, 'inertial specifications Sept 2008')",
     "JHU": "jhu-lcsr/barrett_model components.urdf.xacro @b58cf4c (base height 0.346); sw_meshes extents (measured only)",
     "LSDP": "okankoc/LSDP @4f71df6: barrett_wam_kinematics.py, racket_calc.py, process_movement.py",
     "TG": "RobotLearning/traj-gen-and-tracking @b047f48: initializeWAM.m, loadNominalBarrettValues.m, BarrettWAM.m",
@@ -258,8 +294,41 @@ def _geometry(parent: ET.Element, kind: str, size: tuple, link: str) -> None:
         raise ValueError(f"unknown primitive {kind!r} on link {link}")
 
 
+def _inertial(index: int) -> tuple[float, tuple[float, ...], tuple[float, ...]]:
+    """Link ``index`` (0-based)'s mass, COM and inertia in its URDF link frame.
+
+    libbarrett gives them in DH frame i = URDF link i moved by (a, 0, d) and
+    turned by Rx(alpha); here com' = p + R com and I' = R I R^T.
+
+    Returns
+    -------
+    mass : float, kg
+    com : (3,) m
+    inertia : (6,) kg m^2, ixx ixy ixz iyy iyz izz about the COM
+    """
+    mass, com, (ixx, ixy, ixz, iyy, iyz, izz) = INERTIALS[index]
+    d, a, alpha = DH_LINKS[index]
+    c, s = math.cos(alpha), math.sin(alpha)
+    rot = ((1.0, 0.0, 0.0), (0.0, c, -s), (0.0, s, c))
+    tensor = ((ixx, ixy, ixz), (ixy, iyy, iyz), (ixz, iyz, izz))
+    offset = (a, 0.0, d)
+    com_link = tuple(offset[r] + sum(rot[r][k] * com[k] for k in range(3)) for r in range(3))
+    ri = [[sum(rot[r][k] * tensor[k][m] for k in range(3)) for m in range(3)] for r in range(3)]
+    out = [[sum(ri[r][k] * rot[m][k] for k in range(3)) for m in range(3)] for r in range(3)]
+    clean = [[round(v, 12) + 0.0 for v in row] for row in out]
+    return mass, tuple(round(v, 12) + 0.0 for v in com_link), (
+        clean[0][0], clean[0][1], clean[0][2], clean[1][1], clean[1][2], clean[2][2])
+
+
 def _link(robot: ET.Element, name: str) -> None:
     link = ET.SubElement(robot, "link", name=name)
+    if name.startswith("link") and name[4:].isdigit():
+        mass, com, (ixx, ixy, ixz, iyy, iyz, izz) = _inertial(int(name[4:]) - 1)
+        inertial = ET.SubElement(link, "inertial")
+        _origin(inertial, com, ZERO)
+        ET.SubElement(inertial, "mass", value=repr(mass))
+        ET.SubElement(inertial, "inertia", ixx=repr(ixx), ixy=repr(ixy), ixz=repr(ixz),
+                      iyy=repr(iyy), iyz=repr(iyz), izz=repr(izz))
     for kind, size, xyz, rpy, material in VISUALS.get(name, []):
         visual = ET.SubElement(link, "visual")
         _origin(visual, xyz, rpy)
@@ -352,6 +421,8 @@ def build_metadata() -> dict:
         "acceleration_limits": [ACCELERATION_LIMIT] * 7,
         "dynamics_limits_source": "lab planner bounds, OP include/optim/optim.h; TG",
         "effort_limits": EFFORT_LIMITS,
+        "effort_limits_source": "lab torque limits, TG CON.u.max",
+        "inertial_source": "LB dynamics (link masses, COMs, inertia tensors of links 1-7); racket and tool not included",
         "trace_frame": TRACE_FRAME,
         "frames": FRAMES,
         "mounts": {

@@ -36,6 +36,11 @@
     </collision>
   </link>
   <link name="link1">
+    <inertial>
+      <origin xyz="-0.00443 -0.00066 -0.12189" rpy="0.0 0.0 0.0" />
+      <mass value="10.7677" />
+      <inertia ixx="0.13488033" ixy="-0.00012485" ixz="0.00213041" iyy="0.0904633" iyz="-0.00068555" izz="0.11328369" />
+    </inertial>
     <visual>
       <origin xyz="0.0 0.0 -0.086" rpy="0.0 0.0 0.0" />
       <geometry>
@@ -77,6 +82,11 @@
     </collision>
   </link>
   <link name="link2">
+    <inertial>
+      <origin xyz="-0.00237 -0.01542 0.03106" rpy="0.0 0.0 0.0" />
+      <mass value="3.8749" />
+      <inertia ixx="0.02140958" ixy="-2.461e-05" ixz="0.00027172" iyy="0.01558906" iyz="0.0018192" izz="0.01377875" />
+    </inertial>
     <visual>
       <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0" />
       <geometry>
@@ -92,6 +102,11 @@
     </collision>
   </link>
   <link name="link3">
+    <inertial>
+      <origin xyz="0.00674 3e-05 0.34249" rpy="0.0 0.0 0.0" />
+      <mass value="1.8023" />
+      <inertia ixx="0.05911077" ixy="7.38e-06" ixz="0.00249612" iyy="0.05927043" iyz="1.767e-05" izz="0.0032455" />
+    </inertial>
     <visual>
       <origin xyz="0.0 0.0 0.305" rpy="0.0 0.0 0.0" />
       <geometry>
@@ -133,6 +148,11 @@
     </collision>
   </link>
   <link name="link4">
+    <inertial>
+      <origin xyz="-0.03946592 -0.11927695 6.822e-05" rpy="0.0 0.0 0.0" />
+      <mass value="2.17266212" />
+      <inertia ixx="0.01067491" ixy="0.00135557" ixz="4.503e-05" iyy="0.00282036" iyz="0.00011002" izz="0.01058659" />
+    </inertial>
     <visual>
       <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0" />
       <geometry>
@@ -174,6 +194,11 @@
     </collision>
   </link>
   <link name="link5">
+    <inertial>
+      <origin xyz="5.483e-05 0.00148493 0.27113714" rpy="0.0 0.0 0.0" />
+      <mass value="0.35655692" />
+      <inertia ixx="0.00037112" ixy="-3e-08" ixz="8e-08" iyy="0.00038209" iyz="1.613e-05" izz="0.00019434" />
+    </inertial>
     <visual>
       <origin xyz="0.0 0.0 0.3" rpy="0.0 0.0 0.0" />
       <geometry>
@@ -189,6 +214,11 @@
     </collision>
   </link>
   <link name="link6">
+    <inertial>
+      <origin xyz="-5.923e-05 -0.02419052 -0.01686123" rpy="0.0 0.0 0.0" />
+      <mass value="0.40915886" />
+      <inertia ixx="0.00054889" ixy="1e-07" ixz="1.9e-07" iyy="0.00045133" iyz="4.43e-05" izz="0.00023846" />
+    </inertial>
     <visual>
       <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0" />
       <geometry>
@@ -204,6 +234,11 @@
     </collision>
   </link>
   <link name="link7">
+    <inertial>
+      <origin xyz="0.00014836 7.252e-05 0.05754815" rpy="0.0 0.0 0.0" />
+      <mass value="0.0754827" />
+      <inertia ixx="3.911e-05" ixy="1.9e-07" ixz="0.0" iyy="3.877e-05" iyz="0.0" izz="7.614e-05" />
+    </inertial>
     <visual>
       <origin xyz="0.0 0.0 0.0565" rpy="0.0 0.0 0.0" />
       <geometry>
