@@ -635,7 +635,7 @@ def get_robot(name: str = "wam7", mount: str = "lab", *, load_meshes: bool = Tru
         raise ValueError(f"robot {name!r} has no mount {mount!r}; mounts: {', '.join(sorted(urdfs))}")
     try:
         info = {k: meta[k] for k in ("description", "home_name", "limits_source", "lab_limits",
-                                     "dynamics_limits_source", "effort_limits", "sources",
+                                     "dynamics_limits_source", "effort_limits", "pd_gains", "sources",
                                      "joint_descriptions", "mounts") if k in meta}
         return load_robot(
             folder / urdfs[key],

@@ -142,6 +142,15 @@ DH_LINKS = [
     (0.0609, 0.0, 0.0),
 ]
 
+#: Joint-space PD gains of the WAM's own position controller, kp N m/rad and
+#: kd N m s/rad per joint (libbarrett joint_position_control; its small ki is
+#: left out). The simulated WAM (app/execute) uses them.  [LB wam7w.conf]
+PD_GAINS = {
+    "kp": [900.0, 2500.0, 600.0, 500.0, 50.0, 50.0, 8.0],
+    "kd": [10.0, 20.0, 5.0, 2.0, 0.5, 0.5, 0.05],
+    "source": "LB joint_position_control (kp, kd; ki left out)",
+}
+
 #: Postures, rad.  [TG load/initializeWAM.m; OP tests; LB wam7w.conf]
 POSTURES = {
     "rest_right": [1.0, -0.2, -0.1, 1.8, -1.57, 0.1, 0.3],
@@ -422,6 +431,7 @@ def build_metadata() -> dict:
         "dynamics_limits_source": "lab planner bounds, OP include/optim/optim.h; TG",
         "effort_limits": EFFORT_LIMITS,
         "effort_limits_source": "lab torque limits, TG CON.u.max",
+        "pd_gains": PD_GAINS,
         "inertial_source": "LB dynamics (link masses, COMs, inertia tensors of links 1-7); racket and tool not included",
         "trace_frame": TRACE_FRAME,
         "frames": FRAMES,
