@@ -10,6 +10,8 @@ Commands (``lsdp COMMAND --help`` for each)::
     lsdp demo-data OUT [--seed N]            # .npz, .csv or SL .txt by extension
     lsdp serve [--host H] [--port P] [--store PATH] [--urdf PATH] [--listen HOST:PORT] [--zmq URL] [--watch DIR]
     lsdp replay FILE --to udp://HOST:PORT [--speed 1] [--loop]
+    lsdp sim-robot [--port 9880] [--send HOST:PORT ...] [--plant pd|ideal] [--latency-ms MS] [--noise RAD]
+    lsdp run MODEL --to udp://HOST:PORT [--speed S] [--record FILE.csv]
     lsdp list [--store PATH] [--json]
 
 One module per command (``app/cli/<command>.py``), each with ``register(sub)``
@@ -49,6 +51,8 @@ COMMAND_MODULES: dict[str, str] = {
     "sweep": "sweep",
     "serve": "serve",
     "replay": "replay",
+    "sim-robot": "sim_robot",
+    "run": "run",
     "list": "listing",  # not list.py: a submodule named list would shadow the builtin in this package
     "doctor": "doctor",
 }
