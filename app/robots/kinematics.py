@@ -64,43 +64,75 @@ class FrameChain:
 
         Parameters
         ----------
-        cfg : ndarray, shape (N, n_cfg)
+        cfg : ndarray, shape (..., n_cfg)
             Actuated joint values in yourdfpy's ``actuated_joint_names``
-            order (rad for revolute, m for prismatic joints).
+            order (rad for revolute, m for prismatic joints); any leading
+            batch shape, e.g. (N, n_cfg) for a trajectory or (B, N, n_cfg)
+            for a batch of rollouts.
 
         Returns
         -------
-        ndarray, shape (N, 4, 4)
+        ndarray, shape (..., 4, 4)
             Homogeneous transforms of the frame in the root link (m).
         """
+        rot, pos = self.rotations_positions(cfg)
+        out = np.zeros(rot.shape[:-2] + (4, 4))
+        out[..., :3, :3] = rot
+        out[..., :3, 3] = pos
+        out[..., 3, 3] = 1.0
+        return out
+
+    def rotations_positions(self, cfg: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Rotations (..., 3, 3) and origins (..., 3) [m] of the frame, without the 4 x 4 packing.
+
+        Each revolute factor ``origin @ Rot(axis, q)`` is
+        ``O + sin q · (O K) + (1 − cos q) · (O K²)`` with the constant 3 x 3
+        products precomputed (K the axis' cross-product matrix); the running
+        product is one compiled pass per configuration
+        (:mod:`app.robots.fk_kernel`), not a stack of numpy 3 x 3 products.
+        """
         cfg = np.asarray(cfg, dtype=np.float64)
-        if cfg.ndim != 2 or cfg.shape[1] != self.n_cfg:
+        if cfg.ndim < 1 or cfg.shape[-1] != self.n_cfg:
             raise ValueError(
                 f"configuration must have shape (N, {self.n_cfg}), got {cfg.shape}"
             )
-        n = cfg.shape[0]
-        rot = np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
-        pos = np.zeros((n, 3))
-        for step in self.steps:
-            # T <- T @ origin
-            pos = pos + rot @ step.origin[:3, 3]
-            rot = rot @ step.origin[:3, :3]
-            if step.kind == _FIXED:
-                continue
-            q = cfg[:, step.column] * step.multiplier + step.offset
-            if step.kind == _REVOLUTE:
-                rot = rot @ _axis_angle(step.axis, q)
-            else:  # prismatic: T <- T @ translation(q * axis)
-                pos = pos + q[:, None] * (rot @ step.axis)
-        out = np.zeros((n, 4, 4))
-        out[:, :3, :3] = rot
-        out[:, :3, 3] = pos
-        out[:, 3, 3] = 1.0
-        return out
+        from app.robots.fk_kernel import chain_kernel  # numba: compiled on first use
+
+        batch = cfg.shape[:-1]
+        flat = np.ascontiguousarray(cfg.reshape(-1, self.n_cfg))
+        rot = np.empty((flat.shape[0], 3, 3))
+        pos = np.empty((flat.shape[0], 3))
+        chain_kernel(flat, *self._arrays(), rot, pos)
+        return rot.reshape(batch + (3, 3)), pos.reshape(batch + (3,))
+
+    def _arrays(self) -> tuple[FloatArray, ...]:
+        """The chain flattened for :func:`app.robots.fk_kernel.chain_kernel` (built once)."""
+        cached = self.__dict__.get("_kernel_arrays")
+        if cached is not None:
+            return cached  # type: ignore[no-any-return]
+        origin = np.array([s.origin[:3, :3] for s in self.steps]).reshape(-1, 3, 3)
+        ks = [_cross_matrix(s.axis) for s in self.steps]
+        o_k = np.array([o @ k for o, k in zip(origin, ks, strict=True)]).reshape(-1, 3, 3)
+        o_k2 = np.array([o @ k @ k for o, k in zip(origin, ks, strict=True)]).reshape(-1, 3, 3)
+        arrays = (origin, o_k, o_k2,
+                  np.array([s.origin[:3, 3] for s in self.steps]).reshape(-1, 3),
+                  np.array([s.kind for s in self.steps], dtype=np.int64),
+                  np.array([s.axis for s in self.steps], dtype=np.float64).reshape(-1, 3),
+                  np.array([max(s.column, 0) for s in self.steps], dtype=np.int64),
+                  np.array([s.multiplier for s in self.steps], dtype=np.float64),
+                  np.array([s.offset for s in self.steps], dtype=np.float64))
+        object.__setattr__(self, "_kernel_arrays", arrays)  # frozen dataclass: a derived cache
+        return arrays
 
     def positions(self, cfg: FloatArray) -> FloatArray:
-        """Frame origins in the root link, shape (N, 3), metres."""
-        return self.transforms(cfg)[:, :3, 3]
+        """Frame origins in the root link, shape (..., 3), metres."""
+        return self.rotations_positions(cfg)[1]
+
+
+def _cross_matrix(axis: FloatArray) -> FloatArray:
+    """The cross-product matrix K of ``axis`` (3,): ``K @ v = axis x v``."""
+    x, y, z = axis
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
 
 def _axis_angle(axis: FloatArray, angle: FloatArray) -> FloatArray:
