@@ -1,0 +1,189 @@
+"""Task solvers: who performs a batch of rollouts (dmpbbo's TaskSolver).
+
+A solver turns commanded joint trajectories q, q̇, q̈ (B, N, n) into a
+:class:`Rollout`: the trajectory the robot actually follows and the poses of
+the frames a task needs, batched over the B rollouts.
+
+- :class:`KinematicSolver`: the commanded trajectory is the followed one;
+  forward kinematics of the frames over all B·N samples in one compiled pass
+  (:meth:`app.robots.kinematics.FrameChain.rotations_positions`).
+- :class:`SimSolver`: each rollout is tracked by the simulated robot
+  (``app.execute.sim.SimRobot(robot, plant=...).track(t, q, qd, qdd)``, MuJoCo)
+  and the frames follow the *measured* joint positions.
+
+A rollout whose joint values are not finite (a failed one) keeps NaN frame
+poses, so its task cost is NaN and the search never chooses it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from app.robots.kinematics import FrameChain, compile_chain
+from app.tasks.spec import TaskError
+
+__all__ = ["Rollout", "Solver", "KinematicSolver", "SimSolver", "make_solver", "SOLVERS"]
+
+FloatArray = NDArray[np.float64]
+
+#: Names of ``--solver``.
+SOLVERS = ("kinematic", "sim")
+
+
+@dataclass
+class Rollout:
+    """A batch of B rollouts on one time grid.
+
+    Attributes
+    ----------
+    t : ndarray, shape (N,)
+        Times [s] on the primitive's axis.
+    q, qd, qdd : ndarray, shape (B, N, n)
+        Followed joint positions [rad], velocities [rad/s], accelerations
+        [rad/s²], in the robot's joint order.
+    commanded : ndarray, shape (B, N, n)
+        The commanded positions (equal to ``q`` for the kinematic solver).
+    frames : dict of str to (rot (B, N, 3, 3), pos (B, N, 3))
+        World rotations and origins [m] of the frames asked for.
+    failed : ndarray of bool, shape (B,)
+        Rollouts with non-finite joint values (their poses are NaN).
+    """
+
+    t: FloatArray
+    q: FloatArray
+    qd: FloatArray
+    qdd: FloatArray
+    commanded: FloatArray
+    frames: dict[str, tuple[FloatArray, FloatArray]] = field(default_factory=dict)
+    failed: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, bool))
+
+    @property
+    def batch(self) -> int:
+        return int(self.q.shape[0])
+
+    def pos(self, frame: str) -> FloatArray:
+        return self.frames[frame][1]
+
+    def rot(self, frame: str) -> FloatArray:
+        return self.frames[frame][0]
+
+
+class Solver(Protocol):
+    name: str
+
+    def run(self, t: FloatArray, q: FloatArray, qd: FloatArray, qdd: FloatArray,
+            frames: tuple[str, ...]) -> Rollout: ...
+
+
+class _FrameKinematics:
+    """Forward kinematics of named frames of one robot over (B, N, n) joint arrays."""
+
+    def __init__(self, robot: Any) -> None:
+        self.robot = robot
+        self._chains: dict[str, FrameChain] = {}
+        urdf = robot.urdf
+        names = list(urdf.actuated_joint_names)
+        dof = [int(i[0]) for i in urdf.actuated_dof_indices]
+        index = {nm: dof[i] for i, nm in enumerate(names)}
+        self._columns = np.array([index[nm] for nm in robot.urdf_joint_names], dtype=np.intp)
+        self._base = robot.urdf_cfg(np.asarray(robot.home, float))  # unused actuated joints: as the viewer
+
+    def check_frame(self, frame: str) -> str:
+        """The link of ``frame``; TaskError naming the robot's frames when it has none such."""
+        link = self.robot.resolve_frame(frame)
+        links = {lk.name for lk in self.robot.urdf.robot.links}
+        if link not in links:
+            named = ", ".join(sorted(self.robot.frames)) or "none"
+            raise TaskError(f"robot {self.robot.name!r} has no frame {frame!r} (named frames: {named}; "
+                            f"or any of its {len(links)} links)")
+        return link
+
+    def chain(self, frame: str) -> FrameChain:
+        link = self.check_frame(frame)
+        ch = self._chains.get(link)
+        if ch is None:
+            ch = compile_chain(self.robot.urdf, link)
+            self._chains[link] = ch
+        return ch
+
+    def poses(self, q: FloatArray, frames: tuple[str, ...]) -> dict[str, tuple[FloatArray, FloatArray]]:
+        cfg = np.broadcast_to(self._base, q.shape[:-1] + self._base.shape).copy()
+        cfg[..., self._columns] = q
+        return {f: self.chain(f).rotations_positions(cfg) for f in dict.fromkeys(frames)}
+
+
+def _finite_rows(q: FloatArray) -> NDArray[np.bool_]:
+    return ~np.all(np.isfinite(q.reshape(q.shape[0], -1)), axis=1)
+
+
+class KinematicSolver:
+    """The commanded trajectory and forward kinematics, batched (module docstring)."""
+
+    name = "kinematic"
+
+    def __init__(self, robot: Any) -> None:
+        self.kin = _FrameKinematics(robot)
+
+    def run(self, t: FloatArray, q: FloatArray, qd: FloatArray, qdd: FloatArray,
+            frames: tuple[str, ...]) -> Rollout:
+        """Rollouts of commanded (B, N, n) trajectories; see :class:`Rollout`."""
+        failed = _finite_rows(q) | _finite_rows(qd) | _finite_rows(qdd)
+        return Rollout(t=t, q=q, qd=qd, qdd=qdd, commanded=q, frames=self.kin.poses(q, frames), failed=failed)
+
+
+class SimSolver:
+    """Each rollout tracked by the simulated robot; frames from the measured positions.
+
+    Parameters
+    ----------
+    robot : Robot
+    plant : Any, optional
+        Passed to ``SimRobot(robot, plant=plant)`` (the execution engine's
+        plant model; None for its default).
+    """
+
+    name = "sim"
+
+    def __init__(self, robot: Any, plant: Any = None) -> None:
+        try:
+            from app.execute.sim import SimRobot  # the execution engineer's simulated WAM
+        except ImportError as exc:
+            raise TaskError(f"--solver sim needs the simulated robot (app.execute.sim), which this "
+                            f"installation lacks ({exc}); use --solver kinematic") from None
+        self.sim = SimRobot(robot, plant=plant)
+        self.kin = _FrameKinematics(robot)
+
+    def run(self, t: FloatArray, q: FloatArray, qd: FloatArray, qdd: FloatArray,
+            frames: tuple[str, ...]) -> Rollout:
+        failed = _finite_rows(q) | _finite_rows(qd) | _finite_rows(qdd)
+        measured = np.full_like(q, np.nan)
+        for b in np.flatnonzero(~failed):
+            try:
+                out = self.sim.track(t, q[b], qd[b], qdd[b])
+            except (ValueError, RuntimeError, FloatingPointError):
+                failed[b] = True
+                continue
+            qm = out["q"] if isinstance(out, dict) else getattr(out, "q", out)
+            qm = np.asarray(qm, dtype=float)
+            if qm.shape != q[b].shape or not np.all(np.isfinite(qm)):
+                failed[b] = True
+                continue
+            measured[b] = qm
+        dt = np.gradient(t)
+        qdm = np.gradient(measured, axis=1) / dt[None, :, None]
+        qddm = np.gradient(qdm, axis=1) / dt[None, :, None]
+        return Rollout(t=t, q=measured, qd=qdm, qdd=qddm, commanded=q,
+                       frames=self.kin.poses(np.nan_to_num(measured), frames), failed=failed)
+
+
+def make_solver(name: str, robot: Any, plant: Any = None) -> KinematicSolver | SimSolver:
+    """The solver ``name`` (:data:`SOLVERS`) for ``robot``."""
+    if name == "kinematic":
+        return KinematicSolver(robot)
+    if name == "sim":
+        return SimSolver(robot, plant=plant)
+    raise TaskError(f"solver: expected one of {', '.join(SOLVERS)}, got {name!r}")
