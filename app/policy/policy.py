@@ -1,0 +1,346 @@
+"""A policy over task conditions: θ interpolated between demonstrations (Koç & Peters 2019, §V).
+
+cLSDP fits d demonstrations with one set of features (per joint centres μ_ik
+and widths σ²_ik, joint signs s_i) and one parameter column per demonstration:
+θ_j (p,) and intercepts c_j (n,)::
+
+    q_ij(t) = c_ij + s_i Σ_k θ_kj ψ(t; μ_ik, σ²_ik)
+
+The paper proposes to generalise "by interpolating between these regression
+parameters". A :class:`Policy` does that: it regresses z_j = [θ_j; c_j]
+(P = p + n values) on the demonstration's task condition C_j (m,)
+(:mod:`app.policy.conditions`) with ridge or a GP (:mod:`app.policy.regression`),
+and a query at a new condition c returns an ordinary one-demonstration cLSDP
+:class:`~app.core.Primitive` on the same features (export, check, run and
+improve it like any other).
+
+Posture conditions are met exactly
+----------------------------------
+With the ``start`` (``end``) condition the predicted primitive is corrected to
+pass exactly through the requested posture q* at t_start (t_end): the
+least-change correction of the parameters, in closed form. q̂(t0) is linear in
+z, q̂(t0) = A z with A = [diag(s) Ψ(t0) | I_n] (n × P); A Aᵀ = diag(s) Ψ Ψᵀ
+diag(s) + I is positive definite, so the minimum-norm change
+
+    Δz = Aᵀ (A Aᵀ)⁻¹ (q* − A z)
+
+always exists and makes q̂(t0) = q* up to rounding. It changes θ and the
+intercepts together, both in the units of q (a unit of θ_k moves q by a unit
+at the feature's peak), so the correction is spread over the intercepts and
+the features active at t0, the smallest parameter change that hits q*.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.linalg import solve
+
+from app.core import Primitive
+from app.policy.conditions import Condition
+from app.policy.regression import ESTIMATORS, ConditionRegressor
+from app.policy.validate import PolicyError
+
+__all__ = ["Policy", "Query", "OutOfRange", "fit_policy", "lodo_errors", "pin_posture", "relative_residual",
+           "PHASE_GRID", "RANGE_MARGIN", "ESTIMATOR_CHOICES"]
+
+FloatArray = NDArray[np.float64]
+#: Points of the phase grid the leave-one-demonstration-out error and the std are taken on.
+PHASE_GRID = 200
+#: A context outside the demonstrations' range by more than this fraction of the range is refused.
+RANGE_MARGIN = 0.25
+ESTIMATOR_CHOICES = ("auto", *ESTIMATORS)
+
+
+def _targets(base: Primitive) -> FloatArray:
+    """z_j = [θ_j; c_j] of every demonstration of a cLSDP primitive: (d, p + n)."""
+    return np.column_stack([base.theta.T, base.intercepts.T])
+
+
+def _trajectories(base: Primitive, Z: FloatArray, t: FloatArray) -> FloatArray:
+    """q̂ (M, G, n) at times t (G,) for M parameter vectors Z (M, p + n) on base's features."""
+    p = base.n_features
+    blocks = base.design(t)                                  # (n, G, p), signs applied
+    q = np.einsum("igp,mp->mgi", blocks, Z[:, :p])
+    return q + Z[:, None, p:]
+
+
+def relative_residual(q_hat: FloatArray, q: FloatArray) -> float:
+    """‖q̂ − q‖_F / ‖q − mean_t q‖_F: the error relative to the movement's own variation."""
+    den = float(np.linalg.norm(q - q.mean(axis=0)))
+    num = float(np.linalg.norm(q_hat - q))
+    return num / den if den > 0 else (0.0 if num == 0 else float("inf"))
+
+
+def pin_posture(base: Primitive, z: FloatArray, t: float, posture: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """The least-change correction of z = [θ; c] so that q̂(t) equals ``posture`` exactly.
+
+    Parameters
+    ----------
+    base : Primitive
+        The cLSDP primitive whose features z is on.
+    z : ndarray, shape (p + n,)
+    t : float
+        The time [s] (t_start for the start posture).
+    posture : ndarray, shape (n,)
+        The requested q(t) [rad].
+
+    Returns
+    -------
+    z_new : ndarray, shape (p + n,)
+        z + Δz with Δz = Aᵀ (A Aᵀ)⁻¹ (posture − A z), A = [diag(s) Ψ(t) | I].
+    residual : ndarray, shape (n,)
+        posture − q̂(t) before the correction [rad].
+    """
+    n, p = base.n_joints, base.n_features
+    A = np.hstack([base.design(np.array([float(t)]))[:, 0, :], np.eye(n)])   # (n, p + n)
+    r = np.asarray(posture, dtype=float) - A @ z
+    dz = A.T @ solve(A @ A.T, r, assume_a="pos")
+    return z + dz, r
+
+
+@dataclass(frozen=True)
+class OutOfRange:
+    """One condition dimension of a context outside the demonstrations' range."""
+
+    label: str
+    value: float
+    low: float
+    high: float
+    excess: float  # how far outside, as a fraction of the range (inf for a constant dimension)
+
+    def describe(self) -> str:
+        how = "any change" if not np.isfinite(self.excess) else f"{100 * self.excess:.0f} % of their range"
+        return (f"{self.label} = {self.value:.6g} lies outside the demonstrations' "
+                f"[{self.low:.6g}, {self.high:.6g}] by {how}")
+
+
+@dataclass
+class Query:
+    """What a policy query returns.
+
+    Attributes
+    ----------
+    primitive : Primitive
+        A one-demonstration cLSDP primitive on the policy's features.
+    context : ndarray, shape (m,)
+    std : ndarray, shape (n,)
+        Largest predictive std of each joint's q̂ over the movement [rad]
+        (the parameters' std propagated through the features, parameters taken independent).
+    correction : ndarray, shape (n,) or None
+        For a posture condition: requested posture − the regression's q̂ before the correction [rad].
+    outside : list of OutOfRange
+    """
+
+    primitive: Primitive
+    context: FloatArray
+    std: FloatArray
+    correction: FloatArray | None
+    outside: list[OutOfRange] = field(default_factory=list)
+
+
+@dataclass(eq=False)
+class Policy:
+    """θ over task conditions, across the demonstrations of one cLSDP fit.
+
+    Attributes
+    ----------
+    base : Primitive
+        The cLSDP primitive (d demonstrations): features, θ (p, d), intercepts (n, d), signs.
+    condition : Condition
+        What c is (kind, labels, units).
+    conditions : ndarray, shape (d, m)
+        Each demonstration's condition.
+    regressor : ConditionRegressor
+        Fitted map c → z = [θ; c].
+    selection : dict
+        ``estimator`` (the one used), ``picked_by`` ("auto" or "given"), ``lodo``
+        (leave-one-demonstration-out relative residual per estimator tried, mean and per demonstration).
+    robot : str or None
+        The robot the demonstrations were recorded on (its joint names are the base's).
+    notes : list of str
+    """
+
+    base: Primitive
+    condition: Condition
+    conditions: FloatArray
+    regressor: ConditionRegressor
+    selection: dict[str, Any] = field(default_factory=dict)
+    robot: str | None = None
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def n_demos(self) -> int:
+        return int(self.conditions.shape[0])
+
+    @property
+    def n_dims(self) -> int:
+        """m, the condition's dimension."""
+        return int(self.conditions.shape[1])
+
+    @property
+    def estimator(self) -> str:
+        return self.regressor.estimator
+
+    # ------------------------------------------------------------------ queries
+    def check_context(self, c: Any) -> FloatArray:
+        """``c`` as an (m,) float array (PolicyError for a wrong length or a non-finite value)."""
+        arr = np.asarray(c, dtype=float).reshape(-1)
+        if arr.shape[0] != self.n_dims:
+            raise PolicyError(f"context has {arr.shape[0]} value(s), this policy's condition has {self.n_dims} "
+                              f"({', '.join(self.condition.labels)})")
+        if not np.all(np.isfinite(arr)):
+            raise PolicyError("context contains NaN or infinity")
+        return arr
+
+    def outside(self, c: Any, margin: float = RANGE_MARGIN) -> list[OutOfRange]:
+        """The dimensions where c lies outside the demonstrations' range by more than ``margin`` of it."""
+        c = self.check_context(c)
+        lo, hi = self.conditions.min(axis=0), self.conditions.max(axis=0)
+        span = hi - lo
+        dist = np.maximum(lo - c, 0.0) + np.maximum(c - hi, 0.0)
+        scale = np.maximum(np.abs(lo), np.abs(hi))
+        tiny = span <= 1e-9 * np.maximum(scale, 1.0)
+        excess = np.where(tiny, np.where(dist > 1e-9 * np.maximum(scale, 1.0), np.inf, 0.0),
+                          dist / np.where(tiny, 1.0, span))
+        return [OutOfRange(self.condition.labels[i] if i < len(self.condition.labels) else f"c{i + 1}",
+                           float(c[i]), float(lo[i]), float(hi[i]), float(excess[i]))
+                for i in np.flatnonzero(excess > margin)]
+
+    def predict(self, c: Any) -> tuple[FloatArray, FloatArray]:
+        """Mean and std of z = [θ (p); intercepts (n)] at condition c: two (p + n,) arrays."""
+        return self.regressor.predict(self.check_context(c))
+
+    def query(self, c: Any, *, correct: bool = True) -> Query:
+        """The primitive at condition c (an ordinary one-demonstration cLSDP primitive).
+
+        Parameters
+        ----------
+        c : array_like, shape (m,)
+        correct : bool
+            For a start / end posture condition, make the primitive pass exactly
+            through c at t_start / t_end (:func:`pin_posture`).
+        """
+        c = self.check_context(c)
+        z, zs = self.regressor.predict(c)
+        base, p = self.base, self.base.n_features
+        correction = None
+        if correct and self.condition.is_posture:
+            t_pin = base.t_start if self.condition.kind == "start" else base.t_end
+            z, correction = pin_posture(base, z, t_pin, c)
+        grid = np.linspace(base.t_start, base.t_end, PHASE_GRID)
+        blocks = base.design(grid)                                     # (n, G, p)
+        var = np.einsum("igp,p->gi", blocks ** 2, zs[:p] ** 2) + zs[p:] ** 2
+        std = np.sqrt(var.max(axis=0))
+        ctx = ", ".join(f"{v:.6g}" for v in c)
+        prim = Primitive(
+            method="clsdp", joint_names=base.joint_names, t_start=base.t_start, t_end=base.t_end,
+            lambda1=base.lambda1, lambda2=base.lambda2, centers=base.centers, widths=base.widths,
+            theta=z[:p, None], intercepts=z[p:, None], coupling="demo", signs=base.signs,
+            ranking=base.ranking, penalties=base.penalties,
+            metrics={"n_parameters": p, "n_features": p, "policy_std_max": std.tolist()},
+            demonstrations=[{"source": f"policy query ({self.condition.spec} = [{ctx}])",
+                             "policy_demonstrations": [str(d.get("source", "")) for d in base.demonstrations]}],
+            notes=[*base.notes, f"predicted by a {self.estimator} policy over {self.condition.describe()} "
+                   f"from {self.n_demos} demonstrations at [{ctx}]"]
+            + ([f"corrected to start exactly at the requested posture (least-change, max |Δq(t0)| "
+                f"{float(np.abs(correction).max()):.3g} rad)"] if correction is not None else []),
+        )
+        return Query(primitive=prim, context=c, std=std, correction=correction, outside=self.outside(c))
+
+    def demonstration_parameters(self) -> FloatArray:
+        """z_j = [θ_j; c_j] of every demonstration: (d, p + n)."""
+        return _targets(self.base)
+
+
+def lodo_errors(base: Primitive, C: FloatArray, refs: FloatArray, estimator: str, condition: Condition,
+                *, alpha: float | None = None) -> FloatArray:
+    """Leave-one-demonstration-out relative residual of each demonstration (d,).
+
+    The regression is refitted on the other d − 1 demonstrations' (C, z) and
+    queried at the held-out one's condition (with the posture correction for
+    a posture condition); its q̂ on the phase grid is compared with the held-out
+    demonstration ``refs[j]`` (G, n) by :func:`relative_residual`. The features
+    stay those of ``base`` (fitted on all d: this chooses the regression, not the features).
+    """
+    Z = _targets(base)
+    d = Z.shape[0]
+    grid = np.linspace(base.t_start, base.t_end, refs.shape[1])
+    out = np.empty(d)
+    for j in range(d):  # d small fits: the loop is over demonstrations, not samples
+        keep = np.arange(d) != j
+        reg = ConditionRegressor(estimator, alpha=alpha).fit(C[keep], Z[keep])
+        z, _ = reg.predict(C[j])
+        if condition.is_posture:
+            z, _ = pin_posture(base, z, base.t_start if condition.kind == "start" else base.t_end, C[j])
+        out[j] = relative_residual(_trajectories(base, z[None], grid)[0], refs[j])
+    return out
+
+
+def fit_policy(base: Primitive, condition: Condition, C: Any, *, estimator: str = "auto",
+               refs: Any = None, robot: str | None = None, alpha: float | None = None) -> Policy:
+    """Fit a policy from a cLSDP primitive and each demonstration's condition.
+
+    Parameters
+    ----------
+    base : Primitive
+        A cLSDP primitive (``method == "clsdp"``) of d ≥ 2 demonstrations.
+    condition : Condition
+        With labels (from :func:`~app.policy.conditions.conditions_of` or
+        :func:`~app.policy.conditions.read_condition_csv`).
+    C : array_like, shape (d, m)
+        The demonstrations' conditions, in the order of θ's columns.
+    estimator : {"auto", "ridge", "gp"}
+        ``auto``: the one with the lower mean leave-one-demonstration-out error
+        (:func:`lodo_errors`; ridge on a tie).
+    refs : array_like, shape (d, G, n), optional
+        The demonstrations on a phase grid of G points over [t_start, t_end]
+        for that error (default: the base's own fits of them).
+    robot : str, optional
+    alpha : float, optional
+        Ridge's α (default: by leave-one-out).
+
+    Returns
+    -------
+    Policy
+    """
+    if not isinstance(base, Primitive) or base.method != "clsdp":
+        raise PolicyError("a policy needs a cLSDP primitive (method 'clsdp': one θ column per demonstration)")
+    if estimator not in ESTIMATOR_CHOICES:
+        raise PolicyError(f"estimator {estimator!r}: expected one of {ESTIMATOR_CHOICES}")
+    d = base.n_demos
+    if d < 2:
+        raise PolicyError(f"a policy needs at least 2 demonstrations, got {d}")
+    C = np.asarray(C, dtype=float)
+    if C.ndim != 2 or C.shape[0] != d:
+        raise PolicyError(f"conditions have shape {C.shape}, expected ({d}, m): one row per demonstration")
+    if C.shape[1] < 1:
+        raise PolicyError("conditions have no dimension")
+    if len(condition.labels) not in (0, C.shape[1]):
+        raise PolicyError(f"the condition has {len(condition.labels)} labels for {C.shape[1]} dimensions")
+    bad = np.argwhere(~np.isfinite(C))
+    if bad.size:
+        j, i = bad[0]
+        raise PolicyError(f"condition of demonstration {j + 1}, dimension {i + 1}: {C[j, i]} is not a finite number")
+    if condition.is_posture and C.shape[1] != base.n_joints:
+        raise PolicyError(f"a {condition.kind} posture has {base.n_joints} values (one per joint), got {C.shape[1]}")
+    if not condition.labels:
+        condition = Condition(condition.kind, condition.frame, condition.time,
+                              tuple(f"c{i + 1}" for i in range(C.shape[1])), condition.units)
+    G = PHASE_GRID
+    if refs is None:
+        grid = np.linspace(base.t_start, base.t_end, G)
+        refs = np.stack([base.evaluate(grid, demo=j) for j in range(d)])
+    refs = np.asarray(refs, dtype=float)
+    tried = ESTIMATORS if estimator == "auto" else (estimator,)
+    lodo = {e: lodo_errors(base, C, refs, e, condition, alpha=alpha) for e in tried}
+    means = {e: float(np.mean(v)) for e, v in lodo.items()}
+    chosen = min(tried, key=lambda e: (means[e], tried.index(e)))
+    reg = ConditionRegressor(chosen, alpha=alpha).fit(C, _targets(base))
+    selection = {"estimator": chosen, "picked_by": "auto" if estimator == "auto" else "given",
+                 "lodo": {e: {"mean": means[e], "per_demo": lodo[e].tolist()} for e in tried}}
+    return Policy(base=base, condition=condition, conditions=C.copy(), regressor=reg, selection=selection,
+                  robot=robot)
