@@ -4,6 +4,8 @@ Commands (``lsdp COMMAND --help`` for each)::
 
     lsdp train FILES... --method lsdp|clsdp|dmp|ridge [--lambda1 L1] [--lambda2 L2]
                [--segment D] [--demo K] [--rate HZ] [--keep-partial] -o model.json
+    lsdp policy fit FILES... [--context start|end|frame:NAME@T|FILE.csv] [--estimator auto|ridge|gp] -o POLICY.json
+    lsdp policy query POLICY.json --context V1,V2,... [--extrapolate] -o model.json
     lsdp compare FILES... [--segment D] [--json]
     lsdp segment STREAM -d D -o DIR [--duration S] [--min-gap S] [--min-speed V]
     lsdp export MODEL [--robot wam7 | --urdf PATH [--joint-map MAP]] [--mount lab] [-o OUT] [--force]
@@ -47,6 +49,7 @@ COMMAND_MODULES: dict[str, str] = {
     "demo-data": "demo_data",
     "publish": "publish",
     "sweep": "sweep",
+    "policy": "policy",
     "serve": "serve",
     "replay": "replay",
     "list": "listing",  # not list.py: a submodule named list would shadow the builtin in this package

@@ -15,6 +15,23 @@ from app.cli.common import (
 )
 
 
+def add_fit_options(p: argparse.ArgumentParser) -> None:
+    """--lambda1, --lambda2, --raw-lambdas, --max-iter and --tol (train; policy fit reuses them)."""
+    p.add_argument("--lambda1", type=nonneg_float, metavar="L1",
+                   help="group-sparsity penalty (lsdp, clsdp): a fraction of λ1_max, the λ1 at which "
+                        "every feature leaves (0 <= L1 < 1; default: the estimator's); with --raw-lambdas "
+                        "eq. (1)'s λ1")
+    p.add_argument("--lambda2", type=nonneg_float, metavar="L2",
+                   help="acceleration penalty (lsdp, clsdp, ridge): λ2 / T⁴ with T the duration in s, "
+                        "the same for any units and duration (default: the estimator's); with "
+                        "--raw-lambdas eq. (1)'s λ2 [s⁴]")
+    p.add_argument("--raw-lambdas", action="store_true",
+                   help="--lambda1/--lambda2 (and ridge's width) are the paper's eq. (1) numbers "
+                        "(t in s, q in the file's units) instead of scale-free ones")
+    p.add_argument("--max-iter", type=positive_int, metavar="N", help="outer iterations (lsdp, clsdp)")
+    p.add_argument("--tol", type=positive_float, metavar="EPS", help="stop when the cost changes less (lsdp, clsdp)")
+
+
 def register(sub: Any) -> argparse.ArgumentParser:
     """Add the ``train`` sub-command to ``sub`` (argparse's sub-parsers)."""
     p = sub.add_parser(
@@ -31,19 +48,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
     )
     p.add_argument("files", nargs="+", metavar="FILE", help="recordings: SL .txt dumps, .csv or .npz")
     p.add_argument("--method", choices=METHODS, default="lsdp", help="estimator (default lsdp)")
-    p.add_argument("--lambda1", type=nonneg_float, metavar="L1",
-                   help="group-sparsity penalty (lsdp, clsdp): a fraction of λ1_max, the λ1 at which "
-                        "every feature leaves (0 <= L1 < 1; default: the estimator's); with --raw-lambdas "
-                        "eq. (1)'s λ1")
-    p.add_argument("--lambda2", type=nonneg_float, metavar="L2",
-                   help="acceleration penalty (lsdp, clsdp, ridge): λ2 / T⁴ with T the duration in s, "
-                        "the same for any units and duration (default: the estimator's); with "
-                        "--raw-lambdas eq. (1)'s λ2 [s⁴]")
-    p.add_argument("--raw-lambdas", action="store_true",
-                   help="--lambda1/--lambda2 (and ridge's width) are the paper's eq. (1) numbers "
-                        "(t in s, q in the file's units) instead of scale-free ones")
-    p.add_argument("--max-iter", type=positive_int, metavar="N", help="outer iterations (lsdp, clsdp)")
-    p.add_argument("--tol", type=positive_float, metavar="EPS", help="stop when the cost changes less (lsdp, clsdp)")
+    add_fit_options(p)
     p.add_argument("--n-basis", type=positive_int, default=10, metavar="K",
                    help="basis functions per joint (dmp) / features (ridge); default 10")
     p.add_argument("--demo", type=positive_int, metavar="K",
