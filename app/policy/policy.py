@@ -257,7 +257,7 @@ class Policy:
 
 
 def lodo_errors(base: Primitive, C: FloatArray, refs: FloatArray, estimator: str, condition: Condition,
-                *, alpha: float | None = None) -> FloatArray:
+                *, alpha: float | None = None, kernel: dict[str, float] | None = None) -> FloatArray:
     """Leave-one-demonstration-out relative residual of each demonstration (d,).
 
     The regression is refitted on the other d − 1 demonstrations' (C, z) and
@@ -265,14 +265,19 @@ def lodo_errors(base: Primitive, C: FloatArray, refs: FloatArray, estimator: str
     a posture condition); its q̂ on the phase grid is compared with the held-out
     demonstration ``refs[j]`` (G, n) by :func:`relative_residual`. The features
     stay those of ``base`` (fitted on all d: this chooses the regression, not the features).
+    ``kernel`` fixes the GP's hyper-parameters (by default those of the GP fitted on
+    all d: leave-one-out with fixed hyper-parameters, Rasmussen & Williams §5.4.2),
+    so each held-out fit is one Cholesky factorisation.
     """
     Z = _targets(base)
+    if estimator == "gp" and kernel is None:
+        kernel = ConditionRegressor("gp").fit(C, Z).kernel_params()
     d = Z.shape[0]
     grid = np.linspace(base.t_start, base.t_end, refs.shape[1])
     out = np.empty(d)
     for j in range(d):  # d small fits: the loop is over demonstrations, not samples
         keep = np.arange(d) != j
-        reg = ConditionRegressor(estimator, alpha=alpha).fit(C[keep], Z[keep])
+        reg = ConditionRegressor(estimator, alpha=alpha, kernel=kernel).fit(C[keep], Z[keep])
         z, _ = reg.predict(C[j])
         if condition.is_posture:
             z, _ = pin_posture(base, z, base.t_start if condition.kind == "start" else base.t_end, C[j])
@@ -336,10 +341,12 @@ def fit_policy(base: Primitive, condition: Condition, C: Any, *, estimator: str 
         refs = np.stack([base.evaluate(grid, demo=j) for j in range(d)])
     refs = np.asarray(refs, dtype=float)
     tried = ESTIMATORS if estimator == "auto" else (estimator,)
-    lodo = {e: lodo_errors(base, C, refs, e, condition, alpha=alpha) for e in tried}
+    full = {e: ConditionRegressor(e, alpha=alpha).fit(C, _targets(base)) for e in tried}
+    lodo = {e: lodo_errors(base, C, refs, e, condition, alpha=alpha,
+                           kernel=full[e].kernel_params() if e == "gp" else None) for e in tried}
     means = {e: float(np.mean(v)) for e, v in lodo.items()}
     chosen = min(tried, key=lambda e: (means[e], tried.index(e)))
-    reg = ConditionRegressor(chosen, alpha=alpha).fit(C, _targets(base))
+    reg = full[chosen]
     selection = {"estimator": chosen, "picked_by": "auto" if estimator == "auto" else "given",
                  "lodo": {e: {"mean": means[e], "per_demo": lodo[e].tolist()} for e in tried}}
     return Policy(base=base, condition=condition, conditions=C.copy(), regressor=reg, selection=selection,

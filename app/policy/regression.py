@@ -56,10 +56,14 @@ class ConditionRegressor:
     estimator : {"ridge", "gp"}
     alpha : float, optional
         Ridge's α on the standardised data (default: chosen by leave-one-out).
+    kernel : dict, optional
+        GP only: fixed hyper-parameters ``amplitude``, ``length_scale``,
+        ``noise_level`` (default: by marginal likelihood).
     """
 
     estimator: str = "gp"
     alpha: float | None = None
+    kernel: dict[str, float] | None = None
     x_mean_: FloatArray = field(default=None, repr=False)  # type: ignore[assignment]
     x_scale_: FloatArray = field(default=None, repr=False)  # type: ignore[assignment]
     y_mean_: FloatArray = field(default=None, repr=False)  # type: ignore[assignment]
@@ -129,10 +133,16 @@ class ConditionRegressor:
         from sklearn.gaussian_process import GaussianProcessRegressor
         from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
 
-        kernel = (ConstantKernel(1.0, (1e-3, 1e3)) * RBF(1.0, (1e-2, 1e3))
-                  + WhiteKernel(1e-2, (1e-8, 1e1)))
-        gp = GaussianProcessRegressor(kernel=kernel, normalize_y=False, n_restarts_optimizer=2,
-                                      random_state=0)
+        if self.kernel is not None:
+            fixed = self.kernel
+            kernel = (ConstantKernel(fixed["amplitude"], "fixed") * RBF(fixed["length_scale"], "fixed")
+                      + WhiteKernel(fixed["noise_level"], "fixed"))
+            gp = GaussianProcessRegressor(kernel=kernel, optimizer=None, normalize_y=False)
+        else:
+            kernel = (ConstantKernel(1.0, (1e-3, 1e3)) * RBF(1.0, (1e-2, 1e3))
+                      + WhiteKernel(1e-2, (1e-8, 1e1)))
+            gp = GaussianProcessRegressor(kernel=kernel, normalize_y=False, n_restarts_optimizer=2,
+                                          random_state=0)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ConvergenceWarning)
             gp.fit(X, Y)
@@ -143,17 +153,17 @@ class ConditionRegressor:
         self._model = gp
         return params
 
+    def kernel_params(self) -> dict[str, float]:
+        """GP: the fitted hyper-parameters (to fix them in another fit, e.g. leave-one-out)."""
+        return {k: float(self.params_[k]) for k in ("amplitude", "length_scale", "noise_level")}
+
     def _gp(self) -> Any:
         """The GP with its fitted hyper-parameters (rebuilt, hyper-parameters fixed, after a load)."""
         if self._model is None:
-            from sklearn.gaussian_process import GaussianProcessRegressor
-            from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
-
             p = self.params_
-            kernel = (ConstantKernel(p["amplitude"], "fixed") * RBF(p["length_scale"], "fixed")
-                      + WhiteKernel(p["noise_level"], "fixed"))
-            self._model = GaussianProcessRegressor(kernel=kernel, optimizer=None, normalize_y=False).fit(
-                p["X"], p["Y"])
+            again = ConditionRegressor("gp", kernel=self.kernel_params())
+            again._fit_gp(p["X"], p["Y"])
+            self._model = again._model
         return self._model
 
     # ------------------------------------------------------------------ prediction
