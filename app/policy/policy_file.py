@@ -10,7 +10,7 @@ key                value
                    [s], "labels": [m names], "units"}``
 ``features``       the cLSDP model file of the d demonstrations (shared features,
                    signs, θ with one column per demonstration, intercepts n × d;
-                   see :mod:`app.core.model_file`), validated as a model file
+                   see :mod:`app.core.model.file`), validated as a model file
 ``conditions``     d × m: each demonstration's condition (θ's column order)
 ``regression``     the fitted regression's parameters
                    (:meth:`~app.policy.regression.ConditionRegressor.to_dict`:
@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from app.core import Primitive
-from app.core.model_limits import MAX_CONTAINERS, MAX_VALUES, PrimitiveError, _check_finite_tree, _short
+from app.core.model.limits import MAX_CONTAINERS, MAX_VALUES, PrimitiveError, _check_finite_tree, _short
 from app.policy.conditions import KINDS, MAX_CONDITION_DIMS, Condition, ConditionError
 from app.policy.policy import Policy
 from app.policy.regression import ConditionRegressor

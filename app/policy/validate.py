@@ -1,4 +1,4 @@
-"""Field checks of the policy file, on top of the model file's (:mod:`app.core.model_limits`).
+"""Field checks of the policy file, on top of the model file's (:mod:`app.core.model.limits`).
 
 Every helper raises :class:`PolicyError` (a ``ValueError``) naming the field,
 with the same wording as the model file's checks.
@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from app.core.model_limits import PrimitiveError, _array, _scalar
+from app.core.model.limits import PrimitiveError, _array, _scalar
 
 __all__ = ["PolicyError", "require", "number", "array"]
 

@@ -9,7 +9,7 @@ one compiled pass (numba), with Rot written as ``I + sin q K + (1 − cos q) K²
 for the (B·N) configurations of a batch of rollouts. The numbers are those of
 the numpy composition up to rounding (same products, possibly fused).
 
-Compiled code is cached like :mod:`app.core.kernels` (one compilation per
+Compiled code is cached like :mod:`app.core.fit.kernels` (one compilation per
 machine, ~1 s; a damaged cache is recompiled).
 """
 
@@ -20,7 +20,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from app.core.kernels import _Kernel
+from app.core.fit.kernels import _Kernel
 
 __all__ = ["chain_kernel"]
 
