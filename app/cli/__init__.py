@@ -4,12 +4,16 @@ Commands (``lsdp COMMAND --help`` for each)::
 
     lsdp train FILES... --method lsdp|clsdp|dmp|ridge [--lambda1 L1] [--lambda2 L2]
                [--segment D] [--demo K] [--rate HZ] [--keep-partial] -o model.json
+    lsdp policy fit FILES... [--context start|end|frame:NAME@T|FILE.csv] [--estimator auto|ridge|gp] -o POLICY.json
+    lsdp policy query POLICY.json --context V1,V2,... [--extrapolate] -o model.json
     lsdp compare FILES... [--segment D] [--json]
     lsdp segment STREAM -d D -o DIR [--duration S] [--min-gap S] [--min-speed V]
     lsdp export MODEL [--robot wam7 | --urdf PATH [--joint-map MAP]] [--mount lab] [-o OUT] [--force]
     lsdp demo-data OUT [--seed N]            # .npz, .csv or SL .txt by extension
     lsdp serve [--host H] [--port P] [--store PATH] [--urdf PATH] [--listen HOST:PORT] [--zmq URL] [--watch DIR]
     lsdp replay FILE --to udp://HOST:PORT [--speed 1] [--loop]
+    lsdp sim-robot [--port 9880] [--send HOST:PORT ...] [--plant pd|ideal] [--latency-ms MS] [--noise RAD]
+    lsdp run MODEL --to udp://HOST:PORT [--speed S] [--record FILE.csv]
     lsdp list [--store PATH] [--json]
 
 One module per command (``app/cli/<command>.py``), each with ``register(sub)``
@@ -47,8 +51,11 @@ COMMAND_MODULES: dict[str, str] = {
     "demo-data": "demo_data",
     "publish": "publish",
     "sweep": "sweep",
+    "policy": "policy",
     "serve": "serve",
     "replay": "replay",
+    "sim-robot": "sim_robot",
+    "run": "run",
     "list": "listing",  # not list.py: a submodule named list would shadow the builtin in this package
     "doctor": "doctor",
 }
