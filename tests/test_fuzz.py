@@ -24,7 +24,7 @@ from app.core.model.primitive import Primitive, PrimitiveError
 from app.data.formats import RecordingError, read_bytes
 from app.store import Store, StoreError
 from app.store.doctor import examine
-from app.ui.safety import load_model
+from app.ui.export.panel import load_model
 
 #: Peak memory one example may take [bytes] (the issue's figure is 512 MB for the worst file).
 MEMORY_BOUND = 256e6

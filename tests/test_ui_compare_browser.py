@@ -75,7 +75,7 @@ _AXIS = """(uuid) => { const tp = ((window.__viserTestpoints || {}).uplots || {}
 def _decades_only(page, compare) -> None:
     import math
 
-    from app.ui.tradeoff import frontier_cache
+    from app.ui.compare.tradeoff import frontier_cache
 
     assert frontier_cache(compare.ctx).wait_idle(60)
     assert wait_for(lambda: compare.tradeoff.frontier is not None, 30)

@@ -11,7 +11,7 @@ import numpy as np
 
 from app.data.formats import write_npz
 from app.data.recording import Recording
-from app.ui.live import start_for
+from app.ui.live.panel import start_for
 from test_cli import ENV, LSDP
 from tests.live_helpers import moves_with_rests
 from tests.ui_helpers import chromium, make_dashboard, open_page, wait_for

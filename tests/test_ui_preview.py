@@ -1,4 +1,4 @@
-"""Live λ preview (app.ui.preview): the ghost follows a λ slider while it is dragged.
+"""Live λ preview (app.ui.train.preview): the ghost follows a λ slider while it is dragged.
 
 A real dashboard (viser on port 0), a real worker process for the base run
 and a real store. The preview fits on its own thread in the server process;
@@ -65,7 +65,7 @@ def test_dragging_a_slider_shows_unstored_previews_then_the_release_run(trained:
 
 
 def test_a_preview_is_a_warm_lsdp_at_the_slider_value(trained: Any) -> None:
-    from app.ui.preview import PreviewRequest
+    from app.ui.train.preview import PreviewRequest
 
     ds, panel, base = trained
     shown: list[Any] = []
@@ -90,7 +90,7 @@ def test_a_preview_is_a_warm_lsdp_at_the_slider_value(trained: Any) -> None:
 
 
 def test_a_bad_request_is_reported_and_the_thread_goes_on(trained: Any) -> None:
-    from app.ui.preview import PreviewRequest
+    from app.ui.train.preview import PreviewRequest
 
     ds, panel, base = trained
     demo_id = ds.store.get_run(base).demo_ids[0]

@@ -125,7 +125,7 @@ def test_feature_curves_carry_a_clsdp_joints_sign() -> None:
     from dataclasses import replace
 
     from app.core.model.primitive import Primitive
-    from app.ui.ranking import feature_basis_curves
+    from app.ui.ranking.panel import feature_basis_curves
 
     rng = np.random.default_rng(0)
     n, k, d = 2, 3, 2

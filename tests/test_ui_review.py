@@ -38,8 +38,8 @@ def ds(tmp_path: Path) -> Any:
 
 
 def test_four_ghosts_with_legend_and_the_same_colours_on_the_plots(ds: Any) -> None:
-    from app.ui.plots import GHOST_STROKES
-    from app.ui.scene import GHOST_COLORS
+    from app.ui.common.plots import GHOST_STROKES
+    from app.ui.common.scene import GHOST_COLORS
 
     view = ds.dash
     demo_id = view.current_demo_id()
@@ -83,7 +83,7 @@ def test_four_ghosts_with_legend_and_the_same_colours_on_the_plots(ds: Any) -> N
 
 
 def test_log_axis_ticks_label_decades_and_2_5_on_a_short_range() -> None:
-    from app.ui.tradeoff import MAX_DECADE_LABELS, log_ticks
+    from app.ui.compare.tradeoff import MAX_DECADE_LABELS, log_ticks
 
     (lo, hi), splits, labels = log_ticks([120.0, 130.0])  # within one decade: 100, 200, 500, 1000
     assert (lo, hi) == (100.0, 1000.0) and [t for t in labels if t] == ["100", "200", "500", "1000"]
@@ -97,7 +97,7 @@ def test_log_axis_ticks_label_decades_and_2_5_on_a_short_range() -> None:
 
 
 def test_tradeoff_plot_has_every_run_over_the_frontier(ds: Any) -> None:
-    from app.ui.tradeoff import frontier_cache
+    from app.ui.compare.tradeoff import frontier_cache
 
     view = ds.dash
     demo_id = view.current_demo_id()
@@ -290,7 +290,7 @@ def test_train_form_defects_tolerance_double_click_status_and_metrics(tmp_path: 
     run), 8 (after a restart the status line tells of the stored runs), 6 (an
     uploaded model's table numbers are recomputed, not the file's)."""
     from app.core import RidgeRBF
-    from app.ui.safety import store_uploaded
+    from app.ui.export.panel import store_uploaded
     from tests.test_ui_training import panel_of
 
     with make_dashboard(tmp_path / "s.sqlite", attach=True) as ds:

@@ -31,7 +31,7 @@ def _analysis_runs(ds: Any, demo_id: int) -> tuple[int, int]:
 
 
 def test_table_numbers_are_cached_in_the_store_and_follow_a_trim(tmp_path: Path) -> None:
-    from app.ui.run_metrics import background, compute, metrics_for
+    from app.ui.common.run_metrics import background, compute, metrics_for
 
     with make_dashboard(tmp_path / "s.sqlite", start_player=False) as ds:
         view = ds.dash
@@ -142,7 +142,7 @@ def test_trade_off_points_load_their_run_in_this_tab(tmp_path: Path) -> None:
         assert compare.selected_run() == far[2]
 
         # a sweep's point: the Tuning panel loads the stored run at exactly those λ's
-        from app.ui import tuning
+        from app.ui.train import tuning
 
         if not any(p.name == "tuning" for p in ds.app.ctx.panels):
             tuning.register(ds.app)

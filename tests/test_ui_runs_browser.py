@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from app.jobs import register_method, unregister_method
-from app.ui.train_settings import TrainSettings
+from app.ui.train.settings import TrainSettings
 from tests.test_jobs_partial import LONG, slow_lsdp
 from tests.test_ui_review import ridge_runs
 from tests.test_ui_training import RUN_TIMEOUT, add_small_demo, panel_of

@@ -379,7 +379,7 @@ def test_recording_with_balls_shows_them(tmp_path: Path) -> None:
 
 
 def test_selected_demo_ids_put_the_playing_demo_first(tmp_path: Path) -> None:
-    from app.ui.recordings import TRAIN_ONE, TRAIN_REC
+    from app.ui.recordings.panel import TRAIN_ONE, TRAIN_REC
 
     with make_dashboard(tmp_path / "s.sqlite", start_player=False) as ds:
         dash = ds.dash
@@ -436,7 +436,7 @@ def test_long_upload_gets_a_segmentation_preview_to_accept(tmp_path: Path) -> No
 
 
 def test_player_clock_loop_speed_and_pause_without_jumps() -> None:
-    from app.ui.playback import Player
+    from app.ui.common.playback import Player
 
     seen: list[float] = []
     states: list[bool] = []
@@ -500,7 +500,7 @@ def test_oversized_upload_is_refused_when_it_starts(tmp_path: Path) -> None:
         assert title == "Upload refused" and "big.csv" in body and "2 MB" in body and "limit of 1 MB" in body
         assert len(ds.store.list_recordings()) == n
         # the ball file and model uploads have the same guard
-        from app.ui.training import attach
+        from app.ui.train.panel import attach
 
         attach(ds.dash)
         safety = ds.dash.training_panel.safety
@@ -628,7 +628,7 @@ def test_attach_real_ball_file_to_real_serve(tmp_path: Path, serves_dir: Path) -
 
 
 def test_rename_and_delete_a_demonstration(tmp_path: Path) -> None:
-    from app.ui.recordings import WHOLE
+    from app.ui.recordings.panel import WHOLE
 
     with make_dashboard(tmp_path / "s.sqlite", start_player=False) as ds:
         dash, panel = ds.dash, ds.dash.recordings
@@ -785,7 +785,7 @@ def test_another_arm_starts_empty_and_refuses_the_wam_session_without_crashing(t
 
 
 def test_escape_md_keeps_entities_whole() -> None:
-    from app.ui.recordings import escape_md
+    from app.ui.recordings.panel import escape_md
 
     out = escape_md("robot 'arm3' <b>#1</b> & *x*")
     assert "&#" not in out and "&lt;b&gt;" in out and "&amp;" in out

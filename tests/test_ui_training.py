@@ -116,7 +116,7 @@ def exceeding_primitive(robot: Any) -> Any:
 
 def panel_of(ds: Any) -> Any:
     panel = getattr(ds.dash, "training_panel", None)
-    assert panel is not None, "attach_part2 did not attach app.ui.training"
+    assert panel is not None, "attach_part2 did not attach app.ui.train.panel"
     return panel
 
 
@@ -311,7 +311,7 @@ def test_warm_refit_on_release_is_debounced(live: Any) -> None:
 
 
 def test_cancel_running_and_queued_runs(live: Any) -> None:
-    from app.ui.training import TrainSettings
+    from app.ui.train.panel import TrainSettings
 
     ds, panel = live, panel_of(live)
     add_small_demo(ds, name="cancel me")
@@ -335,7 +335,7 @@ def test_cancel_running_and_queued_runs(live: Any) -> None:
 
 
 def test_failed_run_and_sigkilled_worker_leave_a_live_server(live: Any) -> None:
-    from app.ui.training import TrainSettings
+    from app.ui.train.panel import TrainSettings
 
     ds, panel = live, panel_of(live)
     add_small_demo(ds, name="kill me")
@@ -373,7 +373,7 @@ def test_failed_run_and_sigkilled_worker_leave_a_live_server(live: Any) -> None:
 
 def test_safety_check_flags_exceeding_primitive_and_download_needs_confirmation(live: Any) -> None:
     from app.core import Primitive
-    from app.ui.safety import ExportNeedsConfirmation, check_primitive, export_model
+    from app.ui.export.panel import ExportNeedsConfirmation, check_primitive, export_model
 
     ds, panel = live, panel_of(live)
     bad = exceeding_primitive(ds.robot)
@@ -483,7 +483,7 @@ def test_limit_check_maps_joints_by_name_not_position() -> None:
     against each joint's own limits (the CLI and the dashboard share Robot.limits_for)."""
     from app.core import Primitive
     from app.robots import get_robot
-    from app.ui.safety import check_primitive
+    from app.ui.export.panel import check_primitive
 
     robot = get_robot(load_meshes=False)
     n = robot.n_joints

@@ -40,7 +40,7 @@ def add_noisy_demo(ds: Any, n: int = 100) -> int:
 
 
 def _tuning(ds: Any) -> Any:
-    from app.ui import tuning
+    from app.ui.train import tuning
 
     if not any(p.name == "tuning" for p in ds.app.ctx.panels):
         tuning.register(ds.app)

@@ -115,7 +115,7 @@ def _no_dead_writes(recwarn: pytest.WarningsRecorder) -> None:
 
 def test_page_keys_layout_and_ranking_figures_at_1400px(tmp_path: Path, recwarn: pytest.WarningsRecorder) -> None:
     require_chromium()
-    from app.ui.live import start_for
+    from app.ui.live.panel import start_for
 
     with make_dashboard(tmp_path / "s.sqlite", per_client=True, attach=True, with_jobs=False) as ds, \
             chromium((1400, 900)) as ctx:

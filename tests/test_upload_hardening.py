@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from app.core.baselines import DMP, RidgeRBF
-from app.ui.safety import load_model
+from app.ui.export.panel import load_model
 
 
 def _ridge_doc() -> dict:

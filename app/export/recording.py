@@ -30,7 +30,7 @@ FloatArray = NDArray[np.float64]
 
 __all__ = ["Recording3D", "record_run"]
 
-DEMO_RGB = (235, 120, 30)  # the dashboard's colours (app/ui/scene.py)
+DEMO_RGB = (235, 120, 30)  # the dashboard's colours (app/ui/common/scene.py)
 GHOST_RGB = (40, 120, 255)
 GHOST_RGBA = (0.25, 0.5, 1.0, 0.35)
 CONTACT_RGBA = (0.9, 0.1, 0.1, 0.85)

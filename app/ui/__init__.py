@@ -1,14 +1,14 @@
 """The lsdp-studio dashboard (viser): ``lsdp serve`` runs :func:`app.ui.server.main`.
 
 Layout: :mod:`~app.ui.server` (``Dashboard``: one per server, ``main``),
-:mod:`~app.ui.context` (``AppContext``: what every tab shares — store, jobs,
-robot, notifications, store poller, panel registry), :mod:`~app.ui.view`
+:mod:`~app.ui.common.context` (``AppContext``: what every tab shares — store, jobs,
+robot, notifications, store poller, panel registry), :mod:`~app.ui.common.view`
 (``ClientView``: one per browser tab — selection, playback, ghost, its GUI
-and scene), :mod:`~app.ui.scene` (``World`` shared, ``RobotScene`` per view),
-:mod:`~app.ui.playback` (player thread), :mod:`~app.ui.clips` (what a view
-plays), :mod:`~app.ui.plots` (per-joint uPlots), :mod:`~app.ui.recordings`,
-:mod:`~app.ui.training` (+ :mod:`~app.ui.train_settings`,
-:mod:`~app.ui.runs_table`), :mod:`~app.ui.ranking`, :mod:`~app.ui.safety`.
+and scene), :mod:`~app.ui.common.scene` (``World`` shared, ``RobotScene`` per view),
+:mod:`~app.ui.common.playback` (player thread), :mod:`~app.ui.common.clips` (what a view
+plays), :mod:`~app.ui.common.plots` (per-joint uPlots), :mod:`~app.ui.recordings.panel`,
+:mod:`~app.ui.train.panel` (+ :mod:`~app.ui.train.settings`,
+:mod:`~app.ui.train.runs_table`), :mod:`~app.ui.ranking.panel`, :mod:`~app.ui.export.panel`.
 Panels receive a view and never import the server module. Importing the
 package imports none of them (viser is loaded only when the dashboard is).
 """

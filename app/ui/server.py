@@ -1,8 +1,8 @@
 """The lsdp-studio dashboard: a viser server showing the session store.
 
-:class:`Dashboard` makes the shared :class:`~app.ui.context.AppContext`
+:class:`Dashboard` makes the shared :class:`~app.ui.common.context.AppContext`
 (store, jobs, robot, notifications, store poller, panel registry) and one
-:class:`~app.ui.view.ClientView` per browser tab (selection, playback,
+:class:`~app.ui.common.view.ClientView` per browser tab (selection, playback,
 camera, open tab, ghosts are per tab; recordings and runs are shared and
 every tab sees changes to them). Panels receive the view and never import
 this module; they are registered with :meth:`Dashboard.register_panel`.
@@ -64,9 +64,9 @@ def ensure_builtin_session(store: Store, robot: Robot | None = None) -> int | No
 class Dashboard:
     """The dashboard of one viser server over one session store.
 
-    Builds the :class:`~app.ui.context.AppContext` (shared by every browser
+    Builds the :class:`~app.ui.common.context.AppContext` (shared by every browser
     tab) and gives each connecting tab its own
-    :class:`~app.ui.view.ClientView` (``server.on_client_connect``); a tab's
+    :class:`~app.ui.common.view.ClientView` (``server.on_client_connect``); a tab's
     view is closed when it disconnects.
 
     Parameters
@@ -93,7 +93,7 @@ class Dashboard:
     server, store, robot, jobs
         As given.
     ctx : AppContext
-    world : app.ui.scene.World
+    world : app.ui.common.scene.World
         Lights, table, floor and the starting camera (server-wide).
     builtin_recording_id : int or None
         Id of the built-in recording when this start loaded it (first start).
@@ -112,8 +112,8 @@ class Dashboard:
         start_player: bool = True,
         per_client: bool = True,
     ) -> None:
-        from app.ui.context import AppContext
-        from app.ui.scene import World
+        from app.ui.common.context import AppContext
+        from app.ui.common.scene import World
 
         self.server = server
         self.store = store
@@ -135,7 +135,7 @@ class Dashboard:
             titlebar_content=_titlebar(),  # the app's logo (static/, issue 13)
         )
         self.world = World(server, robot)
-        from app.ui import compare
+        from app.ui.compare import panel as compare
 
         self.ctx.register_panel("compare", "Compare", compare.attach, icon="CHART_DOTS", order=35)
         if per_client:
@@ -147,7 +147,7 @@ class Dashboard:
     def _on_connect(self, client: Any) -> None:
         if self._closed:
             return
-        from app.ui.view import ClientView
+        from app.ui.common.view import ClientView
 
         try:
             view = ClientView(self.ctx, client, rate_hz=self.rate_hz, start_player=self.start_player)
@@ -165,7 +165,7 @@ class Dashboard:
 
     def headless_view(self) -> Any:
         """A view on the server-wide GUI and scene (made once; tests, scripts)."""
-        from app.ui.view import ClientView
+        from app.ui.common.view import ClientView
 
         view = self.ctx.view_for("headless")
         if view is None:
@@ -190,7 +190,7 @@ class Dashboard:
 
     def register_panel(self, name: str, label: str, factory: Callable[[Any], Any], *,
                        icon: str | None = None, order: float = 60.0) -> Any:
-        """:meth:`AppContext.register_panel <app.ui.context.AppContext.register_panel>`."""
+        """:meth:`AppContext.register_panel <app.ui.common.context.AppContext.register_panel>`."""
         return self.ctx.register_panel(name, label, factory, icon=icon, order=order)
 
     def notify(self, title: str, body: str, *, color: str = "blue", client: Any = None) -> None:
@@ -267,12 +267,12 @@ def _titlebar() -> Any:
 
 
 def attach_part2(dashboard: Dashboard) -> None:
-    """Register the Train/Ranking/Export panels (:func:`app.ui.training.attach`)
+    """Register the Train/Ranking/Export panels (:func:`app.ui.train.panel.attach`)
     for every view."""
-    from app.ui import training
+    from app.ui.train import panel as training
 
     dashboard.register_panel("training", "", training.attach, order=30)
-    from app.ui import tuning  # sweep's hook: the Tuning tab (λ sweeps and λ-choice rules)
+    from app.ui.train import tuning  # sweep's hook: the Tuning tab (λ sweeps and λ-choice rules)
 
     tuning.register(dashboard)
 
@@ -287,7 +287,7 @@ def train_builtin(dashboard: Dashboard) -> int | None:
     """
     if dashboard.builtin_recording_id is None or dashboard.jobs is None:
         return None
-    from app.ui.train_settings import default_settings
+    from app.ui.train.settings import default_settings
 
     demos = dashboard.store.list_demonstrations(dashboard.builtin_recording_id)
     if not demos:
@@ -347,7 +347,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         lock.update(port=server.get_port())
         dashboard = Dashboard(server, store, robot, jobs, upload_limit_mb=args.max_upload_mb)
         attach_part2(dashboard)
-        from app.ui.live import LiveSourceError, start_for  # live capture (app.live): sources + Live panel
+        from app.ui.live.panel import LiveSourceError, start_for  # live capture (app.live): sources + Live panel
 
         try:
             live = start_for(dashboard, args)

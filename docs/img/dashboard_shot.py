@@ -40,7 +40,7 @@ def _fit_run(ds, method: str, demo_id: int) -> int:
 
 def main(out: Path, tab: str = "compare") -> int:
     sys.path.insert(0, str(REPO))
-    from app.ui.live import start_for
+    from app.ui.live.panel import start_for
     from app.ui.server import train_builtin
     from tests.ui_helpers import chromium, make_dashboard, open_page, wait_for
 

@@ -44,7 +44,7 @@ CHILD = textwrap.dedent(
     from app.data.formats import RecordingError, read_bytes, read_recording
     from app.store import Store, StoreError
     from app.store.doctor import examine
-    from app.ui.safety import load_model
+    from app.ui.export.panel import load_model
     from app.io import FileError, read_regular
     kind, path, name = sys.argv[1], sys.argv[2], sys.argv[3]
 

@@ -123,7 +123,7 @@ def test_candidate_after_movement_end(tmp_path: Path) -> None:
 def test_one_hour_recording(tmp_path: Path) -> None:
     """1.8 M samples recorded through the hub (faster than real time) with the Live panel open on a
     headless dashboard view: detection/flush per 0.5 s of samples, the panel's refresh, Stop."""
-    from app.ui.live import LiveUI
+    from app.ui.live.panel import LiveUI
     from tests.ui_helpers import make_dashboard
 
     rec, where = moves_with_rests(8, n_joints=7, rate=500.0, seed=1)
@@ -191,7 +191,7 @@ def test_packet_to_browser_pose(tmp_path: Path) -> None:
     """
     import argparse
 
-    from app.ui.live import start_for
+    from app.ui.live.panel import start_for
     from tests.ui_helpers import chromium, make_dashboard
 
     with make_dashboard(tmp_path / "s.sqlite", per_client=True, load_builtin=False) as ds, chromium() as ctx:

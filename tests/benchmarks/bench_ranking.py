@@ -124,7 +124,7 @@ def test_stability_in_the_worker(serves, tmp_path: Path) -> None:
 
 def _lambdas(method: str) -> tuple[float, float]:
     """The λ's a newcomer trains with in the dashboard (the estimator's defaults, in run terms)."""
-    from app.ui.train_settings import method_defaults
+    from app.ui.train.settings import method_defaults
 
     d = method_defaults(method)
     return 10.0 ** d["log_l1"], 10.0 ** d["log_l2"]

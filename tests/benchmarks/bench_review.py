@@ -67,7 +67,7 @@ def _big_store(ds: Any, n_recordings: int = 50, n_runs: int = 500, *, every_anal
     ``cache_metrics`` the Table-1 numbers are stored as a dashboard stores them when
     a run finishes (computed once, by the same code)."""
     from app.data.recording import Recording
-    from app.ui.run_metrics import background, metrics_for
+    from app.ui.common.run_metrics import background, metrics_for
     from tests.test_ui_training import small_movement
 
     store = ds.store

@@ -17,7 +17,7 @@ import numpy as np
 from app.core.baselines import DMP
 from app.core.lsdp import LSDP, FitWarning, _stack
 from app.core.rank.ranking import regularisation_path
-from app.ui.preview import PREVIEW_ITERATIONS
+from app.ui.train.preview import PREVIEW_ITERATIONS
 
 
 def _best(fn, repeats: int = 5) -> tuple[float, float]:

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from app.ui.clips import demo_column, evaluate_on, to_robot_order
+from app.ui.common.clips import demo_column, evaluate_on, to_robot_order
 
 #: Missing metrics one refresh computes itself (the rest: the background thread).
 SYNC_MAX = 8

@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from app.ui.uploads import (  # noqa: F401 (re-exported: the panel's upload functions)
+from app.ui.common.uploads import (  # noqa: F401 (re-exported: the panel's upload functions)
     UploadError,
     _check_size,
     format_size,
@@ -35,7 +35,7 @@ from app.ui.uploads import (  # noqa: F401 (re-exported: the panel's upload func
 )
 
 if TYPE_CHECKING:
-    from app.ui.view import ClientView
+    from app.ui.common.view import ClientView
 
 FloatArray = NDArray[np.float64]
 
@@ -198,7 +198,7 @@ class RecordingsPanel:
     # --- helpers ------------------------------------------------------------
     def _safe(self, fn: Any, client: Any = None) -> Any:
         """Run ``fn`` for a GUI callback; errors become a notification to
-        ``client`` (:meth:`ClientView.run_guarded <app.ui.view.ClientView.run_guarded>`)."""
+        ``client`` (:meth:`ClientView.run_guarded <app.ui.common.view.ClientView.run_guarded>`)."""
         return self.dash.run_guarded(fn, client)
 
     def train_on_recording(self) -> bool:

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from app.ui.state import FloatArray
+from app.ui.common.state import FloatArray
 
 
 def to_robot_order(q: np.ndarray, names: Sequence[str], robot: Any, source: str) -> np.ndarray:

@@ -7,7 +7,7 @@ with ``compute_ranking=False`` and ``warm_max_iter=PREVIEW_ITERATIONS``
 a request; one preview thread per browser tab fits the newest request only
 (older ones are dropped, so a fast drag never queues fits) and shows the
 result as the tab's ghost, labelled as a preview. Nothing is stored: the
-run written on release (:mod:`app.ui.training`, "re-fit on release") stays
+run written on release (:mod:`app.ui.train.panel`, "re-fit on release") stays
 the record, and its result replaces the preview.
 
 Only LSDP previews: a cLSDP fit takes seconds, and DMP / RidgeRBF have no
@@ -22,7 +22,7 @@ import warnings
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
-from app.ui.latest import Latest
+from app.ui.common.latest import Latest
 
 __all__ = ["LivePreview", "PreviewRequest", "PREVIEW_ITERATIONS", "attach", "request_for"]
 
@@ -173,7 +173,7 @@ class LivePreview:
 
 # --------------------------------------------------------------------------- the Train panel's glue
 def attach(panel: Any) -> LivePreview:
-    """A :class:`LivePreview` for a Train panel (:class:`app.ui.training.TrainingPanel`).
+    """A :class:`LivePreview` for a Train panel (:class:`app.ui.train.panel.TrainingPanel`).
 
     A preview is shown as the tab's ghost (``view.show_primitive``) and its
     fit time is appended to the panel's λ line.

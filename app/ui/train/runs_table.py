@@ -7,7 +7,7 @@ import math
 from typing import Any
 
 from app.store import TERMINAL_STATUSES
-from app.ui.train_settings import _esc, _num, format_lambda
+from app.ui.train.settings import _esc, _num, format_lambda
 
 #: Runs shown in the table (newest first).
 TABLE_ROWS = 30
@@ -48,13 +48,13 @@ class RunsTable:
     def row_metrics(self, run: Any, numbers: dict[int, dict[str, Any]] | None = None) -> tuple[Any, Any, Any]:
         """(parameters, acc. norm, res. norm) recomputed on the run's data (an
         uploaded model: on the playing demonstration), never a file's own numbers;
-        from ``numbers`` (:func:`app.ui.run_metrics.metrics_for`) when given."""
+        from ``numbers`` (:func:`app.ui.common.run_metrics.metrics_for`) when given."""
         if self.ctx is None or not (run.status == "done" or getattr(run, "is_partial", False)):
             return ("–", "–", "–")
         if numbers is not None:
             m = numbers.get(int(run.id))
         else:
-            from app.ui.run_metrics import run_metrics
+            from app.ui.common.run_metrics import run_metrics
 
             m = run_metrics(self.ctx, run, self.demo() if self.demo is not None else None)
         if not m:
@@ -72,7 +72,7 @@ class RunsTable:
             return "<p style='font-size:0.85em;opacity:0.7'>No runs yet.</p>" + note
         numbers = None
         if self.ctx is not None:
-            from app.ui.run_metrics import metrics_for
+            from app.ui.common.run_metrics import metrics_for
 
             numbers = metrics_for(self.ctx, runs, self.demo() if self.demo is not None else None)
         colors = {"done": "#2b8a3e", "failed": "#c92a2a", "cancelled": "#868e96",

@@ -4,7 +4,7 @@
 (:mod:`app.export.collision` per movement), :class:`SafetyReport` and its HTML
 (:func:`report_html`), and the model file's download / upload helpers
 (:func:`export_model`, :func:`load_model`, :func:`store_uploaded`). The panel
-that shows them is :mod:`app.ui.safety`.
+that shows them is :mod:`app.ui.export.panel`.
 """
 
 from __future__ import annotations
@@ -215,7 +215,7 @@ def check_primitive(primitive: Primitive, robot: Any, scene: Any = None, *, coll
     :func:`app.export.collision.check_collisions` (shared with ``lsdp export``).
     """
     from app.core.evaluate.joint_limits import check_limits
-    from app.ui.safety_view import violation_spans
+    from app.ui.export.view import violation_spans
 
     t = _grid(primitive)
     # the robot's limits in the primitive's column order (by joint name; the

@@ -15,7 +15,7 @@ For the primitive shown, the tab draws
   its basis function(s), scaled by its coefficients and offset by the
   intercepts, on part 1's per-joint plots (``dashboard.show_basis``) — "rank
   by eye";
-- below them, acting on the order (:mod:`app.ui.ranking_tools`): **Keep top
+- below them, acting on the order (:mod:`app.ui.ranking.tools`): **Keep top
   k** (ghost and plots of the primitive with its k best features, the
   residual-against-k curve, entry or contribution order), **Perturb** the
   selected feature (the family of movements ± a few standard deviations of
@@ -44,7 +44,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from app.ui.plots import PLOT_PADDING
+from app.ui.common.plots import PLOT_PADDING
 
 if TYPE_CHECKING:  # pragma: no cover
     import viser
@@ -381,7 +381,7 @@ def ranked_list_html(rows: list[dict[str, Any]], *, highlight: int | None = None
 class RankingPanel:
     """Path plot, ranked list and feature selector (tab "Ranking").
 
-    Built inside the tab's context by :class:`app.ui.training.TrainingPanel`.
+    Built inside the tab's context by :class:`app.ui.train.panel.TrainingPanel`.
     :meth:`show` (from the result thread) fills it for a primitive;
     :meth:`select_feature` is what the selector does.
     """
@@ -416,9 +416,9 @@ class RankingPanel:
                                         hint="Highlight a feature's path and draw its basis function on the joint plots.")
         self.feature.on_update(dashboard.guard(self._on_feature))
         self.list_html = gui.add_html(ranked_list_html([]))
-        from app.ui.ranking_tools import RankingTools
+        from app.ui.ranking.tools import RankingTools
 
-        #: Keep top k, perturb, stability (app.ui.ranking_tools)
+        #: Keep top k, perturb, stability (app.ui.ranking.tools)
         self.tools = RankingTools(dashboard)
 
     # ------------------------------------------------------------------
@@ -519,7 +519,7 @@ class RankingPanel:
         self.dashboard.download_figure("ranking-path", self.figure(), fmt, client=client)
 
     def _on_download(self, event: Any) -> None:
-        from app.ui.compare import FORMATS, _clicked
+        from app.ui.compare.panel import FORMATS, _clicked
 
         self.download(FORMATS[_clicked(event, self.download_buttons)], client=event.client)
 

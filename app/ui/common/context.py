@@ -3,7 +3,7 @@
 One :class:`AppContext` per server holds the store, the job manager, the
 robot, the notification log, the cache of decoded recordings and racket
 paths, the registry of panels and the store poller. Each browser tab gets its
-own :class:`~app.ui.view.ClientView` (selection, playback, camera, open tab,
+own :class:`~app.ui.common.view.ClientView` (selection, playback, camera, open tab,
 ghosts); views and panels receive the context, never the server module.
 
 Data changes (a recording uploaded in one tab, a run finished in the worker,
@@ -32,7 +32,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from app.jobs import JobManager
     from app.robots import Robot
     from app.store import Store
-    from app.ui.view import ClientView
+    from app.ui.common.view import ClientView
 
 #: Seconds between two looks at ``store.data_version``.
 POLL_PERIOD_S = 0.5
@@ -51,7 +51,7 @@ class PanelSpec:
     Attributes
     ----------
     name : str
-        Key of the panel in :attr:`ClientView.panels <app.ui.view.ClientView.panels>`.
+        Key of the panel in :attr:`ClientView.panels <app.ui.common.view.ClientView.panels>`.
     label : str
         Tab title.
     icon : str or None
@@ -115,7 +115,7 @@ class AppContext:
         self._path_cache: dict[tuple[Any, ...], np.ndarray] = {}
         self._primitive_cache: collections.OrderedDict[int, Any] = collections.OrderedDict()
         self._memo: collections.OrderedDict[tuple[Any, ...], Any] = collections.OrderedDict()
-        #: slots other modules keep shared state in (e.g. the frontier cache of app.ui.tradeoff)
+        #: slots other modules keep shared state in (e.g. the frontier cache of app.ui.compare.tradeoff)
         self.extras: dict[str, Any] = {}
         self._seen_version = self.data_version()
         self._stop = threading.Event()

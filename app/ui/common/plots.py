@@ -21,7 +21,7 @@ FloatArray = NDArray[np.float64]
 
 DEMO_STROKE = "rgb(235,120,30)"
 PRIM_STROKE = "rgb(40,120,255)"
-#: Strokes of ghosts 1..4 (same colours as the 3D ghosts, app.ui.scene.GHOST_COLORS).
+#: Strokes of ghosts 1..4 (same colours as the 3D ghosts, app.ui.common.scene.GHOST_COLORS).
 GHOST_STROKES = ("rgb(40,120,255)", "rgb(30,160,70)", "rgb(150,70,200)", "rgb(210,40,90)")
 MAX_GHOSTS = 4
 #: uPlot axes with room for the y tick labels (defect 9: "-0.125" was cut off).

@@ -1,5 +1,5 @@
 """What the Train panel does with runs once they are submitted (a mixin of
-:class:`~app.ui.training.TrainingPanel`).
+:class:`~app.ui.train.panel.TrainingPanel`).
 
 - **events**: the JobManager's progress and final events for this tab's runs
   (progress bar, live line, the result line; a partial model on cancel);
@@ -9,7 +9,7 @@
 - **runs table**: Table 1 per run and the run selector.
 
 It uses the panel's state (``store``, ``dashboard``, the locks, the status
-maps) and is only meaningful as part of :class:`~app.ui.training.TrainingPanel`.
+maps) and is only meaningful as part of :class:`~app.ui.train.panel.TrainingPanel`.
 """
 
 from __future__ import annotations
@@ -20,8 +20,8 @@ import time
 from typing import TYPE_CHECKING, Any
 
 from app.store import TERMINAL_STATUSES
-from app.ui.runs_table import TABLE_REFRESH_S, TABLE_ROWS
-from app.ui.train_settings import TrainSettings, _esc, _num, format_lambda
+from app.ui.train.runs_table import TABLE_REFRESH_S, TABLE_ROWS
+from app.ui.train.settings import TrainSettings, _esc, _num, format_lambda
 
 if TYPE_CHECKING:  # pragma: no cover
     from app.core import Primitive
@@ -33,7 +33,7 @@ TWIN_SECONDS = 2.0
 
 
 class TrainingResults:
-    """Events, results and the runs table of a :class:`~app.ui.training.TrainingPanel`."""
+    """Events, results and the runs table of a :class:`~app.ui.train.panel.TrainingPanel`."""
 
     # ================================================================== events
     def _on_event(self, event: dict[str, Any]) -> None:
@@ -157,7 +157,7 @@ class TrainingResults:
             return None
 
     def _result_line(self, run_id: int, primitive: Primitive) -> str:
-        from app.ui.run_metrics import run_metrics
+        from app.ui.common.run_metrics import run_metrics
 
         m: dict[str, Any] = {}
         ctx = getattr(self.dashboard, "ctx", None)

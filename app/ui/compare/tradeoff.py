@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from app.ui.plots import PLOT_PADDING
+from app.ui.common.plots import PLOT_PADDING
 
 FloatArray = NDArray[np.float64]
 

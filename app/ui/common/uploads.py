@@ -1,7 +1,7 @@
 """Uploaded files: size limit, recordings and ball files read from the bytes a
 browser sent, and the early refusal of an over-large upload (viser buffers an
 upload whole before its callback runs). Used by the Recordings panel
-(:mod:`app.ui.recordings`) and the Export tab's model upload.
+(:mod:`app.ui.recordings.panel`) and the Export tab's model upload.
 """
 
 from __future__ import annotations

@@ -14,11 +14,11 @@ from typing import Any
 
 import numpy as np
 
-from app.ui.latest import Latest
-from app.ui.run_metrics import demo_windows, metrics_for
-from app.ui.scene import GHOST_COLORS, MAX_GHOSTS
-from app.ui.train_settings import _esc, _num, format_lambda
-from app.ui.tradeoff import METHOD_COLORS, PointSeries, TradeoffPlot, frontier_cache
+from app.ui.common.latest import Latest
+from app.ui.common.run_metrics import demo_windows, metrics_for
+from app.ui.common.scene import GHOST_COLORS, MAX_GHOSTS
+from app.ui.train.settings import _esc, _num, format_lambda
+from app.ui.compare.tradeoff import METHOD_COLORS, PointSeries, TradeoffPlot, frontier_cache
 
 #: Sort orders of the runs table: label → (key, descending).
 SORTS: dict[str, tuple[str, bool]] = {

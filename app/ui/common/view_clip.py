@@ -1,7 +1,7 @@
-"""Building what a tab plays (a mixin of :class:`~app.ui.view.ClientView`).
+"""Building what a tab plays (a mixin of :class:`~app.ui.common.view.ClientView`).
 
 For the view's selection (a recording, or one demonstration's window) this
-builds the :class:`~app.ui.state.Clip`: the robot's joint trajectory, the
+builds the :class:`~app.ui.common.state.Clip`: the robot's joint trajectory, the
 racket paths, the ball observations in the window, and up to four ghosts
 (the pinned or latest primitive, then the extra compared runs), each
 evaluated on the clip's times; then installs it (scene traces, plots, time
@@ -19,20 +19,20 @@ from typing import Any
 
 import numpy as np
 
-from app.ui.clips import (
+from app.ui.common.clips import (
     balls_in_window,
     demo_column,
     display_acceleration,
     evaluate_on,
     to_robot_order,
 )
-from app.ui.state import Clip, empty_clip
+from app.ui.common.state import Clip, empty_clip
 
 __all__ = ["ClipBuilding"]
 
 
 class ClipBuilding:
-    """The clip building of a :class:`~app.ui.view.ClientView` (see the module docstring)."""
+    """The clip building of a :class:`~app.ui.common.view.ClientView` (see the module docstring)."""
 
     def _rebuild_clip(self, *, rewind: bool) -> None:
         """Build the clip for the current selection (caller holds the lock)."""
@@ -213,6 +213,6 @@ def _window_of(rec: Any, rec_id: int, demo_id: int, store: Any) -> Any:
 
 
 def _md(text: str) -> str:
-    from app.ui.recordings import escape_md
+    from app.ui.recordings.panel import escape_md
 
     return escape_md(text)

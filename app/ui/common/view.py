@@ -4,7 +4,7 @@ A view holds what is personal to a tab: the selection (recording,
 demonstration), the player (playback time, speed, loop), the shown
 primitive, its own GUI (``client.gui``) and 3D scene (``client.scene``) and
 the panels built for it. The data (recordings, runs) is shared through the
-:class:`~app.ui.context.AppContext`; a change made in any tab, process or
+:class:`~app.ui.common.context.AppContext`; a change made in any tab, process or
 worker reaches every view by the context's store poller.
 
 Panels receive the view. What a panel may use is listed in
@@ -27,12 +27,12 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import viser
 
-from app.ui.playback import Player
-from app.ui.state import Clip, empty_clip
-from app.ui.view_clip import ClipBuilding
+from app.ui.common.playback import Player
+from app.ui.common.state import Clip, empty_clip
+from app.ui.common.view_clip import ClipBuilding
 
 if TYPE_CHECKING:  # pragma: no cover
-    from app.ui.context import AppContext, PanelSpec
+    from app.ui.common.context import AppContext, PanelSpec
 
 
 @dataclass(frozen=True)
@@ -106,9 +106,9 @@ class ClientView(ClipBuilding):
         rate_hz: float = 30.0,
         start_player: bool = True,
     ) -> None:
-        from app.ui.plots import JointPlots
-        from app.ui.recordings import RecordingsPanel
-        from app.ui.scene import RobotScene
+        from app.ui.common.plots import JointPlots
+        from app.ui.recordings.panel import RecordingsPanel
+        from app.ui.common.scene import RobotScene
 
         self.ctx = ctx
         self.target = target
@@ -188,7 +188,7 @@ class ClientView(ClipBuilding):
 
         self._seen_version = ctx.data_version()
         self.refresh(reselect=True)
-        from app.ui.curation import CurationPanel
+        from app.ui.recordings.curation import CurationPanel
 
         with self.recordings_tab:
             self.curation = CurationPanel(self)
@@ -228,7 +228,7 @@ class ClientView(ClipBuilding):
         """What a GUI callback changes, as one: one message batch (:meth:`atomic`:
         the tab applies it at once, the event loop wakes once), and background
         fills wait until it is done (:meth:`AppContext.gui_call
-        <app.ui.context.AppContext.gui_call>`)."""
+        <app.ui.common.context.AppContext.gui_call>`)."""
         with self.ctx.gui_call(), self.atomic():
             yield
 
@@ -462,7 +462,7 @@ class ClientView(ClipBuilding):
 
     def set_ghosts(self, run_ids: list[int]) -> None:
         """Show up to four runs as ghosts at once, in this order (colours
-        :data:`app.ui.scene.GHOST_COLORS`); [] goes back to the stored
+        :data:`app.ui.common.scene.GHOST_COLORS`); [] goes back to the stored
         primitive of the playing demonstration alone.
 
         Raises
@@ -470,7 +470,7 @@ class ClientView(ClipBuilding):
         ValueError
             More than four runs, or a run without a primitive.
         """
-        from app.ui.scene import MAX_GHOSTS
+        from app.ui.common.scene import MAX_GHOSTS
 
         ids = list(dict.fromkeys(int(r) for r in run_ids))
         if len(ids) > MAX_GHOSTS:
@@ -493,7 +493,7 @@ class ClientView(ClipBuilding):
 
     def ghost_legend(self) -> list[tuple[str, tuple[int, int, int]]]:
         """(label, RGB colour) of the demonstration and of every ghost shown."""
-        from app.ui.scene import DEMO_COLOR, GHOST_COLORS
+        from app.ui.common.scene import DEMO_COLOR, GHOST_COLORS
 
         with self.lock:
             ghosts = self._clip.extras.get("ghosts") or []
@@ -538,8 +538,8 @@ class ClientView(ClipBuilding):
     def joint_figure(self) -> Any:
         """The joint plots as shown, as an :class:`app.export.figures.Plot`."""
         from app.export.figures import joint_plot
-        from app.ui.plots import DEMO_STROKE, GHOST_STROKES
-        from app.ui.tradeoff import _hex
+        from app.ui.common.plots import DEMO_STROKE, GHOST_STROKES
+        from app.ui.compare.tradeoff import _hex
 
         c = self.plots.curves()
         colors = [DEMO_STROKE, *GHOST_STROKES]
@@ -550,7 +550,7 @@ class ClientView(ClipBuilding):
         return joint_plot(c["t"], self.robot.joint_names, series, derivative=c["quantity"], title=label or None)
 
     def _on_plots_download(self, event: Any) -> None:
-        from app.ui.compare import FORMATS, _clicked
+        from app.ui.compare.panel import FORMATS, _clicked
 
         self.download_joint_plots(FORMATS[_clicked(event, self.plots_download)], client=event.client)
 
@@ -623,7 +623,7 @@ class ClientView(ClipBuilding):
 
         Arrow keys on a focused slider move the slider only, and no key
         pressed on a panel control moves the camera: the page's key guard
-        (:mod:`app.ui.page`, installed with the tab-strip style in one HTML
+        (:mod:`app.ui.common.page`, installed with the tab-strip style in one HTML
         element) stops them before viser's camera sees them; ←/→ stay the
         step keys everywhere.
         """
@@ -644,7 +644,7 @@ class ClientView(ClipBuilding):
                 return out
             cmd.on_trigger(lambda e, fn=fn: self.run_guarded(fn, getattr(e, "client", None)))
             out[label] = cmd
-        from app.ui.page import page_extras_html
+        from app.ui.common.page import page_extras_html
 
         self.gui.add_html(page_extras_html())
         return out
@@ -686,6 +686,6 @@ class ClientView(ClipBuilding):
 
 
 def _md(text: str) -> str:
-    from app.ui.recordings import escape_md
+    from app.ui.recordings.panel import escape_md
 
     return escape_md(text)

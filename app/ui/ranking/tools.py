@@ -1,7 +1,7 @@
 """Acting on the ranking (the lower part of the Ranking tab).
 
 Three sections under the path plot and the ranked list of
-:mod:`app.ui.ranking`, all built on :mod:`app.core.rank.topk` and
+:mod:`app.ui.ranking.panel`, all built on :mod:`app.core.rank.topk` and
 :mod:`app.core.evaluate.stability` (the UI does no numerics itself):
 
 - **Keep top k**: an order chooser ("entry", the paper's, or "contribution",
@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from app.ui.plots import PLOT_PADDING
+from app.ui.common.plots import PLOT_PADDING
 
 if TYPE_CHECKING:  # pragma: no cover
     from app.core import Primitive
@@ -142,7 +142,7 @@ class RankingTools:
 
     Parameters
     ----------
-    view : app.ui.view.ClientView
+    view : app.ui.common.view.ClientView
         The tab's view (``gui``, ``store``, ``jobs``, ``robot``, ``ctx``, ``target``,
         ``show_primitive``, ``notify``, ``guard``, ``atomic``, ``client``).
 
@@ -459,7 +459,7 @@ class RankingTools:
         self.perturb_line.content = head + "<br/>" + "<br/>".join(parts)
 
     def _member_paths(self, fam: Any) -> list[np.ndarray]:
-        from app.ui.clips import evaluate_on
+        from app.ui.common.clips import evaluate_on
 
         prim = fam.primitives[0]
         t = np.linspace(0.0, prim.t_end - prim.t_start, 200)

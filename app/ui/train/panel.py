@@ -1,7 +1,7 @@
 """The training panel of the dashboard (issue 6): λ sliders, runs, live tuning.
 
 ``attach(dashboard)`` adds three tabs to the dashboard built by
-a browser tab's :class:`~app.ui.view.ClientView`:
+a browser tab's :class:`~app.ui.common.view.ClientView`:
 
 - **Train** (this module): method (LSDP on the selected demonstration, cLSDP
   on the selected set, DMP, RidgeRBF), sliders **log10 λ1** and **log10 λ2**
@@ -11,9 +11,9 @@ a browser tab's :class:`~app.ui.view.ClientView`:
   progress bar and a live line (iteration, features left, cost, residual),
   "re-fit on release", the runs table (the paper's Table 1, one row per run)
   and a run selector.
-- **Ranking** (:mod:`app.ui.ranking`): the Elastic Net path and the ranked
+- **Ranking** (:mod:`app.ui.ranking.panel`): the Elastic Net path and the ranked
   feature list of the shown primitive.
-- **Export** (:mod:`app.ui.safety`): the limit check, **Download model** and
+- **Export** (:mod:`app.ui.export.panel`): the limit check, **Download model** and
   **Upload model**.
 
 Threading
@@ -47,9 +47,9 @@ from concurrent.futures import ThreadPoolExecutor
 from typing import TYPE_CHECKING, Any, Callable
 
 from app.store import TERMINAL_STATUSES
-from app.ui import preview
-from app.ui.runs_table import TABLE_REFRESH_S, TABLE_ROWS, RunsTable, _run_seconds
-from app.ui.train_settings import (
+from app.ui.train import preview
+from app.ui.train.runs_table import TABLE_REFRESH_S, TABLE_ROWS, RunsTable, _run_seconds
+from app.ui.train.settings import (
     LOG_L1_RANGE,
     LOG_L2_RANGE,
     METHODS,
@@ -61,7 +61,7 @@ from app.ui.train_settings import (
     format_lambda,
     method_defaults,
 )
-from app.ui.training_results import TWIN_SECONDS, TrainingResults  # noqa: F401 (re-exported)
+from app.ui.train.results import TWIN_SECONDS, TrainingResults  # noqa: F401 (re-exported)
 
 if TYPE_CHECKING:  # pragma: no cover
     import viser
@@ -84,7 +84,7 @@ class TrainingPanel(TrainingResults):
 
     Parameters
     ----------
-    dashboard : app.ui.view.ClientView
+    dashboard : app.ui.common.view.ClientView
         The browser tab's view (``gui``, ``store``, ``jobs``, ``robot``,
         ``add_tab``, ``selected_demo_ids``, ``on_selection``,
         ``show_primitive``, ``show_basis``, ``notify``, ``guard``).
@@ -97,8 +97,8 @@ class TrainingPanel(TrainingResults):
     """
 
     def __init__(self, dashboard: Any) -> None:
-        from app.ui.ranking import RankingPanel
-        from app.ui.safety import SafetyPanel
+        from app.ui.ranking.panel import RankingPanel
+        from app.ui.export.panel import SafetyPanel
 
         self.dashboard = dashboard
         self.server: viser.ViserServer = dashboard.server
@@ -138,7 +138,7 @@ class TrainingPanel(TrainingResults):
         self._table_stamp = 0.0
         self._selector_busy = False
         self._shown_event = threading.Condition()
-        #: warm LSDP previews while a λ slider moves (lead's hook, app.ui.preview)
+        #: warm LSDP previews while a λ slider moves (lead's hook, app.ui.train.preview)
         self.preview = preview.attach(self)
 
         gui = dashboard.gui
@@ -489,7 +489,7 @@ class TrainingPanel(TrainingResults):
         self.lambda_line.content = self._lambda_text()
         if not from_user or not self.refit_box.value:
             return
-        preview.request_for(self)  # the ghost follows while dragging (app.ui.preview)
+        preview.request_for(self)  # the ghost follows while dragging (app.ui.train.preview)
         with self._lock:
             if self._refit_timer is not None:
                 self._refit_timer.cancel()

@@ -13,7 +13,7 @@ panel lives in its own tab ("Export") and shows, for the primitive currently sho
   penetration) and the minimum clearance; on a contact the playback jumps to
   it, the colliding links (and what they hit) turn red, the contact
   intervals are shaded. The obstacles are edited in the "Obstacles" folder
-  (:mod:`app.ui.safety_view`), shared by every tab;
+  (:mod:`app.ui.export.view`), shared by every tab;
 - **Download model**: sends :meth:`Primitive.to_json` to the browser that
   clicked. A primitive that fails either check is only sent after an explicit
   confirmation in a modal ("Download anyway");
@@ -36,7 +36,7 @@ import html
 import threading
 from typing import TYPE_CHECKING, Any, Callable
 
-from app.ui.safety_check import (
+from app.ui.export.check import (
     CHECK_RATE_HZ,
     MAX_MODEL_BYTES,
     ExportNeedsConfirmation,
@@ -100,7 +100,7 @@ class SafetyPanel:
     ) -> None:
         from concurrent.futures import ThreadPoolExecutor
 
-        from app.ui.safety_view import ContactOverlay, ObstacleEditor
+        from app.ui.export.view import ContactOverlay, ObstacleEditor
 
         self.dashboard = dashboard
         self.max_bytes = int(max_bytes)
@@ -140,15 +140,15 @@ class SafetyPanel:
         )
         self.upload_button = gui.add_upload_button("Upload model", mime_type="application/json")
         self.upload_button.on_upload(dashboard.guard(self._on_upload, title="Model not loaded"))
-        from app.ui.uploads import install_upload_guard
+        from app.ui.common.uploads import install_upload_guard
 
         # an over-large model is refused when its upload starts, before viser buffers it
         self.early_guard = install_upload_guard(dashboard.target, self.upload_button, self._refuse_early)
 
     @property
     def scene(self) -> Any:
-        """The collision scene every tab checks against (see :mod:`app.ui.safety_view`)."""
-        from app.ui.safety_view import shared_scene
+        """The collision scene every tab checks against (see :mod:`app.ui.export.view`)."""
+        from app.ui.export.view import shared_scene
 
         return shared_scene(self.dashboard.ctx, self.dashboard.robot)
 

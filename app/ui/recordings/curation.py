@@ -14,7 +14,7 @@ import threading
 from typing import Any
 
 from app.store.curation import MIN_WINDOW
-from app.ui.recordings import SET_PREFIX
+from app.ui.recordings.panel import SET_PREFIX
 
 NOT_JUDGED = "not judged"
 FLAG_CHOICES = (NOT_JUDGED, "keep", "reject")
@@ -199,7 +199,7 @@ class CurationPanel:
             self.refresh_sets()
 
     def _on_set_action(self, event: Any) -> None:
-        from app.ui.compare import _clicked
+        from app.ui.compare.panel import _clicked
 
         self.set_action(_clicked(event, self.set_buttons))
 
@@ -234,6 +234,6 @@ class CurationPanel:
 
 
 def _md(text: str) -> str:
-    from app.ui.recordings import escape_md
+    from app.ui.recordings.panel import escape_md
 
     return escape_md(text)

@@ -1,0 +1,1 @@
+"""The Compare tab: ghosts with a legend, the runs' Table-1 numbers, the trade-off plot."""

@@ -1,0 +1,1 @@
+"""The Export tab: safety check (limits, collisions), model download and upload."""

@@ -1,0 +1,1 @@
+"""The Live tab: the live source, the robot following it, recording."""

@@ -1,0 +1,1 @@
+"""The Recordings tab: recordings, demonstrations, segmentation, uploads, curation."""
