@@ -86,6 +86,7 @@ from numpy.typing import NDArray
 
 from app.core.fit.basis import rbf_design
 from app.core.model.file import BASIS, FORMAT, SCHEMA_VERSION, check_header, parse_json
+from app.core.model.ranking_file import validate_provenance  # rank's hook: order kind, stability, kept
 from app.core.model.rollout import dmp_rollout
 
 __all__ = [
@@ -426,8 +427,6 @@ class Primitive:
                                  "(one per entry of ranking.order)")
         entries = [_scalar(v, f"ranking.entry_lambda1[{i}]", minimum=0.0) for i, v in enumerate(entry)]
         _check_finite_tree(r, "field 'ranking'")
-        from app.core.rank.ranking import validate_provenance  # rank's hook: order kind, stability, kept
-
         try:
             r = validate_provenance(r, k)
         except ValueError as exc:
