@@ -129,7 +129,8 @@ class Dashboard:
                 self.builtin_recording_id = ensure_builtin_session(store, robot)
             except Exception as err:  # the dashboard still starts without it
                 warnings.warn(f"could not load the built-in session: {err}")
-        self.ctx = AppContext(server, store, robot, jobs, upload_limit_bytes=int(upload_limit_mb * 1e6))
+        self.ctx = AppContext(server, store, robot, jobs, upload_limit_bytes=int(upload_limit_mb * 1e6),
+                              recordings_tab=_recordings_tab(), run_tabs=_run_tabs())
         server.gui.configure_theme(
             control_width="large", show_share_button=False, brand_color=(40, 120, 255),
             titlebar_content=_titlebar(),  # the app's logo (static/, issue 13)
@@ -264,6 +265,24 @@ def _titlebar() -> Any:
         return titlebar_config()
     except OSError:
         return None
+
+
+def _recordings_tab() -> Any:
+    """The panels of every view's Recordings tab (:mod:`app.ui.recordings`)."""
+    from app.ui.common.context import RecordingsTab
+    from app.ui.recordings.curation import CurationPanel
+    from app.ui.recordings.panel import RecordingsPanel
+
+    return RecordingsTab(panel=RecordingsPanel, curation=CurationPanel)
+
+
+def _run_tabs() -> Any:
+    """The Ranking and Export panels the Train panel shows its run in."""
+    from app.ui.common.context import RunTabs
+    from app.ui.export.panel import SafetyPanel
+    from app.ui.ranking.panel import RankingPanel
+
+    return RunTabs(ranking=RankingPanel, export=SafetyPanel)
 
 
 def attach_part2(dashboard: Dashboard) -> None:

@@ -32,7 +32,10 @@ if TYPE_CHECKING:  # pragma: no cover
     from app.jobs import JobManager
     from app.robots import Robot
     from app.store import Store
-    from app.ui.common.view import ClientView
+
+#: A view of one browser tab (:class:`~app.ui.common.view.ClientView`); the context
+#: itself only calls its ``build_panel``, ``poll_store``, ``recording_changed`` and ``close``.
+ClientView = Any
 
 #: Seconds between two looks at ``store.data_version``.
 POLL_PERIOD_S = 0.5
@@ -71,6 +74,47 @@ class PanelSpec:
     order: float = 60.0
 
 
+@dataclass(frozen=True)
+class RecordingsTab:
+    """How a view builds its Recordings tab, the tab that holds the view's selection.
+
+    The composition root (:mod:`app.ui.server`) gives the panels of
+    :mod:`app.ui.recordings`; every view builds them itself inside its
+    Recordings tab, ``panel`` before its first refresh and ``curation`` after it.
+
+    Attributes
+    ----------
+    panel : callable(view) -> object
+        The recordings list and the selection (``refresh(recs=None)``, ``train_choice()``).
+    curation : callable(view) -> object
+        Trimming and sets (``refresh()``, ``include_rejected``).
+    """
+
+    panel: Callable[[Any], Any]
+    curation: Callable[[Any], Any]
+
+
+@dataclass(frozen=True)
+class RunTabs:
+    """The tabs that show the run the Train tab shows: Ranking and Export.
+
+    The composition root (:mod:`app.ui.server`) gives the panels of
+    :mod:`app.ui.ranking` and :mod:`app.ui.export`; the Train panel
+    (:mod:`app.ui.train`) builds them in their own tabs after its own and shows
+    each run it shows in them (``show(run_id, primitive)``), so no tab imports another.
+
+    Attributes
+    ----------
+    ranking : callable(view) -> object
+        The Ranking tab's panel (``show``, ``run_id``, ``primitive``, ``close``).
+    export : callable(view, on_uploaded=callable(run_id, primitive)) -> object
+        The Export tab's panel (``show``); ``on_uploaded`` is called after a model upload was stored.
+    """
+
+    ranking: Callable[[Any], Any]
+    export: Callable[..., Any]
+
+
 class AppContext:
     """Shared state of one dashboard server.
 
@@ -81,6 +125,10 @@ class AppContext:
     robot : app.robots.Robot
     jobs : app.jobs.JobManager or None
     upload_limit_bytes : int
+    recordings_tab : RecordingsTab
+        The panels of every view's Recordings tab.
+    run_tabs : RunTabs
+        The panels of the tabs that show the Train tab's run.
 
     Attributes
     ----------
@@ -100,8 +148,12 @@ class AppContext:
         jobs: JobManager | None = None,
         *,
         upload_limit_bytes: int = 50_000_000,
+        recordings_tab: RecordingsTab | None = None,
+        run_tabs: RunTabs | None = None,
     ) -> None:
         self.server = server
+        self.recordings_tab = recordings_tab
+        self.run_tabs = run_tabs
         self.store = store
         self.robot = robot
         self.jobs = jobs

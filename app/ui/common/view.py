@@ -107,8 +107,10 @@ class ClientView(ClipBuilding):
         start_player: bool = True,
     ) -> None:
         from app.ui.common.plots import JointPlots
-        from app.ui.recordings.panel import RecordingsPanel
         from app.ui.common.scene import RobotScene
+
+        if ctx.recordings_tab is None:
+            raise ValueError("AppContext(recordings_tab=...) is needed to build a view (app.ui.server gives it)")
 
         self.ctx = ctx
         self.target = target
@@ -161,7 +163,7 @@ class ClientView(ClipBuilding):
         self.tabs = gui.add_tab_group()
         self.recordings_tab = self.tabs.add_tab("Recordings", viser.Icon.DATABASE)
         with self.recordings_tab:
-            self.recordings = RecordingsPanel(self)
+            self.recordings = ctx.recordings_tab.panel(self)
             self.curation: Any = None  # built below, once the selection exists
         with self.tabs.add_tab("Plots", viser.Icon.CHART_LINE):
             self.plots = JointPlots(gui, tuple(robot.joint_names))
@@ -188,10 +190,8 @@ class ClientView(ClipBuilding):
 
         self._seen_version = ctx.data_version()
         self.refresh(reselect=True)
-        from app.ui.recordings.curation import CurationPanel
-
         with self.recordings_tab:
-            self.curation = CurationPanel(self)
+            self.curation = ctx.recordings_tab.curation(self)
         self.panels["curation"] = self.curation
         for spec in sorted(ctx.panels, key=lambda p: p.order):
             self.build_panel(spec)
@@ -539,7 +539,7 @@ class ClientView(ClipBuilding):
         """The joint plots as shown, as an :class:`app.export.figures.Plot`."""
         from app.export.figures import joint_plot
         from app.ui.common.plots import DEMO_STROKE, GHOST_STROKES
-        from app.ui.compare.tradeoff import _hex
+        from app.ui.common.widgets import _hex
 
         c = self.plots.curves()
         colors = [DEMO_STROKE, *GHOST_STROKES]
@@ -550,7 +550,7 @@ class ClientView(ClipBuilding):
         return joint_plot(c["t"], self.robot.joint_names, series, derivative=c["quantity"], title=label or None)
 
     def _on_plots_download(self, event: Any) -> None:
-        from app.ui.compare.panel import FORMATS, _clicked
+        from app.ui.common.widgets import FORMATS, _clicked
 
         self.download_joint_plots(FORMATS[_clicked(event, self.plots_download)], client=event.client)
 
@@ -686,6 +686,6 @@ class ClientView(ClipBuilding):
 
 
 def _md(text: str) -> str:
-    from app.ui.recordings.panel import escape_md
+    from app.ui.common.text import escape_md
 
     return escape_md(text)

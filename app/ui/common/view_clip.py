@@ -213,6 +213,6 @@ def _window_of(rec: Any, rec_id: int, demo_id: int, store: Any) -> Any:
 
 
 def _md(text: str) -> str:
-    from app.ui.recordings.panel import escape_md
+    from app.ui.common.text import escape_md
 
     return escape_md(text)

@@ -17,7 +17,8 @@ import numpy as np
 from app.ui.common.latest import Latest
 from app.ui.common.run_metrics import demo_windows, metrics_for
 from app.ui.common.scene import GHOST_COLORS, MAX_GHOSTS
-from app.ui.train.settings import _esc, _num, format_lambda
+from app.ui.common.text import _esc, _num, format_lambda
+from app.ui.common.widgets import FORMATS, _clicked
 from app.ui.compare.tradeoff import METHOD_COLORS, PointSeries, TradeoffPlot, frontier_cache
 
 #: Sort orders of the runs table: label → (key, descending).
@@ -35,13 +36,6 @@ SORTS: dict[str, tuple[str, bool]] = {
 NONE = "—"
 #: Rows of the runs table sent to the browser (the CSV and LaTeX files have all).
 TABLE_SHOWN = 100
-#: Download button label → file format.
-FORMATS = {"Download CSV": "csv", "SVG": "svg", "PNG": "png"}
-
-
-def _clicked(event: Any, group: Any) -> str:
-    """The label of the button clicked in a button group."""
-    return str(getattr(getattr(event, "target", None), "value", None) or group.value)
 
 
 def _rgb(c: tuple[int, int, int]) -> str:

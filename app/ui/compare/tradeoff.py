@@ -33,6 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from app.ui.common.plots import PLOT_PADDING
+from app.ui.common.widgets import _hex  # noqa: F401 (re-exported)
 
 FloatArray = NDArray[np.float64]
 
@@ -451,13 +452,3 @@ def _tick(m: int, k: int) -> str:
     return f"{m}e{k}"
 
 
-def _hex(color: str) -> str | None:
-    """``rgb(r,g,b)`` → ``#rrggbb`` (matplotlib colours); other strings as they are."""
-    c = color.strip()
-    if c.startswith("rgb(") and c.endswith(")"):
-        try:
-            r, g, b = (int(float(x)) for x in c[4:-1].split(",")[:3])
-            return f"#{r:02x}{g:02x}{b:02x}"
-        except ValueError:
-            return None
-    return c or None

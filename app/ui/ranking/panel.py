@@ -519,7 +519,7 @@ class RankingPanel:
         self.dashboard.download_figure("ranking-path", self.figure(), fmt, client=client)
 
     def _on_download(self, event: Any) -> None:
-        from app.ui.compare.panel import FORMATS, _clicked
+        from app.ui.common.widgets import FORMATS, _clicked
 
         self.download(FORMATS[_clicked(event, self.download_buttons)], client=event.client)
 

@@ -199,7 +199,7 @@ class CurationPanel:
             self.refresh_sets()
 
     def _on_set_action(self, event: Any) -> None:
-        from app.ui.compare.panel import _clicked
+        from app.ui.common.widgets import _clicked
 
         self.set_action(_clicked(event, self.set_buttons))
 
@@ -234,6 +234,6 @@ class CurationPanel:
 
 
 def _md(text: str) -> str:
-    from app.ui.recordings.panel import escape_md
+    from app.ui.common.text import escape_md
 
     return escape_md(text)

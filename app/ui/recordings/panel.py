@@ -15,7 +15,6 @@ the buttons (:meth:`RecordingsPanel.handle_upload`,
 from __future__ import annotations
 
 import dataclasses
-import html
 import re
 import threading
 from pathlib import Path
@@ -24,6 +23,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from app.ui.common.text import escape_md  # noqa: F401 (also re-exported: the tab's own helper before)
 from app.ui.common.uploads import (  # noqa: F401 (re-exported: the panel's upload functions)
     UploadError,
     _check_size,
@@ -45,20 +45,6 @@ TRAIN_REC = "all demonstrations of this recording"
 SET_PREFIX = "set: "
 DEFAULT_D = 5
 DEFAULT_WINDOW = 1.0
-
-
-def escape_md(text: str) -> str:
-    """Text safe to put into viser markdown (no HTML, no markdown syntax).
-
-    Markdown punctuation is backslash-escaped first, then ``& < >`` become
-    HTML entities (which viser's markdown decodes). Quotes need no escaping
-    in markdown text, and their numeric entities (``&#x27;``) would be broken
-    by escaping their ``#``.
-    """
-    out = str(text)
-    for ch in "\\`*_[]()#|~!{}":
-        out = out.replace(ch, "\\" + ch)
-    return html.escape(out, quote=False)
 
 
 def demo_label(k: int, name: str, start_s: float, stop_s: float, demo_id: int,

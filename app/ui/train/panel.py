@@ -97,9 +97,6 @@ class TrainingPanel(TrainingResults):
     """
 
     def __init__(self, dashboard: Any) -> None:
-        from app.ui.ranking.panel import RankingPanel
-        from app.ui.export.panel import SafetyPanel
-
         self.dashboard = dashboard
         self.server: viser.ViserServer = dashboard.server
         self.view = dashboard
@@ -203,12 +200,15 @@ class TrainingPanel(TrainingResults):
             self.run_selector = gui.add_dropdown("Show run", ("—",), initial_value="—")
 
         # ---------------------------------------------------------- other tabs
+        run_tabs = getattr(getattr(dashboard, "ctx", None), "run_tabs", None)
+        if run_tabs is None:
+            raise ValueError("AppContext(run_tabs=...) is needed for the Train panel (app.ui.server gives it)")
         self.ranking_tab = dashboard.add_tab("Ranking", _icon("LIST_NUMBERS"))
         with self.ranking_tab:
-            self.ranking = RankingPanel(dashboard)
+            self.ranking = run_tabs.ranking(dashboard)
         self.export_tab = dashboard.add_tab("Export", _icon("SHIELD_CHECK"))
         with self.export_tab:
-            self.safety = SafetyPanel(dashboard, on_uploaded=self._on_uploaded)
+            self.safety = run_tabs.export(dashboard, on_uploaded=self._on_uploaded)
 
         # ---------------------------------------------------------- callbacks
         guard = dashboard.guard  # a bad input or a failure is a notification, never a traceback

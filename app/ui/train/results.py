@@ -21,7 +21,8 @@ from typing import TYPE_CHECKING, Any
 
 from app.store import TERMINAL_STATUSES
 from app.ui.train.runs_table import TABLE_REFRESH_S, TABLE_ROWS
-from app.ui.train.settings import TrainSettings, _esc, _num, format_lambda
+from app.ui.common.text import _esc, _num, format_lambda
+from app.ui.train.settings import TrainSettings
 
 if TYPE_CHECKING:  # pragma: no cover
     from app.core import Primitive

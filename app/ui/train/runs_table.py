@@ -7,7 +7,7 @@ import math
 from typing import Any
 
 from app.store import TERMINAL_STATUSES
-from app.ui.train.settings import _esc, _num, format_lambda
+from app.ui.common.text import _esc, _num, format_lambda
 
 #: Runs shown in the table (newest first).
 TABLE_ROWS = 30

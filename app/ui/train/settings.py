@@ -3,10 +3,11 @@ formatting and :class:`TrainSettings`. No GUI here."""
 
 from __future__ import annotations
 
-import html
 import math
 from dataclasses import dataclass, field
 from typing import Any
+
+from app.ui.common.text import _esc, _num, format_lambda  # noqa: F401 (the λ formatting the tabs share)
 
 #: Dropdown label → method name stored in the run.
 METHODS: dict[str, str] = {
@@ -53,14 +54,6 @@ def method_defaults(method: str) -> dict[str, float]:
             out[key] = round(math.log10(value), 2)
     return out
 
-def format_lambda(value: float) -> str:
-    """λ for display: ``3.16``, ``1e-06``, ``0.001``."""
-    if value == 0 or not math.isfinite(value):
-        return f"{value:g}"
-    if 1e-3 <= abs(value) < 1e4:
-        return f"{value:.3g}"
-    return f"{value:.2g}"
-
 
 @dataclass
 class TrainSettings:
@@ -86,20 +79,6 @@ def _icon(name: str) -> Any:
     import viser
 
     return getattr(viser.Icon, name, None)
-
-
-def _esc(x: Any) -> str:
-    return html.escape(str(x), quote=True)
-
-
-def _num(x: Any, fmt: str = ".3g") -> str:
-    try:
-        v = float(x)
-    except (TypeError, ValueError):
-        return "–"
-    if not math.isfinite(v):
-        return "–"
-    return format(v, fmt)
 
 
 def default_settings(method: str) -> TrainSettings:
