@@ -109,14 +109,59 @@ def test_recovers_known_sparse_signal() -> None:
     noise_norm = noise * np.sqrt(q.size)
     assert res < 1.3 * noise_norm
     assert np.linalg.norm(clean - model.predict(t)) < 0.5 * noise_norm
-    # the history is monotone with fixed penalties
+    # with fixed penalties eq. (1) never rises by more than tol over its lowest value (a
+    # removal of a weak feature may cost up to that, issue 24 #10), and ends at its lowest
     costs = [h["cost"] for h in model.history_]
-    assert all(b <= a + 1e-12 for a, b in zip(costs, costs[1:]))
+    assert all(b <= min(costs[:i + 1]) * (1 + model.tol) for i, b in enumerate(costs[1:]))
+    assert costs[-1] <= min(costs) * (1 + model.tol)
     assert set(model.history_[0]) == {"iteration", "cost", "residual", "relative_residual",
                                       "n_features", "seconds", "lambda1", "lambda2", "stop", "samples",
                                       "steps"}
     assert all(h["samples"] == t.size for h in model.history_)
     assert model.history_[-1]["stop"] == model.stop_reason_ == "converged"
+
+
+def _truth_start():
+    """The true features of :func:`_sparse_signal` as a warm start (centres, widths, θ)."""
+    return _start([0.2, 0.5, 0.8], [0.01, 0.015, 0.008], [[0.8, -0.4], [-0.6, 0.9], [0.5, 0.3]])
+
+
+def _start(centers, widths, theta):
+    """A warm start of a two-joint LSDP model (what ``warm_start_from`` reads of a Primitive)."""
+    from types import SimpleNamespace
+
+    return SimpleNamespace(centers=np.tile(centers, (2, 1)), widths=np.tile(widths, (2, 1)),
+                           theta=np.asarray(theta, float))
+
+
+def test_sparse_recovery_does_not_flip_with_rounding_noise_or_the_noise_draw() -> None:
+    """Issue 24 #10: the fit of a 3-feature truth is the same for 1e-12 jitters of the data
+    (it flipped between 3 and 5–6 features), finds the three features for other noise draws,
+    ends no worse in eq. (1) than a fit started from the truth, and no removal of one of its
+    features lowers eq. (1). A wider sweep: tests/benchmarks/bench_flips.py."""
+    opts = {"penalty": "raw", "lambda1": 0.05, "lambda2": 1e-8}
+    t, q, _ = _sparse_signal(seed=0)
+    rng = np.random.default_rng(12)
+    fits = [LSDP(**opts).fit(t, q)] + [LSDP(**opts).fit(t, q + 1e-12 * rng.normal(size=q.shape))
+                                       for _ in range(4)]
+    assert len({m.n_features_ for m in fits}) == 1
+    costs = np.array([m.primitive_.metrics["cost"] for m in fits])
+    assert np.ptp(costs) <= 1e-4 * costs.min()
+    model = fits[0]
+    f = model.primitive_.metrics["cost"]
+    for j in range(model.n_features_):       # no single removal (the rest re-fitted) is cheaper
+        keep = np.arange(model.n_features_) != j
+        start = _start(model.centers_[keep], model.widths_[keep], model.theta_[keep])
+        assert LSDP(**opts).fit(t, q, warm_start_from=start).primitive_.metrics["cost"] >= f * (1 - model.tol)
+    for seed in (1, 2, 3):
+        t, q, _ = _sparse_signal(seed=seed)
+        model = LSDP(**opts).fit(t, q)
+        truth = LSDP(**opts).fit(t, q, warm_start_from=_truth_start())
+        assert model.primitive_.metrics["cost"] <= truth.primitive_.metrics["cost"] * (1 + model.tol)
+        norms = np.linalg.norm(model.theta_, axis=1)
+        strong = norms > 0.1 * norms.max()
+        assert strong.sum() == 3 and model.n_features_ <= 5
+        np.testing.assert_allclose(np.sort(model.centers_[strong]), [0.2, 0.5, 0.8], atol=0.005)
 
 
 def test_predict_matches_primitive_and_json_roundtrip() -> None:

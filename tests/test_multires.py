@@ -132,11 +132,12 @@ def test_the_full_resolution_phase_stops_at_the_fit_tolerance() -> None:
 
     One iteration from the same warm start: with a tighter tol the same LM
     path goes on for more steps (``steps`` in the history) and ends no higher;
-    the looser stop costs little.
+    the looser stop costs little. (Without the removal pass before a stop,
+    ``prune=False``, whose slack grows with tol: this is LM's own stop.)
     """
     t, qs = demos(7)
     base = CoupledLSDP(compute_ranking=False).fit(t, qs)
-    kw = dict(lambda1=1.5 * base.lambda1, compute_ranking=False, max_iter=1)
+    kw = dict(lambda1=1.5 * base.lambda1, compute_ranking=False, max_iter=1, prune=False)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", FitWarning)   # max_iter = 1 is warned about
         loose = CoupledLSDP(tol=1e-3, **kw).fit(t, qs, warm_start_from=base)

@@ -13,7 +13,12 @@ on (μ, log σ²) with ``theta_step`` saying what θ does), then the Elastic Net
 for θ at the new features, solved to its optimality conditions, and Prune;
 features the step moved onto each other are merged (:func:`merge_coincident`).
 A step that raises eq. (1) is rejected; a rejected step is *not* taken for
-convergence (the fit stops as "stalled" and says so). Every entry carries
+convergence (the fit stops as "stalled" and says so). Before a fit stops
+("converged" or "stalled"), its weakest features are tried for removal
+(:meth:`Engine._pruned`): one whose removal, with the rest re-fitted, keeps
+eq. (1) within ``tol`` of the lowest value reached is removed and the fit
+goes on, so that near-equal local minima end in the sparser one and the
+feature count does not flip with rounding noise (issue 24 #10). Every entry carries
 ``stop``: None while the fit goes on, else why it ended ("converged",
 "max_iter", "stalled", "non-finite", "callback", "all features pruned").
 """
@@ -48,6 +53,24 @@ MIN_WIDTH_SAMPLES = 2.0
 #: at most twice it: their columns of Ψ and Ψ̈ are then the same to about this
 #: relative accuracy, and one feature with the summed coefficients fits as well.
 COINCIDENT = 1e-3
+
+#: After the fit has converged (or stalled), the weakest features are tried
+#: for removal, at most this many per pass (:meth:`Engine._pruned`).
+PRUNE_TRIES = 3
+#: … and one is removed when eq. (1), re-fitted without it, is at most this
+#: many ``tol`` above the fit's (the fit's own resolution).
+PRUNE_SLACK = 10.0
+#: … its re-fit runs at most this many Levenberg–Marquardt iterations (the fit goes on
+#: from an accepted removal, so the re-fit only has to show that eq. (1) gets there).
+PRUNE_STEPS = 30
+#: A candidate whose eq. (1), with θ re-solved but the features not yet moved, is more
+#: than this fraction above the fit's is not re-fitted (the feature step would have to
+#: win nearly all of it back).
+PRUNE_SCREEN = 0.1
+#: The closest pairs of features tried as one (:meth:`Engine._removals`), at most this
+#: many per pass, when their centres are within this many σ of each other.
+MERGE_TRIES = 2
+NEIGHBOUR_SIGMAS = 0.5
 
 
 # --------------------------------------------------------------------------- the engine
@@ -243,12 +266,17 @@ class Engine:
     ftol : float, optional
         The feature step's tolerance, if not ``est.beta_ftol`` (relative to
         eq. (1) for "lm"; scipy's ``ftol`` for the quasi-Newton methods).
+    prune : bool
+        Try the fit with one feature fewer once it has converged
+        (:meth:`_pruned`, if ``est.prune`` too); off for the coarse phase of a
+        multi-resolution fit, whose result the full-resolution phase goes on from.
     """
 
     def __init__(self, est: Any, u: FloatArray, Yb: FloatArray,
                  units: tuple[float, float] = (1.0, 1.0), optimizer: str | None = None,
-                 ftol: float | None = None) -> None:
+                 ftol: float | None = None, prune: bool = True) -> None:
         self.est = est
+        self.prune = bool(prune) and bool(getattr(est, "prune", True))
         self.optimizer = str(est.optimizer if optimizer is None else optimizer).lower()
         self.ftol = float(est.beta_ftol if ftol is None else ftol)
         self.t = u
@@ -270,12 +298,17 @@ class Engine:
         st = State(st.C, st.S, res.theta)
         return st.select(res.active), res
 
-    def beta_step(self, st: State, lambda1: float, lambda2: float) -> tuple[State, str, int]:
-        """The feature step of the configured optimizer: (new state, how it ended, its iterations)."""
+    def beta_step(self, st: State, lambda1: float, lambda2: float, cap: int | None = None
+                  ) -> tuple[State, str, int]:
+        """The feature step of the configured optimizer: (new state, how it ended, its iterations).
+
+        ``cap`` lowers Levenberg–Marquardt's iteration cap (``beta_max_iter``) further.
+        """
         if st.C.shape[1] == 0:
             return st, "converged", 0
         if self.optimizer == "lm":
-            cap = 100 if self.est.beta_max_iter is None else int(self.est.beta_max_iter)
+            cap = min(100 if self.est.beta_max_iter is None else int(self.est.beta_max_iter),
+                      10 ** 9 if cap is None else int(cap))
             r = lm_minimise(self.t, self.Yb, st.C, st.S, st.theta, lambda1, lambda2,
                             center=self.center, logS_bounds=self.logS_bounds,
                             max_iter=cap, ftol=self.ftol)
@@ -308,6 +341,7 @@ class Engine:
         n_iter = int(est.max_iter) if not warm or est.warm_max_iter is None else min(
             int(est.max_iter), int(est.warm_max_iter))
         tol = float(est.tol)
+        f_best = f_prev      # the lowest eq. (1) so far: prunes stay within tol of it in total
         stop: str | None = None
         for it in range(1, n_iter + 1):
             if st.C.shape[1] == 0:  # everything pruned: report the (constant) model once
@@ -337,6 +371,13 @@ class Engine:
                     st = cand
                     if abs(f_prev - f) <= tol * max(abs(f_prev), 1e-300):
                         stop = "converged"
+            if stop in ("converged", "stalled") and self.prune and not est.rescale:
+                f_best = min(f_best, f)
+                pruned = self._pruned(st, f_best, lambda1, lambda2)
+                if pruned is not None:   # a weaker feature is not worth its penalty: go on
+                    st, f, r, more = pruned
+                    steps += more
+                    stop = None
             if stop is None and it == n_iter:
                 stop = "max_iter"
             info = self._info(it, f, r, st.C.shape[1], t0, lambda1, lambda2, stop, steps)
@@ -376,6 +417,86 @@ class Engine:
         if np.isfinite(fm) and fm <= f + float(self.est.tol) * abs(f) and fm <= f_prev:
             return merged, fm, rm
         return st, f, r
+
+    def _removals(self, st: State, f: float, lambda2: float) -> list[State]:
+        """Candidate states with one feature fewer, the most promising first.
+
+        The :data:`PRUNE_TRIES` features whose removal alone (the others and
+        their θ fixed) raises eq. (1) the least — at the Elastic Net's optimum
+        that rise is ``(‖Ψ_j‖² + λ2 ‖Ψ̈_j‖²) ‖θ_j‖²`` — each removed if that
+        rise is at most :data:`PRUNE_SCREEN` × ``f`` (the fit's eq. (1)); then the
+        :data:`MERGE_TRIES` closest pairs of features (centres within
+        :data:`NEIGHBOUR_SIGMAS` of the smaller σ in every block where they
+        are on, switched off in the same blocks) each replaced by one at their
+        ‖θ‖-weighted centre and log-width with the summed θ (a feature the
+        step split in two).
+        """
+        k = st.C.shape[1]
+        X, Xdd = _stack(self.t, st, self.center)
+        nrm = np.linalg.norm(st.theta, axis=1)
+        rise = (np.sum(X * X, axis=0) + lambda2 * np.sum(Xdd * Xdd, axis=0)) * nrm ** 2
+        out = []
+        for j in np.argsort(rise, kind="stable")[:PRUNE_TRIES]:
+            if rise[j] > PRUNE_SCREEN * f:      # too much of the fit for the rest to take over
+                break
+            out.append(st.select(np.arange(k) != j))
+        off = is_off(st.C)
+        sig = np.sqrt(st.S)
+        gap = np.abs(st.C[:, :, None] - st.C[:, None, :]) / np.minimum(sig[:, :, None], sig[:, None, :])
+        gap = np.where(off[:, :, None] & off[:, None, :], 0.0, gap)
+        gap = np.where(off[:, :, None] ^ off[:, None, :], np.inf, gap).max(axis=0)   # (k, k)
+        gap[np.tril_indices(k)] = np.inf
+        for flat in np.argsort(gap, axis=None, kind="stable")[:MERGE_TRIES]:
+            a, b = np.unravel_index(flat, gap.shape)
+            if not gap[a, b] <= NEIGHBOUR_SIGMAS:
+                break
+            wa, wb = nrm[a] / max(nrm[a] + nrm[b], 1e-300), nrm[b] / max(nrm[a] + nrm[b], 1e-300)
+            C, S, theta = st.C.copy(), st.S.copy(), st.theta.copy()
+            C[:, a] = np.where(off[:, a], C[:, a], wa * C[:, a] + wb * C[:, b])
+            S[:, a] = np.exp(wa * np.log(S[:, a]) + wb * np.log(S[:, b]))
+            theta[a] = theta[a] + theta[b]
+            out.append(State(C, S, theta).select(np.arange(k) != b))
+        return out
+
+    def _pruned(self, st: State, f: float, lambda1: float, lambda2: float
+                ) -> tuple[State, float, float, int] | None:
+        """``st`` with one feature fewer, re-fitted, when eq. (1) allows it.
+
+        Each candidate of :meth:`_removals` (a weak feature removed, or two
+        neighbours merged) whose eq. (1) with θ re-solved is within
+        :data:`PRUNE_SCREEN` × ``f`` of ``f`` is re-fitted (feature step capped at
+        :data:`PRUNE_STEPS`, Elastic Net, merge of coincident features); of
+        those whose eq. (1) is at most ``f (1 + PRUNE_SLACK · tol)`` the
+        lowest is returned (the first that is below ``f``), ``f`` being the lowest eq. (1) the fit has reached (so that
+        removals one after another stay within that bound in total). Local
+        minima that close are the same fit to the fit's resolution and the
+        sparser is kept, so which one a fit ends in does not depend on
+        rounding (issue 24 #10); a removal that lowers eq. (1) is always
+        taken. Returns (state, cost, residual norm, feature-step iterations)
+        or None.
+        """
+        if st.C.shape[1] < 2 or lambda1 <= 0.0:   # without λ1 no feature costs anything
+            return None
+        bound = f * (1.0 + PRUNE_SLACK * float(self.est.tol))
+        steps = 0
+        best: tuple[State, float, float] | None = None
+        screen = f * (1.0 + PRUNE_SCREEN)
+        for cand in self._removals(st, f, lambda2):
+            cand, res = self.enet(cand, lambda1, lambda2, warm=True)
+            if not res.cost <= screen:   # θ re-solved leaves too much for the feature step
+                continue
+            cand, how, n = self.beta_step(cand, lambda1, lambda2, cap=PRUNE_STEPS)
+            steps += n
+            if how == "non-finite":
+                continue
+            cand, _ = self.enet(cand, lambda1, lambda2, warm=True)
+            fc, rc, _ = _cost_parts(self.t, self.Yb, cand, lambda1, lambda2, self.center)
+            cand, fc, rc = self._merged(cand, fc, rc, bound, lambda1, lambda2)
+            if np.isfinite(fc) and fc <= bound and (best is None or fc < best[1]):
+                best = (cand, fc, rc)
+                if fc <= f:          # lower than the fit reached: no need to look further
+                    break
+        return None if best is None else (*best, steps)
 
     def _scaling(self, st: State, lambda2: float, joint: bool) -> FloatArray:
         """sqrt of the Gauss–Newton Hessian diagonal of eq. (1) at ``st``."""

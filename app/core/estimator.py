@@ -146,6 +146,7 @@ class BaseLSDP:
         enet_max_iter: int = 2000,
         enet_tol: float = 1e-7,
         compute_ranking: bool = True,
+        prune: bool = True,
         intercept: str = "fit",
         random_state: int | np.random.Generator | None = None,
         joint_names: Sequence[str] | None = None,
@@ -170,6 +171,7 @@ class BaseLSDP:
         self.enet_max_iter = enet_max_iter
         self.enet_tol = enet_tol
         self.compute_ranking = compute_ranking
+        self.prune = prune
         self.intercept = intercept
         self.random_state = random_state
         self.joint_names = joint_names
@@ -292,7 +294,7 @@ class BaseLSDP:
             g = float(np.sqrt(ratio))
             Yc = Ybn[:, idx]
             Yc = Yc - Yc.mean(axis=1, keepdims=True)   # centred again: the engine needs it
-            coarse = Engine(self, u[idx], Yc * g, units=(q_scale, T))
+            coarse = Engine(self, u[idx], Yc * g, units=(q_scale, T), prune=False)
             relay = None if callback is None else (
                 lambda h: callback(_full_scale(dict(h), l1n * q_scale)))
             st0 = State(st0.C, st0.S, st0.theta * g)
@@ -455,6 +457,15 @@ PARAMS_DOC = """
         Coordinate-descent cap and tolerance of the Elastic Net.
     compute_ranking : bool, default True
         Compute the regularisation-path ranking after the fit.
+    prune : bool, default True
+        Before the fit stops, try it with one feature fewer (a weak feature
+        removed, or two neighbours merged, the rest re-fitted) and go on from
+        the best such fit when eq. (1) stays within 10 × ``tol`` of the lowest
+        value reached (:meth:`app.core.engine.Engine._pruned`): near-equal
+        local minima then end in the sparser one, so the feature count does
+        not flip with rounding noise (issue 24 #10). Costs little on small LSDP
+        fits, up to about twice the CPU time on the WAM serves (0.05 → 0.1 s);
+        CoupledLSDP's default is False (0.7 → 1.8 s on the five serves).
     intercept : {{"fit", "mean"}}, default "fit"
         "fit": an unpenalised intercept per joint, eliminated exactly by
         centring Ψ's columns too; "mean": the paper's per-joint mean of q.

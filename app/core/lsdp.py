@@ -287,8 +287,9 @@ class CoupledLSDP(BaseLSDP):
     __doc__ = """Coupled LSDP (Algorithm 2): d demonstrations, θ shared by all joints.
 
     Same parameters as :class:`LSDP` (default λ's {l1:g}, {l2:g} relative;
-    ``optimizer="l-bfgs-b"``, ``theta_step="joint"``, ``precondition=True``),
-    plus ``private_start``. Every joint i has its own centres and widths for
+    ``optimizer="l-bfgs-b"``, ``theta_step="joint"``, ``precondition=True``,
+    ``prune=False``: the removal pass costs about 2.5× the CPU time here), plus
+    ``private_start``. Every joint i has its own centres and widths for
     each of the p features; θ (p × d) has one column per demonstration, and
     the parameter count p is independent of the number of joints.
 
@@ -353,6 +354,10 @@ class CoupledLSDP(BaseLSDP):
         kwargs.setdefault("optimizer", "l-bfgs-b")
         kwargs.setdefault("theta_step", "joint")
         kwargs.setdefault("precondition", True)
+        # the removal pass before a stop (prune=True) costs cLSDP's full-resolution LM re-fits:
+        # 0.7 → 1.8 s CPU on the five serves for 27 → 26 features at +0.04 % eq. (1), so it is
+        # asked for, not the default (LSDP's own fits, small, gain sparsity at little cost)
+        kwargs.setdefault("prune", False)
         super().__init__(lambda1, lambda2, **kwargs)
 
     @staticmethod
