@@ -16,7 +16,7 @@ import numpy as np
 
 from app.core.baselines import DMP
 from app.core.lsdp import LSDP, FitWarning, _stack
-from app.core.ranking import regularisation_path
+from app.core.rank.ranking import regularisation_path
 from app.ui.preview import PREVIEW_ITERATIONS
 
 
