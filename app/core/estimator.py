@@ -461,7 +461,7 @@ PARAMS_DOC = """
         Before the fit stops, try it with one feature fewer (a weak feature
         removed, or two neighbours merged, the rest re-fitted) and go on from
         the best such fit when eq. (1) stays within 10 × ``tol`` of the lowest
-        value reached (:meth:`app.core.engine.Engine._pruned`): near-equal
+        value reached (:meth:`app.core.fit.engine.Engine._pruned`): near-equal
         local minima then end in the sparser one, so the feature count does
         not flip with rounding noise (issue 24 #10). Costs little on small LSDP
         fits, up to about twice the CPU time on the WAM serves (0.05 → 0.1 s);
