@@ -1,0 +1,181 @@
+"""``lsdp improve``: search a primitive's top-ranked parameters against a task; the improved model file.
+
+:func:`improve_primitive` is the whole service on objects (a primitive, a
+robot); :func:`improve_file` reads the files, runs it and writes the model
+file and the learning curve. The result is an ordinary model file: the
+parent with only the searched entries changed, and the provenance in
+``metrics.improvement`` — the parent (path, SHA-256 of its text, its
+cost), the task (as checked), the subset (``--params``, ``--order``, the
+features, ``--with-basis``), the method, seed, solver, budget, the best
+cost and its terms — plus a line in ``notes``.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from app.improve.search import SearchOptions, SearchResult, run_search
+from app.improve.subset import ParameterSubset, select_features
+from app.tasks import TaskProblem, bind_task, load_task
+
+__all__ = ["ImproveOptions", "ImproveResult", "improve_primitive", "improve_file", "write_curve"]
+
+
+@dataclass(frozen=True)
+class ImproveOptions:
+    """What to search and how (``lsdp improve``'s options, typed).
+
+    Attributes
+    ----------
+    params : str
+        ``top:K`` | ``bottom:K`` | ``random:K`` | ``all``.
+    order : {"entry", "contribution"}
+    with_basis : bool
+    method : {"cma", "pibb"}
+    rollouts : int
+    seed : int
+    solver : {"kinematic", "sim"}
+    sigma : float
+        Initial exploration (1 = the subset's scales: 0.05 rad of θ, …).
+    popsize : int or None
+    stop_when_solved : bool
+    """
+
+    params: str = "top:5"
+    order: str = "entry"
+    with_basis: bool = False
+    method: str = "cma"
+    rollouts: int = 300
+    seed: int = 0
+    solver: str = "kinematic"
+    sigma: float = 1.0
+    popsize: int | None = None
+    stop_when_solved: bool = False
+    search: SearchOptions = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "search", SearchOptions(
+            method=self.method, rollouts=self.rollouts, seed=self.seed, sigma=self.sigma, popsize=self.popsize,
+            stop_when_solved=self.stop_when_solved))
+
+
+@dataclass
+class ImproveResult:
+    """The improved primitive, the search and the costs before/after."""
+
+    primitive: Any
+    search: SearchResult
+    subset: ParameterSubset
+    problem: TaskProblem
+    parent_row: dict[str, Any]
+    best_row: dict[str, Any]
+    seconds: float
+
+
+def improve_primitive(prim: Any, task: Any, robot: Any, options: ImproveOptions, *,
+                      parent: dict[str, Any] | None = None, plant: Any = None,
+                      progress: Callable[[dict[str, Any]], bool | None] | None = None,
+                      problem: TaskProblem | None = None) -> ImproveResult:
+    """Search ``options.params`` of ``prim`` against ``task`` on ``robot`` (module docstring).
+
+    Parameters
+    ----------
+    prim : Primitive
+    task : ViaPointSpec, ServeSpec, path or dict
+    robot : Robot
+    options : ImproveOptions
+    parent : dict, optional
+        Provenance of the parent (path, sha256, run id ...).
+    progress : callable, optional
+        Called after every update with the search's info; False cancels.
+    problem : TaskProblem, optional
+        An already bound task (skips binding and the reach check).
+    """
+    start = time.perf_counter()
+    spec = task if hasattr(task, "kind") and hasattr(task, "common") else load_task(task)
+    if problem is None:
+        problem = bind_task(spec, prim, robot, solver=options.solver, plant=plant, seed=options.seed)
+    features = select_features(prim, options.params, options.order, options.seed)
+    subset = ParameterSubset(prim, features, problem.t, demo=problem.demo, with_basis=options.with_basis)
+    assert problem.parent_costs is not None
+    parent_row = problem.parent_costs.row(0)
+    parent_cost = parent_row["cost"] if parent_row["cost"] is not None else math.inf
+
+    def cost_fn(Z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        costs = problem.run(*subset.trajectories(Z))
+        return costs.total, problem.task.solved(costs) & np.isfinite(costs.total)
+
+    result = run_search(cost_fn, subset.size, options.search, parent_cost=parent_cost, progress=progress)
+    best = subset.primitive_of(result.best_z)
+    best_row = problem.evaluate_primitive(best).row(0)
+    provenance = {
+        "parent": dict(parent or {}), "parent_cost": parent_row["cost"],
+        "task": spec.to_json(), "subset": {"params": options.params, "order": options.order,
+                                           **subset.describe()},
+        "method": options.method, "seed": options.seed, "solver": options.solver,
+        "rollouts": result.n_rollouts, "budget": options.rollouts, "updates": result.updates,
+        "cancelled": result.cancelled, "first_solved": result.first_solved,
+        "best_cost": best_row["cost"], "best_terms": {k: v for k, v in best_row.items()
+                                                      if isinstance(v, (int, float, bool)) or v is None},
+    }
+    kept = {k: v for k, v in prim.metrics.items() if k in ("n_parameters",)}
+    note = (f"improved by {options.method} on {options.params} ({options.order} order"
+            f"{', with basis' if options.with_basis else ''}) against a {spec.kind} task, seed {options.seed}, "
+            f"{result.n_rollouts} rollouts: cost {_fmt(parent_row['cost'])} → {_fmt(best_row['cost'])}")
+    best.metrics = {**kept, "improvement": provenance}
+    best.notes = [*prim.notes, note]
+    return ImproveResult(primitive=best, search=result, subset=subset, problem=problem, parent_row=parent_row,
+                         best_row=best_row, seconds=time.perf_counter() - start)
+
+
+def _fmt(v: Any) -> str:
+    return "n/a" if v is None else f"{float(v):.4g}"
+
+
+def write_curve(path: str | Path, result: SearchResult) -> None:
+    """The learning curve as CSV ``rollout,cost,best_cost`` (one row per rollout; NaN cost empty)."""
+    with open(path, "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(["rollout", "cost", "best_cost"])
+        for i, c, b in result.curve_rows():
+            w.writerow([i, "" if not math.isfinite(c) else repr(c), "" if not math.isfinite(b) else repr(b)])
+
+
+def read_model(path: str | Path) -> tuple[Any, dict[str, Any]]:
+    """The primitive of a model file and its provenance entry (path, SHA-256)."""
+    from app.core import Primitive
+
+    p = Path(path)
+    try:
+        data = p.read_bytes()
+    except FileNotFoundError:
+        raise ValueError(f"{p}: model file not found") from None
+    try:
+        prim = Primitive.from_json(data)
+    except ValueError as exc:
+        raise ValueError(f"{p}: {exc}") from None
+    return prim, {"path": str(p), "sha256": hashlib.sha256(data).hexdigest()}
+
+
+def improve_file(model: str | Path, task: str | Path, out: str | Path, options: ImproveOptions, *,
+                 robot: Any, log: str | Path | None = None,
+                 progress: Callable[[dict[str, Any]], bool | None] | None = None) -> ImproveResult:
+    """Read MODEL and the task, improve, write OUT (and the curve to ``log``); nothing is written on error."""
+    prim, parent = read_model(model)
+    result = improve_primitive(prim, task, robot, options, parent=parent, progress=progress)
+    out = Path(out)
+    tmp = out.with_name(out.name + ".part")
+    tmp.write_text(result.primitive.to_json(indent=1), encoding="utf-8")
+    tmp.replace(out)
+    if log is not None:
+        write_curve(log, result.search)
+    return result
