@@ -11,6 +11,8 @@ Commands (``lsdp COMMAND --help`` for each)::
     lsdp serve [--host H] [--port P] [--store PATH] [--urdf PATH] [--listen HOST:PORT] [--zmq URL] [--watch DIR]
     lsdp replay FILE --to udp://HOST:PORT [--speed 1] [--loop]
     lsdp list [--store PATH] [--json]
+    lsdp improve MODEL --task FILE [--params top:K] [--method cma|pibb] [--rollouts N] [--seed S] -o OUT
+    lsdp task check MODEL --task FILE [--json]
 
 One module per command (``app/cli/<command>.py``), each with ``register(sub)``
 adding its sub-parser and ``run(args)`` returning the exit code; shared
@@ -47,6 +49,8 @@ COMMAND_MODULES: dict[str, str] = {
     "demo-data": "demo_data",
     "publish": "publish",
     "sweep": "sweep",
+    "improve": "improve",
+    "task": "task",
     "serve": "serve",
     "replay": "replay",
     "list": "listing",  # not list.py: a submodule named list would shadow the builtin in this package
