@@ -4,7 +4,7 @@ Model: ``p̈ = g − k_d |ṗ| ṗ`` with g = (0, 0, −9.802) m/s² (the lab's 
 and k_d [1/m]. A ball file (``ball_*.txt``: t, x, y, z) holds the toss off
 the holder and the flight after the hit; each free-flight segment gets its
 own initial position and velocity, all share k_d, and the positions are
-fitted by least squares (scipy, the model integrated by RK4 at ≤ 1 ms to
+fitted by least squares (scipy, the model integrated by RK4 at ≤ 4 ms to
 the observation times). Segments:
 
 - **toss**: from 0.15 s before the apex of the toss to the last sample
@@ -56,7 +56,7 @@ class DragFit:
 
 
 def integrate_ball(p0: FloatArray, v0: FloatArray, times: FloatArray, drag: float,
-                   gravity: float = GRAVITY, max_step: float = 1e-3) -> FloatArray:
+                   gravity: float = GRAVITY, max_step: float = 4e-3) -> FloatArray:
     """Positions (M, 3) at ``times`` (from 0, increasing) of a ball starting at p0, v0."""
     g = np.array([0.0, 0.0, -gravity])
 

@@ -1,0 +1,187 @@
+"""Tasks: batched kinematics, the via-point and serve costs, the ball's physics, bad input."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from app.robots import get_robot
+from app.tasks import KinematicSolver, TaskError, bind_task, load_task
+from app.tasks.ball import BallParams, simulate_serve
+from improve_helpers import wam_primitive
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return get_robot("wam7", load_meshes=False)
+
+
+@pytest.fixture(scope="module")
+def prim():
+    return wam_primitive()
+
+
+def _racket_at(prim, robot, time):
+    return robot.fk_path(prim.evaluate(np.array([time])), "racket")[0]
+
+
+def test_batched_rollout_equals_each_rollout_alone(robot, prim):
+    t = np.linspace(0, 1, 200)
+    rng = np.random.default_rng(1)
+    q = prim.evaluate(t)[None] + 0.05 * rng.standard_normal((3, 1, 7))
+    r = KinematicSolver(robot).run(t, q, q, q, ("racket", "holder"))
+    for b in range(3):
+        np.testing.assert_allclose(r.pos("racket")[b], robot.fk_path(q[b], "racket"), atol=1e-12)
+        np.testing.assert_allclose(r.rot("holder")[b], robot.fk_transforms(q[b], "holder")[:, :3, :3], atol=1e-12)
+
+
+def test_viapoint_distance_is_the_offset(robot, prim):
+    t = np.linspace(0, 1, 501)
+    p = _racket_at(prim, robot, t[200])
+    for offset in ([0.0, 0.0, 0.0], [0.03, 0.0, 0.04]):
+        spec = load_task({"kind": "viapoint", "time": float(t[200]), "point": (p + offset).tolist(),
+                          "tolerance": 0.01, "samples": 501})
+        c = bind_task(spec, prim, robot, check_reach=False).parent_costs
+        assert c.terms["distance"][0] == pytest.approx(np.linalg.norm(offset), abs=1e-9)
+        assert bool(c.info["reached"][0]) == (np.linalg.norm(offset) <= 0.01)
+        assert c.total[0] >= c.terms["distance"][0]
+
+
+def test_window_takes_the_closest_approach(robot, prim):
+    t = np.linspace(0, 1, 500)
+    path = robot.fk_path(prim.evaluate(t), "racket")
+    point = path[300] + [0.0, 0.0, 0.02]
+    spec = load_task({"kind": "viapoint", "window": [0.4, 0.8], "point": point.tolist(), "tolerance": 0.05})
+    c = bind_task(spec, prim, robot).parent_costs
+    inside = (t >= 0.4) & (t <= 0.8)
+    assert c.terms["distance"][0] == pytest.approx(np.linalg.norm(path[inside] - point, axis=1).min())
+    assert c.info["reached"][0]
+
+
+def test_shared_terms_acceleration_limits_and_nan(robot, prim):
+    t = np.linspace(0, 1, 500)
+    p = _racket_at(prim, robot, 0.5)
+    problem = bind_task(load_task({"kind": "viapoint", "time": 0.5, "point": p.tolist(), "tolerance": 0.01}),
+                        prim, robot)
+    q, qd, qdd = (prim.evaluate(problem.t, derivative=d)[None] for d in (0, 1, 2))
+    c = problem.run(np.concatenate([q, q, q]), np.concatenate([qd, qd, qd]),
+                    np.concatenate([qdd, 2 * qdd, qdd]))
+    assert c.terms["acceleration"][0] == pytest.approx(1.0)
+    assert c.terms["acceleration"][1] == pytest.approx(2.0)
+    lower = np.asarray(robot.lower)
+    assert c.terms["joint_limit_margin"][0] == pytest.approx(np.minimum(q[0] - lower, robot.upper - q[0]).min())
+    bad = q.copy()
+    bad[0, 10, 2] = np.nan
+    nan = problem.run(bad, qd, qdd)
+    assert np.isnan(nan.total[0])
+    beyond = q.copy()
+    beyond[0, :, 3] = robot.upper[3] + 0.1       # elbow past its limit
+    pen = problem.run(beyond, qd, qdd)
+    assert pen.terms["joint_limit_margin"][0] < 0 and pen.terms["joint_limit_penalty"][0] > 0
+
+
+@pytest.mark.parametrize("task, match", [
+    ({"kind": "viapoint", "frame": "nose", "time": 0.5, "point": [0, 0, 0], "tolerance": 0.01}, "no frame 'nose'"),
+    ({"kind": "viapoint", "time": 0.5, "point": [3.0, 0, 0], "tolerance": 0.01}, "closest reachable point"),
+    ({"kind": "viapoint", "time": 5.0, "point": [0, 0, 0], "tolerance": 0.01}, "outside the primitive's domain"),
+    ({"kind": "viapoint", "time": 0.5, "point": [0, 0], "tolerance": 0.01}, "list of 3 finite numbers"),
+    ({"kind": "viapoint", "time": 0.5, "point": [0, 0, 0], "tolerance": 0.01, "tol": 1}, "unknown field"),
+    ({"kind": "viapoint", "point": [0, 0, 0], "tolerance": 0.01}, "'time'"),
+    ({"kind": "juggle"}, "field 'kind'"),
+    ({"kind": "serve", "target": [0.0, 5.0]}, "far half"),
+    ({"kind": "serve", "racket_restitution": 1.5}, r"\[0, 1\]"),
+])
+def test_bad_tasks_are_refused_with_the_reason(robot, prim, task, match):
+    with pytest.raises(TaskError, match=match):
+        bind_task(load_task(task), prim, robot)
+
+
+def test_model_for_another_robot_is_refused(robot):
+    from dataclasses import replace
+
+    p = wam_primitive()
+    six = replace(p, joint_names=p.joint_names[:6], centers=p.centers[:6], widths=p.widths[:6],
+                  theta=p.theta[:, :6], intercepts=p.intercepts[:6], ranking=None)
+    with pytest.raises(TaskError, match="another robot"):
+        bind_task(load_task({"kind": "serve"}), six, robot)
+
+
+def test_out_of_reach_names_a_reachable_point(robot, prim):
+    with pytest.raises(TaskError) as info:
+        bind_task(load_task({"kind": "viapoint", "time": 0.5, "point": [0.0, 0.0, -3.0], "tolerance": 0.01}),
+                  prim, robot)
+    msg = str(info.value)
+    closest = json.loads(msg.split("closest reachable point is ")[1].split("]")[0] + "]")
+    # the hanging arm reaches about 1.15 m below its shoulder (z = -0.346): straight down to about -1.5 m
+    assert -1.7 < closest[2] < -1.2 and np.hypot(closest[0], closest[1]) < 0.05
+    assert f"{3.0 + closest[2]:.3f} m away" in msg
+
+
+# --------------------------------------------------------------------------- the ball
+
+
+def _params(**kw):
+    base = dict(gravity=9.81, drag=0.0, ball_radius=0.02, racket_radius=0.076, racket_restitution=0.8,
+                table_restitution=0.9, table_friction_along=0.7, table_friction_across=0.7, table_length=2.76,
+                table_width=1.525, net_height=0.1525, net_overhang=0.1525, flight_time=1.0)
+    base.update(kw)
+    return BallParams(**base)
+
+
+def _scene(N=300, dt=0.002, release_at=0.1, holder0=(-1.0, 0.0, 0.5), racket_far=True):
+    """A holder at rest that drops away at 3 g from ``release_at``; the racket far away."""
+    t = dt * np.arange(N)
+    hp = np.tile(np.array(holder0, float), (1, N, 1))
+    drop = np.clip(t - release_at, 0, None)
+    hp[0, :, 2] -= 0.5 * 3 * 9.81 * drop ** 2
+    rot = np.tile(np.eye(3), (1, N, 1, 1))
+    rp = np.tile(np.array([5.0, 5.0, 5.0]), (1, N, 1)) if racket_far else hp.copy()
+    return t, hp, rot, rp, rot
+
+
+def test_release_when_the_holder_falls_faster_than_gravity_then_free_fall():
+    t, hp, hr, rp, rr = _scene(release_at=0.1)
+    out = simulate_serve(t, hp, hr, rp, rr, _params(), record=True)
+    assert out.release_time[0] == pytest.approx(0.1, abs=0.005)
+    assert out.outcome[0] == 3 and not out.hit[0]                  # missed ball: nothing hit it
+    k = np.flatnonzero(np.isfinite(out.path[0, :, 2]))
+    tt = out.path_t[k] - out.path_t[k[0]]
+    z = out.path[0, k, 2]
+    curvature = np.polyfit(tt, z, 2)[0]                              # free fall: z = z0 + v0 t - g t²/2
+    assert 2 * curvature == pytest.approx(-9.81, rel=0.01)
+    assert np.ptp(out.path[0, k, 0]) < 1e-12                         # nothing pushes it sideways
+
+
+def test_drag_slows_the_ball():
+    t, hp, hr, rp, rr = _scene(release_at=0.05)
+    free = simulate_serve(t, hp, hr, rp, rr, _params(), record=True).path[0]
+    drag = simulate_serve(t, hp, hr, rp, rr, _params(drag=0.5), record=True).path[0]
+    i = np.flatnonzero(np.isfinite(free[:, 2]))[-1]
+    assert drag[i, 2] > free[i, 2]                                  # falls less far
+
+
+def test_racket_hit_reverses_the_normal_velocity_with_restitution():
+    dt, N = 0.002, 400
+    t = dt * np.arange(N)
+    hp = np.tile(np.array([-1.0, 0.0, 0.6]), (1, N, 1))
+    hp[0, :, 2] -= 0.5 * 3 * 9.81 * np.clip(t - 0.02, 0, None) ** 2   # release early, ball falls freely
+    rot = np.tile(np.eye(3), (1, N, 1, 1))
+    rp = np.tile(np.array([-1.0, 0.0, 0.3]), (1, N, 1))                # a racket at rest below, normal +z
+    out = simulate_serve(t, hp, rot, rp, rot, _params(racket_restitution=0.5, flight_time=0.2), record=True)
+    assert out.hit[0]
+    k = int(round((out.hit_time[0] - t[0]) / dt))
+    v_before = (out.path[0, k - 1, 2] - out.path[0, k - 2, 2]) / dt
+    v_after = (out.path[0, k + 2, 2] - out.path[0, k + 1, 2]) / dt
+    assert v_after == pytest.approx(-0.5 * v_before, rel=0.05)
+
+
+def test_serve_task_reports_cost_hit_and_landing(robot, prim):
+    spec = load_task({"kind": "serve"})
+    c = bind_task(spec, prim, robot).parent_costs
+    row = c.row(0)
+    for key in ("cost", "hit", "landing", "outcome", "landing_distance"):
+        assert key in row
+    assert (row["landing"] is None) == (row["outcome"] != "landed")
+    assert np.isfinite(row["cost"])
