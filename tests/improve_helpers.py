@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from app.core.primitive import Primitive
+from app.core import Primitive
 
 JOINTS = ("j1_base_yaw", "j2_shoulder_pitch", "j3_upper_arm_twist", "j4_elbow", "j5_wrist_yaw",
           "j6_wrist_pitch", "j7_wrist_twist")

@@ -66,8 +66,8 @@ def feature_order(prim: Any, order: str) -> list[int]:
         return [int(i) for i in stored]
     if order == "entry" and r.get("order") is not None and len(r["order"]) == k and r.get("order_kind") is None:
         return [int(i) for i in r["order"]]
-    from app.core.topk import feature_order as topk_order  # not exported by app.core
-    from app.core.topk import subset_problem
+    from app.core.rank.topk import feature_order as topk_order  # not exported by app.core
+    from app.core.rank.topk import subset_problem
 
     return list(topk_order(subset_problem(prim), order))
 

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 from app.jobs.spec import Callback, JobSpec
 
 if TYPE_CHECKING:
-    from app.core.primitive import Primitive
+    from app.core.model.primitive import Primitive
 
 
 def _init_parameters(cls: type) -> tuple[set[str], bool]:
