@@ -141,9 +141,10 @@ class SimSolver:
     Parameters
     ----------
     robot : Robot
-    plant : Any, optional
-        Passed to ``SimRobot(robot, plant=plant)`` (the execution engine's
-        plant model; None for its default).
+    plant : {"pd", "ideal"} or None
+        Passed to ``SimRobot(robot, plant=plant)`` (MuJoCo rigid-body
+        dynamics under PD + feed-forward, or the command itself); None for
+        the simulator's default ("pd").
     """
 
     name = "sim"
@@ -154,7 +155,10 @@ class SimSolver:
         except ImportError as exc:
             raise TaskError(f"--solver sim needs the simulated robot (app.execute.sim), which this "
                             f"installation lacks ({exc}); use --solver kinematic") from None
-        self.sim = SimRobot(robot, plant=plant)
+        try:
+            self.sim = SimRobot(robot, **({} if plant is None else {"plant": plant}))
+        except ValueError as exc:
+            raise TaskError(f"--solver sim: cannot simulate robot {robot.name!r}: {exc}") from None
         self.kin = _FrameKinematics(robot)
 
     def run(self, t: FloatArray, q: FloatArray, qd: FloatArray, qdd: FloatArray,
@@ -167,8 +171,11 @@ class SimSolver:
             except (ValueError, RuntimeError, FloatingPointError):
                 failed[b] = True
                 continue
-            qm = out["q"] if isinstance(out, dict) else getattr(out, "q", out)
-            qm = np.asarray(qm, dtype=float)
+            qm = np.asarray(out["q"] if isinstance(out, dict) else out.q, dtype=float)
+            tm = np.asarray(out["t"] if isinstance(out, dict) else getattr(out, "t", t), dtype=float)
+            if qm.shape[0] != t.size or not np.allclose(tm, t):
+                # the simulator runs on its own ticks: back onto the rollout grid
+                qm = np.stack([np.interp(t, tm, qm[:, j]) for j in range(qm.shape[1])], axis=1)
             if qm.shape != q[b].shape or not np.all(np.isfinite(qm)):
                 failed[b] = True
                 continue
