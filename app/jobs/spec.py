@@ -36,6 +36,7 @@ BUILTIN_METHODS: dict[str, str] = {
     "ridge": "app.jobs.methods:fit_ridge",
     "sweep": "app.jobs.sweep:fit_sweep",
     "ranking-stability": "app.jobs.ranking:fit_ranking_stability",  # rank's hook (app/jobs/ranking.py)
+    "improve": "app.jobs.improve:fit_improve",  # policy search (app/jobs/improve.py)
 }
 
 _registry: dict[str, str] = dict(BUILTIN_METHODS)

@@ -1,0 +1,82 @@
+"""The policy-search job: :func:`app.improve.improve_primitive` in a worker process.
+
+An improve run is a run of method ``"improve"`` whose option
+``warm_start_run`` names the run whose primitive is improved (the parent);
+its demonstrations are the parent's. Its history is one entry per search
+update (``iteration`` = update, ``progress``, ``cost`` = best cost so far,
+``rollouts``), a cancel stops after the current update, and its primitive
+is the improved one, with the lineage in ``metrics.improvement.parent``
+(``run_id``) — a new primitive version beside the parent, which the store
+keeps unchanged.
+
+Run options: ``task`` (the task file's object), ``params`` ("top:5"),
+``order`` ("entry"), ``with_basis`` (false), ``search_method`` ("cma" |
+"pibb"), ``rollouts`` (300), ``seed`` (0), ``solver`` ("kinematic"),
+``robot`` ("wam7"), ``mount`` ("lab").
+"""
+
+from __future__ import annotations
+
+import time
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from app.core import Primitive
+    from app.jobs.spec import Callback, JobSpec
+
+__all__ = ["METHOD", "fit_improve", "submit_improve"]
+
+#: The job method's name (``BUILTIN_METHODS`` of :mod:`app.jobs.spec`).
+METHOD = "improve"
+_OPTIONS = ("task", "params", "order", "with_basis", "search_method", "rollouts", "seed", "solver", "robot",
+            "mount")
+
+
+def fit_improve(spec: JobSpec, callback: Callback) -> Primitive:
+    """Job method ``"improve"`` (module docstring)."""
+    from app.improve import ImproveOptions, improve_primitive
+    from app.robots import get_robot
+
+    prim = spec.warm_start()
+    if prim is None:
+        raise ValueError(f"run {spec.run_id}: option 'warm_start_run' must name the run whose primitive "
+                         "is improved (it has none)")
+    unknown = sorted(set(spec.options) - set(_OPTIONS))
+    if unknown:
+        raise ValueError(f"run {spec.run_id}: unknown option(s) {unknown} (accepted: {', '.join(_OPTIONS)})")
+    o = spec.options
+    if not isinstance(o.get("task"), dict):
+        raise ValueError(f"run {spec.run_id}: option 'task' must be a task object ({{'kind': 'viapoint', ...}})")
+    robot = get_robot(str(o.get("robot", "wam7")), mount=str(o.get("mount", "lab")), load_meshes=False)
+    opts = ImproveOptions(params=str(o.get("params", "top:5")), order=str(o.get("order", "entry")),
+                          with_basis=bool(o.get("with_basis", False)), method=str(o.get("search_method", "cma")),
+                          rollouts=int(o.get("rollouts", 300)), seed=int(o.get("seed", 0)),
+                          solver=str(o.get("solver", "kinematic")))
+    start = time.perf_counter()
+
+    def progress(info: dict[str, Any]) -> bool:
+        entry = {"iteration": info["update"], "progress": min(99.0, info["progress"]), "cost": info["best_cost"],
+                 "rollouts": info["rollouts"], "seconds": time.perf_counter() - start,
+                 "n_features": prim.n_features, "kind_of_entry": "improve update"}
+        return callback(entry) is not False
+
+    res = improve_primitive(prim, o["task"], robot, opts, parent={"run_id": spec.warm_start_run},
+                            progress=progress)
+    if res.search.cancelled:
+        raise RuntimeError("improve cancelled")  # the worker reports the cancel
+    best = res.primitive
+    best.demonstrations = [dict(d.provenance) for d in spec.demos] or best.demonstrations
+    return best
+
+
+def submit_improve(manager: Any, run_id: int, task: dict[str, Any], *, params: str = "top:5",
+                   order: str = "entry", with_basis: bool = False, method: str = "cma", rollouts: int = 300,
+                   seed: int = 0, solver: str = "kinematic", robot: str = "wam7", mount: str = "lab",
+                   label: str | None = None) -> int:
+    """Queue the improvement of run ``run_id``'s primitive on a JobManager; returns the new run's id."""
+    run = manager.store.get_run(run_id)
+    options: dict[str, Any] = {"warm_start_run": int(run_id), "task": dict(task), "params": params, "order": order,
+                               "with_basis": bool(with_basis), "search_method": method, "rollouts": int(rollouts),
+                               "seed": int(seed), "solver": solver, "robot": robot, "mount": mount}
+    options["label"] = label if label is not None else f"improve run {run_id} ({method}, {params})"
+    return int(manager.train(METHOD, float(run.lambda1), float(run.lambda2), list(run.demo_ids), options))
