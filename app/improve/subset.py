@@ -185,10 +185,10 @@ class ParameterSubset:
         if mu is None:
             dth = theta - self._theta0
             for base, D in zip(self._base, self._psi0, strict=True):
-                if self._joint:
-                    dq = np.einsum("itk,bki->bti", D, dth)
+                if self._joint:   # per joint i: (N, K) @ (K, B), one batched BLAS product
+                    dq = np.matmul(D, np.transpose(dth, (2, 1, 0))).transpose(2, 1, 0)
                 else:
-                    dq = np.einsum("itk,bk->bti", D, dth) * signs
+                    dq = np.matmul(D, dth.T).transpose(2, 1, 0) * signs
                 out.append(base[None] + dq)
             return out[0], out[1], out[2]
         new = _design(self.t, mu, s)                            # (B, n, N, K) each

@@ -70,15 +70,21 @@ class TaskProblem:
 
     def run(self, q: FloatArray, qd: FloatArray, qdd: FloatArray, *, record: bool = False) -> Costs:
         """Costs of (B, N, n) trajectories in the primitive's column order."""
-        o = self.order
-        r = self.solver.run(self.t, q[..., o], qd[..., o], qdd[..., o], self.task.frames)
+        r = self.rollout(q, qd, qdd)
         if record and isinstance(self.task, ServeTask):
             return self.task.evaluate(r, record=True)
         return self.task.evaluate(r)
 
     def rollout(self, q: FloatArray, qd: FloatArray, qdd: FloatArray) -> Any:
+        """The solver's :class:`~app.tasks.solver.Rollout` of (B, N, n) trajectories (primitive order).
+
+        The clearance frames are posed at about 100 samples over the rollout
+        (every ``ceil(N / 100)``-th), the task's own frames at every sample.
+        """
         o = self.order
-        return self.solver.run(self.t, q[..., o], qd[..., o], qdd[..., o], self.task.frames)
+        stride = max(1, -(-self.t.size // 100))
+        return self.solver.run(self.t, q[..., o], qd[..., o], qdd[..., o], self.task.frames,
+                               self.task.scene.frames, stride)
 
     def evaluate_primitive(self, prim: Any, *, record: bool = False) -> Costs:
         """Costs of one primitive (a batch of one)."""

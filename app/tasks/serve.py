@@ -142,7 +142,7 @@ class ServeTask:
             table_friction_along=spec.table_friction_along, table_friction_across=spec.table_friction_across,
             table_length=table.length, table_width=table.width, net_height=table.net_height,
             net_overhang=table.net_overhang, flight_time=spec.flight_time)
-        self.frames = tuple(dict.fromkeys((spec.holder_frame, spec.racket_frame, *scene.frames)))
+        self.frames = tuple(dict.fromkeys((spec.holder_frame, spec.racket_frame)))
 
     @property
     def kind(self) -> str:

@@ -76,7 +76,7 @@ class Solver(Protocol):
     name: str
 
     def run(self, t: FloatArray, q: FloatArray, qd: FloatArray, qdd: FloatArray,
-            frames: tuple[str, ...]) -> Rollout: ...
+            frames: tuple[str, ...], coarse: tuple[str, ...] = (), stride: int = 1) -> Rollout: ...
 
 
 class _FrameKinematics:
@@ -110,10 +110,17 @@ class _FrameKinematics:
             self._chains[link] = ch
         return ch
 
-    def poses(self, q: FloatArray, frames: tuple[str, ...]) -> dict[str, tuple[FloatArray, FloatArray]]:
+    def poses(self, q: FloatArray, frames: tuple[str, ...], coarse: tuple[str, ...] = (),
+              stride: int = 1) -> dict[str, tuple[FloatArray, FloatArray]]:
+        """Poses of ``frames`` at every sample and of ``coarse`` frames at every ``stride``-th one."""
         cfg = np.broadcast_to(self._base, q.shape[:-1] + self._base.shape).copy()
         cfg[..., self._columns] = q
-        return {f: self.chain(f).rotations_positions(cfg) for f in dict.fromkeys(frames)}
+        out = {f: self.chain(f).rotations_positions(cfg) for f in dict.fromkeys(frames)}
+        rest = [f for f in dict.fromkeys(coarse) if f not in out]
+        if rest:
+            sub = np.ascontiguousarray(cfg[..., ::stride, :]) if cfg.ndim == 3 else cfg
+            out.update({f: self.chain(f).rotations_positions(sub) for f in rest})
+        return out
 
 
 def _finite_rows(q: FloatArray) -> NDArray[np.bool_]:
@@ -129,10 +136,15 @@ class KinematicSolver:
         self.kin = _FrameKinematics(robot)
 
     def run(self, t: FloatArray, q: FloatArray, qd: FloatArray, qdd: FloatArray,
-            frames: tuple[str, ...]) -> Rollout:
-        """Rollouts of commanded (B, N, n) trajectories; see :class:`Rollout`."""
+            frames: tuple[str, ...], coarse: tuple[str, ...] = (), stride: int = 1) -> Rollout:
+        """Rollouts of commanded (B, N, n) trajectories; see :class:`Rollout`.
+
+        ``coarse`` frames (the clearance checks') are posed at every
+        ``stride``-th sample only.
+        """
         failed = _finite_rows(q) | _finite_rows(qd) | _finite_rows(qdd)
-        return Rollout(t=t, q=q, qd=qd, qdd=qdd, commanded=q, frames=self.kin.poses(q, frames), failed=failed)
+        return Rollout(t=t, q=q, qd=qd, qdd=qdd, commanded=q, frames=self.kin.poses(q, frames, coarse, stride),
+                       failed=failed)
 
 
 class SimSolver:
@@ -162,7 +174,7 @@ class SimSolver:
         self.kin = _FrameKinematics(robot)
 
     def run(self, t: FloatArray, q: FloatArray, qd: FloatArray, qdd: FloatArray,
-            frames: tuple[str, ...]) -> Rollout:
+            frames: tuple[str, ...], coarse: tuple[str, ...] = (), stride: int = 1) -> Rollout:
         failed = _finite_rows(q) | _finite_rows(qd) | _finite_rows(qdd)
         measured = np.full_like(q, np.nan)
         for b in np.flatnonzero(~failed):
@@ -184,7 +196,7 @@ class SimSolver:
         qdm = np.gradient(measured, axis=1) / dt[None, :, None]
         qddm = np.gradient(qdm, axis=1) / dt[None, :, None]
         return Rollout(t=t, q=measured, qd=qdm, qdd=qddm, commanded=q,
-                       frames=self.kin.poses(np.nan_to_num(measured), frames), failed=failed)
+                       frames=self.kin.poses(np.nan_to_num(measured), frames, coarse, stride), failed=failed)
 
 
 def make_solver(name: str, robot: Any, plant: Any = None) -> KinematicSolver | SimSolver:

@@ -10,7 +10,8 @@ and reported raw (named, per rollout) beside the penalty they add to the cost:
   ``joint_limit_weight × max(0, joint_limit_margin_wanted − margin)``;
 - ``collision_margin``: the smallest height of the checked frame origins
   above the table top (where they are over its footprint) and above the floor
-  [m]; cost ``collision_weight × max(0, wanted − margin)``. It is a quick
+  [m], at about 100 samples of the rollout; cost
+  ``collision_weight × max(0, wanted − margin)``. It is a quick
   point-clearance proxy for the search, not the mesh collision check of
   ``lsdp export``, which a result should still pass.
 """

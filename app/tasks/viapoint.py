@@ -50,7 +50,7 @@ class ViaPointTask:
             if not mask.any():
                 mask[int(np.argmin(np.abs(t - 0.5 * (lo + hi))))] = True
             self._mask = mask
-        self.frames = tuple(dict.fromkeys((spec.frame, *scene.frames)))
+        self.frames = (spec.frame,)
 
     @property
     def kind(self) -> str:
