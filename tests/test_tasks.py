@@ -31,10 +31,11 @@ def test_batched_rollout_equals_each_rollout_alone(robot, prim):
     t = np.linspace(0, 1, 200)
     rng = np.random.default_rng(1)
     q = prim.evaluate(t)[None] + 0.05 * rng.standard_normal((3, 1, 7))
-    r = KinematicSolver(robot).run(t, q, q, q, ("racket", "holder"))
+    r = KinematicSolver(robot).run(t, q, q, q, ("racket",), ("holder",), 4)
+    np.testing.assert_allclose(r.pos("holder")[1], robot.fk_path(q[1, ::4], "holder"), atol=1e-12)
     for b in range(3):
         np.testing.assert_allclose(r.pos("racket")[b], robot.fk_path(q[b], "racket"), atol=1e-12)
-        np.testing.assert_allclose(r.rot("holder")[b], robot.fk_transforms(q[b], "holder")[:, :3, :3], atol=1e-12)
+        np.testing.assert_allclose(r.rot("racket")[b], robot.fk_transforms(q[b], "racket")[:, :3, :3], atol=1e-12)
 
 
 def test_viapoint_distance_is_the_offset(robot, prim):
@@ -136,9 +137,9 @@ def _scene(N=300, dt=0.002, release_at=0.1, holder0=(-1.0, 0.0, 0.5), racket_far
     hp = np.tile(np.array(holder0, float), (1, N, 1))
     drop = np.clip(t - release_at, 0, None)
     hp[0, :, 2] -= 0.5 * 3 * 9.81 * drop ** 2
-    rot = np.tile(np.eye(3), (1, N, 1, 1))
+    up = np.tile(np.array([0.0, 0.0, 1.0]), (1, N, 1))
     rp = np.tile(np.array([5.0, 5.0, 5.0]), (1, N, 1)) if racket_far else hp.copy()
-    return t, hp, rot, rp, rot
+    return t, hp, up, rp, up
 
 
 def test_release_when_the_holder_falls_faster_than_gravity_then_free_fall():
@@ -167,8 +168,8 @@ def test_racket_hit_reverses_the_normal_velocity_with_restitution():
     t = dt * np.arange(N)
     hp = np.tile(np.array([-1.0, 0.0, 0.6]), (1, N, 1))
     hp[0, :, 2] -= 0.5 * 3 * 9.81 * np.clip(t - 0.02, 0, None) ** 2   # release early, ball falls freely
-    rot = np.tile(np.eye(3), (1, N, 1, 1))
-    rp = np.tile(np.array([-1.0, 0.0, 0.3]), (1, N, 1))                # a racket at rest below, normal +z
+    rot = np.tile(np.array([0.0, 0.0, 1.0]), (1, N, 1))               # holder and racket normals: +z
+    rp = np.tile(np.array([-1.0, 0.0, 0.3]), (1, N, 1))                # a racket at rest below
     out = simulate_serve(t, hp, rot, rp, rot, _params(racket_restitution=0.5, flight_time=0.2), record=True)
     assert out.hit[0]
     k = int(round((out.hit_time[0] - t[0]) / dt))
@@ -185,3 +186,21 @@ def test_serve_task_reports_cost_hit_and_landing(robot, prim):
         assert key in row
     assert (row["landing"] is None) == (row["outcome"] != "landed")
     assert np.isfinite(row["cost"])
+
+
+def _dropped_on_tilted_racket(**kw):
+    dt, N = 0.002, 300
+    t = dt * np.arange(N)
+    hp = np.tile(np.array([-1.0, 0.0, 0.5]), (1, N, 1))
+    down = np.tile(np.array([0.0, 0.0, -1.0]), (1, N, 1))                # cannot push: released at once
+    rp = np.tile(np.array([-1.0, 0.0, 0.2]), (1, N, 1))
+    n = np.tile(np.array([1.0, 0.0, 1.0]) / np.sqrt(2), (1, N, 1))        # 45°: sends the ball along +x
+    return simulate_serve(t, hp, down, rp, n, _params(racket_restitution=1.0, flight_time=2.0, **kw))
+
+
+def test_bounce_on_the_own_half_then_landing_or_net():
+    clean = _dropped_on_tilted_racket(table_restitution=1.0, table_friction_along=1.0)
+    assert clean.hit[0] and clean.own_bounces[0] == 1
+    assert clean.outcome[0] == 0 and clean.landing[0, 0] > 0               # landed on the far half
+    lossy = _dropped_on_tilted_racket(table_restitution=0.9, table_friction_along=0.7)
+    assert lossy.outcome[0] == 1 and np.isnan(lossy.landing[0, 0])          # into the net

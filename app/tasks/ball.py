@@ -30,8 +30,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
+
+from app.core.fit.kernels import _Kernel
 
 __all__ = ["BallParams", "BallOutcome", "simulate_serve", "OUTCOMES"]
 
@@ -101,8 +105,8 @@ class BallOutcome:
     path_t: FloatArray | None = None
 
 
-def simulate_serve(t: FloatArray, holder_pos: FloatArray, holder_rot: FloatArray, racket_pos: FloatArray,
-                   racket_rot: FloatArray, params: BallParams, *, record: bool = False) -> BallOutcome:
+def simulate_serve(t: FloatArray, holder_pos: FloatArray, holder_normal: FloatArray, racket_pos: FloatArray,
+                   racket_normal: FloatArray, params: BallParams, *, record: bool = False) -> BallOutcome:
     """Simulate the ball of B serves (module docstring).
 
     Parameters
@@ -111,8 +115,11 @@ def simulate_serve(t: FloatArray, holder_pos: FloatArray, holder_rot: FloatArray
         Uniform rollout grid [s].
     holder_pos, racket_pos : ndarray (B, N, 3)
         Frame origins in the table frame [m].
-    holder_rot, racket_rot : ndarray (B, N, 3, 3)
-        Frame rotations in the table frame.
+    holder_normal : ndarray (B, N, 3)
+        The holder's support normal (unit, table frame): the direction the
+        ball is pushed along while it rests on the holder.
+    racket_normal : ndarray (B, N, 3)
+        The racket face's normal (unit, table frame).
     params : BallParams
     record : bool
         Keep the ball's path (for drawing).
@@ -124,112 +131,117 @@ def simulate_serve(t: FloatArray, holder_pos: FloatArray, holder_rot: FloatArray
     B, N = holder_pos.shape[:2]
     dt = float(t[1] - t[0])
     g = np.array([0.0, 0.0, -params.gravity])
-    # support normal: the holder-frame direction that is up at the start
-    n_local = np.einsum("bij,i->bj", holder_rot[:, 0], np.array([0.0, 0.0, 1.0]))      # R0ᵀ ẑ (B, 3)
-    normal = np.einsum("bnij,bj->bni", holder_rot, n_local)
     vel_h = np.gradient(holder_pos, dt, axis=1)
     acc_h = np.gradient(vel_h, dt, axis=1)
-    push = np.einsum("bni,bni->bn", acc_h - g, normal)
+    push = np.einsum("bni,bni->bn", acc_h - g, holder_normal)
     leaves = push < 0
     released = leaves.any(axis=1)
     k_rel = np.where(released, np.argmax(leaves, axis=1), N)
     vel_r = np.gradient(racket_pos, dt, axis=1)
-    n_r = racket_rot[..., 2]                                                             # (B, N, 3)
+    n_r = racket_normal
 
     steps = N + int(np.ceil(params.flight_time / dt))
-    P = np.full((B, 3), np.nan)
-    V = np.zeros((B, 3))
-    phase = np.where(released, -1, 4)          # -1 waiting on the holder, 1 free, 2 hit, 3/4 done
-    outcome = np.where(released, _MISSED_TABLE, _NOT_RELEASED)
+    consts = np.array([params.gravity, params.drag, params.ball_radius, params.racket_radius,
+                       params.racket_restitution, params.table_restitution, params.table_friction_along,
+                       params.table_friction_across, params.table_length / 2, params.table_width / 2,
+                       params.net_height, params.table_width / 2 + params.net_overhang])
+    outcome = np.where(released, _MISSED_BALL, _NOT_RELEASED).astype(np.int64)
     hit_time = np.full(B, np.nan)
     landing = np.full((B, 3), np.nan)
     end_point = np.full((B, 3), np.nan)
-    bounces = np.zeros(B, dtype=int)
-    miss = np.full(B, np.inf)
-    r, R = params.ball_radius, params.racket_radius
-    half_l, half_w = params.table_length / 2, params.table_width / 2
-    net_span = half_w + params.net_overhang
-    path = np.full((B, steps, 3), np.nan) if record else None
-    rows = np.arange(B)
-    start = int(k_rel.min()) if released.any() else steps
-    for k in range(start, steps):
-        # release at this step
-        new = (phase == -1) & (k_rel == k)
-        if new.any():
-            P[new] = holder_pos[new, k]
-            V[new] = vel_h[new, k]
-            phase[new] = 1
-        live = (phase == 1) | (phase == 2)
-        if not live.any():
-            if (phase != -1).all():
-                break
-            continue
-        # flight step (semi-implicit Euler with quadratic drag)
-        speed = np.sqrt(np.einsum("bi,bi->b", V, V))
-        V_new = V + dt * (g - params.drag * speed[:, None] * V)
-        P_new = P + dt * V_new
-        old_x = P[:, 0]
-        V = np.where(live[:, None], V_new, V)
-        P = np.where(live[:, None], P_new, P)
-        # racket, while the primitive runs
-        if k < N:
-            free = phase == 1
-            if free.any():
-                rel = P - racket_pos[:, k]
-                s = np.einsum("bi,bi->b", rel, n_r[:, k])
-                inplane = np.sqrt(np.maximum(np.einsum("bi,bi->b", rel, rel) - s * s, 0.0))
-                vrel = V - vel_r[:, k]
-                vn = np.einsum("bi,bi->b", vrel, n_r[:, k])
-                miss = np.where(free, np.minimum(miss, np.linalg.norm(rel, axis=1)), miss)
-                hit = free & (np.abs(s) <= r) & (vn * s < 0) & (inplane <= R)
-                if hit.any():
-                    V[hit] = V[hit] - (1 + params.racket_restitution) * vn[hit, None] * n_r[hit, k]
-                    side = np.where(s[hit] >= 0, 1.0, -1.0)
-                    P[hit] = P[hit] + (side * r - s[hit])[:, None] * n_r[hit, k]
-                    phase[hit] = 2
-                    hit_time[hit] = t[k]
-        flying = phase == 2
-        if flying.any():
-            x, y, z = P[:, 0], P[:, 1], P[:, 2]
-            crossed = flying & (old_x < 0) & (x >= 0)
-            net = crossed & (z < params.net_height + r) & (np.abs(y) <= net_span)
-            if net.any():
-                outcome[net], phase[net] = _NET, 3
-                end_point[net] = P[net]
-            on_top = (np.abs(x) <= half_l) & (np.abs(y) <= half_w)
-            touch = (phase == 2) & (z <= r) & on_top & (V[:, 2] < 0)
-            land = touch & (x > 0)
-            if land.any():
-                landing[land] = P[land] * np.array([1.0, 1.0, 0.0])
-                end_point[land] = landing[land]
-                outcome[land], phase[land] = _LANDED, 3
-            bounce = touch & ~land
-            if bounce.any():
-                V[bounce, 2] *= -params.table_restitution
-                V[bounce, 0] *= params.table_friction_along
-                V[bounce, 1] *= params.table_friction_across
-                P[bounce, 2] = r
-                bounces[bounce] += 1
-            below = (phase == 2) & (z < r) & ~on_top
-            if below.any():
-                outcome[below], phase[below] = _MISSED_TABLE, 4
-                end_point[below] = P[below]
-        if k >= N - 1:
-            # the racket has stopped: a ball still waiting for a hit has missed it
-            gone = phase == 1
-            if gone.any():
-                outcome[gone], phase[gone] = _MISSED_BALL, 4
-                end_point[gone] = P[gone]
-        if path is not None:
-            path[:, k] = np.where((phase >= 1)[:, None], P, np.nan)
-    last = (phase == 2) | (phase == 1)
-    end_point[last] = P[last]
-    outcome[phase == 1] = _MISSED_BALL
+    bounces = np.zeros(B, dtype=np.int64)
+    miss = np.full(B, np.nan)
+    path = np.full((B, steps if record else 1, 3), np.nan)
+    flight_kernel(float(t[0]), dt, steps, np.ascontiguousarray(holder_pos), np.ascontiguousarray(vel_h),
+                  k_rel.astype(np.int64), np.ascontiguousarray(racket_pos), np.ascontiguousarray(vel_r),
+                  np.ascontiguousarray(n_r), consts, bool(record), outcome, hit_time, landing, end_point,
+                  bounces, miss, path)
     hit = np.isfinite(hit_time)
-    outcome[~hit & released] = _MISSED_BALL
-    del rows
     return BallOutcome(outcome=outcome, hit=hit, hit_time=hit_time,
                        release_time=np.where(released, t[np.minimum(k_rel, N - 1)], np.nan),
                        landing=landing, end_point=end_point, own_bounces=bounces,
-                       racket_miss=np.where(np.isfinite(miss), miss, np.nan),
-                       path=path, path_t=t[0] + dt * np.arange(steps) if record else None)
+                       racket_miss=miss,
+                       path=path if record else None, path_t=t[0] + dt * np.arange(steps) if record else None)
+
+
+def _flight_kernel(t0: float, dt: float, steps: int, holder_pos: FloatArray, vel_h: FloatArray,
+                   k_rel: NDArray[np.int64], racket_pos: FloatArray, vel_r: FloatArray, n_r: FloatArray,
+                   c: FloatArray, record: bool, outcome: NDArray[np.int64], hit_time: FloatArray,
+                   landing: FloatArray, end_point: FloatArray, bounces: NDArray[np.int64], miss: FloatArray,
+                   path: FloatArray) -> None:
+    """The ball of each rollout, one scalar loop per rollout (compiled; module docstring for the physics).
+
+    ``c``: gravity, drag, ball radius, racket radius, racket restitution,
+    table restitution, friction along, friction across, half length, half
+    width, net height, half net span. Outputs are filled in place; the
+    outcome codes are those of :data:`OUTCOMES`.
+    """
+    g, kd, r, R = c[0], c[1], c[2], c[3]
+    e_r, e_t, f_x, f_y = c[4], c[5], c[6], c[7]
+    half_l, half_w, net_h, net_span = c[8], c[9], c[10], c[11]
+    B, N = holder_pos.shape[0], holder_pos.shape[1]
+    for b in range(B):
+        k0 = k_rel[b]
+        if k0 >= N:
+            continue                                   # never released
+        px, py, pz = holder_pos[b, k0, 0], holder_pos[b, k0, 1], holder_pos[b, k0, 2]
+        vx, vy, vz = vel_h[b, k0, 0], vel_h[b, k0, 1], vel_h[b, k0, 2]
+        phase = 1                                      # 1 free before the hit, 2 after, 3 done
+        best = math.inf
+        for k in range(k0, steps):
+            speed = math.sqrt(vx * vx + vy * vy + vz * vz)
+            vx = vx + dt * (-kd * speed * vx)
+            vy = vy + dt * (-kd * speed * vy)
+            vz = vz + dt * (-g - kd * speed * vz)
+            old_x = px
+            px += dt * vx
+            py += dt * vy
+            pz += dt * vz
+            if phase == 1 and k < N:
+                rx, ry, rz = px - racket_pos[b, k, 0], py - racket_pos[b, k, 1], pz - racket_pos[b, k, 2]
+                nx, ny, nz = n_r[b, k, 0], n_r[b, k, 1], n_r[b, k, 2]
+                s = rx * nx + ry * ny + rz * nz
+                d2 = rx * rx + ry * ry + rz * rz
+                inplane = math.sqrt(max(d2 - s * s, 0.0))
+                vn = (vx - vel_r[b, k, 0]) * nx + (vy - vel_r[b, k, 1]) * ny + (vz - vel_r[b, k, 2]) * nz
+                best = min(best, math.sqrt(d2))
+                if abs(s) <= r and vn * s < 0 and inplane <= R:
+                    vx -= (1 + e_r) * vn * nx
+                    vy -= (1 + e_r) * vn * ny
+                    vz -= (1 + e_r) * vn * nz
+                    side = 1.0 if s >= 0 else -1.0
+                    px += (side * r - s) * nx
+                    py += (side * r - s) * ny
+                    pz += (side * r - s) * nz
+                    phase = 2
+                    hit_time[b] = t0 + k * dt
+                    outcome[b] = 2                     # missed table until it lands
+            elif phase == 2:
+                if old_x < 0 <= px and pz < net_h + r and abs(py) <= net_span:
+                    outcome[b] = 1
+                    phase = 3
+                elif abs(px) <= half_l and abs(py) <= half_w:
+                    if pz <= r and vz < 0:
+                        if px > 0:
+                            landing[b, 0], landing[b, 1], landing[b, 2] = px, py, 0.0
+                            outcome[b] = 0
+                            pz = 0.0
+                            phase = 3
+                        else:
+                            vz = -e_t * vz
+                            vx = f_x * vx
+                            vy = f_y * vy
+                            pz = r
+                            bounces[b] += 1
+                elif pz < r:
+                    outcome[b] = 2
+                    phase = 3
+            if record:
+                path[b, k, 0], path[b, k, 1], path[b, k, 2] = px, py, pz
+            if phase == 3 or (phase == 1 and k >= N - 1):
+                break
+        end_point[b, 0], end_point[b, 1], end_point[b, 2] = px, py, pz
+        miss[b] = best if best < math.inf else math.nan
+
+
+flight_kernel = _Kernel(_flight_kernel)

@@ -148,17 +148,18 @@ class ServeTask:
     def kind(self) -> str:
         return "serve"
 
-    def _local(self, r: Rollout, frame: str) -> tuple[FloatArray, FloatArray]:
-        rot, pos = r.frames[frame]
-        R, c = self._inv[:3, :3], self._inv[:3, 3]
-        return np.einsum("ij,bnjk->bnik", R, rot), pos @ R.T + c
-
     def ball(self, r: Rollout, *, record: bool = False) -> BallOutcome:
         """The ball's outcome of each rollout (table frame)."""
-        hr, hp = self._local(r, self.spec.holder_frame)
-        rr, rp = self._local(r, self.spec.racket_frame)
-        return simulate_serve(self.t, np.nan_to_num(hp), np.nan_to_num(hr), np.nan_to_num(rp),
-                              np.nan_to_num(rr), self.params, record=record)
+        R, c = self._inv[:3, :3], self._inv[:3, 3]
+        h_rot, h_pos = r.frames[self.spec.holder_frame]
+        r_rot, r_pos = r.frames[self.spec.racket_frame]
+        # the holder's support normal: the holder-frame direction that is up (world z) at the start
+        n_holder = h_rot[:, 0, 2, :]                                         # R0ᵀ ẑ (B, 3)
+        normal = (h_rot * n_holder[:, None, None, :]).sum(axis=-1) @ R.T     # (B, N, 3), table frame
+        out = [h_pos @ R.T + c, normal, r_pos @ R.T + c, r_rot[..., 2] @ R.T]
+        if r.failed.any():
+            out = [np.nan_to_num(a) for a in out]
+        return simulate_serve(self.t, out[0], out[1], out[2], out[3], self.params, record=record)
 
     def to_world(self, local: FloatArray) -> FloatArray:
         """Table-frame points (..., 3) → world [m]."""
