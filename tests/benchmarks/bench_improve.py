@@ -104,6 +104,17 @@ def test_drag_fit() -> None:
         print("   ", seg)
 
 
+def _row(key: tuple, vals: list, budget: int) -> str:
+    solved = [f for f, _ in vals if f is not None]
+    med = statistics.median([f if f is not None else budget + 1 for f, _ in vals])
+    med_s = f"{med:.0f}" if med <= budget else f"> {budget}"
+    dist = statistics.median(d for _, d in vals)
+    off, method, par, order = key
+    return (f"| {100 * off:.0f} cm | {method} | {par} | {order} | {len(solved)}/{len(vals)} | {med_s} | "
+            f"{100 * dist:.2f} cm |")
+
+
+@pytest.mark.timeout(7200)
 def test_claim_grid() -> None:
     from app.improve import ImproveOptions, improve_primitive
     from app.tasks import bind_task, load_task
@@ -135,16 +146,11 @@ def test_claim_grid() -> None:
                                 problem=problem)
                             key = (off, method, par, order if mode in ("top", "bottom") else "-")
                             results.setdefault(key, []).append((res.search.first_solved, res.best_row["distance"]))
+                        print("  ", _row(key, results[key], budget), flush=True)
         print(f"\nserve {s}: {k} features")
     print(f"\nclaim grid: serves {serves}, offsets {offsets}, seeds {seeds}, budget {budget} "
           f"({time.perf_counter() - start:.0f} s)")
     print("| offset | method | params | order | solved | rollouts to 1 cm (median) | final distance (median) |")
     print("| --- | --- | --- | --- | --- | --- | --- |")
     for key, vals in results.items():
-        solved = [f for f, _ in vals if f is not None]
-        med = statistics.median([f if f is not None else budget + 1 for f, _ in vals])
-        med_s = f"{med:.0f}" if med <= budget else f"> {budget}"
-        dist = statistics.median(d for _, d in vals)
-        off, method, par, order = key
-        print(f"| {100 * off:.0f} cm | {method} | {par} | {order} | {len(solved)}/{len(vals)} | {med_s} | "
-              f"{100 * dist:.2f} cm |")
+        print(_row(key, vals, budget))
