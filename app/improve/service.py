@@ -116,7 +116,10 @@ def improve_primitive(prim: Any, task: Any, robot: Any, options: ImproveOptions,
 
     result = run_search(cost_fn, subset.size, options.search, parent_cost=parent_cost, progress=progress)
     best = subset.primitive_of(result.best_z)
-    best_row = problem.evaluate_primitive(best).row(0)
+    best_costs = problem.evaluate_primitive(best, record=True)
+    path = best_costs.info.pop("ball_path", None)
+    best_costs.info.pop("ball_path_t", None)
+    best_row = best_costs.row(0)
     provenance = {
         "parent": dict(parent or {}), "parent_cost": parent_row["cost"],
         "task": spec.to_json(), "subset": {"params": options.params, "order": options.order,
@@ -125,8 +128,13 @@ def improve_primitive(prim: Any, task: Any, robot: Any, options: ImproveOptions,
         "rollouts": result.n_rollouts, "budget": options.rollouts, "updates": result.updates,
         "cancelled": result.cancelled, "first_solved": result.first_solved,
         "best_cost": best_row["cost"], "best_terms": {k: v for k, v in best_row.items()
-                                                      if isinstance(v, (int, float, bool)) or v is None},
+                                                      if isinstance(v, (int, float, bool, str)) or v is None},
+        "landing": best_row.get("landing"),
     }
+    if path is not None:   # the serve: the best rollout's ball flight (world, m), for drawing
+        pts = path[0][np.all(np.isfinite(path[0]), axis=1)]
+        idx = np.unique(np.linspace(0, len(pts) - 1, min(len(pts), 200)).round().astype(int)) if len(pts) else []
+        provenance["ball_path"] = pts[idx].tolist()
     kept = {k: v for k, v in prim.metrics.items() if k in ("n_parameters",)}
     note = (f"improved by {options.method} on {options.params} ({options.order} order"
             f"{', with basis' if options.with_basis else ''}) against a {spec.kind} task, seed {options.seed}, "
