@@ -76,7 +76,7 @@ class Solver(Protocol):
     name: str
 
     def run(self, t: FloatArray, q: FloatArray, qd: FloatArray, qdd: FloatArray,
-            frames: tuple[str, ...]) -> Rollout: ...
+            frames: tuple[str, ...], coarse: tuple[str, ...] = (), stride: int = 1) -> Rollout: ...
 
 
 class _FrameKinematics:
@@ -110,10 +110,17 @@ class _FrameKinematics:
             self._chains[link] = ch
         return ch
 
-    def poses(self, q: FloatArray, frames: tuple[str, ...]) -> dict[str, tuple[FloatArray, FloatArray]]:
+    def poses(self, q: FloatArray, frames: tuple[str, ...], coarse: tuple[str, ...] = (),
+              stride: int = 1) -> dict[str, tuple[FloatArray, FloatArray]]:
+        """Poses of ``frames`` at every sample and of ``coarse`` frames at every ``stride``-th one."""
         cfg = np.broadcast_to(self._base, q.shape[:-1] + self._base.shape).copy()
         cfg[..., self._columns] = q
-        return {f: self.chain(f).rotations_positions(cfg) for f in dict.fromkeys(frames)}
+        out = {f: self.chain(f).rotations_positions(cfg) for f in dict.fromkeys(frames)}
+        rest = [f for f in dict.fromkeys(coarse) if f not in out]
+        if rest:
+            sub = np.ascontiguousarray(cfg[..., ::stride, :]) if cfg.ndim == 3 else cfg
+            out.update({f: self.chain(f).rotations_positions(sub) for f in rest})
+        return out
 
 
 def _finite_rows(q: FloatArray) -> NDArray[np.bool_]:
@@ -129,10 +136,15 @@ class KinematicSolver:
         self.kin = _FrameKinematics(robot)
 
     def run(self, t: FloatArray, q: FloatArray, qd: FloatArray, qdd: FloatArray,
-            frames: tuple[str, ...]) -> Rollout:
-        """Rollouts of commanded (B, N, n) trajectories; see :class:`Rollout`."""
+            frames: tuple[str, ...], coarse: tuple[str, ...] = (), stride: int = 1) -> Rollout:
+        """Rollouts of commanded (B, N, n) trajectories; see :class:`Rollout`.
+
+        ``coarse`` frames (the clearance checks') are posed at every
+        ``stride``-th sample only.
+        """
         failed = _finite_rows(q) | _finite_rows(qd) | _finite_rows(qdd)
-        return Rollout(t=t, q=q, qd=qd, qdd=qdd, commanded=q, frames=self.kin.poses(q, frames), failed=failed)
+        return Rollout(t=t, q=q, qd=qd, qdd=qdd, commanded=q, frames=self.kin.poses(q, frames, coarse, stride),
+                       failed=failed)
 
 
 class SimSolver:
@@ -141,9 +153,10 @@ class SimSolver:
     Parameters
     ----------
     robot : Robot
-    plant : Any, optional
-        Passed to ``SimRobot(robot, plant=plant)`` (the execution engine's
-        plant model; None for its default).
+    plant : {"pd", "ideal"} or None
+        Passed to ``SimRobot(robot, plant=plant)`` (MuJoCo rigid-body
+        dynamics under PD + feed-forward, or the command itself); None for
+        the simulator's default ("pd").
     """
 
     name = "sim"
@@ -154,11 +167,14 @@ class SimSolver:
         except ImportError as exc:
             raise TaskError(f"--solver sim needs the simulated robot (app.execute.sim), which this "
                             f"installation lacks ({exc}); use --solver kinematic") from None
-        self.sim = SimRobot(robot, plant=plant)
+        try:
+            self.sim = SimRobot(robot, **({} if plant is None else {"plant": plant}))
+        except ValueError as exc:
+            raise TaskError(f"--solver sim: cannot simulate robot {robot.name!r}: {exc}") from None
         self.kin = _FrameKinematics(robot)
 
     def run(self, t: FloatArray, q: FloatArray, qd: FloatArray, qdd: FloatArray,
-            frames: tuple[str, ...]) -> Rollout:
+            frames: tuple[str, ...], coarse: tuple[str, ...] = (), stride: int = 1) -> Rollout:
         failed = _finite_rows(q) | _finite_rows(qd) | _finite_rows(qdd)
         measured = np.full_like(q, np.nan)
         for b in np.flatnonzero(~failed):
@@ -167,8 +183,11 @@ class SimSolver:
             except (ValueError, RuntimeError, FloatingPointError):
                 failed[b] = True
                 continue
-            qm = out["q"] if isinstance(out, dict) else getattr(out, "q", out)
-            qm = np.asarray(qm, dtype=float)
+            qm = np.asarray(out["q"] if isinstance(out, dict) else out.q, dtype=float)
+            tm = np.asarray(out["t"] if isinstance(out, dict) else getattr(out, "t", t), dtype=float)
+            if qm.shape[0] != t.size or not np.allclose(tm, t):
+                # the simulator runs on its own ticks: back onto the rollout grid
+                qm = np.stack([np.interp(t, tm, qm[:, j]) for j in range(qm.shape[1])], axis=1)
             if qm.shape != q[b].shape or not np.all(np.isfinite(qm)):
                 failed[b] = True
                 continue
@@ -177,7 +196,7 @@ class SimSolver:
         qdm = np.gradient(measured, axis=1) / dt[None, :, None]
         qddm = np.gradient(qdm, axis=1) / dt[None, :, None]
         return Rollout(t=t, q=measured, qd=qdm, qdd=qddm, commanded=q,
-                       frames=self.kin.poses(np.nan_to_num(measured), frames), failed=failed)
+                       frames=self.kin.poses(np.nan_to_num(measured), frames, coarse, stride), failed=failed)
 
 
 def make_solver(name: str, robot: Any, plant: Any = None) -> KinematicSolver | SimSolver:
