@@ -149,6 +149,7 @@ def run_query(args: argparse.Namespace) -> int:
     """``lsdp policy query``: the primitive at a context; writes the model file."""
     from app.io import FileError, atomic_write, check_output, read_regular_text
     from app.policy import policy_from_json, query_policy
+    from app.policy.service import check_robot
     from app.policy.conditions import parse_context
     from app.policy.policy_file import MAX_POLICY_BYTES
 
@@ -161,6 +162,7 @@ def run_query(args: argparse.Namespace) -> int:
         policy = policy_from_json(text)
     except ValueError as exc:
         raise UserError(f"{args.policy}: {exc}") from None
+    check_robot(policy, args.robot)  # another robot's policy: refused whatever the context
     c = parse_context(args.context, policy.n_dims, policy.condition.labels)
     result = query_policy(policy, c, extrapolate=args.extrapolate, robot=args.robot,
                           correct=not args.no_correction)
