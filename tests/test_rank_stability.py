@@ -6,14 +6,9 @@ import numpy as np
 import pytest
 
 from app.core import LSDP, CoupledLSDP, Primitive
-from app.core.rank_stability import (
-    block_indices,
-    block_length,
-    match_features,
-    perturb_family,
-    ranking_stability,
-    theta_std,
-)
+from app.core.evaluate.perturb import perturb_family, theta_std
+from app.core.evaluate.resample import block_indices, block_length
+from app.core.evaluate.stability import match_features, ranking_stability
 from tests.rank_helpers import STRONG, T, coupled_signals, ranked_primitive, signal
 
 
@@ -151,7 +146,7 @@ def test_theta_std_scales_with_the_residuals_and_perturbation_moves_one_row() ->
 
 def test_verdict_names_a_neighbouring_stable_set() -> None:
     """Two features trading places across the top-3 boundary: the top-4 set is still stable."""
-    from app.core.rank_stability import Stability, _summarise
+    from app.core.evaluate.stability import Stability, _summarise
 
     rng = np.random.default_rng(8)
     ranks = np.tile(np.arange(6), (40, 1))
