@@ -19,7 +19,8 @@ from app.policy.conditions import Condition, conditions_of, demo_keys_of, parse_
 from app.policy.policy import PHASE_GRID, RANGE_MARGIN, Policy, Query, fit_policy
 from app.policy.validate import PolicyError
 
-__all__ = ["PolicyFitOptions", "fit_policy_from_demonstrations", "query_policy", "check_robot"]
+__all__ = ["PolicyFitOptions", "fit_policy_from_demonstrations", "policy_for_fit", "query_policy", "check_robot",
+           "phase_grid"]
 
 FloatArray = NDArray[np.float64]
 
@@ -54,9 +55,36 @@ class PolicyFitOptions:
     csv_path: str = "conditions.csv"
 
 
-def _phase_resample(t: FloatArray, q: FloatArray, grid_u: FloatArray) -> FloatArray:
-    u = (t - t[0]) / (t[-1] - t[0])
-    return np.column_stack([np.interp(grid_u, u, q[:, i]) for i in range(q.shape[1])])
+def phase_grid(ts: Sequence[Any], qs: Sequence[Any], points: int = PHASE_GRID) -> FloatArray:
+    """The demonstrations on a phase grid of ``points`` (time-normalised, linear): (d, points, n)."""
+    g = np.linspace(0.0, 1.0, points)
+    out = []
+    for t, q in zip(ts, qs):
+        t, q = np.asarray(t, dtype=float), np.asarray(q, dtype=float)
+        u = (t - t[0]) / (t[-1] - t[0])
+        out.append(np.column_stack([np.interp(g, u, q[:, i]) for i in range(q.shape[1])]))
+    return np.stack(out)
+
+
+def policy_for_fit(base: Any, ts: Sequence[Any], qs: Sequence[Any], sources: Sequence[str],
+                   options: PolicyFitOptions, *, robot: Any = None) -> Policy:
+    """The policy over the demonstrations' conditions for a cLSDP fit ``base`` of them (same order).
+
+    ``options.context`` / ``options.csv_text`` say which condition; the
+    leave-one-demonstration-out error is taken against the demonstrations themselves.
+    """
+    if len(qs) < 2:
+        raise PolicyError(f"a policy needs at least 2 demonstrations, got {len(qs)}")
+    if getattr(base, "n_demos", None) != len(qs):
+        raise PolicyError(f"the cLSDP model has {getattr(base, 'n_demos', '?')} demonstration(s), "
+                          f"{len(qs)} were given")
+    cond: Condition
+    if options.csv_text is not None:
+        cond, C = read_condition_csv(options.csv_text, demo_keys_of(sources), path=options.csv_path)
+    else:
+        cond, C = conditions_of(parse_condition(options.context), ts, qs, base.joint_names, robot=robot)
+    return fit_policy(base, cond, C, estimator=options.estimator, refs=phase_grid(ts, qs),
+                      robot=options.robot if options.robot not in (None, "none") else None)
 
 
 def fit_policy_from_demonstrations(ts: Sequence[Any], qs: Sequence[Any], joint_names: Sequence[str],
@@ -85,21 +113,16 @@ def fit_policy_from_demonstrations(ts: Sequence[Any], qs: Sequence[Any], joint_n
                           "--segment D to cut several out of a stream)")
     ts = [np.asarray(t, dtype=float) for t in ts]
     qs = [np.asarray(q, dtype=float) for q in qs]
-    cond: Condition
-    if options.csv_text is not None:
-        cond, C = read_condition_csv(options.csv_text, demo_keys_of(sources), path=options.csv_path)
+    if options.csv_text is not None:  # a bad CSV or spec fails before the fit
+        read_condition_csv(options.csv_text, demo_keys_of(sources), path=options.csv_path)
     else:
-        cond, C = conditions_of(parse_condition(options.context), ts, qs, joint_names, robot=robot)
+        parse_condition(options.context)
     kwargs: dict[str, Any] = {"joint_names": tuple(joint_names), "penalty": "raw" if options.raw_lambdas else "relative"}
     for key in ("lambda1", "lambda2", "max_iter", "tol"):
         if getattr(options, key) is not None:
             kwargs[key] = getattr(options, key)
     est = CoupledLSDP(**kwargs).fit(ts, qs, callback=callback, demonstrations=provenance)
-    base = est.primitive_
-    grid_u = np.linspace(0.0, 1.0, PHASE_GRID)
-    refs = np.stack([_phase_resample(t, q, grid_u) for t, q in zip(ts, qs)])
-    policy = fit_policy(base, cond, C, estimator=options.estimator, refs=refs,
-                        robot=options.robot if options.robot not in (None, "none") else None)
+    policy = policy_for_fit(est.primitive_, ts, qs, sources, options, robot=robot)
     if est.resampled_:
         policy.notes.append("demonstrations of different lengths were time-normalised onto one grid")
     return policy
