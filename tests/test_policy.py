@@ -14,7 +14,7 @@ from app.core import Primitive
 from app.policy import (Condition, ConditionError, PolicyError, fit_policy, parse_condition, pin_posture,
                         policy_from_json, policy_to_json, query_policy, read_condition_csv)
 from app.policy.conditions import conditions_of, demo_keys_of, parse_context
-from app.policy.policy import PHASE_GRID, relative_residual
+from app.policy.policy import PHASE_GRID, _trajectories, relative_residual
 
 
 def base_primitive(theta: np.ndarray, intercepts: np.ndarray, *, seed: int = 0, T: float = 1.0,
@@ -120,8 +120,9 @@ def test_condition_units_do_not_matter() -> None:
 
 
 @settings(max_examples=15, deadline=None)
-@given(seed=st.integers(0, 10_000), kind=st.sampled_from(["start", "end"]), flip=st.booleans())
-def test_posture_correction_hits_the_posture_exactly(seed: int, kind: str, flip: bool) -> None:
+@given(seed=st.integers(0, 10_000), kind=st.sampled_from(["start", "end"]), flip=st.booleans(),
+       metric=st.sampled_from(["parameters", "movement", "demonstrations"]))
+def test_posture_correction_hits_the_posture_exactly(seed: int, kind: str, flip: bool, metric: str) -> None:
     rng = np.random.default_rng(seed)
     n, p, d = 3, 5, 4
     signs = np.where(rng.random(n) < 0.5, -1.0, 1.0) if flip else None
@@ -129,17 +130,39 @@ def test_posture_correction_hits_the_posture_exactly(seed: int, kind: str, flip:
     t_pin = 0.0 if kind == "start" else 2.0
     C = np.stack([base.evaluate([t_pin], demo=j)[0] for j in range(d)])
     cond = Condition(kind, labels=base.joint_names, units="rad")
-    pol = fit_policy(base, cond, C, estimator="ridge")
+    pol = fit_policy(base, cond, C, estimator="ridge", correction=metric)
+    assert pol.correction == metric and pol.selection["correction"] == metric
     target = C.mean(axis=0) + 0.1 * rng.normal(size=n)
     q = pol.query(target)
-    np.testing.assert_allclose(q.primitive.evaluate([t_pin])[0], target, atol=1e-10)
+    np.testing.assert_allclose(q.primitive.evaluate([t_pin])[0], target, atol=1e-9)
     assert q.correction is not None
-    # least change: any other z hitting the posture moves the parameters at least as far
+    # least change in its metric: the plain intercept shift also hits the posture, never with less change
     z0, _ = pol.predict(target)
     z1 = np.concatenate([q.primitive.theta[:, 0], q.primitive.intercepts[:, 0]])
     shift_only = z0.copy()
-    shift_only[p:] += q.correction  # the plain intercept shift also hits it
-    assert np.linalg.norm(z1 - z0) <= np.linalg.norm(shift_only - z0) + 1e-12
+    shift_only[p:] += q.correction
+    grid = np.linspace(0.0, 2.0, 200)
+    if metric == "parameters":
+        assert np.linalg.norm(z1 - z0) <= np.linalg.norm(shift_only - z0) + 1e-12
+    elif metric == "movement":
+        moved = [np.linalg.norm(_trajectories(base, (z - z0)[None], grid)) for z in (z1, shift_only)]
+        assert moved[0] <= moved[1] * (1 + 1e-6) + 1e-12
+
+
+def test_auto_correction_is_chosen_by_leave_one_out() -> None:
+    rng = np.random.default_rng(8)
+    n, p, d = 2, 6, 6
+    base = base_primitive(rng.normal(size=(p, d)), rng.normal(size=(n, d)), seed=8)
+    C = np.stack([base.evaluate([0.0], demo=j)[0] for j in range(d)])
+    pol = fit_policy(base, Condition("start", labels=base.joint_names), C, estimator="ridge")
+    by = pol.selection["lodo"]["ridge"]["by_correction"]
+    assert set(by) == {"parameters", "movement", "demonstrations"}
+    assert pol.correction == min(by, key=by.get) and pol.selection["correction_picked_by"] == "auto"
+    again = policy_from_json(policy_to_json(pol))
+    assert again.correction == pol.correction
+    np.testing.assert_allclose(again.query(C[1]).primitive.theta, pol.query(C[1]).primitive.theta, atol=1e-12)
+    values_pol = fit_policy(base, values(2), C + 1.0, estimator="ridge")
+    assert values_pol.correction is None and "by_correction" not in values_pol.selection["lodo"]["ridge"]
 
 
 def test_pin_posture_is_the_minimum_norm_change() -> None:

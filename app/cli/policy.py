@@ -44,6 +44,10 @@ def register(sub: Any) -> argparse.ArgumentParser:
                         "values per demonstration (rows demo,c1,c2,…; demo = 1-based index or file name)")
     f.add_argument("--estimator", choices=ESTIMATORS, default="auto",
                    help="ridge, gp (RBF + white kernel) or auto (by leave-one-demonstration-out error)")
+    f.add_argument("--correction", choices=("auto", "parameters", "movement", "demonstrations"), default="auto",
+                   help="start/end posture: how the primitive is made to meet the posture exactly, the least "
+                        "change of the parameters, of the movement, or as the demonstrations vary; auto "
+                        "(default): by leave-one-demonstration-out error")
     f.add_argument("-o", "--output", required=True, metavar="POLICY", help="policy file to write (.json)")
     f.add_argument("--quiet", "-q", action="store_true", help="no progress on stderr")
     add_fit_options(f)
@@ -115,7 +119,7 @@ def run_fit(args: argparse.Namespace) -> int:
         context="values" if csv_text is not None else args.context, estimator=args.estimator,
         robot=None if args.robot is None or args.robot.lower() == "none" else args.robot,
         lambda1=args.lambda1, lambda2=args.lambda2, max_iter=args.max_iter, tol=args.tol,
-        raw_lambdas=args.raw_lambdas, csv_text=csv_text, csv_path=str(args.context))
+        raw_lambdas=args.raw_lambdas, csv_text=csv_text, csv_path=str(args.context), correction=args.correction)
     show = progress_printer(args.quiet, args.max_iter)
     with Interrupt() as stop, one_blas_thread(), warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", FitWarning)
@@ -139,8 +143,10 @@ def run_fit(args: argparse.Namespace) -> int:
     sel = policy.selection
     lodo = ", ".join(f"{e} {v['mean']:.3g}" for e, v in sel["lodo"].items())
     how = "picked by leave-one-demonstration-out error" if sel["picked_by"] == "auto" else "as asked"
+    corr = f", exact {policy.condition.kind} by the least change of the {policy.correction}" \
+        if policy.correction else ""
     print(f"policy over {policy.condition.describe()} from {policy.n_demos} demonstrations, "
-          f"{policy.base.n_features} shared features: {policy.estimator} ({how}; relative residual of the "
+          f"{policy.base.n_features} shared features: {policy.estimator}{corr} ({how}; relative residual of the "
           f"held-out demonstration: {lodo}); wrote {out}")
     return 0
 

@@ -26,8 +26,11 @@ diag(s) + I is positive definite, so the minimum-norm change
 
 always exists and makes q̂(t0) = q* up to rounding. It changes θ and the
 intercepts together, both in the units of q (a unit of θ_k moves q by a unit
-at the feature's peak), so the correction is spread over the intercepts and
-the features active at t0, the smallest parameter change that hits q*.
+at the feature's peak). That is the ``parameters`` metric; ``movement`` (the
+smallest change of the whole movement) and ``demonstrations`` (the parameters
+move as they vary between the demonstrations, ProMP-style) weight the same
+closed form differently (:mod:`app.policy.correction`); ``auto`` picks the one
+with the lowest leave-one-demonstration-out error, with the estimator.
 """
 
 from __future__ import annotations
@@ -37,15 +40,15 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.linalg import solve
 
 from app.core import Primitive
 from app.policy.conditions import Condition
+from app.policy.correction import METRICS, MAX_MOVEMENT_PARAMETERS, pin_gain, pin_posture
 from app.policy.regression import ESTIMATORS, ConditionRegressor
 from app.policy.validate import PolicyError
 
 __all__ = ["Policy", "Query", "OutOfRange", "fit_policy", "lodo_errors", "pin_posture", "relative_residual",
-           "PHASE_GRID", "RANGE_MARGIN", "ESTIMATOR_CHOICES"]
+           "PHASE_GRID", "RANGE_MARGIN", "ESTIMATOR_CHOICES", "CORRECTION_CHOICES"]
 
 FloatArray = NDArray[np.float64]
 #: Points of the phase grid the leave-one-demonstration-out error and the std are taken on.
@@ -53,6 +56,7 @@ PHASE_GRID = 200
 #: A context outside the demonstrations' range by more than this fraction of the range is refused.
 RANGE_MARGIN = 0.25
 ESTIMATOR_CHOICES = ("auto", *ESTIMATORS)
+CORRECTION_CHOICES = ("auto", *METRICS)
 
 
 def _targets(base: Primitive) -> FloatArray:
@@ -73,33 +77,6 @@ def relative_residual(q_hat: FloatArray, q: FloatArray) -> float:
     den = float(np.linalg.norm(q - q.mean(axis=0)))
     num = float(np.linalg.norm(q_hat - q))
     return num / den if den > 0 else (0.0 if num == 0 else float("inf"))
-
-
-def pin_posture(base: Primitive, z: FloatArray, t: float, posture: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """The least-change correction of z = [θ; c] so that q̂(t) equals ``posture`` exactly.
-
-    Parameters
-    ----------
-    base : Primitive
-        The cLSDP primitive whose features z is on.
-    z : ndarray, shape (p + n,)
-    t : float
-        The time [s] (t_start for the start posture).
-    posture : ndarray, shape (n,)
-        The requested q(t) [rad].
-
-    Returns
-    -------
-    z_new : ndarray, shape (p + n,)
-        z + Δz with Δz = Aᵀ (A Aᵀ)⁻¹ (posture − A z), A = [diag(s) Ψ(t) | I].
-    residual : ndarray, shape (n,)
-        posture − q̂(t) before the correction [rad].
-    """
-    n, p = base.n_joints, base.n_features
-    A = np.hstack([base.design(np.array([float(t)]))[:, 0, :], np.eye(n)])   # (n, p + n)
-    r = np.asarray(posture, dtype=float) - A @ z
-    dz = A.T @ solve(A @ A.T, r, assume_a="pos")
-    return z + dz, r
 
 
 @dataclass(frozen=True)
@@ -162,6 +139,9 @@ class Policy:
     robot : str or None
         The robot the demonstrations were recorded on (its joint names are the base's).
     notes : list of str
+    correction : {"parameters", "movement", "demonstrations"} or None
+        Posture conditions: the metric of the least-change correction
+        (:mod:`app.policy.correction`); None for other conditions.
     """
 
     base: Primitive
@@ -171,6 +151,8 @@ class Policy:
     selection: dict[str, Any] = field(default_factory=dict)
     robot: str | None = None
     notes: list[str] = field(default_factory=list)
+    correction: str | None = "parameters"
+    _gain: Any = field(default=None, repr=False)
 
     @property
     def n_demos(self) -> int:
@@ -229,8 +211,9 @@ class Policy:
         base, p = self.base, self.base.n_features
         correction = None
         if correct and self.condition.is_posture:
-            t_pin = base.t_start if self.condition.kind == "start" else base.t_end
-            z, correction = pin_posture(base, z, t_pin, c)
+            K, A = self.pin()
+            correction = c - A @ z
+            z = z + K @ correction
         grid = np.linspace(base.t_start, base.t_end, PHASE_GRID)
         blocks = base.design(grid)                                     # (n, G, p)
         var = np.einsum("igp,p->gi", blocks ** 2, zs[:p] ** 2) + zs[p:] ** 2
@@ -246,47 +229,76 @@ class Policy:
                              "policy_demonstrations": [str(d.get("source", "")) for d in base.demonstrations]}],
             notes=[*base.notes, f"predicted by a {self.estimator} policy over {self.condition.describe()} "
                    f"from {self.n_demos} demonstrations at [{ctx}]"]
-            + ([f"corrected to start exactly at the requested posture (least-change, max |Δq(t0)| "
+            + ([f"corrected to {self.condition.kind} exactly at the requested posture (least change of the "
+                f"{self.correction}, max |Δq| there "
                 f"{float(np.abs(correction).max()):.3g} rad)"] if correction is not None else []),
         )
         return Query(primitive=prim, context=c, std=std, correction=correction, outside=self.outside(c))
+
+    def pin(self) -> tuple[FloatArray, FloatArray]:
+        """The posture correction's gain K (P × n) and posture row A (n × P), computed once."""
+        if self._gain is None:
+            t_pin = self.base.t_start if self.condition.kind == "start" else self.base.t_end
+            self._gain = pin_gain(self.base, t_pin, self.correction or "parameters", _targets(self.base))
+        return self._gain
 
     def demonstration_parameters(self) -> FloatArray:
         """z_j = [θ_j; c_j] of every demonstration: (d, p + n)."""
         return _targets(self.base)
 
 
+def corrections_for(base: Primitive, condition: Condition, correction: str) -> tuple[str | None, ...]:
+    """The correction metrics to try: none for a non-posture condition, all (that fit) for ``auto``."""
+    if not condition.is_posture:
+        return (None,)
+    if correction != "auto":
+        return (correction,)
+    big = base.n_features + base.n_joints > MAX_MOVEMENT_PARAMETERS
+    return tuple(k for k in METRICS if not (big and k == "movement"))
+
+
 def lodo_errors(base: Primitive, C: FloatArray, refs: FloatArray, estimator: str, condition: Condition,
-                *, alpha: float | None = None, kernel: dict[str, float] | None = None) -> FloatArray:
-    """Leave-one-demonstration-out relative residual of each demonstration (d,).
+                *, alpha: float | None = None, kernel: dict[str, float] | None = None,
+                corrections: tuple[str | None, ...] = ("parameters",)) -> dict[str | None, FloatArray]:
+    """Leave-one-demonstration-out relative residual of each demonstration, per correction: {kind: (d,)}.
 
     The regression is refitted on the other d − 1 demonstrations' (C, z) and
-    queried at the held-out one's condition (with the posture correction for
-    a posture condition); its q̂ on the phase grid is compared with the held-out
-    demonstration ``refs[j]`` (G, n) by :func:`relative_residual`. The features
-    stay those of ``base`` (fitted on all d: this chooses the regression, not the features).
-    ``kernel`` fixes the GP's hyper-parameters (by default those of the GP fitted on
-    all d: leave-one-out with fixed hyper-parameters, Rasmussen & Williams §5.4.2),
-    so each held-out fit is one Cholesky factorisation.
+    queried at the held-out one's condition (for a posture condition corrected
+    to it with each metric in ``corrections``, the ``demonstrations`` metric from
+    the others' parameters); its q̂ on the phase grid is compared with the
+    held-out demonstration ``refs[j]`` (G, n) by :func:`relative_residual`. The
+    features stay those of ``base`` (fitted on all d: this chooses the
+    regression and the correction, not the features). ``kernel`` fixes the GP's
+    hyper-parameters (by default those of the GP fitted on all d: leave-one-out
+    with fixed hyper-parameters, Rasmussen & Williams §5.4.2), so each held-out
+    fit is one Cholesky factorisation.
     """
     Z = _targets(base)
     if estimator == "gp" and kernel is None:
         kernel = ConditionRegressor("gp").fit(C, Z).kernel_params()
     d = Z.shape[0]
     grid = np.linspace(base.t_start, base.t_end, refs.shape[1])
-    out = np.empty(d)
+    t_pin = base.t_start if condition.kind == "start" else base.t_end
+    if not condition.is_posture:
+        corrections = (None,)
+    out = {k: np.empty(d) for k in corrections}
+    fixed = {k: pin_gain(base, t_pin, k) for k in corrections if k in ("parameters", "movement")}
     for j in range(d):  # d small fits: the loop is over demonstrations, not samples
         keep = np.arange(d) != j
         reg = ConditionRegressor(estimator, alpha=alpha, kernel=kernel).fit(C[keep], Z[keep])
-        z, _ = reg.predict(C[j])
-        if condition.is_posture:
-            z, _ = pin_posture(base, z, base.t_start if condition.kind == "start" else base.t_end, C[j])
-        out[j] = relative_residual(_trajectories(base, z[None], grid)[0], refs[j])
+        z0, _ = reg.predict(C[j])
+        for k in corrections:
+            z = z0
+            if k is not None:
+                K, A = fixed[k] if k in fixed else pin_gain(base, t_pin, k, Z[keep])
+                z = z0 + K @ (C[j] - A @ z0)
+            out[k][j] = relative_residual(_trajectories(base, z[None], grid)[0], refs[j])
     return out
 
 
 def fit_policy(base: Primitive, condition: Condition, C: Any, *, estimator: str = "auto",
-               refs: Any = None, robot: str | None = None, alpha: float | None = None) -> Policy:
+               refs: Any = None, robot: str | None = None, alpha: float | None = None,
+               correction: str = "auto") -> Policy:
     """Fit a policy from a cLSDP primitive and each demonstration's condition.
 
     Parameters
@@ -307,6 +319,10 @@ def fit_policy(base: Primitive, condition: Condition, C: Any, *, estimator: str 
     robot : str, optional
     alpha : float, optional
         Ridge's α (default: by leave-one-out).
+    correction : {"auto", "parameters", "movement", "demonstrations"}
+        Posture conditions: the metric of the exact-posture correction
+        (:mod:`app.policy.correction`); ``auto`` picks it with the estimator by
+        the same leave-one-demonstration-out error.
 
     Returns
     -------
@@ -316,6 +332,8 @@ def fit_policy(base: Primitive, condition: Condition, C: Any, *, estimator: str 
         raise PolicyError("a policy needs a cLSDP primitive (method 'clsdp': one θ column per demonstration)")
     if estimator not in ESTIMATOR_CHOICES:
         raise PolicyError(f"estimator {estimator!r}: expected one of {ESTIMATOR_CHOICES}")
+    if correction not in CORRECTION_CHOICES:
+        raise PolicyError(f"correction {correction!r}: expected one of {CORRECTION_CHOICES}")
     d = base.n_demos
     if d < 2:
         raise PolicyError(f"a policy needs at least 2 demonstrations, got {d}")
@@ -342,12 +360,17 @@ def fit_policy(base: Primitive, condition: Condition, C: Any, *, estimator: str 
     refs = np.asarray(refs, dtype=float)
     tried = ESTIMATORS if estimator == "auto" else (estimator,)
     full = {e: ConditionRegressor(e, alpha=alpha).fit(C, _targets(base)) for e in tried}
-    lodo = {e: lodo_errors(base, C, refs, e, condition, alpha=alpha,
+    kinds = corrections_for(base, condition, correction)
+    lodo = {e: lodo_errors(base, C, refs, e, condition, alpha=alpha, corrections=kinds,
                            kernel=full[e].kernel_params() if e == "gp" else None) for e in tried}
-    means = {e: float(np.mean(v)) for e, v in lodo.items()}
-    chosen = min(tried, key=lambda e: (means[e], tried.index(e)))
-    reg = full[chosen]
-    selection = {"estimator": chosen, "picked_by": "auto" if estimator == "auto" else "given",
-                 "lodo": {e: {"mean": means[e], "per_demo": lodo[e].tolist()} for e in tried}}
-    return Policy(base=base, condition=condition, conditions=C.copy(), regressor=reg, selection=selection,
-                  robot=robot)
+    means = {(e, k): float(np.mean(v)) for e, per in lodo.items() for k, v in per.items()}
+    chosen, chosen_k = min(means, key=lambda ek: (means[ek], tried.index(ek[0]), kinds.index(ek[1])))
+    best = {e: min(kinds, key=lambda k: (means[(e, k)], kinds.index(k))) for e in tried}
+    selection = {
+        "estimator": chosen, "picked_by": "auto" if estimator == "auto" else "given", "correction": chosen_k,
+        "correction_picked_by": None if chosen_k is None else ("auto" if correction == "auto" else "given"),
+        "lodo": {e: {"mean": means[(e, best[e])], "per_demo": lodo[e][best[e]].tolist(), "correction": best[e],
+                     **({"by_correction": {str(k): means[(e, k)] for k in kinds}} if kinds != (None,) else {})}
+                 for e in tried}}
+    return Policy(base=base, condition=condition, conditions=C.copy(), regressor=full[chosen], selection=selection,
+                  robot=robot, correction=chosen_k)

@@ -20,6 +20,9 @@ key                value
 ``selection``      which estimator and why: ``estimator``, ``picked_by``
                    (``auto``/``given``), ``lodo`` (leave-one-demonstration-out
                    relative residual per estimator tried)
+``correction``     posture conditions: the metric of the exact-posture correction
+                   (``parameters``, ``movement`` or ``demonstrations``,
+                   :mod:`app.policy.correction`); ``null`` otherwise
 ``notes``          list of strings
 =================  ==============================================================
 
@@ -39,6 +42,7 @@ import numpy as np
 from app.core import Primitive
 from app.core.model.limits import MAX_CONTAINERS, MAX_VALUES, PrimitiveError, _check_finite_tree, _short
 from app.policy.conditions import KINDS, MAX_CONDITION_DIMS, Condition, ConditionError
+from app.policy.correction import METRICS
 from app.policy.policy import Policy
 from app.policy.regression import ConditionRegressor
 from app.policy.validate import PolicyError, array, number, require
@@ -63,6 +67,7 @@ def policy_to_dict(policy: Policy) -> dict[str, Any]:
         "conditions": policy.conditions.tolist(),
         "regression": policy.regressor.to_dict(),
         "selection": policy.selection,
+        "correction": policy.correction,
         "notes": list(policy.notes),
     }
 
@@ -166,10 +171,13 @@ def policy_from_dict(data: Any) -> Policy:
     notes = data.get("notes") or []
     if not isinstance(notes, list) or not all(isinstance(x, str) for x in notes):
         raise PolicyError("field 'notes': expected a list of strings")
-    if not np.all(np.isfinite(C)):
-        raise PolicyError("field 'conditions': contains a non-finite value")
+    correction = data.get("correction", "parameters" if condition.is_posture else None)
+    if condition.is_posture and correction not in METRICS:
+        raise PolicyError(f"field 'correction': {_short(correction)}, expected one of {METRICS}")
+    if not condition.is_posture and correction is not None:
+        raise PolicyError("field 'correction': only a start or end posture condition has one (expected null)")
     return Policy(base=base, condition=condition, conditions=C, regressor=regressor, selection=dict(selection),
-                  robot=robot, notes=list(notes))
+                  robot=robot, notes=list(notes), correction=correction)
 
 
 def policy_from_json(text: str | bytes) -> Policy:

@@ -41,6 +41,8 @@ class PolicyFitOptions:
     raw_lambdas : bool
     csv_text, csv_path : str, optional
         The user's condition values (``demo,c1,c2,…``) and the file name for messages.
+    correction : {"auto", "parameters", "movement", "demonstrations"}
+        Posture conditions: the exact-posture correction's metric (:mod:`app.policy.correction`).
     """
 
     context: str = "start"
@@ -53,6 +55,7 @@ class PolicyFitOptions:
     raw_lambdas: bool = False
     csv_text: str | None = None
     csv_path: str = "conditions.csv"
+    correction: str = "auto"
 
 
 def phase_grid(ts: Sequence[Any], qs: Sequence[Any], points: int = PHASE_GRID) -> FloatArray:
@@ -84,6 +87,7 @@ def policy_for_fit(base: Any, ts: Sequence[Any], qs: Sequence[Any], sources: Seq
     else:
         cond, C = conditions_of(parse_condition(options.context), ts, qs, base.joint_names, robot=robot)
     return fit_policy(base, cond, C, estimator=options.estimator, refs=phase_grid(ts, qs),
+                      correction=options.correction,
                       robot=options.robot if options.robot not in (None, "none") else None)
 
 

@@ -71,6 +71,7 @@ def lodo(ts: list[np.ndarray], qs: list[np.ndarray], names: tuple[str, ...]) -> 
     refs = np.stack([_phase(t, q) for t, q in zip(ts, qs)])        # (d, G, n)
     starts = np.stack([q[0] for q in qs])
     out = {m: np.empty(d) for m in (*METHODS, "start_error", "picked_gp", "seconds")}
+    out["corrections"] = []  # type: ignore[assignment]
     for j in range(d):
         keep = [k for k in range(d) if k != j]
         with warnings.catch_warnings():
@@ -87,6 +88,7 @@ def lodo(ts: list[np.ndarray], qs: list[np.ndarray], names: tuple[str, ...]) -> 
             out[label][j] = relative_residual(prim.evaluate(grid), refs[j])
             if label == "policy":
                 out["picked_gp"][j] = pol.estimator == "gp"
+                out["corrections"].append(pol.correction)
                 out["start_error"][j] = float(np.abs(prim.evaluate([base.t_start])[0] - starts[j]).max())
         out["mean"][j] = relative_residual(refs[keep].mean(axis=0), refs[j])
         near = keep[int(np.argmin(np.linalg.norm(starts[keep] - starts[j], axis=1)))]
@@ -107,6 +109,8 @@ def _report(title: str, rows: dict[str, dict[str, np.ndarray]]) -> dict[str, np.
     allv = {m: np.array(v) for m, v in every.items()}
     print(f"{'all (median)':14s} {len(allv['mean']):2d} " + " ".join(f"{np.median(allv[m]):12.3f}" for m in METHODS))
     print(f"{'all (mean)':14s} {len(allv['mean']):2d} " + " ".join(f"{np.mean(allv[m]):12.3f}" for m in METHODS))
+    picked = [c for r in rows.values() for c in r["corrections"]]
+    print("corrections picked (auto): " + ", ".join(f"{k} {picked.count(k)}" for k in sorted(set(picked))))
     wins = int(np.sum(allv["policy"] < allv["ProMP|start"]))
     print(f"policy better than ProMP|start on {wins} of {len(allv['policy'])} held-out demonstrations")
     return allv
