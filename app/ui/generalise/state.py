@@ -143,8 +143,10 @@ class GeneraliseState:
         sel = p.selection
         lodo = ", ".join(f"{e} {v['mean']:.3g}" for e, v in sel["lodo"].items())
         how = "picked by leave-one-demonstration-out error" if sel["picked_by"] == "auto" else "as chosen"
+        corr = (f"; meets the {p.condition.kind} posture exactly by the least change of the {p.correction}"
+                if p.correction else "")
         return (f"**{p.estimator}** policy over the {p.condition.describe()} of {p.n_demos} demonstrations "
-                f"({how}; held-out relative residual: {lodo}).")
+                f"({how}; held-out relative residual: {lodo}{corr}).")
 
     def describe_query(self) -> str:
         """Markdown: the uncertainty of the latest query and whether it extrapolates."""
