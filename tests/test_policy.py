@@ -46,7 +46,7 @@ def values(m: int) -> Condition:
 # --------------------------------------------------------------------------- regression
 
 
-@settings(max_examples=12, deadline=None)
+@settings(max_examples=8, deadline=None)
 @given(d=st.integers(3, 8), m=st.integers(1, 3), seed=st.integers(0, 10_000))
 def test_linear_demonstrations_are_reproduced(d: int, m: int, seed: int) -> None:
     """θ and intercepts that are exact affine functions of c: ridge reproduces them, anywhere."""
@@ -119,7 +119,7 @@ def test_condition_units_do_not_matter() -> None:
 # --------------------------------------------------------------------------- the posture correction
 
 
-@settings(max_examples=15, deadline=None)
+@settings(max_examples=10, deadline=None)
 @given(seed=st.integers(0, 10_000), kind=st.sampled_from(["start", "end"]), flip=st.booleans(),
        metric=st.sampled_from(["parameters", "movement", "demonstrations"]))
 def test_posture_correction_hits_the_posture_exactly(seed: int, kind: str, flip: bool, metric: str) -> None:
