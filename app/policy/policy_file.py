@@ -37,7 +37,6 @@ from __future__ import annotations
 import json
 from typing import Any
 
-import numpy as np
 
 from app.core import Primitive
 from app.core.model.limits import MAX_CONTAINERS, MAX_VALUES, PrimitiveError, _check_finite_tree, _short
