@@ -37,7 +37,6 @@ from __future__ import annotations
 import json
 from typing import Any
 
-
 from app.core import Primitive
 from app.core.model.limits import MAX_CONTAINERS, MAX_VALUES, PrimitiveError, _check_finite_tree, _short
 from app.policy.conditions import KINDS, MAX_CONDITION_DIMS, Condition, ConditionError
