@@ -64,8 +64,8 @@ def test_query_errors(policy_file: Path, tmp_path: Path) -> None:
     assert not (tmp_path / "m.json").exists()
     res = run_here("policy", "query", str(policy_file), ctx, "--extrapolate", "-o", "m.json", cwd=tmp_path)
     assert res.returncode == 0 and "extrapolating" in res.stderr
-    assert_user_error(run_here("policy", "query", str(policy_file), "--context=1,2", "-o", "x.json", cwd=tmp_path),
-                      "2 value(s)", "has 7")
+    assert_user_error(run_here("policy", "query", str(policy_file), "--context", "-1,2", "-o", "x.json",
+                               cwd=tmp_path), "2 value(s)", "has 7")  # a leading minus is a value, not an option
     mid = ",".join(map(str, C.mean(axis=0)[:-1].tolist())) + ",nan"
     assert_user_error(run_here("policy", "query", str(policy_file), f"--context={mid}", "-o", "x.json",
                                cwd=tmp_path), "value 7", "finite")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 import warnings
 from typing import Any
@@ -60,8 +61,11 @@ def register(sub: Any) -> argparse.ArgumentParser:
                     "--extrapolate. With a start (end) posture condition the primitive starts (ends) "
                     "exactly at the given posture.",
         epilog="Example: lsdp policy query serve_policy.json --context=0.9,-0.2,-0.1,1.8,-1.5,0.1,0.3 -o new.json "
-               "(write --context=… when the first value is negative)",
+               "(or --context -0.9,…)",
     )
+    # "--context -0.9,0.2": a value that starts with a minus and a digit is a number, not an option
+    # (argparse's own rule only knows single numbers; no option of this command starts that way)
+    q._negative_number_matcher = re.compile(r"^-\.?\d")  # noqa: SLF001
     q.add_argument("policy", metavar="POLICY", help="policy file (.json) from lsdp policy fit")
     q.add_argument("--context", required=True, metavar="V1,V2,…",
                    help="the condition's values, comma-separated, in the policy's order")
