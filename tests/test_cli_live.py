@@ -78,3 +78,28 @@ def test_a_bag_is_a_recording_file_for_segment_and_replay(tmp_path: Path) -> Non
                            "/joint_states"], cwd=tmp_path, env=ENV, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert f"sent {rec.n_samples} samples" in proc.stdout
+
+
+def test_replay_of_a_csv_with_numbered_columns_is_taken_by_position(tmp_path: Path) -> None:
+    """Issue 24 item 2: a file the studio reads (header t,q1,…,qn) is not refused when replayed to it."""
+    from dataclasses import replace
+
+    from app.data.formats import write_csv
+
+    rec, _ = moves_with_rests(1, n_joints=4, rate=200.0, seed=6, t0=0.0)
+    rec = replace(rec, joint_names=("q1", "q2", "q3", "q4"))
+    write_csv(tmp_path / "session.csv", rec)
+    robot = ("base", "shoulder", "elbow", "wrist")
+    with Store(tmp_path / "s.sqlite") as store:
+        hub = LiveHub(store, robot, listen=("127.0.0.1", 0)).start()
+        try:
+            res = run_here("replay", "session.csv", "--to", f"udp://127.0.0.1:{hub.sources[0].port}", "--speed",
+                           "20", cwd=tmp_path)
+            assert res.returncode == 0, res.stderr
+            wait_for(lambda: hub.status()["samples"] == rec.n_samples)
+            st = hub.status()
+            assert st["malformed"] == 0 and st["by_reason"]["wrong_joints"] == 0
+            _, _, q_last = hub.latest_pose()
+            np.testing.assert_allclose(q_last, rec.q[-1], atol=1e-9)
+        finally:
+            hub.close()

@@ -209,3 +209,198 @@ def test_kill_9_while_recording_loses_at_most_a_second(tmp_path: Path) -> None:
         rec = store.get_recording(rec_id)
         np.testing.assert_array_equal(rec.q, q[: rec.n_samples])
         assert "recovered" in " ".join(rec.notes) and store_live.pending(store) == []
+
+
+# -- issue 24: new streams (item 1), online = offline (item 4), bounded memory (item 14) ---------------
+
+
+def test_a_second_replay_and_a_restarted_bridge_are_taken_not_refused(store: Store) -> None:
+    """Item 1: one replay, then another from a new sender with its own clock from the start: both recorded
+    (the second clock starts again: a second part); then the bridge restarts with seq 0, clock going on."""
+    names = ("a", "b")
+    hub = LiveHub(store, names, listen=("127.0.0.1", 0)).start()
+    try:
+        port = hub.sources[0].port
+        hub.start_recording("two replays")
+        first = [encode_packet(10.0 + 0.002 * k, [k, 0.0], seq=k) for k in range(501)]
+        send_udp(port, first)
+        wait_for(lambda: hub.status()["samples"] == 501)
+        time.sleep(RESTART_GAP_S)
+        second = [encode_packet(10.0 + 0.002 * k, [-k, 1.0], seq=k) for k in range(500)]
+        send_udp(port, second)  # another socket: another sender
+        wait_for(lambda: hub.status()["samples"] == 1001)
+        st = hub.status()
+        assert st["streams"] == 2 and st["out_of_order"] == 0 and st["duplicate"] == 0 and st["state"] == "receiving"
+        assert "new sender" in st["last_restart"]
+        time.sleep(RESTART_GAP_S)
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:  # a bridge whose numbering restarts
+            for k in range(300):
+                s.sendto(encode_packet(12.0 + 0.002 * k, [k, 2.0], seq=k % 150), ("127.0.0.1", port))
+                if k % 50 == 49:
+                    time.sleep(0.002)
+        wait_for(lambda: hub.status()["samples"] == 1301)
+        assert hub.status()["streams"] == 4 and hub.status()["out_of_order"] == 0
+        rec_id, _ = hub.stop_recording()
+        parts = hub.last_parts
+    finally:
+        hub.close()
+    assert len(parts) == 2 and parts[-1][0] == rec_id
+    a, b = (store.get_recording(r) for r, _ in parts)
+    np.testing.assert_array_equal(a.q[:, 0], np.arange(501))
+    assert b.t[0] == pytest.approx(10.0) and b.q[0, 1] == 1.0 and b.q[-1, 1] == 2.0 and b.name == "two replays (2)"
+
+
+def test_packets_arriving_and_all_refused_is_not_no_data(store: Store) -> None:
+    hub = LiveHub(store, ("a", "b"), listen=("127.0.0.1", 0)).start()
+    try:
+        port = hub.sources[0].port
+        send_udp(port, [encode_packet(0.002 * k, [0.0, 0.0]) for k in range(10)])
+        wait_for(lambda: hub.status()["samples"] == 10)
+        wait_for(lambda: hub.status()["state"] == "silent", timeout=5.0)
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            def refused_stream() -> bool:
+                s.sendto(encode_packet(100.0, [0.0, 0.0, 0.0]), ("127.0.0.1", port))  # 3 joints for 2
+                time.sleep(0.02)
+                return hub.status()["state"] == "refusing"
+            wait_for(refused_stream, timeout=10.0)
+        st = hub.status()
+        assert st["by_reason"]["wrong_joints"] > 0 and "expected 2" in st["last_error"]
+    finally:
+        hub.close()
+
+
+def _stroke(kind: str, m: int, rng: np.random.Generator, n_joints: int) -> np.ndarray:
+    """A movement of ``m`` samples (displacement from its start pose, rad), of a given kind."""
+    s = np.linspace(0.0, 1.0, m)
+    amp = rng.uniform(0.3, 1.0, n_joints) * rng.choice([-1, 1], n_joints)
+    if kind == "point":  # min-jerk point to point
+        return (10 * s**3 - 15 * s**4 + 6 * s**5)[:, None] * amp
+    if kind == "out_and_back":  # away and back again: the speed touches 0 at the turn
+        return (np.sin(np.pi * s) ** 2)[:, None] * amp
+    # a backswing then a swing the other way: two stops inside
+    return (np.sin(2 * np.pi * s) * np.sin(np.pi * s) ** 2)[:, None] * amp
+
+
+@st.composite
+def movements(draw: st.DrawFn) -> tuple[np.ndarray, float, list[tuple[int, int]], tuple[int, int] | None]:
+    """A stream of arbitrary movements between rests, scaled to 3-5 rad/s peaks, maybe with a slow
+    repositioning (peak 0.6 rad/s, over 0.5 rad/s min_speed) between two of them."""
+    rate = draw(st.sampled_from([200.0, 250.0, 500.0]))
+    n_joints = draw(st.integers(1, 7))
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    kinds = draw(st.lists(st.sampled_from(["point", "out_and_back", "backswing"]), min_size=1, max_size=4))
+    slow_after = draw(st.integers(0, len(kinds) - 1)) if draw(st.booleans()) and len(kinds) > 1 else None
+    pose = rng.uniform(-1, 1, n_joints)
+    parts, where, slow, k = [np.tile(pose, (int(rng.uniform(1.2, 2.0) * rate), 1))], [], None, 0
+    k = parts[0].shape[0]
+
+    def add_rest(seconds: float) -> None:
+        nonlocal k
+        parts.append(np.tile(pose, (int(seconds * rate), 1)))
+        k += parts[-1].shape[0]
+
+    for i, kind in enumerate(kinds):
+        m = int(draw(st.floats(0.3, 0.85)) * rate)
+        d = _stroke(kind, m, rng, n_joints)
+        speed = np.linalg.norm(np.gradient(d, 1.0 / rate, axis=0), axis=1).max()
+        d *= draw(st.floats(3.0, 5.0)) / speed
+        parts.append(pose + d)
+        pose = pose + d[-1]
+        where.append((k, k + m))
+        k += m
+        add_rest(rng.uniform(1.2, 2.0))
+        if i == slow_after:
+            m = int(2.0 * rate)
+            d = _stroke("point", m, rng, n_joints)
+            d *= 0.6 / np.linalg.norm(np.gradient(d, 1.0 / rate, axis=0), axis=1).max()
+            parts.append(pose + d)
+            pose = pose + d[-1]
+            slow = (k, k + m)
+            k += m
+            add_rest(rng.uniform(1.2, 2.0))
+    q = np.vstack(parts) + rng.normal(0.0, 3e-5, size=(k, n_joints))
+    return q, rate, where, slow
+
+
+@settings(max_examples=10, deadline=None)
+@given(movements(), st.lists(st.integers(5, 400), min_size=1, max_size=10))
+def test_online_equals_offline_and_every_window_holds_its_whole_movement(
+        case: tuple[np.ndarray, float, list[tuple[int, int]], tuple[int, int] | None], sizes: list[int]) -> None:
+    """Item 4: on identical samples online detection and `lsdp segment` give the same windows; each holds
+    its whole movement (out-and-backs, backswings too), and a slow repositioning is not kept."""
+    from app.data.recording import Recording
+
+    q, rate, where, slow = case
+    rec = Recording(t=np.arange(q.shape[0]) / rate, q=q, joint_names=tuple(f"j{i}" for i in range(q.shape[1])),
+                    sample_rate=rate, source="arbitrary")
+    seg = OnlineSegmenter(rate)
+    k, i = 0, 0
+    while k < q.shape[0]:
+        seg.push(q[k : k + sizes[i % len(sizes)]])
+        k, i = k + sizes[i % len(sizes)], i + 1
+    seg.finish()
+    online = seg.kept_windows(q.shape[0])
+    assert online == [(m.start, m.stop) for m in find_movements(rec, len(online))]
+    assert len(online) == len(where)
+    for (a, b), (s, e) in zip(where, online, strict=True):
+        assert s <= a and e >= b, ((a, b), (s, e))
+    if slow is not None:
+        assert not any(s <= slow[0] + 1 and e >= slow[1] - 1 for s, e in online)
+
+
+def test_the_issues_out_and_back_is_kept_whole_live_and_offline(store: Store) -> None:
+    """Item 4's example: a 1 s out-and-back at 2.000-2.998 s, sent without seq."""
+    rate = 500.0
+    t = np.arange(0, 5.0, 1 / rate)
+    s = np.clip(t - 2.0, 0, 1)
+    q = np.column_stack([0.8 * np.sin(np.pi * s) ** 2 * (j + 1) / 3 for j in range(3)])
+    hub = LiveHub(store, ("a", "b", "c"), listen=None)
+    r = hub.start_recording("out and back")
+    for k in range(0, t.size, 7):
+        r.add(t[k : k + 7], q[k : k + 7])
+    rec_id, n = hub.stop_recording()
+    (demo,) = store.list_demonstrations(rec_id)
+    (m,) = find_movements(store.get_recording(rec_id), 1)
+    assert (demo.start, demo.stop) == (m.start, m.stop) == (1000, 1500)
+
+
+def test_memory_while_recording_stays_bounded(store: Store) -> None:
+    """Item 14: over a long stream (3 × the detector's look-back), what the recorder holds does not grow:
+    samples committed to the store leave memory (counted, and the traced allocations stay flat)."""
+    import tracemalloc
+
+    from app.data.movements import LOOKBACK_S
+    from app.live.recorder import STRIP_S
+
+    rate, n_joints, chunk = 100.0, 7, 100
+    rec, _ = moves_with_rests(6, n_joints=n_joints, rate=rate, seed=9, rest=4.0)
+    period = rec.n_samples / rate
+    laps = int(np.ceil(3 * LOOKBACK_S / period))
+    hub = LiveHub(store, rec.joint_names, listen=None)
+    r = hub.start_recording("long")
+    held, traced = [], []
+    tracemalloc.start()
+    try:
+        for lap in range(laps):
+            t = rec.t + lap * period
+            q = rec.q if lap % 2 == 0 else rec.q[::-1]  # back and forth: no jump between laps
+            for k in range(0, rec.n_samples, chunk):
+                r.add(t[k : k + chunk], q[k : k + chunk])
+                r.flush(force=k % (10 * chunk) == 0)
+            det = r.segmenter._stream.detector  # noqa: SLF001
+            held.append((r.retained_samples, det.kept_samples, r.strip()[0].size, len(r.candidates())))
+            traced.append(tracemalloc.get_traced_memory()[0])
+    finally:
+        tracemalloc.stop()
+    total = laps * rec.n_samples
+    later = (total - total // 3) * 8 * (n_joints + 1)  # bytes of the samples of the later laps
+    assert r.n_samples == total and later > 5e5
+    retained, kept, strip, _ = np.array(held).max(axis=0)
+    assert retained <= 11 * chunk  # what was not flushed yet
+    assert kept <= (LOOKBACK_S + 2 * period) * rate + 4096  # the detector's look-back, not the stream
+    assert strip <= STRIP_S * rate + chunk
+    assert held[-1][3] == 6 * laps  # every movement found (candidates are small and few)
+    grown = traced[-1] - traced[len(traced) // 3]
+    assert grown < 0.25 * later, (grown, later)  # flat: far less than the samples themselves
+    rec_id, n = hub.stop_recording()
+    assert store.get_recording(rec_id).n_samples == total and n == 6 * laps

@@ -159,3 +159,91 @@ def test_no_packet_can_raise_and_what_enters_is_clean(packets: list[bytes]) -> N
     for q in sink.q:
         assert q.shape[1] == 3 and np.isfinite(q).all()
     assert ing.counters.snapshot()["packets"] == len(packets) + 1
+
+
+# -- a new stream (issue 24 item 1) and positional names (item 2) -------------------------------------
+from app.live.packets import RESTART_GAP_S, positional_names  # noqa: E402
+
+
+def _stream(v: PacketValidator, sender: object, t0: float, seq0: int | None, n: int, now: float) -> float:
+    """Send ``n`` single-sample packets 2 ms apart; returns the receive clock after them."""
+    for k in range(n):
+        s, _ = v.parse(encode_packet(t0 + 0.002 * k, [k, 0, 0], seq=None if seq0 is None else seq0 + k),
+                       sender, now=now)
+        assert s is not None
+        now += 0.002
+    return now
+
+
+def test_a_second_sender_after_the_first_is_a_new_stream() -> None:
+    """`lsdp replay robot_14.txt` then `lsdp replay robot_15.txt`: same times, seq from 0 again."""
+    v = PacketValidator(NAMES)
+    now = _stream(v, ("127.0.0.1", 5001), 0.0, 0, 501, now=100.0)
+    assert v.streams == 1
+    # while the first one streams, another sender is refused (one sender at a time)
+    with pytest.raises(Reject) as e:
+        v.parse(encode_packet(0.0, [0, 0, 0], seq=0), ("127.0.0.1", 5002), now=now)
+    assert e.value.reason == "other_sender"
+    now = _stream(v, ("127.0.0.1", 5002), 0.0, 0, 500, now=now + RESTART_GAP_S + 1.0)
+    assert v.streams == 2 and "new sender 127.0.0.1:5002" in v.last_restart
+
+
+def test_a_restarted_bridge_seq_back_to_zero_while_the_clock_goes_on() -> None:
+    v = PacketValidator(NAMES)
+    now = _stream(v, ("10.0.0.2", 7000), 50.0, 0, 501, now=0.0)
+    # no gap needed: a delayed packet is behind in both seq and time, this one is ahead in time
+    s, extra = v.parse(encode_packet(51.5, [1, 2, 3], seq=0), ("10.0.0.2", 7000), now=now)
+    assert s is not None and s.new_stream and extra == {} and v.streams == 2
+    assert "seq went back to 0" in v.last_restart
+    s, extra = v.parse(encode_packet(51.502, [1, 2, 3], seq=1), ("10.0.0.2", 7000), now=now + 0.002)
+    assert s is not None and not s.new_stream and extra == {}
+
+
+def test_a_restart_on_the_same_address_after_a_gap_but_not_within_it() -> None:
+    v = PacketValidator(NAMES)
+    now = _stream(v, None, 10.0, None, 100, now=0.0)
+    with pytest.raises(Reject) as e:  # behind, right after the last sample: a delayed packet
+        v.parse(encode_packet(10.05, [0, 0, 0]), None, now=now + 0.5 * RESTART_GAP_S)
+    assert e.value.reason == "out_of_order"
+    s, _ = v.parse(encode_packet(0.0, [0, 0, 0]), None, now=now + RESTART_GAP_S)
+    assert s is not None and s.new_stream and v.streams == 2 and "restarted sender" in v.last_restart
+    np.testing.assert_array_equal(s.t, [0.0])
+
+
+def test_the_ingest_counts_the_streams() -> None:
+    sink = Sink()
+    ing = Ingest(sink, NAMES)
+    for k in range(5):
+        ing.feed(encode_packet(0.002 * k, [k, 0, 0], seq=k), ("h", 1))
+    ing.validator._last_taken -= 2 * RESTART_GAP_S  # the first sender went quiet
+    for k in range(5):
+        ing.feed(encode_packet(0.002 * k, [k, 0, 0], seq=k), ("h", 2))
+    c = ing.counters.snapshot()
+    assert c["samples"] == 10 and c["streams"] == 2 and c["out_of_order"] == 0 and c["duplicate"] == 0
+    assert "new sender h:2" in c["last_restart"]
+
+
+@pytest.mark.parametrize("names", [["q1", "q2", "q3"], ["j0", "j1", "j2"], ["joint_1", "joint_2", "joint_3"]])
+def test_names_that_only_number_the_columns_are_taken_by_position(names: list[str]) -> None:
+    v = PacketValidator(NAMES)
+    s, _ = v.parse(encode_packet(1.0, [1.0, 2.0, 3.0], names=names))
+    np.testing.assert_array_equal(s.q, [[1.0, 2.0, 3.0]])
+    s, _ = v.parse(encode_packet(1.1, [4.0, 5.0, 6.0], names=names))
+    np.testing.assert_array_equal(s.q, [[4.0, 5.0, 6.0]])
+
+
+@pytest.mark.parametrize("names", [["q1", "q3", "q2"], ["q2", "q3", "q4"], ["q1", "j2", "q3"], ["q1", "q2"]])
+def test_names_that_are_neither_the_robots_nor_numbered_in_order_are_refused(names: list[str]) -> None:
+    v = PacketValidator(NAMES)
+    with pytest.raises(Reject) as e:
+        v.parse(encode_packet(1.0, [1.0] * len(names), names=names))
+    assert e.value.reason == "wrong_joints"
+
+
+def test_positional_names() -> None:
+    assert positional_names(["q1", "q2"]) and positional_names(["theta0", "theta1", "theta2"])
+    assert not positional_names([]) and not positional_names(["q1", "q1"]) and not positional_names(["a", "b"])
+    # robot names that happen to be numbered are still matched by name first
+    v = PacketValidator(("j1", "j2", "j3"))
+    s, _ = v.parse(encode_packet(1.0, [3.0, 2.0, 1.0], names=["j3", "j2", "j1"]))
+    np.testing.assert_array_equal(s.q, [[1.0, 2.0, 3.0]])

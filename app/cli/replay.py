@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from app.cli.common import (
-    UserError, add_bag_options, add_time_unit_option, positive_float, positive_int, read_files,
+    UserError, add_bag_options, add_time_unit_option, positive_float, positive_int, read_files, robot_joints,
 )
 from app.live.packets import encode_packet
 from app.live.sources import LiveSourceError, parse_hostport
@@ -37,7 +37,9 @@ def register(sub: Any) -> argparse.ArgumentParser:
     p.add_argument("--rate", type=positive_float, metavar="HZ",
                    help="sample rate for files whose time stamps are unusable (SL dumps; default 500)")
     p.add_argument("--robot", default="none", metavar="NAME",
-                   help="robot whose joints the file must match (default none: send the file's joints)")
+                   help="robot whose joints the file must match; its joint names are sent in the file's "
+                        "column order (default none: send the file's own names; names that only number the "
+                        "columns, q1…qn, are matched by position by `lsdp serve`)")
     add_bag_options(p)
     add_time_unit_option(p)  # harden: every command that reads recordings
     p.add_argument("--quiet", action="store_true", help="no progress line")
@@ -54,7 +56,8 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(str(exc)) from None
     rec = read_files([args.file], args.rate, args.robot, topic=args.topic, joint_map=args.joint_map,
                      time_unit=args.time_unit)[0]
-    names = None if args.no_names else list(rec.joint_names)
+    robot_names = robot_joints(args.robot)
+    names = None if args.no_names else list(robot_names if robot_names is not None else rec.joint_names)
     try:
         addr = socket.getaddrinfo(host, port, type=socket.SOCK_DGRAM)[0]
     except socket.gaierror as exc:

@@ -77,6 +77,7 @@ class LiveHub:
         self._thread: threading.Thread | None = None
         self.recovered: list[int] = []
         self.last_result: tuple[int | None, int] | None = None
+        self.last_parts: list[tuple[int | None, int]] = []  # (recording id, demonstrations) of each part
         self.error = ""
 
     # -- life cycle -------------------------------------------------------------------------
@@ -178,6 +179,7 @@ class LiveHub:
             rec, self.recorder = self.recorder, None
             result = rec.stop()
             self.last_result = result
+            self.last_parts = list(rec.stored)
             return result
 
     # -- status -----------------------------------------------------------------------------
