@@ -103,3 +103,27 @@ def test_replay_of_a_csv_with_numbered_columns_is_taken_by_position(tmp_path: Pa
             np.testing.assert_allclose(q_last, rec.q[-1], atol=1e-9)
         finally:
             hub.close()
+
+
+def test_a_second_server_whose_udp_port_is_taken_keeps_serving(tmp_path: Path) -> None:
+    """Item 3: `lsdp serve` with its own --store and --port while another holds the UDP port."""
+    import socket
+    import urllib.request
+
+    from tests.serve_helpers import serving
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as other:
+        other.bind(("127.0.0.1", 0))
+        busy = other.getsockname()[1]
+        with serving(tmp_path / "second.sqlite", listen=f"127.0.0.1:{busy}") as (proc, port):
+            lines = []
+            assert proc.stdout is not None
+            while not any(line.startswith("lsdp-studio dashboard:") for line in lines):
+                line = proc.stdout.readline()
+                assert line, "".join(lines)  # the server went away
+                lines.append(line)
+            with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=30) as page:
+                assert page.status == 200
+            assert proc.poll() is None
+    text = "".join(lines)
+    assert f"127.0.0.1:{busy}: cannot listen" in text and "--listen 127.0.0.1:PORT" in text

@@ -83,12 +83,27 @@ def test_udp_takes_good_packets_in_order_and_survives_bad_ones(store: Store) -> 
         hub.close()
 
 
-def test_busy_port_is_a_clear_error(store: Store) -> None:
+def test_busy_port_is_a_clear_message_not_the_end(store: Store) -> None:
+    """Item 3: a port another server holds leaves live capture off, says why and how to choose another."""
+    from app.ui.live import _fmt_state
+
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
         with pytest.raises(LiveSourceError, match=f"127.0.0.1:{port}: cannot listen"):
-            LiveHub(store, ("a",), listen=("127.0.0.1", port)).start()
+            LiveHub(store, ("a",), listen=("127.0.0.1", port)).start(strict=True)
+        hub = LiveHub(store, ("a",), listen=("127.0.0.1", port)).start()
+        try:
+            st = hub.status()
+            assert st["state"] == "unavailable" and st["addresses"] == []
+            (msg,) = st["unavailable"]
+            assert f"127.0.0.1:{port}" in msg and "taken" in msg and "--listen 127.0.0.1:PORT" in msg
+            text = _fmt_state(st)
+            assert "live capture is off" in text and "another port" in text and "--listen none" in text
+            hub.start_recording("nothing")  # the rest works: nothing arrives, nothing is stored
+            assert hub.stop_recording() == (None, 0)
+        finally:
+            hub.close()
 
 
 def test_zeromq_subscriber_with_a_real_publisher(store: Store) -> None:

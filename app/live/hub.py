@@ -76,13 +76,20 @@ class LiveHub:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.recovered: list[int] = []
+        self.unavailable: list[str] = []  # messages of the sources that could not open
         self.last_result: tuple[int | None, int] | None = None
         self.last_parts: list[tuple[int | None, int]] = []  # (recording id, demonstrations) of each part
         self.error = ""
 
     # -- life cycle -------------------------------------------------------------------------
-    def start(self) -> LiveHub:
-        """Recover interrupted recordings, open the sources (LiveSourceError) and start processing."""
+    def start(self, *, strict: bool = False) -> LiveHub:
+        """Recover interrupted recordings, open the sources and start processing.
+
+        A source that cannot open (a UDP port another server holds, a host
+        that does not resolve) is left out and listed in :attr:`unavailable`
+        with its message; the rest of the server goes on (``strict=True``
+        raises :class:`LiveSourceError` instead).
+        """
         import scipy.signal  # noqa: F401 - import now: a first import mid-stream would stall the sources
 
         try:
@@ -90,13 +97,18 @@ class LiveHub:
         except Exception as exc:  # noqa: BLE001 - a bad leftover must not stop the server
             log.warning("could not recover an interrupted live recording: %s", exc)
         started: list[Source] = []
-        try:
-            for src in self.sources:
+        for src in self.sources:
+            try:
                 started.append(src.start())
-        except LiveSourceError:
-            for src in started:
-                src.stop()
-            raise
+            except LiveSourceError as exc:
+                if strict:
+                    for other in started:
+                        other.stop()
+                    raise
+                src.state, src.error = "unavailable", str(exc)
+                self.unavailable.append(str(exc))
+                log.warning("live: %s", exc)
+        self.sources = started
         self._thread = threading.Thread(target=self._loop, name="lsdp-live-hub", daemon=True)
         self._thread.start()
         return self
@@ -184,7 +196,8 @@ class LiveHub:
 
     # -- status -----------------------------------------------------------------------------
     def status(self) -> dict[str, Any]:
-        """State and counters for the dashboard: ``state`` is "off", "listening", "receiving",
+        """State and counters for the dashboard: ``state`` is "off", "unavailable" (no source could
+        open: ``unavailable`` says why), "listening", "receiving",
         "refusing" (packets arrive, every one is refused: ``last_error`` says why) or "silent"
         (``silent_s`` s without data); plus the counters, the addresses and,
         while recording, ``recording`` {name, n_samples, duration_s, candidates}."""
@@ -200,8 +213,11 @@ class LiveHub:
             state = "listening"
         else:
             state = "silent"
+        if not self.sources and self.unavailable:
+            state = "unavailable"
         out: dict[str, Any] = {"state": state, "addresses": self.addresses, **snap}
         out["source_errors"] = [s.error for s in self.sources if s.error]
+        out["unavailable"] = list(self.unavailable)
         rec = self.recorder
         if rec is not None:
             cands = rec.candidates()

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -70,8 +71,10 @@ def start(args: argparse.Namespace, store: Store, joint_names: tuple[str, ...], 
     Raises
     ------
     LiveSourceError
-        A bad or busy ``--listen`` address, a bad ``--zmq`` URL, a missing
-        ``--watch`` folder; the message names the option.
+        A malformed ``--listen`` address, a missing ``--watch`` folder; the
+        message names the option. A source that cannot open (a port taken
+        by another server) does not raise: the dashboard serves on, its Live
+        tab and stderr say why and how to choose another.
     """
     listen_text = str(getattr(args, "listen", DEFAULT_LISTEN) or "none")
     listen = None if listen_text.lower() == "none" else parse_hostport(listen_text)
@@ -95,4 +98,6 @@ def start(args: argparse.Namespace, store: Store, joint_names: tuple[str, ...], 
             raise LiveSourceError(str(exc)) from None
     for addr in hub.addresses:
         log.info("live: listening on %s", addr)
+    for message in hub.unavailable:  # the dashboard goes on without that source; the Live tab says so
+        print(f"warning: {message}", file=sys.stderr, flush=True)
     return LiveServices(hub, watcher)

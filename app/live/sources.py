@@ -8,6 +8,7 @@ of a source thread or stop it; only :meth:`Source.stop` does.
 
 from __future__ import annotations
 
+import errno
 import logging
 import select
 import socket
@@ -199,8 +200,13 @@ class UdpSource(Source):
             sock.bind(addr)
         except OSError as exc:
             sock.close()
-            raise LiveSourceError(f"--listen {self.host}:{self.port}: cannot listen ({exc.strerror or exc}); "
-                                  "another server may use it: pick another port or --listen none") from None
+            taken = exc.errno in (errno.EADDRINUSE, errno.EACCES)
+            raise LiveSourceError(
+                f"--listen {self.host}:{self.port}: cannot listen ({exc.strerror or exc})"
+                + ("; the port is taken, maybe by another lsdp serve" if taken else "")
+                + f"; live capture is off: start with --listen {self.host}:PORT (another port, e.g. "
+                  f"{self.host}:{self.port + 1 if 0 < self.port < 65535 else 9871}; point the sender there) or "
+                  "--listen none") from None
         sock.setblocking(False)
         self.port = int(sock.getsockname()[1])
         self._sock = sock

@@ -53,6 +53,8 @@ def _fmt_state(st: dict[str, Any]) -> str:
                                                           else ", none taken yet"))
     elif state == "listening":
         head = f"**listening** on {where}, nothing received yet"
+    elif state == "unavailable":
+        head = "**live capture is off**: " + html.escape("; ".join(st.get("unavailable", [])))
     else:
         head = "**off**: start with `--listen HOST:PORT` or `--zmq tcp://…`"
     counts = (f"packets {st['packets']} · samples {st['samples']} · malformed {st['malformed']} · "
