@@ -385,7 +385,7 @@ def test_memory_while_recording_stays_bounded(store: Store) -> None:
     import tracemalloc
 
     from app.data.movements import LOOKBACK_S
-    from app.live.recorder import STRIP_S
+    from app.live.strip import STRIP_S
 
     rate, n_joints, chunk = 100.0, 7, 100
     rec, _ = moves_with_rests(6, n_joints=n_joints, rate=rate, seed=9, rest=4.0)
@@ -400,10 +400,11 @@ def test_memory_while_recording_stays_bounded(store: Store) -> None:
             t = rec.t + lap * period
             q = rec.q if lap % 2 == 0 else rec.q[::-1]  # back and forth: no jump between laps
             for k in range(0, rec.n_samples, chunk):
-                r.add(t[k : k + chunk], q[k : k + chunk])
+                hub._on_samples(t[k : k + chunk], q[k : k + chunk])  # noqa: SLF001 - what a source does
+                hub._drain()  # noqa: SLF001 - what the processing thread does every 50 ms
                 r.flush(force=k % (10 * chunk) == 0)
             det = r.segmenter._stream.detector  # noqa: SLF001
-            held.append((r.retained_samples, det.kept_samples, r.strip()[0].size, len(r.candidates())))
+            held.append((r.retained_samples, det.kept_samples, hub.strip.size, len(r.candidates())))
             traced.append(tracemalloc.get_traced_memory()[0])
     finally:
         tracemalloc.stop()

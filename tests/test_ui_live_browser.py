@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import re
 import subprocess
+import time
 from pathlib import Path
 
 import numpy as np
@@ -31,13 +32,34 @@ def test_record_replayed_movements_in_the_browser(tmp_path: Path) -> None:
             page.get_by_text(re.compile(r"listening on udp://127\.0\.0\.1")).wait_for(timeout=30_000)
             page.get_by_role("button", name="Record", exact=True).click()
             page.get_by_text("● recording").wait_for(timeout=30_000)
-            out = subprocess.run([*LSDP, "replay", "moves.npz", "--to", f"udp://127.0.0.1:{port}", "--speed", "3",
-                                  "--quiet"], cwd=tmp_path, env=ENV, capture_output=True, text=True, timeout=300)
-            assert out.returncode == 0, out.stderr
+            replay = subprocess.Popen([*LSDP, "replay", "moves.npz", "--to", f"udp://127.0.0.1:{port}", "--speed",
+                                       "1", "--quiet"], cwd=tmp_path, env=ENV, stderr=subprocess.PIPE, text=True)
+            try:
+                # while receiving at 500 Hz the strip shows a curve on a y axis with a finite range (item 5)
+                uuid = ds.dash.panels["live"].strip._impl.uuid
+                page.get_by_text(re.compile(r"receiving \d+ Hz")).wait_for(timeout=60_000)
+                page.wait_for_function(
+                    """uuid => { const c = window.__viserTestpoints?.uplots?.[uuid]?.chart;
+                    return c && c.data[1].length > 100 && Math.max(...c.data[1]) > 0.5
+                        && Number.isFinite(c.scales.y.min) && Number.isFinite(c.scales.y.max)
+                        && c.scales.y.max > c.scales.y.min; }""", arg=uuid, timeout=60_000)
+                assert page.locator(f'[id="{uuid}"] canvas').count() >= 1
+            finally:
+                assert replay.wait(timeout=300) == 0, replay.stderr.read() if replay.stderr else ""
             page.get_by_text(f"samples {rec.n_samples}").wait_for(timeout=60_000)
             page.get_by_text(re.compile(rf"{len(where)} movement\(s\) kept")).wait_for(timeout=30_000)
+            text = ds.dash.panels["live"].candidates_md.content  # numbered as listed: #1 … #4 (item 5)
+            assert all(f"#{k} " in text for k in range(1, len(where) + 1)) and f"#{len(where) + 1} " not in text
             view = ds.dash
             assert view.panels["live"]._pose_version > 0  # the tab's robot followed the stream
+            # a tab opened after the source stopped does not take the last live pose as the robot's (item 5)
+            wait_for(lambda: live.hub.status()["state"] == "silent", timeout_s=30)
+            before = set(map(id, live.ui.panels()))
+            open_page(ctx, ds.url)
+            assert wait_for(lambda: len(live.ui.panels()) > len(before), timeout_s=30)
+            time.sleep(0.5)  # several pose ticks
+            fresh = [p for p in live.ui.panels() if id(p) not in before]
+            assert fresh and all(p._pose_version == -1 for p in fresh)
             page.get_by_role("button", name="Stop recording", exact=True).click()
             assert wait_for(lambda: len(ds.store.list_recordings()) == 1, timeout_s=60)
         finally:

@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 
 from app.live.recorder import Recorder, recover
 from app.live.sources import Ingest, LiveSourceError, Source, UdpSource, ZmqSource
+from app.live.strip import SpeedStrip
 
 if TYPE_CHECKING:
     from app.store.store import Store
@@ -69,7 +70,8 @@ class LiveHub:
         self._lock = threading.Lock()
         self._inbox_t: list[FloatArray] = []
         self._inbox_q: list[FloatArray] = []
-        self._latest: tuple[float, FloatArray] | None = None
+        self._latest: tuple[float, FloatArray, float] | None = None  # robot time, q, receive time
+        self.strip = SpeedStrip()
         self._pose_version = 0
         self.recorder: Recorder | None = None
         self._rec_lock = threading.RLock()
@@ -138,13 +140,21 @@ class LiveHub:
         with self._lock:
             self._inbox_t.append(t)
             self._inbox_q.append(q)
-            self._latest = (float(t[-1]), q[-1])
+            self._latest = (float(t[-1]), q[-1], time.monotonic())
             self._pose_version += 1
 
-    def latest_pose(self) -> tuple[int, float, FloatArray] | None:
-        """(version, robot time s, q (n,) rad) of the newest sample, or None before any."""
+    def pose_age(self) -> float | None:
+        """Seconds since the newest sample arrived (None before any)."""
+        with self._lock:
+            return None if self._latest is None else time.monotonic() - self._latest[2]
+
+    def latest_pose(self, max_age: float | None = None) -> tuple[int, float, FloatArray] | None:
+        """(version, robot time s, q (n,) rad) of the newest sample, or None before any (or, with
+        ``max_age``, when it arrived more than ``max_age`` s ago: the source has stopped)."""
         with self._lock:
             if self._latest is None:
+                return None
+            if max_age is not None and time.monotonic() - self._latest[2] > max_age:
                 return None
             return self._pose_version, self._latest[0], self._latest[1]
 
@@ -161,12 +171,16 @@ class LiveHub:
             with self._lock:
                 ts, qs = self._inbox_t, self._inbox_q
                 self._inbox_t, self._inbox_q = [], []
+            t = np.concatenate(ts) if ts else np.zeros(0)
+            q = np.concatenate(qs) if qs else np.zeros((0, len(self.joint_names)))
+            if t.size:
+                self.strip.push(t, q)
             rec = self.recorder
             if rec is None:
                 return
             try:
-                if ts:
-                    rec.add(np.concatenate(ts), np.concatenate(qs))
+                if t.size:
+                    rec.add(t, q)
             finally:
                 rec.flush()  # what was added reaches the store even if detection failed
 

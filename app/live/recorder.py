@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import threading
 import time
-from collections import deque
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
@@ -37,10 +36,7 @@ FloatArray = NDArray[np.float64]
 
 #: seconds between two commits of new samples to the store (≤ 1 s lost on a crash)
 FLUSH_S = 0.5
-#: samples after which the sample rate is taken from the robot's time stamps
-RATE_SAMPLES = 25
-#: seconds of joint speed kept for the dashboard's strip
-STRIP_S = 20.0
+from app.live.strip import RATE_SAMPLES  # the same rule as the strip's
 
 
 class Recorder:
@@ -48,8 +44,9 @@ class Recorder:
 
     Memory stays bounded however long it runs: samples are kept only until
     they are committed to the store (every :data:`FLUSH_S` s), the online
-    segmentation keeps a bounded window of speeds, the strip the last
-    :data:`STRIP_S` s; :meth:`stop` reads the samples back from the store.
+    segmentation keeps a bounded window of speeds (the dashboard's strip is
+    the hub's, :class:`~app.live.strip.SpeedStrip`); :meth:`stop` reads the
+    samples back from the store.
 
     A new stream whose clock starts again (time not after the last sample:
     another sender, a replay from the start) begins a new *part*: the
@@ -92,10 +89,9 @@ class Recorder:
         self._n = 0  # samples received in this part
         self._flushed = 0
         self._last_t: float | None = None
+        self.t0: float | None = None  # robot time of this part's first sample, s
         self._last_flush = time.monotonic()
         self.segmenter: OnlineSegmenter | None = None
-        self._speed: deque[FloatArray] = deque()
-        self._speed_len = 0
         self._windows_saved: list[tuple[int, int]] = []
 
     @property
@@ -121,6 +117,8 @@ class Recorder:
             self._pending_q.append(q)
             self._n += t.size
             self._last_t = float(t[-1])
+            if self.t0 is None:
+                self.t0 = float(t[0])
             return self._detect(t, q)
 
     def _detect(self, t: FloatArray, q: FloatArray) -> list[Candidate]:
@@ -135,18 +133,8 @@ class Recorder:
             self.segmenter = OnlineSegmenter(rate, **self.segment_options)
             q = np.concatenate(self._head_q)  # everything so far
             self._head_t, self._head_q = [], []
-        speed, cands = self.segmenter.push(q)
-        if speed.size:
-            self._speed.append(speed)
-            self._speed_len += speed.size
-            self._trim_strip()
+        _, cands = self.segmenter.push(q)
         return cands
-
-    def _trim_strip(self) -> None:
-        assert self.segmenter is not None
-        limit = int(STRIP_S * self.segmenter.rate)
-        while self._speed and self._speed_len - self._speed[0].size >= limit:
-            self._speed_len -= self._speed.popleft().size
 
     def flush(self, force: bool = False) -> bool:
         """Commit the samples not yet stored, when :data:`FLUSH_S` has passed (or ``force``)."""
@@ -170,15 +158,10 @@ class Recorder:
         return [] if self.segmenter is None else self.segmenter.kept_windows(self._n)
 
     # -- what the dashboard shows ---------------------------------------------------------
-    def strip(self) -> tuple[FloatArray, FloatArray]:
-        """The last :data:`STRIP_S` s of joint speed: (t s since the start, speed rad/s)."""
-        with self._lock:
-            if not self._speed or self.segmenter is None:
-                return np.zeros(0), np.zeros(0)
-            s = np.concatenate(self._speed)
-            end = self.segmenter._speed.emitted  # noqa: SLF001 - samples with a known speed
-            idx = np.arange(end - s.size, end)
-            return idx / self.segmenter.rate, s
+    def window_time(self, index: int) -> float:
+        """Robot time (s) of received sample ``index`` of this part (on the rate's grid)."""
+        rate = self.segmenter.rate if self.segmenter is not None else 0.0
+        return (self.t0 or 0.0) + (index / rate if rate else 0.0)
 
     def candidates(self) -> list[Candidate]:
         """The candidates so far (copies)."""

@@ -16,12 +16,13 @@ import html
 import logging
 import threading
 import time
+from collections import deque
 from typing import Any
 
 import numpy as np
 import viser
 
-from app.live.hub import LiveHub
+from app.live.hub import SILENT_S, LiveHub
 from app.live.sources import LiveSourceError
 
 __all__ = ["LivePanel", "LiveUI", "LiveSession", "LiveSourceError", "attach", "start_for", "POSE_HZ", "STATUS_HZ"]
@@ -34,6 +35,8 @@ POSE_HZ = 30.0
 STATUS_HZ = 4.0
 #: points drawn on the joint-speed strip
 STRIP_POINTS = 800
+#: poses whose latency the state line's p95 is taken over
+POSE_LATENCY_N = 600
 #: movements listed (and offered for discarding): the latest ones
 SHOWN_CANDIDATES = 12
 NO_CANDIDATE = "(none)"
@@ -45,6 +48,8 @@ def _fmt_state(st: dict[str, Any]) -> str:
     where = ", ".join(st["addresses"]) or "no source (--listen none)"
     if state == "receiving":
         head = f"**receiving** {st['rate_hz']:.0f} Hz on {where}"
+        if st.get("pose_latency_p95_s") is not None:
+            head += f" · pose latency p95 {1000 * st['pose_latency_p95_s']:.0f} ms"
     elif state == "silent":
         head = f"**no data for {st['silent_s']:.0f} s** on {where}"
     elif state == "refusing":
@@ -95,7 +100,7 @@ class LivePanel:
                         {"label": "speed [rad/s]", "stroke": "#2878ff", "width": 1.4, "points": {"show": False}},
                         {"label": "movement", "stroke": "rgba(0,0,0,0)", "fill": "rgba(40,180,90,0.25)",
                          "points": {"show": False}, "spanGaps": False}),
-                title="joint speed ‖q̇‖ while recording [rad/s]",
+                title="joint speed ‖q̇‖ of the live stream [rad/s] (t: s before the newest sample)",
                 scales={"x": {"time": False}},
                 legend={"show": False},
                 height=140,
@@ -110,6 +115,8 @@ class LivePanel:
         self.discard_button.on_click(guard(self._on_discard, title="Discard"))
         self._pose_version = -1
         self._shown_candidates: tuple[Any, ...] = ()
+        self._label_ids: dict[str, int] = {}  # dropdown label -> candidate id
+        self._strip_key: tuple[Any, ...] | None = None
 
     # -- callbacks (quick: the heavy part of Stop runs in a thread) ----------------------
     def _on_record(self, event: Any) -> None:
@@ -127,9 +134,9 @@ class LivePanel:
         if rec is None:
             raise ValueError("not recording")
         value = str(self.pick.value)
-        if not value.startswith("#"):
+        if value not in self._label_ids:
             raise ValueError("pick a movement first")
-        cid = int(value[1:].split()[0])
+        cid = self._label_ids[value]
         cand = {c.id: c for c in rec.candidates()}.get(cid)
         if cand is None:
             raise KeyError(f"no movement #{cid}")
@@ -137,15 +144,17 @@ class LivePanel:
         self.live.refresh_all()
 
     # -- updates from the driver thread ---------------------------------------------------
-    def show_pose(self, pose: tuple[int, float, np.ndarray] | None) -> None:
-        """Move this tab's robot to the live pose unless it plays something back."""
+    def show_pose(self, pose: tuple[int, float, np.ndarray] | None) -> bool:
+        """Move this tab's robot to the live pose unless it plays something back (``pose`` is None when
+        nothing fresh arrived: a tab opened after the source stopped keeps its own pose); True if moved."""
         if pose is None or not self.follow.value or self.view.player.playing:
-            return
+            return False
         version, _, q = pose
         if version == self._pose_version:
-            return
+            return False
         self._pose_version = version
         self.view.scene.set_pose(q, None)
+        return True
 
     def show_status(self, st: dict[str, Any], strip: tuple[np.ndarray, np.ndarray], cands: list[Any]) -> None:
         """Refresh the state line, buttons, strip and candidates."""
@@ -157,23 +166,29 @@ class LivePanel:
             self.record_button.disabled = recording
         if not self.live.stopping and self.stop_button.disabled == recording:
             self.stop_button.disabled = not recording
-        if recording or strip[0].size:
-            self.strip.data = self._strip_data(*strip, cands)
-        latest = [c for c in cands if not c.superseded][-SHOWN_CANDIDATES:]
+        key_strip = (strip[0][-1] if strip[0].size else None, len(cands))
+        if key_strip != self._strip_key:
+            self._strip_key = key_strip
+            self.strip.data = self._strip_data(*strip, self.live.bands(cands))
+        movements = [c for c in cands if not c.superseded]  # numbered #1, #2, ... as listed
+        first = max(0, len(movements) - SHOWN_CANDIDATES)
+        latest = movements[first:]
         key = tuple((c.id, c.kept, c.discarded) for c in latest)
         if key != self._shown_candidates:
             self._shown_candidates = key
             rate = self.live.rate()
             lines = []
             options = []
+            self._label_ids = {}
             n_kept = sum(1 for c in cands if c.kept)
-            for c in latest:
-                label = f"#{c.id} {c.start / rate:.2f}-{c.stop / rate:.2f} s" if rate else f"#{c.id}"
+            for number, c in enumerate(latest, start=first + 1):
+                label = f"#{number} {c.start / rate:.2f}-{c.stop / rate:.2f} s" if rate else f"#{number}"
+                self._label_ids[label] = c.id
                 options.append(label)
                 mark = "~~" if c.discarded else ""
                 lines.append(f"{mark}{label}, peak {c.movement.peak_speed:.1f} rad/s{mark}"
                              + (" (discarded)" if c.discarded else ""))
-            more = len([c for c in cands if not c.superseded]) - len(latest)
+            more = len(movements) - len(latest)
             head = f"movements ({n_kept} kept" + (f"; the last {len(latest)} shown" if more > 0 else "") + "): "
             self.candidates_md.content = (head + "; ".join(lines)) if lines else (
                 "movements: none yet" if recording else "")
@@ -181,20 +196,19 @@ class LivePanel:
             self.discard_button.disabled = not options
 
     @staticmethod
-    def _strip_data(t: np.ndarray, s: np.ndarray, cands: list[Any]) -> tuple[np.ndarray, ...]:
+    def _strip_data(t: np.ndarray, s: np.ndarray, bands: list[tuple[float, float]]) -> tuple[np.ndarray, ...]:
+        """uPlot data: x (s before the newest sample, ≤ 0), the speed, and the kept movements as a band
+        (0 outside: no NaN, which uPlot would take for a number and lose the y range and the curve)."""
         if t.size == 0:
-            x = np.array([0.0, 1.0])
-            return x, np.zeros(2), np.full(2, np.nan)
+            x = np.array([-1.0, 0.0])
+            return x, np.zeros(2), np.zeros(2)
         step = max(1, t.size // STRIP_POINTS)
-        x, y = t[::step], s[::step]
-        band = np.full(x.size, np.nan)
-        rate = 1.0 / float(t[1] - t[0]) if t.size > 1 else 1.0
-        top = float(np.max(y)) if y.size else 1.0
-        for c in cands:
-            if c.kept and c.stop / rate >= x[0]:
-                inside = (x >= c.start / rate) & (x < c.stop / rate)
-                band[inside] = top
-        return x, y, band
+        tt, y = t[::-1][::step][::-1], s[::-1][::step][::-1]  # the newest sample always drawn
+        band = np.zeros(tt.size)
+        top = max(float(np.max(y)), 1e-3)
+        for a, b in bands:
+            band[(tt >= a) & (tt <= b)] = top
+        return tt - t[-1], y, band
 
 
 class LiveUI:
@@ -212,6 +226,7 @@ class LiveUI:
         self.hub = hub
         self.stopping = False
         self.tick_s: list[float] = []  # durations of the last refreshes (s), for the benchmarks
+        self.pose_latency_s: deque[float] = deque(maxlen=POSE_LATENCY_N)  # sample arrival -> pose sent
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._loop, name="lsdp-live-ui", daemon=True)
         ctx.register_panel("live", "Live", lambda view: LivePanel(view, self), icon="ANTENNA_BARS_5",
@@ -230,6 +245,13 @@ class LiveUI:
     def rate(self) -> float:
         rec = self.hub.recorder
         return rec.segmenter.rate if rec is not None and rec.segmenter is not None else 0.0
+
+    def bands(self, cands: list[Any]) -> list[tuple[float, float]]:
+        """The kept candidates' windows as robot times (s), for the strip."""
+        rec = self.hub.recorder
+        if rec is None:
+            return []
+        return [(rec.window_time(c.start), rec.window_time(c.stop - 1)) for c in cands if c.kept]
 
     def refresh_all(self) -> None:
         """Refresh every panel's status now (after a button)."""
@@ -256,10 +278,16 @@ class LiveUI:
                 log.exception("could not select the new recording")
         self._status()
 
+    def pose_latency_p95(self) -> float | None:
+        """95th percentile (s) of the time from a sample's arrival to its pose sent to the tabs."""
+        lat = list(self.pose_latency_s)
+        return float(np.percentile(lat, 95)) if len(lat) >= 20 else None
+
     def _status(self) -> None:
         st = self.hub.status()
+        st["pose_latency_p95_s"] = self.pose_latency_p95() if st["state"] == "receiving" else None
         rec = self.hub.recorder
-        strip = rec.strip() if rec is not None else (np.zeros(0), np.zeros(0))
+        strip = self.hub.strip.data()
         cands = rec.candidates() if rec is not None else []
         for panel in self.panels():
             try:
@@ -274,9 +302,11 @@ class LiveUI:
         while not self._stop.wait(period):
             a = time.perf_counter()
             try:
-                pose = self.hub.latest_pose()
-                for panel in self.panels():
-                    panel.show_pose(pose)
+                pose = self.hub.latest_pose(max_age=SILENT_S)
+                age = self.hub.pose_age()
+                moved = [panel.show_pose(pose) for panel in self.panels()]
+                if any(moved) and age is not None:
+                    self.pose_latency_s.append(age + time.perf_counter() - a)
                 if k % every == 0:
                     self._status()
             except Exception:  # noqa: BLE001 - keep the panels alive
