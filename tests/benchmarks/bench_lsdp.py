@@ -21,8 +21,8 @@ from movements import quality  # noqa: E402
 
 from app.core.baselines import DMP, RidgeRBF
 from app.core.lsdp import LSDP, CoupledLSDP, FitWarning, _stack
-from app.core.metrics import frontier
-from app.core.ranking import regularisation_path
+from app.core.evaluate.frontier import frontier
+from app.core.rank.ranking import regularisation_path
 
 
 def _timed(fn):
