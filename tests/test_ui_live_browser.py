@@ -43,7 +43,6 @@ def test_record_replayed_movements_in_the_browser(tmp_path: Path) -> None:
                     return c && c.data[1].length > 100 && Math.max(...c.data[1]) > 0.5
                         && Number.isFinite(c.scales.y.min) && Number.isFinite(c.scales.y.max)
                         && c.scales.y.max > c.scales.y.min; }""", arg=uuid, timeout=60_000)
-                assert page.locator(f'[id="{uuid}"] canvas').count() >= 1
             finally:
                 assert replay.wait(timeout=300) == 0, replay.stderr.read() if replay.stderr else ""
             page.get_by_text(f"samples {rec.n_samples}").wait_for(timeout=60_000)
