@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 
 from app.live.recorder import Recorder, recover
 from app.live.sources import Ingest, LiveSourceError, Source, UdpSource, ZmqSource
+from app.live.strip import SpeedStrip
 
 if TYPE_CHECKING:
     from app.store.store import Store
@@ -69,19 +70,28 @@ class LiveHub:
         self._lock = threading.Lock()
         self._inbox_t: list[FloatArray] = []
         self._inbox_q: list[FloatArray] = []
-        self._latest: tuple[float, FloatArray] | None = None
+        self._latest: tuple[float, FloatArray, float] | None = None  # robot time, q, receive time
+        self.strip = SpeedStrip()
         self._pose_version = 0
         self.recorder: Recorder | None = None
         self._rec_lock = threading.RLock()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.recovered: list[int] = []
+        self.unavailable: list[str] = []  # messages of the sources that could not open
         self.last_result: tuple[int | None, int] | None = None
+        self.last_parts: list[tuple[int | None, int]] = []  # (recording id, demonstrations) of each part
         self.error = ""
 
     # -- life cycle -------------------------------------------------------------------------
-    def start(self) -> LiveHub:
-        """Recover interrupted recordings, open the sources (LiveSourceError) and start processing."""
+    def start(self, *, strict: bool = False) -> LiveHub:
+        """Recover interrupted recordings, open the sources and start processing.
+
+        A source that cannot open (a UDP port another server holds, a host
+        that does not resolve) is left out and listed in :attr:`unavailable`
+        with its message; the rest of the server goes on (``strict=True``
+        raises :class:`LiveSourceError` instead).
+        """
         import scipy.signal  # noqa: F401 - import now: a first import mid-stream would stall the sources
 
         try:
@@ -89,13 +99,18 @@ class LiveHub:
         except Exception as exc:  # noqa: BLE001 - a bad leftover must not stop the server
             log.warning("could not recover an interrupted live recording: %s", exc)
         started: list[Source] = []
-        try:
-            for src in self.sources:
+        for src in self.sources:
+            try:
                 started.append(src.start())
-        except LiveSourceError:
-            for src in started:
-                src.stop()
-            raise
+            except LiveSourceError as exc:
+                if strict:
+                    for other in started:
+                        other.stop()
+                    raise
+                src.state, src.error = "unavailable", str(exc)
+                self.unavailable.append(str(exc))
+                log.warning("live: %s", exc)
+        self.sources = started
         self._thread = threading.Thread(target=self._loop, name="lsdp-live-hub", daemon=True)
         self._thread.start()
         return self
@@ -125,13 +140,21 @@ class LiveHub:
         with self._lock:
             self._inbox_t.append(t)
             self._inbox_q.append(q)
-            self._latest = (float(t[-1]), q[-1])
+            self._latest = (float(t[-1]), q[-1], time.monotonic())
             self._pose_version += 1
 
-    def latest_pose(self) -> tuple[int, float, FloatArray] | None:
-        """(version, robot time s, q (n,) rad) of the newest sample, or None before any."""
+    def pose_age(self) -> float | None:
+        """Seconds since the newest sample arrived (None before any)."""
+        with self._lock:
+            return None if self._latest is None else time.monotonic() - self._latest[2]
+
+    def latest_pose(self, max_age: float | None = None) -> tuple[int, float, FloatArray] | None:
+        """(version, robot time s, q (n,) rad) of the newest sample, or None before any (or, with
+        ``max_age``, when it arrived more than ``max_age`` s ago: the source has stopped)."""
         with self._lock:
             if self._latest is None:
+                return None
+            if max_age is not None and time.monotonic() - self._latest[2] > max_age:
                 return None
             return self._pose_version, self._latest[0], self._latest[1]
 
@@ -148,12 +171,16 @@ class LiveHub:
             with self._lock:
                 ts, qs = self._inbox_t, self._inbox_q
                 self._inbox_t, self._inbox_q = [], []
+            t = np.concatenate(ts) if ts else np.zeros(0)
+            q = np.concatenate(qs) if qs else np.zeros((0, len(self.joint_names)))
+            if t.size:
+                self.strip.push(t, q)
             rec = self.recorder
             if rec is None:
                 return
             try:
-                if ts:
-                    rec.add(np.concatenate(ts), np.concatenate(qs))
+                if t.size:
+                    rec.add(t, q)
             finally:
                 rec.flush()  # what was added reaches the store even if detection failed
 
@@ -178,11 +205,13 @@ class LiveHub:
             rec, self.recorder = self.recorder, None
             result = rec.stop()
             self.last_result = result
+            self.last_parts = list(rec.stored)
             return result
 
     # -- status -----------------------------------------------------------------------------
     def status(self) -> dict[str, Any]:
-        """State and counters for the dashboard: ``state`` is "off", "listening", "receiving",
+        """State and counters for the dashboard: ``state`` is "off", "unavailable" (no source could
+        open: ``unavailable`` says why), "listening", "receiving",
         "refusing" (packets arrive, every one is refused: ``last_error`` says why) or "silent"
         (``silent_s`` s without data); plus the counters, the addresses and,
         while recording, ``recording`` {name, n_samples, duration_s, candidates}."""
@@ -198,8 +227,11 @@ class LiveHub:
             state = "listening"
         else:
             state = "silent"
+        if not self.sources and self.unavailable:
+            state = "unavailable"
         out: dict[str, Any] = {"state": state, "addresses": self.addresses, **snap}
         out["source_errors"] = [s.error for s in self.sources if s.error]
+        out["unavailable"] = list(self.unavailable)
         rec = self.recorder
         if rec is not None:
             cands = rec.candidates()
