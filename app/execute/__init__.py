@@ -13,14 +13,37 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
+    from app.execute.metrics import TrackingMetrics, tracking_metrics
+    from app.execute.motion import MotionLimits, motion_limits, plan_approach, plan_stop
+    from app.execute.plan import PHASES, ExecutionPlan, execute_offline, plan_execution
     from app.execute.plant import Plant, build_plant
+    from app.execute.server import SimRobotServer
+    from app.execute.service import SimRobotOptions, start_sim_robot
     from app.execute.sim import SimRobot, Tracking
+    from app.execute.stream import RunOptions, RunRefused, RunResult, prepare_run
 
 _LAZY = {
     "Plant": "app.execute.plant",
     "build_plant": "app.execute.plant",
     "SimRobot": "app.execute.sim",
     "Tracking": "app.execute.sim",
+    "MotionLimits": "app.execute.motion",
+    "motion_limits": "app.execute.motion",
+    "plan_approach": "app.execute.motion",
+    "plan_stop": "app.execute.motion",
+    "ExecutionPlan": "app.execute.plan",
+    "PHASES": "app.execute.plan",
+    "plan_execution": "app.execute.plan",
+    "execute_offline": "app.execute.plan",
+    "SimRobotServer": "app.execute.server",
+    "SimRobotOptions": "app.execute.service",
+    "start_sim_robot": "app.execute.service",
+    "RunOptions": "app.execute.stream",
+    "RunRefused": "app.execute.stream",
+    "RunResult": "app.execute.stream",
+    "prepare_run": "app.execute.stream",
+    "tracking_metrics": "app.execute.metrics",
+    "TrackingMetrics": "app.execute.metrics",
 }
 
 

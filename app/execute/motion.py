@@ -37,6 +37,11 @@ class MotionLimits:
     lower: FloatArray
     upper: FloatArray
 
+    def take(self, order: NDArray[np.intp]) -> MotionLimits:
+        """The limits of the joints ``order`` (e.g. robot order → a primitive's column order)."""
+        return MotionLimits(self.velocity[order], self.acceleration[order], self.jerk[order],
+                            self.lower[order], self.upper[order])
+
 
 @dataclass(frozen=True)
 class Segment:

@@ -112,8 +112,7 @@ def plan_execution(primitive: Any, start: ArrayLike, limits: MotionLimits, *, sp
         A bad speed, or no jerk-limited approach within the limits.
     """
     if order is not None:
-        limits = MotionLimits(*(np.asarray(getattr(limits, f))[order] for f in
-                                ("velocity", "acceleration", "jerk", "lower", "upper")))
+        limits = limits.take(order)
     prim = primitive_segment(primitive, speed, rate_hz, demo)
     approach = plan_approach(np.asarray(start, dtype=np.float64), prim.q[0], limits, target_qd=prim.qd[0],
                              target_qdd=prim.qdd[0], rate_hz=rate_hz)

@@ -264,9 +264,7 @@ class Run:
         return res
 
     def _limits_prim(self) -> MotionLimits:
-        lim = self.limits
-        return MotionLimits(*(np.asarray(getattr(lim, f))[self.order] for f in
-                              ("velocity", "acceleration", "jerk", "lower", "upper")))
+        return self.limits.take(self.order)
 
     def _row(self, res: RunResult, i: int, t: float, phase: int, q_cmd: FloatArray, qd_cmd: FloatArray,
              state: State | None) -> None:
@@ -342,11 +340,9 @@ def prepare_run(primitive: Any, robot: Any, host: str, port: int, opts: RunOptio
         state = _first_state(link, opts.first_state_s)
         start = state.q[order]
         limits = motion_limits(robot)
-        lim_prim = MotionLimits(*(np.asarray(getattr(limits, f))[order] for f in
-                                  ("velocity", "acceleration", "jerk", "lower", "upper")))
         try:
-            plan = plan_execution(primitive, start, lim_prim, speed=opts.speed, rate_hz=opts.rate_hz,
-                                  demo=opts.demo)
+            plan = plan_execution(primitive, start, limits, speed=opts.speed, rate_hz=opts.rate_hz,
+                                  demo=opts.demo, order=order)
         except ValueError as exc:
             raise RunRefused(f"{exc}; not run") from None
     except BaseException:

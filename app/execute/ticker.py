@@ -59,7 +59,7 @@ class Ticker:
         if rest > 0:
             time.sleep(rest)
         while time.perf_counter() < due:
-            pass
+            time.sleep(0)  # releases the GIL: a spinning ticker never stalls the process's other threads
         self.index = k
         return due
 
