@@ -95,10 +95,15 @@ def test_time_shift_and_resampling_invariance(wam) -> None:
     b = sim.track(t + 12.5, q, qd, qdd)
     np.testing.assert_allclose(a.error, b.error, atol=1e-12)
     np.testing.assert_allclose(b.t, t + 12.5)
-    ticks, qr, _, _ = resample_command(t[::3] * 1.0001, q[::3], None, None, 500.0)
-    assert np.allclose(np.diff(ticks), 0.002)
-    assert np.abs(qr - np.interp(ticks, t[::3] * 1.0001, q[::3, 0])[:, None]).max() < 1e-12 + np.abs(
-        qr[:, 1:] - qr[:, :1]).max()
+    coarse = t[::3] * 1.0001
+    ticks, qr, _, _ = resample_command(coarse, q[::3], None, None, 500.0)
+    assert np.allclose(np.diff(ticks), 0.002) and ticks[-1] >= coarse[-1]
+    np.testing.assert_allclose(qr[:, 0], np.interp(ticks, coarse, q[::3, 0]), atol=1e-12)
+    # an off-grid command is tracked on the plant's ticks and reported on the caller's times
+    off = sim.track(coarse, q[::3])
+    assert off.q.shape == (coarse.size, 7)
+    np.testing.assert_array_equal(off.t, coarse)
+    assert np.abs(off.error).max() < 5e-3
 
 
 def test_online_step_equals_offline_track(wam) -> None:
@@ -114,6 +119,7 @@ def test_online_step_equals_offline_track(wam) -> None:
 def test_bad_input_is_refused_clearly(wam) -> None:
     with pytest.raises(ValueError, match="plant"):
         SimRobot(wam, plant="stiff")  # type: ignore[arg-type]
+    assert SimRobot(wam, plant=None).plant_kind == "pd"
     with pytest.raises(ValueError, match="home"):
         SimRobot(wam, home=[0.0, 1.0])
     with pytest.raises(ValueError, match="joints"):

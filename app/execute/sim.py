@@ -53,7 +53,8 @@ class Tracking:
     Attributes
     ----------
     t : ndarray, shape (N,)
-        Tick times, s (the command's start + k / rate_hz).
+        The command's times, s (the plant's ticks t0 + k / rate_hz when
+        the command came on them).
     q_cmd, qd_cmd : ndarray, shape (N, n)
         Commanded position (rad) and velocity (rad/s) at each tick.
     q, qd : ndarray, shape (N, n)
@@ -83,6 +84,13 @@ class Tracking:
         return self.q - self.q_cmd
 
 
+def _interp_rows(src: FloatArray, dst: FloatArray, *arrays: FloatArray) -> list[FloatArray]:
+    """Each (K, n) array sampled at ``src`` interpolated linearly onto ``dst`` (clamped at the ends)."""
+    idx = np.clip(np.searchsorted(src, dst, side="right") - 1, 0, src.size - 2)
+    w = np.clip((dst - src[idx]) / (src[idx + 1] - src[idx]), 0.0, 1.0)[:, None]
+    return [a[idx] * (1.0 - w) + a[idx + 1] * w for a in arrays]
+
+
 def resample_command(t: ArrayLike, q: ArrayLike, qd: ArrayLike | None, qdd: ArrayLike | None,
                      rate_hz: float) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """A command sampled on the control ticks t0 + k / rate_hz (linear interpolation).
@@ -101,8 +109,9 @@ def resample_command(t: ArrayLike, q: ArrayLike, qd: ArrayLike | None, qdd: Arra
     Returns
     -------
     ticks : (K,), q, qd, qdd : (K, n)
-        K = floor((t_end − t0) · rate_hz) + 1; exactly the input when ``t`` is
-        already the tick grid.
+        K = ceil((t_end − t0) · rate_hz) + 1 (the last tick at or just past
+        t_end; the command held at its last value there); exactly the input
+        when ``t`` is already the tick grid.
 
     Raises
     ------
@@ -123,17 +132,12 @@ def resample_command(t: ArrayLike, q: ArrayLike, qd: ArrayLike | None, qdd: Arra
     if not all(np.isfinite(a).all() for a in (t, q, qd, qdd)):
         raise ValueError("NaN or inf in the command; expected finite t, q, qd, qdd")
     dt = 1.0 / rate_hz
-    k = int(np.floor((t[-1] - t[0]) / dt + 1e-6)) + 1
+    k = int(np.ceil((t[-1] - t[0]) / dt - 1e-6)) + 1
     ticks = t[0] + dt * np.arange(k)
     if k == t.size and np.allclose(ticks, t, rtol=0, atol=1e-9):
         return t.copy(), q.copy(), qd.copy(), qdd.copy()
-    idx = np.clip(np.searchsorted(t, ticks, side="right") - 1, 0, t.size - 2)
-    w = ((ticks - t[idx]) / (t[idx + 1] - t[idx]))[:, None]
-
-    def lerp(a: FloatArray) -> FloatArray:
-        return a[idx] * (1.0 - w) + a[idx + 1] * w
-
-    return ticks, lerp(q), lerp(qd), lerp(qdd)
+    qi, qdi, qddi = _interp_rows(t, ticks, q, qd, qdd)
+    return ticks, qi, qdi, qddi
 
 
 class SimRobot:
@@ -143,8 +147,8 @@ class SimRobot:
     ----------
     robot : Robot
         The arm (its URDF must carry inertial data for ``plant="pd"``).
-    plant : {"pd", "ideal"}
-        "pd": MuJoCo rigid-body dynamics under PD + feed-forward within the
+    plant : {"pd", "ideal"} or None
+        "pd" (also None): MuJoCo rigid-body dynamics under PD + feed-forward within the
         effort limits; "ideal": the measured state is the command.
     noise_std : float
         Standard deviation of the Gaussian noise on measured positions, rad.
@@ -160,9 +164,10 @@ class SimRobot:
         PD gains overriding the robot's (``pd_gains`` of robot.json, else derived).
     """
 
-    def __init__(self, robot: Robot, *, plant: PlantKind = "pd", noise_std: float = 0.0,
+    def __init__(self, robot: Robot, *, plant: PlantKind | None = "pd", noise_std: float = 0.0,
                  latency_s: float = 0.0, rate_hz: float = 500.0, home: ArrayLike | None = None,
                  seed: int | None = None, kp: ArrayLike | None = None, kd: ArrayLike | None = None) -> None:
+        plant = "pd" if plant is None else plant
         if plant not in ("pd", "ideal"):
             raise ValueError(f"plant is {plant!r}; expected 'pd' or 'ideal'")
         if not np.isfinite(noise_std) or noise_std < 0:
@@ -279,8 +284,12 @@ class SimRobot:
         Returns
         -------
         Tracking
+            On the given times ``t``: the plant runs on its own ticks
+            t0 + k / rate_hz and, when ``t`` is not that grid, the results are
+            interpolated back onto ``t`` (linearly).
         """
-        ticks, qc, qdc, qddc = resample_command(t, q, qd, qdd, self.rate_hz)
+        t_in = np.asarray(t, dtype=np.float64)
+        ticks, qc, qdc, qddc = resample_command(t_in, q, qd, qdd, self.rate_hz)
         n = len(self.joint_names)
         if qc.shape[1] != n:
             raise ValueError(f"the command has {qc.shape[1]} joints; the robot {self.robot.name} has {n}")
@@ -311,6 +320,8 @@ class SimRobot:
             qdm = np.vstack([v0[None], qvel[:-1, p.dof_index]])
             effort = sensors[0, :, : p.n].copy()
             self.reset(qpos[-1, p.qpos_index], qvel[-1, p.dof_index])
+        if ticks.size != t_in.size or not np.array_equal(ticks, t_in):  # back onto the caller's times
+            ticks, (qc, qdc, qm, qdm, effort) = t_in.copy(), _interp_rows(ticks, t_in, qc, qdc, qm, qdm, effort)
         if self.noise_std > 0:
             qm = qm + self._rng.normal(0.0, self.noise_std, qm.shape)
         return Tracking(t=ticks, q_cmd=qc, qd_cmd=qdc, q=qm, qd=qdm, effort=effort,
