@@ -37,6 +37,11 @@ class MotionLimits:
     lower: FloatArray
     upper: FloatArray
 
+    def scaled(self, velocity: float, acceleration: float, jerk: float) -> MotionLimits:
+        """These limits with each bound multiplied by a factor (positions unchanged)."""
+        return MotionLimits(self.velocity * velocity, self.acceleration * acceleration, self.jerk * jerk,
+                            self.lower, self.upper)
+
     def take(self, order: NDArray[np.intp]) -> MotionLimits:
         """The limits of the joints ``order`` (e.g. robot order → a primitive's column order)."""
         return MotionLimits(self.velocity[order], self.acceleration[order], self.jerk[order],
@@ -164,8 +169,11 @@ def _plan(inp: ruckig.InputParameter, n: int, rate_hz: float, what: str) -> Segm
     traj = ruckig.Trajectory(n)
     try:
         result = ruckig.Ruckig(n).calculate(inp, traj)
-    except RuntimeError as err:
-        raise ValueError(f"no jerk-limited {what} within the limits: {err}") from None
+    except (RuntimeError, ruckig.RuckigError) as err:
+        raise ValueError(f"no jerk-limited {what} within the limits{': ' + str(err).strip() if str(err).strip() else ''}"
+                         f" (from q {np.round(inp.current_position, 3).tolist()}, v "
+                         f"{np.round(inp.current_velocity, 3).tolist()} to q {np.round(inp.target_position, 3).tolist()}, v "
+                         f"{np.round(inp.target_velocity, 3).tolist()}, a {np.round(inp.target_acceleration, 3).tolist()})") from None
     if result not in (ruckig.Result.Working, ruckig.Result.Finished):
         raise ValueError(f"no jerk-limited {what} within the limits (ruckig: {result.name})")
     return _sample(traj, rate_hz)

@@ -31,6 +31,12 @@ FloatArray = NDArray[np.float64]
 #: phase labels, in the order they can occur (``stop`` only on Stop / Ctrl-C / a lost robot)
 PHASES = ("approach", "primitive", "hold", "stop")
 
+#: fractions of the velocity, acceleration and jerk limits the approach and the settle use: a
+#: time-optimal move at the planner's full bounds (WAM: 200 rad/s²) asks for torques far
+#: beyond the motors' (measured on the simulated WAM: the arm lagged ~0.4 rad behind such an
+#: approach); raised per joint where the primitive's own start state needs more.
+APPROACH_SCALE = (0.25, 0.05, 0.05)
+
 
 def check_speed(speed: float) -> float:
     """The speed factor S, or ValueError unless 0 < S ≤ 1."""
@@ -114,9 +120,15 @@ def plan_execution(primitive: Any, start: ArrayLike, limits: MotionLimits, *, sp
     if order is not None:
         limits = limits.take(order)
     prim = primitive_segment(primitive, speed, rate_hz, demo)
-    approach = plan_approach(np.asarray(start, dtype=np.float64), prim.q[0], limits, target_qd=prim.qd[0],
+    gentle = limits.scaled(*APPROACH_SCALE)
+    vel, acc = np.abs(prim.qd[[0, -1]]), np.abs(prim.qdd[[0, -1]])  # the states to meet (start, end)
+    jerk = np.maximum(gentle.jerk, 20.0 * acc.max(0))
+    # ruckig needs a target it can reach and leave: |v| + a²/(2 j) within the velocity bound
+    gentle = MotionLimits(np.maximum(gentle.velocity, 1.05 * (vel + acc * acc / (2.0 * jerk)).max(0)),
+                          np.maximum(gentle.acceleration, 1.05 * acc.max(0)), jerk, limits.lower, limits.upper)
+    approach = plan_approach(np.asarray(start, dtype=np.float64), prim.q[0], gentle, target_qd=prim.qd[0],
                              target_qdd=prim.qdd[0], rate_hz=rate_hz)
-    settle = plan_approach(prim.q[-1], prim.q[-1], limits, qd0=prim.qd[-1], qdd0=prim.qdd[-1], rate_hz=rate_hz)
+    settle = plan_approach(prim.q[-1], prim.q[-1], gentle, qd0=prim.qd[-1], qdd0=prim.qdd[-1], rate_hz=rate_hz)
     # the approach ends in the primitive's first sample and the primitive in the settle's first: drop repeats
     parts = [(approach, 0, slice(0, -1)), (prim, 1, slice(None)), (settle, 2, slice(1, None))]
     q = np.vstack([seg.q[sl] for seg, _, sl in parts])
