@@ -4,6 +4,7 @@ See :class:`app.store.store.Store`. The default file is
 :func:`default_store_path` (``<user data dir>/lsdp-studio/session.sqlite``).
 """
 
+from app.store.executions import ExecutionInfo
 from app.store.schema import SCHEMA_VERSION, STATUSES, StoreError, StoreVersionError
 from app.store.store import (
     ANALYSIS_METHODS,
@@ -30,6 +31,7 @@ __all__ = [
     "STATUSES",
     "TERMINAL_STATUSES",
     "DemoInfo",
+    "ExecutionInfo",
     "PrimitiveInfo",
     "RecordingInfo",
     "RunInfo",

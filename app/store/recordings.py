@@ -152,6 +152,7 @@ class RecordingsMixin(StoreBase):
                 ("recordings", "id = ?", (rid,)),
                 ("demonstrations", "recording_id = ?", (rid,)),
                 ("set_members", demos, (rid,)),
+                ("executions", "recording_id = ?", (rid,)),
             ])
             conn.execute("DELETE FROM recordings WHERE id = ?", (rid,))
 

@@ -19,7 +19,8 @@ from collections.abc import Callable, Sequence
 Migration = Callable[[sqlite3.Connection], None]
 
 #: Tables every lsdp-studio store has (used to recognise foreign databases).
-TABLES = ("meta", "recordings", "demonstrations", "runs", "primitives", "sets", "set_members", "trash")
+TABLES = ("meta", "recordings", "demonstrations", "runs", "primitives", "sets", "set_members", "trash",
+          "executions")
 
 #: Run statuses, in the order a run normally passes through them.
 STATUSES = ("queued", "running", "done", "failed", "cancelled")
@@ -154,8 +155,37 @@ def _v2_to_v3(conn: sqlite3.Connection) -> None:
     run_script(conn, "ALTER TABLE runs ADD COLUMN metrics TEXT NOT NULL DEFAULT '{}';")
 
 
+def _v3_to_v4(conn: sqlite3.Connection) -> None:
+    """Executions on a robot (issue 21): what the arm did is a recording (measured q);
+    its row here links it to the primitive and keeps the commanded positions, the phase
+    of each sample, the reported effort and the run's figures."""
+    run_script(
+        conn,
+        """
+        CREATE TABLE executions (
+            id           INTEGER PRIMARY KEY AUTOINCREMENT,
+            recording_id INTEGER NOT NULL UNIQUE
+                         REFERENCES recordings(id) ON DELETE CASCADE,
+            primitive_id INTEGER REFERENCES primitives(id) ON DELETE SET NULL,
+            method       TEXT    NOT NULL DEFAULT '',
+            demo         INTEGER NOT NULL DEFAULT 0,
+            speed        REAL    NOT NULL,
+            target       TEXT    NOT NULL,         -- 'sim' or udp://HOST:PORT
+            status       TEXT    NOT NULL,         -- done, stopped, lost
+            message      TEXT    NOT NULL DEFAULT '',
+            q_cmd        BLOB    NOT NULL,         -- .npy bytes, (N, n) rad
+            phase        BLOB    NOT NULL,         -- .npy bytes, (N,) int8, index into PHASES
+            effort       BLOB,                     -- .npy bytes, (N, n) N m, or NULL
+            metrics      TEXT    NOT NULL DEFAULT '{}',  -- JSON: tracking RMS/max, peak effort, ...
+            created      REAL    NOT NULL
+        );
+        CREATE INDEX executions_by_primitive ON executions(primitive_id);
+        """,
+    )
+
+
 #: ``MIGRATIONS[i]`` migrates a store from schema version ``i`` to ``i + 1``.
-MIGRATIONS: tuple[Migration, ...] = (_v0_to_v1, _v1_to_v2, _v2_to_v3)
+MIGRATIONS: tuple[Migration, ...] = (_v0_to_v1, _v1_to_v2, _v2_to_v3, _v3_to_v4)
 
 #: The schema version this lsdp-studio writes.
 SCHEMA_VERSION = len(MIGRATIONS)

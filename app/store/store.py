@@ -23,6 +23,7 @@ from app.store.base import StoreBase, default_store_path
 from app.store.curation import CurationMixin
 from app.store.blobs import array_to_blob, blob_to_array
 from app.store.demos import DemosMixin
+from app.store.executions import ExecutionsMixin
 from app.store.primitives import PrimitivesMixin
 from app.store.recordings import RecordingsMixin
 from app.store.rows import (
@@ -42,7 +43,8 @@ from app.store.schema import SCHEMA_VERSION, StoreError
 from app.store.trash import TrashMixin
 
 
-class Store(RecordingsMixin, DemosMixin, RunsMixin, PrimitivesMixin, CurationMixin, TrashMixin, StoreBase):
+class Store(RecordingsMixin, DemosMixin, RunsMixin, PrimitivesMixin, CurationMixin, TrashMixin, ExecutionsMixin,
+            StoreBase):
     """The session store on a SQLite file.
 
     Parameters

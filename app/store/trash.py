@@ -21,7 +21,7 @@ from app.store.base import StoreBase
 from app.store.rows import TrashInfo
 
 #: Restore order (parents before children).
-_ORDER = ("recordings", "demonstrations", "sets", "set_members", "runs", "primitives")
+_ORDER = ("recordings", "demonstrations", "sets", "set_members", "runs", "primitives", "executions")
 
 
 def _encode(v: Any) -> Any:
