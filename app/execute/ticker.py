@@ -32,7 +32,7 @@ class Ticker:
         Ticks passed over because the loop came back too late.
     """
 
-    def __init__(self, rate_hz: float = 500.0, *, spin_s: float = 1.5e-4) -> None:
+    def __init__(self, rate_hz: float = 500.0, *, spin_s: float = 5e-4) -> None:
         if not rate_hz > 0:
             raise ValueError(f"rate_hz is {rate_hz}; expected > 0")
         self.period = 1.0 / float(rate_hz)
