@@ -162,3 +162,23 @@ def execute_offline(primitive: Any, sim: SimRobot, *, speed: float = 1.0, demo: 
     tr = sim.track(plan.t, plan.q[:, inv], plan.qd[:, inv], plan.qdd[:, inv], start=home,
                    start_velocity=np.zeros(home.size))
     return plan, tr
+
+
+def approach_preview(primitive: Any, robot: Any, start: ArrayLike, *, speed: float = 1.0,
+                     demo: int = 0) -> tuple[ExecutionPlan, NDArray[np.float64]]:
+    """The plan from ``start`` (robot order, rad) and its approach's positions in robot order (K, n).
+
+    Raises
+    ------
+    ValueError
+        When the primitive's joints are not the robot's, or no approach exists.
+    """
+    from app.execute.motion import motion_limits
+
+    try:
+        order = np.array([robot.joint_index(str(n)) for n in primitive.joint_names], dtype=np.intp)
+    except ValueError:
+        raise ValueError(f"the model's joints {list(primitive.joint_names)} are not robot {robot.name}'s") from None
+    home = np.asarray(start, dtype=np.float64)
+    plan = plan_execution(primitive, home[order], motion_limits(robot), speed=speed, demo=demo, order=order)
+    return plan, plan.q[plan.part("approach")][:, np.argsort(order)]

@@ -236,6 +236,9 @@ def build_parser() -> argparse.ArgumentParser:
     from app.live.serve import add_options as add_live_options  # --listen, --zmq, --watch (app.live)
 
     add_live_options(p)
+    from app.ui.execute import add_options as add_execute_options  # --sim-robot, --allow-motion
+
+    add_execute_options(p)
     return p
 
 
@@ -340,7 +343,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         # SIGINT, and Ctrl-C must still stop the server cleanly.
         for sig in (signal.SIGINT, signal.SIGTERM):
             previous[sig] = signal.signal(sig, _term)
-    jobs = server = dashboard = live = None
+    jobs = server = dashboard = live = execute = None
     try:
         jobs = make_jobs(store_path, args.workers)
         server = viser.ViserServer(host=args.host, port=args.port, label="lsdp-studio", verbose=False)
@@ -352,6 +355,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         try:
             live = start_for(dashboard, args)
         except LiveSourceError as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 1
+        from app.ui.execute import start_for as start_execute  # the Execute tab and its target
+
+        try:
+            execute = start_execute(dashboard, args)
+        except ValueError as err:
             print(f"error: {err}", file=sys.stderr)
             return 1
         train_builtin(dashboard)
@@ -369,6 +379,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         pass
     finally:
         print("lsdp-studio: shutting down", file=sys.stderr, flush=True)
+        if execute is not None:
+            execute.close()  # a motion stops (jerk-limited) before the server goes
         if live is not None:
             live.close()
         if dashboard is not None:
