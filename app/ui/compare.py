@@ -218,6 +218,7 @@ class ComparePanel:
             line("acc. norm", [_num(m.get("acceleration_norm")) for _, _, m in cols]),
             line("res. norm", [_num(m.get("residual_norm")) for _, _, m in cols]),
             line("data", [_esc(self._data_text(r)) for _, r, _ in cols]),
+            *self._on_robot_lines(line, [r for _, r, _ in cols]),
         ]
         label_width = 22 if len(cols) > 2 else 28  # percent
         return ("<div class='lsdp-side' style='padding:0 0.75em 0 0.75em;box-sizing:border-box;width:100%'>"
@@ -225,6 +226,28 @@ class ComparePanel:
                 "</style><table style='width:100%;table-layout:fixed;font-size:0.75em;text-align:right;"
                 f"border-collapse:collapse'><colgroup><col style='width:{label_width}%'></colgroup>"
                 f"<tr><th></th>{head}</tr>{''.join(rows)}</table></div>")
+
+    def _on_robot_lines(self, line: Any, runs: list[Any]) -> list[str]:
+        """The "on the robot" rows: tracking RMS / max and peak effort on the simulated robot
+        (:func:`app.execute.figures.on_robot_figures`, offline, cached)."""
+        try:
+            from app.execute.figures import on_robot_figures
+        except ImportError:  # an installation without the simulated robot (mujoco)
+            return []
+        figs = []
+        for run in runs:
+            prim = self.store.primitive_for_run(int(run.id))
+            figs.append({"error": "no primitive"} if prim is None else on_robot_figures(prim, self.view.robot))
+
+        def cell(f: dict[str, Any], key: str, scale: float, digits: int) -> str:
+            v = f.get(key)
+            return _esc(f"{scale * v:.{digits}f}") if isinstance(v, float) and math.isfinite(v) else "–"
+        return [
+            line("<i>on the robot (sim)</i>", ["" for _ in runs]),
+            line("track RMS mrad", [cell(f, "rms", 1e3, 2) for f in figs]),
+            line("track max mrad", [cell(f, "max", 1e3, 2) for f in figs]),
+            line("peak effort / limit", [cell(f, "effort_ratio", 1.0, 2) for f in figs]),
+        ]
 
     def _data_text(self, run: Any) -> str:
         opts = run.options or {}
