@@ -196,7 +196,7 @@ def test_nothing_thin_and_fast_slips_between_samples(arm) -> None:
     assert report.n_samples > 1001
 
 
-def test_urdf_without_collision_geometry_is_not_checked(tmp_path: Path, session_primitive: Primitive) -> None:
+def test_urdf_without_collision_geometry_fails_the_check(tmp_path: Path, session_primitive: Primitive) -> None:
     from app.robots.registry import ROBOTS_DIR
 
     bare = (ROBOTS_DIR / "wam7" / "wam7_upright.urdf").read_text()
@@ -207,5 +207,9 @@ def test_urdf_without_collision_geometry_is_not_checked(tmp_path: Path, session_
     path.write_text(bare)
     robot = load_robot(path, load_meshes=False)
     result = check_export(session_primitive, robot)
-    assert result.collisions == [] and "no <collision> geometry" in result.collision_skipped
-    assert any("NOT CHECKED" in line for line in result.lines())
+    assert result.collisions == [] and "no <collision> geometry" in result.collision_error
+    assert result.limits_ok and not result.ok  # a check that cannot run is not a pass
+    assert any("CANNOT BE CHECKED" in line for line in result.lines())
+    assert "cannot run" in result.summary()
+    off = check_export(session_primitive, robot, collisions=False)
+    assert off.ok and off.collision_skipped == "switched off" and not off.collision_error

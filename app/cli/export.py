@@ -79,8 +79,10 @@ def run(args: argparse.Namespace) -> int:
           f"at {args.samples} samples{col}")
     for line in result.lines():
         print(line)
-    if result.collision_skipped and not args.no_collision:
-        warn(f"{path}: collision check not made: {result.collision_skipped}")
+    if result.collision_error:  # asked for and cannot run: never a silent pass, --force does not cover it
+        raise UserError(f"{path}: the collision check cannot run for robot {robot.name}: "
+                        f"{result.collision_error}; not exported (fix the URDF's <collision> geometry, or "
+                        "pass --no-collision to export with the limits checked only)")
     if not result.ok and not args.force:
         n_lim = sum(len(r.violations) for r in result.limits)
         n_col = sum(len(r.contacts) for r in result.collisions)
@@ -91,6 +93,11 @@ def run(args: argparse.Namespace) -> int:
         out = Path(args.output)
         if not result.ok:
             prim.notes = [*prim.notes, f"exported with --force despite {result.summary()} on {robot.name}"]
+        if args.no_collision:
+            prim.notes = [*prim.notes, f"collisions not checked (--no-collision) on {robot.name}"]
+        if result.missing_limits:
+            prim.notes = [*prim.notes, f"not checked on {robot.name}, which has no "
+                                       f"{', '.join(result.missing_limits)} limit"]
         if fmt == "cpp":
             from app.export.cpp import cpp_header, namespace_from
 

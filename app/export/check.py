@@ -7,13 +7,23 @@ and the dashboard's Export tab, so all three say the same:
   (:func:`app.core.metrics.check_limits`, with the robot's limits mapped to
   the primitive's joints by name, :meth:`Robot.limits_for`);
 * the collision and workspace check (:func:`app.export.collision.check_collisions`)
-  against the scene's obstacles, when the robot has collision geometry.
+  against the scene's obstacles, with every self-collision pair it leaves out
+  listed with its reason.
+
+A check that was asked for but cannot run (no ``<collision>`` geometry, a
+collision mesh that cannot be read) is a failure, not a pass:
+:attr:`ExportCheck.collision_error` says why and :attr:`ExportCheck.ok` is
+False. Only ``collisions=False`` (``--no-collision``) skips it, and the
+check then says "not checked". A limit the robot does not have (no
+acceleration limit in a URDF) is named as missing, never reported as passed.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from typing import Any
+
+import numpy as np
 
 from app.core.metrics import LimitReport, check_limits
 from app.core.primitive import Primitive
@@ -36,10 +46,17 @@ class ExportCheck:
     collisions : list of CollisionReport
         One per demonstration; empty when not checked (see ``collision_skipped``).
     collision_skipped : str
-        Why the collision check was not made ("" when it was).
+        Why the collision check was not made ("" when it was): "switched
+        off", or the same text as ``collision_error``.
     by_name : bool
         False when the primitive's joint names are not the robot's (the
         robot's order was assumed).
+    collision_error : str
+        Why the collision check, though asked for, could not run ("" when it
+        ran or was switched off). Makes :attr:`ok` False.
+    missing_limits : tuple of str
+        Limits the robot does not have and that were therefore not checked
+        (e.g. ``"acceleration (j1, j2)"``).
     """
 
     robot: str
@@ -47,6 +64,8 @@ class ExportCheck:
     collisions: list[CollisionReport] = field(default_factory=list)
     collision_skipped: str = ""
     by_name: bool = True
+    collision_error: str = ""
+    missing_limits: tuple[str, ...] = ()
 
     @property
     def limits_ok(self) -> bool:
@@ -58,8 +77,8 @@ class ExportCheck:
 
     @property
     def ok(self) -> bool:
-        """Within every limit and collision-free (an unchecked collision does not fail)."""
-        return self.limits_ok and self.collisions_ok
+        """Within every limit and collision-free; False when a collision check asked for could not run."""
+        return self.limits_ok and self.collisions_ok and not self.collision_error
 
     def __bool__(self) -> bool:
         return self.ok
@@ -76,7 +95,9 @@ class ExportCheck:
         for j, lim in enumerate(self.limits):
             tag = f"demo {j}: " if many else ""
             if lim.ok:
-                out.append(f"  {tag}limits PASS ({', '.join(lim.checked) or 'none given'})")
+                missing = f"; not checked, the robot has no {', '.join(self.missing_limits)} limit" \
+                    if self.missing_limits else ""
+                out.append(f"  {tag}limits PASS ({', '.join(lim.checked) or 'none given'}{missing})")
             else:
                 out.extend(f"  {tag}VIOLATION {v}" for v in lim.violations)
             if j < len(self.collisions):
@@ -86,12 +107,18 @@ class ExportCheck:
                 else:
                     out.extend(f"  {tag}COLLISION {c}" for c in col.contacts)
                     out.append(f"  {tag}{col.clearance_text()}")
-        if self.collision_skipped:
+        if self.collisions:
+            out.extend(f"  {line}" for line in self.collisions[0].skipped_lines())
+        if self.collision_error:
+            out.append(f"  collisions CANNOT BE CHECKED: {self.collision_error}")
+        elif self.collision_skipped:
             out.append(f"  collisions NOT CHECKED: {self.collision_skipped}")
         return out
 
     def summary(self) -> str:
         """One line: pass, or the first problem."""
+        if self.collision_error and self.limits_ok and self.collisions_ok:
+            return f"collision check cannot run: {self.collision_error}"
         if self.ok:
             extra = ("; collisions not checked" if self.collision_skipped else
                      f"; {self.collisions[0].summary()}" if self.collisions else "")
@@ -140,11 +167,21 @@ def check_export(
     names, limits, by_name = robot.limits_for(primitive.joint_names, "primitive")
     order = robot.column_order(names, "primitive")
     demos = range(max(1, primitive.n_demos))
-    lim = [check_limits(primitive, None, **limits, joint_names=names, demo=j, n_samples=samples) for j in demos]
+    kwargs: dict[str, Any] = dict(limits)
+    missing = []
+    for key, what in (("vel_limits", "velocity"), ("acc_limits", "acceleration")):
+        values = np.asarray(limits[key], dtype=np.float64)
+        if np.all(np.isinf(values)):
+            kwargs[key] = None  # not "checked": the robot has no such limit
+            missing.append(what)
+        elif np.any(np.isinf(values)):
+            missing.append(f"{what} ({', '.join(n for n, v in zip(names, values, strict=True) if np.isinf(v))})")
+    lim = [check_limits(primitive, None, **kwargs, joint_names=names, demo=j, n_samples=samples) for j in demos]
     if not collisions:
-        return ExportCheck(robot.name, lim, [], "switched off", by_name)
+        return ExportCheck(robot.name, lim, [], "switched off", by_name, missing_limits=tuple(missing))
     try:
         col = [check_collisions(primitive, robot, scene, demo=j, joint_order=order) for j in demos]
     except ValueError as err:  # no collision geometry, unreadable collision mesh
-        return ExportCheck(robot.name, lim, [], str(err), by_name)
-    return ExportCheck(robot.name, lim, col, "", by_name)
+        return ExportCheck(robot.name, lim, [], str(err), by_name, collision_error=str(err),
+                           missing_limits=tuple(missing))
+    return ExportCheck(robot.name, lim, col, "", by_name, missing_limits=tuple(missing))

@@ -31,8 +31,10 @@ Report
 ------
 :class:`CollisionReport`: ``ok``, the first contact (time, the two bodies,
 the deepest penetration of that contact), every contact interval per pair,
-the minimum clearance over the movement with its time and bodies, and the
-pairs excluded as touching in the home posture.
+the minimum clearance over the movement with its time and bodies, and every
+body pair left out of the check with its reason (adjacent, in contact in the
+given home posture, in contact in nearly every sampled posture, allowed by
+the scene: :mod:`app.export.acm`). No pair is left out silently.
 """
 
 from __future__ import annotations
@@ -49,6 +51,7 @@ from numpy.typing import NDArray
 from trimesh.collision import CollisionManager
 
 from app.core.primitive import Primitive
+from app.export.acm import SkippedPair, matrix_of
 from app.export.bodies import Body, RobotBodies, robot_bodies
 from app.export.obstacles import CollisionScene, Obstacle, default_scene
 
@@ -117,8 +120,9 @@ class CollisionReport:
     n_queries : int
         FCL distance queries made.
     pairs_checked : int
-    excluded_at_home : tuple of (str, str)
-        Body pairs touching in the home posture, not checked.
+    skipped_pairs : tuple of SkippedPair
+        Every body pair left out of the check, with its reason
+        (:class:`app.export.acm.SkippedPair`).
     seconds : float
         Wall time of the check.
     """
@@ -132,8 +136,26 @@ class CollisionReport:
     step: float = math.nan
     n_queries: int = 0
     pairs_checked: int = 0
-    excluded_at_home: tuple[tuple[str, str], ...] = ()
+    skipped_pairs: tuple[SkippedPair, ...] = ()
     seconds: float = 0.0
+
+    @property
+    def excluded_at_home(self) -> tuple[tuple[str, str], ...]:
+        """The left-out pairs in contact in the home posture (reason ``default``)."""
+        return tuple(p.bodies for p in self.skipped_pairs if p.reason == "default")
+
+    def skipped_lines(self) -> list[str]:
+        """The left-out pairs grouped by reason: ``not checked (adjacent): link1 - link2, ...``."""
+        groups: dict[str, list[SkippedPair]] = {}
+        for p in self.skipped_pairs:
+            groups.setdefault(p.reason, []).append(p)
+        out = []
+        for reason, pairs in groups.items():
+            details = sorted({p.detail for p in pairs if p.detail})
+            why = f"{reason}: {details[0]}" if len(details) == 1 else reason
+            out.append(f"{len(pairs)} pair(s) not checked ({why}): "
+                       + ", ".join(f"{p.bodies[0]} - {p.bodies[1]}" for p in pairs))
+        return out
 
     def __bool__(self) -> bool:
         return self.ok
@@ -175,7 +197,8 @@ class CollisionReport:
             "min_clearance_bodies": list(self.min_clearance_bodies),
             "n_samples": self.n_samples,
             "step": self.step,
-            "excluded_at_home": [list(p) for p in self.excluded_at_home],
+            "pairs_checked": self.pairs_checked,
+            "skipped_pairs": [p.to_dict() for p in self.skipped_pairs],
         }
 
 
@@ -341,7 +364,7 @@ class _Prepared:
 
     model: RobotBodies
     pairs: list[tuple[_Side, _Side]]
-    excluded_at_home: tuple[tuple[str, str], ...]
+    skipped: tuple[SkippedPair, ...]
     lock: threading.Lock
 
 
@@ -361,10 +384,15 @@ def _prepare(robot: Any, scene: CollisionScene) -> _Prepared:
                 manager = _manager([(n, m) for n, (_, m) in zip(names, body.pieces, strict=True)])
                 sides.append(_Side(body.name, manager, names, i, body.thickness))
             allowed = {frozenset(p) for p in scene.allowed_pairs}
-            pairs = _pairs(model, sides, scene.all_obstacles(), allowed)
-            home = _home_contacts(robot, model, sides, pairs, scene.margin)
-            pairs = [p for p in pairs if (p[0].label, p[1].label) not in home]
-            prepared = _Prepared(model, pairs, tuple(sorted(home)), threading.Lock())
+            matrix = matrix_of(robot)
+            skipped = [p for p in matrix.skipped if p.reason != "allowed by the scene"]
+            known = {frozenset(p.bodies) for p in skipped}
+            bodies = {b.name for b in model.bodies if b.moving}
+            skipped += [SkippedPair(tuple(sorted(k)), "allowed by the scene")  # type: ignore[arg-type]
+                        for k in sorted(allowed, key=sorted) if k not in known and len(k) == 2 and k & bodies]
+            left_out = {frozenset(p.bodies) for p in skipped}
+            pairs = _pairs(model, sides, scene.all_obstacles(), allowed, left_out)
+            prepared = _Prepared(model, pairs, tuple(skipped), threading.Lock())
             if len(per_robot) > 8:  # a few scenes per robot (the dashboard edits obstacles)
                 per_robot.pop(next(iter(per_robot)))
             per_robot[scene] = prepared
@@ -465,13 +493,13 @@ def _run(prepared: _Prepared, q_at: Any, t0: float, t1: float, robot: Any, margi
         step=(t1 - t0) / (n - 1),
         n_queries=queries,
         pairs_checked=len(pairs),
-        excluded_at_home=prepared.excluded_at_home,
+        skipped_pairs=prepared.skipped,
     )
 
 
 def _pairs(model: RobotBodies, sides: list[_Side], obstacles: list[Obstacle],
-           allowed: set[frozenset[str]]) -> list[tuple[_Side, _Side]]:
-    """The checked pairs: body-body (not adjacent, not allowed) and body-obstacles.
+           allowed: set[frozenset[str]], left_out: set[frozenset[str]]) -> list[tuple[_Side, _Side]]:
+    """The checked pairs: body-body (not left out by the matrix) and body-obstacles (not allowed).
 
     Bodies that share the same allowed obstacles share one obstacle manager.
     """
@@ -481,7 +509,7 @@ def _pairs(model: RobotBodies, sides: list[_Side], obstacles: list[Obstacle],
         for j in range(i + 1, len(bodies)):
             b = bodies[j]
             key = frozenset((a.name, b.name))
-            if (a.moving or b.moving) and key not in model.adjacent and key not in allowed:
+            if (a.moving or b.moving) and key not in left_out:
                 out.append((sides[i], sides[j]))
     shared: dict[tuple[str, ...], _Side] = {}
     for i, body in enumerate(bodies):
@@ -496,21 +524,4 @@ def _pairs(model: RobotBodies, sides: list[_Side], obstacles: list[Obstacle],
             manager = _manager([(ob.name, ob.mesh()) for ob in kept])
             shared[key] = _Side("obstacles", manager, list(key), -1, min(ob.thickness for ob in kept))
         out.append((shared[key], sides[i]))
-    return out
-
-
-def _home_contacts(robot: Any, model: RobotBodies, sides: list[_Side],
-                   pairs: list[tuple[_Side, _Side]], margin: float) -> set[tuple[str, str]]:
-    """Body pairs in contact in the home posture: shape artefacts, not checked."""
-    tf = model.transforms(robot, np.asarray(robot.home, dtype=float).reshape(1, -1))
-    out = set()
-    for a, b in pairs:
-        if a.body_index < 0:
-            continue  # an obstacle touched at home is a real finding: keep checking it
-        a.move_to(0, tf)
-        b.move_to(0, tf)
-        if float(b.manager.min_distance_other(a.manager)) <= margin:
-            out.add((a.label, b.label))
-    for side in sides:
-        side.current = -1
     return out

@@ -185,7 +185,7 @@ def load_robot(
         aliases=alias_map,
         frames=frames,
         postures=posture_map,
-        info=dict(info or {}),
+        info={"home_source": "given" if home is not None else "zeros clipped into the limits", **(info or {})},
     )
 
 
