@@ -29,7 +29,10 @@ def test_every_bag_kind_reads_header_stamps_and_matches_joints_by_name(tmp_path:
     rec = read_recording(path, joint_names=NAMES)
     assert rec.joint_names == NAMES and rec.sample_rate == pytest.approx(250.0)
     np.testing.assert_allclose(rec.q, q, rtol=0, atol=1e-12)
-    assert rec.t[0] == pytest.approx(t[0], abs=1e-6)  # header stamps, not the bag's receive time
+    # header stamps (not the bag's receive time), relative to the first, the epoch kept exactly
+    assert rec.t[0] == 0.0 and rec.time_origin_ns == 1_700_000_000 * 10**9
+    np.testing.assert_allclose(rec.t, np.arange(len(t)) / 250.0, rtol=0, atol=1e-9)
+    assert any("dropped joint(s) gripper: not joints of the robot" in n for n in rec.notes)
     assert rec.n_samples == len(t)
 
 
@@ -71,7 +74,7 @@ def test_unset_stamps_fall_back_to_receive_time(tmp_path: Path) -> None:
     path = write_joint_bag(tmp_path / "b", t, q, NAMES, kind="mcap", zero_stamps=True)
     with pytest.warns(UserWarning, match="header stamps are unset"):
         rec = read_recording(path)
-    assert rec.t[0] == pytest.approx(50.005)
+    assert rec.t[0] == 0.0 and rec.time_origin_ns == pytest.approx(50.005e9, abs=1e3)
 
 
 def test_upload_of_a_bag_file(tmp_path: Path) -> None:
@@ -93,7 +96,8 @@ def test_bad_bags_are_clear_errors(tmp_path: Path) -> None:
         read_recording(tmp_path / "missing.bag")
     t, q = _stream(50)
     path = write_joint_bag(tmp_path / "b", t, q, ["p", "q", "r"], kind="mcap")
-    with pytest.raises(RecordingError, match=r"no message carries the joints \['shoulder'.*--joint-map"):
+    with pytest.raises(RecordingError, match=r"no message carries the joints \['shoulder'.*missing: shoulder, "
+                                             r"elbow, wrist.*--joint-map.*--robot none"):
         read_recording(path, joint_names=NAMES)
     back = t.copy()
     back[20] = back[10]
@@ -120,3 +124,45 @@ def test_lean_mcap_scan_matches_rosbags_reader(tmp_path: Path) -> None:
     payloads, times = scan_topic([mcap], "/joint_states")
     assert list(zip(times, payloads, strict=True)) == ref
     assert scan_topic([tmp_path / "b" / "metadata.yaml"], "/joint_states") is None  # not an MCAP file
+
+
+def test_epoch_stamps_keep_their_precision(tmp_path: Path) -> None:
+    # 500 Hz stamps at a 2026 epoch: as absolute float seconds they would be off by up to 2.4e-7 s
+    n = 1000
+    t0_ns = 1_766_000_000_123_456_789
+    t = (t0_ns + np.arange(n) * 2_000_000) / 1e9  # the writer rounds to the ns again
+    q = np.column_stack([np.linspace(0, 1, n)] * 3)
+    path = write_joint_bag(tmp_path / "b", t, q, NAMES, kind="mcap")
+    rec = read_recording(path)
+    assert abs(rec.time_origin_ns - t0_ns) < 300  # the writer's float input, not the reader, limits this
+    np.testing.assert_allclose(np.diff(rec.t), 0.002, rtol=0, atol=1e-9)
+    assert any("time_origin_ns" in note for note in rec.notes)
+
+
+def test_robot_none_with_a_joint_map_keeps_only_the_mapped_joints(tmp_path: Path) -> None:
+    t, q = _stream(120)
+    names = ["arm/a", "arm/b", "arm/c", "finger_left", "finger_right"]
+    qb = np.column_stack([q, np.zeros((len(t), 2))])
+    path = write_joint_bag(tmp_path / "b", t, qb, names, kind="mcap")
+    rec = read_recording(path, joint_map={"arm/c": "wrist", "arm/a": "shoulder"})
+    assert rec.joint_names == ("shoulder", "wrist")  # in the bag's order, named by the map
+    np.testing.assert_allclose(rec.q, q[:, [0, 2]])
+    assert any("dropped joint(s) arm/b, finger_left, finger_right: not joints of the joint map" in n
+               for n in rec.notes)
+    with pytest.raises(RecordingError, match="names none of the bag's joints"):
+        read_recording(path, joint_map={"nope": "x"})
+
+
+def test_continuous_joints_are_unwrapped_not_refused(tmp_path: Path) -> None:
+    n = 400
+    t = 1_700_000_000.0 + np.arange(n) / 200.0
+    winding = np.linspace(0.0, 6 * 2 * np.pi, n)  # six turns of a continuous wrist
+    wrapped = np.angle(np.exp(1j * winding))  # as an encoder reports it, in (-π, π]
+    q = np.column_stack([np.zeros(n), np.sin(np.arange(n) * 0.01), wrapped])
+    path = write_joint_bag(tmp_path / "b", t, q, NAMES, kind="mcap")
+    rec = read_recording(path, joint_names=NAMES, continuous=("wrist",))
+    np.testing.assert_allclose(rec.q[:, 2], winding, atol=1e-9)  # beyond four turns, kept
+    np.testing.assert_allclose(rec.q[:, 1], q[:, 1])  # other joints untouched
+    assert any("unwrapped continuous joint(s) wrist" in note for note in rec.notes)
+    plain = read_recording(path, joint_names=NAMES)  # not said to be continuous: as recorded
+    np.testing.assert_allclose(plain.q[:, 2], wrapped, atol=1e-12)

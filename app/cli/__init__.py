@@ -11,6 +11,7 @@ Commands (``lsdp COMMAND --help`` for each)::
     lsdp serve [--host H] [--port P] [--store PATH] [--urdf PATH] [--listen HOST:PORT] [--zmq URL] [--watch DIR]
     lsdp replay FILE --to udp://HOST:PORT [--speed 1] [--loop]
     lsdp list [--store PATH] [--json]
+    lsdp robot add URDF --name NAME [--joints A,B,...] [--home Q1,...] [--to DIR] | list | show NAME
 
 One module per command (``app/cli/<command>.py``), each with ``register(sub)``
 adding its sub-parser and ``run(args)`` returning the exit code; shared
@@ -51,6 +52,7 @@ COMMAND_MODULES: dict[str, str] = {
     "replay": "replay",
     "list": "listing",  # not list.py: a submodule named list would shadow the builtin in this package
     "doctor": "doctor",
+    "robot": "robot",
 }
 
 

@@ -40,6 +40,9 @@ class Recording:
         Warnings raised while reading (resampling, assumed rate, ...).
     balls : ndarray, shape (M, 4), optional
         Ball observations (t [s], x, y, z [m]) when the recording has them.
+    time_origin_ns : int, optional
+        Absolute time of ``t = 0`` in ns since the epoch, when the source
+        had absolute stamps (a bag): ``t`` itself stays relative, exact.
     """
 
     t: FloatArray
@@ -50,6 +53,7 @@ class Recording:
     name: str = ""
     notes: tuple[str, ...] = field(default_factory=tuple)
     balls: FloatArray | None = None
+    time_origin_ns: int | None = None
 
     @property
     def n_samples(self) -> int:

@@ -29,14 +29,21 @@ def resolve_mesh(filename: str, urdf_dir: str | Path) -> str:
         ``file:///abs/a.stl``, ``meshes/a.stl``, ``/abs/a.stl``).
     urdf_dir : str or Path
         The URDF file's folder: relative references start there;
-        ``package://`` references are searched up its parent folders.
+        ``package://`` references are searched up its parent folders, then
+        in the directories of ``ROS_PACKAGE_PATH``.
 
     Returns
     -------
     str
         A path (which may not exist: the caller checks).
     """
-    return str(yourdfpy.filename_handler_magic(filename, dir=str(urdf_dir)))
+    found = str(yourdfpy.filename_handler_magic(filename, dir=str(urdf_dir)))
+    if not os.path.isfile(found) and filename.startswith("package://"):
+        rest = filename[len("package://"):]
+        for root in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep):
+            if root and os.path.isfile(os.path.join(root, rest)):
+                return os.path.join(root, rest)
+    return found
 
 
 def mesh_references(model: yourdfpy.URDF) -> list[tuple[str, str, str]]:

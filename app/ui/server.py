@@ -39,8 +39,9 @@ BUILTIN_NAME = "Built-in teach-in session"
 def ensure_builtin_session(store: Store, robot: Robot | None = None) -> int | None:
     """Load the built-in teach-in session into an empty store.
 
-    The session is a 7-DoF WAM recording: with a ``robot`` of another joint
-    count (``--urdf``) it is not loaded, and the dashboard starts empty.
+    The session is a 7-DoF WAM recording: with a ``robot`` whose joints are
+    not the WAM's (``--robot``, ``--urdf``) it is not loaded, and the
+    dashboard starts empty.
 
     Returns
     -------
@@ -53,8 +54,8 @@ def ensure_builtin_session(store: Store, robot: Robot | None = None) -> int | No
     from app.data import segment, synthetic
 
     rec = synthetic.teach_in_session(seed=0)
-    if robot is not None and robot.n_joints != rec.n_joints:
-        return None
+    if robot is not None and tuple(robot.joint_names) != tuple(rec.joint_names):
+        return None  # a WAM session: never played on another arm, even one with 7 joints
     rec_id = store.add_recording(rec, name=BUILTIN_NAME)
     demos = segment.segment(rec, len(synthetic.SESSION_MOVES), duration=1.0)
     store.add_demonstrations(rec_id, [(int(x.start), int(x.stop)) for x in demos])
@@ -221,13 +222,17 @@ def build_parser() -> argparse.ArgumentParser:
                    help="port (default 8080; a busy port moves to the next free one; 0 = any)")
     p.add_argument("--store", type=Path, default=None,
                    help="session store file (default: the user data directory's session.sqlite)")
-    p.add_argument("--urdf", type=Path, default=None, help="use this robot URDF instead of the WAM")
+    from app.robots import available_robots
+
+    p.add_argument("--robot", default="wam7", metavar="NAME",
+                   help=f"robot of the registry (lsdp robot list; available: {', '.join(available_robots())}; "
+                        "default wam7)")
+    p.add_argument("--urdf", type=Path, default=None, help="use this robot URDF instead of --robot")
     p.add_argument("--joint-map", default=None,
-                   help="with --urdf: which URDF joint each recording column drives: "
-                        "'rec_a=urdf_a,rec_b=urdf_b,...', URDF names in recording order "
-                        "'urdf_a,urdf_b,...', or a JSON file with either")
-    p.add_argument("--mount", default="lab", choices=("lab", "upright"),
-                   help="how the built-in WAM is mounted (default lab)")
+                   help="with --urdf: the data's joint names -> URDF joints: 'data_a=urdf_a,...', URDF "
+                        "names in the data's column order 'urdf_a,urdf_b,...', or a JSON file with either")
+    p.add_argument("--mount", default=None,
+                   help="the robot's mount (the WAM: lab or upright; default: the robot's default_mount)")
     p.add_argument("--max-upload-mb", type=float, default=DEFAULT_UPLOAD_MB,
                    help="largest accepted upload in MB (default 50)")
     p.add_argument("--workers", type=int, default=1, help="training worker processes (default 1)")
@@ -239,14 +244,14 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def make_robot(urdf: Path | None, joint_map: str | None, mount: str = "lab") -> Any:
+def make_robot(urdf: Path | None, joint_map: str | None, mount: str | None = None, robot: str = "wam7") -> Any:
     from app.robots import get_robot, load_robot
 
     if urdf is not None:
         return load_robot(urdf, joint_map=joint_map)
     if joint_map is not None:
         raise ValueError("--joint-map needs --urdf")
-    return get_robot("wam7", mount=mount)
+    return get_robot(robot, mount=mount)
 
 
 def make_jobs(store_path: Path, n_workers: int = 1) -> JobManager:
@@ -311,7 +316,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
     store_path = Path(args.store) if args.store is not None else default_store_path()
     try:
-        robot = make_robot(args.urdf, args.joint_map, args.mount)
+        robot = make_robot(args.urdf, args.joint_map, args.mount, args.robot)
     except (ValueError, OSError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

@@ -7,13 +7,24 @@ sqlite3 ``.db3`` or ``.mcap`` storage), a bare ``.mcap`` or ``.db3`` file.
   ``/joint_states``; anything else is an error that lists the topics.
 * **Joints** are matched by name: with ``joint_names`` (the robot's joints)
   the columns are those joints, in that order, whatever order or extra
-  joints the messages carry; ``joint_map`` renames the bag's joints first
-  (``{"bag_name": "robot_name"}``). Messages on the topic that do not carry
-  the joints (another publisher on the same topic, e.g. a gripper) are left
-  out and the notes say how many. Without ``joint_names`` the columns are the
-  joints of the first message.
-* **Time** is the header stamp of each message (s); messages with unset
-  stamps (all zero) fall back to the bag's receive time, noted. Exact
+  joints the messages carry; joints the robot lacks (a gripper's fingers)
+  are dropped and the notes name them. ``joint_map`` renames the bag's
+  joints first (``{"bag_name": "robot_name"}``, the one meaning of
+  ``--joint-map``, :mod:`app.robots.joint_map`). Messages on the topic that
+  do not carry the joints (another publisher on the same topic, e.g. a
+  gripper) are left out and the notes say how many. Without ``joint_names``
+  (``--robot none``) the columns are the joints of the first message, or,
+  with a ``joint_map``, only the joints it names (in its order; the others
+  dropped with a note).
+* **Continuous joints** (``continuous``: names, e.g. a URDF's continuous
+  joints) are unwrapped (a jump of more than π between messages is a
+  wrap-around of ±π, not a movement), and never refused for winding beyond
+  four turns.
+* **Time** is the header stamp of each message, stored relative to the first
+  message (``t[0] = 0``, exact to the nanosecond: an epoch stamp of 1.7e9 s
+  as a float would keep only 2.4e-7 s); the first stamp is kept in
+  :attr:`Recording.time_origin_ns` and in the notes (ns since the epoch).
+  Messages with unset stamps (all zero) fall back to the bag's receive time, noted. Exact
   repeats (same stamp, same positions) are dropped, noted; a stamp going
   backwards is an error naming the message. Jittery stamps are resampled onto
   a uniform grid as for every format (:mod:`app.data.formats.timeaxis`).
@@ -66,6 +77,7 @@ def read_bag(
     n_joints: int | None = None,
     rate: float | None = None,
     label: str | None = None,
+    continuous: Sequence[str] = (),
 ) -> Recording:
     """Read the JointState messages of a bag as a recording.
 
@@ -85,11 +97,14 @@ def read_bag(
         Target rate (Hz) of the uniform grid; default the median rate.
     label : str, optional
         Name used in messages and as ``source`` (default: ``path``).
+    continuous : sequence of str
+        Joints (names after ``joint_map``) without position limits: unwrapped.
 
     Returns
     -------
     Recording
-        ``t`` (N,) s from the header stamps, ``q`` (N, n) rad (``position``).
+        ``t`` (N,) s from the first header stamp, ``q`` (N, n) rad
+        (``position``), ``time_origin_ns`` the first stamp.
 
     Raises
     ------
@@ -129,7 +144,7 @@ def read_bag(
                              ".bag, a ROS 2 bag folder or an .mcap/.db3 file with sensor_msgs/msg/JointState") \
             from None
     return _recording(where, p, t, blocks, notes, joint_names=joint_names, joint_map=joint_map,
-                      n_joints=n_joints, rate=rate)
+                      n_joints=n_joints, rate=rate, continuous=continuous)
 
 
 def _scan_mcap(p: Path, topic: str) -> tuple[list[bytes], list[int]] | None:
@@ -333,19 +348,28 @@ def _names_span(data: bytes, nm: tuple[str, ...]) -> tuple[int, int]:
 
 def _recording(where: str, p: Path, t_ns: np.ndarray, blocks: list[Block], notes: list[str], *,
                joint_names: Sequence[str] | None, joint_map: Mapping[str, str] | None,
-               n_joints: int | None, rate: float | None) -> Recording:
+               n_joints: int | None, rate: float | None, continuous: Sequence[str] = ()) -> Recording:
     mapping = dict(joint_map or {})
     m = t_ns.size
     groups: dict[tuple[str, ...], list[Block]] = {}
     for blk in blocks:
         groups.setdefault(blk[2], []).append(blk)
     wanted = tuple(joint_names) if joint_names is not None else None
+    first_names = min(blocks, key=lambda b: int(b[0][0]))[2]
+    if wanted is None and mapping:  # --robot none with a joint map: the map picks and names the columns
+        wanted = tuple(mapping[x] for x in first_names if x in mapping)
+        if not wanted:
+            raise RecordingError(f"{where}: the joint map names none of the bag's joints {list(first_names)}; "
+                                 "expected --joint-map 'bag_name=new_name,...' with names from the bag")
     if wanted is None:
-        first_names = min(blocks, key=lambda b: int(b[0][0]))[2]
-        wanted = tuple(mapping.get(x, x) for x in first_names)
+        wanted = tuple(first_names)
         if n_joints is not None and len(wanted) != n_joints:
             raise RecordingError(f"{where}: the messages carry {len(wanted)} joints {list(first_names)}; "
                                  f"expected {n_joints} for the robot")
+    dropped = [x for x in first_names if mapping.get(x, x) not in wanted]
+    if dropped:
+        notes.append(f"dropped joint(s) {', '.join(dropped)}: not joints of "
+                     + ("the robot" if joint_names is not None else "the joint map"))
     rows: list[np.ndarray] = []
     cols: list[np.ndarray] = []
     skipped = 0
@@ -359,8 +383,12 @@ def _recording(where: str, p: Path, t_ns: np.ndarray, blocks: list[Block], notes
         cols.extend(b[1][:, order] for b in blks)
     if not rows:
         have = sorted({x for nm in groups for x in nm})
-        raise RecordingError(f"{where}: no message carries the joints {list(wanted)}; the bag has {have}; "
-                             "match them with --joint-map 'bag_name=robot_name,...'")
+        renamed_all = {mapping.get(x, x) for nm in groups for x in nm}
+        missing = [x for x in wanted if x not in renamed_all]
+        raise RecordingError(f"{where}: no message carries the joints {list(wanted)} (missing: "
+                             f"{', '.join(missing) or 'none, but never all in one message'}); the bag has {have}; "
+                             "match them with --joint-map 'bag_name=robot_joint,...', or take the bag's "
+                             "joints as they are with --robot none")
     if skipped:
         notes.append(f"left out {skipped} message(s) on the topic without the joints {list(wanted)}")
     idx = np.concatenate(rows)
@@ -375,6 +403,13 @@ def _recording(where: str, p: Path, t_ns: np.ndarray, blocks: list[Block], notes
         raise RecordingError(f"{where}: message {msg_no[k]}: NaN or inf in the positions; expected finite numbers")
     t0 = int(ns[0])
     t = (ns - t0).astype(float) * 1e-9  # relative: exact to the ns, whatever the epoch
+    wrapped = [k for k, x in enumerate(wanted) if x in set(continuous)]
+    if wrapped:
+        before = q[:, wrapped].copy()
+        q[:, wrapped] = np.unwrap(q[:, wrapped], axis=0)
+        moved = [wanted[k] for i, k in enumerate(wrapped) if not np.array_equal(before[:, i], q[:, k])]
+        if moved:
+            notes.append(f"unwrapped continuous joint(s) {', '.join(moved)} (jumps of ±2π between messages)")
     dt = np.diff(t)
     same = np.flatnonzero((dt == 0) & (q[1:] == q[:-1]).all(axis=1))
     if same.size:
@@ -390,5 +425,9 @@ def _recording(where: str, p: Path, t_ns: np.ndarray, blocks: list[Block], notes
         raise RecordingError(f"{where}: only {t.size} JointState message with the joints; need at least 2")
     tt, qq, grid_notes, r = _uniform(where, t, q, rate if rate is not None else steady_rate(t))
     notes.extend(grid_notes)
-    return Recording(t=tt + t0 * 1e-9, q=np.ascontiguousarray(qq, dtype=float), joint_names=tuple(wanted),
-                     sample_rate=float(r), source=where, name=p.stem if p.suffix else p.name, notes=tuple(notes))
+    if t0 != 0:
+        notes.append(f"epoch of t = 0 (the first message's stamp): {t0 // 10**9}.{t0 % 10**9:09d} s "
+                     f"(time_origin_ns {t0}); times are relative to it")
+    return Recording(t=tt, q=np.ascontiguousarray(qq, dtype=float), joint_names=tuple(wanted),
+                     sample_rate=float(r), source=where, name=p.stem if p.suffix else p.name, notes=tuple(notes),
+                     time_origin_ns=t0)

@@ -44,6 +44,7 @@ def read_recording(
     topic: str | None = None,
     joint_map: Mapping[str, str] | None = None,
     time_unit: str = "s",
+    continuous: Sequence[str] = (),
 ) -> Recording:
     """Read a joint-space recording from a file.
 
@@ -75,6 +76,9 @@ def read_recording(
         Bags only: the JointState topic.
     joint_map : mapping, optional
         Bags only: bag joint name -> robot joint name.
+    continuous : sequence of str
+        Bags only: joints without position limits (a URDF's continuous
+        joints), unwrapped and not refused for winding beyond four turns.
     time_unit : {"s", "ms", "us", "ns"}
         The unit of the file's time column (default seconds); times are
         converted to seconds before any check (not for bags: their stamps are
@@ -103,8 +107,9 @@ def read_recording(
     if format == "bag" or (format is None and is_bag(p)):
         from app.data.formats.bag import read_bag
 
-        rec = read_bag(p, topic=topic, joint_names=joint_names, joint_map=joint_map, n_joints=n_joints, rate=rate)
-        _check_plausible(label, rec.t, rec.q, rate, rec.joint_names, "bag", None, "s")
+        rec = read_bag(p, topic=topic, joint_names=joint_names, joint_map=joint_map, n_joints=n_joints, rate=rate,
+                       continuous=continuous)
+        _check_plausible(label, rec.t, rec.q, rate, rec.joint_names, "bag", None, "s", continuous)
         _warn_notes(label, list(rec.notes))
         return rec
     if ((format or "").lower() == "sl" or (format is None and p.suffix.lower() in _SL_EXT)) and p.is_file():
@@ -128,6 +133,7 @@ def read_bytes(
     topic: str | None = None,
     joint_map: Mapping[str, str] | None = None,
     time_unit: str = "s",
+    continuous: Sequence[str] = (),
 ) -> Recording:
     """Read a recording from memory (a browser upload), without temporary files
     (a single-file bag goes through one, as ``rosbags`` reads files).
@@ -152,8 +158,8 @@ def read_bytes(
         from app.data.formats.bag import read_bag_bytes
 
         rec = read_bag_bytes(name, bytes(data), topic=topic, joint_names=joint_names, joint_map=joint_map,
-                             n_joints=n_joints, rate=rate)
-        _check_plausible(name, rec.t, rec.q, rate, rec.joint_names, "bag", None, "s")
+                             n_joints=n_joints, rate=rate, continuous=continuous)
+        _check_plausible(name, rec.t, rec.q, rate, rec.joint_names, "bag", None, "s", continuous)
         _warn_notes(name, list(rec.notes))
         return rec
     return _read(
@@ -300,11 +306,12 @@ def _read(
 
 def _check_plausible(
     label: str, t: FloatArray, q: FloatArray, rate: float | None, names: Sequence[str], fmt: str,
-    lines: list[int] | None, time_unit: str,
+    lines: list[int] | None, time_unit: str, continuous: Sequence[str] = (),
 ) -> None:
     """Refuse a recording that cannot be what it claims: its rate, duration, angles, size.
 
-    ``t`` is strictly increasing and finite here, in seconds.
+    ``t`` is strictly increasing and finite here, in seconds. Joints named in
+    ``continuous`` (no position limits) may wind any number of turns.
     """
     duration = float(t[-1] - t[0])
     hint = "" if time_unit != "s" else " (time stamps in ms, µs or ns? say so with --time-unit ms|us|ns)"
@@ -323,12 +330,16 @@ def _check_plausible(
     if math.isfinite(target) and duration * target * q.shape[1] > MAX_VALUES:
         raise RecordingError(f"{label}: {duration:.4g} s at {target:.4g} Hz × {q.shape[1]} joints is more than "
                              f"{MAX_VALUES:,} values; give a lower --rate or a shorter recording")
+    if continuous and q.size:
+        q = q[:, [k for k, name in enumerate(names) if name not in set(continuous)]]
+        names = [name for name in names if name not in set(continuous)]
     if q.size and max(-float(q.min()), float(q.max())) > MAX_ABS_ANGLE:
         big = np.abs(q) > MAX_ABS_ANGLE
         r, c = (int(x) for x in np.argwhere(big)[0])
         raise RecordingError(f"{label}, {_loc(fmt, lines, r, f'joint {names[c]!r}')}: {q[r, c]:.6g} rad is more "
                              f"than four turns (±{MAX_ABS_ANGLE:.4g} rad); expected joint angles in radians "
-                             "(degrees? convert them to radians)")
+                             "(degrees? convert them to radians; a continuous joint? give the robot whose URDF "
+                             "says so with --robot NAME)")
 
 
 def _all_finite(a: FloatArray) -> bool:
@@ -339,7 +350,7 @@ def _all_finite(a: FloatArray) -> bool:
 def _warn_notes(label: str, notes: list[str]) -> None:
     """Warn (and log) the notes that say something was assumed or changed."""
     for note in notes:
-        if note.startswith(("assumed", "resampled", "time stamps", "header stamps")):
+        if note.startswith(("assumed", "resampled", "time stamps", "header stamps", "dropped joint", "unwrapped")):
             warnings.warn(f"{label}: {note}", RecordingWarning, stacklevel=4)
             log.info("%s: %s", label, note)
 
