@@ -18,7 +18,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-from app.data.formats import RecordingWarning, read_recording
+from app.data.formats import RecordingError, RecordingWarning, read_recording
 from app.data.recording import Demonstration, Recording
 
 PROG = "lsdp"
@@ -64,7 +64,15 @@ def positive_int(text: str) -> int:
     return parse_number(text, int, "a whole number", lambda v: v >= 1, "a whole number >= 1")
 
 
-def robot_named(name: str | None, mount: str = "lab") -> Any:
+def robot_help(what: str, default: str = "wam7") -> str:
+    """``--robot`` help naming the robots found now (robots/ and LSDP_ROBOTS_DIR)."""
+    from app.robots import available_robots
+
+    return (f"{what} (default {default}; available: {', '.join(available_robots()) or 'none'}; "
+            "lsdp robot add URDF --name NAME adds one)")
+
+
+def robot_named(name: str | None, mount: str | None = None) -> Any:
     """The robot, or None for ``--robot none``."""
     if name is None or name.lower() == "none":
         return None
@@ -106,8 +114,12 @@ def read_files(paths: Sequence[str], rate: float | None, robot: str | None, *, t
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", RecordingWarning)
         for p in paths:
-            recs.append(read_recording(p, rate=rate, n_joints=n, topic=topic, joint_map=mapping,
-                                       joint_names=joints if is_bag(p) else None, time_unit=time_unit))
+            try:
+                recs.append(read_recording(p, rate=rate, n_joints=n, topic=topic, joint_map=mapping,
+                                           joint_names=joints if is_bag(p) else None, time_unit=time_unit,
+                                           continuous=robot_continuous(robot)))
+            except RecordingError as exc:
+                raise RecordingError(_robot_hint(str(exc), robot, joints)) from None
             for w in caught:
                 if issubclass(w.category, RecordingWarning):
                     label, _, note = str(w.message).partition(": ")
@@ -123,6 +135,30 @@ def read_files(paths: Sequence[str], rate: float | None, robot: str | None, *, t
             shown = ", ".join(files[:3]) + (f" and {len(files) - 3} more" if len(files) > 3 else "")
             warn(f"{len(files)} files ({shown}): {items[0][1]}")
     return recs
+
+
+def _robot_hint(msg: str, robot: str | None, joints: tuple[str, ...] | None) -> str:
+    """A joint-count error, completed with the robot's name and joints and the ways out."""
+    if joints is None or "for the robot" not in msg:
+        return msg
+    from app.robots import available_robots
+
+    return (f"{msg} {robot} ({', '.join(joints)}); give the robot the file was recorded on with --robot NAME "
+            f"(available: {', '.join(available_robots())}; lsdp robot add URDF --name NAME adds one), or "
+            "--robot none to take the file's joints as they are")
+
+
+def robot_continuous(name: str | None) -> tuple[str, ...]:
+    """The robot's continuous joints (robot.json ``joint_types``), unwrapped when bags are read."""
+    if name is None or name.lower() == "none":
+        return ()
+    from app.robots.meta import read_robot_meta
+
+    _, meta = read_robot_meta(name)
+    types = meta.get("joint_types") or {}
+    names = list(meta["joint_names"])
+    urdf_names = list(meta.get("urdf_joint_names") or names)
+    return tuple(n for n, u in zip(names, urdf_names, strict=False) if types.get(u) == "continuous")
 
 
 def bag_joint_map(spec: str | None) -> dict[str, str] | None:
@@ -200,7 +236,8 @@ def add_input_options(p: argparse.ArgumentParser, *, segment: bool = True) -> No
                    help="sample rate for files whose time stamps are unusable (SL dumps; default 500) "
                         "and target rate when irregular samples are resampled")
     p.add_argument("--robot", default="wam7", metavar="NAME",
-                   help="robot whose joint count the files must match (default wam7; 'none' skips the check)")
+                   help=robot_help("robot whose joints the files must match; 'none' takes the files' joints as "
+                                   "they are"))
     add_time_unit_option(p)
     add_bag_options(p)
     if segment:
@@ -215,8 +252,9 @@ def add_bag_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--topic", metavar="TOPIC",
                    help="ROS bags: the sensor_msgs/JointState topic (default: the only one, else /joint_states)")
     p.add_argument("--joint-map", metavar="MAP",
-                   help="ROS bags: bag joint names -> robot joints, e.g. 'wam/j1=j1_base_yaw,...' "
-                        "(joints are matched by name)")
+                   help="ROS bags: the bag's joint names -> the robot's joints, e.g. 'wam/j1=j1_base_yaw,...' "
+                        "(joints are matched by name; joints the robot lacks are dropped with a note; with "
+                        "--robot none the map picks and names the columns)")
 
 
 def add_movement_options(p: argparse.ArgumentParser, duration_help: str) -> None:

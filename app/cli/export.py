@@ -18,10 +18,12 @@ def register(sub: Any) -> argparse.ArgumentParser:
         help="check a model file against a robot's limits and for collisions (and write it for the controller)",
         description="Load a model file, evaluate the primitive (positions, velocities, "
                     "accelerations, analytically) over its time domain and check it against the "
-                    "robot's joint position, velocity and acceleration limits, and its arm and racket "
-                    "(the URDF's collision geometry) against the mount, the table, the floor / "
-                    "workspace box and itself (non-adjacent links), sampled so finely that nothing "
-                    "passes between two samples. Prints PASS or the violations and the first contact "
+                    "robot's joint position, velocity and acceleration limits (a limit the robot lacks is "
+                    "named as not checked), and its arm and end effector (the URDF's collision geometry) "
+                    "against the mount, the floor / workspace box, the table of the WAM's lab mount or a "
+                    "robot's scene file, and itself (every pair left out is listed with its reason), "
+                    "sampled so finely that nothing passes between two samples. A check that cannot run "
+                    "(no <collision> geometry) fails unless --no-collision. Prints PASS or the violations and the first contact "
                     "(time, bodies, penetration) with the minimum clearance; exits 1 on a violation "
                     "or a collision unless --force. With -o, writes the validated model there as JSON "
                     "or as a C++17 header (--format cpp).",
@@ -75,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
     checked = ", ".join(result.limits[0].checked) if result.limits[0].checked else "no limits"
     col = "" if result.collision_skipped else "; collisions"
     print(f"{path}: {prim.method} primitive, {prim.n_joints} joints, {prim.t_start:g}-{prim.t_end:g} s; "
-          f"robot {robot.name} ({robot.mount or ('URDF' if args.urdf else args.mount)}): checked {checked} "
+          f"robot {robot.name} ({robot.mount or 'URDF'}): checked {checked} "
           f"at {args.samples} samples{col}")
     for line in result.lines():
         print(line)
@@ -117,14 +119,19 @@ def run(args: argparse.Namespace) -> int:
 
 def add_robot_options(p: argparse.ArgumentParser, verb: str) -> None:
     """--robot / --mount / --urdf / --joint-map (shared with ``lsdp publish``)."""
-    p.add_argument("--robot", default="wam7", metavar="NAME", help=f"robot to {verb} (default wam7)")
-    p.add_argument("--mount", default="lab", choices=("lab", "upright"), help="robot mount (default lab)")
+    from app.cli.common import robot_help
+
+    p.add_argument("--robot", default="wam7", metavar="NAME", help=robot_help(f"robot to {verb}"))
+    p.add_argument("--mount", default=None,
+                   help="the robot's mount, a key of its robot.json 'urdf' (the WAM: lab or upright; "
+                        "default: the robot's default_mount)")
     p.add_argument("--urdf", metavar="PATH",
                    help=f"{verb} this URDF's arm instead of --robot (position and velocity limits and the "
-                        "collision geometry from the URDF; no acceleration limit)")
+                        "collision geometry from the URDF; no acceleration limit; for repeated use, "
+                        "lsdp robot add)")
     p.add_argument("--joint-map", metavar="MAP",
-                   help="with --urdf: model joint names -> URDF joints, e.g. 'J1=shoulder,J2=elbow' "
-                        "(or a list 'shoulder,elbow', or a JSON file)")
+                   help="with --urdf: the model's joint names -> URDF joints, 'J1=shoulder,J2=elbow', or the "
+                        "URDF joints in the model's column order 'shoulder,elbow', or a JSON file with either")
 
 
 def add_scene_option(p: argparse.ArgumentParser) -> None:

@@ -95,9 +95,7 @@ class ExportCheck:
         for j, lim in enumerate(self.limits):
             tag = f"demo {j}: " if many else ""
             if lim.ok:
-                missing = f"; not checked, the robot has no {', '.join(self.missing_limits)} limit" \
-                    if self.missing_limits else ""
-                out.append(f"  {tag}limits PASS ({', '.join(lim.checked) or 'none given'}{missing})")
+                out.append(f"  {tag}limits PASS ({', '.join(lim.checked) or 'none given'})")
             else:
                 out.extend(f"  {tag}VIOLATION {v}" for v in lim.violations)
             if j < len(self.collisions):
@@ -107,6 +105,9 @@ class ExportCheck:
                 else:
                     out.extend(f"  {tag}COLLISION {c}" for c in col.contacts)
                     out.append(f"  {tag}{col.clearance_text()}")
+        if self.missing_limits:
+            out.append(f"  {', '.join(self.missing_limits)} limit(s) NOT CHECKED: the robot has none "
+                       "(robot.json marks them missing; lsdp robot add --acc-limits)")
         if self.collisions:
             out.extend(f"  {line}" for line in self.collisions[0].skipped_lines())
         if self.collision_error:

@@ -23,8 +23,10 @@ that name the field.
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import asdict, dataclass, fields, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -390,25 +392,47 @@ def table_obstacles(table: Table) -> list[Obstacle]:
 def default_scene(robot: Any) -> CollisionScene:
     """The default obstacles for a robot.
 
-    For the project's robots (``robot.mount`` set) the lab scene: the table
-    (:meth:`Table.for_mount`), the mount plate on the mounting face (above
-    it for the hanging lab mount, below it for the upright one; 0.5 x 0.4 x
-    0.03 m as drawn by the screenshot) and the floor of the workspace at the
-    table's floor. For any other arm (``--urdf``): a mount plate under the
-    URDF's root and the floor beneath it.
+    * The WAM's ``lab`` mount (the table-tennis lab's SL world frame): the
+      table (:meth:`Table.for_mount`), the mount plate above the mounting face
+      (0.5 x 0.4 x 0.03 m, as drawn by the screenshot) and the floor at the
+      table's floor.
+    * Any other robot and mount (the upright WAM, a robot of
+      ``lsdp robot add``, an ad-hoc ``--urdf`` arm): a mount plate under the
+      URDF's root and the floor beneath it; no table.
+    * A robot.json ``scenes`` entry for the mount (``{"base": "scene.json"}``,
+      a file beside the robot.json in the ``--scene`` format of
+      :meth:`CollisionScene.from_dict`) adds to / overrides that: a lab's
+      table, walls, fixtures.
+
+    Raises
+    ------
+    SceneError
+        When the robot's scene file is missing or malformed (naming it).
     """
     mount = getattr(robot, "mount", None)
     plate = (0.5, 0.4, 0.03)
-    if mount in ("lab", "upright"):
+    if mount == "lab" and getattr(robot, "name", "") == "wam7":
         table = Table.for_mount(mount)
-        z = plate[2] / 2.0 if mount == "lab" else -plate[2] / 2.0
-        return CollisionScene(
+        scene = CollisionScene(
             table=table,
-            obstacles=(Obstacle("mount", "box", plate, (0.0, 0.0, z)),),
+            obstacles=(Obstacle("mount", "box", plate, (0.0, 0.0, plate[2] / 2.0)),),
             workspace=Workspace(lower=(-math.inf, -math.inf, table.floor_z)),
         )
-    return CollisionScene(
-        obstacles=(Obstacle("mount", "box", plate, (0.0, 0.0, -plate[2] / 2.0)),),
-        workspace=Workspace(lower=(-math.inf, -math.inf, -plate[2])),
-    )
-
+    else:
+        scene = CollisionScene(
+            obstacles=(Obstacle("mount", "box", plate, (0.0, 0.0, -plate[2] / 2.0)),),
+            workspace=Workspace(lower=(-math.inf, -math.inf, -plate[2])),
+        )
+    info = getattr(robot, "info", None) or {}
+    scene_file = (info.get("scenes") or {}).get(mount) if isinstance(info.get("scenes"), dict) else None
+    if scene_file:
+        path = Path(robot.urdf_path).parent / str(scene_file)
+        try:
+            data = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+            raise SceneError(f"{path}: the robot's scene for mount {mount!r} cannot be read ({err})") from None
+        try:
+            scene = CollisionScene.from_dict(data, base=scene)
+        except SceneError as err:
+            raise SceneError(f"{path}: {err}") from None
+    return scene

@@ -84,8 +84,9 @@ def load_robot(
     home : array_like, shape (n,), optional
         Home posture, rad (default: zeros clipped into the limits).
     trace_frame : str, optional
-        Link (or named frame) to trace (default: the deepest link of the
-        chain that drives the last mapped joint).
+        Link (or named frame) to trace (default: where the tool sits below
+        the last mapped joint, :func:`_tool_link`: the chain followed down to
+        its end or to where it branches, e.g. a hand with two fingers).
     velocity_limits, acceleration_limits : array_like or float, optional
         |q_dot| (rad/s) and |q_ddot| (rad/s^2) bounds for the safety check
         (default: the URDF's ``velocity`` attribute, inf where absent; inf
@@ -157,7 +158,7 @@ def load_robot(
     acc = _as_limits(acceleration_limits, n, "acceleration_limits", path, np.full(n, np.inf))
     frames = dict(frames or {})
     if trace_frame is None:
-        trace_frame = _deepest_link(model, joints[urdf_names[-1]].child)
+        trace_frame = _tool_link(model, joints[urdf_names[-1]].child)
     link_names = {link.name for link in model.robot.links}
     for label, link in list(frames.items()) + [("trace_frame", frames.get(trace_frame, trace_frame))]:
         if link not in link_names:
@@ -189,19 +190,27 @@ def load_robot(
     )
 
 
-def _deepest_link(model: yourdfpy.URDF, start: str) -> str:
-    """The link farthest (in joints) below ``start``; ``start`` itself if it is a leaf."""
+def _tool_link(model: yourdfpy.URDF, start: str) -> str:
+    """The link a tool sits on, below ``start`` (the child of the last driven joint).
+
+    Follows the chain down while each link has exactly one child (flanges,
+    ``tool0``, a hand on fixed joints) and stops where it branches (a hand
+    with two fingers) or ends. When ``start`` is itself one of several
+    children (a finger driven as the last column), the link they branch from.
+    """
     kids: dict[str, list[str]] = {}
+    parent: dict[str, str] = {}
     for joint in model.robot.joints:
         kids.setdefault(joint.parent, []).append(joint.child)
-    best, best_depth = start, 0
-    stack = [(start, 0)]
-    while stack:
-        link, depth = stack.pop()
-        if depth > best_depth:
-            best, best_depth = link, depth
-        stack.extend((child, depth + 1) for child in kids.get(link, []))
-    return best
+        parent[joint.child] = joint.parent
+    link = start
+    if not kids.get(link) and link in parent and len(kids[parent[link]]) > 1:
+        return parent[link]
+    seen = {link}
+    while len(kids.get(link, [])) == 1 and kids[link][0] not in seen:
+        link = kids[link][0]
+        seen.add(link)
+    return link
 
 
 #: robot.json fields kept in :attr:`Robot.info` (besides the ones :class:`Robot` holds itself)

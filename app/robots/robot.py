@@ -120,10 +120,17 @@ class Robot:
             What the data is (a file name, ``"recording 3"``, ...), for the message.
         """
         if int(n) != self.n_joints:
+            if self.mount is None:  # an ad-hoc --urdf robot: its joint map is the way out
+                way = ("pick the URDF joints the columns drive, in column order, with --joint-map "
+                       "'joint_a,joint_b,...' (leave out a gripper's finger joints)")
+            else:
+                from app.robots.meta import available_robots
+
+                way = (f"use the robot the data is for with --robot NAME (available: "
+                       f"{', '.join(available_robots())}), or any URDF with --urdf PATH")
             raise ValueError(
                 f"{source} has {int(n)} joint column(s) but robot {self.name!r} has "
-                f"{self.n_joints} joints ({', '.join(self.joint_names)}); load a matching "
-                f"robot with --urdf PATH (and a joint map if the names differ)"
+                f"{self.n_joints} joints ({', '.join(self.joint_names)}); {way}"
             )
 
     def joint_index(self, name: str) -> int:

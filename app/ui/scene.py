@@ -9,6 +9,8 @@ content (traces, balls) is replaced when the selection changes.
 
 from __future__ import annotations
 
+import math
+
 import threading
 from typing import Any
 
@@ -214,16 +216,21 @@ class World:
         self.frame_camera(home)
 
     def _add_table(self) -> None:
-        """The lab's table-tennis table (only for the project's own robots,
-        whose world frame it is placed in)."""
-        mount = getattr(self.robot, "mount", None)
-        if mount is None:
-            return
-        from app.robots.table import Table, add_table
+        """The robot's scene (:func:`app.export.obstacles.default_scene`): the
+        table-tennis table for the WAM's lab mount, a robot's scene file's
+        table, else none (the floor at the robot's base)."""
+        from app.export.obstacles import SceneError, default_scene
+        from app.robots.table import add_table
 
-        table = Table.for_mount(mount)
-        self.floor_z = float(table.floor_z)
-        self.table_handles = add_table(self.server.scene, table, "/table")
+        try:
+            scene = default_scene(self.robot)
+        except SceneError:
+            return  # the Export tab reports a broken scene file; the view still shows the arm
+        if scene.workspace is not None and math.isfinite(scene.workspace.lower[2]):
+            self.floor_z = float(scene.workspace.lower[2])
+        if scene.table is not None:
+            self.floor_z = float(scene.table.floor_z)
+            self.table_handles = add_table(self.server.scene, scene.table, "/table")
 
     def frame_camera(self, q_home: FloatArray) -> None:
         """Point the initial camera (and "reset view") at the robot."""
