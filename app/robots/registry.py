@@ -215,8 +215,10 @@ def _tool_link(model: yourdfpy.URDF, start: str) -> str:
 
 #: robot.json fields kept in :attr:`Robot.info` (besides the ones :class:`Robot` holds itself)
 _INFO_FIELDS = ("description", "home_name", "limits_source", "lab_limits", "dynamics_limits_source",
-                "effort_limits", "sources", "joint_descriptions", "mounts", "default_mount", "collision_matrix",
-                "end_effector", "scenes", "acceleration_limits_source", "added_from", "urdf_joint_names")
+                "effort_limits", "effort_limits_source", "pd_gains", "inertial_source", "sources",
+                "joint_descriptions", "mounts", "default_mount", "collision_matrix", "end_effector", "scenes",
+                "acceleration_limits_source", "added_from", "urdf_joint_names", "joint_types", "home_source",
+                "acm_samples")
 
 
 def _limits_or_missing(values: Any, n: int, what: str, where: Path) -> tuple[Any, bool]:
