@@ -46,7 +46,7 @@ __all__ = ["ALWAYS_FRACTION", "REASONS", "CollisionMatrix", "SkippedPair", "coll
 #: Fraction of sampled postures in contact above which a pair is "always" in collision (MoveIt: 95 %).
 ALWAYS_FRACTION = 0.95
 #: Sampled postures of a matrix computed on the fly (``lsdp robot add`` takes ``--samples``, default 2000).
-ON_THE_FLY_SAMPLES = 400
+ON_THE_FLY_SAMPLES = 200
 #: The reasons a pair is left out, in the order they are tried.
 REASONS = ("adjacent", "default", "always", "allowed by the scene")
 #: Range sampled for a joint without position limits (continuous), rad.
