@@ -25,12 +25,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from app.ui.uploads import (  # noqa: F401 (re-exported: the panel's upload functions)
+    JointMapMemory,
     UploadError,
     _check_size,
     format_size,
     install_upload_guard,
     parse_ball_upload,
     parse_upload,
+    upload_joint_map,
     upload_stem,
 )
 
@@ -139,6 +141,13 @@ class RecordingsPanel:
             "Upload recording", icon=None,
             hint=f"SL text dump, CSV, NPZ, ROS bag / MCAP, or a .zip of several "
                  f"(at most {format_size(dash.upload_limit_bytes)})",
+        )
+        robot = dash.robot
+        self.joint_maps = JointMapMemory(Path(dash.store.path).parent / "upload_joint_maps.json")
+        self.joint_map = gui.add_text(
+            "Joint map", self.joint_maps.get(robot.name),
+            hint=f"When the file's joint names are not {robot.name}'s ({', '.join(robot.joint_names)}): "
+                 "'file_name=robot_joint, ...'. Joints the robot lacks are dropped. Remembered for this robot.",
         )
         self.ball_upload = gui.add_upload_button(
             "Attach ball file", icon=None,
@@ -403,10 +412,14 @@ class RecordingsPanel:
         if is_archive(name):
             return self.handle_archive(name, content, client)
         try:
-            rec = parse_upload(name, content, self.dash.robot, limit_bytes=self.dash.upload_limit_bytes)
+            mapping = upload_joint_map(self.joint_map.value)
+            rec = parse_upload(name, content, self.dash.robot, limit_bytes=self.dash.upload_limit_bytes,
+                               joint_map=mapping)
         except ValueError as err:
             self.dash.notify("Upload refused", str(err), color="red", client=client)
             return None
+        if mapping:
+            self.joint_maps.set(self.dash.robot.name, self.joint_map.value)
         store = self.dash.store
         rec_id = store.add_recording(rec, name=rec.name or upload_stem(name))
         window = float(self.seg_window.value)

@@ -8,14 +8,15 @@ from __future__ import annotations
 
 import re
 import warnings
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["UploadError", "format_size", "parse_upload", "parse_ball_upload", "upload_stem",
-           "install_upload_guard"]
+__all__ = ["JointMapMemory", "UploadError", "format_size", "parse_upload", "parse_ball_upload", "upload_stem",
+           "install_upload_guard", "upload_joint_map"]
 
 FloatArray = NDArray[np.float64]
 
@@ -34,7 +35,8 @@ class UploadError(ValueError):
     """An uploaded file that is refused; the message says what is wrong."""
 
 
-def parse_upload(name: str, content: bytes, robot: Any, *, limit_bytes: int) -> Any:
+def parse_upload(name: str, content: bytes, robot: Any, *, limit_bytes: int,
+                 joint_map: Mapping[str, str] | None = None) -> Any:
     """Validate and read an uploaded recording.
 
     Parameters
@@ -47,6 +49,12 @@ def parse_upload(name: str, content: bytes, robot: Any, *, limit_bytes: int) -> 
         The joint count and names the recording must match.
     limit_bytes : int
         Largest accepted upload.
+    joint_map : mapping, optional
+        The file's joint names -> the robot's joints (``--joint-map``'s one
+        meaning, :mod:`app.robots.joint_map`), for a bag's JointState names
+        or a CSV/NPZ file's column names that are not the robot's. Columns
+        the robot lacks (a gripper) are dropped, noted; a continuous joint
+        of the robot is unwrapped in a bag.
 
     Returns
     -------
@@ -69,10 +77,16 @@ def parse_upload(name: str, content: bytes, robot: Any, *, limit_bytes: int) -> 
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", formats.RecordingWarning)
             bag = Path(label).suffix.lower() in formats.bag.BAG_SUFFIXES  # a bag's joints are matched by name
-            rec = formats.read_bytes(label, bytes(content), n_joints=robot.n_joints,
-                                     joint_names=tuple(robot.joint_names) if bag else None)
+            continuous = [n for n, lo, hi in zip(robot.joint_names, robot.lower, robot.upper, strict=True)
+                          if np.isinf(lo) and np.isinf(hi)]
+            rec = formats.read_bytes(label, bytes(content), n_joints=None,
+                                     joint_names=tuple(robot.joint_names) if bag else None,
+                                     joint_map=dict(joint_map) if bag and joint_map else None,
+                                     continuous=continuous)
     except ValueError as err:
-        raise UploadError(str(err)) from None
+        raise UploadError(_hint(str(err), robot)) from None
+    if not bag:
+        rec = _map_columns(rec, robot, joint_map or {}, label)
     if rec.n_samples < 2:
         raise UploadError(f"{label}: has {rec.n_samples} sample(s), expected at least 2")
     if not np.all(np.isfinite(rec.q)):
@@ -81,13 +95,106 @@ def parse_upload(name: str, content: bytes, robot: Any, *, limit_bytes: int) -> 
         order = robot.column_order(rec.joint_names, label)
     except ValueError:
         # Generic column names (q1..q7, unnamed): take the columns as given.
-        robot.check_joint_count(rec.n_joints, label)
+        if rec.n_joints != robot.n_joints:
+            raise UploadError(_hint(f"{label}: {rec.n_joints} joint columns ({', '.join(rec.joint_names)}), "
+                                    f"expected {robot.n_joints}", robot))
         order = np.arange(rec.n_joints)
     return Recording(
         t=rec.t, q=np.ascontiguousarray(rec.q[:, order]), joint_names=tuple(robot.joint_names),
         sample_rate=rec.sample_rate, source=rec.source or label, name=upload_stem(label),
-        notes=rec.notes, balls=rec.balls,
+        notes=rec.notes, balls=rec.balls, time_origin_ns=rec.time_origin_ns,
     )
+
+
+def upload_joint_map(text: str) -> dict[str, str] | None:
+    """The Recordings panel's joint map field: ``"file_a=robot_a, file_b=robot_b"`` (UploadError when malformed)."""
+    from app.robots import parse_joint_map
+
+    if not str(text or "").strip():
+        return None
+    try:
+        parsed = parse_joint_map(str(text))
+    except ValueError as err:
+        raise UploadError(f"joint map: {err}") from None
+    if not isinstance(parsed, dict):
+        raise UploadError(f"joint map {text!r}: expected 'file_name=robot_joint, ...' pairs (the file's joint "
+                          "names on the left, the robot's on the right)")
+    return parsed
+
+
+class JointMapMemory:
+    """The last joint map used for an upload, per robot, kept in a JSON file beside the session store.
+
+    Parameters
+    ----------
+    path : Path
+        The JSON file (``{robot name: map text}``); a missing or damaged
+        file remembers nothing (and is rewritten on the next :meth:`set`).
+    """
+
+    def __init__(self, path: Path) -> None:
+        self.path = Path(path)
+
+    def _read(self) -> dict[str, str]:
+        import json
+
+        try:
+            data = json.loads(self.path.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            return {}
+        return {str(k): str(v) for k, v in data.items()} if isinstance(data, dict) else {}
+
+    def get(self, robot: str) -> str:
+        """The map text last used for ``robot`` ("" when none)."""
+        return self._read().get(robot, "")
+
+    def set(self, robot: str, text: str) -> None:
+        """Remember ``text`` for ``robot`` (an empty text forgets it)."""
+        import json
+
+        from app.io import atomic_write
+
+        data = self._read()
+        if str(text).strip():
+            data[robot] = str(text).strip()
+        else:
+            data.pop(robot, None)
+        try:
+            atomic_write(self.path, json.dumps(data, indent=1, sort_keys=True) + "\n")
+        except OSError:
+            pass  # a read-only store folder: the map still works for this upload
+
+
+def _hint(msg: str, robot: Any) -> str:
+    """An upload's joint error, with the dashboard's way out (the joint map) and the robot's joints."""
+    if "joint" not in msg or "Joint map" in msg:
+        return msg
+    return (f"{msg}. Robot {robot.name!r} has the joints {', '.join(robot.joint_names)}: map the file's "
+            "names to them in the Joint map field ('file_name=robot_joint, ...'), or start the dashboard "
+            "with the robot the data is for (lsdp serve --robot NAME, or --urdf PATH)")
+
+
+def _map_columns(rec: Any, robot: Any, joint_map: Mapping[str, str], label: str) -> Any:
+    """Rename a named file's columns by the joint map; keep only the robot's joints when it names them all."""
+    import dataclasses
+
+    names = [joint_map.get(n, n) for n in rec.joint_names]
+    notes = list(rec.notes)
+    if joint_map:
+        unknown = [k for k in joint_map if k not in rec.joint_names]
+        if unknown:
+            raise UploadError(f"{label}: the joint map names {', '.join(map(repr, unknown))}, not columns of the "
+                              f"file ({', '.join(rec.joint_names)})")
+    known = set(robot.joint_names) | set(robot.urdf_joint_names) | set(robot.aliases)
+    if len(names) > robot.n_joints and sum(n in known for n in names) == robot.n_joints:
+        keep = [i for i, n in enumerate(names) if n in known]
+        dropped = [rec.joint_names[i] for i in range(len(names)) if i not in keep]
+        notes.append(f"dropped joint(s) {', '.join(dropped)}: not joints of robot {robot.name}")
+        return dataclasses.replace(rec, q=np.ascontiguousarray(rec.q[:, keep]),
+                                   joint_names=tuple(names[i] for i in keep), notes=tuple(notes))
+    if len(names) != len(set(names)):
+        raise UploadError(f"{label}: the joint map gives two columns the same joint ({names})")
+    return dataclasses.replace(rec, joint_names=tuple(names), notes=tuple(notes))
 
 
 def upload_stem(label: str) -> str:
