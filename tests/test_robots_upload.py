@@ -69,7 +69,9 @@ def test_dashboard_remembers_the_joint_map_per_robot(arm, tmp_path: Path) -> Non
     text = ", ".join(f"m{i}=joint{i + 1}" for i in range(6))
     with make_dashboard(tmp_path / "s.sqlite", robot=arm) as ds:
         panel = ds.dash.recordings
-        assert ds.store.list_recordings() == []  # no WAM session on another arm
+        assert ds.store.list_recordings() == []  # no WAM session on another arm, but how to bring data
+        assert "No recording yet for **arm6** (6 joints: `joint1`" in panel.info.content
+        assert "Upload recording" in panel.info.content and "lsdp serve --listen" in panel.info.content
         assert panel.handle_upload("a.csv", data) is None  # 7 columns of unknown names: refused ...
         assert "Joint map" in ds.dash.messages[-1][1]  # ... with the way out
         panel.joint_map.value = text

@@ -117,6 +117,18 @@ def _set_options(dropdown: Any, options: tuple[str, ...]) -> None:
         dropdown.options = options
 
 
+def empty_state(robot: Any) -> str:
+    """What the Recordings tab says while the store is empty: how to bring data for this robot."""
+    names = ", ".join(f"`{escape_md(n)}`" for n in robot.joint_names)
+    return (
+        f"*No recording yet for **{escape_md(robot.name)}** ({robot.n_joints} joints: {names}).*  \n"
+        "Bring data: **Upload recording** (a CSV with a `t` column and one column per joint, named as "
+        "above or mapped in *Joint map*; an SL text dump; NPZ; a ROS bag / MCAP with JointState), a .zip "
+        "of several, or stream live from the robot (`lsdp serve --listen HOST:PORT`, `lsdp replay FILE "
+        "--to udp://HOST:PORT` to try it). Joint angles in rad, time in s."
+    )
+
+
 class RecordingsPanel:
     """Widgets of the Recordings tab. Build inside the tab's context."""
 
@@ -267,7 +279,7 @@ class RecordingsPanel:
             self.undo_button.disabled = not trash
             self.undo_button.label = f"Undo delete of {trash[0].label}"[:60] if trash else "Undo delete"
             if info is None:
-                self.info.content = "*No recording yet: upload one.*"
+                self.info.content = empty_state(self.dash.robot)
             else:
                 notes = "".join(f"\n- {escape_md(n)}" for n in info.notes[:4])
                 self.info.content = (
