@@ -208,3 +208,20 @@ def test_export_fails_when_the_check_cannot_run(arms: dict[int, Path], tmp_path:
     notes = json.loads(out.read_text())["notes"]
     assert any("collisions not checked (--no-collision)" in x for x in notes)
     assert any("no acceleration limit" in x for x in notes)
+
+
+def test_export_tab_lists_left_out_pairs_and_fails_a_check_that_cannot_run(env: Path, tmp_path: Path) -> None:
+    from app.ui.safety_check import ExportNeedsConfirmation, check_primitive, collision_html, export_model
+
+    prim = _fold_primitive(6)
+    report = check_primitive(prim, get_robot("gen6", load_meshes=False), default_scene(get_robot("gen6")))
+    text = collision_html(report)
+    assert "COLLISION" in text and "body pair(s) not checked" in text and "finger_left" in text
+    assert "always (in contact in 100% of 200 sampled postures)" in text and "adjacent" in text
+    bare = load_robot(write_arm(tmp_path, 6, name="bare", collision=False), [f"joint{i + 1}" for i in range(6)],
+                      load_meshes=False)
+    report = check_primitive(prim, bare)
+    assert report.limits_ok and not report.ok and "no <collision> geometry" in report.collision_error
+    assert "CANNOT BE CHECKED" in collision_html(report) and "cannot run" in report.summary()
+    with pytest.raises(ExportNeedsConfirmation):
+        export_model(prim, bare, report=report)

@@ -116,6 +116,10 @@ class SafetyReport:
         it cannot run: see ``collision_note``).
     collision_note : str
         ``"pending"`` while the check runs, why it was not made, or "".
+    collision_error : str
+        Why the collision check cannot run for this robot (no ``<collision>``
+        geometry, an unreadable mesh), or "": a check that cannot run is not
+        a pass (:attr:`ok` is False, an export asks for confirmation).
     """
 
     violations: list[LimitViolation] = field(default_factory=list)
@@ -126,6 +130,7 @@ class SafetyReport:
     spans: list[tuple[float, float]] = field(default_factory=list)
     collisions: list[Any] = field(default_factory=list)
     collision_note: str = ""
+    collision_error: str = ""
 
     @property
     def limits_ok(self) -> bool:
@@ -137,8 +142,8 @@ class SafetyReport:
 
     @property
     def ok(self) -> bool:
-        """True when no limit is exceeded and no body touches another (as far as checked)."""
-        return self.limits_ok and self.collisions_ok
+        """True when no limit is exceeded and no body touches another; False when the collision check cannot run."""
+        return self.limits_ok and self.collisions_ok and not self.collision_error
 
     def first_contact(self) -> tuple[int, Any] | None:
         """``(movement, Contact)`` of the earliest contact, or None."""
@@ -157,6 +162,8 @@ class SafetyReport:
         hit = self.first_contact()
         if hit is not None:
             return f"collision: {hit[1]}"
+        if self.collision_error:
+            return f"the collision check cannot run: {self.collision_error}"
         text = (f"within position, velocity and acceleration limits over "
                 f"t = {self.t_start:.2f}–{self.t_end:.2f} s")
         if self.collisions:
@@ -253,7 +260,8 @@ def add_collisions(report: SafetyReport, primitive: Primitive, robot: Any, scene
         report.collision_note = ""
     except ValueError as exc:  # no collision geometry in the URDF, an unreadable mesh
         report.collisions = []
-        report.collision_note = f"not checked: {exc}"
+        report.collision_note = f"CANNOT BE CHECKED: {exc}"
+        report.collision_error = str(exc)
     return report
 
 
@@ -419,11 +427,12 @@ def collision_html(report: SafetyReport) -> str:
         return f"<span style='color:#e67700'>Collisions {esc(report.collision_note)}</span>"
     if not report.collisions:
         return ""
+    skipped = skipped_pairs_html(report.collisions[0])
     if report.collisions_ok:
         best = min(report.collisions, key=lambda c: c.min_clearance)
         return ("<span style='color:#2b8a3e;font-weight:600'>&#10004; collision-free</span>: "
                 f"{esc(best.clearance_text())}, {best.n_samples} samples "
-                f"({best.step * 1e3:.2f} ms apart), {best.pairs_checked} body pairs.")
+                f"({best.step * 1e3:.2f} ms apart), {best.pairs_checked} body pairs.{skipped}")
     rows = []
     for j, col in enumerate(report.collisions):
         for c in col.contacts[:20]:
@@ -440,7 +449,22 @@ def collision_html(report: SafetyReport) -> str:
     return (f"<span style='color:#c92a2a;font-weight:600'>&#10008; COLLISION</span>: {n} contact(s), {lead}."
             "<table style='width:100%;border-collapse:collapse;margin-top:4px'>"
             "<tr><th style='text-align:left'>body</th><th style='text-align:left'>hits</th><th>from (s)</th>"
-            f"<th>to (s)</th><th>depth (mm)</th>{demo_head}</tr>{''.join(rows)}</table>")
+            f"<th>to (s)</th><th>depth (mm)</th>{demo_head}</tr>{''.join(rows)}</table>{skipped}")
+
+
+def skipped_pairs_html(col: Any) -> str:
+    """The body pairs the self-collision check left out, each with its reason (a folded table)."""
+    esc = html.escape
+    pairs = list(getattr(col, "skipped_pairs", ()))
+    if not pairs:
+        return ""
+    rows = "".join(f"<tr><td>{esc(p.bodies[0])}</td><td>{esc(p.bodies[1])}</td><td>{esc(p.reason)}"
+                   + (f" ({esc(p.detail)})" if p.detail else "") + "</td></tr>" for p in pairs)
+    counts = ", ".join(f"{sum(p.reason == r for p in pairs)} {esc(r)}" for r in dict.fromkeys(p.reason for p in pairs))
+    return (f"<details style='margin-top:4px'><summary>{len(pairs)} body pair(s) not checked ({counts}); "
+            "every other pair is</summary><table style='width:100%;border-collapse:collapse'>"
+            "<tr><th style='text-align:left'>body</th><th style='text-align:left'>and</th>"
+            f"<th style='text-align:left'>reason</th></tr>{rows}</table></details>")
 
 
 def _check_evaluates(name: str, primitive: Primitive) -> None:
