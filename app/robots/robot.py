@@ -103,6 +103,15 @@ class Robot:
                 base[col] = float(np.clip(0.0, lo, hi))
         self._cfg_base = base
 
+    @property
+    def end_effector(self) -> str:
+        """What texts call the tool: robot.json's ``end_effector``, "racket" when a frame is named so, else
+        "end effector"."""
+        named = self.info.get("end_effector")
+        if named:
+            return str(named)
+        return "racket" if "racket" in self.frames else "end effector"
+
     # ------------------------------------------------------------------ joints
     @property
     def n_joints(self) -> int:

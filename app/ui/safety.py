@@ -78,6 +78,16 @@ __all__ = [
 # ---------------------------------------------------------------------------
 
 
+def default_scene_has_table(robot: Any) -> bool:
+    """Whether the robot's default scene has a table (the WAM's lab mount, or a robot's scene file)."""
+    from app.export.obstacles import SceneError, default_scene
+
+    try:
+        return default_scene(robot).table is not None
+    except SceneError:
+        return False
+
+
 class SafetyPanel:
     """Limit and collision check, obstacles, **Download model** and **Upload model** (tab "Export").
 
@@ -122,10 +132,13 @@ class SafetyPanel:
         self.pending_confirmation: SafetyReport | None = None
 
         gui = dashboard.gui
+        robot = dashboard.robot
+        tool = getattr(robot, "end_effector", "end effector")
+        table = "the table, " if default_scene_has_table(robot) else ""
         gui.add_markdown(
             "**Safety check** — the primitive over its whole duration against the "
-            "robot's joint position, velocity and acceleration limits, and its arm and racket "
-            "against the mount, the table, the floor and themselves."
+            f"robot's joint position, velocity and acceleration limits, and its arm and {tool} "
+            f"against the mount, {table}the floor and themselves."
         )
         self.result_html = gui.add_html(report_html(None))
         self.jump_button = gui.add_button("Go to the first contact", disabled=True)

@@ -155,7 +155,7 @@ class ClientView(ClipBuilding):
             self.loop = gui.add_checkbox("Loop", True, hint="Start again at the end")
             self.step_buttons = gui.add_button_group("Step one frame", ("◀ back", "forward ▶"))
             self.show_all = gui.add_checkbox(
-                "Show all demonstrations", False, hint="Faint racket paths of every demonstration"
+                "Show all demonstrations", False, hint=f"Faint {getattr(ctx.robot, 'end_effector', 'end effector')} paths of every demonstration"
             )
             self.status = gui.add_markdown("")
         self.tabs = gui.add_tab_group()
