@@ -166,3 +166,20 @@ def test_continuous_joints_are_unwrapped_not_refused(tmp_path: Path) -> None:
     assert any("unwrapped continuous joint(s) wrist" in note for note in rec.notes)
     plain = read_recording(path, joint_names=NAMES)  # not said to be continuous: as recorded
     np.testing.assert_allclose(plain.q[:, 2], wrapped, atol=1e-12)
+
+
+def test_a_csv_continuous_joint_is_unwrapped_too(tmp_path: Path) -> None:
+    n = 300
+    t = np.arange(n) / 100.0
+    winding = np.linspace(0.0, 5 * 2 * np.pi, n)
+    path = tmp_path / "wrist.csv"
+    np.savetxt(path, np.column_stack([t, np.zeros(n), np.angle(np.exp(1j * winding))]), delimiter=",",
+               header="t,shoulder,wrist", comments="")
+    rec = read_recording(path, continuous=("wrist",))
+    np.testing.assert_allclose(rec.q[:, 1], winding, atol=1e-9)
+    assert any("unwrapped continuous joint(s) wrist" in note for note in rec.notes)
+    with pytest.raises(RecordingError, match="four turns.*a continuous joint\\? give the robot"):
+        np.savetxt(path, np.column_stack([t, np.zeros(n), winding]), delimiter=",", header="t,shoulder,wrist",
+                   comments="")
+        read_recording(path)
+    assert read_recording(path, continuous=("wrist",)).q[-1, 1] == pytest.approx(winding[-1])

@@ -47,7 +47,7 @@ from typing import Any
 
 import numpy as np
 
-from app.data.formats.common import FloatArray, RecordingError
+from app.data.formats.common import FloatArray, RecordingError, unwrap_continuous
 from app.data.formats.timeaxis import _uniform
 from app.data.recording import Recording
 
@@ -403,13 +403,9 @@ def _recording(where: str, p: Path, t_ns: np.ndarray, blocks: list[Block], notes
         raise RecordingError(f"{where}: message {msg_no[k]}: NaN or inf in the positions; expected finite numbers")
     t0 = int(ns[0])
     t = (ns - t0).astype(float) * 1e-9  # relative: exact to the ns, whatever the epoch
-    wrapped = [k for k, x in enumerate(wanted) if x in set(continuous)]
-    if wrapped:
-        before = q[:, wrapped].copy()
-        q[:, wrapped] = np.unwrap(q[:, wrapped], axis=0)
-        moved = [wanted[k] for i, k in enumerate(wrapped) if not np.array_equal(before[:, i], q[:, k])]
-        if moved:
-            notes.append(f"unwrapped continuous joint(s) {', '.join(moved)} (jumps of ±2π between messages)")
+    q, note = unwrap_continuous(q, wanted, continuous)
+    if note:
+        notes.append(note)
     dt = np.diff(t)
     same = np.flatnonzero((dt == 0) & (q[1:] == q[:-1]).all(axis=1))
     if same.size:

@@ -75,3 +75,36 @@ def _loc(fmt: str, lines: list[int] | None, row: int, col_label: str) -> str:
 
 def _fmt_value(v: float) -> str:
     return "NaN" if np.isnan(v) else ("inf" if v > 0 else "-inf")
+
+
+def unwrap_continuous(q: FloatArray, names: tuple[str, ...] | list[str], continuous: object) -> tuple[FloatArray, str]:
+    """Unwrap the columns of continuous joints (a jump of more than π between samples is a ±2π wrap-around).
+
+    Parameters
+    ----------
+    q : ndarray, shape (N, n)
+        Joint values, rad.
+    names : sequence of str, length n
+        Column names.
+    continuous : collection of str
+        Names of the joints without position limits.
+
+    Returns
+    -------
+    q : ndarray, shape (N, n)
+        A copy with those columns unwrapped (``q`` itself when nothing changed).
+    note : str
+        ``"unwrapped continuous joint(s) ..."``, or "" when nothing changed.
+    """
+    wanted = set(continuous)  # type: ignore[call-overload]
+    cols = [k for k, name in enumerate(names) if name in wanted]
+    if not cols:
+        return q, ""
+    unwrapped = np.unwrap(q[:, cols], axis=0)
+    moved = [names[k] for i, k in enumerate(cols) if not np.array_equal(unwrapped[:, i], q[:, k])]
+    if not moved:
+        return q, ""
+    out = np.array(q, dtype=np.float64, copy=True)
+    out[:, cols] = unwrapped
+    return out, f"unwrapped continuous joint(s) {', '.join(moved)} (jumps of ±2π between samples)"
+

@@ -12,6 +12,7 @@ import numpy as np
 
 from app.data.formats.common import (
     _SL_EXT, WAM_JOINT_NAMES, FloatArray, RecordingError, RecordingWarning, _fmt_value, _loc, _read_file, log,
+    unwrap_continuous,
 )
 from app.data.formats.bag import BAG_SUFFIXES, is_bag
 from app.data.formats.csv import _read_csv, write_csv
@@ -77,8 +78,9 @@ def read_recording(
     joint_map : mapping, optional
         Bags only: bag joint name -> robot joint name.
     continuous : sequence of str
-        Bags only: joints without position limits (a URDF's continuous
-        joints), unwrapped and not refused for winding beyond four turns.
+        Joints (by name) without position limits (a URDF's continuous
+        joints): unwrapped (a jump of more than π between samples is a
+        wrap-around) and not refused for winding beyond four turns.
     time_unit : {"s", "ms", "us", "ns"}
         The unit of the file's time column (default seconds); times are
         converted to seconds before any check (not for bags: their stamps are
@@ -116,10 +118,10 @@ def read_recording(
         parsed = read_sl_file(p)  # numpy's C parser on the file itself: fast, no copy of the text
         if parsed is not None:  # (is_file: a regular file only, never a FIFO that would block)
             return _read(label, p.name, b"", rate=rate, joint_names=joint_names, n_joints=n_joints, format="sl",
-                         parsed=parsed, time_unit=unit)
+                         parsed=parsed, time_unit=unit, continuous=continuous)
     data = _read_file(label, p, "a recording file")
     return _read(label, p.name, data, rate=rate, joint_names=joint_names, n_joints=n_joints, format=format,
-                 time_unit=unit)
+                 time_unit=unit, continuous=continuous)
 
 
 def read_bytes(
@@ -164,7 +166,7 @@ def read_bytes(
         return rec
     return _read(
         name, Path(name).name, bytes(data), rate=rate, joint_names=joint_names, n_joints=n_joints, format=format,
-        time_unit=_time_unit(name, time_unit),
+        time_unit=_time_unit(name, time_unit), continuous=continuous,
     )
 
 
@@ -204,6 +206,7 @@ def _read(
     format: str | None,
     time_unit: str = "s",
     parsed: tuple[FloatArray, FloatArray, Sequence[int]] | None = None,
+    continuous: Sequence[str] = (),
 ) -> Recording:
     if rate is not None:
         rate = float(rate)
@@ -287,7 +290,10 @@ def _read(
         notes.extend(sl_notes)
     else:
         _check_increasing(label, t, fmt, lines if fmt != "npz" else None)
-    _check_plausible(label, t, q, rate, final_names, fmt, lines if fmt != "npz" else None, time_unit)
+    q, note = unwrap_continuous(q, final_names, continuous)
+    if note:
+        notes.append(note)
+    _check_plausible(label, t, q, rate, final_names, fmt, lines if fmt != "npz" else None, time_unit, continuous)
     t, q, grid_notes, sample_rate = _uniform(label, t, q, rate)
     notes.extend(grid_notes)
 
