@@ -220,6 +220,9 @@ def test_export_tab_lists_left_out_pairs_and_fails_a_check_that_cannot_run(env: 
     assert "always (in contact in 100% of 200 sampled postures)" in text and "adjacent" in text
     bare = load_robot(write_arm(tmp_path, 6, name="bare", collision=False), [f"joint{i + 1}" for i in range(6)],
                       load_meshes=False)
+    slow = check_primitive(prim, get_robot("gen6", load_meshes=False), collisions=False)
+    assert "within position and velocity limits" in slow.summary()
+    assert "(acceleration: no limit, not checked)" in slow.summary()
     report = check_primitive(prim, bare)
     assert report.limits_ok and not report.ok and "no <collision> geometry" in report.collision_error
     assert "CANNOT BE CHECKED" in collision_html(report) and "cannot run" in report.summary()

@@ -30,7 +30,7 @@ from app.core.model.primitive import Primitive
 from app.export.collision import CollisionReport, check_collisions
 from app.export.obstacles import CollisionScene
 
-__all__ = ["ExportCheck", "check_export"]
+__all__ = ["ExportCheck", "check_export", "limit_keywords"]
 
 
 @dataclass(frozen=True)
@@ -133,6 +133,36 @@ class ExportCheck:
         return "fails"  # pragma: no cover - unreachable
 
 
+def limit_keywords(limits: dict[str, Any], names: Any) -> tuple[dict[str, Any], list[str]]:
+    """:func:`check_limits` keywords from :meth:`Robot.limits_for`, without the limits the robot lacks.
+
+    Parameters
+    ----------
+    limits : dict
+        ``lower``, ``upper``, ``vel_limits``, ``acc_limits`` (n,) each.
+    names : sequence of str
+        The joints' names.
+
+    Returns
+    -------
+    kwargs : dict
+        The same, with ``vel_limits`` / ``acc_limits`` None when no joint has one (so they are not
+        reported as checked).
+    missing : list of str
+        ``"acceleration"`` (no joint has one), ``"velocity (j5)"`` (some joints lack one).
+    """
+    kwargs: dict[str, Any] = dict(limits)
+    missing = []
+    for key, what in (("vel_limits", "velocity"), ("acc_limits", "acceleration")):
+        values = np.asarray(limits[key], dtype=np.float64)
+        if np.all(np.isinf(values)):
+            kwargs[key] = None  # not "checked": the robot has no such limit
+            missing.append(what)
+        elif np.any(np.isinf(values)):
+            missing.append(f"{what} ({', '.join(n for n, v in zip(names, values, strict=True) if np.isinf(v))})")
+    return kwargs, missing
+
+
 def check_export(
     primitive: Primitive,
     robot: Any,
@@ -168,15 +198,7 @@ def check_export(
     names, limits, by_name = robot.limits_for(primitive.joint_names, "primitive")
     order = robot.column_order(names, "primitive")
     demos = range(max(1, primitive.n_demos))
-    kwargs: dict[str, Any] = dict(limits)
-    missing = []
-    for key, what in (("vel_limits", "velocity"), ("acc_limits", "acceleration")):
-        values = np.asarray(limits[key], dtype=np.float64)
-        if np.all(np.isinf(values)):
-            kwargs[key] = None  # not "checked": the robot has no such limit
-            missing.append(what)
-        elif np.any(np.isinf(values)):
-            missing.append(f"{what} ({', '.join(n for n, v in zip(names, values, strict=True) if np.isinf(v))})")
+    kwargs, missing = limit_keywords(limits, names)
     lim = [check_limits(primitive, None, **kwargs, joint_names=names, demo=j, n_samples=samples) for j in demos]
     if not collisions:
         return ExportCheck(robot.name, lim, [], "switched off", by_name, missing_limits=tuple(missing))

@@ -120,6 +120,8 @@ class SafetyReport:
         Why the collision check cannot run for this robot (no ``<collision>``
         geometry, an unreadable mesh), or "": a check that cannot run is not
         a pass (:attr:`ok` is False, an export asks for confirmation).
+    missing_limits : tuple of str
+        Limits the robot does not have (``"acceleration"``), not checked.
     """
 
     violations: list[LimitViolation] = field(default_factory=list)
@@ -131,6 +133,7 @@ class SafetyReport:
     collisions: list[Any] = field(default_factory=list)
     collision_note: str = ""
     collision_error: str = ""
+    missing_limits: tuple[str, ...] = ()
 
     @property
     def limits_ok(self) -> bool:
@@ -164,8 +167,12 @@ class SafetyReport:
             return f"collision: {hit[1]}"
         if self.collision_error:
             return f"the collision check cannot run: {self.collision_error}"
-        text = (f"within position, velocity and acceleration limits over "
+        missing = {m.split(" (")[0] for m in self.missing_limits if " (" not in m}
+        kinds = [k for k in ("position", "velocity", "acceleration") if k not in missing]
+        text = (f"within {', '.join(kinds[:-1]) + ' and ' + kinds[-1] if len(kinds) > 1 else kinds[0]} limits over "
                 f"t = {self.t_start:.2f}–{self.t_end:.2f} s")
+        if self.missing_limits:
+            text += f" ({', '.join(self.missing_limits)}: no limit, not checked)"
         if self.collisions:
             text += f"; collision-free, {min(self.collisions, key=lambda c: c.min_clearance).clearance_text()}"
         return text
@@ -227,11 +234,14 @@ def check_primitive(primitive: Primitive, robot: Any, scene: Any = None, *, coll
     t = _grid(primitive)
     # the robot's limits in the primitive's column order (by joint name; the
     # robot's order when the primitive carries generic names such as q1 …)
+    from app.export.check import limit_keywords
+
     names, lim, _ = robot.limits_for(primitive.joint_names, "primitive")
+    kwargs, missing = limit_keywords(lim, names)  # a limit the robot lacks is named, not "passed"
     n_demos = int(primitive.n_demos) if primitive.coupling == "demo" else 1
     out: list[LimitViolation] = []
     for demo in range(n_demos):
-        rep = check_limits(primitive, t, **lim, joint_names=names, demo=demo)
+        rep = check_limits(primitive, t, **kwargs, joint_names=names, demo=demo)
         for v in rep.violations:
             out.append(LimitViolation(
                 joint=str(v.joint), quantity=str(v.quantity), value=float(v.value),
@@ -242,7 +252,7 @@ def check_primitive(primitive: Primitive, robot: Any, scene: Any = None, *, coll
         violations=out, t_start=float(t[0]), t_end=float(t[-1]),
         n_samples=int(t.size), n_movements=n_demos,
         spans=violation_spans(primitive, t, lim) if out else [],
-        collision_note="pending",
+        collision_note="pending", missing_limits=tuple(missing),
     )
     if collisions:
         add_collisions(report, primitive, robot, scene)
