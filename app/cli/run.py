@@ -34,7 +34,8 @@ def register(sub: Any) -> argparse.ArgumentParser:
                    help="write t,phase,<joint>_cmd...,<joint>... one row per command (measured joints as received)")
     p.add_argument("--demo", type=int, default=0, metavar="K", help="cLSDP models: which demonstration (default 0)")
     p.add_argument("--robot", default="wam7", metavar="NAME", help="the robot's limits and joints (default wam7)")
-    p.add_argument("--mount", default="lab", choices=("lab", "upright"), help="robot mount (default lab)")
+    p.add_argument("--mount", default=None,
+                   help="robot mount (the WAM: lab or upright; default: the robot's default_mount)")
     p.add_argument("--no-collision", action="store_true", help="check the joint limits only")
     p.add_argument("--quiet", action="store_true", help="no status lines")
     return p

@@ -36,7 +36,8 @@ def register(sub: Any) -> argparse.ArgumentParser:
                    help="start pose: a posture name of robot.json or n comma-separated angles, rad "
                         "(default: the robot's home)")
     p.add_argument("--robot", default="wam7", metavar="NAME", help="robot to simulate (default wam7)")
-    p.add_argument("--mount", default="lab", choices=("lab", "upright"), help="robot mount (default lab)")
+    p.add_argument("--mount", default=None,
+                   help="robot mount (the WAM: lab or upright; default: the robot's default_mount)")
     p.add_argument("--rate", type=positive_float, default=500.0, metavar="HZ", help="control rate (default 500)")
     p.add_argument("--quiet", action="store_true", help="no status lines")
     return p

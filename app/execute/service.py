@@ -35,7 +35,7 @@ class SimRobotOptions:
     """
 
     robot: str = "wam7"
-    mount: str = "lab"
+    mount: str | None = None  # None: the robot's default_mount
     host: str = "127.0.0.1"
     port: int = 9880
     send: tuple[str, ...] = ()
