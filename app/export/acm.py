@@ -46,7 +46,7 @@ __all__ = ["ALWAYS_FRACTION", "REASONS", "CollisionMatrix", "SkippedPair", "coll
 #: Fraction of sampled postures in contact above which a pair is "always" in collision (MoveIt: 95 %).
 ALWAYS_FRACTION = 0.95
 #: Sampled postures of a matrix computed on the fly (``lsdp robot add`` takes ``--samples``, default 2000).
-ON_THE_FLY_SAMPLES = 200
+ON_THE_FLY_SAMPLES = 1000
 #: The reasons a pair is left out, in the order they are tried.
 REASONS = ("adjacent", "default", "always", "allowed by the scene")
 #: Range sampled for a joint without position limits (continuous), rad.
@@ -133,22 +133,29 @@ def sample_postures(robot: Any, n: int, seed: int = 0) -> FloatArray:
 
 
 def _contacts(model: RobotBodies, tf: FloatArray) -> list[set[frozenset[str]]]:
-    """Body pairs in contact at each posture; ``tf`` (B, N, 4, 4) from :meth:`RobotBodies.transforms`."""
-    manager = CollisionManager()
-    owner: dict[str, str] = {}
-    objects: list[tuple[int, str]] = []
-    for i, body in enumerate(model.bodies):
+    """Non-adjacent body pairs in contact at each posture; ``tf`` (B, N, 4, 4) from :meth:`RobotBodies.transforms`.
+
+    One FCL manager per body and one query per pair: adjacent pairs (always touching at their joint, and
+    left out anyway) never reach the narrow phase, which makes this ~100x faster on detailed meshes than
+    one manager's internal check (Kinova j2s6s200: 0.3 ms against 60 ms per posture).
+    """
+    managers = []
+    for body in model.bodies:
+        manager = CollisionManager()
         for j, (_, mesh) in enumerate(body.pieces):
-            name = f"{body.name}#{j}"
-            manager.add_object(name, mesh)
-            owner[name] = body.name
-            objects.append((i, name))
+            manager.add_object(str(j), mesh)
+        managers.append(manager)
+    moving = [b.moving for b in model.bodies]
+    pairs = [(i, j) for i in range(len(model.bodies)) for j in range(i + 1, len(model.bodies))
+             if (moving[i] or moving[j])
+             and frozenset((model.bodies[i].name, model.bodies[j].name)) not in model.adjacent]
     out = []
     for k in range(tf.shape[1]):
-        for i, name in objects:
-            manager.set_transform(name, tf[i, k])
-        _, names = manager.in_collision_internal(return_names=True)
-        out.append({frozenset((owner[a], owner[b])) for a, b in names if owner[a] != owner[b]})
+        for i, body in enumerate(model.bodies):
+            for j in range(len(body.pieces)):
+                managers[i].set_transform(str(j), tf[i, k])
+        out.append({frozenset((model.bodies[i].name, model.bodies[j].name)) for i, j in pairs
+                    if managers[i].in_collision_other(managers[j])})
     return out
 
 
