@@ -228,3 +228,14 @@ def test_export_tab_lists_left_out_pairs_and_fails_a_check_that_cannot_run(env: 
     assert "CANNOT BE CHECKED" in collision_html(report) and "cannot run" in report.summary()
     with pytest.raises(ExportNeedsConfirmation):
         export_model(prim, bare, report=report)
+
+
+def test_serve_takes_robot(env: Path) -> None:
+    from app.ui.server import build_parser, make_robot
+
+    args = build_parser().parse_args(["--robot", "gen7"])
+    robot = make_robot(args.urdf, args.joint_map, args.mount, args.robot)
+    assert robot.name == "gen7" and robot.mount == "base" and robot.end_effector == "end effector"
+    assert "gen7" in build_parser().format_help()  # --robot's help lists the robots found
+    with pytest.raises(ValueError, match="unknown robot 'nope'.*available robots: gen6, gen7, wam7"):
+        make_robot(None, None, None, "nope")
