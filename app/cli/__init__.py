@@ -17,6 +17,7 @@ Commands (``lsdp COMMAND --help`` for each)::
     lsdp list [--store PATH] [--json]
     lsdp improve MODEL --task FILE [--params top:K] [--method cma|pibb] [--rollouts N] [--seed S] -o OUT
     lsdp task check MODEL --task FILE [--json]
+    lsdp robot add URDF --name NAME [--joints A,B,...] [--home Q1,...] [--to DIR] | list | show NAME
 
 One module per command (``app/cli/<command>.py``), each with ``register(sub)``
 adding its sub-parser and ``run(args)`` returning the exit code; shared
@@ -62,6 +63,7 @@ COMMAND_MODULES: dict[str, str] = {
     "run": "run",
     "list": "listing",  # not list.py: a submodule named list would shadow the builtin in this package
     "doctor": "doctor",
+    "robot": "robot",
 }
 
 
