@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import io
 import json
-import sqlite3
 import tracemalloc
 import zipfile
 from collections.abc import Callable
@@ -22,9 +21,8 @@ from hypothesis import strategies as st
 from app.core.baselines import DMP, RidgeRBF
 from app.core.primitive import Primitive, PrimitiveError
 from app.data.formats import RecordingError, read_bytes
-from app.store import Store, StoreError
-from app.store.doctor import examine
 from app.ui.safety import load_model
+from store_fuzz import check_damaged_copy, store_bytes
 
 #: Peak memory one example may take [bytes] (the issue's figure is 512 MB for the worst file).
 MEMORY_BOUND = 256e6
@@ -189,30 +187,19 @@ def test_any_zip_members_as_an_npz(members: dict[str, bytes]) -> None:
 # --------------------------------------------------------------------------- the store
 
 
-def _store_bytes() -> bytes:
-    import tempfile
-
-    with tempfile.TemporaryDirectory() as d:
-        path = Path(d) / "s.sqlite"
-        with Store(path) as s:
-            s.create_run("lsdp", 0.1, 0.0, [], {"a": 1})
-        conn = sqlite3.connect(path)
-        conn.execute("PRAGMA wal_checkpoint(TRUNCATE)")
-        conn.execute("PRAGMA journal_mode = DELETE")
-        conn.close()
-        return path.read_bytes()
+STORE = store_bytes()
+#: Where the write counter's value (meta.data_version) sits in STORE.
+_DATA_VERSION_AT = STORE.find(b"data_version") + len(b"data_version")
 
 
-STORE = _store_bytes()
-
-
-@settings(max_examples=40, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow,
-                                                                  HealthCheck.function_scoped_fixture])
+@settings(FUZZ, max_examples=30)
 @given(flips=st.lists(st.tuples(st.integers(0, 10**6), st.integers(0, 255)), max_size=12),
        raw=st.booleans(), junk=st.binary(max_size=600))
-@example(flips=[(524287, 0)], raw=False, junk=b"")   # a NUL in meta.data_version (a past failure)
+@example(flips=[(_DATA_VERSION_AT, 0)], raw=False, junk=b"")   # a NUL in meta.data_version (a past failure)
 def test_any_store_file(tmp_path_factory: pytest.TempPathFactory, flips: list[tuple[int, int]], raw: bool,
                         junk: bytes) -> None:
+    """Any damage: the store's own errors only, every row listed or reported, the doctor naming each
+    reported row (tests/store_fuzz.py; the long random run is tests/benchmarks/bench_store_fuzz.py)."""
     data = bytearray(junk if raw else STORE)
     assume(raw or flips)
     for at, byte in flips:
@@ -220,18 +207,4 @@ def test_any_store_file(tmp_path_factory: pytest.TempPathFactory, flips: list[tu
             data[at % len(data)] = byte
     path = tmp_path_factory.mktemp("fuzz") / "s.sqlite"
     path.write_bytes(bytes(data))
-
-    def use() -> None:
-        import warnings
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            with Store(path) as s:
-                s.list_recordings()
-                s.list_runs()
-                s.list_primitives()
-                s.create_run("lsdp", 0.1, 0.0, [], {})
-
-    _one_of_ours(use, (StoreError,))
-    report = _bounded(lambda: examine(path, repair=True))
-    assert report.lines() and isinstance(report.healthy, bool)
+    _bounded(lambda: check_damaged_copy(path))

@@ -1,4 +1,5 @@
-"""A store whose text is not UTF-8 (a damaged file) gives a StoreError naming the file."""
+"""A store whose text is not UTF-8 (a damaged file) gives a StoreError naming the file
+(a listing leaves the unreadable row out, warns naming it, and lists the rest)."""
 
 from __future__ import annotations
 
@@ -10,15 +11,17 @@ import pytest
 
 from app.data.recording import Recording
 from app.store import Store, StoreError
+from app.store.base import StoreWarning
 
 
 def _store_with_bad_text(path: Path) -> None:
     with Store(path) as s:
         t = np.arange(50) * 0.01
-        s.add_recording(Recording(t=t, q=np.zeros((50, 2)), joint_names=("a", "b"), sample_rate=100.0,
-                                  name="fine"))
+        for name in ("damaged", "fine"):
+            s.add_recording(Recording(t=t, q=np.zeros((50, 2)), joint_names=("a", "b"), sample_rate=100.0,
+                                      name=name))
     conn = sqlite3.connect(path)
-    conn.execute("UPDATE recordings SET name = CAST(X'80ff' AS TEXT)")
+    conn.execute("UPDATE recordings SET name = CAST(X'80ff' AS TEXT) WHERE id = 1")
     conn.commit()
     conn.close()
 
@@ -27,9 +30,15 @@ def test_undecodable_text_in_a_table_is_a_store_error_naming_the_file(tmp_path: 
     path = tmp_path / "s.sqlite"
     _store_with_bad_text(path)
     with Store(path) as s:
+        with pytest.warns(StoreWarning, match="recordings row 1 is damaged") as seen:
+            listed = s.list_recordings()
+        assert str(path) in str(seen[0].message)
+        assert [r.name for r in listed] == ["fine"]        # the rest of the table still reads
+        assert ("recordings", 1) in s.damaged
         with pytest.raises(StoreError, match=str(path)) as info:
-            s.list_recordings()
+            s.get_recording(1)
         assert "damaged" in str(info.value)
+        assert s.get_recording(2).name == "fine"
         s.list_runs()                      # the rest of the store still reads
 
 

@@ -15,6 +15,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from app.store.parse import BadField, DamagedRowError, damaged_row
 from app.store.schema import MIGRATIONS, Migration, StoreError, migrate
 
 
@@ -91,6 +92,9 @@ class StoreBase:
         self._closed = False
         #: What opening the file found worth saying (also emitted as StoreWarning).
         self.notes: list[str] = []
+        #: Damaged rows met so far, by (table, row id): what is wrong. Listings leave them
+        #: out (and warn once, StoreWarning); reading one of them by id raises DamagedRowError.
+        self.damaged: dict[tuple[str, int | None], str] = {}
         where = str(self.path)
         if self.path.is_dir():
             raise StoreError(f"{where}: is a directory, expected a store file (.sqlite)")
@@ -245,8 +249,10 @@ class StoreBase:
                 conn.execute("COMMIT")
             except _DB_ERRORS as exc:
                 _rollback(conn)
-                if isinstance(exc, sqlite3.IntegrityError):
-                    raise
+                if isinstance(exc, sqlite3.IntegrityError):  # every write checks its values first:
+                    raise StoreError(  # the store's own constraints refusing them means a damaged schema
+                        f"{self.path}: the store refused a write its own schema should take ({exc}); the "
+                        f"file's schema is damaged: `lsdp doctor --store {self.path}` checks it") from None
                 raise _damaged(self.path, exc) from None
             except BaseException:
                 _rollback(conn)
@@ -277,6 +283,59 @@ class StoreBase:
                     conn.execute("COMMIT")
                 except sqlite3.Error:
                     pass
+
+    # -- rows, each checked (app.store.parse) ------------------------------
+
+    def _parse(self, table: str, parse: Callable[[Any], Any], row: Any, row_id: Any = None) -> Any:
+        """``parse(row)``, or DamagedRowError naming the file, ``table`` and the row (its id is
+        ``row_id``, else ``row[0]``)."""
+        try:
+            return parse(row)
+        except BadField as bad:
+            err = damaged_row(self.path, table, row[0] if row_id is None else row_id, bad)
+            self.damaged.setdefault((err.table, err.row_id), str(err))
+            raise err from None
+
+    def _parse_all(self, table: str, parse: Callable[[Any], Any], rows: Sequence[Any]) -> tuple[Any, ...]:
+        """``parse`` of every row; a damaged row is left out, noted in :attr:`damaged`
+        and warned about once (StoreWarning), so the rest stays usable."""
+        out = []
+        for r in rows:
+            try:
+                out.append(parse(r))
+            except BadField as bad:
+                self._note_damage(damaged_row(self.path, table, r[0], bad))
+        return tuple(out)
+
+    def _note_damage(self, err: DamagedRowError) -> None:
+        key = (err.table, err.row_id)
+        if key not in self.damaged:
+            self.damaged[key] = str(err)
+            warnings.warn(str(err), StoreWarning, stacklevel=4)
+
+    def _rows(self, conn: sqlite3.Connection, table: str, select: str, *, alias: str = "",
+              where: str = "", args: Sequence[Any] = ()) -> list[Any]:
+        """``select [WHERE where] ORDER BY id`` of ``table``; when one row cannot be read
+        (text that is not UTF-8, a damaged record), the rows are read one by one and only
+        the unreadable ones are left out (noted in :attr:`damaged`)."""
+        a = f"{alias}." if alias else ""
+        sql = select + (f" WHERE {where}" if where else "")
+        try:
+            return conn.execute(sql + f" ORDER BY {a}id", tuple(args)).fetchall()
+        except _DB_ERRORS as exc:
+            if isinstance(exc, sqlite3.OperationalError) and "decode" not in str(exc):
+                raise  # (locked, busy: not damage)
+        one = sql + (" AND " if where else " WHERE ") + f"{a}id = ?"
+        rows = []
+        for (rid,) in conn.execute(f"SELECT id FROM {table} ORDER BY id").fetchall():
+            try:
+                row = conn.execute(one, (*args, rid)).fetchone()
+            except _DB_ERRORS as exc:
+                self._note_damage(damaged_row(self.path, table, rid, BadField("*", f"cannot be read ({exc})")))
+                continue
+            if row is not None:
+                rows.append(row)
+        return rows
 
     def _snapshot(
         self, key: tuple[Any, ...], fetch: Callable[[sqlite3.Connection], Any], build: Callable[[Any], Any],

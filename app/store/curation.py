@@ -7,11 +7,9 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
+from app.store import parse
 from app.store.base import StoreBase
-from app.store.rows import SetInfo
-
-#: Flags a demonstration can have (None: not judged yet).
-FLAGS = ("keep", "reject")
+from app.store.rows import FLAGS, SetInfo
 
 #: Fewest samples a trimmed window keeps.
 MIN_WINDOW = 3
@@ -36,12 +34,12 @@ class CurationMixin(StoreBase):
         start, stop = int(start), int(stop)
         with self._write() as conn:
             row = conn.execute(
-                "SELECT r.n_samples FROM demonstrations d JOIN recordings r ON r.id = d.recording_id "
+                "SELECT r.n_samples, r.id FROM demonstrations d JOIN recordings r ON r.id = d.recording_id "
                 "WHERE d.id = ?", (int(demo_id),),
             ).fetchone()
             if row is None:
                 raise KeyError(f"no demonstration with id {demo_id} in {self.path}")
-            n = int(row[0])
+            n = self._parse("recordings", lambda r: parse.whole(r[0], "n_samples", minimum=0), row, row[1])
             if not (0 <= start and stop <= n and stop - start >= MIN_WINDOW):
                 raise ValueError(
                     f"demonstration {demo_id}: window [{start}, {stop}) must lie within the recording's "
@@ -129,15 +127,15 @@ class CurationMixin(StoreBase):
     def list_sets(self) -> list[SetInfo]:
         """All sets, oldest first, with their members in order."""
         def fetch(conn: Any) -> tuple[list[Any], list[Any]]:
-            return (conn.execute("SELECT id, name, note, created FROM sets ORDER BY id").fetchall(),
+            return (self._rows(conn, "sets", "SELECT id, name, note, created FROM sets"),
                     conn.execute("SELECT set_id, demo_id FROM set_members ORDER BY set_id, position").fetchall())
 
         def build(rows: tuple[list[Any], list[Any]]) -> tuple[SetInfo, ...]:
             sets, members = rows
             by_set: dict[int, list[int]] = {}
-            for sid, did in members:
-                by_set.setdefault(int(sid), []).append(int(did))
-            return tuple(SetInfo(int(r[0]), r[1], r[2], tuple(by_set.get(int(r[0]), [])), float(r[3])) for r in sets)
+            for sid, did in self._parse_all("set_members", parse.set_member, members):
+                by_set.setdefault(sid, []).append(did)
+            return self._parse_all("sets", lambda r: parse.set_info(r, tuple(by_set.get(r[0], ()))), sets)
 
         return list(self._snapshot(("sets",), fetch, build))
 

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import json
-import math
 import sqlite3
 import time
 from collections.abc import Sequence
@@ -12,8 +10,8 @@ from typing import Any
 import numpy as np
 
 from app.data.recording import Demonstration
+from app.store import parse
 from app.store.base import StoreBase
-from app.store.blobs import blob_to_array
 from app.store.rows import DemoInfo
 
 
@@ -33,7 +31,8 @@ class DemosMixin(StoreBase):
         ).fetchone()
         if row is None:
             raise KeyError(f"no recording with id {rec_id} in {self.path}")
-        n_samples, rec_name = int(row[0]), row[1]
+        n_samples, rec_name = self._parse("recordings", lambda r: (parse.whole(r[0], "n_samples", minimum=0),
+                                                                   parse.words(r[1], "name")), row, int(rec_id))
         if names is not None and len(names) != len(windows):
             raise ValueError(
                 f"recording {rec_id}: {len(names)} names for {len(windows)} windows"
@@ -126,55 +125,36 @@ class DemosMixin(StoreBase):
             "d.flag, d.note, r.name, r.n_samples "
             "FROM demonstrations d JOIN recordings r ON r.id = d.recording_id"
         )
-        args: tuple[Any, ...] = ()
-        if rec_id is not None:
-            sql += " WHERE d.recording_id = ?"
-            args = (int(rec_id),)
-        return list(self._snapshot(("demonstrations", rec_id if rec_id is None else int(rec_id)),
-                                   lambda conn: conn.execute(sql + " ORDER BY d.id", args).fetchall(),
-                                   _demo_infos))
+        where, args = ("", ()) if rec_id is None else ("d.recording_id = ?", (int(rec_id),))
+        return list(self._snapshot(
+            ("demonstrations", rec_id if rec_id is None else int(rec_id)),
+            lambda conn: self._rows(conn, "demonstrations", sql, alias="d", where=where, args=args),
+            lambda rows: self._parse_all("demonstrations", parse.demo_info, rows)))
 
     def get_demonstration(self, demo_id: int) -> Demonstration:
         """Return demonstration ``demo_id``: its window of the recording, t shifted to 0."""
         with self._read() as conn:
             row = conn.execute(
-                "SELECT d.recording_id, d.start, d.stop, r.t, r.q, r.joint_names, r.source "
+                "SELECT d.recording_id, d.start, d.stop, r.name, r.source, r.sample_rate, r.joint_names, "
+                "r.t, r.q, r.balls, r.notes "
                 "FROM demonstrations d JOIN recordings r ON r.id = d.recording_id "
                 "WHERE d.id = ?",
                 (int(demo_id),),
             ).fetchone()
         if row is None:
             raise KeyError(f"no demonstration with id {demo_id} in {self.path}")
-        rec_id, start, stop, t_blob, q_blob, names, source = row
-        t = blob_to_array(t_blob)[start:stop]
-        q = blob_to_array(q_blob)[start:stop]
+        rec_id = row[0]
+        rec = self._parse("recordings", lambda r: parse.recording_arrays(r[3:11]), row, rec_id)
+        start, stop = self._parse("demonstrations", lambda r: parse.demo_window(r[:3] + (len(rec["t"]),)),
+                                  row, int(demo_id))
+        t, q = rec["t"][start:stop], rec["q"][start:stop]
         return Demonstration(
             t=np.ascontiguousarray(t - t[0]),
             q=np.ascontiguousarray(q),
-            joint_names=tuple(json.loads(names)),
+            joint_names=rec["joint_names"],
             start=int(start),
             stop=int(stop),
             recording_id=int(rec_id),
-            source=source,
+            source=rec["source"],
         )
-
-
-def _demo_infos(rows: list[Any]) -> tuple[DemoInfo, ...]:
-    return tuple(
-        DemoInfo(
-            id=int(r[0]),
-            recording_id=int(r[1]),
-            start=int(r[2]),
-            stop=int(r[3]),
-            name=r[4],
-            n_samples=int(r[3]) - int(r[2]),
-            duration=(int(r[3]) - int(r[2])) / float(r[6]) if float(r[6]) > 0 else math.nan,
-            created=float(r[5]),
-            flag=r[7],
-            note=r[8],
-            recording_name=r[9],
-            recording_samples=int(r[10]),
-        )
-        for r in rows
-    )
 

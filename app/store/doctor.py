@@ -12,7 +12,11 @@ would refuse to open it):
 * runs left ``running`` / ``queued`` by a server that is gone (only when no
   server holds the store's lock: :mod:`app.store.lock`);
 * runs ``done`` without a primitive, and stored primitives that no longer load
-  (:meth:`app.core.primitive.Primitive.from_json`, e.g. over the cost budget).
+  (:meth:`app.core.primitive.Primitive.from_json`, e.g. over the cost budget);
+* every row of every table, read one by one and checked with the parsers the
+  store reads it with (:mod:`app.store.parse`): each damaged row is named
+  (table, id, column, what it holds) — the rows the store leaves out of its
+  listings and refuses to read by id.
 
 Repairs (never while a server holds the store, and only after a byte copy of
 the file and its ``-wal`` journal to ``<store>.backup-YYYYmmdd-HHMMSS``):
@@ -33,7 +37,6 @@ that no longer loads) stays as it is.
 
 from __future__ import annotations
 
-import json
 import shutil
 import sqlite3
 import time
@@ -41,6 +44,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from app.store import parse
 from app.store.lock import StoreLock, StoreLockedError
 from app.store.rows import INTERRUPTED_QUEUED, INTERRUPTED_RUNNING
 from app.store.schema import SCHEMA_VERSION, TABLES
@@ -58,7 +62,7 @@ class Finding:
     ----------
     kind : str
         ``"file"``, ``"integrity"``, ``"orphan"``, ``"interrupted"``, ``"missing-primitive"``,
-        ``"bad-primitive"``, ``"bad-json"``, ``"lock"``.
+        ``"bad-primitive"``, ``"bad-row"`` (a damaged row: see :mod:`app.store.parse`), ``"lock"``.
     message : str
         What, in words (naming rows by id).
     severity : {"info", "warning", "error"}
@@ -294,17 +298,12 @@ def _check_rows(conn: sqlite3.Connection, report: DoctorReport, *, server_gone: 
 
     demo_ids = {int(r[0]) for r in conn.execute("SELECT id FROM demonstrations")}
     with_prim = {int(r[0]) for r in conn.execute("SELECT DISTINCT run_id FROM primitives WHERE run_id IS NOT NULL")}
+    report.checked.append("every row's values (the store's own checks, app.store.parse)")
+    runs = _check_values(conn, report)
     report.checked.append("runs (status, demonstrations, primitives)")
-    for run_id, status, demos_json, options_json, history_json in conn.execute(
-            "SELECT id, status, demo_ids, options, history FROM runs ORDER BY id"):
-        try:
-            demos = json.loads(demos_json)
-            json.loads(options_json)
-            json.loads(history_json)
-        except (TypeError, ValueError):
-            report.add("bad-json", f"run {run_id}: a column is not valid JSON; the run cannot be shown", "error")
-            continue
-        gone = [int(d) for d in demos if isinstance(d, int) and int(d) not in demo_ids]
+    for run in runs:
+        run_id, status = run.id, run.status
+        gone = [d for d in run.demo_ids if d not in demo_ids]
         if gone:
             report.add("orphan", f"run {run_id} names demonstration(s) {_ids(gone)} that no longer exist "
                                  "(kept as history)", "info")
@@ -323,13 +322,63 @@ def _check_rows(conn: sqlite3.Connection, report: DoctorReport, *, server_gone: 
                            "marked failed on repair"))
 
     report.checked.append("primitives load (Primitive.from_json: schema, bounds, cost budget)")
-    for prim_id, text in conn.execute("SELECT id, json FROM primitives ORDER BY id"):
+    for prim_id, text in _each_row(conn, report, "primitives", "SELECT id, json FROM primitives"):
         try:
             Primitive.from_json(text)
-        except ValueError as exc:
-            report.add("bad-primitive", f"primitive {prim_id} does not load: {str(exc)[:200]} (kept as it is)",
-                       "error")
+        except (ValueError, TypeError) as exc:
+            report.add("bad-primitive", f"primitives row {prim_id} does not load as a primitive: {str(exc)[:200]} "
+                                        "(kept as it is)", "error")
     return problems if problems["findings"] else {}
+
+
+def _each_row(conn: sqlite3.Connection, report: DoctorReport, table: str, select: str,
+              alias: str = "") -> list[Any]:
+    """Every row of ``table`` (``select ... WHERE id = ?``, one by one); an unreadable row is reported."""
+    a = f"{alias}." if alias else ""
+    out = []
+    for (rid,) in conn.execute(f"SELECT id FROM {table} ORDER BY id").fetchall():
+        try:
+            row = conn.execute(f"{select} WHERE {a}id = ?", (rid,)).fetchone()
+        except (sqlite3.DatabaseError, UnicodeDecodeError) as exc:
+            report.add("bad-row", f"{table} row {rid} cannot be read ({exc}) (kept as it is)", "error")
+            continue
+        if row is not None:
+            out.append(row)
+    return out
+
+
+def _check_values(conn: sqlite3.Connection, report: DoctorReport) -> list[Any]:
+    """Every row checked as the store reads it; a damaged row is named. Returns the sound runs."""
+    from app.store.recordings import RECORDING_INFO_SQL
+    from app.store.runs import RunsMixin
+
+    named: set[tuple[str, Any]] = set()
+
+    def check(table: str, select: str, parser: Any, alias: str = "") -> list[Any]:
+        sound = []
+        for row in _each_row(conn, report, table, select, alias):
+            try:
+                sound.append(parser(row))
+            except parse.BadField as bad:
+                if (table, row[0]) in named:
+                    continue
+                named.add((table, row[0]))
+                report.add("bad-row", f"{table} row {row[0]} is damaged: {bad}; the store leaves it out "
+                                      "(kept as it is)", "error")
+        return sound
+
+    check("recordings", RECORDING_INFO_SQL, parse.recording_info, "r")
+    check("recordings", "SELECT id, name, source, sample_rate, joint_names, t, q, balls, notes FROM recordings",
+          lambda r: parse.recording_arrays(r[1:]))
+    check("demonstrations", "SELECT d.id, d.recording_id, d.start, d.stop, d.name, d.created, r.sample_rate, "
+          "d.flag, d.note, r.name, r.n_samples FROM demonstrations d JOIN recordings r ON r.id = d.recording_id",
+          parse.demo_info, "d")
+    check("primitives", "SELECT id, run_id, method, created, length(json) FROM primitives", parse.primitive_info)
+    check("sets", "SELECT id, name, note, created FROM sets", lambda r: parse.set_info(r, ()))
+    columns = {t: {c[1] for c in conn.execute(f"PRAGMA table_info({t})")} for t in TABLES}
+    check("trash", "SELECT id, kind, label, deleted, payload FROM trash",
+          lambda r: (parse.trash_info(r), parse.trash_payload(r[4], columns)))
+    return check("runs", RunsMixin._RUN_SQL, parse.run_info, "r")
 
 
 def _repair_rows(conn: sqlite3.Connection, problems: dict[str, Any]) -> None:

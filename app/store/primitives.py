@@ -5,6 +5,7 @@ from __future__ import annotations
 import time
 from typing import TYPE_CHECKING
 
+from app.store import parse
 from app.store.base import StoreBase
 from app.store.rows import PrimitiveInfo
 
@@ -49,13 +50,18 @@ class PrimitivesMixin(StoreBase):
             row = conn.execute("SELECT json FROM primitives WHERE id = ?", (int(prim_id),)).fetchone()
         if row is None:
             raise KeyError(f"no primitive with id {prim_id} in {self.path}")
-        return str(row[0])
+        return str(self._parse("primitives", lambda r: parse.words(r[0], "json"), row, int(prim_id)))
 
     def get_primitive(self, prim_id: int) -> Primitive:
-        """Return primitive ``prim_id`` (``Primitive.from_json`` of the stored text)."""
-        from app.core.primitive import Primitive
+        """Return primitive ``prim_id`` (``Primitive.from_json`` of the stored text).
 
-        return Primitive.from_json(self.get_primitive_json(prim_id))
+        Raises
+        ------
+        DamagedRowError
+            The stored text does not load (a StoreError naming the row).
+        """
+        return self._parse("primitives", lambda r: parse.primitive(r[0]), (self.get_primitive_json(prim_id),),
+                           int(prim_id))
 
     def primitive_for_run(self, run_id: int) -> Primitive | None:
         """The (latest) primitive run ``run_id`` produced, or None."""
@@ -71,24 +77,15 @@ class PrimitivesMixin(StoreBase):
         """JSON text of the (latest) primitive of run ``run_id``, or None."""
         with self._read() as conn:
             row = conn.execute(
-                "SELECT json FROM primitives WHERE run_id = ? ORDER BY id DESC LIMIT 1",
+                "SELECT json, id FROM primitives WHERE run_id = ? ORDER BY id DESC LIMIT 1",
                 (int(run_id),),
             ).fetchone()
-        return None if row is None else str(row[0])
+        if row is None:
+            return None
+        return str(self._parse("primitives", lambda r: parse.words(r[0], "json"), row, row[1]))
 
     def list_primitives(self) -> list[PrimitiveInfo]:
         """All primitives (not decoded), oldest first."""
         with self._read() as conn:
-            rows = conn.execute(
-                "SELECT id, run_id, method, created, length(json) FROM primitives ORDER BY id"
-            ).fetchall()
-        return [
-            PrimitiveInfo(
-                id=int(r[0]),
-                run_id=None if r[1] is None else int(r[1]),
-                method=r[2],
-                created=float(r[3]),
-                size=int(r[4]),
-            )
-            for r in rows
-        ]
+            rows = self._rows(conn, "primitives", "SELECT id, run_id, method, created, length(json) FROM primitives")
+        return list(self._parse_all("primitives", parse.primitive_info, rows))

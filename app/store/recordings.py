@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import json
-import math
 import time
 from typing import Any
 
@@ -11,9 +9,18 @@ import numpy as np
 from numpy.typing import NDArray
 
 from app.data.recording import Recording
+from app.store import parse
 from app.store.base import StoreBase
-from app.store.blobs import _balls_blob, _dumps, array_to_blob, blob_to_array
+from app.store.blobs import _balls_blob, _dumps, array_to_blob
 from app.store.rows import RecordingInfo
+
+
+#: A recording's summary (no arrays): the columns of :func:`app.store.parse.recording_info`.
+RECORDING_INFO_SQL = (
+    "SELECT r.id, r.name, r.source, r.n_samples, r.n_joints, r.sample_rate, "
+    "r.joint_names, r.notes, r.balls IS NOT NULL, r.created, "
+    "(SELECT count(*) FROM demonstrations d WHERE d.recording_id = r.id) FROM recordings r"
+)
 
 
 class RecordingsMixin(StoreBase):
@@ -78,26 +85,13 @@ class RecordingsMixin(StoreBase):
             ).fetchone()
         if row is None:
             raise KeyError(f"no recording with id {rec_id} in {self.path}")
-        name, source, rate, names, t, q, balls, notes = row
-        return Recording(
-            t=blob_to_array(t),
-            q=blob_to_array(q),
-            joint_names=tuple(json.loads(names)),
-            sample_rate=float(rate),
-            source=source,
-            name=name,
-            notes=tuple(json.loads(notes)),
-            balls=None if balls is None else blob_to_array(balls),
-        )
+        return Recording(**self._parse("recordings", parse.recording_arrays, row, int(rec_id)))
 
     def list_recordings(self) -> list[RecordingInfo]:
         """All recordings, oldest first (no arrays are decoded)."""
-        return list(self._snapshot(("recordings",), lambda conn: conn.execute(
-            "SELECT r.id, r.name, r.source, r.n_samples, r.n_joints, r.sample_rate, "
-            "r.joint_names, r.notes, r.balls IS NOT NULL, r.created, "
-            "(SELECT count(*) FROM demonstrations d WHERE d.recording_id = r.id) "
-            "FROM recordings r ORDER BY r.id"
-        ).fetchall(), _recording_infos))
+        return list(self._snapshot(("recordings",), lambda conn: self._rows(
+            conn, "recordings", RECORDING_INFO_SQL, alias="r"),
+            lambda rows: self._parse_all("recordings", parse.recording_info, rows)))
 
     def rename_recording(self, rec_id: int, name: str) -> None:
         """Rename recording ``rec_id``; ``name`` must not be blank."""
@@ -135,7 +129,8 @@ class RecordingsMixin(StoreBase):
             row = conn.execute("SELECT notes FROM recordings WHERE id = ?", (int(rec_id),)).fetchone()
             if row is None:
                 raise KeyError(f"no recording with id {rec_id} in {self.path}")
-            notes = json.loads(row[0]) + ([str(note)] if note else [])
+            notes = self._parse("recordings", lambda r: parse.json_of(r[0], "notes", list), row, int(rec_id))
+            notes += [str(note)] if note else []
             conn.execute("UPDATE recordings SET balls = ?, notes = ? WHERE id = ?",
                          (blob, _dumps(notes), int(rec_id)))
 
@@ -155,22 +150,3 @@ class RecordingsMixin(StoreBase):
             ])
             conn.execute("DELETE FROM recordings WHERE id = ?", (rid,))
 
-
-def _recording_infos(rows: list[Any]) -> tuple[RecordingInfo, ...]:
-    return tuple(
-        RecordingInfo(
-            id=int(r[0]),
-            name=r[1],
-            source=r[2],
-            n_samples=int(r[3]),
-            n_joints=int(r[4]),
-            sample_rate=float(r[5]),
-            duration=(int(r[3]) - 1) / float(r[5]) if float(r[5]) > 0 else math.nan,
-            joint_names=tuple(json.loads(r[6])),
-            notes=tuple(json.loads(r[7])),
-            has_balls=bool(r[8]),
-            n_demonstrations=int(r[10]),
-            created=float(r[9]),
-        )
-        for r in rows
-    )

@@ -9,6 +9,9 @@ from typing import Any
 #: not trainings: kept out of the runs table and never a "latest run".
 ANALYSIS_METHODS = ("sweep", "ranking-stability")
 
+#: Flags a demonstration can have (None: not judged yet).
+FLAGS = ("keep", "reject")
+
 #: Statuses a run cannot leave.
 TERMINAL_STATUSES = ("done", "failed", "cancelled")
 

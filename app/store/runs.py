@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from collections.abc import Sequence
@@ -10,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from app.store import parse
 from app.store.base import StoreBase
 from app.store.blobs import _dumps
 from app.store.rows import ANALYSIS_METHODS, INTERRUPTED_QUEUED, INTERRUPTED_RUNNING, TERMINAL_STATUSES, RunInfo
@@ -152,38 +152,19 @@ class RunsMixin(StoreBase):
     #: The last parse of the light rows, by run id (replaced, never changed in place).
     _parsed_runs: dict[int, tuple[Sequence[Any], RunInfo]] = {}
 
-    @staticmethod
-    def _run_from_row(r: Sequence[Any]) -> RunInfo:
-        return RunInfo(
-            id=int(r[0]),
-            method=r[1],
-            lambda1=float(r[2]),
-            lambda2=float(r[3]),
-            demo_ids=tuple(int(i) for i in json.loads(r[4])),
-            options=json.loads(r[5]),
-            status=r[6],
-            progress=float(r[7]),
-            history=json.loads(r[8]),
-            timings=json.loads(r[9]),
-            error=r[10],
-            created=float(r[11]),
-            started=None if r[12] is None else float(r[12]),
-            finished=None if r[13] is None else float(r[13]),
-            primitive_id=None if r[14] is None else int(r[14]),
-            name=r[15],
-            note=r[16],
-            pinned=bool(r[17]),
-            metrics=json.loads(r[18]) if r[18] else {},
-        )
-
     def _runs_from_rows(self, rows: list[Sequence[Any]]) -> tuple[RunInfo, ...]:
         """Parsed light rows; a row unchanged since the last parse keeps its RunInfo
-        (after a write to one run, one row is parsed again, not all)."""
+        (after a write to one run, one row is parsed again, not all). Damaged rows are
+        left out (:meth:`~app.store.base.StoreBase._parse_all`)."""
         last = self._parsed_runs
         parsed: dict[int, tuple[Sequence[Any], RunInfo]] = {}
         for r in rows:
             old = last.get(r[0])
-            parsed[r[0]] = old if old is not None and old[0] == r else (r, self._run_from_row(r))
+            if old is not None and old[0] == r:
+                parsed[r[0]] = old
+            else:
+                for info in self._parse_all("runs", parse.run_info, (r,)):
+                    parsed[r[0]] = (r, info)
         self._parsed_runs = parsed
         return tuple(p[1] for p in parsed.values())
 
@@ -195,7 +176,7 @@ class RunsMixin(StoreBase):
             return conn.execute(sql + " WHERE r.id = ?", (int(run_id),)).fetchone()
 
         def build(row: Any) -> RunInfo | None:
-            return None if row is None else self._run_from_row(row)
+            return None if row is None else self._parse("runs", parse.run_info, row)
 
         if history:  # (not kept: a sweep's history is thousands of rows)
             with self._read() as conn:
@@ -229,11 +210,10 @@ class RunsMixin(StoreBase):
         wanted = None if status is None else (status,) if isinstance(status, str) else tuple(status)
         if not history:  # every run's row, parsed once per store change; filtered here
             every: tuple[RunInfo, ...] = self._snapshot(
-                ("runs",), lambda conn: conn.execute(self._RUN_SQL_LIGHT + " ORDER BY r.id").fetchall(),
+                ("runs",), lambda conn: self._rows(conn, "runs", self._RUN_SQL_LIGHT, alias="r"),
                 self._runs_from_rows)
             return [r for r in every if (wanted is None or r.status in wanted)
                     and (kind is None or (r.method in ANALYSIS_METHODS) == (kind == "analysis"))]
-        sql = self._RUN_SQL
         where: list[str] = []
         args: list[Any] = []
         if wanted is not None:
@@ -243,11 +223,9 @@ class RunsMixin(StoreBase):
             neg = "NOT " if kind == "training" else ""
             where.append(f"r.method {neg}IN ({','.join('?' * len(ANALYSIS_METHODS))})")
             args += ANALYSIS_METHODS
-        if where:
-            sql += " WHERE " + " AND ".join(where)
         with self._read() as conn:
-            rows = conn.execute(sql + " ORDER BY r.id", args).fetchall()
-        return [self._run_from_row(r) for r in rows]
+            rows = self._rows(conn, "runs", self._RUN_SQL, alias="r", where=" AND ".join(where), args=args)
+        return list(self._parse_all("runs", parse.run_info, rows))
 
     def latest_training_run(self, demo_id: int) -> int | None:
         """The newest finished training run with a primitive that used
@@ -274,7 +252,8 @@ class RunsMixin(StoreBase):
                 row = conn.execute("SELECT metrics FROM runs WHERE id = ?", (int(run_id),)).fetchone()
                 if row is None:
                     continue
-                merged = dict(json.loads(row[0]) if row[0] else {})
+                merged = dict(self._parse("runs", lambda r: parse.json_of(r[0], "metrics", dict), row, run_id)
+                              if row[0] else {})
                 merged.update({str(k): dict(v) for k, v in per_demo.items()})
                 conn.execute("UPDATE runs SET metrics = ? WHERE id = ?", (_dumps(merged), int(run_id)))
 

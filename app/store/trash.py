@@ -17,6 +17,7 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
+from app.store import parse
 from app.store.base import StoreBase
 from app.store.rows import TrashInfo
 
@@ -60,8 +61,8 @@ class TrashMixin(StoreBase):
     def list_trash(self) -> list[TrashInfo]:
         """Deleted items that can be brought back, newest first."""
         return list(self._snapshot(
-            ("trash",), lambda conn: conn.execute("SELECT id, kind, label, deleted FROM trash ORDER BY id DESC").fetchall(),
-            lambda rows: tuple(TrashInfo(int(r[0]), r[1], r[2], float(r[3])) for r in rows)))
+            ("trash",), lambda conn: self._rows(conn, "trash", "SELECT id, kind, label, deleted FROM trash")[::-1],
+            lambda rows: self._parse_all("trash", parse.trash_info, rows)))
 
     def undo_delete(self, trash_id: int | None = None) -> TrashInfo:
         """Bring back the newest deleted item (or entry ``trash_id``) with its old ids.
@@ -85,7 +86,9 @@ class TrashMixin(StoreBase):
                 ).fetchone()
             if row is None:
                 raise KeyError(f"nothing deleted to undo in {self.path}")
-            payload = json.loads(row[3])
+            self._parse("trash", parse.trash_info, (row[0], row[1], row[2], row[4]))
+            columns = {t: {c[1] for c in conn.execute(f"PRAGMA table_info({t})")} for t in _ORDER}
+            payload = self._parse("trash", lambda r: parse.trash_payload(r[3], columns), row)
             for table in _ORDER:
                 for r in payload.get(table, []):
                     cols = list(r)
