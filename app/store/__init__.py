@@ -4,6 +4,7 @@ See :class:`app.store.store.Store`. The default file is
 :func:`default_store_path` (``<user data dir>/lsdp-studio/session.sqlite``).
 """
 
+from app.store.parse import DamagedRowError
 from app.store.schema import SCHEMA_VERSION, STATUSES, StoreError, StoreVersionError
 from app.store.store import (
     ANALYSIS_METHODS,
@@ -29,6 +30,7 @@ __all__ = [
     "SCHEMA_VERSION",
     "STATUSES",
     "TERMINAL_STATUSES",
+    "DamagedRowError",
     "DemoInfo",
     "PrimitiveInfo",
     "RecordingInfo",
