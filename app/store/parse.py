@@ -277,8 +277,8 @@ def primitive_info(r: Sequence[Any]) -> PrimitiveInfo:
 
 
 def primitive(v: Any) -> Any:
-    """A primitive's ``json`` column as the :class:`~app.core.primitive.Primitive` it holds."""
-    from app.core.primitive import Primitive  # (lazily: the store opens without app.core)
+    """A primitive's ``json`` column as the :class:`~app.core.Primitive` it holds."""
+    from app.core import Primitive  # (lazily: the store opens without app.core)
 
     try:
         return Primitive.from_json(words(v, "json"))

@@ -10,7 +10,7 @@ from app.store.base import StoreBase
 from app.store.rows import PrimitiveInfo
 
 if TYPE_CHECKING:  # app.core is imported lazily: the store must open without it
-    from app.core.primitive import Primitive
+    from app.core.model.primitive import Primitive
 
 
 class PrimitivesMixin(StoreBase):
@@ -23,7 +23,7 @@ class PrimitivesMixin(StoreBase):
         Returns the primitive id. ``run_id`` may be None for an uploaded model.
         """
         if isinstance(primitive, str):
-            from app.core.primitive import Primitive
+            from app.core.model.primitive import Primitive
 
             text = primitive
             try:

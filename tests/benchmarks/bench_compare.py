@@ -1,6 +1,6 @@
 """Table 1 of the paper on the real serves robot_14 ... robot_18 (``make bench``).
 
-Prints the rows of :func:`app.core.compare.compare` for LSDP (per serve),
+Prints the rows of :func:`app.core.evaluate.compare.compare` for LSDP (per serve),
 cLSDP (the five jointly), DMP, l2-regularised RBF regression and the frontier
 (common-λ smoothing spline at LSDP's residual), with velocity and acceleration
 norms, residual norms (mean ± std), frontier ratios and times. Figures only:
@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import time
 
-from app.core.compare import compare, format_table
-from app.core import metrics
+from app.core.evaluate.compare import compare, format_table
+from app.core.evaluate import frontier
 
 
 def test_table1_on_serves(serves) -> None:
@@ -30,7 +30,7 @@ def test_table1_on_serves(serves) -> None:
     print(f"compare() wall time: {total:.2f} s")
     print("frontier at fixed residuals (issue 2: 0.6 -> 451 ± 122, 1.0 -> 377 ± 108):")
     for res in (0.6, 1.0):
-        vals = [metrics.frontier(t, q, res) for t, q in serves]
+        vals = [frontier.frontier(t, q, res) for t, q in serves]
         mean = sum(vals) / len(vals)
         std = (sum((v - mean) ** 2 for v in vals) / len(vals)) ** 0.5
         print(f"  res {res:.1f}: acc {mean:.1f} ± {std:.1f}")
