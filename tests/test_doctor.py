@@ -183,3 +183,35 @@ def test_a_stored_primitive_that_no_longer_loads_is_reported_and_kept(tmp_path: 
     assert not report.healthy
     with Store(path) as s:
         assert s.get_run(ids["done"]).primitive_id is not None
+
+
+def test_a_fresh_install_has_no_store_yet(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """No --store and nothing at the default path: said once, exit 0 (issue 24, item 13)."""
+    monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path / "data"))
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    from app.store import default_store_path
+
+    res = run_here("doctor", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert res.stderr == ""
+    assert res.stdout.count("no store yet") == 1 and str(default_store_path()) in res.stdout
+    assert not default_store_path().exists()  # the doctor creates nothing
+
+
+def test_a_missing_store_file_is_said_once(tmp_path: Path) -> None:
+    res = run_here("doctor", "--store", str(tmp_path / "none.sqlite"), cwd=tmp_path)
+    assert_user_error(res, "no such store file", "lsdp serve --store")
+    assert res.stdout == "" and res.stderr.count("no such store") == 1
+
+
+def test_a_damaged_row_is_named_and_the_exit_code_says_so(tmp_path: Path) -> None:
+    path = tmp_path / "s.sqlite"
+    ids = _store(path)
+    conn = sqlite3.connect(path)
+    conn.execute("UPDATE runs SET timings = 'not json' WHERE id = ?", (ids["done"],))
+    conn.commit()
+    conn.close()
+    res = run_here("doctor", "--store", str(path), "--check-only", cwd=tmp_path)
+    assert res.returncode == 1
+    assert f"runs row {ids['done']} is damaged: column 'timings' is not valid JSON" in res.stdout
+    assert "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) == 1

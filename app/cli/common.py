@@ -24,6 +24,9 @@ from app.data.recording import Demonstration, Recording
 PROG = "lsdp"
 _N = TypeVar("_N", int, float)
 METHODS = ("lsdp", "clsdp", "dmp", "ridge")
+#: What a recording FILE may be, for every command's help (the readers of app.data.formats).
+RECORDING_FILES = ("recordings: SL .txt dumps, .csv, .npz, or ROS bags (.bag, .mcap, .db3 or a ROS 2 bag "
+                   "folder)")
 #: Fewest samples of a demonstration, for every command (train and compare alike).
 MIN_DEMO_SAMPLES = 3
 
@@ -107,7 +110,8 @@ def read_files(paths: Sequence[str], rate: float | None, robot: str | None, *, t
         warnings.simplefilter("always", RecordingWarning)
         for p in paths:
             recs.append(read_recording(p, rate=rate, n_joints=n, topic=topic, joint_map=mapping,
-                                       joint_names=joints if is_bag(p) else None, time_unit=time_unit))
+                                       joint_names=joints if is_bag(p) else None, time_unit=time_unit,
+                                       robot_joints=joints))
             for w in caught:
                 if issubclass(w.category, RecordingWarning):
                     label, _, note = str(w.message).partition(": ")

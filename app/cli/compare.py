@@ -7,6 +7,7 @@ import json
 from typing import Any
 
 from app.cli.common import (
+    RECORDING_FILES,
     add_input_options, demonstrations_of, jsonable, nonneg_float, one_blas_thread, positive_int, read_files, warn,
 )
 
@@ -22,7 +23,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
                     "frontier. Each FILE is one demonstration unless --segment D is given.",
         epilog="Example: lsdp compare ../shared/data/wam-serves/robot_1{4,5,6,7,8}.txt",
     )
-    p.add_argument("files", nargs="+", metavar="FILE", help="recordings: SL .txt dumps, .csv or .npz")
+    p.add_argument("files", nargs="+", metavar="FILE", help=RECORDING_FILES)
     p.add_argument("--json", action="store_true", help="print the rows as JSON instead of a table")
     p.add_argument("--lambda1", type=nonneg_float, metavar="L1", help="LSDP λ1 (default: the estimator's)")
     p.add_argument("--lambda2", type=nonneg_float, metavar="L2", help="LSDP λ2 (default: the estimator's)")

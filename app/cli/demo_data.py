@@ -17,7 +17,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
         help="write the built-in teach-in session (60 s, 500 Hz, 8 serves) to a file",
         description="Write the built-in synthetic teach-in session of the 7-DoF WAM (60 s at "
                     "500 Hz with 8 serve-like movements) to OUT; the format follows the "
-                    "extension: .npz, .csv (header t,<joint names>) or .txt (SL dump, %%.4e).",
+                    "extension: .npz, .csv (header t,<joint names>) or .txt (SL dump, %.4e).",
         epilog="Example: lsdp demo-data session.npz",
     )
     p.add_argument("out", metavar="OUT", help="output file: .npz, .csv or .txt")

@@ -39,9 +39,10 @@ def register(sub: Any) -> argparse.ArgumentParser:
                    help="with --format cpp: the C++ namespace (default: from the output file's stem)")
     p.add_argument("--force", action="store_true",
                    help="export even when limits are violated or the arm collides (exit 0)")
-    p.add_argument("--samples", type=positive_int, default=1001, metavar="N",
-                   help="time samples of the limit check (default 1001; the collision check sets its "
-                        "own grid from the arm's top speed)")
+    p.add_argument("--samples", type=positive_int, default=None, metavar="N",
+                   help="time samples of the limit check (default: 1 kHz over the primitive's duration, "
+                        "as the dashboard's Safety tab checks; the collision check sets its own grid from "
+                        "the arm's top speed)")
     add_scene_option(p)
     p.add_argument("--no-collision", action="store_true", help="check the joint limits only")
     return p
@@ -76,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
     col = "" if result.collision_skipped else "; collisions"
     print(f"{path}: {prim.method} primitive, {prim.n_joints} joints, {prim.t_start:g}-{prim.t_end:g} s; "
           f"robot {robot.name} ({robot.mount or ('URDF' if args.urdf else args.mount)}): checked {checked} "
-          f"at {args.samples} samples{col}")
+          f"at {result.limits[0].n_samples} samples{col}")
     for line in result.lines():
         print(line)
     if result.collision_skipped and not args.no_collision:

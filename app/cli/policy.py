@@ -8,6 +8,7 @@ import warnings
 from typing import Any
 
 from app.cli.common import (
+    RECORDING_FILES,
     Interrupt, UserError, add_input_options, demonstrations_of, err, one_blas_thread, progress_printer, provenance,
     read_files, robot_named, warn,
 )
@@ -37,7 +38,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
                "lsdp policy fit *.txt --context frame:racket@0.6 -o p.json; "
                "lsdp policy fit *.txt --context targets.csv -o p.json (rows demo,c1,c2,…)",
     )
-    f.add_argument("files", nargs="+", metavar="FILE", help="recordings: SL .txt dumps, .csv or .npz")
+    f.add_argument("files", nargs="+", metavar="FILE", help=RECORDING_FILES)
     f.add_argument("--context", default="start", metavar="start|end|frame:NAME@T|FILE.csv",
                    help="the task condition: start posture (default), end posture, the position of robot "
                         "frame NAME T seconds after the start (forward kinematics of --robot), or a CSV of "

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from app.cli.common import (
+    RECORDING_FILES,
     Interrupt, UserError, add_input_options, demonstrations_of, err, jsonable, positive_float, positive_int, read_files,
     warn,
 )
@@ -42,7 +43,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
         epilog="Example: lsdp sweep robot_1{4,5,6,7,8}.txt --lambda1 1e-4:1e-1:20 "
                "--lambda2 1e-8:1e-4:20 --jobs 2 -o sweep.csv",
     )
-    p.add_argument("files", nargs="+", metavar="DEMOS", help="recordings: SL .txt dumps, .csv or .npz")
+    p.add_argument("files", nargs="+", metavar="DEMOS", help=RECORDING_FILES)
     p.add_argument("--lambda1", type=grid, required=True, metavar="A:B:n", help="λ1 values")
     p.add_argument("--lambda2", type=grid, required=True, metavar="C:D:m", help="λ2 values")
     p.add_argument("--method", choices=SWEEP_METHODS, default="lsdp",

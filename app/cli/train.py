@@ -10,6 +10,7 @@ from typing import Any
 
 from app.cli.choose import add_choice_options, choose_lambdas
 from app.cli.common import (
+    RECORDING_FILES,
     METHODS, Interrupt, UserError, add_input_options, demonstrations_of, err, nonneg_float, one_blas_thread,
     positive_float, positive_int, progress_printer, provenance, read_files, warn,
 )
@@ -46,7 +47,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
                     "written (exit 0), otherwise nothing is written (exit 130).",
         epilog="Example: lsdp train robot_14.txt --method lsdp --lambda1 0.002 -o serve14.json",
     )
-    p.add_argument("files", nargs="+", metavar="FILE", help="recordings: SL .txt dumps, .csv or .npz")
+    p.add_argument("files", nargs="+", metavar="FILE", help=RECORDING_FILES)
     p.add_argument("--method", choices=METHODS, default="lsdp", help="estimator (default lsdp)")
     add_fit_options(p)
     p.add_argument("--n-basis", type=positive_int, default=10, metavar="K",

@@ -110,7 +110,7 @@ def check_export(
     robot: Any,
     scene: CollisionScene | None = None,
     *,
-    samples: int = 1001,
+    samples: int | None = None,
     collisions: bool = True,
 ) -> ExportCheck:
     """Check a primitive's limits and collisions for every demonstration it encodes.
@@ -121,9 +121,10 @@ def check_export(
     robot : app.robots.Robot
     scene : CollisionScene, optional
         Obstacles (default: :func:`app.export.obstacles.default_scene`).
-    samples : int
-        Time samples of the limit check over ``[t_start, t_end]`` (the
-        collision check sets its own grid from the arm's speed).
+    samples : int, optional
+        Time samples of the limit check over ``[t_start, t_end]`` (default: the
+        1 kHz grid of :func:`app.core.evaluate.joint_limits.check_times`, as the
+        dashboard's Safety tab; the collision check sets its own grid from the arm's speed).
     collisions : bool
         Make the collision check (False: limits only).
 

@@ -10,12 +10,13 @@ that shows them is :mod:`app.ui.safety`.
 from __future__ import annotations
 
 import html
-import math
 import re
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+from app.core.evaluate.joint_limits import CHECK_RATE_HZ as _CHECK_RATE_HZ
 
 if TYPE_CHECKING:  # pragma: no cover
     from app.core import Primitive
@@ -41,8 +42,8 @@ __all__ = [
 #: 500 features × 7 joints is well under 1 MB of JSON.
 MAX_MODEL_BYTES = 5 * 1024 * 1024
 
-#: Samples per second of primitive time used by the limit check.
-CHECK_RATE_HZ = 1000.0
+#: Samples per second of primitive time used by the limit check (core's, shared with ``lsdp export``).
+CHECK_RATE_HZ = _CHECK_RATE_HZ
 
 
 # ---------------------------------------------------------------------------
@@ -178,9 +179,9 @@ class ExportNeedsConfirmation(Exception):
 
 
 def _grid(primitive: Primitive) -> np.ndarray:
-    t0, t1 = float(primitive.t_start), float(primitive.t_end)
-    n = int(max(2, min(20000, math.ceil((t1 - t0) * CHECK_RATE_HZ) + 1)))
-    return np.linspace(t0, t1, n)
+    from app.core.evaluate.joint_limits import check_times  # (the grid lsdp export checks on too)
+
+    return check_times(primitive.t_start, primitive.t_end)
 
 
 def check_primitive(primitive: Primitive, robot: Any, scene: Any = None, *, collisions: bool = True) -> SafetyReport:

@@ -16,7 +16,10 @@ __all__ = [
     "LimitViolation",
     "LimitReport",
     "check_limits",
+    "check_times",
+    "CHECK_RATE_HZ",
     "MAX_CHECK_SAMPLES",
+    "MAX_GRID_SAMPLES",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -27,6 +30,23 @@ FloatArray = NDArray[np.float64]
 
 #: Most time samples :func:`check_limits` evaluates (each costs q, q̇, q̈ for every joint).
 MAX_CHECK_SAMPLES = 100_000
+
+#: Rate of the limit check's default time grid [Hz]: twice the WAM's 500 Hz control loop, so a
+#: movement is checked at least at every instant the controller plays it, whatever its duration.
+CHECK_RATE_HZ = 1000.0
+
+#: Most samples of that default grid (a primitive longer than 20 s is checked more coarsely).
+MAX_GRID_SAMPLES = 20_000
+
+
+def check_times(t_start: float, t_end: float) -> FloatArray:
+    """The limit check's default time grid over ``[t_start, t_end]`` [s]: uniform at
+    :data:`CHECK_RATE_HZ` (``ceil((t_end - t_start) · rate) + 1`` samples, both ends
+    included; 2 … :data:`MAX_GRID_SAMPLES`). The dashboard's Safety tab and ``lsdp export``
+    both check on it, so they report the same sample count."""
+    t0, t1 = float(t_start), float(t_end)
+    n = int(max(2, min(MAX_GRID_SAMPLES, math.ceil((t1 - t0) * CHECK_RATE_HZ) + 1)))
+    return np.linspace(t0, t1, n)
 
 
 @dataclass(frozen=True)
@@ -77,6 +97,8 @@ class LimitReport:
     ok: bool
     violations: list[LimitViolation] = field(default_factory=list)
     checked: tuple[str, ...] = ()
+    #: Time samples checked.
+    n_samples: int = 0
 
     def __bool__(self) -> bool:
         return self.ok
@@ -110,7 +132,7 @@ def check_limits(
     *,
     joint_names: Sequence[str] | None = None,
     demo: int = 0,
-    n_samples: int = 1001,
+    n_samples: int | None = None,
 ) -> LimitReport:
     """Check positions, velocities and accelerations against limits.
 
@@ -126,7 +148,7 @@ def check_limits(
         arrays.
     t : array_like, shape (N,), optional
         Times [s]; required for arrays; for a primitive defaults to
-        ``n_samples`` points over ``[t_start, t_end]``. At most
+        :func:`check_times` (or ``n_samples`` points) over ``[t_start, t_end]``. At most
         :data:`MAX_CHECK_SAMPLES` (100 000) times, all finite.
     lower, upper : array_like (n,) or float, optional
         Position limits [rad].
@@ -137,9 +159,10 @@ def check_limits(
         Names for the report (default the primitive's or "q1"...).
     demo : int
         Demonstration index of a cLSDP primitive.
-    n_samples : int, default 1001
+    n_samples : int, optional
         Time samples over ``[t_start, t_end]`` when ``source`` is a primitive
-        and ``t`` is None (2 … :data:`MAX_CHECK_SAMPLES`).
+        and ``t`` is None (2 … :data:`MAX_CHECK_SAMPLES`); default: the
+        :data:`CHECK_RATE_HZ` grid of :func:`check_times`.
 
     Returns
     -------
@@ -148,7 +171,9 @@ def check_limits(
         exceeded, ordered by first time.
     """
     if isinstance(source, Primitive):
-        if t is None:
+        if t is None and n_samples is None:
+            tt = check_times(source.t_start, source.t_end)
+        elif t is None:
             if isinstance(n_samples, bool) or not isinstance(n_samples, (int, np.integer)) or not (
                 2 <= n_samples <= MAX_CHECK_SAMPLES
             ):
@@ -231,7 +256,8 @@ def check_limits(
                 time_of_worst=float(tt[first]),
             ))
     violations.sort(key=lambda v: v.time)
-    return LimitReport(ok=not violations, violations=violations, checked=tuple(dict.fromkeys(checked)))
+    return LimitReport(ok=not violations, violations=violations, checked=tuple(dict.fromkeys(checked)),
+                       n_samples=int(tt.shape[0]))
 
 
 def _check_times(t: ArrayLike) -> FloatArray:

@@ -44,6 +44,7 @@ def read_recording(
     topic: str | None = None,
     joint_map: Mapping[str, str] | None = None,
     time_unit: str = "s",
+    robot_joints: Sequence[str] | None = None,
 ) -> Recording:
     """Read a joint-space recording from a file.
 
@@ -79,6 +80,9 @@ def read_recording(
         The unit of the file's time column (default seconds); times are
         converted to seconds before any check (not for bags: their stamps are
         ROS times).
+    robot_joints : sequence of str, optional
+        The robot's joint names, for the message only: a file with another
+        joint count is told which of the robot's joints have no column.
 
     Returns
     -------
@@ -111,10 +115,10 @@ def read_recording(
         parsed = read_sl_file(p)  # numpy's C parser on the file itself: fast, no copy of the text
         if parsed is not None:  # (is_file: a regular file only, never a FIFO that would block)
             return _read(label, p.name, b"", rate=rate, joint_names=joint_names, n_joints=n_joints, format="sl",
-                         parsed=parsed, time_unit=unit)
+                         parsed=parsed, time_unit=unit, robot_joints=robot_joints)
     data = _read_file(label, p, "a recording file")
     return _read(label, p.name, data, rate=rate, joint_names=joint_names, n_joints=n_joints, format=format,
-                 time_unit=unit)
+                 time_unit=unit, robot_joints=robot_joints)
 
 
 def read_bytes(
@@ -128,6 +132,7 @@ def read_bytes(
     topic: str | None = None,
     joint_map: Mapping[str, str] | None = None,
     time_unit: str = "s",
+    robot_joints: Sequence[str] | None = None,
 ) -> Recording:
     """Read a recording from memory (a browser upload), without temporary files
     (a single-file bag goes through one, as ``rosbags`` reads files).
@@ -158,7 +163,7 @@ def read_bytes(
         return rec
     return _read(
         name, Path(name).name, bytes(data), rate=rate, joint_names=joint_names, n_joints=n_joints, format=format,
-        time_unit=_time_unit(name, time_unit),
+        time_unit=_time_unit(name, time_unit), robot_joints=robot_joints,
     )
 
 
@@ -198,6 +203,7 @@ def _read(
     format: str | None,
     time_unit: str = "s",
     parsed: tuple[FloatArray, FloatArray, Sequence[int]] | None = None,
+    robot_joints: Sequence[str] | None = None,
 ) -> Recording:
     if rate is not None:
         rate = float(rate)
@@ -240,12 +246,13 @@ def _read(
     expected = n_joints if n_joints is not None else (len(names) if names is not None else None)
     if expected is not None and n != expected:
         why = "for the robot" if n_joints is not None else f"for the {expected} joint names given"
+        which = _which_joints(n, file_names, robot_joints if n_joints is not None else None)
         if fmt == "sl":
             raise RecordingError(
                 f"{label}, line {lines[0]}: {n + 1} columns (time + {n} joints); "
-                f"expected {expected + 1} columns (time + {expected} joints) {why}"
+                f"expected {expected + 1} columns (time + {expected} joints) {why}{which}"
             )
-        raise RecordingError(f"{label}: {n} joint columns; expected {expected} {why}")
+        raise RecordingError(f"{label}: {n} joint columns; expected {expected} {why}{which}")
     if file_names is not None:
         final_names = tuple(file_names)
         if names is not None and fmt == "npz" and final_names != names:
@@ -361,3 +368,26 @@ def _guess_format(filename: str, data: bytes) -> str:
             continue
         return "csv" if ("," in s and any(ch.isalpha() for ch in s.replace("e", "").replace("E", ""))) else "sl"
     return "sl"
+
+
+def _which_joints(n: int, file_names: Sequence[str] | None, robot: Sequence[str] | None) -> str:
+    """``": no column for j4_elbow"`` (or the extra columns) for a joint-count mismatch; "" without the
+    robot's names. Named columns are matched by name, unnamed or unmatched ones by position."""
+    if not robot:
+        return ""
+    robot = [str(j) for j in robot]
+    named = file_names is not None and set(file_names) & set(robot)
+    parts = []
+    if named:
+        missing = [j for j in robot if j not in set(file_names)]  # type: ignore[arg-type]
+        extra = [c for c in file_names if c not in set(robot)]  # type: ignore[union-attr]
+        if extra:
+            parts.append(f"column{'s' if len(extra) > 1 else ''} {', '.join(extra)} not a joint of the robot")
+    else:  # by position: the first n columns are the robot's first n joints
+        missing = robot[n:]
+        if n > len(robot):
+            parts.append(f"{n - len(robot)} column(s) more than the robot's {len(robot)} joints")
+    if missing:
+        parts.insert(0, f"no column for joint{'s' if len(missing) > 1 else ''} {', '.join(missing)}")
+    how = "" if named else " (columns are taken in order)"
+    return (": " + "; ".join(parts) + how) if parts else ""
