@@ -216,7 +216,11 @@ def build_parser() -> argparse.ArgumentParser:
         prog="lsdp serve", description="Open the lsdp-studio teach-in dashboard (viser)."
     )
     p.add_argument("--host", default=DEFAULT_HOST,
-                   help="interface to bind (default 127.0.0.1; 0.0.0.0 opens it to the network)")
+                   help="interface to bind (default 127.0.0.1; 0.0.0.0 opens it to the network, "
+                        "and then every client needs the access token)")
+    p.add_argument("--token", default=None,
+                   help="access token off loopback (default: a random one, printed in the URL at start); "
+                        "given with the default host, it is required there too")
     p.add_argument("--port", type=int, default=DEFAULT_PORT,
                    help="port (default 8080; a busy port moves to the next free one; 0 = any)")
     p.add_argument("--store", type=Path, default=None,
@@ -303,12 +307,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(list(argv) if argv is not None else None)
     from app.store import Store, default_store_path
 
-    if args.host not in ("127.0.0.1", "localhost", "::1"):
-        print(
-            f"warning: binding {args.host}: the dashboard (and uploads into your session store) "
-            "is reachable from other machines; it has no authentication.",
-            file=sys.stderr,
-        )
+    from app.ui import auth
+
+    try:  # off loopback every client needs the token (app.ui.auth)
+        gate = auth.TokenGate(args.token or auth.new_token()) if (
+            args.token is not None or auth.needs_token(args.host)) else None
+    except ValueError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
     store_path = Path(args.store) if args.store is not None else default_store_path()
     try:
         robot = make_robot(args.urdf, args.joint_map, args.mount)
@@ -343,7 +349,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     jobs = server = dashboard = live = None
     try:
         jobs = make_jobs(store_path, args.workers)
-        server = viser.ViserServer(host=args.host, port=args.port, label="lsdp-studio", verbose=False)
+        try:
+            server = auth.gated_viser_server(args.host, args.port, gate, label="lsdp-studio", verbose=False)
+        except RuntimeError as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 1
         lock.update(port=server.get_port())
         dashboard = Dashboard(server, store, robot, jobs, upload_limit_mb=args.max_upload_mb)
         attach_part2(dashboard)
@@ -356,8 +366,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 1
         train_builtin(dashboard)
         host = "127.0.0.1" if args.host in ("0.0.0.0", "::") else args.host
-        url = f"http://{host}:{server.get_port()}/"
+        url = auth.url_with_token(f"http://{host}:{server.get_port()}/", gate.token if gate is not None else None)
         print(f"lsdp-studio dashboard: {url}   (store: {store_path}; Ctrl-C to stop)", flush=True)
+        if gate is not None:
+            print(f"  reachable at {args.host}:{server.get_port()}: every client needs the token in this URL",
+                  flush=True)
         print(f"live joint states: {', '.join(live.hub.addresses) or 'off'}", flush=True)
         if args.open and not args.no_browser:
             import webbrowser
