@@ -24,6 +24,9 @@ from app.data.recording import Demonstration, Recording
 PROG = "lsdp"
 _N = TypeVar("_N", int, float)
 METHODS = ("lsdp", "clsdp", "dmp", "ridge")
+#: What a recording FILE may be, for every command's help (the readers of app.data.formats).
+RECORDING_FILES = ("recordings: SL .txt dumps, .csv, .npz, or ROS bags (.bag, .mcap, .db3 or a ROS 2 bag "
+                   "folder)")
 #: Fewest samples of a demonstration, for every command (train and compare alike).
 MIN_DEMO_SAMPLES = 3
 
@@ -117,7 +120,7 @@ def read_files(paths: Sequence[str], rate: float | None, robot: str | None, *, t
             try:
                 recs.append(read_recording(p, rate=rate, n_joints=n, topic=topic, joint_map=mapping,
                                            joint_names=joints if is_bag(p) else None, time_unit=time_unit,
-                                           continuous=robot_continuous(robot)))
+                                           continuous=robot_continuous(robot), robot_joints=joints))
             except RecordingError as exc:
                 raise RecordingError(_robot_hint(str(exc), robot, joints)) from None
             for w in caught:
