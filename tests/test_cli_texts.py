@@ -61,7 +61,7 @@ def test_the_dashboard_and_lsdp_export_check_limits_on_the_same_grid(duration: f
     from app.core.evaluate.joint_limits import CHECK_RATE_HZ, check_times
     from app.export.check import check_export
     from app.robots import get_robot
-    from app.ui.safety_check import check_primitive
+    from app.ui.export.check import check_primitive
 
     t = np.linspace(0.0, duration, 60)
     q = 0.1 * np.column_stack([np.sin(t + k) for k in range(7)])

@@ -85,7 +85,7 @@ def test_udp_takes_good_packets_in_order_and_survives_bad_ones(store: Store) -> 
 
 def test_busy_port_is_a_clear_message_not_the_end(store: Store) -> None:
     """Item 3: a port another server holds leaves live capture off, says why and how to choose another."""
-    from app.ui.live import _fmt_state
+    from app.ui.live.panel import _fmt_state
 
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))

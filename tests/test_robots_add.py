@@ -211,7 +211,7 @@ def test_export_fails_when_the_check_cannot_run(arms: dict[int, Path], tmp_path:
 
 
 def test_export_tab_lists_left_out_pairs_and_fails_a_check_that_cannot_run(env: Path, tmp_path: Path) -> None:
-    from app.ui.safety_check import ExportNeedsConfirmation, check_primitive, collision_html, export_model
+    from app.ui.export.check import ExportNeedsConfirmation, check_primitive, collision_html, export_model
 
     prim = _fold_primitive(6)
     report = check_primitive(prim, get_robot("gen6", load_meshes=False), default_scene(get_robot("gen6")))
