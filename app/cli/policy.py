@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 import warnings
 from typing import Any
 
 from app.cli.common import (
+    RECORDING_FILES,
     Interrupt, UserError, add_input_options, demonstrations_of, err, one_blas_thread, progress_printer, provenance,
     read_files, robot_named, warn,
 )
@@ -37,13 +39,17 @@ def register(sub: Any) -> argparse.ArgumentParser:
                "lsdp policy fit *.txt --context frame:racket@0.6 -o p.json; "
                "lsdp policy fit *.txt --context targets.csv -o p.json (rows demo,c1,c2,…)",
     )
-    f.add_argument("files", nargs="+", metavar="FILE", help="recordings: SL .txt dumps, .csv or .npz")
+    f.add_argument("files", nargs="+", metavar="FILE", help=RECORDING_FILES)
     f.add_argument("--context", default="start", metavar="start|end|frame:NAME@T|FILE.csv",
                    help="the task condition: start posture (default), end posture, the position of robot "
                         "frame NAME T seconds after the start (forward kinematics of --robot), or a CSV of "
                         "values per demonstration (rows demo,c1,c2,…; demo = 1-based index or file name)")
     f.add_argument("--estimator", choices=ESTIMATORS, default="auto",
                    help="ridge, gp (RBF + white kernel) or auto (by leave-one-demonstration-out error)")
+    f.add_argument("--correction", choices=("auto", "parameters", "movement", "demonstrations"), default="auto",
+                   help="start/end posture: how the primitive is made to meet the posture exactly, the least "
+                        "change of the parameters, of the movement, or as the demonstrations vary; auto "
+                        "(default): by leave-one-demonstration-out error")
     f.add_argument("-o", "--output", required=True, metavar="POLICY", help="policy file to write (.json)")
     f.add_argument("--quiet", "-q", action="store_true", help="no progress on stderr")
     add_fit_options(f)
@@ -56,8 +62,11 @@ def register(sub: Any) -> argparse.ArgumentParser:
                     "--extrapolate. With a start (end) posture condition the primitive starts (ends) "
                     "exactly at the given posture.",
         epilog="Example: lsdp policy query serve_policy.json --context=0.9,-0.2,-0.1,1.8,-1.5,0.1,0.3 -o new.json "
-               "(write --context=… when the first value is negative)",
+               "(or --context -0.9,…)",
     )
+    # "--context -0.9,0.2": a value that starts with a minus and a digit is a number, not an option
+    # (argparse's own rule only knows single numbers; no option of this command starts that way)
+    q._negative_number_matcher = re.compile(r"^-\.?\d")  # noqa: SLF001
     q.add_argument("policy", metavar="POLICY", help="policy file (.json) from lsdp policy fit")
     q.add_argument("--context", required=True, metavar="V1,V2,…",
                    help="the condition's values, comma-separated, in the policy's order")
@@ -115,7 +124,7 @@ def run_fit(args: argparse.Namespace) -> int:
         context="values" if csv_text is not None else args.context, estimator=args.estimator,
         robot=None if args.robot is None or args.robot.lower() == "none" else args.robot,
         lambda1=args.lambda1, lambda2=args.lambda2, max_iter=args.max_iter, tol=args.tol,
-        raw_lambdas=args.raw_lambdas, csv_text=csv_text, csv_path=str(args.context))
+        raw_lambdas=args.raw_lambdas, csv_text=csv_text, csv_path=str(args.context), correction=args.correction)
     show = progress_printer(args.quiet, args.max_iter)
     with Interrupt() as stop, one_blas_thread(), warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", FitWarning)
@@ -139,8 +148,10 @@ def run_fit(args: argparse.Namespace) -> int:
     sel = policy.selection
     lodo = ", ".join(f"{e} {v['mean']:.3g}" for e, v in sel["lodo"].items())
     how = "picked by leave-one-demonstration-out error" if sel["picked_by"] == "auto" else "as asked"
+    corr = f", exact {policy.condition.kind} by the least change of the {policy.correction}" \
+        if policy.correction else ""
     print(f"policy over {policy.condition.describe()} from {policy.n_demos} demonstrations, "
-          f"{policy.base.n_features} shared features: {policy.estimator} ({how}; relative residual of the "
+          f"{policy.base.n_features} shared features: {policy.estimator}{corr} ({how}; relative residual of the "
           f"held-out demonstration: {lodo}); wrote {out}")
     return 0
 
@@ -149,6 +160,7 @@ def run_query(args: argparse.Namespace) -> int:
     """``lsdp policy query``: the primitive at a context; writes the model file."""
     from app.io import FileError, atomic_write, check_output, read_regular_text
     from app.policy import policy_from_json, query_policy
+    from app.policy.service import check_robot
     from app.policy.conditions import parse_context
     from app.policy.policy_file import MAX_POLICY_BYTES
 
@@ -161,6 +173,7 @@ def run_query(args: argparse.Namespace) -> int:
         policy = policy_from_json(text)
     except ValueError as exc:
         raise UserError(f"{args.policy}: {exc}") from None
+    check_robot(policy, args.robot)  # another robot's policy: refused whatever the context
     c = parse_context(args.context, policy.n_dims, policy.condition.labels)
     result = query_policy(policy, c, extrapolate=args.extrapolate, robot=args.robot,
                           correct=not args.no_correction)

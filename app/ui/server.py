@@ -39,8 +39,9 @@ BUILTIN_NAME = "Built-in teach-in session"
 def ensure_builtin_session(store: Store, robot: Robot | None = None) -> int | None:
     """Load the built-in teach-in session into an empty store.
 
-    The session is a 7-DoF WAM recording: with a ``robot`` of another joint
-    count (``--urdf``) it is not loaded, and the dashboard starts empty.
+    The session is a 7-DoF WAM recording: with a ``robot`` whose joints are
+    not the WAM's (``--robot``, ``--urdf``) it is not loaded, and the
+    dashboard starts empty.
 
     Returns
     -------
@@ -53,8 +54,8 @@ def ensure_builtin_session(store: Store, robot: Robot | None = None) -> int | No
     from app.data import segment, synthetic
 
     rec = synthetic.teach_in_session(seed=0)
-    if robot is not None and robot.n_joints != rec.n_joints:
-        return None
+    if robot is not None and tuple(robot.joint_names) != tuple(rec.joint_names):
+        return None  # a WAM session: never played on another arm, even one with 7 joints
     rec_id = store.add_recording(rec, name=BUILTIN_NAME)
     demos = segment.segment(rec, len(synthetic.SESSION_MOVES), duration=1.0)
     store.add_demonstrations(rec_id, [(int(x.start), int(x.stop)) for x in demos])
@@ -217,18 +218,26 @@ def build_parser() -> argparse.ArgumentParser:
         prog="lsdp serve", description="Open the lsdp-studio teach-in dashboard (viser)."
     )
     p.add_argument("--host", default=DEFAULT_HOST,
-                   help="interface to bind (default 127.0.0.1; 0.0.0.0 opens it to the network)")
+                   help="interface to bind (default 127.0.0.1; 0.0.0.0 opens it to the network, "
+                        "and then every client needs the access token)")
+    p.add_argument("--token", default=None,
+                   help="access token off loopback (default: a random one, printed in the URL at start); "
+                        "given with the default host, it is required there too")
     p.add_argument("--port", type=int, default=DEFAULT_PORT,
                    help="port (default 8080; a busy port moves to the next free one; 0 = any)")
     p.add_argument("--store", type=Path, default=None,
                    help="session store file (default: the user data directory's session.sqlite)")
-    p.add_argument("--urdf", type=Path, default=None, help="use this robot URDF instead of the WAM")
+    from app.robots import available_robots
+
+    p.add_argument("--robot", default="wam7", metavar="NAME",
+                   help=f"robot of the registry (lsdp robot list; available: {', '.join(available_robots())}; "
+                        "default wam7)")
+    p.add_argument("--urdf", type=Path, default=None, help="use this robot URDF instead of --robot")
     p.add_argument("--joint-map", default=None,
-                   help="with --urdf: which URDF joint each recording column drives: "
-                        "'rec_a=urdf_a,rec_b=urdf_b,...', URDF names in recording order "
-                        "'urdf_a,urdf_b,...', or a JSON file with either")
-    p.add_argument("--mount", default="lab", choices=("lab", "upright"),
-                   help="how the built-in WAM is mounted (default lab)")
+                   help="with --urdf: the data's joint names -> URDF joints: 'data_a=urdf_a,...', URDF "
+                        "names in the data's column order 'urdf_a,urdf_b,...', or a JSON file with either")
+    p.add_argument("--mount", default=None,
+                   help="the robot's mount (the WAM: lab or upright; default: the robot's default_mount)")
     p.add_argument("--max-upload-mb", type=float, default=DEFAULT_UPLOAD_MB,
                    help="largest accepted upload in MB (default 50)")
     p.add_argument("--workers", type=int, default=1, help="training worker processes (default 1)")
@@ -237,17 +246,20 @@ def build_parser() -> argparse.ArgumentParser:
     from app.live.serve import add_options as add_live_options  # --listen, --zmq, --watch (app.live)
 
     add_live_options(p)
+    from app.ui.execute import add_options as add_execute_options  # --sim-robot, --allow-motion
+
+    add_execute_options(p)
     return p
 
 
-def make_robot(urdf: Path | None, joint_map: str | None, mount: str = "lab") -> Any:
+def make_robot(urdf: Path | None, joint_map: str | None, mount: str | None = None, robot: str = "wam7") -> Any:
     from app.robots import get_robot, load_robot
 
     if urdf is not None:
         return load_robot(urdf, joint_map=joint_map)
     if joint_map is not None:
         raise ValueError("--joint-map needs --urdf")
-    return get_robot("wam7", mount=mount)
+    return get_robot(robot, mount=mount)
 
 
 def make_jobs(store_path: Path, n_workers: int = 1) -> JobManager:
@@ -294,6 +306,9 @@ def attach_part2(dashboard: Dashboard) -> None:
     from app.ui.train import tuning  # sweep's hook: the Tuning tab (λ sweeps and λ-choice rules)
 
     tuning.register(dashboard)
+    from app.ui import generalise  # policy's hook: the Generalise tab (app/ui/generalise/)
+
+    generalise.register(dashboard)
 
 
 def train_builtin(dashboard: Dashboard) -> int | None:
@@ -322,15 +337,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(list(argv) if argv is not None else None)
     from app.store import Store, default_store_path
 
-    if args.host not in ("127.0.0.1", "localhost", "::1"):
-        print(
-            f"warning: binding {args.host}: the dashboard (and uploads into your session store) "
-            "is reachable from other machines; it has no authentication.",
-            file=sys.stderr,
-        )
+    from app.ui import auth
+
+    try:  # off loopback every client needs the token (app.ui.auth)
+        gate = auth.TokenGate(args.token or auth.new_token()) if (
+            args.token is not None or auth.needs_token(args.host)) else None
+    except ValueError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
     store_path = Path(args.store) if args.store is not None else default_store_path()
     try:
-        robot = make_robot(args.urdf, args.joint_map, args.mount)
+        robot = make_robot(args.urdf, args.joint_map, args.mount, args.robot)
     except (ValueError, OSError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -359,10 +376,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         # SIGINT, and Ctrl-C must still stop the server cleanly.
         for sig in (signal.SIGINT, signal.SIGTERM):
             previous[sig] = signal.signal(sig, _term)
-    jobs = server = dashboard = live = None
+    jobs = server = dashboard = live = execute = None
     try:
         jobs = make_jobs(store_path, args.workers)
-        server = viser.ViserServer(host=args.host, port=args.port, label="lsdp-studio", verbose=False)
+        try:
+            server = auth.gated_viser_server(args.host, args.port, gate, label="lsdp-studio", verbose=False)
+        except RuntimeError as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 1
         lock.update(port=server.get_port())
         dashboard = Dashboard(server, store, robot, jobs, upload_limit_mb=args.max_upload_mb)
         attach_part2(dashboard)
@@ -373,10 +394,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         except LiveSourceError as err:
             print(f"error: {err}", file=sys.stderr)
             return 1
+        from app.ui.execute import start_for as start_execute  # the Execute tab and its target
+
+        try:
+            execute = start_execute(dashboard, args)
+        except ValueError as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 1
         train_builtin(dashboard)
         host = "127.0.0.1" if args.host in ("0.0.0.0", "::") else args.host
-        url = f"http://{host}:{server.get_port()}/"
+        url = auth.url_with_token(f"http://{host}:{server.get_port()}/", gate.token if gate is not None else None)
         print(f"lsdp-studio dashboard: {url}   (store: {store_path}; Ctrl-C to stop)", flush=True)
+        if gate is not None:
+            print(f"  reachable at {args.host}:{server.get_port()}: every client needs the token in this URL",
+                  flush=True)
         print(f"live joint states: {', '.join(live.hub.addresses) or 'off'}", flush=True)
         if args.open and not args.no_browser:
             import webbrowser
@@ -388,6 +419,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         pass
     finally:
         print("lsdp-studio: shutting down", file=sys.stderr, flush=True)
+        if execute is not None:
+            execute.close()  # a motion stops (jerk-limited) before the server goes
         if live is not None:
             live.close()
         if dashboard is not None:

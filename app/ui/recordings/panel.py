@@ -25,12 +25,14 @@ from numpy.typing import NDArray
 
 from app.ui.common.text import escape_md  # noqa: F401 (also re-exported: the tab's own helper before)
 from app.ui.common.uploads import (  # noqa: F401 (re-exported: the panel's upload functions)
+    JointMapMemory,
     UploadError,
     _check_size,
     format_size,
     install_upload_guard,
     parse_ball_upload,
     parse_upload,
+    upload_joint_map,
     upload_stem,
 )
 
@@ -101,6 +103,18 @@ def _set_options(dropdown: Any, options: tuple[str, ...]) -> None:
         dropdown.options = options
 
 
+def empty_state(robot: Any) -> str:
+    """What the Recordings tab says while the store is empty: how to bring data for this robot."""
+    names = ", ".join(f"`{escape_md(n)}`" for n in robot.joint_names)
+    return (
+        f"*No recording yet for **{escape_md(robot.name)}** ({robot.n_joints} joints: {names}).*  \n"
+        "Bring data: **Upload recording** (a CSV with a `t` column and one column per joint, named as "
+        "above or mapped in *Joint map*; an SL text dump; NPZ; a ROS bag / MCAP with JointState), a .zip "
+        "of several, or stream live from the robot (`lsdp serve --listen HOST:PORT`, `lsdp replay FILE "
+        "--to udp://HOST:PORT` to try it). Joint angles in rad, time in s."
+    )
+
+
 class RecordingsPanel:
     """Widgets of the Recordings tab. Build inside the tab's context."""
 
@@ -125,6 +139,13 @@ class RecordingsPanel:
             "Upload recording", icon=None,
             hint=f"SL text dump, CSV, NPZ, ROS bag / MCAP, or a .zip of several "
                  f"(at most {format_size(dash.upload_limit_bytes)})",
+        )
+        robot = dash.robot
+        self.joint_maps = JointMapMemory(Path(dash.store.path).parent / "upload_joint_maps.json")
+        self.joint_map = gui.add_text(
+            "Joint map", self.joint_maps.get(robot.name),
+            hint=f"When the file's joint names are not {robot.name}'s ({', '.join(robot.joint_names)}): "
+                 "'file_name=robot_joint, ...'. Joints the robot lacks are dropped. Remembered for this robot.",
         )
         self.ball_upload = gui.add_upload_button(
             "Attach ball file", icon=None,
@@ -244,7 +265,7 @@ class RecordingsPanel:
             self.undo_button.disabled = not trash
             self.undo_button.label = f"Undo delete of {trash[0].label}"[:60] if trash else "Undo delete"
             if info is None:
-                self.info.content = "*No recording yet: upload one.*"
+                self.info.content = empty_state(self.dash.robot)
             else:
                 notes = "".join(f"\n- {escape_md(n)}" for n in info.notes[:4])
                 self.info.content = (
@@ -389,10 +410,14 @@ class RecordingsPanel:
         if is_archive(name):
             return self.handle_archive(name, content, client)
         try:
-            rec = parse_upload(name, content, self.dash.robot, limit_bytes=self.dash.upload_limit_bytes)
+            mapping = upload_joint_map(self.joint_map.value)
+            rec = parse_upload(name, content, self.dash.robot, limit_bytes=self.dash.upload_limit_bytes,
+                               joint_map=mapping)
         except ValueError as err:
             self.dash.notify("Upload refused", str(err), color="red", client=client)
             return None
+        if mapping:
+            self.joint_maps.set(self.dash.robot.name, self.joint_map.value)
         store = self.dash.store
         rec_id = store.add_recording(rec, name=rec.name or upload_stem(name))
         window = float(self.seg_window.value)
