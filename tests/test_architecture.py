@@ -53,8 +53,9 @@ LAYERS: dict[str, list[set[str]]] = {
         {"evaluate"},
     ],
     "app.ui": [
-        {"common"},
-        {"recordings", "live", "train", "compare", "ranking", "export"},  # the tabs: no panel imports another
+        {"common", "auth"},
+        # the tabs: no panel imports another
+        {"recordings", "live", "train", "compare", "ranking", "export", "execute", "generalise"},
         {"server"},
     ],
 }
@@ -65,7 +66,6 @@ MAX_LINES = 600
 #: and delete its entry (an entry no longer needed fails, so the list shrinks).
 TOO_LONG: dict[str, int] = {
     "app/core/evaluate/selection.py": 620,  # being split along its seams (another branch)
-    "app/robots/registry.py": 656,  # being split by the robots work
     "app/ui/common/view.py": 700,
     "app/ui/train/panel.py": 700,
     "app/ui/recordings/panel.py": 680,
@@ -87,12 +87,24 @@ def _is_package(name: str, modules: dict[str, Path]) -> bool:
     return modules[name].name == "__init__.py"
 
 
+def _statements(tree: ast.Module) -> list[ast.stmt]:
+    """Every statement of a module, nested ones included (imports are statements; expressions are skipped)."""
+    out: list[ast.stmt] = []
+    todo: list[ast.stmt] = list(tree.body)
+    while todo:
+        node = todo.pop()
+        out.append(node)
+        for name in ("body", "orelse", "finalbody", "handlers", "cases"):
+            todo.extend(getattr(node, name, ()) or ())
+    return out
+
+
 def _imports(name: str, path: Path, modules: dict[str, Path]) -> set[str]:
     """The modules of app/ that module ``name`` imports (``from p import m`` counts m when it is a module)."""
     tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
     package = name if _is_package(name, modules) else name.rpartition(".")[0]
     out: set[str] = set()
-    for node in ast.walk(tree):
+    for node in _statements(tree):
         if isinstance(node, ast.Import):
             targets = [(a.name, None) for a in node.names]
         elif isinstance(node, ast.ImportFrom):

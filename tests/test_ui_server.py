@@ -785,7 +785,7 @@ def test_another_arm_starts_empty_and_refuses_the_wam_session_without_crashing(t
 
 
 def test_escape_md_keeps_entities_whole() -> None:
-    from app.ui.recordings.panel import escape_md
+    from app.ui.common.text import escape_md
 
     out = escape_md("robot 'arm3' <b>#1</b> & *x*")
     assert "&#" not in out and "&lt;b&gt;" in out and "&amp;" in out
