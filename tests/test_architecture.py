@@ -66,9 +66,6 @@ MAX_LINES = 600
 #: and delete its entry (an entry no longer needed fails, so the list shrinks).
 TOO_LONG: dict[str, int] = {
     "app/core/evaluate/selection.py": 620,  # being split along its seams (another branch)
-    "app/ui/common/view.py": 700,
-    "app/ui/train/panel.py": 700,
-    "app/ui/recordings/panel.py": 680,
 }
 
 
