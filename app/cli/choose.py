@@ -1,28 +1,21 @@
 """The λ-choice options of ``lsdp train``: --target-residual, --choose knee|cv (not a command).
 
-``lsdp train`` calls :func:`add_choice_options` on its parser and
-:func:`choose_lambdas` before it fits: when one of the options is given, the
-λ's are chosen here (by bisection on λ1, or by a small parallel sweep) and
-written into ``args.lambda1`` / ``args.lambda2``; ``lsdp train`` then fits at
-them as if the user had typed them.
+``lsdp train`` calls :func:`add_choice_options` on its parser and hands
+:func:`choice_options` of its arguments to :func:`app.jobs.choose.choose_lambdas`
+before it fits: when one of the options is given, the λ's are chosen there (by
+bisection on λ1, or by a small parallel sweep) and ``lsdp train`` fits at them
+as if the user had typed them.
 """
 
 from __future__ import annotations
 
 import argparse
-import inspect
-import sys
-from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING
 
-from app.cli.common import UserError, positive_int
+from app.cli.common import positive_int
 
-
-def _relative() -> bool:
-    """Whether the estimators take scale-free λ's (core's ``penalty`` argument exists)."""
-    from app.core.lsdp import LSDP
-
-    return "penalty" in inspect.signature(LSDP.__init__).parameters
+if TYPE_CHECKING:
+    from app.jobs.choose import ChoiceOptions
 
 
 def add_choice_options(p: argparse.ArgumentParser) -> None:
@@ -49,109 +42,11 @@ def add_choice_options(p: argparse.ArgumentParser) -> None:
                    help="parallel fits for --choose (joblib processes; -1 = all cores; default 1)")
 
 
-def _bracket(raw: bool, t: Any, qs: Sequence[Any], method: str) -> tuple[float, float]:
-    """The λ1 range searched for a target residual."""
-    if not raw:
-        return 1e-5, 0.95
-    try:
-        from app.core.fit.scaling import lambda1_max  # type: ignore[import-not-found]
+def choice_options(args: argparse.Namespace) -> ChoiceOptions:
+    """The λ-choice options of parsed ``lsdp train`` arguments."""
+    from app.jobs.choose import ChoiceOptions
 
-        top = float(lambda1_max(t, list(qs) if method == "clsdp" else qs[0], method=method))
-        return top * 1e-5, top * 0.95
-    except (ImportError, TypeError, ValueError):
-        return 1e-4, 1e4
-
-
-def choose_lambdas(args: argparse.Namespace, demos: Sequence[Any], method: str) -> str | None:
-    """Choose λ1/λ2 as the options ask; set ``args.lambda1``/``args.lambda2``; return a note (None: nothing asked).
-
-    Raises
-    ------
-    UserError
-        An option that does not apply (a baseline method, both rules at
-        once, a bad tolerance) or a choice that cannot be made.
-    """
-    target = getattr(args, "target_residual", None)
-    rule = getattr(args, "choose", None)
-    if target is None and rule is None:
-        return None
-    if method not in ("lsdp", "clsdp"):
-        raise UserError(f"--target-residual/--choose choose λ's of lsdp or clsdp, not of --method {method}")
-    if target is not None and rule is not None:
-        raise UserError("give either --target-residual or --choose, not both")
-    from app.cli.sweep import estimator_options, lambda_labels
-    from app.core.evaluate import crossval
-    from app.core.evaluate import selection
-
-    raw = bool(getattr(args, "raw_lambdas", False)) or not _relative()
-    opts = estimator_options(args)
-    if getattr(args, "tol", None) is not None:
-        opts["tol"] = args.tol
-    ts, qs = [d.t for d in demos], [d.q for d in demos]
-    train = (ts, qs) if method == "clsdp" else (ts[:1], qs[:1])
-    labels = lambda_labels(args)
-
-    if target is not None:
-        try:
-            tol = selection.parse_tolerance(target)
-        except ValueError as exc:
-            raise UserError(f"--target-residual: {exc}") from None
-        lo, hi = _bracket(raw, ts[0], qs, method)
-
-        def fit_at(l1: float) -> dict[str, Any]:
-            est = crossval.fit_model(method, l1, args.lambda2, *train, {**opts, "compute_ranking": False})
-            row = crossval.fit_row(est, *train, frontier=False)
-            if not getattr(args, "quiet", False):
-                print(f"  {labels[0]} = {l1:.4g}: {row['n_features']} features, relative residual "
-                      f"{100 * row['relative_residual']:.3g} %", file=sys.stderr, flush=True)
-            return row
-
-        found = selection.search_target(fit_at, tol, lo, hi)
-        if not found.reached:
-            raise UserError(found.reason)
-        args.lambda1 = found.lambda1
-        note = f"λ1 chosen for a target residual of {tol}: {found.reason}"
-    else:
-        from app.jobs.sweep import choices, run_sweep
-
-        if rule == "knee":
-            l1s = args.lambda1_grid or [args.lambda1 if args.lambda1 is not None
-                                        else _default(method, "lambda1", raw)]
-            l2s = args.lambda2_grid or [float(v) for v in selection.log_grid(1e-8, 1e-3, 11)]
-            cv = "none"
-        else:
-            l1s = args.lambda1_grid or [float(v) for v in (selection.log_grid(1e-4, 0.3, 8) if not raw
-                                                           else selection.log_grid(1e-3, 10, 8))]
-            l2s = args.lambda2_grid or [args.lambda2 if args.lambda2 is not None
-                                        else _default(method, "lambda2", raw)]
-            cv = "demos" if len(demos) >= 2 else "samples"
-        tasks = crossval.plan(method, len(train[1]), l1s, l2s, cv=cv, k=args.cv_folds, options=opts,
-                              frontier=False)
-        if not getattr(args, "quiet", False):
-            print(f"choosing λ's: {len(tasks)} fits ({'knee' if rule == 'knee' else 'cross-validation'})",
-                  file=sys.stderr, flush=True)
-        result = run_sweep(list(zip(*train)), tasks, n_jobs=args.jobs)
-        picked = choices(result.rows)
-        if rule not in picked:
-            raise UserError(f"--choose {rule}: no choice possible on this grid "
-                            f"({'the trade-off front has no bend' if rule == 'knee' else 'no held-out scores'}); "
-                            "give a wider --lambda1-grid/--lambda2-grid")
-        c = picked[rule]
-        args.lambda1, args.lambda2 = c.lambda1, c.lambda2
-        note = f"λ's chosen by --choose {rule} over {len(tasks)} fits: {c.reason}"
-    if not getattr(args, "quiet", False):
-        print(f"{note} → {labels[0]} = {args.lambda1:.4g}"
-              + (f", {labels[1]} = {args.lambda2:.4g}" if args.lambda2 is not None else ""), file=sys.stderr)
-    return note
-
-
-def _default(method: str, name: str, raw: bool) -> float:
-    """The estimator's default λ (its constructor's; a fixed fallback when that is None)."""
-    from app.core.lsdp import LSDP, CoupledLSDP
-
-    cls = CoupledLSDP if method == "clsdp" else LSDP
-    v = inspect.signature(cls.__init__).parameters[name].default
-    if isinstance(v, (int, float)):
-        return float(v)
-    fallback = {"lambda1": (1e-2, 0.1 if method == "lsdp" else 1.0), "lambda2": (2.7e-6, 2.7e-6)}
-    return fallback[name][1 if raw else 0]
+    return ChoiceOptions(target_residual=getattr(args, "target_residual", None), rule=getattr(args, "choose", None),
+                         lambda1_grid=getattr(args, "lambda1_grid", None),
+                         lambda2_grid=getattr(args, "lambda2_grid", None),
+                         cv_folds=getattr(args, "cv_folds", 5), jobs=getattr(args, "jobs", 1))

@@ -73,33 +73,6 @@ def register(sub: Any) -> argparse.ArgumentParser:
     return p
 
 
-def estimator_options(args: argparse.Namespace) -> dict[str, Any]:
-    """Estimator keyword arguments from --raw-lambdas and --max-iter (shared with ``lsdp train``)."""
-    import inspect
-
-    from app.core.lsdp import LSDP
-
-    opts: dict[str, Any] = {}
-    if getattr(args, "raw_lambdas", False) and "penalty" in inspect.signature(LSDP.__init__).parameters:
-        opts["penalty"] = "raw"
-    if getattr(args, "max_iter", None) is not None:
-        opts["max_iter"] = args.max_iter
-    return opts
-
-
-def lambda_labels(args: argparse.Namespace) -> tuple[str, str]:
-    """How the λ's given are meant, for messages."""
-    if getattr(args, "raw_lambdas", False):
-        return "λ1 (eq. 1, raw)", "λ2 (eq. 1, raw)"
-    import inspect
-
-    from app.core.lsdp import LSDP
-
-    if "penalty" in inspect.signature(LSDP.__init__).parameters:
-        return "λ1 (rel. to λ1_max)", "λ2 (normalised time)"
-    return "λ1", "λ2"
-
-
 def _progress(quiet: bool) -> Any:
     tty = sys.stderr.isatty()
     state = {"failed": 0}
@@ -125,6 +98,7 @@ def run(args: argparse.Namespace) -> int:
     """``lsdp sweep``: fit the grid in parallel and write the CSV."""
     from app.core.evaluate import crossval
     from app.core.evaluate import selection
+    from app.jobs.choose import estimator_options, lambda_labels
     from app.jobs.sweep import SweepError, at_edge, choices, run_sweep, write_csv
 
     if args.target_residual is not None:
@@ -150,7 +124,8 @@ def run(args: argparse.Namespace) -> int:
                         "; ".join(f"{d.source}: {list(d.joint_names)}" for d in demos[:2]))
     try:
         tasks = crossval.plan(args.method, len(demos), args.lambda1, args.lambda2, cv=args.cv,
-                              k=args.folds, options=estimator_options(args), frontier=not args.no_frontier)
+                              k=args.folds, options=estimator_options(args.raw_lambdas, args.max_iter),
+                              frontier=not args.no_frontier)
     except ValueError as exc:
         raise UserError(str(exc)) from None
     if args.cv == "samples":
@@ -169,7 +144,7 @@ def run(args: argparse.Namespace) -> int:
         print(file=sys.stderr)
     write_csv(result.rows, out)
     failed = [r for r in result.rows if r.get("status") != "ok"]
-    labels = lambda_labels(args)
+    labels = lambda_labels(args.raw_lambdas)
     picked = choices(result.rows, tolerance=args.target_residual)
     if args.json:
         summary: dict[str, Any] = {

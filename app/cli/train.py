@@ -4,14 +4,13 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 import warnings
 from typing import Any
 
-from app.cli.choose import add_choice_options, choose_lambdas
+from app.cli.choose import add_choice_options, choice_options
 from app.cli.common import (
     RECORDING_FILES,
-    METHODS, Interrupt, UserError, add_input_options, demonstrations_of, err, nonneg_float, one_blas_thread,
+    METHODS, Interrupt, UserError, add_input_options, demonstrations_of, err, nonneg_float,
     positive_float, positive_int, progress_printer, provenance, read_files, warn,
 )
 
@@ -75,75 +74,29 @@ def run(args: argparse.Namespace) -> int:
         if args.demo > len(demos):
             raise UserError(f"--demo {args.demo}: there are only {len(demos)} demonstration(s)")
         demos = [demos[args.demo - 1]]
+    from app.jobs.train import TrainOptions, train_primitive
+
     method = args.method
-    if method != "clsdp" and len(demos) != 1:
-        raise UserError(
-            f"--method {method} fits one demonstration, got {len(demos)}; give one file, pick one with "
-            f"--demo K, or use --method clsdp to fit them jointly"
-        )
-    names = demos[0].joint_names
-    if any(d.joint_names != names for d in demos):
-        raise UserError("the demonstrations have different joint names: " +
-                        "; ".join(f"{d.source}: {list(d.joint_names)}" for d in demos[:2]))
-
-    chosen = choose_lambdas(args, demos, method)  # sweep's hook: sets args.lambda1/lambda2 when asked
-    kwargs: dict[str, Any] = {}
-    if method in ("lsdp", "clsdp"):
-        for key in ("lambda1", "lambda2", "max_iter", "tol"):
-            if getattr(args, key) is not None:
-                kwargs[key] = getattr(args, key)
-        kwargs["joint_names"] = names
-        kwargs["penalty"] = "raw" if args.raw_lambdas else "relative"
-    else:
-        if args.lambda1 is not None:
-            warn(f"--lambda1 does not apply to --method {method}; ignored")
-        if args.max_iter is not None or args.tol is not None:
-            warn(f"--max-iter/--tol do not apply to --method {method}; ignored")
-    from app.core.baselines import DMP, RidgeRBF
-    from app.core.lsdp import LSDP, CoupledLSDP, FitWarning
-
-    est: Any
-    if method == "lsdp":
-        est = LSDP(**kwargs)
-    elif method == "clsdp":
-        est = CoupledLSDP(**kwargs)
-    elif method == "dmp":
-        if args.lambda2 is not None:
-            warn("--lambda2 does not apply to --method dmp; ignored")
-        est = DMP(n_basis=args.n_basis, joint_names=names)
-    else:
-        ridge: dict[str, Any] = {"n_features": args.n_basis, "joint_names": names,
-                                 "penalty": "raw" if args.raw_lambdas else "relative"}
-        if args.lambda2 is not None:
-            ridge["lambda2"] = args.lambda2
-        est = RidgeRBF(**ridge)
-
-    show = progress_printer(args.quiet, getattr(est, "max_iter", None) if method in ("lsdp", "clsdp") else None)
-    started = time.perf_counter()
-    with Interrupt() as stop, one_blas_thread(), warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", FitWarning)
-        def callback(info: dict[str, Any]) -> bool:
-            show(info)
-            return not stop.requested
-
-        if method == "clsdp":
-            est.fit([d.t for d in demos], [d.q for d in demos], callback=callback)
-        else:
-            est.fit(demos[0].t, demos[0].q, callback=callback)
-    seconds = time.perf_counter() - started
+    options = TrainOptions(method=method, lambda1=args.lambda1, lambda2=args.lambda2, raw_lambdas=args.raw_lambdas,
+                           max_iter=args.max_iter, tol=args.tol, n_basis=args.n_basis, choice=choice_options(args))
+    quiet = bool(args.quiet)
+    result = train_primitive(
+        demos, options, progress=lambda max_iter: progress_printer(quiet, max_iter), interrupt=Interrupt, warn=warn,
+        say=None if quiet else (lambda line: print(line, file=sys.stderr, flush=True)))
+    seconds = result.seconds
     if not args.quiet and sys.stderr.isatty():
         print(file=sys.stderr)
-    for w in caught:  # what the fit had to say (cap reached, no features, constant data), one line each
+    from app.core.lsdp import FitWarning
+
+    for w in result.caught:  # what the fit had to say (cap reached, no features, constant data), one line each
         if issubclass(w.category, FitWarning):
             warn(str(w.message))
         else:
             warnings.showwarning(w.message, w.category, w.filename, w.lineno)
-    prim = est.primitive_
+    prim = result.primitive
     prim.demonstrations = [provenance(d) for d in demos]
-    if chosen:
-        prim.notes = [*prim.notes, chosen]
-    if stop.requested:
-        done = len(getattr(est, "history_", []) or [])
+    if result.stopped:
+        done = result.iterations
         if not args.keep_partial:
             err(f"interrupted after {done} iteration(s); no model written (use --keep-partial to keep it)")
             return 130
@@ -158,6 +111,6 @@ def run(args: argparse.Namespace) -> int:
     if "acceleration_norm" in m:
         parts.append(f"acc. norm {float(m['acceleration_norm']):.4g}")
     parts.append(f"{seconds:.1f} s")
-    verb = "kept partial model in" if stop.requested else "wrote"
+    verb = "kept partial model in" if result.stopped else "wrote"
     print(f"{', '.join(parts)}; {verb} {out}")
     return 0
