@@ -96,10 +96,9 @@ def _describe(choice: Any, labels: tuple[str, str]) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """``lsdp sweep``: fit the grid in parallel and write the CSV."""
-    from app.core.evaluate import crossval
     from app.core.evaluate import selection
     from app.jobs.choose import estimator_options, lambda_labels
-    from app.jobs.sweep import SweepError, at_edge, choices, run_sweep, write_csv
+    from app.jobs.sweep import SweepError, SweepOptions, at_edge, choices, plan_sweep, sweep, write_csv
 
     if args.target_residual is not None:
         try:
@@ -122,10 +121,12 @@ def run(args: argparse.Namespace) -> int:
     if any(d.joint_names != names for d in demos):
         raise UserError("the demonstrations have different joint names: " +
                         "; ".join(f"{d.source}: {list(d.joint_names)}" for d in demos[:2]))
+    options = SweepOptions(method=args.method, lambda1s=args.lambda1, lambda2s=args.lambda2, cv=args.cv,
+                           folds=args.folds, estimator=estimator_options(args.raw_lambdas, args.max_iter),
+                           frontier=not args.no_frontier, n_jobs=args.jobs, dask=args.dask,
+                           connect_timeout=args.dask_timeout)
     try:
-        tasks = crossval.plan(args.method, len(demos), args.lambda1, args.lambda2, cv=args.cv,
-                              k=args.folds, options=estimator_options(args.raw_lambdas, args.max_iter),
-                              frontier=not args.no_frontier)
+        tasks = plan_sweep(len(demos), options)
     except ValueError as exc:
         raise UserError(str(exc)) from None
     if args.cv == "samples":
@@ -136,8 +137,8 @@ def run(args: argparse.Namespace) -> int:
     data = [(d.t, d.q) for d in demos]
     with Interrupt() as stop:
         try:
-            result = run_sweep(data, tasks, n_jobs=args.jobs, dask=args.dask, on_row=_progress(args.quiet),
-                               should_stop=lambda: stop.requested, connect_timeout=args.dask_timeout)
+            result = sweep(data, options, tasks=tasks, on_row=_progress(args.quiet),
+                           should_stop=lambda: stop.requested)
         except SweepError as exc:
             raise UserError(str(exc)) from None
     if not args.quiet and sys.stderr.isatty():

@@ -41,14 +41,60 @@ if TYPE_CHECKING:
     from app.core.evaluate.selection import Choice
     from app.jobs.spec import Callback, JobSpec
 
-__all__ = ["SweepResult", "run_sweep", "choices", "at_edge", "write_csv", "read_csv", "fit_sweep", "submit_sweep",
-           "SweepError"]
+__all__ = ["SweepOptions", "SweepResult", "plan_sweep", "sweep", "run_sweep", "choices", "at_edge", "write_csv",
+           "read_csv", "fit_sweep", "submit_sweep", "SweepError"]
 
 Row = dict[str, Any]
 
 
 class SweepError(RuntimeError):
     """A sweep could not run (e.g. the Dask scheduler cannot be reached)."""
+
+
+@dataclass(frozen=True)
+class SweepOptions:
+    """What a sweep fits and where (``lsdp sweep`` and the dashboard's sweep runs alike).
+
+    Attributes
+    ----------
+    method : str
+        "lsdp" (each demonstration on its own) or "clsdp" (all jointly).
+    lambda1s, lambda2s : sequence of float
+        The grid (scale-free unless ``estimator`` says ``penalty="raw"``).
+    cv : str
+        "none", "demos" or "samples" (see :func:`app.core.evaluate.crossval.plan`).
+    folds : int
+        Sample folds for ``cv="samples"``.
+    estimator : dict
+        Keyword arguments of every fit's estimator.
+    frontier : bool
+        Compute each fit's frontier ratio (a smoothing-spline search per fit).
+    n_jobs : int
+        joblib worker processes (-1: all cores); ignored with ``dask``.
+    dask : str or None
+        Address of a Dask scheduler to run on.
+    connect_timeout : float
+        Seconds to wait for the Dask scheduler.
+    """
+
+    method: str = "lsdp"
+    lambda1s: Sequence[float] = ()
+    lambda2s: Sequence[float] = ()
+    cv: str = "none"
+    folds: int = 5
+    estimator: dict[str, Any] = field(default_factory=dict)
+    frontier: bool = True
+    n_jobs: int = 1
+    dask: str | None = None
+    connect_timeout: float = 10.0
+
+
+def plan_sweep(n_demos: int, options: SweepOptions) -> list[Task]:
+    """The fits of a sweep over ``n_demos`` demonstrations (ValueError: a sweep that cannot be planned)."""
+    from app.core.evaluate import crossval
+
+    return crossval.plan(options.method, n_demos, list(options.lambda1s), list(options.lambda2s), cv=options.cv,
+                         k=options.folds, options=dict(options.estimator), frontier=options.frontier)
 
 
 @dataclass
@@ -176,6 +222,24 @@ def run_sweep(
     rows.sort(key=lambda r: int(r["task"]))
     return SweepResult(rows=rows, n_tasks=total, cancelled=cancelled,
                        seconds=time.perf_counter() - start, backend=described)
+
+
+def sweep(
+    demos: Sequence[Any],
+    options: SweepOptions,
+    *,
+    tasks: Sequence[Task] | None = None,
+    on_row: Callable[[Row, int, int], Any] | None = None,
+    should_stop: Callable[[], bool] | None = None,
+) -> SweepResult:
+    """Plan (unless ``tasks`` are given, from :func:`plan_sweep`) and run the sweep ``options`` describe.
+
+    ``demos`` are (t, q) pairs; ``on_row`` and ``should_stop`` as in :func:`run_sweep`.
+    """
+    if tasks is None:
+        tasks = plan_sweep(len(demos), options)
+    return run_sweep(demos, tasks, n_jobs=options.n_jobs, dask=options.dask, on_row=on_row,
+                     should_stop=should_stop, connect_timeout=options.connect_timeout)
 
 
 def at_edge(choice: Choice, lambda1s: Sequence[float], lambda2s: Sequence[float]) -> list[str]:
@@ -312,9 +376,10 @@ def fit_sweep(spec: JobSpec, callback: Callback) -> Any:
     method = str(opts.get("sweep_method", "lsdp"))
     est_opts = dict(opts.get("estimator") or {})
     demos = [(d.t, d.q) for d in spec.demos]
-    tasks = crossval.plan(method, len(demos), opts.get("lambda1s") or [spec.lambda1],
-                          opts.get("lambda2s") or [spec.lambda2], cv=str(opts.get("cv", "none")),
-                          k=int(opts.get("k", 5)), options=est_opts, frontier=bool(opts.get("frontier", True)))
+    options = SweepOptions(method=method, lambda1s=opts.get("lambda1s") or [spec.lambda1],
+                           lambda2s=opts.get("lambda2s") or [spec.lambda2], cv=str(opts.get("cv", "none")),
+                           folds=int(opts.get("k", 5)), estimator=est_opts, frontier=bool(opts.get("frontier", True)),
+                           n_jobs=int(opts.get("n_jobs", 1)), dask=opts.get("dask"))
     stop = {"now": False}
 
     def on_row(row: Row, done: int, total: int) -> None:
@@ -323,8 +388,7 @@ def fit_sweep(spec: JobSpec, callback: Callback) -> Any:
         if callback(info) is False:
             stop["now"] = True
 
-    result = run_sweep(demos, tasks, n_jobs=int(opts.get("n_jobs", 1)), dask=opts.get("dask"),
-                       on_row=on_row, should_stop=lambda: stop["now"])
+    result = sweep(demos, options, on_row=on_row, should_stop=lambda: stop["now"])
     if result.cancelled:
         raise RuntimeError("sweep cancelled")  # the worker reports the cancel (callback said stop)
     picked = choices(result.rows, tolerance=opts.get("tolerance"))
