@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -204,8 +203,7 @@ def _write(path: Path, text: str) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """``lsdp rank``: print the ranking; with --top/-o write a model file; --stability."""
-    from app.core.evaluate.stability import ranking_stability
-    from app.core.rank.topk import feature_order, keep_top_k, order_report, residual_curve, subset_problem
+    from app.jobs.ranking import RankOptions, StabilityOptions, rank_primitive
 
     path = Path(args.model)
     prim = _load_model(path)
@@ -219,47 +217,27 @@ def run(args: argparse.Namespace) -> int:
     if args.stability and qs is None:
         raise UserError(f"{path}: --stability needs the demonstration(s) the model was fitted to: "
                         "pass --data FILE...")
-    pr = subset_problem(prim, t, qs)
-    order = feature_order(pr, args.order)
-    curve = residual_curve(pr, order, args.order)
-    report = order_report(pr, min(3, prim.n_features))
-    stability = None
-    if args.stability:
-        k = args.top or args.stability_k
+    stability_options = None if not args.stability else StabilityOptions(
+        n_resamples=args.resamples, top_k=args.top or args.stability_k, mode=args.mode, order=args.order,
+        seed=args.seed)
+    options = RankOptions(order=args.order, top=args.top, provenance=bool(args.output), stability=stability_options)
 
-        def progress(done: int, total: int) -> None:
-            if args.quiet:
-                return
-            if sys.stderr.isatty():
-                print(f"\rstability: resample {done}/{total}", end="\n" if done == total else "",
-                      file=sys.stderr, flush=True)
-            elif done == total or done % 10 == 0:
-                print(f"stability: resample {done}/{total}", file=sys.stderr, flush=True)
+    def progress(done: int, total: int) -> None:
+        if args.quiet:
+            return
+        if sys.stderr.isatty():
+            print(f"\rstability: resample {done}/{total}", end="\n" if done == total else "",
+                  file=sys.stderr, flush=True)
+        elif done == total or done % 10 == 0:
+            print(f"stability: resample {done}/{total}", file=sys.stderr, flush=True)
 
-        stability = ranking_stability(prim, pr.t, qs, n_resamples=args.resamples, top_k=k, mode=args.mode,
-                                      order=args.order, seed=args.seed, callback=progress)
+    result = rank_primitive(prim, t, qs, options, progress)
+    pr, order, curve, report, stability = result.problem, result.order, result.curve, result.report, result.stability
     rows = _rows(prim, order, curve)
     written = None
     if args.output:
         out = Path(args.output)
-        if args.top is not None:
-            model = keep_top_k(pr, args.top, args.order)
-            if stability is not None:
-                model.notes.append(f"ranking stability of the full model: {stability.verdict}")
-        else:
-            ranking = dict(prim.ranking or {})
-            entry_pos = {int(f): i for i, f in enumerate(ranking.get("order", []))}
-            lam = ranking.get("entry_lambda1", [])
-            ranking.update({
-                "order": order, "order_kind": args.order,
-                "entry_lambda1": [float(lam[entry_pos[f]]) if f in entry_pos and entry_pos[f] < len(lam)
-                                  else 0.0 for f in order],
-                "entry_order": report["entry"]["order"], "contribution_order": report["contribution"]["order"],
-            })
-            if stability is not None:
-                ranking["stability"] = stability.to_dict()
-            model = replace(prim, ranking=ranking)
-        _write(out, model.to_json(indent=2) + "\n")
+        _write(out, result.model.to_json(indent=2) + "\n")
         written = str(out)
     if args.json:
         doc = {"model": str(path), "method": prim.method, "n_features": prim.n_features, "target": pr.target,

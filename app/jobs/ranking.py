@@ -14,18 +14,138 @@ Run options: ``n_resamples`` (default 50), ``top_k`` (3), ``mode``
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from app.core.model.primitive import Primitive
     from app.jobs.spec import Callback, JobSpec
 
-__all__ = ["METHOD", "fit_ranking_stability", "submit_stability", "stability_inputs"]
+__all__ = ["METHOD", "StabilityOptions", "RankOptions", "RankResult", "assess_stability", "rank_primitive",
+           "fit_ranking_stability", "submit_stability", "stability_inputs"]
 
 #: The job method's name (``BUILTIN_METHODS`` of :mod:`app.jobs.spec`).
 METHOD = "ranking-stability"
 _OPTIONS = ("n_resamples", "top_k", "mode", "order", "seed")
+
+
+@dataclass(frozen=True)
+class StabilityOptions:
+    """How a ranking's stability is assessed (:func:`app.core.evaluate.stability.ranking_stability`).
+
+    Attributes
+    ----------
+    n_resamples : int
+        Resamples of the demonstration(s).
+    top_k : int
+        The top-k set and order compared.
+    mode : str
+        "refit" (re-fit warm-started) or "fixed" (features held, path recomputed).
+    order : str
+        "entry" or "contribution": which order is assessed.
+    seed : int or None
+        Seed of the resampling.
+    """
+
+    n_resamples: int = 50
+    top_k: int = 3
+    mode: str = "refit"
+    order: str = "entry"
+    seed: int | None = 0
+
+
+def assess_stability(prim: Primitive, t: Any, qs: Any, options: StabilityOptions,
+                     progress: Callable[[int, int], Any] | None = None) -> Any:
+    """The ranking stability of ``prim`` on its data (``t``, ``qs`` from :func:`stability_inputs`)."""
+    from app.core.evaluate.stability import ranking_stability
+
+    return ranking_stability(prim, t, qs, n_resamples=options.n_resamples, top_k=options.top_k, mode=options.mode,
+                             order=options.order, seed=options.seed, callback=progress)
+
+
+@dataclass(frozen=True)
+class RankOptions:
+    """What ``lsdp rank`` asks of a primitive.
+
+    Attributes
+    ----------
+    order : str
+        "entry" (the regularisation path's) or "contribution" (backward elimination).
+    top : int or None
+        Keep the ``top`` best features (the result's ``model`` is that primitive).
+    provenance : bool
+        Without ``top``: the result's ``model`` is the primitive with its ranking
+        provenance (both orders, the stability figures); False: no model.
+    stability : StabilityOptions or None
+        Assess the stability of the order (None: not asked).
+    """
+
+    order: str = "entry"
+    top: int | None = None
+    provenance: bool = False
+    stability: StabilityOptions | None = None
+
+
+@dataclass
+class RankResult:
+    """The ranking of one primitive on its data.
+
+    Attributes
+    ----------
+    problem : SubsetProblem
+        The re-fit problem (``target``: what the top-k re-fits are scored against).
+    order : list of int
+        The features, best first.
+    curve : ResidualCurve
+        The residual of the top-k re-fit for every k.
+    report : dict
+        Top vs last features of both orders (:func:`app.core.rank.topk.order_report`).
+    stability : Stability or None
+    model : Primitive or None
+        The kept top-k primitive, or the primitive with its ranking provenance.
+    """
+
+    problem: Any
+    order: list[int]
+    curve: Any
+    report: dict[str, Any]
+    stability: Any = None
+    model: Any = None
+    notes: list[str] = field(default_factory=list)
+
+
+def rank_primitive(prim: Primitive, t: Any, qs: Any, options: RankOptions,
+                   progress: Callable[[int, int], Any] | None = None) -> RankResult:
+    """Rank ``prim``'s features on its data (``qs`` None: on its own trajectory), as ``options`` ask."""
+    from dataclasses import replace
+
+    from app.core.rank.topk import feature_order, keep_top_k, order_report, residual_curve, subset_problem
+
+    pr = subset_problem(prim, t, qs)
+    order = feature_order(pr, options.order)
+    curve = residual_curve(pr, order, options.order)
+    report = order_report(pr, min(3, prim.n_features))
+    stability = None if options.stability is None else assess_stability(prim, pr.t, qs, options.stability, progress)
+    model = None
+    if options.top is not None:
+        model = keep_top_k(pr, options.top, options.order)
+        if stability is not None:
+            model.notes.append(f"ranking stability of the full model: {stability.verdict}")
+    elif options.provenance:
+        ranking = dict(prim.ranking or {})
+        entry_pos = {int(f): i for i, f in enumerate(ranking.get("order", []))}
+        lam = ranking.get("entry_lambda1", [])
+        ranking.update({
+            "order": order, "order_kind": options.order,
+            "entry_lambda1": [float(lam[entry_pos[f]]) if f in entry_pos and entry_pos[f] < len(lam)
+                              else 0.0 for f in order],
+            "entry_order": report["entry"]["order"], "contribution_order": report["contribution"]["order"],
+        })
+        if stability is not None:
+            ranking["stability"] = stability.to_dict()
+        model = replace(prim, ranking=ranking)
+    return RankResult(pr, order, curve, report, stability, model)
 
 
 def stability_inputs(prim: Primitive, demos: Sequence[Any]) -> tuple[Any, Any]:
@@ -55,7 +175,6 @@ def fit_ranking_stability(spec: JobSpec, callback: Callback) -> Primitive:
     """Job method ``"ranking-stability"`` (module docstring)."""
     from dataclasses import replace
 
-    from app.core.evaluate.stability import ranking_stability
     from app.core.rank.topk import contribution_order, feature_order, subset_problem
 
     prim = spec.warm_start()
@@ -78,9 +197,10 @@ def fit_ranking_stability(spec: JobSpec, callback: Callback) -> Primitive:
                 "seconds": time.perf_counter() - start, "kind_of_entry": "stability resample"}
         return callback(info) is not False
 
-    st = ranking_stability(prim, t, qs, n_resamples=int(opts.get("n_resamples", 50)),
-                           top_k=int(opts.get("top_k", 3)), mode=str(opts.get("mode", "refit")),
-                           order=str(opts.get("order", "entry")), seed=opts.get("seed", 0), callback=progress)
+    st = assess_stability(prim, t, qs, StabilityOptions(
+        n_resamples=int(opts.get("n_resamples", 50)), top_k=int(opts.get("top_k", 3)),
+        mode=str(opts.get("mode", "refit")), order=str(opts.get("order", "entry")), seed=opts.get("seed", 0)),
+        progress)
     if st.cancelled:
         raise RuntimeError("ranking stability cancelled")  # the worker reports the cancel
     pr = subset_problem(prim, t, qs)
