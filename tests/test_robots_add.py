@@ -84,6 +84,21 @@ def test_added_robot_is_a_registry_robot_anywhere(env: Path, tmp_path: Path, mon
     assert "wam7" in available_robots() and "gen7" not in available_robots()
     with pytest.raises(ValueError, match=r"unknown robot 'gen7'.*available robots: gen6, wam7.*--robot none"):
         get_robot("gen7")
+    import os
+
+    monkeypatch.setenv("LSDP_ROBOTS_DIR", os.pathsep.join([str(elsewhere), str(env)]))  # several directories
+    assert {"gen6", "gen7", "wam7"} <= set(available_robots())
+    assert get_robot("gen6", load_meshes=False).urdf_path.is_relative_to(elsewhere)  # the first one listed wins
+
+
+def test_joint_count_hints(arms: dict[int, Path]) -> None:
+    adhoc = load_robot(arms[7], load_meshes=False)  # --urdf: 7 arm joints + the finger
+    assert adhoc.n_joints == 8
+    with pytest.raises(ValueError, match=r"m\.json has 7 joint column\(s\) but robot 'arm7' has 8 joints "
+                                         r"\(joint1, .*finger_joint\); pick the URDF joints .* --joint-map"):
+        adhoc.check_joint_count(7, "m.json")
+    with pytest.raises(ValueError, match=r"robot 'wam7' has 7 joints .*--robot NAME \(available: .*wam7"):
+        get_robot("wam7", load_meshes=False).check_joint_count(6, "m.json")
 
 
 def test_add_refuses_without_losing_anything(arms: dict[int, Path], tmp_path: Path) -> None:
