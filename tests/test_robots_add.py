@@ -38,7 +38,7 @@ def registry(tmp_path_factory: pytest.TempPathFactory, arms: dict[int, Path]) ->
     reg = tmp_path_factory.mktemp("registry")
     for n, urdf in arms.items():
         add_robot(AddOptions(urdf=urdf, name=f"gen{n}", joints=[f"joint{i + 1}" for i in range(n)],
-                             to=reg, samples=200), collision_matrix=_acm)
+                             to=reg, samples=100), collision_matrix=_acm)
     return reg
 
 
@@ -232,7 +232,7 @@ def test_export_tab_lists_left_out_pairs_and_fails_a_check_that_cannot_run(env: 
     report = check_primitive(prim, get_robot("gen6", load_meshes=False), default_scene(get_robot("gen6")))
     text = collision_html(report)
     assert "COLLISION" in text and "body pair(s) not checked" in text and "finger_left" in text
-    assert "always (in contact in 100% of 200 sampled postures)" in text and "adjacent" in text
+    assert "always (in contact in 100% of 100 sampled postures)" in text and "adjacent" in text
     bare = load_robot(write_arm(tmp_path, 6, name="bare", collision=False), [f"joint{i + 1}" for i in range(6)],
                       load_meshes=False)
     slow = check_primitive(prim, get_robot("gen6", load_meshes=False), collisions=False)

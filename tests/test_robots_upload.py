@@ -67,19 +67,20 @@ def test_dashboard_remembers_the_joint_map_per_robot(arm, tmp_path: Path) -> Non
     t, q = _move()
     data = csv_bytes(t, np.column_stack([q, np.zeros(len(t))]), (*(f"m{i}" for i in range(6)), "gripper"))
     text = ", ".join(f"m{i}=joint{i + 1}" for i in range(6))
+    memory = JointMapMemory(tmp_path / "upload_joint_maps.json")
+    memory.set("arm6", "m0=joint1")  # what an earlier session used for this robot
+    memory.set("wam7", "x=j1_base_yaw")
     with make_dashboard(tmp_path / "s.sqlite", robot=arm) as ds:
         panel = ds.dash.recordings
+        assert panel.joint_map.value == "m0=joint1"  # remembered for this robot, not the WAM's
         assert ds.store.list_recordings() == []  # no WAM session on another arm, but how to bring data
         assert "No recording yet for **arm6** (6 joints: `joint1`" in panel.info.content
         assert "Upload recording" in panel.info.content and "lsdp serve --listen" in panel.info.content
+        panel.joint_map.value = ""
         assert panel.handle_upload("a.csv", data) is None  # 7 columns of unknown names: refused ...
         assert "Joint map" in ds.dash.messages[-1][1]  # ... with the way out
         panel.joint_map.value = text
         assert panel.handle_upload("a.csv", data) is not None
-    assert JointMapMemory(tmp_path / "upload_joint_maps.json").get("arm6") == text
-    with make_dashboard(tmp_path / "s.sqlite", robot=arm) as ds:
-        assert ds.dash.recordings.joint_map.value == text  # remembered for this robot
-    memory = JointMapMemory(tmp_path / "upload_joint_maps.json")
-    assert memory.get("wam7") == ""
+    assert memory.get("arm6") == text and memory.get("wam7") == "x=j1_base_yaw"
     (tmp_path / "upload_joint_maps.json").write_text("{broken")
     assert memory.get("arm6") == ""  # a damaged file remembers nothing, and does not break uploads
