@@ -221,14 +221,14 @@ _INFO_FIELDS = ("description", "home_name", "limits_source", "lab_limits", "dyna
                 "acm_samples")
 
 
-def _limits_or_missing(values: Any, n: int, what: str, where: Path) -> tuple[Any, bool]:
-    """A robot.json limit list, with ``null`` entries (marked missing) as inf; also whether any was missing."""
+def _limits_or_missing(values: Any, names: Sequence[str]) -> tuple[Any, list[str]]:
+    """A robot.json limit list with its ``null`` entries (marked missing) as inf, and the joints missing one."""
     if values is None:
-        return np.full(n, np.inf), True
+        return np.full(len(names), np.inf), list(names)
     if isinstance(values, list | tuple):
-        missing = any(v is None for v in values)
+        missing = [str(j) for j, v in zip(names, values, strict=False) if v is None]
         return [np.inf if v is None else v for v in values], missing
-    return values, False
+    return values, []
 
 
 def get_robot(name: str = "wam7", mount: str | None = None, *, load_meshes: bool = True) -> Robot:
@@ -255,18 +255,19 @@ def get_robot(name: str = "wam7", mount: str | None = None, *, load_meshes: bool
     meta_path, meta = read_robot_meta(name)
     folder = meta_path.parent
     urdfs = meta["urdf"]
-    key = default_mount(meta) if mount is None else _MOUNT_ALIASES.get(mount, mount) if mount not in urdfs else mount
+    if mount is None:
+        key = default_mount(meta)
+    else:
+        key = mount if mount in urdfs else _MOUNT_ALIASES.get(mount, mount)  # "sl" / "hanging": the WAM's lab
     if key not in urdfs:
         raise ValueError(f"robot {name!r} has no mount {mount!r}; mounts: {', '.join(sorted(urdfs))} "
                          f"(default {default_mount(meta)})")
-    n = len(meta["joint_names"])
-    acc, acc_missing = _limits_or_missing(meta["acceleration_limits"], n, "acceleration_limits", meta_path)
-    vel, _ = _limits_or_missing(meta["velocity_limits"], n, "velocity_limits", meta_path)
+    names = [str(j) for j in meta["joint_names"]]
+    acc, acc_missing = _limits_or_missing(meta["acceleration_limits"], names)
+    vel, _ = _limits_or_missing(meta["velocity_limits"], names)
     info = {k: meta[k] for k in _INFO_FIELDS if k in meta}
     if acc_missing:
-        raw = meta["acceleration_limits"]
-        info["acceleration_missing"] = [str(j) for j, v in zip(meta["joint_names"], raw if isinstance(
-            raw, list) else [None] * n, strict=False) if v is None]
+        info["acceleration_missing"] = acc_missing
     try:
         return load_robot(
             folder / urdfs[key],
