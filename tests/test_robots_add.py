@@ -254,3 +254,15 @@ def test_serve_takes_robot(env: Path) -> None:
     assert "gen7" in build_parser().format_help()  # --robot's help lists the robots found
     with pytest.raises(ValueError, match="unknown robot 'nope'.*available robots: gen6, gen7, wam7"):
         make_robot(None, None, None, "nope")
+
+
+def test_train_hint_names_the_robot_and_the_ways_out(tmp_path: Path) -> None:
+    t = np.arange(200) / 100.0
+    np.savetxt(tmp_path / "six.csv", np.column_stack([t, np.sin(np.outer(t, np.arange(1, 7)))]), delimiter=",",
+               header="t,a,b,c,d,e,f", comments="")
+    res = run_here("train", "six.csv", "--method", "ridge", "-o", "m.json", cwd=tmp_path)
+    assert res.returncode == 1
+    assert "expected 7 for robot wam7 (j1_base_yaw, " in res.stderr and "--robot none" in res.stderr
+    assert "--robot NAME (available: " in res.stderr and "lsdp robot add" in res.stderr
+    res = run_here("train", "six.csv", "--method", "ridge", "-o", "m.json", "--robot", "none", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr

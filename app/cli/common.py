@@ -146,7 +146,8 @@ def _robot_hint(msg: str, robot: str | None, joints: tuple[str, ...] | None) -> 
         return msg
     from app.robots import available_robots
 
-    return (f"{msg} {robot} ({', '.join(joints)}); give the robot the file was recorded on with --robot NAME "
+    msg = msg.replace("for the robot", f"for robot {robot} ({', '.join(joints)})", 1)
+    return (f"{msg}; give the robot the file was recorded on with --robot NAME "
             f"(available: {', '.join(available_robots())}; lsdp robot add URDF --name NAME adds one), or "
             "--robot none to take the file's joints as they are")
 
