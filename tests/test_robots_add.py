@@ -24,7 +24,7 @@ from tests.test_cli import run_here
 
 
 def _acm(robot, samples, home_given):  # the hook lsdp robot add passes
-    return collision_matrix(robot, samples=samples, home_given=home_given).to_json()
+    return collision_matrix(robot, samples=samples, home_given=home_given).to_json(), []
 
 
 @pytest.fixture(scope="module")
@@ -133,6 +133,10 @@ def test_default_pairs_need_a_given_home(tmp_path: Path) -> None:
     guessed = load_robot(urdf, load_meshes=False)
     assert guessed.info["home_source"] != "given"
     assert matrix_of(guessed).reason("base_link", "link3") is None  # checked: the guess says nothing
+    assert matrix_of(guessed).home_contacts == (("base_link", "link3"),)
+    res = run_here("robot", "add", str(urdf), "--name", "folded", "--to", str(tmp_path / "reg"), "--samples", "20",
+                   cwd=tmp_path)
+    assert res.returncode == 0 and "guessed home (zeros clipped into the limits) base_link - link3 touch" in res.stderr
     report = check_trajectory(lambda tt: np.tile(guessed.home, (len(tt), 1)), 0.0, 1.0, guessed)
     assert {"link3", "base_link"} in [set(c.bodies) for c in report.contacts]  # reported, not skipped
     given = load_robot(urdf, load_meshes=False, home=guessed.home)

@@ -79,10 +79,16 @@ def run(args: argparse.Namespace) -> int:
     return {"add": _add, "list": _list, "show": _show}[args.robot_command](args)
 
 
-def _acm(robot: Any, samples: int, home_given: bool) -> list[dict[str, str]]:
+def _acm(robot: Any, samples: int, home_given: bool) -> tuple[list[dict[str, str]], list[str]]:
     from app.export.acm import collision_matrix
 
-    return collision_matrix(robot, samples=samples, home_given=home_given).to_json()
+    matrix = collision_matrix(robot, samples=samples, home_given=home_given)
+    notes = []
+    if matrix.home_contacts and not home_given:
+        pairs = ", ".join(f"{a} - {b}" for a, b in matrix.home_contacts)
+        notes.append(f"in the guessed home (zeros clipped into the limits) {pairs} touch; they stay checked, "
+                     "so a movement through that posture reports them: give the arm's rest posture with --home")
+    return matrix.to_json(), notes
 
 
 def _add(args: argparse.Namespace) -> int:

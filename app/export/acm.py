@@ -90,11 +90,15 @@ class CollisionMatrix:
         Sampled postures behind the ``always`` rule (0: not sampled).
     home_given : bool
         Whether the ``default`` rule was applied (a home posture was given).
+    home_contacts : tuple of (str, str)
+        Non-adjacent pairs in contact in the home posture (``default`` when
+        it was given; checked, and worth a better home, when it was guessed).
     """
 
     skipped: tuple[SkippedPair, ...]
     samples: int = 0
     home_given: bool = False
+    home_contacts: tuple[tuple[str, str], ...] = ()
 
     def reason(self, a: str, b: str) -> str | None:
         """Why pair (a, b) is left out, or None when it is checked."""
@@ -192,9 +196,10 @@ def collision_matrix(robot: Any, *, samples: int = 2000, home_given: bool = True
 
     for key in sorted(model.adjacent, key=sorted):
         leave_out(key, "adjacent", "kinematic neighbours")
+    home = np.asarray(robot.home, dtype=np.float64).reshape(1, -1)
+    at_home = sorted(_contacts(model, model.transforms(robot, home))[0], key=sorted)
     if home_given:
-        home = np.asarray(robot.home, dtype=np.float64).reshape(1, -1)
-        for key in sorted(_contacts(model, model.transforms(robot, home))[0], key=sorted):
+        for key in at_home:
             leave_out(key, "default", "in contact in the home posture")
     if samples > 0:
         q = sample_postures(robot, samples, seed)
@@ -210,7 +215,8 @@ def collision_matrix(robot: Any, *, samples: int = 2000, home_given: bool = True
     fixed = {b.name for b in model.bodies if not b.moving}
     kept = [p for k, p in skipped.items() if not k <= fixed]  # two fixed bodies are never checked anyway
     return CollisionMatrix(tuple(sorted(kept, key=lambda p: (REASONS.index(p.reason), p.bodies))),
-                           samples=int(samples), home_given=home_given)
+                           samples=int(samples), home_given=home_given,
+                           home_contacts=tuple(tuple(sorted(k)) for k in at_home))  # type: ignore[misc]
 
 
 _MATRICES: weakref.WeakKeyDictionary[Any, CollisionMatrix] = weakref.WeakKeyDictionary()

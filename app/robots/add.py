@@ -211,7 +211,8 @@ def robot_meta(robot: Robot, opts: AddOptions, urdf_file: str, source: Path) -> 
 
 
 def add_robot(opts: AddOptions, *,
-              collision_matrix: Callable[[Robot, int, bool], list[dict[str, str]]] | None = None) -> AddResult:
+              collision_matrix: Callable[[Robot, int, bool], tuple[list[dict[str, str]], list[str]]] | None = None,
+              ) -> AddResult:
     """Add a robot to the registry (see the module docstring).
 
     Parameters
@@ -219,7 +220,8 @@ def add_robot(opts: AddOptions, *,
     opts : AddOptions
     collision_matrix : callable, optional
         ``collision_matrix(robot, samples, home_given)`` -> the robot.json
-        ``collision_matrix`` list; ValueError when the URDF has no collision
+        ``collision_matrix`` list and notes for the user (e.g. pairs touching
+        in a guessed home); ValueError when the URDF has no collision
         geometry (then the robot is added without a matrix, with a note:
         its exports will fail the collision check until it has one).
 
@@ -261,8 +263,9 @@ def add_robot(opts: AddOptions, *,
                          "give --acc-limits")
         if collision_matrix is not None:
             try:
-                meta["collision_matrix"] = collision_matrix(robot, opts.samples, opts.home is not None)
+                meta["collision_matrix"], matrix_notes = collision_matrix(robot, opts.samples, opts.home is not None)
                 meta["acm_samples"] = int(opts.samples)
+                notes.extend(matrix_notes)
             except ValueError as err:
                 notes.append(f"no collision matrix: {err}; exports of this robot fail the collision check "
                              "(or use --no-collision)")

@@ -172,7 +172,7 @@ def test_third_party_arms(tmp_path: Path) -> None:
         assert not any(p.reason == "default" for p in new.skipped_pairs)  # a guessed home disables nothing
         t0 = time.perf_counter()
         add = add_robot(AddOptions(urdf=urdf, name=name, to=tmp_path, home=q0, samples=1000),
-                        collision_matrix=lambda r, n, h: collision_matrix(r, samples=n, home_given=h).to_json())
+                        collision_matrix=lambda r, n, h: (collision_matrix(r, samples=n, home_given=h).to_json(), []))
         reasons = {}
         for p in add.meta["collision_matrix"]:
             reasons.setdefault(p["reason"], []).append(f"{p['a']}-{p['b']}")
