@@ -40,6 +40,8 @@ FloatArray = NDArray[np.float64]
 __all__ = ["CollisionScene", "Obstacle", "SceneError", "Workspace", "default_scene", "shape_mesh", "table_obstacles"]
 
 SHAPES = ("box", "cylinder", "sphere")
+#: The robot.json ``scenes`` value of the table-tennis lab (the WAM's lab mount).
+LAB_SCENE = "table-tennis lab"
 #: Thickness of the slabs that make the walls of a workspace box, m.
 SLAB = 0.2
 #: Extent of a slab along an open (unbounded) side of the workspace, m.
@@ -392,15 +394,16 @@ def table_obstacles(table: Table) -> list[Obstacle]:
 def default_scene(robot: Any) -> CollisionScene:
     """The default obstacles for a robot.
 
-    * The WAM's ``lab`` mount (the table-tennis lab's SL world frame): the
-      table (:meth:`Table.for_mount`), the mount plate above the mounting face
-      (0.5 x 0.4 x 0.03 m, as drawn by the screenshot) and the floor at the
-      table's floor.
+    * A mount whose robot.json ``scenes`` entry is ``"table-tennis lab"``
+      (:data:`LAB_SCENE`; the WAM's ``lab`` mount, the SL world frame): the
+      table (:meth:`Table.for_mount`), the mount plate above the mounting
+      face (0.5 x 0.4 x 0.03 m, as drawn by the screenshot) and the floor at
+      the table's floor.
     * Any other robot and mount (the upright WAM, a robot of
       ``lsdp robot add``, an ad-hoc ``--urdf`` arm): a mount plate under the
       URDF's root and the floor beneath it; no table.
-    * A robot.json ``scenes`` entry for the mount (``{"base": "scene.json"}``,
-      a file beside the robot.json in the ``--scene`` format of
+    * A robot.json ``scenes`` entry naming a file (``{"base": "scene.json"}``,
+      beside the robot.json, in the ``--scene`` format of
       :meth:`CollisionScene.from_dict`) adds to / overrides that: a lab's
       table, walls, fixtures.
 
@@ -411,11 +414,16 @@ def default_scene(robot: Any) -> CollisionScene:
     """
     mount = getattr(robot, "mount", None)
     plate = (0.5, 0.4, 0.03)
-    if mount == "lab" and getattr(robot, "name", "") == "wam7":
+    info = getattr(robot, "info", None) or {}
+    scenes = info.get("scenes") if isinstance(info.get("scenes"), dict) else {}
+    scene_file = scenes.get(mount)
+    if scene_file == LAB_SCENE and mount in ("lab", "upright"):
+        scene_file = None
         table = Table.for_mount(mount)
+        z = plate[2] / 2.0 if mount == "lab" else -plate[2] / 2.0
         scene = CollisionScene(
             table=table,
-            obstacles=(Obstacle("mount", "box", plate, (0.0, 0.0, plate[2] / 2.0)),),
+            obstacles=(Obstacle("mount", "box", plate, (0.0, 0.0, z)),),
             workspace=Workspace(lower=(-math.inf, -math.inf, table.floor_z)),
         )
     else:
@@ -423,8 +431,6 @@ def default_scene(robot: Any) -> CollisionScene:
             obstacles=(Obstacle("mount", "box", plate, (0.0, 0.0, -plate[2] / 2.0)),),
             workspace=Workspace(lower=(-math.inf, -math.inf, -plate[2])),
         )
-    info = getattr(robot, "info", None) or {}
-    scene_file = (info.get("scenes") or {}).get(mount) if isinstance(info.get("scenes"), dict) else None
     if scene_file:
         path = Path(robot.urdf_path).parent / str(scene_file)
         try:

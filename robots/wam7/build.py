@@ -439,6 +439,9 @@ def build_metadata() -> dict:
             "lab": "hanging, SL world frame (origin at the mounting face, z up, table toward -y)",
             "upright": "standing on the mounting face, z along J1",
         },
+        # the table-tennis lab (table, mount plate, floor) belongs to the lab mount only
+        "scenes": {"lab": "table-tennis lab"},
+        "end_effector": "racket",
         "sources": SOURCES,
     }
 
