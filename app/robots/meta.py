@@ -58,7 +58,7 @@ def _folders() -> dict[str, Path]:
         if not d.is_dir():
             continue
         for p in sorted(d.iterdir()):
-            if p.name not in found and (p / "robot.json").is_file():
+            if p.name not in found and not p.name.startswith(".") and (p / "robot.json").is_file():
                 found[p.name] = p
     return found
 
