@@ -166,7 +166,8 @@ def test_folded_movement_self_contacts_are_reported(env: Path, n: int) -> None:
     text = "\n".join(result.lines())
     assert "pair(s) not checked (adjacent: kinematic neighbours): base_link - link1" in text
     assert "finger_left - finger_right" in text and "always" in text
-    assert "acceleration limit(s) NOT CHECKED: the robot has none" in text and "limits PASS" in text
+    assert f"position (joint{n}), acceleration limit(s) NOT CHECKED: the robot has none" in text  # continuous
+    assert "limits PASS" in text
     # the scene: a floor at the base and the mount plate, no table
     scene = default_scene(robot)
     assert scene.table is None and scene.workspace.lower[2] == pytest.approx(-0.03)
@@ -241,7 +242,7 @@ def test_export_tab_lists_left_out_pairs_and_fails_a_check_that_cannot_run(env: 
                       load_meshes=False)
     slow = check_primitive(prim, get_robot("gen6", load_meshes=False), collisions=False)
     assert "within position and velocity limits" in slow.summary()
-    assert "(acceleration: no limit, not checked)" in slow.summary()
+    assert "(position (joint6), acceleration: no limit, not checked)" in slow.summary()
     report = check_primitive(prim, bare)
     assert report.limits_ok and not report.ok and "no <collision> geometry" in report.collision_error
     assert "CANNOT BE CHECKED" in collision_html(report) and "cannot run" in report.summary()

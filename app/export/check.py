@@ -149,10 +149,18 @@ def limit_keywords(limits: dict[str, Any], names: Any) -> tuple[dict[str, Any], 
         The same, with ``vel_limits`` / ``acc_limits`` None when no joint has one (so they are not
         reported as checked).
     missing : list of str
-        ``"acceleration"`` (no joint has one), ``"velocity (j5)"`` (some joints lack one).
+        ``"acceleration"`` (no joint has one), ``"velocity (j5)"``, ``"position (wrist)"`` (some joints
+        lack one: a continuous joint has no position limits).
     """
     kwargs: dict[str, Any] = dict(limits)
     missing = []
+    free = np.isinf(np.asarray(limits["lower"], dtype=np.float64)) & np.isinf(np.asarray(limits["upper"],
+                                                                                       dtype=np.float64))
+    if np.all(free):
+        kwargs["lower"] = kwargs["upper"] = None
+        missing.append("position")
+    elif np.any(free):  # continuous joints
+        missing.append(f"position ({', '.join(n for n, f in zip(names, free, strict=True) if f)})")
     for key, what in (("vel_limits", "velocity"), ("acc_limits", "acceleration")):
         values = np.asarray(limits[key], dtype=np.float64)
         if np.all(np.isinf(values)):
