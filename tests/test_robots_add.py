@@ -271,3 +271,19 @@ def test_train_hint_names_the_robot_and_the_ways_out(tmp_path: Path) -> None:
     assert "--robot NAME (available: " in res.stderr and "lsdp robot add" in res.stderr
     res = run_here("train", "six.csv", "--method", "ridge", "-o", "m.json", "--robot", "none", cwd=tmp_path)
     assert res.returncode == 0, res.stderr
+
+
+def test_demo_data_for_another_robot_stays_inside_its_limits(env: Path, tmp_path: Path) -> None:
+    from app.data.formats import read_recording
+
+    res = run_here("demo-data", "s.csv", "--robot", "gen7", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    robot = get_robot("gen7", load_meshes=False)
+    rec = read_recording(tmp_path / "s.csv", joint_names=robot.joint_names)
+    assert rec.joint_names == robot.joint_names and rec.duration > 10
+    assert robot.within_limits(rec.q).all()
+    qd = np.abs(np.gradient(rec.q, rec.t, axis=0))
+    assert (qd <= robot.velocity_limits).all() and (qd.max(axis=0) > 0.01).sum() >= 6  # moves, within limits
+    res = run_here("segment", "s.csv", "-d", "6", "-o", "demos", "--robot", "gen7", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert len(list((tmp_path / "demos").iterdir())) == 6

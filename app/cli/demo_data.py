@@ -22,6 +22,9 @@ def register(sub: Any) -> argparse.ArgumentParser:
     )
     p.add_argument("out", metavar="OUT", help="output file: .npz, .csv or .txt")
     p.add_argument("--seed", type=int, default=0, help="seed of the session (default 0)")
+    p.add_argument("--robot", default="wam7", metavar="NAME",
+                   help="wam7 (default): the WAM teach-in session; another robot of the registry: movements "
+                        "generated inside its joint and velocity limits, named with its joints")
     return p
 
 
@@ -36,6 +39,17 @@ def run(args: argparse.Namespace) -> int:
     from app.io import check_output
 
     check_output(out, what="the recording")
+    if args.robot != "wam7":
+        from app.data.limits_session import limits_session
+        from app.robots import get_robot
+
+        robot = get_robot(args.robot, load_meshes=False)
+        rec = limits_session(robot.joint_names, robot.home, robot.lower, robot.upper, robot.velocity_limits,
+                             seed=args.seed)
+        write_recording(out, rec)
+        print(f"wrote {rec.n_samples} samples x {rec.n_joints} joints ({rec.duration:g} s at {rec.sample_rate:g} Hz, "
+              f"movements generated inside {robot.name}'s limits) to {out}")
+        return 0
     rec = teach_in_session(seed=args.seed)
     write_recording(out, rec)
     starts = ", ".join(f"{m.start:g}" for m in SESSION_MOVES)

@@ -125,7 +125,9 @@ def empty_state(robot: Any) -> str:
         "Bring data: **Upload recording** (a CSV with a `t` column and one column per joint, named as "
         "above or mapped in *Joint map*; an SL text dump; NPZ; a ROS bag / MCAP with JointState), a .zip "
         "of several, or stream live from the robot (`lsdp serve --listen HOST:PORT`, `lsdp replay FILE "
-        "--to udp://HOST:PORT` to try it). Joint angles in rad, time in s."
+        "--to udp://HOST:PORT` to try it). Joint angles in rad, time in s. To try the studio first: "
+        f"`lsdp demo-data session.csv --robot {escape_md(robot.name)}` writes movements inside its limits "
+        "(a robot of `lsdp robot list`)."
     )
 
 
