@@ -1,5 +1,11 @@
-"""Robot models: the project's own URDFs (the Barrett WAM first), any arm via ``--urdf``,
-vectorised forward kinematics from yourdfpy, and the table-tennis table scene asset.
+"""Robot models: the registry (``robots/`` plus ``LSDP_ROBOTS_DIR``: the Barrett WAM first, any arm
+``lsdp robot add`` brought in, :mod:`app.robots.add`), ad-hoc arms via ``--urdf``, vectorised
+forward kinematics from yourdfpy, and the table-tennis table scene asset.
+
+Modules: :mod:`~app.robots.meta` (robot folders, robot.json; cheap), :mod:`~app.robots.registry`
+(``get_robot``, ``load_robot``), :mod:`~app.robots.robot` (``Robot``), :mod:`~app.robots.urdf_file`
+(strict URDF reading, mesh references), :mod:`~app.robots.joint_map` (``--joint-map``),
+:mod:`~app.robots.kinematics`, :mod:`~app.robots.table`.
 
 >>> from app.robots import get_robot
 >>> robot = get_robot("wam7", mount="lab")      # doctest: +SKIP
@@ -32,7 +38,7 @@ _LAZY = {
 
 
 def __getattr__(name: str) -> Any:
-    if name in ("registry", "table", "kinematics"):  # the submodules, as before
+    if name in ("registry", "table", "kinematics", "robot", "urdf_file", "joint_map", "add", "meta"):
         return importlib.import_module(f"{__name__}.{name}")
     module = _LAZY.get(name)
     if module is None:
