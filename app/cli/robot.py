@@ -84,8 +84,9 @@ def _acm(robot: Any, samples: int, home_given: bool) -> tuple[list[dict[str, str
 
     matrix = collision_matrix(robot, samples=samples, home_given=home_given)
     notes = []
-    if matrix.home_contacts and not home_given:
-        pairs = ", ".join(f"{a} - {b}" for a, b in matrix.home_contacts)
+    checked = [(a, b) for a, b in matrix.home_contacts if matrix.reason(a, b) is None]
+    if checked and not home_given:
+        pairs = ", ".join(f"{a} - {b}" for a, b in checked)
         notes.append(f"in the guessed home (zeros clipped into the limits) {pairs} touch; they stay checked, "
                      "so a movement through that posture reports them: give the arm's rest posture with --home")
     return matrix.to_json(), notes
