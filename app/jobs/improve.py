@@ -24,7 +24,7 @@ if TYPE_CHECKING:
     from app.core import Primitive
     from app.jobs.spec import Callback, JobSpec
 
-__all__ = ["METHOD", "fit_improve", "submit_improve"]
+__all__ = ["METHOD", "fit_improve", "submit_improve", "ranked_features", "chosen_features"]
 
 #: The job method's name (``BUILTIN_METHODS`` of :mod:`app.jobs.spec`).
 METHOD = "improve"
@@ -80,3 +80,17 @@ def submit_improve(manager: Any, run_id: int, task: dict[str, Any], *, params: s
                                "seed": int(seed), "solver": solver, "robot": robot, "mount": mount}
     options["label"] = label if label is not None else f"improve run {run_id} ({method}, {params})"
     return int(manager.train(METHOD, float(run.lambda1), float(run.lambda2), list(run.demo_ids), options))
+
+
+def ranked_features(prim: Any, order: str = "entry") -> list[int]:
+    """The primitive's features in ranking order (for the Improve tab's list)."""
+    from app.improve.subset import feature_order
+
+    return feature_order(prim, order)
+
+
+def chosen_features(prim: Any, params: str, order: str = "entry", seed: int = 0) -> list[int]:
+    """The features ``params`` ("top:K" …) searches, as the job will choose them."""
+    from app.improve.subset import select_features
+
+    return select_features(prim, params, order, seed)

@@ -275,6 +275,9 @@ def attach_part2(dashboard: Dashboard) -> None:
     from app.ui import tuning  # sweep's hook: the Tuning tab (λ sweeps and λ-choice rules)
 
     tuning.register(dashboard)
+    from app.ui import improve  # improve's hook: the Improve tab (policy search on the ranking)
+
+    improve.register(dashboard)
 
 
 def train_builtin(dashboard: Dashboard) -> int | None:

@@ -1,0 +1,53 @@
+"""The Improve tab on a real server, store and worker: via-point, search, live curve, ghost, Accept."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+from tests.test_ui_training import RUN_TIMEOUT, add_small_demo, fast_lsdp_settings, panel_of
+from tests.ui_helpers import make_dashboard, wait_for
+
+pytestmark = pytest.mark.timeout(300)
+
+
+@pytest.fixture(scope="module")
+def shown(tmp_path_factory: pytest.TempPathFactory) -> Any:
+    path = tmp_path_factory.mktemp("improveui") / "s.sqlite"
+    with make_dashboard(path, attach=True) as ds:
+        assert ds.jobs.wait_ready(RUN_TIMEOUT)
+        panel = panel_of(ds)
+        add_small_demo(ds)
+        fast_lsdp_settings(panel)
+        panel.log_l1.value = -2.0
+        run_id = panel.train()
+        assert run_id is not None and panel.wait_shown(run_id, RUN_TIMEOUT), ds.store.get_run(run_id)
+        yield ds, run_id
+
+
+def test_improve_tab_searches_shows_and_accepts(shown: Any) -> None:
+    ds, run_id = shown
+    tab = ds.dash.panels["improve"]
+    tab.refresh()
+    prim = ds.store.primitive_for_run(run_id)
+    assert not tab.start.disabled and tab.k.max == max(2, prim.n_features)
+    assert "✓" in tab.ranked.content                              # the searched features marked
+    point = tab.place_viapoint(offset=(0.0, 0.0, 0.02))
+    racket = ds.robot.fk_path(prim.evaluate(np.array([tab.time.value])), "racket")[0]
+    assert np.allclose(np.asarray(point) - racket, [0.0, 0.0, 0.02])
+    tab.mode.value = "all"
+    tab.rollouts.value = 30
+    new = tab.start_search()
+    assert wait_for(lambda: tab.result is not None, RUN_TIMEOUT), ds.store.get_run(new)
+    assert len(tab.points) >= 2 and all(b <= a for (_, a), (_, b) in zip(tab.points, tab.points[1:]))
+    prov = tab.result.metrics["improvement"]
+    assert prov["parent"]["run_id"] == run_id and prov["task"]["point"] == pytest.approx(point)
+    ghost, ghost_run = ds.dash._pinned
+    assert ghost_run == new and np.array_equal(ghost.theta, tab.result.theta)
+    assert "→" in tab.result_md.content
+    assert tab.accept_result() == new
+    info = ds.store.get_run(new, history=False)
+    assert info.pinned and "accepted" in (info.name or "")
+    assert np.array_equal(ds.store.primitive_for_run(run_id).theta, prim.theta)   # the parent unchanged
