@@ -76,19 +76,22 @@ def test_rollout_speed() -> None:
         sub = ParameterSubset(prim, select_features(prim, "top:5"), problem.t)
         Z = np.random.default_rng(0).standard_normal((100, sub.size))
         problem.run(*sub.trajectories(Z[:2]))                 # warm (numba compiled, caches)
-        best = np.inf
-        for _ in range(3):
-            t0 = time.perf_counter()
+        wall, cpu = np.inf, np.inf
+        for _ in range(5):
+            t0, c0 = time.perf_counter(), time.process_time()
             problem.run(*sub.trajectories(Z))
-            best = min(best, time.perf_counter() - t0)
-        rows.append((name, 1e3 * best / 100))
-    t0 = time.perf_counter()
+            wall, cpu = min(wall, time.perf_counter() - t0), min(cpu, time.process_time() - c0)
+        rows.append((name, 1e3 * cpu / 100, 1e3 * wall / 100))
+    t0, c0 = time.perf_counter(), time.process_time()
     improve_primitive(prim, _viapoint(prim, robot, 0.05), robot, ImproveOptions(params="top:5", rollouts=300))
-    full = time.perf_counter() - t0
-    print("\nrollout speed (serve 15, 500 samples, batch of 100, best of 3):")
-    for name, ms in rows:
-        print(f"  {name:22s} {ms:.3f} ms per rollout")
-    print(f"  300-rollout CMA-ES search (via-point, top:5, binding and reach check included): {full:.2f} s")
+    full, full_cpu = time.perf_counter() - t0, time.process_time() - c0
+    load = os.getloadavg()[0]
+    print(f"\nrollout speed (serve 15, 500 samples, batch of 100, best of 5; load average {load:.1f} on "
+          f"{os.cpu_count()} cores — CPU time is this process's, wall time includes waiting for a core):")
+    for name, cpu_ms, wall_ms in rows:
+        print(f"  {name:22s} {cpu_ms:.3f} ms CPU, {wall_ms:.3f} ms wall per rollout")
+    print(f"  300-rollout CMA-ES search (via-point, top:5, binding and reach check included): "
+          f"{full_cpu:.2f} s CPU, {full:.2f} s wall")
 
 
 def test_drag_fit() -> None:
