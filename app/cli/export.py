@@ -18,10 +18,12 @@ def register(sub: Any) -> argparse.ArgumentParser:
         help="check a model file against a robot's limits and for collisions (and write it for the controller)",
         description="Load a model file, evaluate the primitive (positions, velocities, "
                     "accelerations, analytically) over its time domain and check it against the "
-                    "robot's joint position, velocity and acceleration limits, and its arm and racket "
-                    "(the URDF's collision geometry) against the mount, the table, the floor / "
-                    "workspace box and itself (non-adjacent links), sampled so finely that nothing "
-                    "passes between two samples. Prints PASS or the violations and the first contact "
+                    "robot's joint position, velocity and acceleration limits (a limit the robot lacks is "
+                    "named as not checked), and its arm and end effector (the URDF's collision geometry) "
+                    "against the mount, the floor / workspace box, the table of the WAM's lab mount or a "
+                    "robot's scene file, and itself (every pair left out is listed with its reason), "
+                    "sampled so finely that nothing passes between two samples. A check that cannot run "
+                    "(no <collision> geometry) fails unless --no-collision. Prints PASS or the violations and the first contact "
                     "(time, bodies, penetration) with the minimum clearance; exits 1 on a violation "
                     "or a collision unless --force. With -o, writes the validated model there as JSON "
                     "or as a C++17 header (--format cpp).",
@@ -39,9 +41,10 @@ def register(sub: Any) -> argparse.ArgumentParser:
                    help="with --format cpp: the C++ namespace (default: from the output file's stem)")
     p.add_argument("--force", action="store_true",
                    help="export even when limits are violated or the arm collides (exit 0)")
-    p.add_argument("--samples", type=positive_int, default=1001, metavar="N",
-                   help="time samples of the limit check (default 1001; the collision check sets its "
-                        "own grid from the arm's top speed)")
+    p.add_argument("--samples", type=positive_int, default=None, metavar="N",
+                   help="time samples of the limit check (default: 1 kHz over the primitive's duration, "
+                        "as the dashboard's Safety tab checks; the collision check sets its own grid from "
+                        "the arm's top speed)")
     add_scene_option(p)
     p.add_argument("--no-collision", action="store_true", help="check the joint limits only")
     return p
@@ -75,12 +78,14 @@ def run(args: argparse.Namespace) -> int:
     checked = ", ".join(result.limits[0].checked) if result.limits[0].checked else "no limits"
     col = "" if result.collision_skipped else "; collisions"
     print(f"{path}: {prim.method} primitive, {prim.n_joints} joints, {prim.t_start:g}-{prim.t_end:g} s; "
-          f"robot {robot.name} ({robot.mount or ('URDF' if args.urdf else args.mount)}): checked {checked} "
-          f"at {args.samples} samples{col}")
+          f"robot {robot.name} ({robot.mount or 'URDF'}): checked {checked} "
+          f"at {result.limits[0].n_samples} samples{col}")
     for line in result.lines():
         print(line)
-    if result.collision_skipped and not args.no_collision:
-        warn(f"{path}: collision check not made: {result.collision_skipped}")
+    if result.collision_error:  # asked for and cannot run: never a silent pass, --force does not cover it
+        raise UserError(f"{path}: the collision check cannot run for robot {robot.name}: "
+                        f"{result.collision_error}; not exported (fix the URDF's <collision> geometry, or "
+                        "pass --no-collision to export with the limits checked only)")
     if not result.ok and not args.force:
         n_lim = sum(len(r.violations) for r in result.limits)
         n_col = sum(len(r.contacts) for r in result.collisions)
@@ -91,6 +96,11 @@ def run(args: argparse.Namespace) -> int:
         out = Path(args.output)
         if not result.ok:
             prim.notes = [*prim.notes, f"exported with --force despite {result.summary()} on {robot.name}"]
+        if args.no_collision:
+            prim.notes = [*prim.notes, f"collisions not checked (--no-collision) on {robot.name}"]
+        if result.missing_limits:
+            prim.notes = [*prim.notes, f"not checked on {robot.name}, which has no "
+                                       f"{', '.join(result.missing_limits)} limit"]
         if fmt == "cpp":
             from app.export.cpp import cpp_header, namespace_from
 
@@ -110,14 +120,19 @@ def run(args: argparse.Namespace) -> int:
 
 def add_robot_options(p: argparse.ArgumentParser, verb: str) -> None:
     """--robot / --mount / --urdf / --joint-map (shared with ``lsdp publish``)."""
-    p.add_argument("--robot", default="wam7", metavar="NAME", help=f"robot to {verb} (default wam7)")
-    p.add_argument("--mount", default="lab", choices=("lab", "upright"), help="robot mount (default lab)")
+    from app.cli.common import robot_help
+
+    p.add_argument("--robot", default="wam7", metavar="NAME", help=robot_help(f"robot to {verb}"))
+    p.add_argument("--mount", default=None,
+                   help="the robot's mount, a key of its robot.json 'urdf' (the WAM: lab or upright; "
+                        "default: the robot's default_mount)")
     p.add_argument("--urdf", metavar="PATH",
                    help=f"{verb} this URDF's arm instead of --robot (position and velocity limits and the "
-                        "collision geometry from the URDF; no acceleration limit)")
+                        "collision geometry from the URDF; no acceleration limit; for repeated use, "
+                        "lsdp robot add)")
     p.add_argument("--joint-map", metavar="MAP",
-                   help="with --urdf: model joint names -> URDF joints, e.g. 'J1=shoulder,J2=elbow' "
-                        "(or a list 'shoulder,elbow', or a JSON file)")
+                   help="with --urdf: the model's joint names -> URDF joints, 'J1=shoulder,J2=elbow', or the "
+                        "URDF joints in the model's column order 'shoulder,elbow', or a JSON file with either")
 
 
 def add_scene_option(p: argparse.ArgumentParser) -> None:
