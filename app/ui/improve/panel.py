@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from app.ui.improve.state import TaskChoice, curve_arrays, ranked_lines, result_line
-from app.ui.plots import PLOT_PADDING
+from app.ui.common.plots import PLOT_PADDING
 
 __all__ = ["ImprovePanel"]
 
