@@ -1,4 +1,8 @@
-"""The Improve tab on a real server, store and worker: via-point, search, live curve, ghost, Accept."""
+"""The Improve tab and the improve job on a real server, store and worker.
+
+The tab: via-point, search, live curve, ghost, Accept. The job (app.jobs.improve) through the same
+worker: history per update, lineage, the parent kept, a run without a parent refused.
+"""
 
 from __future__ import annotations
 
@@ -51,3 +55,25 @@ def test_improve_tab_searches_shows_and_accepts(shown: Any) -> None:
     info = ds.store.get_run(new, history=False)
     assert info.pinned and "accepted" in (info.name or "")
     assert np.array_equal(ds.store.primitive_for_run(run_id).theta, prim.theta)   # the parent unchanged
+
+
+def test_improve_job_history_lineage_and_refusal(shown: Any) -> None:
+    from app.jobs.improve import submit_improve
+
+    ds, run_id = shown
+    parent = ds.store.primitive_for_run(run_id)
+    p = ds.robot.fk_path(parent.evaluate(np.array([0.5])), "racket")[0] + [0.0, 0.0, 0.02]
+    task = {"kind": "viapoint", "time": 0.5, "point": p.tolist(), "tolerance": 0.01}
+    new = submit_improve(ds.jobs, run_id, task, params="all", method="pibb", rollouts=30, seed=1)
+    run = ds.jobs.wait(new, RUN_TIMEOUT)
+    assert run.status == "done", run.error
+    assert [h["iteration"] for h in run.history] == [1, 2, 3]          # 30 rollouts, 10 per update
+    costs = [h["cost"] for h in run.history]
+    assert all(b <= a for a, b in zip(costs, costs[1:]))
+    prov = ds.store.primitive_for_run(new).metrics["improvement"]
+    assert prov["parent"]["run_id"] == run_id and prov["rollouts"] == 30 and prov["method"] == "pibb"
+    assert prov["best_cost"] <= prov["parent_cost"]
+    demo = run.demo_ids[0]
+    bad = ds.jobs.train("improve", 0.01, 1e-6, [demo], {"task": task})
+    failed = ds.jobs.wait(bad, 60)
+    assert failed.status == "failed" and "warm_start_run" in (failed.error or "")
