@@ -157,3 +157,27 @@ def test_claim_grid() -> None:
     print("| --- | --- | --- | --- | --- | --- | --- |")
     for key, vals in results.items():
         print(_row(key, vals, budget))
+
+
+def test_serve_search() -> None:
+    """The serve task: each demonstration's LSDP primitive, searched for a landing on the far half.
+
+    ``LSDP_BENCH_IMPROVE_SERVES`` (default ``14,15,16,17,18`` here), 600 rollouts, seed 0, σ 2.
+    """
+    from app.improve import ImproveOptions, improve_primitive
+
+    serves = [int(s) for s in _env("LSDP_BENCH_IMPROVE_SERVES", "14,15,16,17,18")]
+    print("\nserve task (600 rollouts, seed 0, sigma 2):")
+    print("| serve | method | params | parent | best | landing to target | CPU |")
+    print("| --- | --- | --- | --- | --- | --- | --- |")
+    for s in serves:
+        prim, robot = _serve_primitive(s)
+        for method in ("pibb", "cma"):
+            for params in ("top:3", "all"):
+                c0 = time.process_time()
+                res = improve_primitive(prim, {"kind": "serve"}, robot, ImproveOptions(
+                    params=params, method=method, rollouts=600, seed=0, sigma=2.0))
+                b = res.best_row
+                dist = f"{100 * b['landing_distance']:.1f} cm" if b["landing_distance"] is not None else "–"
+                print(f"| {s} | {method} | {params} | {res.parent_row['outcome']} ({res.parent_row['cost']:.2f}) | "
+                      f"{b['outcome']} ({b['cost']:.3f}) | {dist} | {time.process_time() - c0:.1f} s |", flush=True)
