@@ -156,3 +156,23 @@ def test_sim_solver_tracks_close_to_the_command(robot):
     sim = bind_task(spec, p, robot, solver="sim").parent_costs
     assert kin.terms["distance"][0] < 1e-4                # linear interpolation between samples
     assert 0 < sim.terms["distance"][0] < 0.05          # the measured trajectory lags the command a little
+
+
+@pytest.mark.parametrize("text, needle", [
+    (None, "task file not found"),
+    ("{not json", "not valid JSON (line 1"),
+    ('{"kind": "viapoint", "time": 0.5, "point": [0, 0, 0], "tolerance": -1}', "'tolerance' must be > 0"),
+])
+def test_cli_bad_task_file_is_one_line_and_writes_nothing(tmp_path, capsys, text, needle):
+    from app.cli import main
+
+    model = tmp_path / "m.json"
+    model.write_text(wam_primitive(k=4).to_json())
+    task = tmp_path / "t.json"
+    if text is not None:
+        task.write_text(text)
+    out = tmp_path / "out.json"
+    assert main(["improve", str(model), "--task", str(task), "-o", str(out), "--quiet"]) == 1
+    err = capsys.readouterr().err
+    assert needle in err and str(task) in err and "Traceback" not in err
+    assert not out.exists()

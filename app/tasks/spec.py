@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -247,8 +247,3 @@ def read_task_json(source: str | Path | dict[str, Any]) -> tuple[dict[str, Any],
     if not isinstance(data, dict):
         raise TaskError(f"{path}: expected a JSON object with a 'kind', got {type(data).__name__}")
     return data, str(path)
-
-
-def dataclass_defaults(cls: type) -> dict[str, Any]:
-    """Field name → default of a dataclass (for documentation and ``to_json``)."""
-    return {f.name: f.default for f in fields(cls)}
