@@ -204,3 +204,15 @@ def test_bounce_on_the_own_half_then_landing_or_net():
     assert clean.outcome[0] == 0 and clean.landing[0, 0] > 0               # landed on the far half
     lossy = _dropped_on_tilted_racket(table_restitution=0.9, table_friction_along=0.7)
     assert lossy.outcome[0] == 1 and np.isnan(lossy.landing[0, 0])          # into the net
+
+
+def test_viapoint_normal_error(robot, prim):
+    t = np.linspace(0, 1, 501)
+    T = robot.fk_transforms(prim.evaluate(t[200:201]), "racket")[0]
+    base = {"kind": "viapoint", "time": float(t[200]), "point": T[:3, 3].tolist(), "tolerance": 0.01,
+            "samples": 501}
+    same = bind_task(load_task({**base, "normal": T[:3, 2].tolist()}), prim, robot).parent_costs
+    side = bind_task(load_task({**base, "normal": T[:3, 0].tolist()}), prim, robot).parent_costs
+    assert same.terms["normal_error"][0] == pytest.approx(0.0, abs=1e-6)
+    assert side.terms["normal_error"][0] == pytest.approx(np.pi / 2, abs=1e-6)
+    assert side.total[0] - same.total[0] == pytest.approx(0.05 * np.pi / 2, abs=1e-6)
