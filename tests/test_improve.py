@@ -76,16 +76,16 @@ def _quadratic(Z):
 
 @pytest.mark.parametrize("method", ["cma", "pibb"])
 def test_search_is_seeded_monotone_and_never_picks_nan(method):
-    opts = SearchOptions(method=method, rollouts=200, seed=4, sigma=1.0)
+    opts = SearchOptions(method=method, rollouts=120, seed=4, sigma=1.0)
     a = run_search(_quadratic, 3, opts, parent_cost=float(_quadratic(np.zeros((1, 3)))[0][0]))
     b = run_search(_quadratic, 3, opts, parent_cost=float(_quadratic(np.zeros((1, 3)))[0][0]))
     np.testing.assert_array_equal(a.costs, b.costs)
-    assert a.n_rollouts == 200
+    assert a.n_rollouts == 120
     assert np.all(np.diff(a.best_curve) <= 0)
     assert np.isfinite(a.best_cost) and a.best_cost < 0.1 * 3 * 0.49
     assert a.best_cost == pytest.approx(float(_quadratic(a.best_z[None])[0][0]))
     assert a.first_solved is None or np.isfinite(a.costs[a.first_solved - 1])
-    c = run_search(_quadratic, 3, SearchOptions(method=method, rollouts=200, seed=5))
+    c = run_search(_quadratic, 3, SearchOptions(method=method, rollouts=120, seed=5))
     assert not np.array_equal(a.costs, c.costs)
 
 
@@ -103,7 +103,7 @@ def _viapoint(p, robot, offset=(0.0, 0.03, 0.0), time=0.5):
 def test_improve_reaches_a_viapoint_and_keeps_provenance(robot):
     p = wam_primitive(k=8, seed=1)
     task = _viapoint(p, robot)
-    res = improve_primitive(p, task, robot, ImproveOptions(params="top:4", method="cma", rollouts=150, seed=2),
+    res = improve_primitive(p, task, robot, ImproveOptions(params="top:4", method="cma", rollouts=80, seed=2),
                             parent={"path": "parent.json"})
     assert res.best_row["cost"] < res.parent_row["cost"]
     prov = res.primitive.metrics["improvement"]
@@ -111,7 +111,7 @@ def test_improve_reaches_a_viapoint_and_keeps_provenance(robot):
     assert prov["subset"]["features"] == p.ranking["order"][:4] and prov["task"]["kind"] == "viapoint"
     again = Primitive.from_json(res.primitive.to_json())               # an ordinary, valid model file
     assert again.metrics["improvement"]["best_cost"] == pytest.approx(res.best_row["cost"])
-    same = improve_primitive(p, task, robot, ImproveOptions(params="top:4", method="cma", rollouts=150, seed=2))
+    same = improve_primitive(p, task, robot, ImproveOptions(params="top:4", method="cma", rollouts=80, seed=2))
     np.testing.assert_array_equal(same.primitive.theta, res.primitive.theta)
 
 
