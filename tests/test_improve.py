@@ -176,3 +176,12 @@ def test_cli_bad_task_file_is_one_line_and_writes_nothing(tmp_path, capsys, text
     err = capsys.readouterr().err
     assert needle in err and str(task) in err and "Traceback" not in err
     assert not out.exists()
+
+
+def test_parallel_rollouts_give_the_same_search(robot):
+    p = wam_primitive(k=6, seed=4)
+    task = _viapoint(p, robot)
+    one = improve_primitive(p, task, robot, ImproveOptions(params="top:3", method="pibb", rollouts=40, seed=3))
+    two = improve_primitive(p, task, robot, ImproveOptions(params="top:3", method="pibb", rollouts=40, seed=3,
+                                                           n_jobs=2), problem=one.problem)
+    np.testing.assert_array_equal(one.search.costs, two.search.costs)

@@ -46,6 +46,8 @@ def register(sub: Any) -> argparse.ArgumentParser:
                    help="initial exploration, 1 = 0.05 rad of θ, 2%% of the duration for centres, 0.1 in "
                         "log width (default 1)")
     p.add_argument("--popsize", type=positive_int, metavar="L", help="rollouts per update")
+    p.add_argument("--jobs", type=positive_int, default=1, metavar="J",
+                   help="threads costing an update's rollouts in parallel (default 1; same results)")
     p.add_argument("--solver", choices=("kinematic", "sim"), default="kinematic",
                    help="kinematic: the commanded trajectory (default); sim: the simulated robot")
     p.add_argument("-o", "--output", required=True, metavar="OUT", help="improved model file (JSON)")
@@ -70,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         opts = ImproveOptions(params=args.params, order=args.order, with_basis=args.with_basis,
                               method=args.method, rollouts=args.rollouts, seed=args.seed, solver=args.solver,
-                              sigma=args.sigma, popsize=args.popsize)
+                              sigma=args.sigma, popsize=args.popsize, n_jobs=args.jobs)
     except ValueError as exc:
         raise UserError(str(exc)) from None
     tty = sys.stderr.isatty()

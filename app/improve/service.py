@@ -48,6 +48,10 @@ class ImproveOptions:
         Initial exploration (1 = the subset's scales: 0.05 rad of θ, …).
     popsize : int or None
     stop_when_solved : bool
+    n_jobs : int
+        Threads that cost one update's rollouts in parallel (joblib, threading
+        backend: the compiled kinematics and ball flight release the GIL);
+        1 = the batch in one call. The costs are the same for any value.
     """
 
     params: str = "top:5"
@@ -60,9 +64,12 @@ class ImproveOptions:
     sigma: float = 1.0
     popsize: int | None = None
     stop_when_solved: bool = False
+    n_jobs: int = 1
     search: SearchOptions = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
+        if isinstance(self.n_jobs, bool) or not isinstance(self.n_jobs, int) or self.n_jobs < 1:
+            raise ValueError(f"n_jobs: expected a whole number >= 1, got {self.n_jobs!r}")
         object.__setattr__(self, "search", SearchOptions(
             method=self.method, rollouts=self.rollouts, seed=self.seed, sigma=self.sigma, popsize=self.popsize,
             stop_when_solved=self.stop_when_solved))
@@ -110,9 +117,18 @@ def improve_primitive(prim: Any, task: Any, robot: Any, options: ImproveOptions,
     parent_row = problem.parent_costs.row(0)
     parent_cost = parent_row["cost"] if parent_row["cost"] is not None else math.inf
 
-    def cost_fn(Z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def one(Z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         costs = problem.run(*subset.trajectories(Z))
         return costs.total, problem.task.solved(costs) & np.isfinite(costs.total)
+
+    def cost_fn(Z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if options.n_jobs == 1 or Z.shape[0] < 2 * options.n_jobs:
+            return one(Z)
+        from joblib import Parallel, delayed
+
+        parts = Parallel(n_jobs=options.n_jobs, prefer="threads")(
+            delayed(one)(chunk) for chunk in np.array_split(Z, options.n_jobs))
+        return np.concatenate([c for c, _ in parts]), np.concatenate([s for _, s in parts])
 
     result = run_search(cost_fn, subset.size, options.search, parent_cost=parent_cost, progress=progress)
     best = subset.primitive_of(result.best_z)
