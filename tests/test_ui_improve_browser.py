@@ -1,4 +1,7 @@
-"""The Improve tab in headless Chromium (skipped without /usr/bin/chromium): place the via-point, run a search."""
+"""The Improve tab in headless Chromium (skipped without /usr/bin/chromium): open it, place the via-point.
+
+The search, the curve, the ghost and Accept are driven without a browser in tests/test_ui_improve.py.
+"""
 
 from __future__ import annotations
 
@@ -8,7 +11,7 @@ import pytest
 
 from tests.test_ui_training import RUN_TIMEOUT, add_small_demo, fast_lsdp_settings, panel_of
 from tests.test_ui_training_browser import open_tab
-from tests.ui_helpers import chromium, make_dashboard, open_page, require_chromium, row, wait_for
+from tests.ui_helpers import chromium, make_dashboard, open_page, require_chromium, wait_for
 
 pytestmark = [pytest.mark.browser, pytest.mark.timeout(240)]
 
@@ -31,12 +34,5 @@ def test_improve_tab_in_browser(tmp_path: Path) -> None:
         assert wait_for(lambda: (tab.refresh() or True) and not tab.start.disabled, 30)
         page.get_by_role("button", name="Place via-point at the racket").first.click()
         page.get_by_text("via-point: (").first.wait_for(timeout=15_000)
-        inp = row(page, "Rollouts").locator("input").first
-        inp.fill("20")
-        inp.press("Enter")
-        assert wait_for(lambda: int(tab.rollouts.value) == 20, 10)
-        page.get_by_role("button", name="Improve").last.click()
-        assert wait_for(lambda: tab.result is not None, RUN_TIMEOUT)
-        page.get_by_text("rollouts").first.wait_for(timeout=15_000)
-        page.get_by_role("button", name="Accept").first.click()
-        assert wait_for(lambda: ds.store.get_run(tab.run_id, history=False).pinned, 15)
+        page.get_by_text("searched").first.wait_for(timeout=15_000)       # the ranked list's header
+        assert not tab.start.disabled and tab.choice.point != [0.0, 0.0, 0.0]
