@@ -290,6 +290,9 @@ def attach_part2(dashboard: Dashboard) -> None:
     from app.ui import generalise  # policy's hook: the Generalise tab (app/ui/generalise/)
 
     generalise.register(dashboard)
+    from app.ui import improve  # improve's hook: the Improve tab (policy search on the ranking)
+
+    improve.register(dashboard)
 
 
 def train_builtin(dashboard: Dashboard) -> int | None:
