@@ -135,3 +135,20 @@ def test_plan_is_continuous_through_its_phases(wam) -> None:
     np.testing.assert_allclose(plan.qd[-1], 0.0, atol=1e-9)
     np.testing.assert_allclose(plan.q[-1], prim.evaluate(np.array([prim.t_end]))[0], atol=1e-7)
     assert json.loads(encode_setpoint(0.0, plan.q[0], plan.qd[0], plan.qdd[0]))["q"] == list(plan.q[0])
+
+
+def test_sim_robot_options_home_and_addresses(wam) -> None:
+    from app.execute.service import parse_home, parse_target
+
+    np.testing.assert_array_equal(parse_home("rest_left", wam), wam.postures["rest_left"])
+    np.testing.assert_allclose(parse_home("0,0,0,1.5,-1.5,0,0", wam), [0, 0, 0, 1.5, -1.5, 0, 0])
+    assert parse_home(None, wam) is None
+    with pytest.raises(ValueError, match="posture"):
+        parse_home("somewhere", wam)
+    with pytest.raises(ValueError, match="7 joint angles"):
+        parse_home("0,0", wam)
+    with pytest.raises(ValueError, match="outside its limits"):
+        parse_home("0,0,0,9,0,0,0", wam)
+    assert parse_target("udp://10.0.0.2:9880") == ("10.0.0.2", 9880)
+    with pytest.raises(ValueError, match="udp://"):
+        parse_target("tcp://10.0.0.2:9880")
