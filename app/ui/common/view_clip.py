@@ -103,8 +103,14 @@ class ClipBuilding:
                 "label": (f"run #{rid} " if rid is not None else "") + str(p.method),
                 "path": ctx.fk_path(("prim", id(p), rec_id, demo_id, start, stop), gq),
             })
+        if not ghosts:  # an execution on a robot: the ghost is what was commanded
+            commanded = self._commanded_ghost(rec, rec_id, demo_id, start, stop, t)
+            if commanded is not None:
+                ghosts.append(commanded)
         prim_label = ""
-        if ghosts:
+        if ghosts and ghosts[0]["run_id"] is None and ghosts[0]["label"] == "commanded":
+            prim_label = " · ghost: the commanded positions"
+        elif ghosts:
             prim_label = f" · ghost: {prim.method}" + (f" (run {run_id})" if run_id is not None else "")
             if len(ghosts) > 1:
                 prim_label += f" + {len(ghosts) - 1} more"
@@ -126,6 +132,24 @@ class ClipBuilding:
             extras={"tracks": tracks, "ghosts": ghosts},
         )
         self._install(clip, (acc_demo, ghosts), rewind=rewind)
+
+    def _commanded_ghost(self, rec: Any, rec_id: int, demo_id: int | None, start: int, stop: int,
+                         t: np.ndarray) -> dict[str, Any] | None:
+        """The ghost of a recording that is an execution (app.store executions): the
+        positions commanded to the robot on the clip's samples; None for any other recording."""
+        find = getattr(self.store, "execution_for_recording", None)
+        if find is None:
+            return None
+        try:
+            info = find(rec_id)
+            if info is None or info.q_cmd is None or info.q_cmd.shape[0] != rec.n_samples:
+                return None
+            gq = to_robot_order(info.q_cmd[start:stop], rec.joint_names, self.robot, f"execution {info.id}")
+        except (KeyError, ValueError):
+            return None
+        owner = ("execution", int(info.id))
+        return {"run_id": None, "q": gq, "acc": display_acceleration(t, gq), "primitive": owner,
+                "label": "commanded", "path": self.ctx.fk_path(("commanded", int(info.id), start, stop), gq)}
 
     def _part(self, key: tuple[Any, ...], make: Any, owner: Any = None) -> Any:
         """``make()`` kept for ``key`` among this view's last few clip parts (a
