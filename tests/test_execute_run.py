@@ -181,3 +181,20 @@ def test_malformed_state_packets_are_counted_and_ignored(wam, prim) -> None:
 def test_port_in_use_is_a_clear_error(wam, server) -> None:
     with pytest.raises(OSError, match="in use"):
         SimRobotServer(SimRobot(wam, plant="ideal"), port=server.address[1])
+
+
+def test_states_also_go_to_every_send_address_as_live_packets(wam) -> None:
+    from app.live.packets import PacketValidator
+
+    listener = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    listener.bind(("127.0.0.1", 0))
+    listener.settimeout(2.0)
+    try:
+        with SimRobotServer(SimRobot(wam, plant="ideal"), port=0, send=[listener.getsockname()]).start():
+            live = PacketValidator(wam.joint_names)
+            got = [live.parse(listener.recv(65536))[0] for _ in range(20)]  # no setpoint needed: it holds home
+    finally:
+        listener.close()
+    assert all(s is not None for s in got)
+    np.testing.assert_allclose(got[-1].q[0], wam.home)
+    assert got[-1].t[0] > got[0].t[0]
