@@ -37,6 +37,8 @@ def register(sub: Any) -> argparse.ArgumentParser:
     p.add_argument("--mount", default=None,
                    help="robot mount (the WAM: lab or upright; default: the robot's default_mount)")
     p.add_argument("--no-collision", action="store_true", help="check the joint limits only")
+    p.add_argument("--realtime", action="store_true",
+                   help="ask for real-time scheduling (SCHED_FIFO; needs the permission) for steadier 2 ms ticks")
     p.add_argument("--quiet", action="store_true", help="no status lines")
     return p
 
@@ -56,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
     if robot is None:
         raise UserError("--robot none: lsdp run needs the robot's limits")
     opts = RunOptions(speed=args.speed, demo=args.demo, record=Path(args.record) if args.record else None,
-                      collisions=not args.no_collision)
+                      collisions=not args.no_collision, realtime=args.realtime)
     try:
         prepared = prepare_run(prim, robot, host, port, opts)
     except RunRefused as exc:

@@ -39,6 +39,8 @@ def register(sub: Any) -> argparse.ArgumentParser:
     p.add_argument("--mount", default=None,
                    help="robot mount (the WAM: lab or upright; default: the robot's default_mount)")
     p.add_argument("--rate", type=positive_float, default=500.0, metavar="HZ", help="control rate (default 500)")
+    p.add_argument("--realtime", action="store_true",
+                   help="ask for real-time scheduling (SCHED_FIFO; needs the permission) for steadier ticks")
     p.add_argument("--quiet", action="store_true", help="no status lines")
     return p
 
@@ -60,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
               f"{args.rate:g} Hz; states to the latest sender"
               + (f" and {', '.join(args.send)}" if args.send else "") + "; Ctrl-C to stop", flush=True)
     try:
-        server.serve()
+        server.serve(realtime=args.realtime)
     except KeyboardInterrupt:
         if not args.quiet:
             c = server.counts

@@ -38,7 +38,7 @@ FloatArray = NDArray[np.float64]
 
 
 def _floats(values: FloatArray | Sequence[float]) -> list[float]:
-    return [float(x) for x in np.asarray(values, dtype=np.float64).ravel()]
+    return np.asarray(values, dtype=np.float64).ravel().tolist()  # type: ignore[no-any-return]
 
 
 def encode_setpoint(t: float, q: FloatArray | Sequence[float], qd: FloatArray | Sequence[float] | None = None,

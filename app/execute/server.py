@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 from app.execute.motion import MotionLimits, Segment, motion_limits, plan_stop
 from app.execute.protocol import Reject, SetpointParser, encode_state
 from app.execute.sim import SimRobot
-from app.execute.ticker import Ticker
+from app.execute.ticker import REALTIME_SPIN_S, Ticker, request_realtime
 
 __all__ = ["SimRobotServer", "ServerCounts", "WATCHDOG_S"]
 
@@ -117,11 +117,11 @@ class SimRobotServer:
         self.close()
 
     # --------------------------------------------------------------------- loop
-    def serve(self, max_ticks: int | None = None) -> None:
-        """The 500 Hz loop until :meth:`close` (or ``max_ticks``)."""
+    def serve(self, max_ticks: int | None = None, *, realtime: bool = False) -> None:
+        """The 500 Hz loop until :meth:`close` (or ``max_ticks``); ``realtime`` asks for SCHED_FIFO."""
         sim = self.sim
         n = len(self.names)
-        ticker = Ticker(sim.rate_hz)
+        ticker = Ticker(sim.rate_hz, spin_s=REALTIME_SPIN_S) if realtime and request_realtime() else Ticker(sim.rate_hz)
         cmd = (sim.q.copy(), np.zeros(n), np.zeros(n))
         reply: tuple[str, int] | None = None
         last_rx: float | None = None

@@ -30,7 +30,7 @@ from app.execute.motion import MotionLimits, Segment, motion_limits, plan_stop
 from app.execute.plan import PHASES, ExecutionPlan, check_speed, plan_execution
 from app.execute.protocol import State, StateParser, encode_setpoint
 from app.execute.record import RecordWriter
-from app.execute.ticker import Ticker
+from app.execute.ticker import REALTIME_SPIN_S, Ticker, request_realtime
 
 __all__ = ["RunOptions", "RunRefused", "RunResult", "Run", "prepare_run", "HELLO"]
 
@@ -68,6 +68,9 @@ class RunOptions:
         Make the limit and collision check (off only for tests of the protocol).
     collisions : bool
         Include the collision check.
+    realtime : bool
+        Ask for SCHED_FIFO for the streaming thread (:func:`~app.execute.ticker.request_realtime`);
+        when granted the ticker spins only the last 0.06 ms of each tick.
     """
 
     speed: float = 1.0
@@ -79,6 +82,7 @@ class RunOptions:
     hold_s: float = 0.3
     check: bool = True
     collisions: bool = True
+    realtime: bool = False
 
 
 @dataclass
@@ -117,6 +121,7 @@ class RunResult:
     cpu_s: float = 0.0
     wall_s: float = 0.0
     joint_names: tuple[str, ...] = ()
+    realtime: bool = False
 
     @property
     def exit_code(self) -> int:
@@ -195,7 +200,8 @@ class Run:
         inv = np.argsort(self.order)  # primitive columns → robot order
         cap = plan.t.size + int(opts.rate_hz * (opts.hold_s + 2.0)) + 10
         res = _allocate(cap, n, names)
-        ticker = Ticker(opts.rate_hz)
+        realtime = request_realtime() if opts.realtime else False
+        ticker = Ticker(opts.rate_hz, spin_s=REALTIME_SPIN_S) if realtime else Ticker(opts.rate_hz)
         stopping: Segment | None = None
         stop_k = 0
         status, message = "done", "done"
@@ -258,6 +264,7 @@ class Run:
             res.refused = dict(link.parser.counts)
             res.skipped_ticks = ticker.skipped
             res.cpu_s, res.wall_s = time.process_time() - cpu0, time.perf_counter() - wall0
+            res.realtime = realtime
             if self.writer is not None:
                 self.writer.close()
             link.close()

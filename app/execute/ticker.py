@@ -11,7 +11,23 @@ from __future__ import annotations
 
 import time
 
-__all__ = ["Ticker"]
+__all__ = ["Ticker", "request_realtime", "REALTIME_SPIN_S"]
+
+#: the spin a ticker needs when it runs at real-time priority (wake-ups within ~0.1 ms), s
+REALTIME_SPIN_S = 6e-5
+
+
+def request_realtime(priority: int = 10) -> bool:
+    """Ask for SCHED_FIFO at ``priority`` for this process (what a real robot PC runs its
+    streaming loop at); True when granted. Needs the permission (root or CAP_SYS_NICE /
+    an rtprio limit); without it nothing changes."""
+    import os
+
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(priority)))
+    except (AttributeError, OSError, PermissionError):
+        return False
+    return True
 
 
 class Ticker:

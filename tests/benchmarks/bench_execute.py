@@ -48,24 +48,34 @@ def _named(prim, robot):
     return dataclasses.replace(prim, joint_names=tuple(robot.joint_names))
 
 
-def test_setpoint_timing_and_cpu(wam, serves_dir) -> None:
-    """500 Hz setpoints to a sim-robot process on loopback for DURATION_S: |Δt − 2 ms|, gaps, CPU."""
+@pytest.mark.parametrize("realtime", [False, True], ids=["normal", "realtime"])
+def test_setpoint_timing_and_cpu(wam, serves_dir, realtime) -> None:
+    """500 Hz setpoints to a sim-robot process on loopback for DURATION_S: |Δt − 2 ms|, gaps, CPU;
+    once at normal priority, once asking for SCHED_FIFO (--realtime; skipped without the permission)."""
     t, q = _serve(serves_dir, 14)
     prim = _named(LSDP().fit(t, q).primitive_, wam)
     speed = min(1.0, (prim.t_end - prim.t_start) / DURATION_S)
     env = {**os.environ, "PYTHONPATH": str(ROOT), "PYTHONUNBUFFERED": "1"}
-    sim = subprocess.Popen([sys.executable, "-m", "app.cli", "sim-robot", "--port", "0", "--plant", "ideal"],
+    flags = ["--realtime"] if realtime else []
+    sim = subprocess.Popen([sys.executable, "-m", "app.cli", "sim-robot", "--port", "0", "--plant", "ideal", *flags],
                            stdout=subprocess.PIPE, text=True, env=env, cwd=ROOT)
     try:
         port = int(sim.stdout.readline().split("udp://127.0.0.1:")[1].split(",")[0])
-        run = prepare_run(prim, wam, "127.0.0.1", port, RunOptions(speed=speed, collisions=False, hold_s=0.1))
+        run = prepare_run(prim, wam, "127.0.0.1", port, RunOptions(speed=speed, collisions=False, hold_s=0.1,
+                                                                    realtime=realtime))
         res = run.execute()
+        if realtime:
+            import os as _os
+
+            _os.sched_setscheduler(0, _os.SCHED_OTHER, _os.sched_param(0))  # back to normal for the rest
     finally:
         sim.send_signal(signal.SIGINT)
         sim.communicate(timeout=10)
     dt = np.diff(res.send_times)
     dev = np.abs(dt - 0.002) * 1e3
-    print(f"\nsetpoint timing over {res.wall_s:.1f} s ({res.t.size} setpoints, speed {speed:.4f}): "
+    if realtime and not res.realtime:
+        pytest.skip("no permission for real-time scheduling here")
+    print(f"\nsetpoint timing{' (realtime)' if realtime else ''} over {res.wall_s:.1f} s ({res.t.size} setpoints, speed {speed:.4f}): "
           f"p50 |dt-2ms| {np.percentile(dev, 50):.3f} ms, p99 {np.percentile(dev, 99):.3f} ms, "
           f"max gap {dt.max() * 1e3:.2f} ms, gaps > 4 ms: {(dt > 0.004).sum()}, skipped ticks {res.skipped_ticks}; "
           f"lsdp run loop CPU {100 * res.cpu_s / res.wall_s:.1f} % of a core; load avg {os.getloadavg()[0]:.1f}")
