@@ -150,5 +150,9 @@ def test_sim_robot_options_home_and_addresses(wam) -> None:
     with pytest.raises(ValueError, match="outside its limits"):
         parse_home("0,0,0,9,0,0,0", wam)
     assert parse_target("udp://10.0.0.2:9880") == ("10.0.0.2", 9880)
+    from app.execute.service import SimRobotOptions, start_sim_robot
+
+    with pytest.raises(ValueError, match="0-65535"):
+        start_sim_robot(SimRobotOptions(port=99999))
     with pytest.raises(ValueError, match="udp://"):
         parse_target("tcp://10.0.0.2:9880")

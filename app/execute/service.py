@@ -102,6 +102,8 @@ def start_sim_robot(opts: SimRobotOptions) -> SimRobotServer:
     """
     from app.robots import get_robot
 
+    if not 0 <= int(opts.port) <= 65535:
+        raise ValueError(f"--port {opts.port}: expected 0-65535 (0 = any free port)")
     robot = get_robot(opts.robot, mount=opts.mount, load_meshes=False)
     home = parse_home(opts.home, robot)
     send = [parse_target(s, "--send") for s in opts.send]

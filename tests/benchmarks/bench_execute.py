@@ -89,7 +89,10 @@ def test_sim_speed_offline(wam) -> None:
     q = wam.home + 0.4 * np.sin(2 * np.pi * 0.5 * t)[:, None]
     sim.track(t[:50], q[:50])
     best = min(_time(lambda: sim.track(t, q)) for _ in range(3))
-    print(f"\nsim-robot offline: {t[-1]:.0f} s of WAM motion in {best * 1e3:.0f} ms = {t[-1] / best:.0f}x real time")
+    cpu = min(_cpu(lambda: sim.track(t, q)) for _ in range(3))
+    print(f"\nsim-robot offline: {t[-1]:.0f} s of WAM motion in {best * 1e3:.0f} ms wall = {t[-1] / best:.0f}x real "
+          f"time; {cpu * 1e3:.0f} ms CPU = {t[-1] / cpu:.0f}x real time per CPU second (load avg "
+          f"{os.getloadavg()[0]:.1f})")
     assert t[-1] / best > 1.0
 
 
@@ -97,6 +100,12 @@ def _time(fn) -> float:
     t0 = time.perf_counter()
     fn()
     return time.perf_counter() - t0
+
+
+def _cpu(fn) -> float:
+    t0 = time.process_time()
+    fn()
+    return time.process_time() - t0
 
 
 def test_stop_from_full_speed(wam) -> None:
