@@ -5,6 +5,7 @@ See :class:`app.store.store.Store`. The default file is
 """
 
 from app.store.executions import ExecutionInfo
+from app.store.parse import DamagedRowError
 from app.store.schema import SCHEMA_VERSION, STATUSES, StoreError, StoreVersionError
 from app.store.store import (
     ANALYSIS_METHODS,
@@ -30,6 +31,7 @@ __all__ = [
     "SCHEMA_VERSION",
     "STATUSES",
     "TERMINAL_STATUSES",
+    "DamagedRowError",
     "DemoInfo",
     "ExecutionInfo",
     "PrimitiveInfo",
