@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from app.execute.figures import on_robot_figures
+from app.robots import get_robot
 from app.ui.execute import start_for
 from app.ui.execute.state import Busy
 from execute_helpers import short_primitive
@@ -33,7 +34,7 @@ def test_targets_need_an_option_and_only_one() -> None:
 
 
 def test_execute_tab_runs_stores_and_owns_and_compare_shows_on_robot_rows(tmp_path: Path) -> None:
-    with make_dashboard(tmp_path / "s.sqlite", load_builtin=False) as ds:
+    with make_dashboard(tmp_path / "s.sqlite", load_builtin=False, robot=get_robot(load_meshes=False)) as ds:
         gentle = _with_primitive(ds, seconds=0.6, amp=0.1)
         run_id = _with_primitive(ds, seconds=0.25, amp=0.4)
         # Compare: tracking and effort of each ghost's primitive on the simulated WAM
