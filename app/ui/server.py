@@ -390,6 +390,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"  reachable at {args.host}:{server.get_port()}: every client needs the token in this URL",
                   flush=True)
         print(f"live joint states: {', '.join(live.hub.addresses) or 'off'}", flush=True)
+        if execute is not None:
+            print(f"Execute tab target: {execute.controller.target.label}", flush=True)
         if args.open and not args.no_browser:
             import webbrowser
 
