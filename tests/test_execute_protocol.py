@@ -24,6 +24,11 @@ def wam():
     return get_robot("wam7", load_meshes=False)
 
 
+@pytest.fixture(scope="module")
+def prim(wam):
+    return short_primitive(wam)
+
+
 def test_setpoint_round_trip_any_name_order() -> None:
     q, qd, qdd = np.array([0.1, -0.2, 0.3]), np.array([1.0, 2.0, 3.0]), np.array([-4.0, 5.0, 6.5])
     parser = SetpointParser(NAMES)
@@ -111,8 +116,7 @@ def test_stop_from_random_moving_states_reaches_rest_within_the_limits(wam, data
     assert seg.duration <= 0.5 + 1e-9  # stop from full speed: at rest within 0.5 s
 
 
-def test_speed_scales_time_velocity_and_acceleration(wam) -> None:
-    prim = short_primitive(wam)
+def test_speed_scales_time_velocity_and_acceleration(prim) -> None:
     full, half = primitive_segment(prim, 1.0), primitive_segment(prim, 0.5)
     assert half.duration == pytest.approx(2 * full.duration)
     np.testing.assert_allclose(half.q[::2], full.q, atol=1e-12)
@@ -123,8 +127,7 @@ def test_speed_scales_time_velocity_and_acceleration(wam) -> None:
             check_speed(bad)
 
 
-def test_plan_is_continuous_through_its_phases(wam) -> None:
-    prim = short_primitive(wam)
+def test_plan_is_continuous_through_its_phases(wam, prim) -> None:
     lim = motion_limits(wam)
     plan = plan_execution(prim, wam.home - 0.2, lim, speed=0.7)
     assert [PHASES[p] for p in np.unique(plan.phase)] == ["approach", "primitive", "hold"]
@@ -156,3 +159,16 @@ def test_sim_robot_options_home_and_addresses(wam) -> None:
         start_sim_robot(SimRobotOptions(port=99999))
     with pytest.raises(ValueError, match="udp://"):
         parse_target("tcp://10.0.0.2:9880")
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.lists(st.floats(0.05, 0.95), min_size=7, max_size=7), st.sampled_from([1.0, 0.5, 0.2]))
+def test_execution_plan_from_random_poses_stays_within_the_limits(wam, prim, u, speed) -> None:
+    """The whole plan (gentle approach, the primitive at speed S, the settle) from any pose within the limits."""
+    lim = motion_limits(wam)
+    start = wam.lower + np.array(u) * (wam.upper - wam.lower)
+    plan = plan_execution(prim, start, lim, speed=speed)
+    np.testing.assert_allclose(plan.q[0], start, atol=1e-9)
+    assert (np.abs(plan.qd) <= lim.velocity * (1 + 1e-6)).all()
+    assert (np.abs(plan.qdd) <= lim.acceleration * (1 + 1e-6)).all()
+    assert (plan.q >= wam.lower - 1e-9).all() and (plan.q <= wam.upper + 1e-9).all()
