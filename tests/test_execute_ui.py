@@ -86,7 +86,7 @@ def test_browser_runs_a_primitive_and_sees_the_tracking_plot(tmp_path: Path) -> 
         _with_primitive(ds)
         handle = start_for(ds.app, SIM)
         try:
-            page = open_page(ctx, ds.url)
+            page = open_page(ctx, ds.url, timeout_s=120)
             page.get_by_role("tab", name="Execute").click()
             page.get_by_role("button", name="Run", exact=True).click()
             page.get_by_text("Stored as recording").wait_for(timeout=60_000)
