@@ -22,7 +22,7 @@ import pytest
 from app.core import DMP, LSDP, CoupledLSDP, RidgeRBF
 from app.execute.metrics import tracking_metrics
 from app.execute.motion import motion_limits, plan_stop
-from app.execute.plan import execute_offline
+from app.execute.plan import execute_offline, primitive_segment
 from app.execute.sim import SimRobot
 from app.execute.stream import RunOptions, prepare_run
 from app.robots import get_robot
@@ -135,12 +135,21 @@ def test_tracking_errors_by_method(wam, serves_dir) -> None:
     sim = SimRobot(wam)
     acc_limit = motion_limits(wam).acceleration
     print("\nmethod  speed  RMS (mrad)  max (mrad)  peak effort/limit  start |qdd| max (rad/s^2)  "
-          "start qdd beyond 200: movements  first-50 ms max err (mrad)")
+          "start qdd beyond 200: movements  first-50 ms max err (mrad)  | from rest, no approach: "
+          "first-50 ms max err (mrad), peak effort/limit, movements at a limit")
     for method, plist in prims.items():
         for speed in (1.0, 0.5):
             rms, mx, ratio, start_acc, first = [], [], [], [], []
+            cold_err, cold_ratio = [], []
             for j, prim in enumerate(plist):
                 demo = j if method == "clsdp" else 0
+                # the paper's situation: the controller starts the primitive with the arm at rest at its
+                # start pose (no approach matching its start velocity and acceleration)
+                seg = primitive_segment(prim, speed, demo=demo)
+                cold = sim.track(seg.t, seg.q, seg.qd, seg.qdd, start=seg.q[0], start_velocity=np.zeros(7))
+                cm = tracking_metrics(cold.q_cmd, cold.q, cold.effort, cold.effort_limits)
+                cold_err.append(float(np.abs(cold.error[:25]).max()))
+                cold_ratio.append(cm.effort_ratio)
                 plan, tr = execute_offline(prim, sim, speed=speed, demo=demo)
                 rows = plan.part("primitive")
                 m = tracking_metrics(tr.q_cmd[rows], tr.q[rows], tr.effort[rows], tr.effort_limits)
@@ -152,4 +161,6 @@ def test_tracking_errors_by_method(wam, serves_dir) -> None:
             beyond = sum(a > acc_limit[0] for a in start_acc)
             print(f"{method:6s}  {speed:4.1f}   {1e3 * np.mean(rms):8.3f}   {1e3 * np.max(mx):9.3f}   "
                   f"{np.max(ratio):8.2f}            {np.max(start_acc):9.1f}                 "
-                  f"{beyond}/{len(plist)}                          {1e3 * np.max(first):8.3f}")
+                  f"{beyond}/{len(plist)}                          {1e3 * np.max(first):8.3f}      |  "
+                  f"{1e3 * np.max(cold_err):8.2f}  {np.max(cold_ratio):5.2f}  "
+                  f"{sum(r >= 1.0 - 1e-9 for r in cold_ratio)}/{len(plist)}")
