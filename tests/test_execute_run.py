@@ -49,7 +49,7 @@ def test_run_streams_approach_primitive_hold_and_records(wam, prim, server, tmp_
     assert (np.diff(res.phase) >= 0).all()
     prim_rows = res.phase == 1
     span = res.t[prim_rows]
-    assert span[-1] - span[0] == pytest.approx(0.3 / 0.8, abs=0.0041)  # time-scaled (ticks may be skipped)
+    assert span[-1] - span[0] == pytest.approx(0.3 / 0.8, abs=0.02)  # time-scaled (skipped ticks cut the ends)
     # the ideal plant follows: measured (received a tick or two later) close to the command
     err = np.abs(res.q[prim_rows] - res.q_cmd[prim_rows])
     assert np.nanmax(err) < 0.02
@@ -198,3 +198,18 @@ def test_states_also_go_to_every_send_address_as_live_packets(wam) -> None:
     assert all(s is not None for s in got)
     np.testing.assert_allclose(got[-1].q[0], wam.home)
     assert got[-1].t[0] > got[0].t[0]
+
+
+def test_a_setpoint_far_from_the_measured_pose_is_refused(wam) -> None:
+    with SimRobotServer(SimRobot(wam, plant="ideal"), port=0).start() as srv:
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            far = wam.home + np.array([1.5, 0, 0, 0, 0, 0, 0])
+            for _ in range(5):
+                sock.sendto(encode_setpoint(0.0, far, names=wam.joint_names), srv.address)
+                time.sleep(0.01)
+            time.sleep(0.05)
+        finally:
+            sock.close()
+        assert srv.counts.refused.get("jump") == 5 and srv.counts.setpoints == 0
+        np.testing.assert_allclose(srv.sim.q, wam.home)

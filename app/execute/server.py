@@ -11,6 +11,10 @@ Each tick (``rate_hz``, default 500 Hz) the server
 3. sends a state packet to the sender of the latest setpoint and to every
    ``send`` address.
 
+A setpoint farther from the measured pose than the velocity limit × 0.1 s
+(1 rad on the WAM) is refused and counted as ``jump``: the sender must
+approach from the pose it measured (``lsdp run`` does).
+
 **Watchdog:** when no setpoint has come for ``watchdog_s`` (100 ms), the
 command decelerates to rest from the last commanded state, jerk-limited
 within the acceleration limits (ruckig), and then holds that pose; states go
@@ -38,6 +42,8 @@ FloatArray = NDArray[np.float64]
 
 #: no setpoint for this long → decelerate to rest and hold, s
 WATCHDOG_S = 0.1
+#: a setpoint farther from the measured pose than the velocity limit times this is refused ("jump"), s
+JUMP_S = 0.1
 
 
 @dataclass
@@ -81,6 +87,7 @@ class SimRobotServer:
         self.watchdog_s = float(watchdog_s)
         self.limits = limits if limits is not None else motion_limits(sim.robot)
         self.send = [(h, int(p)) for h, p in send]
+        self._max_jump = self.limits.velocity * JUMP_S
         self.counts = ServerCounts()
         self._parser = SetpointParser(self.names)
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -148,6 +155,10 @@ class SimRobotServer:
                     sp = self._parser.parse(data)
                 except Reject as rej:
                     self.counts.refused[rej.reason] = self.counts.refused.get(rej.reason, 0) + 1
+                    continue
+                if (np.abs(sp.q - sim.q) > self._max_jump).any():  # never jump: the sender must approach
+                    self.counts.refused["jump"] = self.counts.refused.get("jump", 0) + 1
+                    reply = addr[:2]
                     continue
                 cmd, reply, fresh = (sp.q, sp.qd, sp.qdd), addr[:2], True
                 self.counts.setpoints += 1
