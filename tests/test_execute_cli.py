@@ -1,11 +1,10 @@
-"""``lsdp run`` as a real process: Ctrl-C stops the arm (exit 130) and keeps the record; refusals exit 1."""
+"""``lsdp run``: Ctrl-C (a real SIGINT) stops the arm (exit 130) and keeps the record; refusals exit 1."""
 
 from __future__ import annotations
 
 import os
 import signal
-import subprocess
-import sys
+import threading
 import time
 from pathlib import Path
 
@@ -16,9 +15,6 @@ from app.execute.server import SimRobotServer
 from app.execute.sim import SimRobot
 from app.robots import get_robot
 from execute_helpers import short_primitive
-
-ROOT = Path(__file__).resolve().parents[1]
-
 
 @pytest.fixture(scope="module")
 def model(tmp_path_factory) -> Path:
@@ -34,23 +30,26 @@ def sim_port():
     srv.close()
 
 
-def test_ctrl_c_stops_the_run_and_keeps_the_record(model, sim_port, tmp_path) -> None:
+def test_ctrl_c_stops_the_run_and_keeps_the_record(model, sim_port, tmp_path, capsys) -> None:
+    """A real SIGINT to this process while ``lsdp run`` streams (in-process: no second interpreter
+    to start): the jerk-limited stop, exit 130, the record with its stop rows."""
     rec = tmp_path / "run.csv"
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "PYTHONUNBUFFERED": "1"}
-    run = subprocess.Popen([sys.executable, "-m", "app.cli", "run", str(model), "--to",
-                            f"udp://127.0.0.1:{sim_port}", "--record", str(rec), "--no-collision"],
-                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=ROOT)
-    try:
-        line = run.stdout.readline()
-        assert "Ctrl-C stops" in line, run.stderr.read()
-        time.sleep(0.4)
-        run.send_signal(signal.SIGINT)
-        out, errs = run.communicate(timeout=30)
-    finally:
-        if run.poll() is None:  # pragma: no cover
-            run.kill()
-    assert run.returncode == 130, errs
-    assert "stopped on request" in out
+
+    def interrupt_when_streaming() -> None:  # the record's temporary file grows once streaming runs
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            parts = list(tmp_path.glob(".run.csv.*.part"))
+            if parts and parts[0].stat().st_size > 100_000:  # the second flush (500 rows of ~330 bytes): ~1 s in
+                os.kill(os.getpid(), signal.SIGINT)
+                return
+            time.sleep(0.01)
+
+    killer = threading.Thread(target=interrupt_when_streaming, daemon=True)
+    killer.start()
+    code = main(["run", str(model), "--to", f"udp://127.0.0.1:{sim_port}", "--record", str(rec), "--no-collision"])
+    killer.join(5)
+    assert code == 130
+    assert "stopped on request" in capsys.readouterr().out
     rows = rec.read_text().splitlines()
     assert rows[0].startswith("t,phase,j1_base_yaw_cmd") and rows[-1].split(",")[1] == "stop"
     assert any(r.split(",")[1] == "primitive" for r in rows[1:])
