@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import signal
+import socket
 import threading
 import time
 from pathlib import Path
@@ -13,6 +14,7 @@ import pytest
 from app.cli import main
 from app.execute.server import SimRobotServer
 from app.execute.sim import SimRobot
+from app.execute.stream import HELLO
 from app.robots import get_robot
 from execute_helpers import short_primitive
 
@@ -65,3 +67,30 @@ def test_refusals_exit_1_with_one_line(model, sim_port, tmp_path, capsys) -> Non
                  "--no-collision"]) == 1
     errs = capsys.readouterr().err
     assert "cannot write" in errs and "Traceback" not in errs
+
+
+def test_sim_robot_serves_until_ctrl_c(capsys) -> None:
+    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    probe.bind(("127.0.0.1", 0))
+    port = probe.getsockname()[1]
+    probe.close()  # a free ephemeral port for the sim-robot
+
+    def interrupt_once_serving() -> None:  # SIGINT after the first state came back
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+            sock.settimeout(0.05)
+            deadline = time.monotonic() + 60
+            while time.monotonic() < deadline:
+                sock.sendto(HELLO, ("127.0.0.1", port))
+                try:
+                    sock.recv(65536)
+                except OSError:
+                    continue
+                os.kill(os.getpid(), signal.SIGINT)
+                return
+
+    killer = threading.Thread(target=interrupt_once_serving, daemon=True)
+    killer.start()
+    assert main(["sim-robot", "--port", str(port), "--plant", "ideal"]) == 130
+    killer.join(5)
+    out = capsys.readouterr().out
+    assert f"sim-robot wam7 (ideal) on udp://127.0.0.1:{port}" in out and "watchdog stop(s)" in out
