@@ -1,6 +1,16 @@
 """Executing primitives on a robot: the simulated robot (MuJoCo), the setpoint/state
 protocol, streaming with a jerk-limited approach and stop, and the watchdog.
 
+Modules (each one job): ``plant`` (MuJoCo model from a URDF, PD actuators),
+``sim`` (:class:`SimRobot`: offline ``track``, online ``step``), ``motion``
+(ruckig approach and stop), ``plan`` (approach + time-scaled primitive +
+settle; ``execute_offline``), ``protocol`` (setpoint/state packets),
+``ticker`` (2 ms ticks), ``server`` (the sim-robot behind UDP, watchdog),
+``stream`` (``prepare_run`` / ``Run.execute``: what ``lsdp run`` and the
+Execute tab call), ``record`` (the CSV record, a run as a recording),
+``metrics`` (tracking figures), ``figures`` (on-robot figures for Compare),
+``service`` (options of ``lsdp sim-robot``).
+
 MuJoCo and ruckig load on first use of a name that needs them.
 
 >>> from app.execute import SimRobot          # doctest: +SKIP
