@@ -165,6 +165,18 @@ def test_auto_correction_is_chosen_by_leave_one_out() -> None:
     assert values_pol.correction is None and "by_correction" not in values_pol.selection["lodo"]["ridge"]
 
 
+def test_two_demonstrations_are_enough() -> None:
+    rng = np.random.default_rng(12)
+    base = base_primitive(rng.normal(size=(4, 2)), rng.normal(size=(3, 2)), seed=12)
+    C = np.stack([base.evaluate([0.0], demo=j)[0] for j in range(2)])
+    pol = fit_policy(base, Condition("start", labels=base.joint_names), C)
+    assert pol.correction in ("parameters", "movement")
+    q = pol.query(C.mean(axis=0))
+    np.testing.assert_allclose(q.primitive.evaluate([0.0])[0], C.mean(axis=0), atol=1e-9)
+    with pytest.raises(PolicyError, match="at least 3 demonstrations"):
+        fit_policy(base, Condition("start", labels=base.joint_names), C, correction="demonstrations")
+
+
 def test_pin_posture_is_the_minimum_norm_change() -> None:
     rng = np.random.default_rng(2)
     base = base_primitive(rng.normal(size=(6, 2)), rng.normal(size=(3, 2)), seed=2)

@@ -254,7 +254,8 @@ def corrections_for(base: Primitive, condition: Condition, correction: str) -> t
     if correction != "auto":
         return (correction,)
     big = base.n_features + base.n_joints > MAX_MOVEMENT_PARAMETERS
-    return tuple(k for k in METRICS if not (big and k == "movement"))
+    few = base.n_demos < 3  # held out, one demonstration has no covariance to move along
+    return tuple(k for k in METRICS if not (big and k == "movement") and not (few and k == "demonstrations"))
 
 
 def lodo_errors(base: Primitive, C: FloatArray, refs: FloatArray, estimator: str, condition: Condition,
@@ -334,6 +335,8 @@ def fit_policy(base: Primitive, condition: Condition, C: Any, *, estimator: str 
         raise PolicyError(f"estimator {estimator!r}: expected one of {ESTIMATOR_CHOICES}")
     if correction not in CORRECTION_CHOICES:
         raise PolicyError(f"correction {correction!r}: expected one of {CORRECTION_CHOICES}")
+    if correction == "demonstrations" and base.n_demos < 3 and condition.is_posture:
+        raise PolicyError("the demonstrations correction needs at least 3 demonstrations (2 held in, 1 out)")
     d = base.n_demos
     if d < 2:
         raise PolicyError(f"a policy needs at least 2 demonstrations, got {d}")
