@@ -15,6 +15,9 @@ Commands (``lsdp COMMAND --help`` for each)::
     lsdp sim-robot [--port 9880] [--send HOST:PORT ...] [--plant pd|ideal] [--latency-ms MS] [--noise RAD]
     lsdp run MODEL --to udp://HOST:PORT [--speed S] [--record FILE.csv]
     lsdp list [--store PATH] [--json]
+    lsdp improve MODEL --task FILE [--params top:K] [--method cma|pibb] [--rollouts N] [--seed S] -o OUT
+    lsdp task check MODEL --task FILE [--json]
+    lsdp robot add URDF --name NAME [--joints A,B,...] [--home Q1,...] [--to DIR] | list | show NAME
 
 One module per command (``app/cli/<command>.py``), each with ``register(sub)``
 adding its sub-parser and ``run(args)`` returning the exit code; shared
@@ -51,6 +54,8 @@ COMMAND_MODULES: dict[str, str] = {
     "demo-data": "demo_data",
     "publish": "publish",
     "sweep": "sweep",
+    "improve": "improve",
+    "task": "task",
     "policy": "policy",
     "serve": "serve",
     "replay": "replay",
@@ -58,6 +63,7 @@ COMMAND_MODULES: dict[str, str] = {
     "run": "run",
     "list": "listing",  # not list.py: a submodule named list would shadow the builtin in this package
     "doctor": "doctor",
+    "robot": "robot",
 }
 
 

@@ -4,6 +4,8 @@ See :class:`app.store.store.Store`. The default file is
 :func:`default_store_path` (``<user data dir>/lsdp-studio/session.sqlite``).
 """
 
+from app.store.executions import ExecutionInfo
+from app.store.parse import DamagedRowError
 from app.store.schema import SCHEMA_VERSION, STATUSES, StoreError, StoreVersionError
 from app.store.store import (
     ANALYSIS_METHODS,
@@ -29,7 +31,9 @@ __all__ = [
     "SCHEMA_VERSION",
     "STATUSES",
     "TERMINAL_STATUSES",
+    "DamagedRowError",
     "DemoInfo",
+    "ExecutionInfo",
     "PrimitiveInfo",
     "RecordingInfo",
     "RunInfo",
