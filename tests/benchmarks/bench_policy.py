@@ -152,3 +152,34 @@ def test_policy_on_lasa_handwriting() -> None:
         rows[shape] = lodo(ts, qs, ("x", "y"))
         assert np.all(rows[shape]["start_error"] < 1e-6 * np.abs(np.concatenate(qs)).max())
     _report("LASA handwriting (start-posture policy, 2-D)", rows)
+
+
+@pytest.mark.timeout(600)
+def test_generalise_query_to_ghost_ms(tmp_path: Path) -> None:
+    """The Generalise tab: from a slider / target release to the ghost's new primitive (query + show), ms."""
+    sys.path.insert(0, str(Path(__file__).parents[2]))
+    from tests.test_policy_ui import _clsdp_run, _panel
+    from tests.ui_helpers import make_dashboard
+
+    with make_dashboard(tmp_path / "s.sqlite") as ds:
+        _clsdp_run(ds, d=5)
+        panel = _panel(ds)
+        panel.refresh_runs()
+        rows = []
+        for condition in ("Start posture", "Racket position at T"):
+            panel.condition.value = condition
+            panel.fit_later().result(timeout=120)
+            lo, hi, mid = panel.state.ranges()
+            rng = np.random.default_rng(0)
+            total, query = [], []
+            for _ in range(40):
+                c = lo + (hi - lo) * rng.uniform(0.2, 0.8, size=mid.shape)
+                t0 = time.perf_counter()
+                panel.ask(c)
+                total.append(1e3 * (time.perf_counter() - t0))
+                query.append(panel.state.query_ms)
+            rows.append((condition, float(np.median(query)), float(np.median(total)), float(np.max(total))))
+    print("\nGeneralise tab: release -> ghost (headless view, 40 queries)")
+    print(f"{'condition':24s} {'query ms':>9} {'to ghost ms (median)':>21} {'max':>7}")
+    for name, q, m, mx in rows:
+        print(f"{name:24s} {q:9.2f} {m:21.1f} {mx:7.1f}")
