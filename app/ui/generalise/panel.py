@@ -70,8 +70,16 @@ class GeneralisePanel:
         self.fit_button.on_click(guard(lambda e: self.fit_later(client=e.client), title="Policy not fitted"))
         self.keep.on_click(guard(lambda e: self.keep_shown(client=e.client), title="Not kept"))
         self.typed.on_update(guard(lambda _e: self.ask_typed(), title="Not queried"))
+        self.condition.on_update(lambda _e: self._show_condition_fields())
+        self._show_condition_fields()
         self.refresh_runs()
         self._unsub = view.ctx.subscribe(self.refresh_runs)
+
+    def _show_condition_fields(self) -> None:
+        """T only for the racket position, the values field only for typed values."""
+        spec = CONDITIONS.get(self.condition.value)
+        self.time_s.visible = spec == "frame"
+        self.values.visible = spec is None
 
     # ------------------------------------------------------------ runs
     def refresh_runs(self) -> None:
@@ -142,7 +150,7 @@ class GeneralisePanel:
                     s.on_update(self.view.guard(lambda _e: self.ask(self.slider_context()), title="Not queried"))
                     self._sliders.append(s)
         elif pol.condition.kind == "frame":
-            self._target = scene.add_transform_controls("/generalise/target", scale=0.15, position=tuple(mid),
+            self._target = scene.add_transform_controls("/generalise/target", scale=0.25, position=tuple(mid),
                                                         disable_rotations=True)
             self._target.on_update(lambda _e: self.view.run_guarded(
                 lambda: self.ask(np.asarray(self._target.position, dtype=float)), title="Not queried"))
