@@ -77,6 +77,15 @@ def test_fit_query_and_keep(tmp_path: Path) -> None:
         assert panel.state.dots().shape == (3, 3)
         q = panel.ask(panel.state.dots().mean(axis=0))
         assert q.primitive.n_demos == 1
+        # values typed per demonstration ('demo,c1' rows; ';' separates them)
+        panel.condition.value = "Typed values per demonstration"
+        panel.values.value = "demo,speed; 1,0.1; 2,0.2; 3,0.4"
+        panel.fit_later().result(timeout=60)
+        assert panel._target is None and panel.typed.visible
+        assert panel.state.policy.condition.labels == ("speed",)
+        panel.typed.value = "0.3"
+        panel.ask_typed()
+        np.testing.assert_array_equal(panel.state.query.context, [0.3])
 
 
 def test_generalise_tab_in_the_browser(tmp_path: Path) -> None:
