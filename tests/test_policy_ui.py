@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pytest
 
 from app.core import Primitive
 from app.data.recording import Recording
@@ -55,6 +56,8 @@ def test_fit_query_and_keep(tmp_path: Path) -> None:
         panel = _panel(ds)
         panel.refresh_runs()
         assert panel.run.value.startswith(f"#{run_id} ")
+        with pytest.raises(ValueError, match="no job worker"):
+            panel.train_selected()
         panel.estimator.value = "ridge"
         panel.fit_later().result(timeout=60)
         assert "**ridge** policy over the start posture" in panel.summary.content

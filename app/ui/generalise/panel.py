@@ -1,7 +1,8 @@
 """The Generalise tab: a policy over task conditions from a cLSDP run, queried live.
 
 - **Fit**: the cLSDP run (its demonstrations: train cLSDP on a set in the
-  Train tab), the condition (start / end posture, the racket's position T s
+  Train tab, or on the selected demonstrations with **Train cLSDP on the
+  selected demonstrations**, a job in the worker), the condition (start / end posture, the racket's position T s
   after the start, or values typed per demonstration as ``demo,c1,…`` rows),
   the estimator (auto / ridge / GP); **Fit policy** fits it on a private
   thread and says which estimator and why.
@@ -45,12 +46,16 @@ class GeneralisePanel:
         self._target: Any = None
         self._dots: Any = None
         self._closed = False
+        self._wanted: int | None = None  # a run queued here: chosen once it is done
         self.kept: list[int] = []
         gui = view.gui
         gui.add_markdown("**Generalise**: interpolate θ between the demonstrations of a cLSDP run "
                          "over a task condition; move the marker to get a new primitive.")
         self.run = gui.add_dropdown("cLSDP run", (_NONE,), initial_value=_NONE,
-                                    hint="A finished cLSDP run on ≥ 2 demonstrations (Train tab)")
+                                    hint="A finished cLSDP run on ≥ 2 demonstrations (Train tab, or the button below)")
+        self.train = gui.add_button("Train cLSDP on the selected demonstrations",
+                                    hint="Queue a cLSDP fit (the estimator's defaults) on the demonstrations "
+                                         "selected in the Recordings tab; it appears above when done")
         self.condition = gui.add_dropdown("Condition", tuple(CONDITIONS), initial_value="Start posture")
         self.time_s = gui.add_number("T (s after the start)", 0.5, min=0.0, max=100.0, step=0.05,
                                      hint="Racket position condition: when")
@@ -68,6 +73,7 @@ class GeneralisePanel:
         self.keep = gui.add_button("Keep primitive", disabled=True, hint="Store the shown primitive as a run")
         guard = view.guard
         self.fit_button.on_click(guard(lambda e: self.fit_later(client=e.client), title="Policy not fitted"))
+        self.train.on_click(guard(lambda e: self.train_selected(client=e.client), title="Not queued"))
         self.keep.on_click(guard(lambda e: self.keep_shown(client=e.client), title="Not kept"))
         self.typed.on_update(guard(lambda _e: self.ask_typed(), title="Not queried"))
         self.condition.on_update(lambda _e: self._show_condition_fields())
@@ -91,8 +97,26 @@ class GeneralisePanel:
         with self._lock:
             self._runs = {label: rid for rid, label in runs}
             current = self.run.value
+            wanted = next((label for rid, label in runs if rid == self._wanted), None)
+            if wanted is not None:
+                current, self._wanted = wanted, None
             self.run.options = tuple(labels)
             self.run.value = current if current in labels else labels[0]
+
+    def train_selected(self, client: Any = None) -> int:
+        """Queue a cLSDP run on the selected demonstrations (job worker); returns its id."""
+        from app.core import CoupledLSDP
+
+        if self.view.jobs is None:
+            raise ValueError("this dashboard has no job worker")
+        demo_ids = self.view.selected_demo_ids()
+        if len(demo_ids) < 2:
+            raise ValueError(f"select at least 2 demonstrations (Recordings tab), got {len(demo_ids)}")
+        est = CoupledLSDP()
+        run_id = int(self.view.jobs.train("clsdp", float(est.lambda1), float(est.lambda2), list(demo_ids), {}))
+        self._wanted = run_id
+        self.summary.content = f"cLSDP run #{run_id} on {len(demo_ids)} demonstrations queued; it is listed above when done."
+        return run_id
 
     # ------------------------------------------------------------ fit
     def fit_later(self, client: Any = None) -> Any:
