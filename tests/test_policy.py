@@ -377,3 +377,44 @@ def test_relative_residual_and_grid() -> None:
     q = np.column_stack([np.sin(np.linspace(0, 3, PHASE_GRID))])
     assert relative_residual(q, q) == 0.0
     assert relative_residual(np.full_like(q, q.mean()), q) == pytest.approx(1.0)
+
+
+_LEAVES = st.one_of(st.none(), st.booleans(), st.integers(-10**20, 10**20), st.floats(allow_nan=True),
+                    st.text(max_size=5), st.just([]), st.just({}), st.just([[1.0, 2.0]]))
+
+
+@settings(max_examples=30, deadline=None)
+@given(path_seed=st.integers(0, 10**6), leaf=_LEAVES)
+def test_any_damaged_field_is_a_policy_error(path_seed: int, leaf: object) -> None:
+    """Replace one value anywhere in a valid policy document: a valid policy or a PolicyError, nothing else."""
+    doc = _doc()
+    rng = np.random.default_rng(path_seed)
+    node: object = doc
+    parent, key = None, None
+    for _ in range(int(rng.integers(1, 5))):
+        if isinstance(node, dict) and node:
+            k = list(node)[int(rng.integers(len(node)))]
+        elif isinstance(node, list) and node:
+            k = int(rng.integers(len(node)))
+        else:
+            break
+        parent, key, node = node, k, node[k]  # type: ignore[index]
+    if parent is None:
+        return
+    parent[key] = leaf  # type: ignore[index]
+    try:
+        policy_from_json(json.dumps(doc))
+    except PolicyError:
+        pass
+
+
+def test_demonstration_order_does_not_matter() -> None:
+    base, C = linear_family(5, 2, seed=13)
+    perm = np.array([3, 0, 4, 1, 2])
+    shuffled = Primitive.from_dict({**base.to_dict(), "theta": base.theta[:, perm].tolist(),
+                                    "intercepts": base.intercepts[:, perm].tolist()})
+    c = C.mean(axis=0) + 0.2
+    for est in ("ridge", "gp"):
+        a = fit_policy(base, values(2), C, estimator=est).predict(c)
+        b = fit_policy(shuffled, values(2), C[perm], estimator=est).predict(c)
+        np.testing.assert_allclose(a[0], b[0], rtol=1e-6, atol=1e-9)
