@@ -177,6 +177,19 @@ def test_two_demonstrations_are_enough() -> None:
         fit_policy(base, Condition("start", labels=base.joint_names), C, correction="demonstrations")
 
 
+def test_samples_spread_with_the_std_and_meet_the_posture() -> None:
+    rng = np.random.default_rng(4)
+    n, p, d = 2, 5, 6
+    base = base_primitive(rng.normal(size=(p, d)), rng.normal(size=(n, d)), seed=4)
+    C = np.stack([base.evaluate([0.0], demo=j)[0] for j in range(d)])
+    pol = fit_policy(base, Condition("start", labels=base.joint_names), C, estimator="gp")
+    near, far = C.mean(axis=0), C.mean(axis=0) + 50 * (C.max(axis=0) - C.min(axis=0))
+    a, b = pol.samples(near, 16), pol.samples(far, 16)
+    assert a.shape == (16, 100, 2)
+    np.testing.assert_allclose(a[:, 0, :], np.broadcast_to(near, (16, 2)), atol=1e-9)  # every draw starts there
+    assert b.std(axis=0).mean() > a.std(axis=0).mean()
+
+
 def test_pin_posture_is_the_minimum_norm_change() -> None:
     rng = np.random.default_rng(2)
     base = base_primitive(rng.normal(size=(6, 2)), rng.normal(size=(3, 2)), seed=2)

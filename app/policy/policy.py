@@ -235,6 +235,23 @@ class Policy:
         )
         return Query(primitive=prim, context=c, std=std, correction=correction, outside=self.outside(c))
 
+    def samples(self, c: Any, k: int = 8, *, points: int = 100, seed: int = 0, correct: bool = True) -> FloatArray:
+        """k joint trajectories drawn from the predictive distribution at c: (k, points, n) [rad].
+
+        Each parameter is drawn independently from N(mean, std²) (the query's
+        model of the uncertainty), then corrected like :meth:`query` (a posture
+        condition is met by every sample); evaluated on ``points`` times over
+        [t_start, t_end]. For showing the spread, not for statistics.
+        """
+        c = self.check_context(c)
+        z, zs = self.regressor.predict(c)
+        Zs = z + zs * np.random.default_rng(seed).standard_normal((int(k), z.shape[0]))
+        if correct and self.condition.is_posture:
+            K, A = self.pin()
+            Zs = Zs + (c[None, :] - Zs @ A.T) @ K.T
+        grid = np.linspace(self.base.t_start, self.base.t_end, int(points))
+        return _trajectories(self.base, Zs, grid)
+
     def pin(self) -> tuple[FloatArray, FloatArray]:
         """The posture correction's gain K (P × n) and posture row A (n × P), computed once."""
         if self._gain is None:

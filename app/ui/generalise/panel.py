@@ -10,7 +10,9 @@
   demonstrations' range and 25 % beyond it); the racket condition a draggable
   target in 3D (viser transform controls); typed values a text field. Every
   change queries the policy in-process (a small linear-algebra step, no worker
-  round trip) and shows the primitive as the ghost, with its predictive std.
+  round trip) and shows the primitive as the ghost, with its predictive std
+  (as numbers, and as faint racket paths of eight draws from the predictive
+  distribution).
   The demonstrations' conditions are dots in the scene (postures: where their
   racket is).
 - **Keep** stores the shown primitive as a finished run (its own row in the
@@ -45,6 +47,7 @@ class GeneralisePanel:
         self._sliders: list[Any] = []
         self._target: Any = None
         self._dots: Any = None
+        self._spread: Any = None
         self._closed = False
         self._wanted: int | None = None  # a run queued here: chosen once it is done
         self.kept: list[int] = []
@@ -150,10 +153,10 @@ class GeneralisePanel:
         for s in self._sliders:
             s.remove()
         self._sliders = []
-        for h in (self._target, self._dots):
+        for h in (self._target, self._dots, self._spread):
             if h is not None:
                 h.remove()
-        self._target = self._dots = None
+        self._target = self._dots = self._spread = None
 
     def _build_marker(self) -> None:
         """Sliders for a posture, a 3-D target for a racket position, a text field for typed values."""
@@ -199,7 +202,20 @@ class GeneralisePanel:
         self.view.show_primitive(q.primitive)
         self.info.content = self.state.describe_query()
         self.keep.disabled = False
+        self._show_spread()
         return q
+
+    def _show_spread(self) -> None:
+        """The uncertainty in the scene: faint racket paths of draws from the predictive distribution."""
+        paths = self.state.spread()
+        if not paths.shape[0]:
+            return
+        segs = np.concatenate([np.stack([p[:-1], p[1:]], axis=1) for p in paths]).astype(np.float32)
+        if self._spread is None:
+            self._spread = self.view.target.scene.add_line_segments(
+                "/generalise/spread", segs, (120, 160, 255), thickness=0.002)
+        else:
+            self._spread.points = segs
 
     def keep_shown(self, client: Any = None) -> int:
         """Store the shown primitive as a finished run; returns its id."""

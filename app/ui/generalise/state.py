@@ -112,6 +112,14 @@ class GeneraliseState:
             self.query, self.query_ms = q, 1e3 * (time.perf_counter() - started)
         return q
 
+    def spread(self, k: int = 8) -> np.ndarray:
+        """Racket paths of k draws from the latest query's predictive distribution: (k, 100, 3) [m]."""
+        q, policy = self.query, self.policy
+        if q is None or policy is None or self.robot is None:
+            return np.zeros((0, 100, 3))
+        qs = policy.samples(q.context, k)
+        return np.asarray(self.robot.fk_path(qs.reshape(-1, qs.shape[2])), dtype=float).reshape(k, -1, 3)
+
     def dots(self) -> np.ndarray:
         """3-D points for the demonstrations' conditions: (d, 3) [m].
 
