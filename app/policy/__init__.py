@@ -7,8 +7,10 @@ A layer above :mod:`app.core` (cLSDP's shared features and per-demonstration
   a frame's position at a time, user values) and computing it per demonstration.
 - :mod:`~app.policy.regression` — ridge or a Gaussian process (scikit-learn) from c to [θ; intercepts].
 - :mod:`~app.policy.policy` — :class:`Policy`: fit, leave-one-demonstration-out
-  choice of the estimator, query → an ordinary :class:`~app.core.Primitive`
-  (with the start-posture correction).
+  choice of the estimator and the correction, query → an ordinary
+  :class:`~app.core.Primitive`, draws from the predictive distribution.
+- :mod:`~app.policy.correction` — meeting a start / end posture exactly: the
+  closed-form least change in one of three metrics.
 - :mod:`~app.policy.policy_file` — the versioned, bounded JSON policy file.
 - :mod:`~app.policy.service` — the services ``lsdp policy fit`` / ``query`` call.
 """
