@@ -159,6 +159,12 @@ def policy_from_dict(data: Any) -> Policy:
     if not isinstance(reg_data, dict):
         raise PolicyError("field 'regression': expected an object")
     regressor = ConditionRegressor.from_dict(reg_data, m, base.n_features + base.n_joints, d)
+    if regressor.estimator == "gp":
+        try:  # its factorisation now: a file whose kernel cannot be factorised is refused on load
+            regressor._gp()  # noqa: SLF001
+        except (ValueError, ArithmeticError) as exc:  # numpy's LinAlgError is a ValueError
+            raise PolicyError(f"field 'regression.params': the GP cannot be rebuilt from these "
+                              f"hyper-parameters ({_short(str(exc), 80)})") from None
     selection = data.get("selection") or {}
     if not isinstance(selection, dict):
         raise PolicyError("field 'selection': expected an object")
