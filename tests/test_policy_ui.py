@@ -73,6 +73,11 @@ def test_fit_query_and_keep(tmp_path: Path) -> None:
         run = ds.store.get_run(kept, history=False)
         assert run.status == "done" and run.options["source"] == "policy" and list(run.demo_ids) == demo_ids
         assert ds.store.primitive_for_run(kept) == q.primitive
+        from app.policy import policy_from_json
+
+        name = panel.download_policy()
+        got = policy_from_json(dict(ds.dash.downloads)[name])
+        np.testing.assert_allclose(got.query(target).primitive.theta, q.primitive.theta, atol=1e-12)
         # the racket condition: a draggable target and the demonstrations' positions as dots
         panel.condition.value = "Racket position at T"
         panel.time_s.value = 0.2

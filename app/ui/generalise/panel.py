@@ -16,7 +16,8 @@
   The demonstrations' conditions are dots in the scene (postures: where their
   racket is).
 - **Keep** stores the shown primitive as a finished run (its own row in the
-  runs table, ``options.source = "policy"``).
+  runs table, ``options.source = "policy"``); **Download policy** sends the
+  policy file (for ``lsdp policy query``).
 """
 
 from __future__ import annotations
@@ -74,10 +75,13 @@ class GeneralisePanel:
             self.typed = gui.add_text("Context", "", hint="The condition's values, comma-separated", visible=False)
             self.info = gui.add_markdown("")
         self.keep = gui.add_button("Keep primitive", disabled=True, hint="Store the shown primitive as a run")
+        self.save = gui.add_button("Download policy", disabled=True,
+                                   hint="The policy file (JSON) for lsdp policy query")
         guard = view.guard
         self.fit_button.on_click(guard(lambda e: self.fit_later(client=e.client), title="Policy not fitted"))
         self.train.on_click(guard(lambda e: self.train_selected(client=e.client), title="Not queued"))
         self.keep.on_click(guard(lambda e: self.keep_shown(client=e.client), title="Not kept"))
+        self.save.on_click(guard(lambda e: self.download_policy(client=e.client), title="Not downloaded"))
         self.typed.on_update(guard(lambda _e: self.ask_typed(), title="Not queried"))
         self.condition.on_update(lambda _e: self._show_condition_fields())
         self._show_condition_fields()
@@ -146,6 +150,7 @@ class GeneralisePanel:
         self.state.fit(run_id, spec, self.estimator.value, time_s=float(self.time_s.value), values_text=text)
         with self.view.gui_batch():
             self.summary.content = self.state.summary()
+            self.save.disabled = False
             self._build_marker()
         self.ask(self.state.ranges()[2])
 
@@ -216,6 +221,17 @@ class GeneralisePanel:
                 "/generalise/spread", segs, (120, 160, 255), thickness=0.002)
         else:
             self._spread.points = segs
+
+    def download_policy(self, client: Any = None) -> str:
+        """Send the policy file to the browser; returns its name."""
+        from app.policy import policy_to_json
+
+        st = self.state
+        if st.policy is None or st.run_id is None:
+            raise ValueError("fit a policy first")
+        name = f"policy_run{st.run_id}_{st.policy.condition.kind}.json"
+        self.view.download(name, (policy_to_json(st.policy, indent=1) + "\n").encode())
+        return name
 
     def keep_shown(self, client: Any = None) -> int:
         """Store the shown primitive as a finished run; returns its id."""
