@@ -68,7 +68,7 @@ def test_fit_query_and_keep(tmp_path: Path) -> None:
         np.testing.assert_allclose(q.primitive.evaluate([q.primitive.t_start])[0], target, atol=1e-9)
         assert ds.dash._pinned[0] is q.primitive  # the ghost shows it
         assert "Predictive std" in panel.info.content and panel.state.query_ms < 1e4
-        assert panel._spread is not None and panel.state.spread().shape == (8, 100, 3)
+        assert wait_for(lambda: panel._spread is not None, 20) and panel.state.spread().shape == (8, 100, 3)
         kept = panel.keep_shown()
         run = ds.store.get_run(kept, history=False)
         assert run.status == "done" and run.options["source"] == "policy" and list(run.demo_ids) == demo_ids

@@ -171,15 +171,18 @@ def test_generalise_query_to_ghost_ms(tmp_path: Path) -> None:
             panel.fit_later().result(timeout=120)
             lo, hi, mid = panel.state.ranges()
             rng = np.random.default_rng(0)
-            total, query = [], []
+            total, query, fan = [], [], []
             for _ in range(40):
                 c = lo + (hi - lo) * rng.uniform(0.2, 0.8, size=mid.shape)
                 t0 = time.perf_counter()
                 panel.ask(c)
                 total.append(1e3 * (time.perf_counter() - t0))
                 query.append(panel.state.query_ms)
-            rows.append((condition, float(np.median(query)), float(np.median(total)), float(np.max(total))))
-    print("\nGeneralise tab: release -> ghost (headless view, 40 queries)")
-    print(f"{'condition':24s} {'query ms':>9} {'to ghost ms (median)':>21} {'max':>7}")
-    for name, q, m, mx in rows:
-        print(f"{name:24s} {q:9.2f} {m:21.1f} {mx:7.1f}")
+                panel._pool.submit(lambda: None).result()  # the uncertainty fan drawn after it (a user's pause)
+                fan.append(1e3 * (time.perf_counter() - t0))
+            rows.append((condition, float(np.median(query)), float(np.median(total)), float(np.max(total)),
+                         float(np.median(fan))))
+    print("\nGeneralise tab: release -> ghost (headless view, 40 queries, each after the previous fan)")
+    print(f"{'condition':24s} {'query ms':>9} {'to ghost ms (median)':>21} {'max':>7} {'to fan ms':>10}")
+    for name, q, m, mx, f in rows:
+        print(f"{name:24s} {q:9.2f} {m:21.1f} {mx:7.1f} {f:10.1f}")

@@ -49,6 +49,7 @@ class GeneralisePanel:
         self._target: Any = None
         self._dots: Any = None
         self._spread: Any = None
+        self._fan_wanted = 0
         self._closed = False
         self._wanted: int | None = None  # a run queued here: chosen once it is done
         self.kept: list[int] = []
@@ -207,11 +208,16 @@ class GeneralisePanel:
         self.view.show_primitive(q.primitive)
         self.info.content = self.state.describe_query()
         self.keep.disabled = False
-        self._show_spread()
+        with self._lock:  # the fan after the ghost, off the release -> ghost path; only the newest is drawn
+            self._fan_wanted += 1
+            ticket = self._fan_wanted
+        self._pool.submit(self._show_spread, ticket)
         return q
 
-    def _show_spread(self) -> None:
+    def _show_spread(self, ticket: int | None = None) -> None:
         """The uncertainty in the scene: faint racket paths of draws from the predictive distribution."""
+        if self._closed or (ticket is not None and ticket != self._fan_wanted):
+            return  # a newer query asked for its own fan meanwhile
         paths = self.state.spread()
         if not paths.shape[0]:
             return
