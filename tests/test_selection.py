@@ -203,6 +203,88 @@ def test_search_target_on_three_gaussians_finds_three_features():
     assert all(p["n_features"] >= 3 for p in s.trials if p["relative_residual"] <= 0.02)
 
 
+def _handwriting(seed: int, unit: float, N: int = 240, T: float = 1.6):
+    """A pen trajectory (x, y) of a few written strokes: loops of up to 6 harmonics drifting right."""
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0.0, T, N)
+    u = t / T
+    xy = np.zeros((N, 2))
+    for k in range(1, 7):
+        a, b, ph = rng.normal() / k, rng.normal() / k, rng.uniform(0, 2 * np.pi)
+        xy += np.column_stack([a * np.sin(2 * np.pi * k * u + ph), b * np.cos(2 * np.pi * k * u + 0.7 * ph)])
+    xy[:, 0] += 2.0 * u
+    return t, unit * xy
+
+
+def test_search_target_lambdas_is_the_smoothest_then_the_sparsest_on_a_known_family():
+    """A family whose answer is known: the residual rises with λ2 and λ1, the features fall with λ1."""
+    def fit_at(l1, l2):
+        return {"relative_residual": 0.002 + 0.01 * (l2 / 1e-4) + 0.003 * (l1 / 1e-2),
+                "n_features": int(20 - 4 * math.log10(l1 / 1e-5))}
+
+    s = selection.search_target_lambdas(fit_at, "1%", (1e-5, 1.0), (1e-10, 1.0), max_fits=30)
+    # the largest λ2 reachable at the smallest λ1 is ≈ 0.8e-4 (within the bisection's factor 2) …
+    assert s.reached and 0.4e-4 <= s.lambda2 <= 0.8e-4 and s.point["relative_residual"] <= 0.01
+    # … and λ1 there is the largest that keeps it within 1 % (the sparsest), to the bisection's 10 %
+    limit = (0.008 - 0.01 * s.lambda2 / 1e-4) / 0.003 * 1e-2
+    assert limit / 1.2 <= s.lambda1 <= limit
+    miss = selection.search_target_lambdas(fit_at, "0.1%", (1e-5, 1.0), (1e-10, 1.0))
+    assert not miss.reached and len(miss.trials) == 2 and "reaches 0.1 %" in miss.reason
+    with pytest.raises(ValueError, match="λ2 bracket"):
+        selection.search_target_lambdas(fit_at, "1%", (1e-5, 1.0), (1.0, 1e-3))
+
+
+def test_target_residual_searches_lambda2_too_and_meets_the_tolerance_on_handwriting():
+    """Issue 24 #9: a handwriting-like shape in mm cannot reach 1 % at the default λ2 (bisecting λ1
+    alone fails), the search over λ2 too reaches it, and its λ's fit the shape in m the same."""
+    t, q_mm = _handwriting(3, unit=50.0)
+
+    def fitter(q):
+        def fit_at(l1, l2=None):
+            est = crossval.fit_model("lsdp", l1, l2, [t], [q], {"compute_ranking": False})
+            return crossval.fit_row(est, [t], [q], frontier=False)
+        return fit_at
+
+    alone = selection.search_target(fitter(q_mm), "1%", 1e-5, 0.95, max_fits=3)
+    assert not alone.reached
+    found = selection.search_target_lambdas(fitter(q_mm), "1%", (1e-5, 0.95), (1e-10, 1e-1))
+    assert found.reached and found.point["relative_residual"] <= 0.01
+    assert found.lambda2 < LSDP().lambda2        # smoother than this the shape cannot be, at 1 %
+    # the chosen fit, re-fitted at its λ's, is within the tolerance (what lsdp train then does)
+    est = LSDP(found.lambda1, found.lambda2).fit(t, q_mm)
+    assert selection.relative_residual(q_mm, est.predict(t)) <= 0.01
+    # the λ's are scale-free: the same λ's give the same fit of the shape in m
+    in_m = LSDP(found.lambda1, found.lambda2).fit(t, q_mm / 1000.0)
+    assert selection.relative_residual(q_mm / 1000.0, in_m.predict(t)) == pytest.approx(
+        selection.relative_residual(q_mm, est.predict(t)), rel=1e-6)
+
+
+def test_lsdp_train_target_residual_reaches_the_tolerance_by_searching_lambda2(tmp_path) -> None:
+    """Issue 24 #9, the CLI: ``lsdp train --target-residual 1%`` on a handwriting-like shape (in
+    plausible joint units, rad) writes a model within 1 % (it used to fail: "no λ1 … reaches 1 %")."""
+    import json
+
+    from test_cli import run_here
+
+    from app.data.formats import write_npz
+    from app.data.recording import Demonstration
+
+    t, q = _handwriting(5, unit=1.5)
+    path = write_npz(tmp_path / "pen.npz", Demonstration(t=t, q=q, joint_names=("x", "y"), start=0,
+                                                          stop=t.size, source="pen"))
+    res = run_here("train", str(path), "--robot", "none", "--target-residual", "1%", "-o",
+                   str(tmp_path / "m.json"), cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    model = json.loads((tmp_path / "m.json").read_text())
+    assert model["metrics"]["residual_norm"] / np.linalg.norm(q - q.mean(0)) <= 0.01
+    assert any("λ's chosen for a target residual of 1 %" in n for n in model["notes"])
+    # with λ2 fixed (the default's), the old search alone: it says what to do
+    res = run_here("train", str(path), "--robot", "none", "--target-residual", "1%", "--lambda2",
+                   str(LSDP().lambda2), "-o", str(tmp_path / "n.json"), cwd=tmp_path)
+    assert res.returncode == 1 and "leave it out to search λ2 too" in res.stderr
+    assert not (tmp_path / "n.json").exists()
+
+
 def test_aggregate_means_per_lambda_pair():
     pts = [{"lambda1": 1.0, "lambda2": 2.0, "residual_norm": 1.0, "n_features": 3, "kind": "fit"},
            {"lambda1": 1.0, "lambda2": 2.0, "residual_norm": 3.0, "n_features": 5, "kind": "fit"},

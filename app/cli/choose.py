@@ -2,7 +2,7 @@
 
 ``lsdp train`` calls :func:`add_choice_options` on its parser and
 :func:`choose_lambdas` before it fits: when one of the options is given, the
-λ's are chosen here (by bisection on λ1, or by a small parallel sweep) and
+λ's are chosen here (by bisection on λ2 and λ1, or by a small parallel sweep) and
 written into ``args.lambda1`` / ``args.lambda2``; ``lsdp train`` then fits at
 them as if the user had typed them.
 """
@@ -31,8 +31,9 @@ def add_choice_options(p: argparse.ArgumentParser) -> None:
 
     g = p.add_argument_group("λ chosen for you (lsdp, clsdp)")
     g.add_argument("--target-residual", metavar="TOL",
-                   help="the sparsest fit within TOL: '0.5%%' of the signal norm or '0.01rad' RMS "
-                        "(bisection on λ1 at the given or default λ2)")
+                   help="a fit within TOL: '0.5%%' of the signal norm or '0.01rad' RMS (in the units "
+                        "of the data); the smoothest λ2 that can reach it, then the sparsest λ1 there "
+                        "(with --lambda2: the sparsest λ1 at that λ2)")
     g.add_argument("--choose", choices=("knee", "cv"),
                    help="knee: the corner of the trade-off over --lambda2-grid (more smoothness starts "
                         "to cost much more residual); cv: cross-validation over --lambda1-grid "
@@ -60,6 +61,21 @@ def _bracket(raw: bool, t: Any, qs: Sequence[Any], method: str) -> tuple[float, 
         return top * 1e-5, top * 0.95
     except (ImportError, TypeError, ValueError):
         return 1e-4, 1e4
+
+
+#: The λ2 range a target residual searches (scale-free λ2 / T⁴; raw: × T⁴ of the first
+#: demonstration): from practically no smoothing to far more than any default.
+TARGET_LAMBDA2_RANGE = (1e-10, 1e-1)
+
+
+def _lambda2_bracket(raw: bool, ts: Sequence[Any]) -> tuple[float, float]:
+    """The λ2 range searched for a target residual, in the units the estimator takes."""
+    lo, hi = TARGET_LAMBDA2_RANGE
+    if not raw:
+        return lo, hi
+    t = ts[0]
+    T4 = float(t[-1] - t[0]) ** 4
+    return lo * T4, hi * T4
 
 
 def choose_lambdas(args: argparse.Namespace, demos: Sequence[Any], method: str) -> str | None:
@@ -98,19 +114,31 @@ def choose_lambdas(args: argparse.Namespace, demos: Sequence[Any], method: str) 
             raise UserError(f"--target-residual: {exc}") from None
         lo, hi = _bracket(raw, ts[0], qs, method)
 
-        def fit_at(l1: float) -> dict[str, Any]:
-            est = crossval.fit_model(method, l1, args.lambda2, *train, {**opts, "compute_ranking": False})
+        def fit_at(l1: float, l2: float | None = args.lambda2) -> dict[str, Any]:
+            est = crossval.fit_model(method, l1, l2, *train, {**opts, "compute_ranking": False})
             row = crossval.fit_row(est, *train, frontier=False)
             if not getattr(args, "quiet", False):
-                print(f"  {labels[0]} = {l1:.4g}: {row['n_features']} features, relative residual "
+                at = f"{labels[0]} = {l1:.4g}" + (f", {labels[1]} = {l2:.4g}" if l2 is not None else "")
+                print(f"  {at}: {row['n_features']} features, relative residual "
                       f"{100 * row['relative_residual']:.3g} %", file=sys.stderr, flush=True)
             return row
 
-        found = selection.search_target(fit_at, tol, lo, hi)
+        if args.lambda2 is None:
+            # λ2 too (issue 24 #9): the smoothest λ2 at which the tolerance can be met, then
+            # the sparsest λ1 there
+            found = selection.search_target_lambdas(fit_at, tol, (lo, hi), _lambda2_bracket(raw, ts))
+            what = "λ's"
+        else:
+            found = selection.search_target(fit_at, tol, lo, hi)
+            what = "λ1"
         if not found.reached:
-            raise UserError(found.reason)
+            hint = (f" (λ2 was fixed by --lambda2 {args.lambda2:g}: leave it out to search λ2 too)"
+                    if args.lambda2 is not None else "")
+            raise UserError(found.reason + hint)
         args.lambda1 = found.lambda1
-        note = f"λ1 chosen for a target residual of {tol}: {found.reason}"
+        if found.lambda2 is not None:
+            args.lambda2 = found.lambda2
+        note = f"{what} chosen for a target residual of {tol}: {found.reason}"
     else:
         from app.jobs.sweep import choices, run_sweep
 
