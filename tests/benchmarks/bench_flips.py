@@ -19,6 +19,7 @@ from collections import Counter
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -29,6 +30,7 @@ from app.core import LSDP  # noqa: E402
 OPTS = {"penalty": "raw", "lambda1": 0.05, "lambda2": 1e-8}
 
 
+@pytest.mark.timeout(3600)
 def test_feature_count_over_seeds_and_jitters() -> None:
     counts: list[int] = []
     stable = 0
