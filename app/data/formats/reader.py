@@ -12,6 +12,7 @@ import numpy as np
 
 from app.data.formats.common import (
     _SL_EXT, WAM_JOINT_NAMES, FloatArray, RecordingError, RecordingWarning, _fmt_value, _loc, _read_file, log,
+    unwrap_continuous,
 )
 from app.data.formats.bag import BAG_SUFFIXES, is_bag
 from app.data.formats.csv import _read_csv, write_csv
@@ -44,6 +45,8 @@ def read_recording(
     topic: str | None = None,
     joint_map: Mapping[str, str] | None = None,
     time_unit: str = "s",
+    continuous: Sequence[str] = (),
+    robot_joints: Sequence[str] | None = None,
 ) -> Recording:
     """Read a joint-space recording from a file.
 
@@ -75,10 +78,17 @@ def read_recording(
         Bags only: the JointState topic.
     joint_map : mapping, optional
         Bags only: bag joint name -> robot joint name.
+    continuous : sequence of str
+        Joints (by name) without position limits (a URDF's continuous
+        joints): unwrapped (a jump of more than π between samples is a
+        wrap-around) and not refused for winding beyond four turns.
     time_unit : {"s", "ms", "us", "ns"}
         The unit of the file's time column (default seconds); times are
         converted to seconds before any check (not for bags: their stamps are
         ROS times).
+    robot_joints : sequence of str, optional
+        The robot's joint names, for the message only: a file with another
+        joint count is told which of the robot's joints have no column.
 
     Returns
     -------
@@ -103,18 +113,19 @@ def read_recording(
     if format == "bag" or (format is None and is_bag(p)):
         from app.data.formats.bag import read_bag
 
-        rec = read_bag(p, topic=topic, joint_names=joint_names, joint_map=joint_map, n_joints=n_joints, rate=rate)
-        _check_plausible(label, rec.t, rec.q, rate, rec.joint_names, "bag", None, "s")
+        rec = read_bag(p, topic=topic, joint_names=joint_names, joint_map=joint_map, n_joints=n_joints, rate=rate,
+                       continuous=continuous)
+        _check_plausible(label, rec.t, rec.q, rate, rec.joint_names, "bag", None, "s", continuous)
         _warn_notes(label, list(rec.notes))
         return rec
     if ((format or "").lower() == "sl" or (format is None and p.suffix.lower() in _SL_EXT)) and p.is_file():
         parsed = read_sl_file(p)  # numpy's C parser on the file itself: fast, no copy of the text
         if parsed is not None:  # (is_file: a regular file only, never a FIFO that would block)
             return _read(label, p.name, b"", rate=rate, joint_names=joint_names, n_joints=n_joints, format="sl",
-                         parsed=parsed, time_unit=unit)
+                         parsed=parsed, time_unit=unit, continuous=continuous, robot_joints=robot_joints)
     data = _read_file(label, p, "a recording file")
     return _read(label, p.name, data, rate=rate, joint_names=joint_names, n_joints=n_joints, format=format,
-                 time_unit=unit)
+                 time_unit=unit, continuous=continuous, robot_joints=robot_joints)
 
 
 def read_bytes(
@@ -128,6 +139,8 @@ def read_bytes(
     topic: str | None = None,
     joint_map: Mapping[str, str] | None = None,
     time_unit: str = "s",
+    continuous: Sequence[str] = (),
+    robot_joints: Sequence[str] | None = None,
 ) -> Recording:
     """Read a recording from memory (a browser upload), without temporary files
     (a single-file bag goes through one, as ``rosbags`` reads files).
@@ -152,13 +165,13 @@ def read_bytes(
         from app.data.formats.bag import read_bag_bytes
 
         rec = read_bag_bytes(name, bytes(data), topic=topic, joint_names=joint_names, joint_map=joint_map,
-                             n_joints=n_joints, rate=rate)
-        _check_plausible(name, rec.t, rec.q, rate, rec.joint_names, "bag", None, "s")
+                             n_joints=n_joints, rate=rate, continuous=continuous)
+        _check_plausible(name, rec.t, rec.q, rate, rec.joint_names, "bag", None, "s", continuous)
         _warn_notes(name, list(rec.notes))
         return rec
     return _read(
         name, Path(name).name, bytes(data), rate=rate, joint_names=joint_names, n_joints=n_joints, format=format,
-        time_unit=_time_unit(name, time_unit),
+        time_unit=_time_unit(name, time_unit), continuous=continuous, robot_joints=robot_joints,
     )
 
 
@@ -198,6 +211,8 @@ def _read(
     format: str | None,
     time_unit: str = "s",
     parsed: tuple[FloatArray, FloatArray, Sequence[int]] | None = None,
+    continuous: Sequence[str] = (),
+    robot_joints: Sequence[str] | None = None,
 ) -> Recording:
     if rate is not None:
         rate = float(rate)
@@ -240,12 +255,13 @@ def _read(
     expected = n_joints if n_joints is not None else (len(names) if names is not None else None)
     if expected is not None and n != expected:
         why = "for the robot" if n_joints is not None else f"for the {expected} joint names given"
+        which = _which_joints(n, file_names, robot_joints if n_joints is not None else None)
         if fmt == "sl":
             raise RecordingError(
                 f"{label}, line {lines[0]}: {n + 1} columns (time + {n} joints); "
-                f"expected {expected + 1} columns (time + {expected} joints) {why}"
+                f"expected {expected + 1} columns (time + {expected} joints) {why}{which}"
             )
-        raise RecordingError(f"{label}: {n} joint columns; expected {expected} {why}")
+        raise RecordingError(f"{label}: {n} joint columns; expected {expected} {why}{which}")
     if file_names is not None:
         final_names = tuple(file_names)
         if names is not None and fmt == "npz" and final_names != names:
@@ -281,7 +297,10 @@ def _read(
         notes.extend(sl_notes)
     else:
         _check_increasing(label, t, fmt, lines if fmt != "npz" else None)
-    _check_plausible(label, t, q, rate, final_names, fmt, lines if fmt != "npz" else None, time_unit)
+    q, note = unwrap_continuous(q, final_names, continuous)
+    if note:
+        notes.append(note)
+    _check_plausible(label, t, q, rate, final_names, fmt, lines if fmt != "npz" else None, time_unit, continuous)
     t, q, grid_notes, sample_rate = _uniform(label, t, q, rate)
     notes.extend(grid_notes)
 
@@ -300,11 +319,12 @@ def _read(
 
 def _check_plausible(
     label: str, t: FloatArray, q: FloatArray, rate: float | None, names: Sequence[str], fmt: str,
-    lines: list[int] | None, time_unit: str,
+    lines: list[int] | None, time_unit: str, continuous: Sequence[str] = (),
 ) -> None:
     """Refuse a recording that cannot be what it claims: its rate, duration, angles, size.
 
-    ``t`` is strictly increasing and finite here, in seconds.
+    ``t`` is strictly increasing and finite here, in seconds. Joints named in
+    ``continuous`` (no position limits) may wind any number of turns.
     """
     duration = float(t[-1] - t[0])
     hint = "" if time_unit != "s" else " (time stamps in ms, µs or ns? say so with --time-unit ms|us|ns)"
@@ -323,12 +343,16 @@ def _check_plausible(
     if math.isfinite(target) and duration * target * q.shape[1] > MAX_VALUES:
         raise RecordingError(f"{label}: {duration:.4g} s at {target:.4g} Hz × {q.shape[1]} joints is more than "
                              f"{MAX_VALUES:,} values; give a lower --rate or a shorter recording")
+    if continuous and q.size:
+        q = q[:, [k for k, name in enumerate(names) if name not in set(continuous)]]
+        names = [name for name in names if name not in set(continuous)]
     if q.size and max(-float(q.min()), float(q.max())) > MAX_ABS_ANGLE:
         big = np.abs(q) > MAX_ABS_ANGLE
         r, c = (int(x) for x in np.argwhere(big)[0])
         raise RecordingError(f"{label}, {_loc(fmt, lines, r, f'joint {names[c]!r}')}: {q[r, c]:.6g} rad is more "
                              f"than four turns (±{MAX_ABS_ANGLE:.4g} rad); expected joint angles in radians "
-                             "(degrees? convert them to radians)")
+                             "(degrees? convert them to radians; a continuous joint? give the robot whose URDF "
+                             "says so with --robot NAME)")
 
 
 def _all_finite(a: FloatArray) -> bool:
@@ -339,7 +363,7 @@ def _all_finite(a: FloatArray) -> bool:
 def _warn_notes(label: str, notes: list[str]) -> None:
     """Warn (and log) the notes that say something was assumed or changed."""
     for note in notes:
-        if note.startswith(("assumed", "resampled", "time stamps", "header stamps")):
+        if note.startswith(("assumed", "resampled", "time stamps", "header stamps", "dropped joint", "unwrapped")):
             warnings.warn(f"{label}: {note}", RecordingWarning, stacklevel=4)
             log.info("%s: %s", label, note)
 
@@ -361,3 +385,26 @@ def _guess_format(filename: str, data: bytes) -> str:
             continue
         return "csv" if ("," in s and any(ch.isalpha() for ch in s.replace("e", "").replace("E", ""))) else "sl"
     return "sl"
+
+
+def _which_joints(n: int, file_names: Sequence[str] | None, robot: Sequence[str] | None) -> str:
+    """``": no column for j4_elbow"`` (or the extra columns) for a joint-count mismatch; "" without the
+    robot's names. Named columns are matched by name, unnamed or unmatched ones by position."""
+    if not robot:
+        return ""
+    robot = [str(j) for j in robot]
+    named = file_names is not None and set(file_names) & set(robot)
+    parts = []
+    if named:
+        missing = [j for j in robot if j not in set(file_names)]  # type: ignore[arg-type]
+        extra = [c for c in file_names if c not in set(robot)]  # type: ignore[union-attr]
+        if extra:
+            parts.append(f"column{'s' if len(extra) > 1 else ''} {', '.join(extra)} not a joint of the robot")
+    else:  # by position: the first n columns are the robot's first n joints
+        missing = robot[n:]
+        if n > len(robot):
+            parts.append(f"{n - len(robot)} column(s) more than the robot's {len(robot)} joints")
+    if missing:
+        parts.insert(0, f"no column for joint{'s' if len(missing) > 1 else ''} {', '.join(missing)}")
+    how = "" if named else " (columns are taken in order)"
+    return (": " + "; ".join(parts) + how) if parts else ""
