@@ -160,9 +160,13 @@ def test_target_on_a_grid_is_the_smoothest_fit_within_the_tolerance():
     choice = selection.choose_target(points, "3%")
     inside = [p["lambda1"] for p in points if p["relative_residual"] <= 0.03]
     assert choice.reached and choice.lambda1 == max(inside)
-    # fewer features win over smoothness
+    # at one λ2, fewer features win over smoothness (acceleration)
     points[3]["n_features"] = 2
     assert selection.choose_target(points, "3%").index == 3
+    # a larger λ2 within the tolerance wins over fewer features (issue 24 #9: smoothest, then sparsest)
+    points[1]["lambda2"] = 1e-6
+    pick = selection.choose_target(points, "3%")
+    assert pick.index == (1 if points[1]["relative_residual"] <= 0.03 else 3) and "λ2" in pick.reason
     # an unreachable target says so and returns the closest fit
     miss = selection.choose_target(points, "1e-6 rad")
     assert not miss.reached and "no fit reaches" in miss.reason

@@ -37,7 +37,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
                     "the workers of a Dask cluster with --dask tcp://scheduler:8786. Writes one CSV "
                     "row per fit (λ's, features, residual, velocity and acceleration norms, frontier "
                     "ratio, time) and prints what each λ-choice rule picks: the knee of the "
-                    "trade-off, the sparsest fit within --target-residual, and with --cv the "
+                    "trade-off, the smoothest, then sparsest, fit within --target-residual, and with --cv the "
                     "cross-validation curve (leave one demonstration out for cLSDP). The λ's are "
                     "the estimator's (scale-free unless --raw-lambdas).",
         epilog="Example: lsdp sweep robot_1{4,5,6,7,8}.txt --lambda1 1e-4:1e-1:20 "
@@ -60,7 +60,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
     p.add_argument("--dask-timeout", type=positive_float, default=10.0, metavar="S",
                    help="seconds to wait for the Dask scheduler (default 10)")
     p.add_argument("--target-residual", metavar="TOL",
-                   help="also report the sparsest fit within TOL: '0.5%%' of the signal norm or '0.01rad' RMS")
+                   help="also report the smoothest, then sparsest, fit within TOL: '0.5%%' of the signal norm or '0.01rad' RMS")
     p.add_argument("--raw-lambdas", action="store_true",
                    help="the grid is in eq. (1)'s raw numbers instead of the scale-free λ's")
     p.add_argument("--max-iter", type=positive_int, metavar="N", help="outer iterations per fit")

@@ -13,8 +13,9 @@ Three rules
 target residual (:func:`choose_target`, :func:`search_target`)
     The user gives a tolerance — a fraction of the signal norm
     ``‖q − mean(q)‖_F`` ("0.5%") or an RMS error in radians ("0.01rad") —
-    and gets the *sparsest* fit within it: fewest features, then the
-    smoothest (least acceleration norm), then the smallest residual.
+    and gets the *smoothest*, then the *sparsest* fit within it: the largest
+    λ2, then the fewest features, then the least acceleration, then the
+    smallest residual.
     :func:`search_target` finds it without a grid, by bisection on log λ1
     (a larger λ1 prunes more features and raises the residual);
     :func:`search_target_lambdas` searches λ2 too (the smoothest λ2 at

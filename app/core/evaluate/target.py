@@ -171,11 +171,21 @@ def _usable(points: Sequence[Point]) -> list[int]:
             if str(p.get("status", "ok")) == "ok" and math.isfinite(_num(p.get("residual_norm")))]
 
 
-def choose_target(points: Sequence[Point], tolerance: Tolerance | str | float) -> Choice:
-    """The sparsest point within ``tolerance`` (fewest features, then least acceleration, then residual).
+def _lambda2(point: Point) -> float:
+    """A point's λ2 for ordering (0 when it has none)."""
+    v = _num(point.get("lambda2", 0.0))
+    return v if math.isfinite(v) else 0.0
 
-    When no point is within it, the point with the smallest residual is
-    returned with ``reached=False`` and a reason saying by how much it misses.
+
+def choose_target(points: Sequence[Point], tolerance: Tolerance | str | float) -> Choice:
+    """The smoothest, then the sparsest, point within ``tolerance``.
+
+    Of the points within it: the largest λ2 (issue 24 #9: the rule of
+    :func:`search_target_lambdas`, over a grid), then the fewest features,
+    then the least acceleration, then the smallest residual; points without
+    a λ2 count as λ2 = 0. When no point is within it, the point with the
+    smallest residual is returned with ``reached=False`` and a reason saying
+    by how much it misses.
     """
     tol = tolerance if isinstance(tolerance, Tolerance) else parse_tolerance(tolerance)
     idx = _usable(points)
@@ -189,12 +199,13 @@ def choose_target(points: Sequence[Point], tolerance: Tolerance | str | float) -
         return Choice("target", best, dict(points[best]),
                       f"no fit reaches {tol}; the closest has {shown} "
                       "(lower λ1 or λ2, or widen the sweep)", reached=False)
-    best = min(inside, key=lambda i: (_num(points[i].get("n_features")),
+    best = min(inside, key=lambda i: (-_lambda2(points[i]), _num(points[i].get("n_features")),
                                       _num(points[i].get("acceleration_norm")),
                                       _num(points[i].get("residual_norm"))))
     p = points[best]
     return Choice("target", best, dict(p),
-                  f"sparsest fit within {tol}: {int(_num(p.get('n_features')))} features, "
+                  f"smoothest, then sparsest, fit within {tol}: λ2 = {_lambda2(p):.3g}, "
+                  f"{int(_num(p.get('n_features')))} features, "
                   f"relative residual {100 * _num(p.get('relative_residual')):.3g} %")
 
 
