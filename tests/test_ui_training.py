@@ -140,13 +140,13 @@ def test_panel_controls_and_lambda_display(live: Any) -> None:
     assert panel.train_button.label == "Train" and panel.cancel_button.label == "Cancel"
     assert panel.safety.download_button.label == "Download model"
     assert 0.0 <= panel.progress.value <= 100.0
-    panel.log_l1.value = 0.5  # a server-side set runs the same callback
+    panel.log_l1.value = -0.5  # a server-side set runs the same callback
     panel.log_l2.value = -6.0
-    assert wait_for(lambda: "λ1 = **3.16**" in panel.lambda_line.content, 5)
+    assert wait_for(lambda: "λ1 = **0.316**" in panel.lambda_line.content, 5)
     assert "λ2 = **1e-06**" in panel.lambda_line.content
-    # the run uses exactly what is shown (issue 10, exact λ): 3.16, not 10 ** 0.5
-    assert panel.lambda1 == 3.16 and panel.lambda2 == 1e-06
-    assert wait_for(lambda: panel.l1_text.value == "3.16" and panel.l2_text.value == "1e-06", 5)
+    # the run uses exactly what is shown (issue 10, exact λ): 0.316, not 10 ** -0.5
+    assert panel.lambda1 == 0.316 and panel.lambda2 == 1e-06
+    assert wait_for(lambda: panel.l1_text.value == "0.316" and panel.l2_text.value == "1e-06", 5)
     # a typed λ is used exactly; the slider follows to its nearest step
     panel.set_lambda("l2", "2.7e-6")
     assert panel.lambda2 == 2.7e-06 and panel.settings().lambda2 == 2.7e-06
@@ -504,3 +504,87 @@ def test_limit_check_maps_joints_by_name_not_position() -> None:
     assert not by_name2 and generic == tuple(robot.joint_names) and np.array_equal(lim2["upper"], robot.upper)
     with pytest.raises(ValueError, match="joint"):
         robot.limits_for(names[:3])
+
+
+# ---------------------------------------------------------------- issue 24 #6–8: slider edges
+
+
+def test_exact_lambda_boxes_take_values_beyond_the_slider_and_say_so(live: Any) -> None:
+    """Issue 24 #8: "2.7e-6" (λ1), "50" (λ1) and "1e-12" (λ2) were clamped to the slider's ends."""
+    from app.ui.train.settings import LOG_L1_RANGE, LOG_L2_RANGE
+
+    panel = panel_of(live)
+    panel.method.value = "LSDP (selected demonstration)"
+    assert LOG_L1_RANGE[1] == 0.0          # issue 24 #6: the slider ends at λ1 = λ1_max (= 1)
+    for key, text, value, end in (("l1", "2.7e-6", 2.7e-6, LOG_L1_RANGE[0]), ("l1", "50", 50.0, LOG_L1_RANGE[1]),
+                                  ("l2", "1e-12", 1e-12, LOG_L2_RANGE[0]), ("l2", "0", 0.0, LOG_L2_RANGE[0])):
+        panel.set_lambda(key, text)
+        slider = panel.log_l1 if key == "l1" else panel.log_l2
+        assert slider.value == end
+        assert (panel.lambda1 if key == "l1" else panel.lambda2) == value
+        assert (panel.settings().lambda1 if key == "l1" else panel.settings().lambda2) == value
+        assert "beyond the slider's range" in panel.lambda_line.content
+    assert "every feature is pruned" in panel.lambda_line.content   # λ1 = 50 ≥ λ1_max
+    # moving the slider off the typed value gives the slider's value again
+    panel.log_l1.value = -2.0
+    panel._forget_moved_exact()
+    panel.log_l1.value = LOG_L1_RANGE[1]
+    assert panel.lambda1 == 1.0
+    panel.set_lambda("l1", "0.01")
+    panel.set_lambda("l2", "1e-6")
+    assert "beyond" not in panel.lambda_line.content and "pruned" not in panel.lambda_line.content
+
+
+def test_identical_train_requests_join_one_run(live: Any) -> None:
+    """Issue 24 #7: two fast Train clicks (here from two threads at once) store one run."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    ds, panel = live, panel_of(live)
+    add_small_demo(ds, name="twins")
+    fast_lsdp_settings(panel)
+    panel.set_lambda("l1", "0.05")
+    panel.set_lambda("l2", "1e-6")
+    before = {r.id for r in ds.store.list_runs(history=False)}
+    with ThreadPoolExecutor(2) as pool:
+        ids = list(pool.map(lambda _: panel.train(), range(2)))
+    again = panel.train()                  # a third press while it runs: joined too
+    new = [r for r in ds.store.list_runs(history=False) if r.id not in before]
+    assert len(new) == 1 and ids[0] == ids[1] == new[0].id
+    assert again == new[0].id or ds.store.get_run(new[0].id).status == "done"
+    assert panel.wait_shown(new[0].id, RUN_TIMEOUT)
+
+
+def test_empty_fit_is_shown_and_a_slow_drag_stores_one_run(live: Any) -> None:
+    """Issue 24 #6 and #7: λ1 at the slider's top gives a fit without features, said in the panel;
+    re-fits warm-started from it work; a slow drag (pauses longer than the release time) stores
+    one run, the last."""
+    from app.ui.train.settings import LOG_L1_RANGE, RELEASE_DEBOUNCE_S
+
+    ds, panel = live, panel_of(live)
+    add_small_demo(ds, name="edges")
+    fast_lsdp_settings(panel)
+    panel.set_lambda("l2", "1e-6")
+    panel.log_l1.value = LOG_L1_RANGE[1]
+    empty = panel.train()
+    assert empty is not None and panel.wait_shown(empty, RUN_TIMEOUT)
+    assert ds.store.primitive_for_run(empty).n_features == 0
+    assert wait_for(lambda: "no features" in panel.live_line.content, 10), panel.live_line.content
+    assert panel.warm_base() == empty
+    before = {r.id for r in ds.store.list_runs(history=False)}
+    panel.refit_box.value = True
+    try:
+        for v in (-1.0, -1.3, -1.6):       # a slow drag: each pause is taken for a release
+            panel.log_l1.value = v
+            panel._forget_moved_exact()
+            panel.lambda_changed(from_user=True)
+            time.sleep(RELEASE_DEBOUNCE_S + 0.4)
+        assert wait_for(lambda: panel.refit_run is not None
+                        and ds.store.get_run(panel.refit_run).status == "done", RUN_TIMEOUT)
+        last = panel.refit_run
+        assert wait_for(lambda: not panel.superseded, RUN_TIMEOUT)
+    finally:
+        panel.refit_box.value = False
+    new = [r for r in ds.store.list_runs(history=False) if r.id not in before]
+    assert [r.id for r in new] == [last], [(r.id, r.status, r.lambda1) for r in new]
+    assert new[0].lambda1 == pytest.approx(10 ** -1.6, rel=0.01)
+    assert ds.store.primitive_for_run(last).n_features > 0    # warm-started from the empty run

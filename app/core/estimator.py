@@ -20,11 +20,18 @@ from app.core.rank.ranking import Ranking, regularisation_path
 from app.core.fit.scaling import canonical_order, check_penalty_mode, normalised, normalised_lambda1_max
 from app.core.fit.start import clsdp_start, lsdp_start
 
-__all__ = ["FitWarning", "LSDP_DEFAULTS", "CLSDP_DEFAULTS", "BaseLSDP", "PARAMS_DOC", "is_constant"]
+__all__ = ["FitWarning", "LSDP_DEFAULTS", "CLSDP_DEFAULTS", "BaseLSDP", "PARAMS_DOC", "is_constant",
+           "RELATIVE_LAMBDA1_EMPTY"]
 
 FloatArray = NDArray[np.float64]
 Callback = Callable[[dict], Any]
 
+
+#: The relative λ1 (λ1 / λ1_max) at and above which a fit from the cold start has no
+#: feature: λ1_max is the λ1 at which every candidate start feature's optimality
+#: condition holds at θ = 0 (:func:`app.core.fit.scaling.normalised_lambda1_max`), so
+#: the first Elastic Net already prunes them all. Raw λ1: ``RELATIVE_LAMBDA1_EMPTY × λ1_max_``.
+RELATIVE_LAMBDA1_EMPTY = 1.0
 
 #: Default relative penalties (λ1/λ1_max, λ2/T⁴) per estimator.
 LSDP_DEFAULTS = (1e-3, 2.7e-6)

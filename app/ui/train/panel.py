@@ -33,8 +33,12 @@ server nothing about the pointer (the browser knows when the drag ends, the
 server does not). "Released" is therefore *no new value for*
 :data:`RELEASE_DEBOUNCE_S` (300 ms): each user update of a λ slider restarts a
 timer; when it fires, the warm-started re-fit is submitted (options
-``{"warm_start_run": <last finished run>}``). A re-fit that is still queued or
-running when the next one starts is cancelled, so dragging never piles up runs.
+``{"warm_start_run": <last finished run>}``). A slow drag pauses longer than
+that; a re-fit after which the slider moved again within :data:`DRAG_SETTLE_S`
+was such a pause, so the next re-fit supersedes it: cancelled if it still runs
+and deleted from the store (issue 24 #7), and one drag stores one run, the
+last. A Train press while a run with the same settings is queued or running
+joins that run instead of storing a second one.
 Values set from the server (``event.client is None``) never trigger a re-fit.
 """
 
@@ -53,6 +57,7 @@ from app.ui.train.settings import (
     LOG_L1_RANGE,
     LOG_L2_RANGE,
     METHODS,
+    DRAG_SETTLE_S,
     RELEASE_DEBOUNCE_S,
     TrainSettings,
     _esc,
@@ -61,7 +66,8 @@ from app.ui.train.settings import (
     format_lambda,
     method_defaults,
 )
-from app.ui.train.results import TWIN_SECONDS, TrainingResults  # noqa: F401 (re-exported)
+from app.ui.train.lambdas import LambdaControls
+from app.ui.train.results import TrainingResults
 
 if TYPE_CHECKING:  # pragma: no cover
     import viser
@@ -79,7 +85,7 @@ __all__ = [
     "format_lambda",
 ]
 
-class TrainingPanel(TrainingResults):
+class TrainingPanel(LambdaControls, TrainingResults):
     """The Train tab plus the Ranking and Export tabs it owns.
 
     Parameters
@@ -138,6 +144,12 @@ class TrainingPanel(TrainingResults):
         self._table_stamp = 0.0
         self._selector_busy = False
         self._shown_event = threading.Condition()
+        #: serialises Train requests (the identical-run check and the store's new run)
+        self._train_lock = threading.Lock()
+        #: monotonic time of the user's last λ change (a re-fit after it belongs to that drag)
+        self._last_move = 0.0
+        #: re-fits a later re-fit of the same drag replaced: deleted from the store once ended
+        self.superseded: set[int] = set()
         #: warm LSDP previews while a λ slider moves (lead's hook, app.ui.train.preview)
         self.preview = preview.attach(self)
 
@@ -153,7 +165,7 @@ class TrainingPanel(TrainingResults):
             lsdp_defaults = method_defaults("lsdp")
             exact = default_settings("lsdp")
             #: the λ's exactly as typed (the slider only moves log10 λ in 0.01 steps)
-            self._exact: dict[str, float] = {"l1": exact.lambda1, "l2": exact.lambda2}
+            self._exact: dict[str, float | None] = {"l1": exact.lambda1, "l2": exact.lambda2}
             self.log_l1 = gui.add_slider(
                 "log10 λ1", min=LOG_L1_RANGE[0], max=LOG_L1_RANGE[1], step=0.01,
                 initial_value=lsdp_defaults["log_l1"],
@@ -241,62 +253,6 @@ class TrainingPanel(TrainingResults):
         self._submit_result_work(self.follow_selection)  # after a restart: the stored result
 
     # ================================================================== settings
-    def _lam(self, key: str) -> float:
-        """λ as the run uses it: the typed value while the slider still points at
-        it (within half a step), else the slider's 10 ** value to 3 digits, as shown."""
-        slider = self.log_l1 if key == "l1" else self.log_l2
-        v = float(slider.value)
-        exact = self._exact.get(key)
-        if exact is not None and exact > 0 and abs(math.log10(exact) - v) <= 0.0051:
-            return float(exact)
-        return float(f"{10.0 ** v:.3g}")
-
-    @property
-    def lambda1(self) -> float:
-        """λ1 exactly as shown in the λ1 box (typed, or the slider's 10 ** value)."""
-        return self._lam("l1")
-
-    @property
-    def lambda2(self) -> float:
-        """λ2 exactly as shown in the λ2 box (typed, or the slider's 10 ** value)."""
-        return self._lam("l2")
-
-    def set_lambda(self, key: str, value: Any) -> float:
-        """Take λ1 (``key="l1"``) or λ2 (``"l2"``) exactly (what typing in its box does);
-        the slider follows to the nearest step. ValueError for a non-number or < 0."""
-        name = "λ1" if key == "l1" else "λ2"
-        try:
-            lam = float(str(value).strip())
-        except ValueError:
-            raise ValueError(f"{name}: expected a number >= 0 (e.g. 2.7e-6), got {value!r}") from None
-        if not math.isfinite(lam) or lam < 0:
-            raise ValueError(f"{name}: expected a finite number >= 0, got {value!r}")
-        slider, lo, hi = (self.log_l1, *LOG_L1_RANGE) if key == "l1" else (self.log_l2, *LOG_L2_RANGE)
-        self._exact[key] = lam
-        if lam > 0:
-            target = round(min(max(math.log10(lam), lo), hi), 2)
-            if abs(float(slider.value) - target) > 1e-9:
-                slider.value = target
-        self._sync_texts()
-        self.lambda_line.content = self._lambda_text()
-        return lam
-
-    def _on_lambda_text(self, key: str, event: Any) -> None:
-        if event.client is None:  # our own update
-            return
-        box = self.l1_text if key == "l1" else self.l2_text
-        self.set_lambda(key, box.value)
-        self.lambda_changed(from_user=True)
-
-    def _sync_texts(self) -> None:
-        for key, box in (("l1", self.l1_text), ("l2", self.l2_text)):
-            text = repr(self._lam(key))
-            if box.value != text:
-                box.value = text
-
-    def _lambda_text(self) -> str:
-        return f"λ1 = **{self.lambda1!r}**  ·  λ2 = **{self.lambda2!r}** (the run uses exactly these)"
-
     def settings(self) -> TrainSettings:
         """The current settings of the panel (ValueError for a value a fit cannot use)."""
         method = METHODS[self.method.value]
@@ -390,10 +346,18 @@ class TrainingPanel(TrainingResults):
                                   client=client)
             return None
         demo_ids = self.demo_ids_for(s.method)
-        twin = self._twin(s, demo_ids, warm_start_run) if settings is None else None
-        if twin is not None:  # a double click (defect 7): the same run is queued already
-            self.dashboard.notify("Already queued", f"run #{twin} has these settings and is not finished "
-                                  "(a double click?)", color="yellow", client=client)
+        with self._train_lock:   # the check and the new run as one step: two fast clicks, one run
+            return self._train_locked(s, demo_ids, warm_start_run, client, join=settings is None)
+
+    def _train_locked(self, s: TrainSettings, demo_ids: list[int], warm_start_run: int | None,
+                      client: Any | None, *, join: bool) -> int | None:
+        """:meth:`train` after the settings are read (under ``_train_lock``)."""
+        twin = self._twin(s, demo_ids, warm_start_run) if join else None
+        if twin is not None:  # a second identical request while one runs (issue 24 #7): joined
+            self.dashboard.notify("Already running", f"run #{twin} has these settings and is not finished; "
+                                  "this request joins it", color="yellow", client=client)
+            with self._lock:
+                self.follow_run = twin
             return twin
         if not demo_ids:
             self.dashboard.notify(
@@ -489,6 +453,7 @@ class TrainingPanel(TrainingResults):
         self.lambda_line.content = self._lambda_text()
         if not from_user or not self.refit_box.value:
             return
+        self._last_move = time.monotonic()
         preview.request_for(self)  # the ghost follows while dragging (app.ui.train.preview)
         with self._lock:
             if self._refit_timer is not None:
@@ -516,7 +481,12 @@ class TrainingPanel(TrainingResults):
         s = self.settings()
         with self._lock:
             prev = self.refit_run
-        if prev is not None and self._status.get(prev) not in TERMINAL_STATUSES:
+            stamp = self.timeline.get(prev, {}).get("submitted") if prev is not None else None
+        if prev is not None and stamp is not None and 0.0 < self._last_move - stamp < DRAG_SETTLE_S:
+            # the slider moved on within DRAG_SETTLE_S of the previous re-fit: that was a pause
+            # of the same drag, not its release (issue 24 #7), so it leaves the store
+            self._supersede(prev)
+        elif prev is not None and self._status.get(prev) not in TERMINAL_STATUSES:
             try:
                 self.jobs.cancel(prev)
             except Exception:  # already finished
@@ -526,6 +496,19 @@ class TrainingPanel(TrainingResults):
         with self._lock:
             self.refit_run = run_id
         return run_id
+
+    def _supersede(self, run_id: int) -> None:
+        """Drop re-fit ``run_id``: cancelled if it still runs, deleted from the store once ended."""
+        with self._lock:
+            self.superseded.add(int(run_id))
+            ended = self._status.get(int(run_id)) in TERMINAL_STATUSES
+        if ended:
+            self._submit_result_work(lambda: self._drop_superseded(int(run_id)))
+            return
+        try:
+            self.jobs.cancel(int(run_id))
+        except Exception:  # finished meanwhile: its final event deletes it
+            pass
 
     def warm_base(self, settings: TrainSettings | None = None) -> int | None:
         """The run a re-fit warm-starts from: the newest finished run with a
@@ -588,6 +571,8 @@ class TrainingPanel(TrainingResults):
         self.lambda_line.content = self._lambda_text()
 
     def _on_slider(self, event: viser.GuiEvent) -> None:
+        if event.client is not None:
+            self._forget_moved_exact()
         self.lambda_changed(from_user=event.client is not None)
 
     def _on_selector(self, event: viser.GuiEvent) -> None:

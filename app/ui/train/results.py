@@ -26,10 +26,7 @@ from app.ui.train.settings import TrainSettings, _esc, _num, format_lambda
 if TYPE_CHECKING:  # pragma: no cover
     from app.core import Primitive
 
-__all__ = ["TrainingResults", "TWIN_SECONDS"]
-
-#: A Train press with the settings of a run queued less than this many seconds ago is a double click.
-TWIN_SECONDS = 2.0
+__all__ = ["TrainingResults"]
 
 
 class TrainingResults:
@@ -107,6 +104,9 @@ class TrainingResults:
         self.live_line.content = text
 
     def _on_final(self, run_id: int, kind: str, event: dict[str, Any]) -> None:
+        if run_id in self.superseded:   # a pause of a drag that went on: not a result
+            self._drop_superseded(run_id)
+            return
         with self._lock:
             is_active = run_id == self.active_run
             follow = run_id == self.follow_run
@@ -122,6 +122,8 @@ class TrainingResults:
             if is_active:
                 line = self._result_line(run_id, primitive) if primitive is not None else f"run #{run_id} done"
                 self._show_progress(run_id, 100.0, line)
+            if primitive is not None and _n_features(primitive) == 0 and primitive.method in ("lsdp", "clsdp"):
+                self._say_empty(run_id, is_active)
         elif kind == "failed":
             reason = event.get("message") or self._stored_error(run_id) or "unknown reason"
             if is_active:
@@ -140,6 +142,14 @@ class TrainingResults:
         self.refresh_runs()
         if primitive is not None and (follow or (self.follow_run is None and self._on_playing(run_id))):
             self._show(run_id, primitive)
+
+    def _say_empty(self, run_id: int, is_active: bool) -> None:
+        """A fit without features (issue 24 #6): say so where the user looks, not on stderr."""
+        why = ("every feature was pruned: λ1 is at or above λ1_max, so the primitive is the "
+               "demonstration's mean. Lower λ1 and train again (a re-fit then starts cold).")
+        if is_active:
+            self.live_line.content = f"{self.live_line.content} · **no features**: {why}"
+        self.dashboard.notify(f"Run #{run_id}: no features", why, color="yellow")
 
     def _on_playing(self, run_id: int) -> bool:
         """True when run ``run_id`` trained on the demonstration this tab plays
@@ -277,15 +287,16 @@ class TrainingResults:
         self.refresh_runs()
 
     def _twin(self, s: TrainSettings, demo_ids: list[int], warm: int | None) -> int | None:
-        """A run this panel submitted with the same settings that is still queued
-        and less than :data:`TWIN_SECONDS` old (None: none)."""
+        """A training run with the same settings that is still queued or running, from
+        this tab or another (None: none): a second identical request joins it."""
+        try:
+            live = self.store.list_runs(("queued", "running"), history=False, kind="training")
+        except Exception:
+            return None
         with self._lock:
-            recent = [r for r in self.submitted[-3:] if self._status.get(r) not in TERMINAL_STATUSES
-                      and time.monotonic() - self.timeline.get(r, {}).get("submitted", 0.0) < TWIN_SECONDS]
-        for rid in reversed(recent):
-            try:
-                run = self.store.get_run(rid, history=False)
-            except KeyError:
+            ended = {r for r, st in self._status.items() if st in TERMINAL_STATUSES}
+        for run in reversed(live):    # newest first
+            if run.id in ended or run.id in self.superseded:
                 continue
             opts = dict(run.options)
             same_warm = opts.pop("warm_start_run", None) == warm
@@ -293,8 +304,24 @@ class TrainingResults:
             if (run.method, run.lambda1, run.lambda2, list(run.demo_ids)) == (
                 s.method, float(s.lambda1), float(s.lambda2), list(demo_ids)
             ) and opts == dict(s.options) and same_warm:
-                return int(rid)
+                return int(run.id)
         return None
+
+    def _drop_superseded(self, run_id: int) -> None:
+        """Delete an ended re-fit a later re-fit of the same drag replaced (on the result thread)."""
+        with self._lock:
+            if run_id not in self.superseded:
+                return
+            self.superseded.discard(run_id)
+            if run_id in self.submitted:
+                self.submitted.remove(run_id)
+            if self.last_done_run == run_id:
+                self.last_done_run = None
+        try:
+            self.store.delete_run(run_id)
+        except KeyError:  # deleted already
+            pass
+        self.refresh_runs()
 
     def _restore_last_run(self) -> None:
         """After a restart: remember the newest finished training run as the
@@ -372,3 +399,11 @@ class TrainingResults:
                 self.run_selector.value = label
             finally:
                 self._selector_busy = False
+
+
+def _n_features(primitive: Primitive) -> int:
+    """The number of features of a primitive (columns of its centres)."""
+    try:
+        return int(primitive.theta.shape[0])
+    except AttributeError:
+        return -1

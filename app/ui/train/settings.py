@@ -8,6 +8,10 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+# λ1 / λ1_max at and above which every LSDP/cLSDP fit is empty (every feature pruned, the
+# primitive is the data's mean): core's, from the definition of λ1_max
+from app.core.estimator import RELATIVE_LAMBDA1_EMPTY
+
 #: Dropdown label → method name stored in the run.
 METHODS: dict[str, str] = {
     "LSDP (selected demonstration)": "lsdp",
@@ -19,10 +23,15 @@ _METHOD_LABEL = {v: k for k, v in METHODS.items()}
 
 #: Quiet time after the last slider value that counts as "released" (s).
 RELEASE_DEBOUNCE_S = 0.3
+#: A λ change this soon (s) after a re-fit was stored continues the same drag: the
+#: re-fit was a pause, and the next one replaces it in the store (issue 24 #7).
+DRAG_SETTLE_S = 2.0
 
 #: Slider ranges (log10 of the penalties as the estimators take them: relative by
-#: default, issue 11 — λ1 / λ1_max, λ2 / T⁴).
-LOG_L1_RANGE = (-5.0, 1.0)
+#: default, issue 11 — λ1 / λ1_max, λ2 / T⁴). λ1's ends at :data:`RELATIVE_LAMBDA1_EMPTY`
+#: (issue 24 #6: above it every fit is empty); a λ typed in the box beyond either end
+#: is taken exactly (the slider shows its end).
+LOG_L1_RANGE = (-5.0, math.log10(RELATIVE_LAMBDA1_EMPTY))
 LOG_L2_RANGE = (-10.0, 0.0)
 
 
