@@ -21,7 +21,7 @@ from tests.ui_helpers import chromium, make_dashboard, open_page, wait_for
 def test_record_replayed_movements_in_the_browser(tmp_path: Path) -> None:
     with make_dashboard(tmp_path / "s.sqlite", per_client=True, load_builtin=False) as ds, chromium() as ctx:
         robot_names = tuple(ds.robot.joint_names)
-        base, where = moves_with_rests(4, n_joints=len(robot_names), rate=500.0, seed=6, t0=20.0)
+        base, where = moves_with_rests(4, n_joints=len(robot_names), rate=500.0, seed=6, t0=20.0, rest=0.8)
         rec = Recording(t=base.t, q=base.q, joint_names=robot_names, sample_rate=500.0, source="moves")
         write_npz(tmp_path / "moves.npz", rec)
         live = start_for(ds.app, argparse.Namespace(listen="127.0.0.1:0", zmq=None, watch=None))

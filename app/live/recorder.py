@@ -3,8 +3,8 @@
 A :class:`Recorder` is one recording in progress. Samples reach it through
 :meth:`Recorder.add` (from the hub's processing thread); every
 :data:`FLUSH_S` seconds :meth:`Recorder.flush` commits the new ones to the
-store (:mod:`app.store.live`), so a crash loses less than a second, and
-leave memory. Online
+store (:mod:`app.store.live`), so a crash loses less than a second, and then
+leave memory (:meth:`Recorder.stop` reads them back from the store). Online
 detection (:class:`~app.live.online.OnlineSegmenter`) starts once the sample
 rate is known from the robot's time stamps (the first
 :data:`RATE_SAMPLES` samples). :meth:`Recorder.stop` stores the recording
