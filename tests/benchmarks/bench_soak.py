@@ -56,6 +56,8 @@ RESTART_EVERY = float(os.environ.get("LSDP_SOAK_RESTART_EVERY", "300"))
 TRAIN_EVERY = float(os.environ.get("LSDP_SOAK_TRAIN_EVERY", "60"))
 TABS = int(os.environ.get("LSDP_SOAK_TABS", "2"))
 SAMPLE_EVERY = 5.0
+#: a small window: three tabs render the 3D scene in software (SwiftShader) all along
+VIEWPORT = (900, 700)
 RATE = 500.0
 
 
@@ -179,11 +181,14 @@ def _press_train(page: Any) -> bool:
 
     try:
         page.bring_to_front()
-        page.get_by_role("tab", name="Train").filter(visible=True).first.click(timeout=60_000)
-        page.get_by_role("button", name="Train", exact=True).filter(visible=True).first.click(timeout=60_000)
+        # force: two tabs animate the scene in software all along, and on a loaded machine the "stable"
+        # check (the same box over two animation frames) can take longer than any timeout
+        page.get_by_role("tab", name="Train").first.click(timeout=60_000, force=True)
+        page.get_by_role("button", name="Train", exact=True).filter(visible=True).first.click(timeout=60_000,
+                                                                                              force=True)
         return True
     except PlaywrightError as exc:
-        print(f"[soak] Train not pressed: {str(exc).splitlines()[0]}")
+        print(f"[soak] Train not pressed: {' '.join(str(exc).split())[:300]}")
         return False
 
 
@@ -208,22 +213,34 @@ def test_soak(tmp_path: Path) -> None:
     samples: list[tuple[float, int, float, float]] = []  # (t, server pid, rss MB, cpu s)
     latencies: list[float] = []
     clicks = kills = missed = 0
+    paused = 0.0
+    sampling = threading.Event()
+    t_start = time.monotonic()
+
+    def sample_server() -> None:  # every SAMPLE_EVERY s, whatever the browser is doing
+        while not sampling.wait(SAMPLE_EVERY):
+            proc = server.proc
+            if proc is None or proc.poll() is not None:
+                continue
+            try:
+                samples.append((time.monotonic() - t_start, proc.pid, _rss_mb(proc.pid), _cpu_s(proc.pid)))
+            except (OSError, IndexError, ValueError):  # the server was just killed
+                pass
+
+    sampler = threading.Thread(target=sample_server, name="soak-sampler", daemon=True)
     server.start()
     sender.start()
     try:
-        with chromium() as ctx:
+        with chromium(viewport=VIEWPORT) as ctx:
             live, players = _open_tabs(ctx, f"http://127.0.0.1:{server.port}/")
-            sender.running.set()
             _record(live)
-            recorded_from = sender.sent  # samples before Record are not part of any recording
+            sender.running.set()  # only what is sent while recording is counted
+            sampler.start()
             start = time.monotonic()
             next_train, next_restart, next_sample = start + 5.0, start + RESTART_EVERY, start
             kill_at = start + SECONDS / 2
-            while (now := time.monotonic()) - start < SECONDS:
+            while (now := time.monotonic()) - start - paused < SECONDS:
                 if now >= next_sample:
-                    assert server.proc is not None
-                    pid = server.proc.pid
-                    samples.append((now - start, pid, _rss_mb(pid), _cpu_s(pid)))
                     text = live.locator("body").inner_text()
                     m = re.search(r"pose latency p95 (\d+) ms", text)
                     if m:
@@ -249,6 +266,8 @@ def test_soak(tmp_path: Path) -> None:
                     live, players = _open_tabs(ctx, f"http://127.0.0.1:{server.port}/")
                     _record(live)
                     sender.running.set()
+                    paused += time.monotonic() - now  # the restart does not count as soak time
+                    next_restart += time.monotonic() - now
                 live.wait_for_timeout(500)
             sender.running.clear()
             time.sleep(1.0)  # the last samples reach the recording
@@ -263,13 +282,14 @@ def test_soak(tmp_path: Path) -> None:
                 live.wait_for_timeout(2000)
     finally:
         sender.stop.set()
+        sampling.set()
         server.stop()
     with Store(store_path, read_only=True) as s:
         runs = s.list_runs()
         recs = [s.get_recording(r.id) for r in s.list_recordings()]
     live_recs = [r for r in recs if r.source == "live"]
     stored = sum(r.n_samples for r in live_recs)
-    sent = sender.sent - recorded_from
+    sent = sender.sent
     lost = sent - stored
     statuses = {st: sum(r.status == st for r in runs) for st in {r.status for r in runs}}
 
