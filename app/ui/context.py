@@ -106,6 +106,8 @@ class AppContext:
         self.robot = robot
         self.jobs = jobs
         self.upload_limit_bytes = int(upload_limit_bytes)
+        #: The server-wide World (set by the Dashboard): each view adds its table and floor.
+        self.world: Any = None
         self.messages: collections.deque[tuple[str, str, str]] = collections.deque(maxlen=200)
         self.panels: list[PanelSpec] = []
         self.lock = threading.RLock()

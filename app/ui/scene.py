@@ -183,8 +183,10 @@ class _Body:
 
 
 class World:
-    """What every browser tab shows alike, added once to the server-wide scene:
-    lights, the lab table, the floor grid and the starting camera.
+    """What every browser tab shows alike: lights and the starting camera (added once to
+    the server-wide scene), the lab table and the floor grid (:meth:`add_props`: each view
+    adds them to its own scene once its playback controls are on the page, so that a new
+    tab's first paint waits for no mesh; software WebGL takes seconds per lit frame).
 
     Parameters
     ----------
@@ -197,6 +199,7 @@ class World:
     def __init__(self, server: viser.ViserServer, robot: Any, *, table: bool = True) -> None:
         self.server = server
         self.robot = robot
+        self._table = None
         scene = server.scene
         # Software WebGL freezes for seconds with the default HDRI: use lights.
         scene.configure_environment_map(None)
@@ -219,11 +222,21 @@ class World:
         mount = getattr(self.robot, "mount", None)
         if mount is None:
             return
-        from app.robots.table import Table, add_table
+        from app.robots.table import Table
 
-        table = Table.for_mount(mount)
-        self.floor_z = float(table.floor_z)
-        self.table_handles = add_table(self.server.scene, table, "/table")
+        self._table = Table.for_mount(mount)
+        self.floor_z = float(self._table.floor_z)
+
+    def add_props(self, target: Any) -> list[Any]:
+        """Add the table and the floor grid to ``target``'s scene (a tab's client, or the
+        server for a headless view); returns their handles."""
+        from app.robots.table import add_table
+
+        handles = list(add_table(target.scene, self._table, "/table")) if self._table is not None else []
+        handles.append(target.scene.add_grid("/floor", **self._floor))
+        if target is self.server:
+            self.table_handles = handles
+        return handles
 
     def frame_camera(self, q_home: FloatArray) -> None:
         """Point the initial camera (and "reset view") at the robot."""
@@ -252,11 +265,9 @@ class World:
         self.camera_position = centre + 1.15 * size * direction
         self.server.initial_camera.look_at = tuple(centre)
         self.server.initial_camera.position = tuple(self.camera_position)
-        self.server.scene.add_grid(
-            "/floor", width=4.0, height=4.0, cell_size=0.25, section_size=1.0,
-            position=(float(centre[0]), float(centre[1]),
-                      float(self.floor_z if self.floor_z is not None else min(lo[2], 0.0))),
-        )
+        self._floor = dict(width=4.0, height=4.0, cell_size=0.25, section_size=1.0,
+                           position=(float(centre[0]), float(centre[1]),
+                                     float(self.floor_z if self.floor_z is not None else min(lo[2], 0.0))))
 
 
 class RobotScene:

@@ -135,6 +135,7 @@ class Dashboard:
             titlebar_content=_titlebar(),  # the app's logo (static/, issue 13)
         )
         self.world = World(server, robot)
+        self.ctx.world = self.world
         from app.ui import compare
 
         self.ctx.register_panel("compare", "Compare", compare.attach, icon="CHART_DOTS", order=35)

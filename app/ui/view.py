@@ -62,6 +62,10 @@ class Selection:
     set_name: str | None = None
 
 
+#: Longest wait of a new tab's view for the tab to take its playback controls before the
+#: meshes are sent (s; a tab that has not answered by then gets the rest anyway).
+FIRST_PAINT_S = 5.0
+
 class ClientView(ClipBuilding):
     """The dashboard as one browser tab sees it.
 
@@ -138,13 +142,17 @@ class ClientView(ClipBuilding):
         self._closed = False
 
         robot = ctx.robot
-        self.scene = RobotScene(target, robot)
         gui = self.gui
+        # The page's first need first: the title and the playback controls go out before the
+        # robot's meshes (tens of messages, a second of server time per tab), then the rest.
         self.title = gui.add_markdown("**lsdp-studio** · teach-in dashboard")
         with gui.add_folder("Playback", expand_by_default=True):
             self.play_button = gui.add_button(
                 "Play", icon=viser.Icon.PLAYER_PLAY, hint="Play / pause the demonstration and its primitive"
             )
+            self._built = False  # until then a Play click is remembered and played once built
+            self._early_play = False
+            self.play_button.on_click(self.guard(self._on_play_click))
             self.time_slider = gui.add_slider(
                 "Time", min=0.0, max=1.0, step=0.01, initial_value=0.0,
                 hint="Playback time in seconds; drag to scrub",
@@ -158,6 +166,10 @@ class ClientView(ClipBuilding):
                 "Show all demonstrations", False, hint="Faint racket paths of every demonstration"
             )
             self.status = gui.add_markdown("")
+        self._first_paint()  # the controls are on the page before any mesh is sent
+        if ctx.world is not None:
+            self.props = ctx.world.add_props(target)
+        self.scene = RobotScene(target, robot)
         self.tabs = gui.add_tab_group()
         self.recordings_tab = self.tabs.add_tab("Recordings", viser.Icon.DATABASE)
         with self.recordings_tab:
@@ -175,7 +187,6 @@ class ClientView(ClipBuilding):
             self._render, on_tick=self._on_tick, on_state=self._on_play_state, rate_hz=rate_hz,
         )
         guard = self.guard
-        self.play_button.on_click(guard(lambda _e: self.player.toggle()))
         self.time_slider.on_update(guard(self._on_time_slider))
         self.speed.on_update(guard(self._set_speed, title="Speed"))
         self.loop.on_update(guard(lambda _e: setattr(self.player, "loop", bool(self.loop.value))))
@@ -197,6 +208,34 @@ class ClientView(ClipBuilding):
             self.build_panel(spec)
         if start_player:
             self.player.start()
+        self._finish_build()
+
+    def _finish_build(self) -> None:
+        """The view is whole: a Play click that came before is played now."""
+        with self.lock:
+            self._built = True
+            if self._early_play:
+                self._early_play = False
+                self.player.toggle()
+
+    def _on_play_click(self, _event: Any) -> None:
+        with self.lock:
+            if not self._built:  # (the page shows Play before the rest of the view is built)
+                self._early_play = not self._early_play
+                return
+        self.player.toggle()
+
+    def _first_paint(self) -> None:
+        """Wait (at most :data:`FIRST_PAINT_S`) until this tab has taken the messages sent so
+        far (a 1×1 render request: answered after the messages before it), so that it paints
+        its playback controls before the meshes arrive; a headless view does not wait."""
+        if self.client is None:
+            return
+        try:
+            self.client.flush()
+            self.client.get_render(1, 1, timeout=FIRST_PAINT_S)
+        except Exception:  # a tab gone, a client that does not render: build on
+            pass
 
     # ------------------------------------------------------------ panels
     def build_panel(self, spec: PanelSpec) -> Any:

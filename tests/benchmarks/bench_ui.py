@@ -150,3 +150,71 @@ def test_startup_and_cpu_in_browser(tmp_path: Path) -> None:
 
 if __name__ == "__main__":
     raise SystemExit(pytest.main([__file__, "-s", "-q"]))
+
+
+# --------------------------------------------------------------------------- page ready (issue 24, item 16)
+
+#: Seconds the studio is given after it starts, to train its built-in primitive (as the issue measured).
+STUDIO_SETTLE_S = float(os.environ.get("LSDP_BENCH_SETTLE", "8"))
+#: Alternating runs of each page (the figure is the ratio of the medians).
+PAGE_RUNS = int(os.environ.get("LSDP_BENCH_PAGE_RUNS", "5"))
+#: The target: the studio's page is ready within this factor of a bare viser page.
+PAGE_READY_TARGET = 1.3
+
+_BARE_SERVER = r"""
+import sys, time, viser
+server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+server.gui.add_button("Play")
+print("PORT", server.get_port(), flush=True)
+while True:
+    time.sleep(1)
+"""
+
+
+def _page_ready(context: object, url: str) -> float:
+    """Seconds from ``goto`` until the Play button is visible, in a fresh browser tab."""
+    page = context.new_page()  # type: ignore[attr-defined]
+    try:
+        t0 = time.perf_counter()
+        page.goto(url)
+        page.get_by_role("button", name="Play").first.wait_for(state="visible", timeout=120_000)
+        return time.perf_counter() - t0
+    finally:
+        page.close()
+
+
+def test_page_ready_against_a_bare_viser_page(tmp_path: Path) -> None:
+    """The real ``lsdp serve`` (first start: built-in session, its primitive trained for
+    STUDIO_SETTLE_S) against a viser server with one button, both in their own process, one
+    browser, alternating runs, each in a fresh tab; from goto until Play is visible."""
+    import subprocess
+    import sys
+
+    from tests.serve_helpers import ENV, serving
+
+    require_chromium()
+    bare = subprocess.Popen([sys.executable, "-c", _BARE_SERVER], env=ENV, stdout=subprocess.PIPE, text=True)
+    try:
+        line = ""
+        while not line.startswith("PORT"):
+            line = bare.stdout.readline()  # type: ignore[union-attr]
+            assert line, "the bare viser server did not start"
+        bare_url = f"http://127.0.0.1:{int(line.split()[1])}/"
+        with serving(tmp_path / "s.sqlite") as (_proc, port):
+            time.sleep(STUDIO_SETTLE_S)
+            studio_url = f"http://127.0.0.1:{port}/"
+            times: dict[str, list[float]] = {"bare": [], "studio": []}
+            with chromium() as ctx:
+                _page_ready(ctx, bare_url)  # (warm the browser once: its first tab pays for its start-up)
+                for _ in range(PAGE_RUNS):
+                    times["bare"].append(_page_ready(ctx, bare_url))
+                    times["studio"].append(_page_ready(ctx, studio_url))
+    finally:
+        bare.kill()
+        bare.wait()
+    med = {k: float(np.median(v)) for k, v in times.items()}
+    ratio = med["studio"] / med["bare"]
+    print(f"\n[ui] page ready (goto -> Play visible), medians of {PAGE_RUNS} alternating runs: studio "
+          f"{med['studio']:.2f} s ({', '.join(f'{x:.2f}' for x in times['studio'])}), bare viser "
+          f"{med['bare']:.2f} s ({', '.join(f'{x:.2f}' for x in times['bare'])}): {ratio:.2f}x "
+          f"(target <= {PAGE_READY_TARGET}x)")
