@@ -21,7 +21,9 @@ from hypothesis import strategies as st
 from app.core.baselines import DMP, RidgeRBF
 from app.core.model.primitive import Primitive, PrimitiveError
 from app.data.formats import RecordingError, read_bytes
-from app.ui.safety import load_model
+from app.store import Store, StoreError
+from app.store.doctor import examine
+from app.ui.export.panel import load_model
 from store_fuzz import check_damaged_copy, store_bytes
 
 #: Peak memory one example may take [bytes] (the issue's figure is 512 MB for the worst file).

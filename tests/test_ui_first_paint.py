@@ -39,7 +39,7 @@ def test_a_new_tab_gets_its_controls_then_the_scene_then_the_rest(tmp_path: Path
     from viser import _messages as vm
     from websockets.sync.client import connect
 
-    import app.ui.view as view_module
+    import app.ui.common.view as view_module
 
     monkeypatch.setattr(view_module, "FIRST_PAINT_S", 0.2)  # (this client never renders)
     with make_dashboard(tmp_path / "s.sqlite", per_client=True, start_player=False) as ds:

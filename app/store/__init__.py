@@ -4,6 +4,7 @@ See :class:`app.store.store.Store`. The default file is
 :func:`default_store_path` (``<user data dir>/lsdp-studio/session.sqlite``).
 """
 
+from app.store.executions import ExecutionInfo
 from app.store.parse import DamagedRowError
 from app.store.schema import SCHEMA_VERSION, STATUSES, StoreError, StoreVersionError
 from app.store.store import (
@@ -32,6 +33,7 @@ __all__ = [
     "TERMINAL_STATUSES",
     "DamagedRowError",
     "DemoInfo",
+    "ExecutionInfo",
     "PrimitiveInfo",
     "RecordingInfo",
     "RunInfo",
