@@ -136,6 +136,7 @@ class Dashboard:
             titlebar_content=_titlebar(),  # the app's logo (static/, issue 13)
         )
         self.world = World(server, robot)
+        self.ctx.world = self.world
         from app.ui.compare import panel as compare
 
         self.ctx.register_panel("compare", "Compare", compare.attach, icon="CHART_DOTS", order=35)
