@@ -241,6 +241,8 @@ class ZmqSource(Source):
 
     def __init__(self, ingest: Ingest, url: str) -> None:
         super().__init__(ingest)
+        if not url.startswith(("tcp://", "ipc://", "inproc://")):  # a typo, not a busy port: refused at once
+            raise LiveSourceError(f"--zmq {url}: expected tcp://HOST:PORT")
         self.url = url
         self._sock: object | None = None
         self._poller: object | None = None
@@ -252,8 +254,6 @@ class ZmqSource(Source):
     def _open(self) -> None:
         import zmq
 
-        if not self.url.startswith(("tcp://", "ipc://", "inproc://")):
-            raise LiveSourceError(f"--zmq {self.url}: expected tcp://HOST:PORT")
         sock = zmq.Context.instance().socket(zmq.SUB)
         sock.setsockopt(zmq.SUBSCRIBE, b"")
         sock.setsockopt(zmq.RCVHWM, 100_000)
