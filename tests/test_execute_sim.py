@@ -152,3 +152,23 @@ def test_a_urdf_without_masses_is_refused_for_pd_but_runs_ideal(tmp_path, wam) -
         SimRobot(robot)
     tr = SimRobot(robot, plant="ideal").track(np.arange(5) / 500, np.zeros((5, 7)))
     assert np.isnan(tr.effort).all()
+
+
+def test_mujoco_warnings_are_logged_not_written_to_the_working_directory(tmp_path, monkeypatch, caplog) -> None:
+    """MuJoCo's default handler appends warnings to MUJOCO_LOG.TXT in the cwd; the plant routes them to logging."""
+    import logging
+
+    import mujoco
+
+    from app.execute.plant import route_mujoco_warnings
+
+    monkeypatch.chdir(tmp_path)
+    route_mujoco_warnings()
+    urdf = ('<robot name="r"><link name="a"/><link name="b"><inertial><mass value="1"/>'
+            '<inertia ixx="1" iyy="1" izz="1" ixy="0" ixz="0" iyz="0"/></inertial></link>'
+            '<joint name="j" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 0 1"/>'
+            '<limit lower="0" upper="0" effort="1" velocity="1"/></joint></robot>')
+    with caplog.at_level(logging.WARNING, logger="app.execute.plant"):
+        mujoco.MjModel.from_xml_string(urdf)
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+    assert any("equal lower and upper limits" in r.getMessage() for r in caplog.records)

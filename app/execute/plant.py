@@ -18,6 +18,7 @@ reports the applied (clipped) torque.
 
 from __future__ import annotations
 
+import logging
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -136,6 +137,23 @@ def _bare_urdf(robot: Robot) -> str:
     return ET.tostring(root, encoding="unicode")
 
 
+log = logging.getLogger(__name__)
+
+
+def _log_mujoco_warning(message: str | bytes) -> None:
+    """MuJoCo's warnings go to this module's logger instead of MuJoCo's default,
+    which appends them to a ``MUJOCO_LOG.TXT`` in the user's working directory."""
+    text = message.decode(errors="replace") if isinstance(message, bytes) else str(message)
+    log.warning("mujoco: %s", text.strip())
+
+
+def route_mujoco_warnings() -> None:
+    """Install :func:`_log_mujoco_warning` as MuJoCo's warning handler unless the
+    program already set one of its own (called before every compile)."""
+    if mujoco.get_mju_user_warning() is None:
+        mujoco.set_mju_user_warning(_log_mujoco_warning)
+
+
 def build_plant(robot: Robot, *, rate_hz: float = 500.0, kp: FloatArray | None = None,
                 kd: FloatArray | None = None) -> Plant:
     """Compile the robot's URDF into a MuJoCo model with one PD actuator per column.
@@ -161,6 +179,7 @@ def build_plant(robot: Robot, *, rate_hz: float = 500.0, kp: FloatArray | None =
     """
     if not np.isfinite(rate_hz) or rate_hz <= 0:
         raise ValueError(f"rate_hz is {rate_hz}; expected a positive number of Hz")
+    route_mujoco_warnings()
     try:
         spec = mujoco.MjSpec.from_string(_bare_urdf(robot))
         spec.option.timestep = 1.0 / float(rate_hz)
