@@ -55,7 +55,7 @@ LAYERS: dict[str, list[set[str]]] = {
     "app.ui": [
         {"common", "auth"},
         # the tabs: no panel imports another
-        {"recordings", "live", "train", "compare", "ranking", "export", "execute", "generalise"},
+        {"recordings", "live", "train", "compare", "ranking", "export", "execute", "generalise", "improve"},
         {"server"},
     ],
 }
@@ -64,9 +64,7 @@ MAX_LINES = 600
 
 #: Modules still over MAX_LINES, with the most lines each may have. Split one
 #: and delete its entry (an entry no longer needed fails, so the list shrinks).
-TOO_LONG: dict[str, int] = {
-    "app/core/evaluate/selection.py": 620,  # being split along its seams (another branch)
-}
+TOO_LONG: dict[str, int] = {}
 
 
 def _module_name(path: Path) -> str:

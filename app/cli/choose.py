@@ -3,7 +3,7 @@
 ``lsdp train`` calls :func:`add_choice_options` on its parser and hands
 :func:`choice_options` of its arguments to :func:`app.jobs.choose.choose_lambdas`
 before it fits: when one of the options is given, the λ's are chosen there (by
-bisection on λ1, or by a small parallel sweep) and ``lsdp train`` fits at them
+bisection on λ2 and λ1, or by a small parallel sweep) and ``lsdp train`` fits at them
 as if the user had typed them.
 """
 
@@ -24,8 +24,9 @@ def add_choice_options(p: argparse.ArgumentParser) -> None:
 
     g = p.add_argument_group("λ chosen for you (lsdp, clsdp)")
     g.add_argument("--target-residual", metavar="TOL",
-                   help="the sparsest fit within TOL: '0.5%%' of the signal norm or '0.01rad' RMS "
-                        "(bisection on λ1 at the given or default λ2)")
+                   help="a fit within TOL: '0.5%%' of the signal norm or '0.01rad' RMS (in the units "
+                        "of the data); the smoothest λ2 that can reach it, then the sparsest λ1 there "
+                        "(with --lambda2: the sparsest λ1 at that λ2)")
     g.add_argument("--choose", choices=("knee", "cv"),
                    help="knee: the corner of the trade-off over --lambda2-grid (more smoothness starts "
                         "to cost much more residual); cv: cross-validation over --lambda1-grid "

@@ -11,6 +11,10 @@ Each tick (``rate_hz``, default 500 Hz) the server
 3. sends a state packet to the sender of the latest setpoint and to every
    ``send`` address.
 
+A setpoint farther from the measured pose than the velocity limit × 0.1 s
+(1 rad on the WAM) is refused and counted as ``jump``: the sender must
+approach from the pose it measured (``lsdp run`` does).
+
 **Watchdog:** when no setpoint has come for ``watchdog_s`` (100 ms), the
 command decelerates to rest from the last commanded state, jerk-limited
 within the acceleration limits (ruckig), and then holds that pose; states go
@@ -30,7 +34,7 @@ from numpy.typing import NDArray
 from app.execute.motion import MotionLimits, Segment, motion_limits, plan_stop
 from app.execute.protocol import Reject, SetpointParser, encode_state
 from app.execute.sim import SimRobot
-from app.execute.ticker import Ticker
+from app.execute.ticker import REALTIME_SPIN_S, Ticker, request_realtime
 
 __all__ = ["SimRobotServer", "ServerCounts", "WATCHDOG_S"]
 
@@ -38,6 +42,8 @@ FloatArray = NDArray[np.float64]
 
 #: no setpoint for this long → decelerate to rest and hold, s
 WATCHDOG_S = 0.1
+#: a setpoint farther from the measured pose than the velocity limit times this is refused ("jump"), s
+JUMP_S = 0.1
 
 
 @dataclass
@@ -81,6 +87,7 @@ class SimRobotServer:
         self.watchdog_s = float(watchdog_s)
         self.limits = limits if limits is not None else motion_limits(sim.robot)
         self.send = [(h, int(p)) for h, p in send]
+        self._max_jump = self.limits.velocity * JUMP_S
         self.counts = ServerCounts()
         self._parser = SetpointParser(self.names)
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -117,11 +124,11 @@ class SimRobotServer:
         self.close()
 
     # --------------------------------------------------------------------- loop
-    def serve(self, max_ticks: int | None = None) -> None:
-        """The 500 Hz loop until :meth:`close` (or ``max_ticks``)."""
+    def serve(self, max_ticks: int | None = None, *, realtime: bool = False) -> None:
+        """The 500 Hz loop until :meth:`close` (or ``max_ticks``); ``realtime`` asks for SCHED_FIFO."""
         sim = self.sim
         n = len(self.names)
-        ticker = Ticker(sim.rate_hz)
+        ticker = Ticker(sim.rate_hz, spin_s=REALTIME_SPIN_S) if realtime and request_realtime() else Ticker(sim.rate_hz)
         cmd = (sim.q.copy(), np.zeros(n), np.zeros(n))
         reply: tuple[str, int] | None = None
         last_rx: float | None = None
@@ -148,6 +155,10 @@ class SimRobotServer:
                     sp = self._parser.parse(data)
                 except Reject as rej:
                     self.counts.refused[rej.reason] = self.counts.refused.get(rej.reason, 0) + 1
+                    continue
+                if (np.abs(sp.q - sim.q) > self._max_jump).any():  # never jump: the sender must approach
+                    self.counts.refused["jump"] = self.counts.refused.get("jump", 0) + 1
+                    reply = addr[:2]
                     continue
                 cmd, reply, fresh = (sp.q, sp.qd, sp.qdd), addr[:2], True
                 self.counts.setpoints += 1

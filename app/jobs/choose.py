@@ -1,4 +1,4 @@
-"""Choosing λ1 / λ2 for one fit: a target residual (bisection on λ1) or a rule over a small parallel sweep.
+"""Choosing λ1 / λ2 for one fit: a target residual (bisection on λ2 and λ1) or a rule over a small parallel sweep.
 
 What ``lsdp train --target-residual / --choose knee|cv`` asks for, as a
 function of typed options (:class:`FitSettings`, :class:`ChoiceOptions`) that
@@ -126,6 +126,21 @@ def _bracket(raw: bool, t: Any, qs: Sequence[Any], method: str) -> tuple[float, 
         return 1e-4, 1e4
 
 
+#: The λ2 range a target residual searches (scale-free λ2 / T⁴; raw: × T⁴ of the first
+#: demonstration): from practically no smoothing to far more than any default.
+TARGET_LAMBDA2_RANGE = (1e-10, 1e-1)
+
+
+def _lambda2_bracket(raw: bool, ts: Sequence[Any]) -> tuple[float, float]:
+    """The λ2 range searched for a target residual, in the units the estimator takes."""
+    lo, hi = TARGET_LAMBDA2_RANGE
+    if not raw:
+        return lo, hi
+    t = ts[0]
+    T4 = float(t[-1] - t[0]) ** 4
+    return lo * T4, hi * T4
+
+
 def _default(method: str, name: str, raw: bool) -> float:
     """The estimator's default λ (its constructor's; a fixed fallback when that is None)."""
     from app.core.lsdp import LSDP, CoupledLSDP
@@ -184,19 +199,31 @@ def choose_lambdas(demos: Sequence[Any], fit: FitSettings, choice: ChoiceOptions
             raise ValueError(f"--target-residual: {exc}") from None
         lo, hi = _bracket(raw, ts[0], qs, method)
 
-        def fit_at(l1: float) -> dict[str, Any]:
-            est = crossval.fit_model(method, l1, lambda2, *train, {**opts, "compute_ranking": False})
+        def fit_at(l1: float, l2: float | None = lambda2) -> dict[str, Any]:
+            est = crossval.fit_model(method, l1, l2, *train, {**opts, "compute_ranking": False})
             row = crossval.fit_row(est, *train, frontier=False)
             if say is not None:
-                say(f"  {labels[0]} = {l1:.4g}: {row['n_features']} features, relative residual "
+                at = f"{labels[0]} = {l1:.4g}" + (f", {labels[1]} = {l2:.4g}" if l2 is not None else "")
+                say(f"  {at}: {row['n_features']} features, relative residual "
                     f"{100 * row['relative_residual']:.3g} %")
             return row
 
-        found = selection.search_target(fit_at, tol, lo, hi)
+        if lambda2 is None:
+            # λ2 too (issue 24 #9): the smoothest λ2 at which the tolerance can be met, then
+            # the sparsest λ1 there
+            found = selection.search_target_lambdas(fit_at, tol, (lo, hi), _lambda2_bracket(raw, ts))
+            what = "λ's"
+        else:
+            found = selection.search_target(fit_at, tol, lo, hi)
+            what = "λ1"
         if not found.reached:
-            raise ValueError(found.reason)
+            hint = (f" (λ2 was fixed by --lambda2 {lambda2:g}: leave it out to search λ2 too)"
+                    if lambda2 is not None else "")
+            raise ValueError(found.reason + hint)
         lambda1 = found.lambda1
-        note = f"λ1 chosen for a target residual of {tol}: {found.reason}"
+        if found.lambda2 is not None:
+            lambda2 = found.lambda2
+        note = f"{what} chosen for a target residual of {tol}: {found.reason}"
     else:
         from app.jobs.sweep import choices, run_sweep
 

@@ -137,6 +137,7 @@ class Dashboard:
             titlebar_content=_titlebar(),  # the app's logo (static/, issue 13)
         )
         self.world = World(server, robot)
+        self.ctx.world = self.world
         from app.ui.compare import panel as compare
 
         self.ctx.register_panel("compare", "Compare", compare.attach, icon="CHART_DOTS", order=35)
@@ -309,6 +310,9 @@ def attach_part2(dashboard: Dashboard) -> None:
     from app.ui import generalise  # policy's hook: the Generalise tab (app/ui/generalise/)
 
     generalise.register(dashboard)
+    from app.ui import improve  # improve's hook: the Improve tab (policy search on the ranking)
+
+    improve.register(dashboard)
 
 
 def train_builtin(dashboard: Dashboard) -> int | None:
@@ -409,6 +413,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"  reachable at {args.host}:{server.get_port()}: every client needs the token in this URL",
                   flush=True)
         print(f"live joint states: {', '.join(live.hub.addresses) or 'off'}", flush=True)
+        if execute is not None:
+            print(f"Execute tab target: {execute.controller.target.label}", flush=True)
         if args.open and not args.no_browser:
             import webbrowser
 

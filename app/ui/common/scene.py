@@ -185,8 +185,10 @@ class _Body:
 
 
 class World:
-    """What every browser tab shows alike, added once to the server-wide scene:
-    lights, the lab table, the floor grid and the starting camera.
+    """What every browser tab shows alike: lights and the starting camera (added once to
+    the server-wide scene), the lab table and the floor grid (:meth:`add_props`: each view
+    adds them to its own scene once its playback controls are on the page, so that a new
+    tab's first paint waits for no mesh; software WebGL takes seconds per lit frame).
 
     Parameters
     ----------
@@ -199,6 +201,7 @@ class World:
     def __init__(self, server: viser.ViserServer, robot: Any, *, table: bool = True) -> None:
         self.server = server
         self.robot = robot
+        self._table = None
         scene = server.scene
         # Software WebGL freezes for seconds with the default HDRI: use lights.
         scene.configure_environment_map(None)
@@ -218,9 +221,9 @@ class World:
     def _add_table(self) -> None:
         """The robot's scene (:func:`app.export.obstacles.default_scene`): the
         table-tennis table for the WAM's lab mount, a robot's scene file's
-        table, else none (the floor at the robot's base)."""
+        table, else none (the floor at the robot's base). The table is added to
+        each view's scene by :meth:`add_props`."""
         from app.export.obstacles import SceneError, default_scene
-        from app.robots.table import add_table
 
         try:
             scene = default_scene(self.robot)
@@ -230,7 +233,18 @@ class World:
             self.floor_z = float(scene.workspace.lower[2])
         if scene.table is not None:
             self.floor_z = float(scene.table.floor_z)
-            self.table_handles = add_table(self.server.scene, scene.table, "/table")
+            self._table = scene.table
+
+    def add_props(self, target: Any) -> list[Any]:
+        """Add the table and the floor grid to ``target``'s scene (a tab's client, or the
+        server for a headless view); returns their handles."""
+        from app.robots.table import add_table
+
+        handles = list(add_table(target.scene, self._table, "/table")) if self._table is not None else []
+        handles.append(target.scene.add_grid("/floor", **self._floor))
+        if target is self.server:
+            self.table_handles = handles
+        return handles
 
     def frame_camera(self, q_home: FloatArray) -> None:
         """Point the initial camera (and "reset view") at the robot."""
@@ -259,11 +273,9 @@ class World:
         self.camera_position = centre + 1.15 * size * direction
         self.server.initial_camera.look_at = tuple(centre)
         self.server.initial_camera.position = tuple(self.camera_position)
-        self.server.scene.add_grid(
-            "/floor", width=4.0, height=4.0, cell_size=0.25, section_size=1.0,
-            position=(float(centre[0]), float(centre[1]),
-                      float(self.floor_z if self.floor_z is not None else min(lo[2], 0.0))),
-        )
+        self._floor = dict(width=4.0, height=4.0, cell_size=0.25, section_size=1.0,
+                           position=(float(centre[0]), float(centre[1]),
+                                     float(self.floor_z if self.floor_z is not None else min(lo[2], 0.0))))
 
 
 class RobotScene:

@@ -1,47 +1,50 @@
-"""The λ controls of the Train tab (a mixin of :class:`~app.ui.train.panel.TrainingPanel`).
+"""The Train panel's λ1 / λ2 controls: a log10 slider and an exact box per λ (no GUI built here).
 
-λ1 and λ2 each have a slider (log10 λ in 0.01 steps) and a box holding the
-value exactly as typed; :meth:`LambdaControls.set_lambda` takes a typed value,
-:meth:`LambdaControls.lambda_changed` follows a slider (and schedules the
-warm-started re-fit on release, see :mod:`app.ui.train.panel`),
-:meth:`LambdaControls.load_defaults` loads a method's defaults. It uses the
-panel's widgets (``log_l1``, ``log_l2``, ``l1_text``, ``l2_text``,
-``lambda_line``, ``refit_box``, the advanced options) and state (``_exact``,
-``_lock``, ``_refit_timer``, ``_closed``).
+The slider moves log10 λ in 0.01 steps within :data:`~app.ui.train.settings.LOG_L1_RANGE`
+/ :data:`~app.ui.train.settings.LOG_L2_RANGE`; the box takes any λ ≥ 0 *exactly*
+(issue 24 #8): the run uses the typed value while the slider still points at it —
+at its nearest step, or at its end for a λ beyond the range (0 shows as the
+bottom end) — and the line under the controls says when a λ lies beyond the
+slider and when λ1 empties every fit (λ1 ≥ λ1_max, issue 24 #6). Moving the
+slider away drops the typed value; the slider's 10 ** value (3 digits) counts.
 """
 
 from __future__ import annotations
 
 import math
-import threading
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-from app.ui.train import preview
-from app.ui.train.settings import (
-    LOG_L1_RANGE,
-    LOG_L2_RANGE,
-    METHODS,
-    RELEASE_DEBOUNCE_S,
-    default_settings,
-    method_defaults,
-)
+from app.ui.train.settings import LOG_L1_RANGE, LOG_L2_RANGE, METHODS, RELATIVE_LAMBDA1_EMPTY
 
-if TYPE_CHECKING:  # pragma: no cover
-    import viser
+__all__ = ["LambdaControls", "slider_position"]
 
-__all__ = ["LambdaControls"]
+#: Half a slider step: a typed λ counts while the slider is this close to its position.
+_HALF_STEP = 0.0051
+
+
+def slider_position(lam: float, lo: float, hi: float) -> float:
+    """Where the log10 slider shows λ: log10 λ to the step (0.01), clipped to [lo, hi]; 0 → lo."""
+    if lam <= 0:
+        return lo
+    return round(min(max(math.log10(lam), lo), hi), 2)
 
 
 class LambdaControls:
-    """λ sliders, exact λ boxes and the re-fit on release of a :class:`~app.ui.train.panel.TrainingPanel`."""
+    """Mixin of the Train panel: ``log_l1``/``log_l2`` sliders, ``l1_text``/``l2_text``
+    boxes, ``lambda_line`` and ``_exact`` (the typed λ's) are the panel's."""
+
+    _exact: dict[str, float | None]
+
+    def _controls(self, key: str) -> tuple[Any, float, float]:
+        return (self.log_l1, *LOG_L1_RANGE) if key == "l1" else (self.log_l2, *LOG_L2_RANGE)
 
     def _lam(self, key: str) -> float:
-        """λ as the run uses it: the typed value while the slider still points at
-        it (within half a step), else the slider's 10 ** value to 3 digits, as shown."""
-        slider = self.log_l1 if key == "l1" else self.log_l2
+        """λ as the run uses it: the typed value while the slider still shows it, else
+        the slider's 10 ** value to 3 digits, as shown."""
+        slider, lo, hi = self._controls(key)
         v = float(slider.value)
         exact = self._exact.get(key)
-        if exact is not None and exact > 0 and abs(math.log10(exact) - v) <= 0.0051:
+        if exact is not None and abs(slider_position(exact, lo, hi) - v) <= _HALF_STEP:
             return float(exact)
         return float(f"{10.0 ** v:.3g}")
 
@@ -57,7 +60,8 @@ class LambdaControls:
 
     def set_lambda(self, key: str, value: Any) -> float:
         """Take λ1 (``key="l1"``) or λ2 (``"l2"``) exactly (what typing in its box does);
-        the slider follows to the nearest step. ValueError for a non-number or < 0."""
+        the slider follows to the nearest step, or to its end for a λ beyond its range.
+        ValueError for a non-number or < 0."""
         name = "λ1" if key == "l1" else "λ2"
         try:
             lam = float(str(value).strip())
@@ -65,15 +69,22 @@ class LambdaControls:
             raise ValueError(f"{name}: expected a number >= 0 (e.g. 2.7e-6), got {value!r}") from None
         if not math.isfinite(lam) or lam < 0:
             raise ValueError(f"{name}: expected a finite number >= 0, got {value!r}")
-        slider, lo, hi = (self.log_l1, *LOG_L1_RANGE) if key == "l1" else (self.log_l2, *LOG_L2_RANGE)
+        slider, lo, hi = self._controls(key)
         self._exact[key] = lam
-        if lam > 0:
-            target = round(min(max(math.log10(lam), lo), hi), 2)
-            if abs(float(slider.value) - target) > 1e-9:
-                slider.value = target
+        target = slider_position(lam, lo, hi)
+        if abs(float(slider.value) - target) > 1e-9:
+            slider.value = target
         self._sync_texts()
         self.lambda_line.content = self._lambda_text()
         return lam
+
+    def _forget_moved_exact(self) -> None:
+        """The user moved a slider off a typed λ: from now on the slider's value counts."""
+        for key in ("l1", "l2"):
+            slider, lo, hi = self._controls(key)
+            exact = self._exact.get(key)
+            if exact is not None and abs(slider_position(exact, lo, hi) - float(slider.value)) > _HALF_STEP:
+                self._exact[key] = None
 
     def _on_lambda_text(self, key: str, event: Any) -> None:
         if event.client is None:  # our own update
@@ -88,64 +99,24 @@ class LambdaControls:
             if box.value != text:
                 box.value = text
 
+    def lambda_notes(self) -> list[str]:
+        """What the λ line adds: a λ beyond its slider, and a λ1 that empties every fit."""
+        notes = []
+        for key, name in (("l1", "λ1"), ("l2", "λ2")):
+            _, lo, hi = self._controls(key)
+            lam = self._lam(key)
+            if lam <= 0 or not lo - _HALF_STEP <= math.log10(lam) <= hi + _HALF_STEP:
+                notes.append(f"{name} is beyond the slider's range (the slider shows its end)")
+        try:
+            method = METHODS[self.method.value]
+        except (AttributeError, KeyError):
+            method = "lsdp"
+        if method in ("lsdp", "clsdp") and self.lambda1 >= RELATIVE_LAMBDA1_EMPTY:
+            notes.append(f"λ1 ≥ {RELATIVE_LAMBDA1_EMPTY:g} (= λ1_max): every feature is pruned and the fit "
+                         "is the data's mean; lower λ1 to keep features")
+        return notes
+
     def _lambda_text(self) -> str:
-        return f"λ1 = **{self.lambda1!r}**  ·  λ2 = **{self.lambda2!r}** (the run uses exactly these)"
-
-    def lambda_changed(self, *, from_user: bool = True) -> None:
-        """A λ slider moved: update the λ boxes and line; schedule a re-fit if enabled.
-
-        The re-fit fires :data:`RELEASE_DEBOUNCE_S` after the last change
-        ("released"); see the module docstring.
-        """
-        self._sync_texts()
-        self.lambda_line.content = self._lambda_text()
-        if not from_user or not self.refit_box.value:
-            return
-        preview.request_for(self)  # the ghost follows while dragging (app.ui.train.preview)
-        with self._lock:
-            if self._refit_timer is not None:
-                self._refit_timer.cancel()
-            timer = threading.Timer(RELEASE_DEBOUNCE_S, self._refit_from_timer)
-            timer.daemon = True
-            self._refit_timer = timer
-        timer.start()
-
-    def _refit_from_timer(self) -> None:
-        with self._lock:
-            if self._refit_timer is threading.current_thread():  # not a newer timer
-                self._refit_timer = None
-        if not self._closed:  # on the timer's thread: errors become a notification
-            self.dashboard.run_guarded(self.refit, title="Re-fit not started")
-
-    def _on_method(self, event: viser.GuiEvent) -> None:
-        """A user picked another method: load that estimator's defaults."""
-        if event.client is not None:
-            self.load_defaults(METHODS[self.method.value])
-        self._update_data_line()
-
-    def load_defaults(self, method: str) -> None:
-        """Set the λ sliders and advanced options to ``method``'s defaults
-        (:func:`method_defaults`); other controls keep their values."""
-        d = method_defaults(method)
-        exact = default_settings(method)
-        if exact.lambda1 > 0:
-            self._exact["l1"] = exact.lambda1
-        if exact.lambda2 > 0:
-            self._exact["l2"] = exact.lambda2
-        with self.dashboard.atomic():
-            if "log_l1" in d:
-                self.log_l1.value = d["log_l1"]
-            if "log_l2" in d:
-                self.log_l2.value = d["log_l2"]
-            if method in ("lsdp", "clsdp"):
-                self.n_init.value = int(d["n_init"])
-                self.init_width.value = float(d["init_width_factor"])
-                self.tol.value = float(d["tol"])
-                self.max_iter.value = int(d["max_iter"])
-            elif "n_basis" in d:
-                self.n_basis.value = int(d["n_basis"])
-        self._sync_texts()
-        self.lambda_line.content = self._lambda_text()
-
-    def _on_slider(self, event: viser.GuiEvent) -> None:
-        self.lambda_changed(from_user=event.client is not None)
+        text = f"λ1 = **{self.lambda1!r}**  ·  λ2 = **{self.lambda2!r}** (the run uses exactly these)"
+        notes = self.lambda_notes()
+        return text + ("  \n*" + "; ".join(notes) + "*" if notes else "")

@@ -33,8 +33,12 @@ server nothing about the pointer (the browser knows when the drag ends, the
 server does not). "Released" is therefore *no new value for*
 :data:`RELEASE_DEBOUNCE_S` (300 ms): each user update of a λ slider restarts a
 timer; when it fires, the warm-started re-fit is submitted (options
-``{"warm_start_run": <last finished run>}``). A re-fit that is still queued or
-running when the next one starts is cancelled, so dragging never piles up runs.
+``{"warm_start_run": <last finished run>}``). A slow drag pauses longer than
+that; a re-fit after which the slider moved again within :data:`DRAG_SETTLE_S`
+was such a pause, so the next re-fit supersedes it: cancelled if it still runs
+and deleted from the store (issue 24 #7), and one drag stores one run, the
+last. A Train press while a run with the same settings is queued or running
+joins that run instead of storing a second one.
 Values set from the server (``event.client is None``) never trigger a re-fit.
 """
 
@@ -62,7 +66,8 @@ from app.ui.train.settings import (
     method_defaults,
 )
 from app.ui.train.lambdas import LambdaControls
-from app.ui.train.results import TWIN_SECONDS, TrainingResults  # noqa: F401 (re-exported)
+from app.ui.train.refit import RefitOnRelease
+from app.ui.train.results import TrainingResults
 
 if TYPE_CHECKING:  # pragma: no cover
     import viser
@@ -80,7 +85,7 @@ __all__ = [
     "format_lambda",
 ]
 
-class TrainingPanel(LambdaControls, TrainingResults):
+class TrainingPanel(LambdaControls, RefitOnRelease, TrainingResults):
     """The Train tab plus the Ranking and Export tabs it owns.
 
     Parameters
@@ -136,6 +141,12 @@ class TrainingPanel(LambdaControls, TrainingResults):
         self._table_stamp = 0.0
         self._selector_busy = False
         self._shown_event = threading.Condition()
+        #: serialises Train requests (the identical-run check and the store's new run)
+        self._train_lock = threading.Lock()
+        #: monotonic time of the user's last λ change (a re-fit after it belongs to that drag)
+        self._last_move = 0.0
+        #: re-fits a later re-fit of the same drag replaced: deleted from the store once ended
+        self.superseded: set[int] = set()
         #: warm LSDP previews while a λ slider moves (lead's hook, app.ui.train.preview)
         self.preview = preview.attach(self)
 
@@ -151,7 +162,7 @@ class TrainingPanel(LambdaControls, TrainingResults):
             lsdp_defaults = method_defaults("lsdp")
             exact = default_settings("lsdp")
             #: the λ's exactly as typed (the slider only moves log10 λ in 0.01 steps)
-            self._exact: dict[str, float] = {"l1": exact.lambda1, "l2": exact.lambda2}
+            self._exact: dict[str, float | None] = {"l1": exact.lambda1, "l2": exact.lambda2}
             self.log_l1 = gui.add_slider(
                 "log10 λ1", min=LOG_L1_RANGE[0], max=LOG_L1_RANGE[1], step=0.01,
                 initial_value=lsdp_defaults["log_l1"],
@@ -335,10 +346,18 @@ class TrainingPanel(LambdaControls, TrainingResults):
                                   client=client)
             return None
         demo_ids = self.demo_ids_for(s.method)
-        twin = self._twin(s, demo_ids, warm_start_run) if settings is None else None
-        if twin is not None:  # a double click (defect 7): the same run is queued already
-            self.dashboard.notify("Already queued", f"run #{twin} has these settings and is not finished "
-                                  "(a double click?)", color="yellow", client=client)
+        with self._train_lock:   # the check and the new run as one step: two fast clicks, one run
+            return self._train_locked(s, demo_ids, warm_start_run, client, join=settings is None)
+
+    def _train_locked(self, s: TrainSettings, demo_ids: list[int], warm_start_run: int | None,
+                      client: Any | None, *, join: bool) -> int | None:
+        """:meth:`train` after the settings are read (under ``_train_lock``)."""
+        twin = self._twin(s, demo_ids, warm_start_run) if join else None
+        if twin is not None:  # a second identical request while one runs (issue 24 #7): joined
+            self.dashboard.notify("Already running", f"run #{twin} has these settings and is not finished; "
+                                  "this request joins it", color="yellow", client=client)
+            with self._lock:
+                self.follow_run = twin
             return twin
         if not demo_ids:
             self.dashboard.notify(
@@ -424,44 +443,6 @@ class TrainingPanel(LambdaControls, TrainingResults):
         going.on_click(answer(None))
         return modal
 
-    def refit(self, client: Any | None = None) -> int | None:
-        """Warm-started re-fit with the current λ's (what "release" does).
-
-        Starts from :meth:`warm_base` (the newest finished run of the same
-        method on the same demonstrations); cancels a previous re-fit still
-        queued or running.
-        """
-        self.preview.stop()  # released: the run replaces any preview
-        s = self.settings()
-        with self._lock:
-            prev = self.refit_run
-        if prev is not None and self._status.get(prev) not in TERMINAL_STATUSES:
-            try:
-                self.jobs.cancel(prev)
-            except Exception:  # already finished
-                pass
-        warm = self.warm_base(s)
-        run_id = self.train(warm_start_run=warm, client=client, settings=s)
-        with self._lock:
-            self.refit_run = run_id
-        return run_id
-
-    def warm_base(self, settings: TrainSettings | None = None) -> int | None:
-        """The run a re-fit warm-starts from: the newest finished run with a
-        primitive of the same method (LSDP/cLSDP) on the same demonstrations."""
-        s = settings or self.settings()
-        if s.method not in ("lsdp", "clsdp"):
-            return None
-        ids = self.demo_ids_for(s.method)
-        try:
-            runs = self.store.list_runs("done", history=False, kind="training")
-        except Exception:
-            return None
-        for r in reversed(runs):  # newest first
-            if r.method == s.method and list(r.demo_ids) == ids and r.primitive_id is not None:
-                return int(r.id)
-        return None
-
     # ================================================================== GUI callbacks
     def _on_train_click(self, event: viser.GuiEvent) -> None:
         self.train(client=event.client)
@@ -475,6 +456,41 @@ class TrainingPanel(LambdaControls, TrainingResults):
             self.ask_cancel(run_id, event.client)  # a running fit has a model so far: keep it?
         else:
             self.cancel(run_id)
+
+    def _on_method(self, event: viser.GuiEvent) -> None:
+        """A user picked another method: load that estimator's defaults."""
+        if event.client is not None:
+            self.load_defaults(METHODS[self.method.value])
+        self._update_data_line()
+
+    def load_defaults(self, method: str) -> None:
+        """Set the λ sliders and advanced options to ``method``'s defaults
+        (:func:`method_defaults`); other controls keep their values."""
+        d = method_defaults(method)
+        exact = default_settings(method)
+        if exact.lambda1 > 0:
+            self._exact["l1"] = exact.lambda1
+        if exact.lambda2 > 0:
+            self._exact["l2"] = exact.lambda2
+        with self.dashboard.atomic():
+            if "log_l1" in d:
+                self.log_l1.value = d["log_l1"]
+            if "log_l2" in d:
+                self.log_l2.value = d["log_l2"]
+            if method in ("lsdp", "clsdp"):
+                self.n_init.value = int(d["n_init"])
+                self.init_width.value = float(d["init_width_factor"])
+                self.tol.value = float(d["tol"])
+                self.max_iter.value = int(d["max_iter"])
+            elif "n_basis" in d:
+                self.n_basis.value = int(d["n_basis"])
+        self._sync_texts()
+        self.lambda_line.content = self._lambda_text()
+
+    def _on_slider(self, event: viser.GuiEvent) -> None:
+        if event.client is not None:
+            self._forget_moved_exact()
+        self.lambda_changed(from_user=event.client is not None)
 
     def _on_selector(self, event: viser.GuiEvent) -> None:
         if self._selector_busy:
