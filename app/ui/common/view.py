@@ -30,6 +30,7 @@ import viser
 from app.ui.common.playback import Player
 from app.ui.common.state import Clip, empty_clip
 from app.ui.common.view_clip import ClipBuilding
+from app.ui.common.view_files import Downloads
 from app.ui.common.view_player import PlayerControls
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -68,7 +69,7 @@ class Selection:
 FIRST_PAINT_S = 5.0
 
 
-class ClientView(ClipBuilding, PlayerControls):
+class ClientView(ClipBuilding, PlayerControls, Downloads):
     """The dashboard as one browser tab sees it.
 
     Parameters
@@ -211,21 +212,6 @@ class ClientView(ClipBuilding, PlayerControls):
         if start_player:
             self.player.start()
         self._finish_build()
-
-    def _finish_build(self) -> None:
-        """The view is whole: a Play click that came before is played now."""
-        with self.lock:
-            self._built = True
-            if self._early_play:
-                self._early_play = False
-                self.player.toggle()
-
-    def _on_play_click(self, _event: Any) -> None:
-        with self.lock:
-            if not self._built:  # (the page shows Play before the rest of the view is built)
-                self._early_play = not self._early_play
-                return
-        self.player.toggle()
 
     def _first_paint(self) -> None:
         """Wait (at most :data:`FIRST_PAINT_S`) until this tab has taken the messages sent so
@@ -568,44 +554,6 @@ class ClientView(ClipBuilding, PlayerControls):
         """
         if not self.closed:
             self.plots.set_shading(key, spans, color=color)
-
-    def download(self, name: str, data: bytes, *, client: Any = None) -> None:
-        """Send a file to ``client`` (default: this tab) to download."""
-        self.downloads.append((name, bytes(data)))
-        target = client if client is not None else self.client
-        if target is not None and not (target is self.client and self.closed):
-            target.send_file_download(name, bytes(data), save_immediately=True)
-
-    def joint_figure(self) -> Any:
-        """The joint plots as shown, as an :class:`app.export.figures.Plot`."""
-        from app.export.figures import joint_plot
-        from app.ui.common.plots import DEMO_STROKE, GHOST_STROKES
-        from app.ui.common.widgets import _hex
-
-        c = self.plots.curves()
-        colors = [DEMO_STROKE, *GHOST_STROKES]
-        series = [(label, arr.T, _hex(colors[k]) if k < len(colors) else None)
-                  for k, (label, arr) in enumerate(c["series"].items())]
-        with self.lock:
-            label = self._clip.label
-        return joint_plot(c["t"], self.robot.joint_names, series, derivative=c["quantity"], title=label or None)
-
-    def _on_plots_download(self, event: Any) -> None:
-        from app.ui.common.widgets import FORMATS, _clicked
-
-        self.download_joint_plots(FORMATS[_clicked(event, self.plots_download)], client=event.client)
-
-    def download_figure(self, stem: str, fig: Any, fmt: str, *, client: Any = None) -> None:
-        """Send ``fig`` (an :class:`app.export.figures.Plot`) as ``<stem>.<fmt>``,
-        ``fmt`` "csv" (its numbers), "svg" or "png"."""
-        from app.export import figures
-
-        data = figures.to_csv(fig).encode() if fmt == "csv" else figures.to_image(fig, fmt)
-        self.download(f"{stem}.{fmt}", data, client=client)
-
-    def download_joint_plots(self, fmt: str, client: Any = None) -> None:
-        """Send the joint plots as ``fmt`` ("csv", "svg", "png")."""
-        self.download_figure("joint-plots", self.joint_figure(), fmt, client=client)
 
     # ------------------------------------------------------------ close
     def close(self) -> None:

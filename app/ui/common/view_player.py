@@ -21,6 +21,21 @@ __all__ = ["PlayerControls"]
 class PlayerControls:
     """The playback of a :class:`~app.ui.common.view.ClientView` (see the module docstring)."""
 
+    def _finish_build(self) -> None:
+        """The view is whole: a Play click that came before is played now."""
+        with self.lock:
+            self._built = True
+            if self._early_play:
+                self._early_play = False
+                self.player.toggle()
+
+    def _on_play_click(self, _event: Any) -> None:
+        with self.lock:
+            if not self._built:  # (the page shows Play before the rest of the view is built)
+                self._early_play = not self._early_play
+                return
+        self.player.toggle()
+
     def playback_time(self) -> float:
         """Current playback time in seconds."""
         return self.player.time
