@@ -4,7 +4,7 @@ Layout: :mod:`~app.ui.server` (``Dashboard``: one per server, ``main``; the
 composition root that registers the tabs) and one subpackage per tab —
 :mod:`~app.ui.recordings`, :mod:`~app.ui.live`, :mod:`~app.ui.train` (Train and
 Tuning), :mod:`~app.ui.compare`, :mod:`~app.ui.ranking`, :mod:`~app.ui.export`,
-:mod:`~app.ui.execute`, :mod:`~app.ui.generalise` — over :mod:`~app.ui.common`:
+:mod:`~app.ui.execute`, :mod:`~app.ui.generalise`, :mod:`~app.ui.improve` — over :mod:`~app.ui.common`:
 :mod:`~app.ui.common.context` (``AppContext``: what every tab shares — store,
 jobs, robot, notifications, store poller, panel registry),
 :mod:`~app.ui.common.view` (``ClientView``: one per browser tab — selection,
