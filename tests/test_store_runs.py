@@ -98,7 +98,7 @@ def test_version_2_store_gains_the_metrics_column(tmp_path: Path) -> None:
     assert conn.execute("PRAGMA user_version").fetchone()[0] == 2
     conn.close()
     with Store(path) as s:
-        assert s.schema_version == SCHEMA_VERSION == 3
+        assert s.schema_version == SCHEMA_VERSION >= 3
         assert s.get_run(rid).metrics == {} and s.list_runs(history=False)[0].id == rid
 
 

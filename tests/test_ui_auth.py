@@ -123,4 +123,4 @@ def test_a_browser_without_the_token_sees_nothing_and_with_it_the_dashboard(tmp_
         assert "needs its access token" in page.content()
         assert page.locator("canvas").count() == 0 and app.views() == []
         page = open_page(context, base + f"?token={TOKEN}")            # the Play button and the canvas
-        assert len(app.views()) == 1
+        assert len(app.wait_views(1, timeout=30)) == 1

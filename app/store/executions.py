@@ -8,7 +8,6 @@ effort and the run's figures.
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -18,7 +17,8 @@ from numpy.typing import NDArray
 
 from app.data.recording import Recording
 from app.store.base import StoreBase
-from app.store.blobs import _dumps, array_to_blob, blob_to_array
+from app.store import parse
+from app.store.blobs import _dumps, array_to_blob
 
 __all__ = ["ExecutionInfo", "ExecutionsMixin"]
 
@@ -70,12 +70,16 @@ _COLUMNS = "id, recording_id, primitive_id, method, demo, speed, target, status,
 
 
 def _info(row: Any, arrays: Any = None) -> ExecutionInfo:
+    """An execution row, each column checked (:mod:`app.store.parse`: a damaged row is a BadField)."""
     q_cmd = phase = effort = None
     if arrays is not None:
-        q_cmd, phase = blob_to_array(arrays[0]), blob_to_array(arrays[1])
-        effort = None if arrays[2] is None else blob_to_array(arrays[2])
-    return ExecutionInfo(int(row[0]), int(row[1]), None if row[2] is None else int(row[2]), row[3], int(row[4]),
-                         float(row[5]), row[6], row[7], row[8], json.loads(row[9]), float(row[10]),
+        q_cmd, phase = parse.array(arrays[0], "q_cmd"), parse.array(arrays[1], "phase")
+        effort = None if arrays[2] is None else parse.array(arrays[2], "effort")
+    return ExecutionInfo(parse.whole(row[0], "id"), parse.whole(row[1], "recording_id"),
+                         parse.integer(row[2], "primitive_id", nullable=True), parse.words(row[3], "method"),
+                         parse.whole(row[4], "demo"), parse.number(row[5], "speed"), parse.words(row[6], "target"),
+                         parse.words(row[7], "status"), parse.words(row[8], "message"),
+                         parse.json_of(row[9], "metrics", dict), parse.number(row[10], "created"),
                          q_cmd, phase, effort)
 
 
@@ -141,7 +145,7 @@ class ExecutionsMixin(StoreBase):
                                (int(exec_id),)).fetchone()
         if row is None:
             raise KeyError(f"no execution with id {exec_id} in {self.path}")
-        return _info(row[:11], row[11:])
+        return self._parse("executions", lambda r: _info(r[:11], r[11:]), row, int(exec_id))
 
     def execution_for_recording(self, rec_id: int) -> ExecutionInfo | None:
         """The execution whose recording is ``rec_id`` (with arrays), or None for a plain recording."""
@@ -154,4 +158,4 @@ class ExecutionsMixin(StoreBase):
         where, args = ("WHERE primitive_id = ?", (int(primitive_id),)) if primitive_id is not None else ("", ())
         with self._read() as conn:
             rows = conn.execute(f"SELECT {_COLUMNS} FROM executions {where} ORDER BY id DESC", args).fetchall()
-        return [_info(r) for r in rows]
+        return list(self._parse_all("executions", _info, rows))
