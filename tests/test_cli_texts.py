@@ -78,3 +78,19 @@ def test_the_dashboard_and_lsdp_export_check_limits_on_the_same_grid(duration: f
     res = run_here("export", str(model), "--robot", "wam7", "--no-collision", "-o", str(tmp_path / "o.json"),
                    "--force", cwd=tmp_path)
     assert f"at {ui} samples" in res.stdout, (res.stdout, res.stderr)
+
+
+def test_a_movement_with_non_finite_values_is_not_collision_checked(tmp_path: Path) -> None:
+    """(The limit check fails it; the collision check's speed-based grid would take 400 000 poses.)"""
+    import json
+
+    from app.core import Primitive
+    from app.export.check import check_export
+    from app.robots import get_robot
+
+    doc = json.loads(RidgeRBF(n_features=3).fit(np.linspace(0, 1, 50), np.zeros((50, 7)) + 0.1).primitive_.to_json())
+    doc["widths"] = [[1e-300] * 3] * 7
+    doc["theta"] = [[0.01] * 7] * 3
+    result = check_export(Primitive.from_json(json.dumps(doc)), get_robot("wam7", load_meshes=False))
+    assert not result.ok and "non-finite" in result.collision_skipped and result.collisions == []
+    assert any(v.side == "non-finite" for v in result.limits[0].violations)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -181,20 +183,29 @@ def test_kernel_compiles_without_a_writable_cache(read_only_dir) -> None:
 
 
 def test_kernel_recovers_from_a_damaged_cache(tmp_path) -> None:
-    """A cache file truncated by a killed process (numba raises EOFError on it, numba#10434)
-    costs one recompilation, not a crashed fit; the cache is rewritten for the next process."""
+    """A data file truncated by a killed process (numba raises EOFError on it, numba#10434)
+    costs one recompilation, not a crashed fit, and is rewritten (two processes; the index
+    file's damage and the next process reading the rewritten cache: ``make bench``,
+    tests/benchmarks/bench_kernel_cache.py)."""
     env = {"NUMBA_CACHE_LOCATOR_CLASSES": "UserProvidedCacheLocator", "NUMBA_CACHE_DIR": str(tmp_path)}
+    check_damaged_cache(tmp_path, env, damages=("data",), reload=False)
+
+
+def check_damaged_cache(cache: Path, env: dict, *, damages: tuple[str, ...], reload: bool) -> None:
+    """Compile into ``cache``, truncate the index or data files (``damages``), recompile each time;
+    ``reload``: a last process reads the rewritten cache."""
     cached, f0, _ = _kernel_in_subprocess(env)
-    files = sorted(p for p in tmp_path.rglob("*") if p.suffix in (".nbi", ".nbc"))
+    files = sorted(p for p in cache.rglob("*") if p.suffix in (".nbi", ".nbc"))
     assert cached is True and {p.suffix for p in files} == {".nbi", ".nbc"}
-    for damage in ("index", "data"):
+    for damage in damages:
         for p in files:
             if (p.suffix == ".nbi") == (damage == "index"):
                 p.write_bytes(p.read_bytes()[:7])
         cached, f, _ = _kernel_in_subprocess(env)
         assert f == f0 and cached is True
         assert all(p.stat().st_size > 7 for p in files)      # rewritten
-    assert _kernel_in_subprocess(env)[1] == f0
+    if reload:
+        assert _kernel_in_subprocess(env)[1] == f0
 
 
 def test_a_kernel_compile_error_is_raised_not_taken_for_a_damaged_cache() -> None:

@@ -203,6 +203,11 @@ def check_export(
     lim = [check_limits(primitive, None, **kwargs, joint_names=names, demo=j, n_samples=samples) for j in demos]
     if not collisions:
         return ExportCheck(robot.name, lim, [], "switched off", by_name, missing_limits=tuple(missing))
+    if any(v.side == "non-finite" for r in lim for v in r.violations):
+        # the limit check fails it already, and the collision check's grid follows the arm's speed:
+        # a NaN or infinite q or q̇ makes it its largest, 400 000 poses for nothing
+        return ExportCheck(robot.name, lim, [], "the movement has non-finite values (see the limit check)",
+                           by_name, missing_limits=tuple(missing))
     try:
         col = [check_collisions(primitive, robot, scene, demo=j, joint_order=order) for j in demos]
     except ValueError as err:  # no collision geometry, unreadable collision mesh
