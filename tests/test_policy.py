@@ -165,6 +165,31 @@ def test_auto_correction_is_chosen_by_leave_one_out() -> None:
     assert values_pol.correction is None and "by_correction" not in values_pol.selection["lodo"]["ridge"]
 
 
+def test_two_demonstrations_are_enough() -> None:
+    rng = np.random.default_rng(12)
+    base = base_primitive(rng.normal(size=(4, 2)), rng.normal(size=(3, 2)), seed=12)
+    C = np.stack([base.evaluate([0.0], demo=j)[0] for j in range(2)])
+    pol = fit_policy(base, Condition("start", labels=base.joint_names), C)
+    assert pol.correction in ("parameters", "movement")
+    q = pol.query(C.mean(axis=0))
+    np.testing.assert_allclose(q.primitive.evaluate([0.0])[0], C.mean(axis=0), atol=1e-9)
+    with pytest.raises(PolicyError, match="at least 3 demonstrations"):
+        fit_policy(base, Condition("start", labels=base.joint_names), C, correction="demonstrations")
+
+
+def test_samples_spread_with_the_std_and_meet_the_posture() -> None:
+    rng = np.random.default_rng(4)
+    n, p, d = 2, 5, 6
+    base = base_primitive(rng.normal(size=(p, d)), rng.normal(size=(n, d)), seed=4)
+    C = np.stack([base.evaluate([0.0], demo=j)[0] for j in range(d)])
+    pol = fit_policy(base, Condition("start", labels=base.joint_names), C, estimator="gp")
+    near, far = C.mean(axis=0), C.mean(axis=0) + 50 * (C.max(axis=0) - C.min(axis=0))
+    a, b = pol.samples(near, 16), pol.samples(far, 16)
+    assert a.shape == (16, 100, 2)
+    np.testing.assert_allclose(a[:, 0, :], np.broadcast_to(near, (16, 2)), atol=1e-9)  # every draw starts there
+    assert b.std(axis=0).mean() > a.std(axis=0).mean()
+
+
 def test_pin_posture_is_the_minimum_norm_change() -> None:
     rng = np.random.default_rng(2)
     base = base_primitive(rng.normal(size=(6, 2)), rng.normal(size=(3, 2)), seed=2)
@@ -365,3 +390,44 @@ def test_relative_residual_and_grid() -> None:
     q = np.column_stack([np.sin(np.linspace(0, 3, PHASE_GRID))])
     assert relative_residual(q, q) == 0.0
     assert relative_residual(np.full_like(q, q.mean()), q) == pytest.approx(1.0)
+
+
+_LEAVES = st.one_of(st.none(), st.booleans(), st.integers(-10**20, 10**20), st.floats(allow_nan=True),
+                    st.text(max_size=5), st.just([]), st.just({}), st.just([[1.0, 2.0]]))
+
+
+@settings(max_examples=30, deadline=None)
+@given(path_seed=st.integers(0, 10**6), leaf=_LEAVES)
+def test_any_damaged_field_is_a_policy_error(path_seed: int, leaf: object) -> None:
+    """Replace one value anywhere in a valid policy document: a valid policy or a PolicyError, nothing else."""
+    doc = _doc()
+    rng = np.random.default_rng(path_seed)
+    node: object = doc
+    parent, key = None, None
+    for _ in range(int(rng.integers(1, 5))):
+        if isinstance(node, dict) and node:
+            k = list(node)[int(rng.integers(len(node)))]
+        elif isinstance(node, list) and node:
+            k = int(rng.integers(len(node)))
+        else:
+            break
+        parent, key, node = node, k, node[k]  # type: ignore[index]
+    if parent is None:
+        return
+    parent[key] = leaf  # type: ignore[index]
+    try:
+        policy_from_json(json.dumps(doc))
+    except PolicyError:
+        pass
+
+
+def test_demonstration_order_does_not_matter() -> None:
+    base, C = linear_family(5, 2, seed=13)
+    perm = np.array([3, 0, 4, 1, 2])
+    shuffled = Primitive.from_dict({**base.to_dict(), "theta": base.theta[:, perm].tolist(),
+                                    "intercepts": base.intercepts[:, perm].tolist()})
+    c = C.mean(axis=0) + 0.2
+    for est in ("ridge", "gp"):
+        a = fit_policy(base, values(2), C, estimator=est).predict(c)
+        b = fit_policy(shuffled, values(2), C[perm], estimator=est).predict(c)
+        np.testing.assert_allclose(a[0], b[0], rtol=1e-6, atol=1e-9)

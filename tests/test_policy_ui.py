@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pytest
 
 from app.core import Primitive
 from app.data.recording import Recording
@@ -55,6 +56,8 @@ def test_fit_query_and_keep(tmp_path: Path) -> None:
         panel = _panel(ds)
         panel.refresh_runs()
         assert panel.run.value.startswith(f"#{run_id} ")
+        with pytest.raises(ValueError, match="no job worker"):
+            panel.train_selected()
         panel.estimator.value = "ridge"
         panel.fit_later().result(timeout=60)
         assert "**ridge** policy over the start posture" in panel.summary.content
@@ -65,10 +68,16 @@ def test_fit_query_and_keep(tmp_path: Path) -> None:
         np.testing.assert_allclose(q.primitive.evaluate([q.primitive.t_start])[0], target, atol=1e-9)
         assert ds.dash._pinned[0] is q.primitive  # the ghost shows it
         assert "Predictive std" in panel.info.content and panel.state.query_ms < 1e4
+        assert wait_for(lambda: panel._spread is not None, 20) and panel.state.spread().shape == (8, 100, 3)
         kept = panel.keep_shown()
         run = ds.store.get_run(kept, history=False)
         assert run.status == "done" and run.options["source"] == "policy" and list(run.demo_ids) == demo_ids
         assert ds.store.primitive_for_run(kept) == q.primitive
+        from app.policy import policy_from_json
+
+        name = panel.download_policy()
+        got = policy_from_json(dict(ds.dash.downloads)[name])
+        np.testing.assert_allclose(got.query(target).primitive.theta, q.primitive.theta, atol=1e-12)
         # the racket condition: a draggable target and the demonstrations' positions as dots
         panel.condition.value = "Racket position at T"
         panel.time_s.value = 0.2
@@ -77,6 +86,15 @@ def test_fit_query_and_keep(tmp_path: Path) -> None:
         assert panel.state.dots().shape == (3, 3)
         q = panel.ask(panel.state.dots().mean(axis=0))
         assert q.primitive.n_demos == 1
+        # values typed per demonstration ('demo,c1' rows; ';' separates them)
+        panel.condition.value = "Typed values per demonstration"
+        panel.values.value = "demo,speed; 1,0.1; 2,0.2; 3,0.4"
+        panel.fit_later().result(timeout=60)
+        assert panel._target is None and panel.typed.visible
+        assert panel.state.policy.condition.labels == ("speed",)
+        panel.typed.value = "0.3"
+        panel.ask_typed()
+        np.testing.assert_array_equal(panel.state.query.context, [0.3])
 
 
 def test_generalise_tab_in_the_browser(tmp_path: Path) -> None:

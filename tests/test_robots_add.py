@@ -24,7 +24,7 @@ from tests.test_cli import run_here
 
 
 def _acm(robot, samples, home_given):  # the hook lsdp robot add passes
-    return collision_matrix(robot, samples=samples, home_given=home_given).to_json()
+    return collision_matrix(robot, samples=samples, home_given=home_given).to_json(), []
 
 
 @pytest.fixture(scope="module")
@@ -38,7 +38,7 @@ def registry(tmp_path_factory: pytest.TempPathFactory, arms: dict[int, Path]) ->
     reg = tmp_path_factory.mktemp("registry")
     for n, urdf in arms.items():
         add_robot(AddOptions(urdf=urdf, name=f"gen{n}", joints=[f"joint{i + 1}" for i in range(n)],
-                             to=reg, samples=200), collision_matrix=_acm)
+                             to=reg, samples=100), collision_matrix=_acm)
     return reg
 
 
@@ -84,6 +84,21 @@ def test_added_robot_is_a_registry_robot_anywhere(env: Path, tmp_path: Path, mon
     assert "wam7" in available_robots() and "gen7" not in available_robots()
     with pytest.raises(ValueError, match=r"unknown robot 'gen7'.*available robots: gen6, wam7.*--robot none"):
         get_robot("gen7")
+    import os
+
+    monkeypatch.setenv("LSDP_ROBOTS_DIR", os.pathsep.join([str(elsewhere), str(env)]))  # several directories
+    assert {"gen6", "gen7", "wam7"} <= set(available_robots())
+    assert get_robot("gen6", load_meshes=False).urdf_path.is_relative_to(elsewhere)  # the first one listed wins
+
+
+def test_joint_count_hints(arms: dict[int, Path]) -> None:
+    adhoc = load_robot(arms[7], load_meshes=False)  # --urdf: 7 arm joints + the finger
+    assert adhoc.n_joints == 8
+    with pytest.raises(ValueError, match=r"m\.json has 7 joint column\(s\) but robot 'arm7' has 8 joints "
+                                         r"\(joint1, .*finger_joint\); pick the URDF joints .* --joint-map"):
+        adhoc.check_joint_count(7, "m.json")
+    with pytest.raises(ValueError, match=r"robot 'wam7' has 7 joints .*--robot NAME \(available: .*wam7"):
+        get_robot("wam7", load_meshes=False).check_joint_count(6, "m.json")
 
 
 def test_add_refuses_without_losing_anything(arms: dict[int, Path], tmp_path: Path) -> None:
@@ -118,6 +133,10 @@ def test_default_pairs_need_a_given_home(tmp_path: Path) -> None:
     guessed = load_robot(urdf, load_meshes=False)
     assert guessed.info["home_source"] != "given"
     assert matrix_of(guessed).reason("base_link", "link3") is None  # checked: the guess says nothing
+    assert matrix_of(guessed).home_contacts == (("base_link", "link3"),)
+    res = run_here("robot", "add", str(urdf), "--name", "folded", "--to", str(tmp_path / "reg"), "--samples", "20",
+                   cwd=tmp_path)
+    assert res.returncode == 0 and "guessed home (zeros clipped into the limits) base_link - link3 touch" in res.stderr
     report = check_trajectory(lambda tt: np.tile(guessed.home, (len(tt), 1)), 0.0, 1.0, guessed)
     assert {"link3", "base_link"} in [set(c.bodies) for c in report.contacts]  # reported, not skipped
     given = load_robot(urdf, load_meshes=False, home=guessed.home)
@@ -147,7 +166,8 @@ def test_folded_movement_self_contacts_are_reported(env: Path, n: int) -> None:
     text = "\n".join(result.lines())
     assert "pair(s) not checked (adjacent: kinematic neighbours): base_link - link1" in text
     assert "finger_left - finger_right" in text and "always" in text
-    assert "acceleration limit(s) NOT CHECKED: the robot has none" in text and "limits PASS" in text
+    assert f"position (joint{n}), acceleration limit(s) NOT CHECKED: the robot has none" in text  # continuous
+    assert "limits PASS" in text
     # the scene: a floor at the base and the mount plate, no table
     scene = default_scene(robot)
     assert scene.table is None and scene.workspace.lower[2] == pytest.approx(-0.03)
@@ -217,12 +237,12 @@ def test_export_tab_lists_left_out_pairs_and_fails_a_check_that_cannot_run(env: 
     report = check_primitive(prim, get_robot("gen6", load_meshes=False), default_scene(get_robot("gen6")))
     text = collision_html(report)
     assert "COLLISION" in text and "body pair(s) not checked" in text and "finger_left" in text
-    assert "always (in contact in 100% of 200 sampled postures)" in text and "adjacent" in text
+    assert "always (in contact in 100% of 100 sampled postures)" in text and "adjacent" in text
     bare = load_robot(write_arm(tmp_path, 6, name="bare", collision=False), [f"joint{i + 1}" for i in range(6)],
                       load_meshes=False)
     slow = check_primitive(prim, get_robot("gen6", load_meshes=False), collisions=False)
     assert "within position and velocity limits" in slow.summary()
-    assert "(acceleration: no limit, not checked)" in slow.summary()
+    assert "(position (joint6), acceleration: no limit, not checked)" in slow.summary()
     report = check_primitive(prim, bare)
     assert report.limits_ok and not report.ok and "no <collision> geometry" in report.collision_error
     assert "CANNOT BE CHECKED" in collision_html(report) and "cannot run" in report.summary()
@@ -239,3 +259,31 @@ def test_serve_takes_robot(env: Path) -> None:
     assert "gen7" in build_parser().format_help()  # --robot's help lists the robots found
     with pytest.raises(ValueError, match="unknown robot 'nope'.*available robots: gen6, gen7, wam7"):
         make_robot(None, None, None, "nope")
+
+
+def test_train_hint_names_the_robot_and_the_ways_out(tmp_path: Path) -> None:
+    t = np.arange(200) / 100.0
+    np.savetxt(tmp_path / "six.csv", np.column_stack([t, np.sin(np.outer(t, np.arange(1, 7)))]), delimiter=",",
+               header="t,a,b,c,d,e,f", comments="")
+    res = run_here("train", "six.csv", "--method", "ridge", "-o", "m.json", cwd=tmp_path)
+    assert res.returncode == 1
+    assert "expected 7 for robot wam7 (j1_base_yaw, " in res.stderr and "--robot none" in res.stderr
+    assert "--robot NAME (available: " in res.stderr and "lsdp robot add" in res.stderr
+    res = run_here("train", "six.csv", "--method", "ridge", "-o", "m.json", "--robot", "none", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+
+
+def test_demo_data_for_another_robot_stays_inside_its_limits(env: Path, tmp_path: Path) -> None:
+    from app.data.formats import read_recording
+
+    res = run_here("demo-data", "s.csv", "--robot", "gen7", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    robot = get_robot("gen7", load_meshes=False)
+    rec = read_recording(tmp_path / "s.csv", joint_names=robot.joint_names)
+    assert rec.joint_names == robot.joint_names and rec.duration > 10
+    assert robot.within_limits(rec.q).all()
+    qd = np.abs(np.gradient(rec.q, rec.t, axis=0))
+    assert (qd <= robot.velocity_limits).all() and (qd.max(axis=0) > 0.01).sum() >= 6  # moves, within limits
+    res = run_here("segment", "s.csv", "-d", "6", "-o", "demos", "--robot", "gen7", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert len(list((tmp_path / "demos").iterdir())) == 6

@@ -37,7 +37,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
                     "the workers of a Dask cluster with --dask tcp://scheduler:8786. Writes one CSV "
                     "row per fit (λ's, features, residual, velocity and acceleration norms, frontier "
                     "ratio, time) and prints what each λ-choice rule picks: the knee of the "
-                    "trade-off, the sparsest fit within --target-residual, and with --cv the "
+                    "trade-off, the smoothest, then sparsest, fit within --target-residual, and with --cv the "
                     "cross-validation curve (leave one demonstration out for cLSDP). The λ's are "
                     "the estimator's (scale-free unless --raw-lambdas).",
         epilog="Example: lsdp sweep robot_1{4,5,6,7,8}.txt --lambda1 1e-4:1e-1:20 "
@@ -60,7 +60,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
     p.add_argument("--dask-timeout", type=positive_float, default=10.0, metavar="S",
                    help="seconds to wait for the Dask scheduler (default 10)")
     p.add_argument("--target-residual", metavar="TOL",
-                   help="also report the sparsest fit within TOL: '0.5%%' of the signal norm or '0.01rad' RMS")
+                   help="also report the smoothest, then sparsest, fit within TOL: '0.5%%' of the signal norm or '0.01rad' RMS")
     p.add_argument("--raw-lambdas", action="store_true",
                    help="the grid is in eq. (1)'s raw numbers instead of the scale-free λ's")
     p.add_argument("--max-iter", type=positive_int, metavar="N", help="outer iterations per fit")
@@ -71,33 +71,6 @@ def register(sub: Any) -> argparse.ArgumentParser:
     p.add_argument("--quiet", "-q", action="store_true", help="no progress on stderr")
     add_input_options(p)
     return p
-
-
-def estimator_options(args: argparse.Namespace) -> dict[str, Any]:
-    """Estimator keyword arguments from --raw-lambdas and --max-iter (shared with ``lsdp train``)."""
-    import inspect
-
-    from app.core.lsdp import LSDP
-
-    opts: dict[str, Any] = {}
-    if getattr(args, "raw_lambdas", False) and "penalty" in inspect.signature(LSDP.__init__).parameters:
-        opts["penalty"] = "raw"
-    if getattr(args, "max_iter", None) is not None:
-        opts["max_iter"] = args.max_iter
-    return opts
-
-
-def lambda_labels(args: argparse.Namespace) -> tuple[str, str]:
-    """How the λ's given are meant, for messages."""
-    if getattr(args, "raw_lambdas", False):
-        return "λ1 (eq. 1, raw)", "λ2 (eq. 1, raw)"
-    import inspect
-
-    from app.core.lsdp import LSDP
-
-    if "penalty" in inspect.signature(LSDP.__init__).parameters:
-        return "λ1 (rel. to λ1_max)", "λ2 (normalised time)"
-    return "λ1", "λ2"
 
 
 def _progress(quiet: bool) -> Any:
@@ -123,9 +96,9 @@ def _describe(choice: Any, labels: tuple[str, str]) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """``lsdp sweep``: fit the grid in parallel and write the CSV."""
-    from app.core.evaluate import crossval
     from app.core.evaluate import selection
-    from app.jobs.sweep import SweepError, at_edge, choices, run_sweep, write_csv
+    from app.jobs.choose import estimator_options, lambda_labels
+    from app.jobs.sweep import SweepError, SweepOptions, at_edge, choices, plan_sweep, sweep, write_csv
 
     if args.target_residual is not None:
         try:
@@ -148,9 +121,12 @@ def run(args: argparse.Namespace) -> int:
     if any(d.joint_names != names for d in demos):
         raise UserError("the demonstrations have different joint names: " +
                         "; ".join(f"{d.source}: {list(d.joint_names)}" for d in demos[:2]))
+    options = SweepOptions(method=args.method, lambda1s=args.lambda1, lambda2s=args.lambda2, cv=args.cv,
+                           folds=args.folds, estimator=estimator_options(args.raw_lambdas, args.max_iter),
+                           frontier=not args.no_frontier, n_jobs=args.jobs, dask=args.dask,
+                           connect_timeout=args.dask_timeout)
     try:
-        tasks = crossval.plan(args.method, len(demos), args.lambda1, args.lambda2, cv=args.cv,
-                              k=args.folds, options=estimator_options(args), frontier=not args.no_frontier)
+        tasks = plan_sweep(len(demos), options)
     except ValueError as exc:
         raise UserError(str(exc)) from None
     if args.cv == "samples":
@@ -161,15 +137,15 @@ def run(args: argparse.Namespace) -> int:
     data = [(d.t, d.q) for d in demos]
     with Interrupt() as stop:
         try:
-            result = run_sweep(data, tasks, n_jobs=args.jobs, dask=args.dask, on_row=_progress(args.quiet),
-                               should_stop=lambda: stop.requested, connect_timeout=args.dask_timeout)
+            result = sweep(data, options, tasks=tasks, on_row=_progress(args.quiet),
+                           should_stop=lambda: stop.requested)
         except SweepError as exc:
             raise UserError(str(exc)) from None
     if not args.quiet and sys.stderr.isatty():
         print(file=sys.stderr)
     write_csv(result.rows, out)
     failed = [r for r in result.rows if r.get("status") != "ok"]
-    labels = lambda_labels(args)
+    labels = lambda_labels(args.raw_lambdas)
     picked = choices(result.rows, tolerance=args.target_residual)
     if args.json:
         summary: dict[str, Any] = {

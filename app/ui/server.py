@@ -130,7 +130,8 @@ class Dashboard:
                 self.builtin_recording_id = ensure_builtin_session(store, robot)
             except Exception as err:  # the dashboard still starts without it
                 warnings.warn(f"could not load the built-in session: {err}")
-        self.ctx = AppContext(server, store, robot, jobs, upload_limit_bytes=int(upload_limit_mb * 1e6))
+        self.ctx = AppContext(server, store, robot, jobs, upload_limit_bytes=int(upload_limit_mb * 1e6),
+                              recordings_tab=_recordings_tab(), run_tabs=_run_tabs())
         server.gui.configure_theme(
             control_width="large", show_share_button=False, brand_color=(40, 120, 255),
             titlebar_content=_titlebar(),  # the app's logo (static/, issue 13)
@@ -279,6 +280,24 @@ def _titlebar() -> Any:
         return None
 
 
+def _recordings_tab() -> Any:
+    """The panels of every view's Recordings tab (:mod:`app.ui.recordings`)."""
+    from app.ui.common.context import RecordingsTab
+    from app.ui.recordings.curation import CurationPanel
+    from app.ui.recordings.panel import RecordingsPanel
+
+    return RecordingsTab(panel=RecordingsPanel, curation=CurationPanel)
+
+
+def _run_tabs() -> Any:
+    """The Ranking and Export panels the Train panel shows its run in."""
+    from app.ui.common.context import RunTabs
+    from app.ui.export.panel import SafetyPanel
+    from app.ui.ranking.panel import RankingPanel
+
+    return RunTabs(ranking=RankingPanel, export=SafetyPanel)
+
+
 def attach_part2(dashboard: Dashboard) -> None:
     """Register the Train/Ranking/Export panels (:func:`app.ui.train.panel.attach`)
     for every view."""
@@ -291,6 +310,9 @@ def attach_part2(dashboard: Dashboard) -> None:
     from app.ui import generalise  # policy's hook: the Generalise tab (app/ui/generalise/)
 
     generalise.register(dashboard)
+    from app.ui import improve  # improve's hook: the Improve tab (policy search on the ranking)
+
+    improve.register(dashboard)
 
 
 def train_builtin(dashboard: Dashboard) -> int | None:
@@ -391,6 +413,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"  reachable at {args.host}:{server.get_port()}: every client needs the token in this URL",
                   flush=True)
         print(f"live joint states: {', '.join(live.hub.addresses) or 'off'}", flush=True)
+        if execute is not None:
+            print(f"Execute tab target: {execute.controller.target.label}", flush=True)
         if args.open and not args.no_browser:
             import webbrowser
 

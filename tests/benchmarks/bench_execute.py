@@ -22,7 +22,7 @@ import pytest
 from app.core import DMP, LSDP, CoupledLSDP, RidgeRBF
 from app.execute.metrics import tracking_metrics
 from app.execute.motion import motion_limits, plan_stop
-from app.execute.plan import execute_offline
+from app.execute.plan import execute_offline, primitive_segment
 from app.execute.sim import SimRobot
 from app.execute.stream import RunOptions, prepare_run
 from app.robots import get_robot
@@ -48,24 +48,34 @@ def _named(prim, robot):
     return dataclasses.replace(prim, joint_names=tuple(robot.joint_names))
 
 
-def test_setpoint_timing_and_cpu(wam, serves_dir) -> None:
-    """500 Hz setpoints to a sim-robot process on loopback for DURATION_S: |Δt − 2 ms|, gaps, CPU."""
+@pytest.mark.parametrize("realtime", [False, True], ids=["normal", "realtime"])
+def test_setpoint_timing_and_cpu(wam, serves_dir, realtime) -> None:
+    """500 Hz setpoints to a sim-robot process on loopback for DURATION_S: |Δt − 2 ms|, gaps, CPU;
+    once at normal priority, once asking for SCHED_FIFO (--realtime; skipped without the permission)."""
     t, q = _serve(serves_dir, 14)
     prim = _named(LSDP().fit(t, q).primitive_, wam)
     speed = min(1.0, (prim.t_end - prim.t_start) / DURATION_S)
     env = {**os.environ, "PYTHONPATH": str(ROOT), "PYTHONUNBUFFERED": "1"}
-    sim = subprocess.Popen([sys.executable, "-m", "app.cli", "sim-robot", "--port", "0", "--plant", "ideal"],
+    flags = ["--realtime"] if realtime else []
+    sim = subprocess.Popen([sys.executable, "-m", "app.cli", "sim-robot", "--port", "0", "--plant", "ideal", *flags],
                            stdout=subprocess.PIPE, text=True, env=env, cwd=ROOT)
     try:
         port = int(sim.stdout.readline().split("udp://127.0.0.1:")[1].split(",")[0])
-        run = prepare_run(prim, wam, "127.0.0.1", port, RunOptions(speed=speed, collisions=False, hold_s=0.1))
+        run = prepare_run(prim, wam, "127.0.0.1", port, RunOptions(speed=speed, collisions=False, hold_s=0.1,
+                                                                    realtime=realtime))
         res = run.execute()
+        if realtime:
+            import os as _os
+
+            _os.sched_setscheduler(0, _os.SCHED_OTHER, _os.sched_param(0))  # back to normal for the rest
     finally:
         sim.send_signal(signal.SIGINT)
         sim.communicate(timeout=10)
     dt = np.diff(res.send_times)
     dev = np.abs(dt - 0.002) * 1e3
-    print(f"\nsetpoint timing over {res.wall_s:.1f} s ({res.t.size} setpoints, speed {speed:.4f}): "
+    if realtime and not res.realtime:
+        pytest.skip("no permission for real-time scheduling here")
+    print(f"\nsetpoint timing{' (realtime)' if realtime else ''} over {res.wall_s:.1f} s ({res.t.size} setpoints, speed {speed:.4f}): "
           f"p50 |dt-2ms| {np.percentile(dev, 50):.3f} ms, p99 {np.percentile(dev, 99):.3f} ms, "
           f"max gap {dt.max() * 1e3:.2f} ms, gaps > 4 ms: {(dt > 0.004).sum()}, skipped ticks {res.skipped_ticks}; "
           f"lsdp run loop CPU {100 * res.cpu_s / res.wall_s:.1f} % of a core; load avg {os.getloadavg()[0]:.1f}")
@@ -79,7 +89,10 @@ def test_sim_speed_offline(wam) -> None:
     q = wam.home + 0.4 * np.sin(2 * np.pi * 0.5 * t)[:, None]
     sim.track(t[:50], q[:50])
     best = min(_time(lambda: sim.track(t, q)) for _ in range(3))
-    print(f"\nsim-robot offline: {t[-1]:.0f} s of WAM motion in {best * 1e3:.0f} ms = {t[-1] / best:.0f}x real time")
+    cpu = min(_cpu(lambda: sim.track(t, q)) for _ in range(3))
+    print(f"\nsim-robot offline: {t[-1]:.0f} s of WAM motion in {best * 1e3:.0f} ms wall = {t[-1] / best:.0f}x real "
+          f"time; {cpu * 1e3:.0f} ms CPU = {t[-1] / cpu:.0f}x real time per CPU second (load avg "
+          f"{os.getloadavg()[0]:.1f})")
     assert t[-1] / best > 1.0
 
 
@@ -87,6 +100,12 @@ def _time(fn) -> float:
     t0 = time.perf_counter()
     fn()
     return time.perf_counter() - t0
+
+
+def _cpu(fn) -> float:
+    t0 = time.process_time()
+    fn()
+    return time.process_time() - t0
 
 
 def test_stop_from_full_speed(wam) -> None:
@@ -116,12 +135,21 @@ def test_tracking_errors_by_method(wam, serves_dir) -> None:
     sim = SimRobot(wam)
     acc_limit = motion_limits(wam).acceleration
     print("\nmethod  speed  RMS (mrad)  max (mrad)  peak effort/limit  start |qdd| max (rad/s^2)  "
-          "start qdd beyond 200: movements  first-50 ms max err (mrad)")
+          "start qdd beyond 200: movements  first-50 ms max err (mrad)  | from rest, no approach: "
+          "first-50 ms max err (mrad), peak effort/limit, movements at a limit")
     for method, plist in prims.items():
         for speed in (1.0, 0.5):
             rms, mx, ratio, start_acc, first = [], [], [], [], []
+            cold_err, cold_ratio = [], []
             for j, prim in enumerate(plist):
                 demo = j if method == "clsdp" else 0
+                # the paper's situation: the controller starts the primitive with the arm at rest at its
+                # start pose (no approach matching its start velocity and acceleration)
+                seg = primitive_segment(prim, speed, demo=demo)
+                cold = sim.track(seg.t, seg.q, seg.qd, seg.qdd, start=seg.q[0], start_velocity=np.zeros(7))
+                cm = tracking_metrics(cold.q_cmd, cold.q, cold.effort, cold.effort_limits)
+                cold_err.append(float(np.abs(cold.error[:25]).max()))
+                cold_ratio.append(cm.effort_ratio)
                 plan, tr = execute_offline(prim, sim, speed=speed, demo=demo)
                 rows = plan.part("primitive")
                 m = tracking_metrics(tr.q_cmd[rows], tr.q[rows], tr.effort[rows], tr.effort_limits)
@@ -133,4 +161,6 @@ def test_tracking_errors_by_method(wam, serves_dir) -> None:
             beyond = sum(a > acc_limit[0] for a in start_acc)
             print(f"{method:6s}  {speed:4.1f}   {1e3 * np.mean(rms):8.3f}   {1e3 * np.max(mx):9.3f}   "
                   f"{np.max(ratio):8.2f}            {np.max(start_acc):9.1f}                 "
-                  f"{beyond}/{len(plist)}                          {1e3 * np.max(first):8.3f}")
+                  f"{beyond}/{len(plist)}                          {1e3 * np.max(first):8.3f}      |  "
+                  f"{1e3 * np.max(cold_err):8.2f}  {np.max(cold_ratio):5.2f}  "
+                  f"{sum(r >= 1.0 - 1e-9 for r in cold_ratio)}/{len(plist)}")

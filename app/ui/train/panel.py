@@ -33,8 +33,12 @@ server nothing about the pointer (the browser knows when the drag ends, the
 server does not). "Released" is therefore *no new value for*
 :data:`RELEASE_DEBOUNCE_S` (300 ms): each user update of a λ slider restarts a
 timer; when it fires, the warm-started re-fit is submitted (options
-``{"warm_start_run": <last finished run>}``). A re-fit that is still queued or
-running when the next one starts is cancelled, so dragging never piles up runs.
+``{"warm_start_run": <last finished run>}``). A slow drag pauses longer than
+that; a re-fit after which the slider moved again within :data:`DRAG_SETTLE_S`
+was such a pause, so the next re-fit supersedes it: cancelled if it still runs
+and deleted from the store (issue 24 #7), and one drag stores one run, the
+last. A Train press while a run with the same settings is queued or running
+joins that run instead of storing a second one.
 Values set from the server (``event.client is None``) never trigger a re-fit.
 """
 
@@ -61,7 +65,9 @@ from app.ui.train.settings import (
     format_lambda,
     method_defaults,
 )
-from app.ui.train.results import TWIN_SECONDS, TrainingResults  # noqa: F401 (re-exported)
+from app.ui.train.lambdas import LambdaControls
+from app.ui.train.refit import RefitOnRelease
+from app.ui.train.results import TrainingResults
 
 if TYPE_CHECKING:  # pragma: no cover
     import viser
@@ -79,7 +85,7 @@ __all__ = [
     "format_lambda",
 ]
 
-class TrainingPanel(TrainingResults):
+class TrainingPanel(LambdaControls, RefitOnRelease, TrainingResults):
     """The Train tab plus the Ranking and Export tabs it owns.
 
     Parameters
@@ -97,9 +103,6 @@ class TrainingPanel(TrainingResults):
     """
 
     def __init__(self, dashboard: Any) -> None:
-        from app.ui.ranking.panel import RankingPanel
-        from app.ui.export.panel import SafetyPanel
-
         self.dashboard = dashboard
         self.server: viser.ViserServer = dashboard.server
         self.view = dashboard
@@ -138,6 +141,12 @@ class TrainingPanel(TrainingResults):
         self._table_stamp = 0.0
         self._selector_busy = False
         self._shown_event = threading.Condition()
+        #: serialises Train requests (the identical-run check and the store's new run)
+        self._train_lock = threading.Lock()
+        #: monotonic time of the user's last λ change (a re-fit after it belongs to that drag)
+        self._last_move = 0.0
+        #: re-fits a later re-fit of the same drag replaced: deleted from the store once ended
+        self.superseded: set[int] = set()
         #: warm LSDP previews while a λ slider moves (lead's hook, app.ui.train.preview)
         self.preview = preview.attach(self)
 
@@ -153,7 +162,7 @@ class TrainingPanel(TrainingResults):
             lsdp_defaults = method_defaults("lsdp")
             exact = default_settings("lsdp")
             #: the λ's exactly as typed (the slider only moves log10 λ in 0.01 steps)
-            self._exact: dict[str, float] = {"l1": exact.lambda1, "l2": exact.lambda2}
+            self._exact: dict[str, float | None] = {"l1": exact.lambda1, "l2": exact.lambda2}
             self.log_l1 = gui.add_slider(
                 "log10 λ1", min=LOG_L1_RANGE[0], max=LOG_L1_RANGE[1], step=0.01,
                 initial_value=lsdp_defaults["log_l1"],
@@ -203,12 +212,15 @@ class TrainingPanel(TrainingResults):
             self.run_selector = gui.add_dropdown("Show run", ("—",), initial_value="—")
 
         # ---------------------------------------------------------- other tabs
+        run_tabs = getattr(getattr(dashboard, "ctx", None), "run_tabs", None)
+        if run_tabs is None:
+            raise ValueError("AppContext(run_tabs=...) is needed for the Train panel (app.ui.server gives it)")
         self.ranking_tab = dashboard.add_tab("Ranking", _icon("LIST_NUMBERS"))
         with self.ranking_tab:
-            self.ranking = RankingPanel(dashboard)
+            self.ranking = run_tabs.ranking(dashboard)
         self.export_tab = dashboard.add_tab("Export", _icon("SHIELD_CHECK"))
         with self.export_tab:
-            self.safety = SafetyPanel(dashboard, on_uploaded=self._on_uploaded)
+            self.safety = run_tabs.export(dashboard, on_uploaded=self._on_uploaded)
 
         # ---------------------------------------------------------- callbacks
         guard = dashboard.guard  # a bad input or a failure is a notification, never a traceback
@@ -241,62 +253,6 @@ class TrainingPanel(TrainingResults):
         self._submit_result_work(self.follow_selection)  # after a restart: the stored result
 
     # ================================================================== settings
-    def _lam(self, key: str) -> float:
-        """λ as the run uses it: the typed value while the slider still points at
-        it (within half a step), else the slider's 10 ** value to 3 digits, as shown."""
-        slider = self.log_l1 if key == "l1" else self.log_l2
-        v = float(slider.value)
-        exact = self._exact.get(key)
-        if exact is not None and exact > 0 and abs(math.log10(exact) - v) <= 0.0051:
-            return float(exact)
-        return float(f"{10.0 ** v:.3g}")
-
-    @property
-    def lambda1(self) -> float:
-        """λ1 exactly as shown in the λ1 box (typed, or the slider's 10 ** value)."""
-        return self._lam("l1")
-
-    @property
-    def lambda2(self) -> float:
-        """λ2 exactly as shown in the λ2 box (typed, or the slider's 10 ** value)."""
-        return self._lam("l2")
-
-    def set_lambda(self, key: str, value: Any) -> float:
-        """Take λ1 (``key="l1"``) or λ2 (``"l2"``) exactly (what typing in its box does);
-        the slider follows to the nearest step. ValueError for a non-number or < 0."""
-        name = "λ1" if key == "l1" else "λ2"
-        try:
-            lam = float(str(value).strip())
-        except ValueError:
-            raise ValueError(f"{name}: expected a number >= 0 (e.g. 2.7e-6), got {value!r}") from None
-        if not math.isfinite(lam) or lam < 0:
-            raise ValueError(f"{name}: expected a finite number >= 0, got {value!r}")
-        slider, lo, hi = (self.log_l1, *LOG_L1_RANGE) if key == "l1" else (self.log_l2, *LOG_L2_RANGE)
-        self._exact[key] = lam
-        if lam > 0:
-            target = round(min(max(math.log10(lam), lo), hi), 2)
-            if abs(float(slider.value) - target) > 1e-9:
-                slider.value = target
-        self._sync_texts()
-        self.lambda_line.content = self._lambda_text()
-        return lam
-
-    def _on_lambda_text(self, key: str, event: Any) -> None:
-        if event.client is None:  # our own update
-            return
-        box = self.l1_text if key == "l1" else self.l2_text
-        self.set_lambda(key, box.value)
-        self.lambda_changed(from_user=True)
-
-    def _sync_texts(self) -> None:
-        for key, box in (("l1", self.l1_text), ("l2", self.l2_text)):
-            text = repr(self._lam(key))
-            if box.value != text:
-                box.value = text
-
-    def _lambda_text(self) -> str:
-        return f"λ1 = **{self.lambda1!r}**  ·  λ2 = **{self.lambda2!r}** (the run uses exactly these)"
-
     def settings(self) -> TrainSettings:
         """The current settings of the panel (ValueError for a value a fit cannot use)."""
         method = METHODS[self.method.value]
@@ -390,10 +346,18 @@ class TrainingPanel(TrainingResults):
                                   client=client)
             return None
         demo_ids = self.demo_ids_for(s.method)
-        twin = self._twin(s, demo_ids, warm_start_run) if settings is None else None
-        if twin is not None:  # a double click (defect 7): the same run is queued already
-            self.dashboard.notify("Already queued", f"run #{twin} has these settings and is not finished "
-                                  "(a double click?)", color="yellow", client=client)
+        with self._train_lock:   # the check and the new run as one step: two fast clicks, one run
+            return self._train_locked(s, demo_ids, warm_start_run, client, join=settings is None)
+
+    def _train_locked(self, s: TrainSettings, demo_ids: list[int], warm_start_run: int | None,
+                      client: Any | None, *, join: bool) -> int | None:
+        """:meth:`train` after the settings are read (under ``_train_lock``)."""
+        twin = self._twin(s, demo_ids, warm_start_run) if join else None
+        if twin is not None:  # a second identical request while one runs (issue 24 #7): joined
+            self.dashboard.notify("Already running", f"run #{twin} has these settings and is not finished; "
+                                  "this request joins it", color="yellow", client=client)
+            with self._lock:
+                self.follow_run = twin
             return twin
         if not demo_ids:
             self.dashboard.notify(
@@ -479,70 +443,6 @@ class TrainingPanel(TrainingResults):
         going.on_click(answer(None))
         return modal
 
-    def lambda_changed(self, *, from_user: bool = True) -> None:
-        """A λ slider moved: update the λ boxes and line; schedule a re-fit if enabled.
-
-        The re-fit fires :data:`RELEASE_DEBOUNCE_S` after the last change
-        ("released"); see the module docstring.
-        """
-        self._sync_texts()
-        self.lambda_line.content = self._lambda_text()
-        if not from_user or not self.refit_box.value:
-            return
-        preview.request_for(self)  # the ghost follows while dragging (app.ui.train.preview)
-        with self._lock:
-            if self._refit_timer is not None:
-                self._refit_timer.cancel()
-            timer = threading.Timer(RELEASE_DEBOUNCE_S, self._refit_from_timer)
-            timer.daemon = True
-            self._refit_timer = timer
-        timer.start()
-
-    def _refit_from_timer(self) -> None:
-        with self._lock:
-            if self._refit_timer is threading.current_thread():  # not a newer timer
-                self._refit_timer = None
-        if not self._closed:  # on the timer's thread: errors become a notification
-            self.dashboard.run_guarded(self.refit, title="Re-fit not started")
-
-    def refit(self, client: Any | None = None) -> int | None:
-        """Warm-started re-fit with the current λ's (what "release" does).
-
-        Starts from :meth:`warm_base` (the newest finished run of the same
-        method on the same demonstrations); cancels a previous re-fit still
-        queued or running.
-        """
-        self.preview.stop()  # released: the run replaces any preview
-        s = self.settings()
-        with self._lock:
-            prev = self.refit_run
-        if prev is not None and self._status.get(prev) not in TERMINAL_STATUSES:
-            try:
-                self.jobs.cancel(prev)
-            except Exception:  # already finished
-                pass
-        warm = self.warm_base(s)
-        run_id = self.train(warm_start_run=warm, client=client, settings=s)
-        with self._lock:
-            self.refit_run = run_id
-        return run_id
-
-    def warm_base(self, settings: TrainSettings | None = None) -> int | None:
-        """The run a re-fit warm-starts from: the newest finished run with a
-        primitive of the same method (LSDP/cLSDP) on the same demonstrations."""
-        s = settings or self.settings()
-        if s.method not in ("lsdp", "clsdp"):
-            return None
-        ids = self.demo_ids_for(s.method)
-        try:
-            runs = self.store.list_runs("done", history=False, kind="training")
-        except Exception:
-            return None
-        for r in reversed(runs):  # newest first
-            if r.method == s.method and list(r.demo_ids) == ids and r.primitive_id is not None:
-                return int(r.id)
-        return None
-
     # ================================================================== GUI callbacks
     def _on_train_click(self, event: viser.GuiEvent) -> None:
         self.train(client=event.client)
@@ -588,6 +488,8 @@ class TrainingPanel(TrainingResults):
         self.lambda_line.content = self._lambda_text()
 
     def _on_slider(self, event: viser.GuiEvent) -> None:
+        if event.client is not None:
+            self._forget_moved_exact()
         self.lambda_changed(from_user=event.client is not None)
 
     def _on_selector(self, event: viser.GuiEvent) -> None:

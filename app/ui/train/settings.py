@@ -3,10 +3,14 @@ formatting and :class:`TrainSettings`. No GUI here."""
 
 from __future__ import annotations
 
-import html
 import math
 from dataclasses import dataclass, field
 from typing import Any
+
+# λ1 / λ1_max at and above which every LSDP/cLSDP fit is empty (every feature pruned, the
+# primitive is the data's mean): core's, from the definition of λ1_max
+from app.core.estimator import RELATIVE_LAMBDA1_EMPTY
+from app.ui.common.text import _esc, _num, format_lambda  # noqa: F401 (the λ formatting the tabs share)
 
 #: Dropdown label → method name stored in the run.
 METHODS: dict[str, str] = {
@@ -19,10 +23,15 @@ _METHOD_LABEL = {v: k for k, v in METHODS.items()}
 
 #: Quiet time after the last slider value that counts as "released" (s).
 RELEASE_DEBOUNCE_S = 0.3
+#: A λ change this soon (s) after a re-fit was stored continues the same drag: the
+#: re-fit was a pause, and the next one replaces it in the store (issue 24 #7).
+DRAG_SETTLE_S = 2.0
 
 #: Slider ranges (log10 of the penalties as the estimators take them: relative by
-#: default, issue 11 — λ1 / λ1_max, λ2 / T⁴).
-LOG_L1_RANGE = (-5.0, 1.0)
+#: default, issue 11 — λ1 / λ1_max, λ2 / T⁴). λ1's ends at :data:`RELATIVE_LAMBDA1_EMPTY`
+#: (issue 24 #6: above it every fit is empty); a λ typed in the box beyond either end
+#: is taken exactly (the slider shows its end).
+LOG_L1_RANGE = (-5.0, math.log10(RELATIVE_LAMBDA1_EMPTY))
 LOG_L2_RANGE = (-10.0, 0.0)
 
 
@@ -53,14 +62,6 @@ def method_defaults(method: str) -> dict[str, float]:
             out[key] = round(math.log10(value), 2)
     return out
 
-def format_lambda(value: float) -> str:
-    """λ for display: ``3.16``, ``1e-06``, ``0.001``."""
-    if value == 0 or not math.isfinite(value):
-        return f"{value:g}"
-    if 1e-3 <= abs(value) < 1e4:
-        return f"{value:.3g}"
-    return f"{value:.2g}"
-
 
 @dataclass
 class TrainSettings:
@@ -86,20 +87,6 @@ def _icon(name: str) -> Any:
     import viser
 
     return getattr(viser.Icon, name, None)
-
-
-def _esc(x: Any) -> str:
-    return html.escape(str(x), quote=True)
-
-
-def _num(x: Any, fmt: str = ".3g") -> str:
-    try:
-        v = float(x)
-    except (TypeError, ValueError):
-        return "–"
-    if not math.isfinite(v):
-        return "–"
-    return format(v, fmt)
 
 
 def default_settings(method: str) -> TrainSettings:
