@@ -76,7 +76,7 @@ def test_export_over_an_existing_file_under_a_size_limit_keeps_it(model: Path, t
     def limit() -> None:
         resource.setrlimit(resource.RLIMIT_FSIZE, (2000, 2000))
 
-    res = subprocess.run([*LSDP, "export", str(model), "--force", "-o", str(out)], env=ENV,
+    res = subprocess.run([*LSDP, "export", str(model), "--force", "--no-collision", "-o", str(out)], env=ENV,
                          capture_output=True, text=True, timeout=120, preexec_fn=limit, cwd=tmp_path)
     assert_user_error(res, str(out), "File too large", "previous file is unchanged")
     assert out.read_text() == "previous export\n"
