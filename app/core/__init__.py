@@ -18,8 +18,8 @@ the ground up (a room imports only the rooms listed before it):
   :func:`check_limits`, :func:`compare` (Table 1 rows) and :func:`format_table`,
   cross-validation, λ selection, ranking stability and θ perturbation.
 
-Code outside ``app.core`` imports these names from ``app.core``; a module path
-below is the room's own business and may move.
+Code outside ``app.core`` imports these names from ``app.core`` (or, to keep an
+import light, from the one submodule that defines them, never a private name).
 """
 
 from app.core.baselines import DMP, RidgeRBF, dmp_imitate, dmp_rollout
