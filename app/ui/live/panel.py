@@ -68,6 +68,8 @@ def _fmt_state(st: dict[str, Any]) -> str:
         counts += f" · streams {st['streams']}" + (f" · other sender {st['other_sender']}" if st.get("other_sender")
                                                    else "")
     out = f"{head}  \n{counts}"
+    if state != "unavailable" and st.get("unavailable"):  # one source open, another not
+        out += "  \nnot listening: " + html.escape("; ".join(st["unavailable"]))
     if st.get("last_restart"):
         out += f"  \nnew stream: {html.escape(st['last_restart'][:120])}"
     if st.get("last_error") and st["malformed"] + st["out_of_order"] + st["duplicate"] + st.get("other_sender", 0):
