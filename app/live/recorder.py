@@ -16,7 +16,7 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -36,6 +36,8 @@ FloatArray = NDArray[np.float64]
 
 #: seconds between two commits of new samples to the store (≤ 1 s lost on a crash)
 FLUSH_S = 0.5
+#: seconds between two returns of freed heap memory to the OS while recording (see :func:`release_memory`)
+RELEASE_S = 30.0
 from app.live.strip import RATE_SAMPLES  # the same rule as the strip's
 
 
@@ -91,6 +93,7 @@ class Recorder:
         self._last_t: float | None = None
         self.t0: float | None = None  # robot time of this part's first sample, s
         self._last_flush = time.monotonic()
+        self._last_release = time.monotonic()
         self.segmenter: OnlineSegmenter | None = None
         self._windows_saved: list[tuple[int, int]] = []
 
@@ -151,6 +154,9 @@ class Recorder:
         if windows != self._windows_saved:
             store_live.set_windows(self.store, self.live_id, windows)
             self._windows_saved = windows
+        if now - self._last_release >= RELEASE_S:
+            self._last_release = now
+            release_memory()
         return True
 
     def _kept(self) -> list[tuple[int, int]]:
@@ -183,6 +189,7 @@ class Recorder:
             windows = self._kept()
         result = finish_live(self.store, self.live_id, self.joint_names, self.name, self.source, windows)
         self.stored.append(result)
+        release_memory()  # the part was read back whole: give its pages back
         return result
 
     def _next_part(self) -> None:
@@ -204,6 +211,31 @@ class Recorder:
         """
         rec_id, _ = self._finish_part()
         return rec_id, sum(n for _, n in self.stored)
+
+
+def release_memory() -> None:
+    """Return freed heap memory to the OS (glibc's ``malloc_trim``; nothing elsewhere).
+
+    The samples of a recording pass through many short-lived buffers (packets,
+    chunks, the read-back on Stop); freed, they stay in the allocator's arenas
+    and the server's resident memory keeps their high-water mark. Measured: three
+    5-minute parts in a row, 151 → 161 → 186 MB after each Stop without, 147 MB
+    after each with it.
+    """
+    global _malloc_trim
+    if _malloc_trim is None:
+        try:
+            import ctypes
+            import ctypes.util
+
+            _malloc_trim = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").malloc_trim
+        except (OSError, AttributeError):
+            _malloc_trim = False
+    if _malloc_trim:
+        _malloc_trim(0)
+
+
+_malloc_trim: Any = None
 
 
 def finish_live(store: Store, live_id: int, joint_names: Sequence[str], name: str, source: str,
