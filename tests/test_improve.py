@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
 
 import numpy as np
@@ -106,10 +107,14 @@ def test_improve_reaches_a_viapoint_and_keeps_provenance(robot):
     res = improve_primitive(p, task, robot, ImproveOptions(params="top:4", method="cma", rollouts=80, seed=2),
                             parent={"path": "parent.json"})
     assert res.best_row["cost"] < res.parent_row["cost"]
-    prov = res.primitive.metrics["improvement"]
-    assert prov["parent"]["path"] == "parent.json" and prov["seed"] == 2 and prov["method"] == "cma"
-    assert prov["subset"]["features"] == p.ranking["order"][:4] and prov["task"]["kind"] == "viapoint"
+    lin = res.primitive.lineage                                         # the model file's own field
+    assert lin["parent"]["path"] == "parent.json" and lin["seed"] == 2 and lin["method"] == "cma"
+    assert lin["parent"]["cost"] == pytest.approx(res.parent_row["cost"])
+    assert lin["subset"] == {"params": "top:4", "order": "entry", "features": p.ranking["order"][:4],
+                             "with_basis": False}
+    assert lin["task"]["kind"] == "viapoint" and lin["backend"] == "sequential"
     again = Primitive.from_json(res.primitive.to_json())               # an ordinary, valid model file
+    assert again.lineage == lin and p.lineage is None
     assert again.metrics["improvement"]["best_cost"] == pytest.approx(res.best_row["cost"])
     same = improve_primitive(p, task, robot, ImproveOptions(params="top:4", method="cma", rollouts=80, seed=2))
     np.testing.assert_array_equal(same.primitive.theta, res.primitive.theta)
@@ -130,7 +135,13 @@ def test_cli_improve_and_task_check(tmp_path, robot):
     assert [int(r["rollout"]) for r in rows] == list(range(1, 41))
     best = [float(r["best_cost"]) for r in rows]
     assert all(b2 <= b1 for b1, b2 in zip(best, best[1:]))
-    assert Primitive.from_json(out.read_text()).metrics["improvement"]["rollouts"] == 40
+    improved = Primitive.from_json(out.read_text())
+    assert improved.metrics["improvement"]["rollouts"] == 40
+    lin = improved.lineage
+    assert lin["parent"] == {"path": str(model), "sha256": hashlib.sha256(model.read_bytes()).hexdigest(),
+                             "cost": pytest.approx(lin["parent"]["cost"])}
+    assert (lin["method"], lin["seed"], lin["subset"]["params"], lin["task"]["point"]) == (
+        "pibb", 1, "top:3", pytest.approx(json.loads(task.read_text())["point"]))
     bad = tmp_path / "never.json"
     assert main(["improve", str(model), "--task", str(task), "--params", "top:7", "-o", str(bad)]) == 1
     assert not bad.exists()
@@ -178,10 +189,31 @@ def test_cli_bad_task_file_is_one_line_and_writes_nothing(tmp_path, capsys, text
     assert not out.exists()
 
 
-def test_parallel_rollouts_give_the_same_search(robot):
+def test_rollouts_on_a_dask_cluster_give_the_same_search(robot):
+    """The sweeps' backend (app.parallel): a real in-process LocalCluster (loky processes: bench_improve)."""
+    distributed = pytest.importorskip("distributed")
     p = wam_primitive(k=6, seed=4)
     task = _viapoint(p, robot)
-    one = improve_primitive(p, task, robot, ImproveOptions(params="top:3", method="pibb", rollouts=40, seed=3))
-    two = improve_primitive(p, task, robot, ImproveOptions(params="top:3", method="pibb", rollouts=40, seed=3,
-                                                           n_jobs=2), problem=one.problem)
-    np.testing.assert_array_equal(one.search.costs, two.search.costs)
+    opts = dict(params="top:3", method="pibb", rollouts=30, seed=3)
+    one = improve_primitive(p, task, robot, ImproveOptions(**opts))
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster:
+        on = improve_primitive(p, task, robot, ImproveOptions(**opts, dask=cluster.scheduler_address),
+                               problem=one.problem)
+    assert on.backend == f"dask ({cluster.scheduler_address}, 1 workers)" == on.primitive.lineage["backend"]
+    np.testing.assert_array_equal(one.search.costs, on.search.costs)
+    np.testing.assert_array_equal(one.primitive.theta, on.primitive.theta)
+
+
+def test_cli_improve_refuses_an_unreachable_dask_scheduler(tmp_path, capsys, robot):
+    from app.cli import main
+
+    p = wam_primitive(k=6, seed=2)
+    model, task, out = tmp_path / "m.json", tmp_path / "via.json", tmp_path / "out.json"
+    model.write_text(p.to_json())
+    task.write_text(json.dumps(_viapoint(p, robot)))
+    assert main(["improve", str(model), "--task", str(task), "--dask", "tcp://127.0.0.1:9", "--dask-timeout",
+                 "0.5", "-o", str(out), "--quiet"]) == 1
+    err = capsys.readouterr().err
+    assert "cannot reach the Dask scheduler at tcp://127.0.0.1:9" in err and "Traceback" not in err
+    assert not out.exists()

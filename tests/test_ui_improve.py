@@ -46,8 +46,8 @@ def test_improve_tab_searches_shows_and_accepts(shown: Any) -> None:
     new = tab.start_search()
     assert wait_for(lambda: tab.result is not None, RUN_TIMEOUT), ds.store.get_run(new)
     assert len(tab.points) >= 2 and all(b <= a for (_, a), (_, b) in zip(tab.points, tab.points[1:]))
-    prov = tab.result.metrics["improvement"]
-    assert prov["parent"]["run_id"] == run_id and prov["task"]["point"] == pytest.approx(point)
+    lin = tab.result.lineage
+    assert lin["parent"]["run_id"] == run_id and lin["task"]["point"] == pytest.approx(point)
     ghost, ghost_run = ds.dash._pinned
     assert ghost_run == new and np.array_equal(ghost.theta, tab.result.theta)
     assert "→" in tab.result_md.content
@@ -70,8 +70,10 @@ def test_improve_job_history_lineage_and_refusal(shown: Any) -> None:
     assert [h["iteration"] for h in run.history] == [1, 2, 3]          # 30 rollouts, 10 per update
     costs = [h["cost"] for h in run.history]
     assert all(b <= a for a, b in zip(costs, costs[1:]))
-    prov = ds.store.primitive_for_run(new).metrics["improvement"]
-    assert prov["parent"]["run_id"] == run_id and prov["rollouts"] == 30 and prov["method"] == "pibb"
+    improved = ds.store.primitive_for_run(new)
+    prov, lin = improved.metrics["improvement"], improved.lineage
+    assert lin["parent"]["run_id"] == run_id and lin["rollouts"] == 30 and lin["method"] == "pibb"
+    assert lin["subset"]["params"] == "all" and lin["seed"] == 1 and lin["task"]["kind"] == "viapoint"
     assert prov["best_cost"] <= prov["parent_cost"]
     demo = run.demo_ids[0]
     bad = ds.jobs.train("improve", 0.01, 1e-6, [demo], {"task": task})

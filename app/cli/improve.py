@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from app.cli.common import UserError, Interrupt, positive_float, positive_int
+from app.cli.common import UserError, Interrupt, positive_float, positive_int, warn
 from app.cli.export import add_robot_options, robot_from_args
 
 EPILOG = """Examples:
@@ -29,7 +29,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
                     "cost (a via-point, the table-tennis serve), with the commanded trajectory and forward "
                     "kinematics (--solver kinematic) or the simulated robot (--solver sim). Writes an "
                     "ordinary model file: the parent with only the searched entries changed, the parent, "
-                    "task, subset, method and seed in metrics.improvement.",
+                    "task, subset, method and seed in its lineage (README: The model file).",
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("model", metavar="MODEL", help="model file (JSON) with a ranking (lsdp train)")
     p.add_argument("--task", required=True, metavar="FILE", help="task file (JSON)")
@@ -46,8 +46,13 @@ def register(sub: Any) -> argparse.ArgumentParser:
                    help="initial exploration, 1 = 0.05 rad of θ, 2%% of the duration for centres, 0.1 in "
                         "log width (default 1)")
     p.add_argument("--popsize", type=positive_int, metavar="L", help="rollouts per update")
-    p.add_argument("--jobs", type=positive_int, default=1, metavar="J",
-                   help="threads costing an update's rollouts in parallel (default 1; same results)")
+    p.add_argument("--jobs", type=int, default=1, metavar="J",
+                   help="worker processes costing an update's rollouts in parallel (joblib loky, as lsdp sweep; "
+                        "default 1: in this process; -1 all cores; same results)")
+    p.add_argument("--dask", metavar="ADDRESS",
+                   help="cost the rollouts on a Dask cluster, e.g. tcp://scheduler:8786 (then --jobs is ignored)")
+    p.add_argument("--dask-timeout", type=positive_float, default=10.0, metavar="S",
+                   help="seconds to wait for the Dask scheduler (default 10)")
     p.add_argument("--solver", choices=("kinematic", "sim"), default="kinematic",
                    help="kinematic: the commanded trajectory (default); sim: the simulated robot")
     p.add_argument("-o", "--output", required=True, metavar="OUT", help="improved model file (JSON)")
@@ -65,6 +70,10 @@ def run(args: argparse.Namespace) -> int:
 
     if args.seed < 0:
         raise UserError(f"--seed: expected a whole number >= 0, got {args.seed}")
+    if args.jobs == 0 or args.jobs < -1:
+        raise UserError(f"--jobs {args.jobs}: expected a positive number of processes or -1 (all cores)")
+    if args.dask is not None and args.jobs != 1:
+        warn("--jobs is ignored with --dask (the cluster's workers run the rollouts)")
     out = Path(args.output)
     if not out.parent.is_dir():
         raise UserError(f"{out}: folder {out.parent} does not exist")
@@ -72,7 +81,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         opts = ImproveOptions(params=args.params, order=args.order, with_basis=args.with_basis,
                               method=args.method, rollouts=args.rollouts, seed=args.seed, solver=args.solver,
-                              sigma=args.sigma, popsize=args.popsize, n_jobs=args.jobs)
+                              sigma=args.sigma, popsize=args.popsize, n_jobs=args.jobs,
+                              dask=args.dask, dask_timeout=args.dask_timeout)
     except ValueError as exc:
         raise UserError(str(exc)) from None
     tty = sys.stderr.isatty()
@@ -94,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
     summary = {"output": str(out), "parent_cost": res.parent_row["cost"], "best_cost": res.best_row["cost"],
                "rollouts": res.search.n_rollouts, "first_solved": res.search.first_solved,
                "features": res.subset.describe()["features"], "cancelled": res.search.cancelled,
-               "seconds": round(res.seconds, 3), "best": res.best_row}
+               "seconds": round(res.seconds, 3), "backend": res.backend, "best": res.best_row}
     if args.json:
         print(json.dumps(summary, indent=1, default=str))
     else:
@@ -102,7 +112,7 @@ def run(args: argparse.Namespace) -> int:
                   else "task not solved within the budget")
         print(f"improve: {args.method} on {args.params} ({args.order}) features {summary['features']}: "
               f"cost {_f(res.parent_row['cost'])} → {_f(res.best_row['cost'])} in {res.search.n_rollouts} "
-              f"rollouts, {res.seconds:.1f} s; {solved}; wrote {out}"
+              f"rollouts, {res.seconds:.1f} s ({res.backend}); {solved}; wrote {out}"
               + (" (cancelled: best so far)" if res.search.cancelled else ""))
     return 0
 

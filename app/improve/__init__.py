@@ -9,8 +9,8 @@ Layering: improve sits above :mod:`app.tasks` (which sits above core and robots)
 
 from app.improve.search import METHODS, SearchOptions, SearchResult, run_search
 from app.improve.service import ImproveOptions, ImproveResult, improve_file, improve_primitive, write_curve
-from app.improve.subset import PARAM_MODES, ParameterSubset, parse_params, select_features
+from app.improve.subset import PARAM_MODES, ParameterSubset, parse_params, primitive_with, select_features
 
 __all__ = ["METHODS", "SearchOptions", "SearchResult", "run_search", "ImproveOptions", "ImproveResult",
            "improve_file", "improve_primitive", "write_curve", "PARAM_MODES", "ParameterSubset", "parse_params",
-           "select_features"]
+           "select_features", "primitive_with"]

@@ -3,11 +3,14 @@
 :func:`improve_primitive` is the whole service on objects (a primitive, a
 robot); :func:`improve_file` reads the files, runs it and writes the model
 file and the learning curve. The result is an ordinary model file: the
-parent with only the searched entries changed, and the provenance in
-``metrics.improvement`` — the parent (path, SHA-256 of its text, its
-cost), the task (as checked), the subset (``--params``, ``--order``, the
-features, ``--with-basis``), the method, seed, solver, budget, the best
-cost and its terms — plus a line in ``notes``.
+parent with only the searched entries changed; its ``lineage`` (the model
+file's own field, :mod:`app.core.model.lineage`, validated on load) holds
+the parent (path and SHA-256 of its bytes, or run id; its cost), the task
+(as checked), the subset (``--params``, ``--order``, the features,
+``--with-basis``), the method, seed, solver, rollouts and backend;
+``metrics.improvement`` holds the search's outcome (budget, updates, the
+best cost and its terms, the serve's landing and ball flight); ``notes``
+says it in a line.
 """
 
 from __future__ import annotations
@@ -23,9 +26,11 @@ from typing import Any
 
 import numpy as np
 
+from app.core.model.lineage import validate_lineage
 from app.improve.search import SearchOptions, SearchResult, run_search
 from app.improve.subset import ParameterSubset, select_features
-from app.tasks import TaskProblem, bind_task, load_task
+from app.parallel import Backend, backend
+from app.tasks import TaskError, TaskProblem, bind_task, load_task
 
 __all__ = ["ImproveOptions", "ImproveResult", "improve_primitive", "improve_file", "write_curve"]
 
@@ -49,9 +54,15 @@ class ImproveOptions:
     popsize : int or None
     stop_when_solved : bool
     n_jobs : int
-        Threads that cost one update's rollouts in parallel (joblib, threading
-        backend: the compiled kinematics and ball flight release the GIL);
-        1 = the batch in one call. The costs are the same for any value.
+        Worker processes that cost one update's rollouts in parallel (joblib's
+        loky backend, as the sweeps: :func:`app.parallel.backend`); 1 = the
+        batch in one call in this process, -1 = all cores. Ignored with
+        ``dask``. The costs are the same on every backend.
+    dask : str, optional
+        A Dask scheduler's address (``tcp://host:8786``): the rollouts run on
+        its workers through joblib's dask backend.
+    dask_timeout : float
+        Seconds to wait for the scheduler.
     """
 
     params: str = "top:5"
@@ -65,11 +76,14 @@ class ImproveOptions:
     popsize: int | None = None
     stop_when_solved: bool = False
     n_jobs: int = 1
+    dask: str | None = None
+    dask_timeout: float = 10.0
     search: SearchOptions = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        if isinstance(self.n_jobs, bool) or not isinstance(self.n_jobs, int) or self.n_jobs < 1:
-            raise ValueError(f"n_jobs: expected a whole number >= 1, got {self.n_jobs!r}")
+        if isinstance(self.n_jobs, bool) or not isinstance(self.n_jobs, int) or not (self.n_jobs >= 1
+                                                                                      or self.n_jobs == -1):
+            raise ValueError(f"n_jobs: expected a whole number >= 1 or -1 (all cores), got {self.n_jobs!r}")
         object.__setattr__(self, "search", SearchOptions(
             method=self.method, rollouts=self.rollouts, seed=self.seed, sigma=self.sigma, popsize=self.popsize,
             stop_when_solved=self.stop_when_solved))
@@ -86,6 +100,7 @@ class ImproveResult:
     parent_row: dict[str, Any]
     best_row: dict[str, Any]
     seconds: float
+    backend: str = "sequential"
 
 
 def improve_primitive(prim: Any, task: Any, robot: Any, options: ImproveOptions, *,
@@ -103,7 +118,9 @@ def improve_primitive(prim: Any, task: Any, robot: Any, options: ImproveOptions,
     parent : dict, optional
         Provenance of the parent (path, sha256, run id ...).
     progress : callable, optional
-        Called after every update with the search's info; False cancels.
+        Called after every update with the search's info (:func:`app.improve.search.run_search`'s, plus
+        ``best_x``: the best rollout's parameters and ``subset``: its ``features``, ``with_basis``, ``demo``,
+        for :func:`app.improve.subset.primitive_with`); False cancels.
     problem : TaskProblem, optional
         An already bound task (skips binding and the reach check).
     """
@@ -117,31 +134,31 @@ def improve_primitive(prim: Any, task: Any, robot: Any, options: ImproveOptions,
     parent_row = problem.parent_costs.row(0)
     parent_cost = parent_row["cost"] if parent_row["cost"] is not None else math.inf
 
-    def one(Z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        costs = problem.run(*subset.trajectories(Z))
-        return costs.total, problem.task.solved(costs) & np.isfinite(costs.total)
+    with backend(options.n_jobs, options.dask, options.dask_timeout, error=TaskError) as chosen:
+        cost_fn = _cost_fn(problem, subset, chosen)
 
-    def cost_fn(Z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        if options.n_jobs == 1 or Z.shape[0] < 2 * options.n_jobs:
-            return one(Z)
-        from joblib import Parallel, delayed
+        where = {"features": subset.describe()["features"], "with_basis": subset.with_basis, "demo": subset.demo}
 
-        parts = Parallel(n_jobs=options.n_jobs, prefer="threads")(
-            delayed(one)(chunk) for chunk in np.array_split(Z, options.n_jobs))
-        return np.concatenate([c for c, _ in parts]), np.concatenate([s for _, s in parts])
+        def told(info: dict[str, Any]) -> bool | None:
+            return None if progress is None else progress({**info, "best_x": subset.x_of(info["best_z"]),
+                                                           "subset": where})
 
-    result = run_search(cost_fn, subset.size, options.search, parent_cost=parent_cost, progress=progress)
+        result = run_search(cost_fn, subset.size, options.search, parent_cost=parent_cost, progress=told)
     best = subset.primitive_of(result.best_z)
     best_costs = problem.evaluate_primitive(best, record=True)
     path = best_costs.info.pop("ball_path", None)
     best_costs.info.pop("ball_path_t", None)
     best_row = best_costs.row(0)
-    provenance = {
-        "parent": dict(parent or {}), "parent_cost": parent_row["cost"],
-        "task": spec.to_json(), "subset": {"params": options.params, "order": options.order,
-                                           **subset.describe()},
+    lineage = {
+        "parent": {**_parent_entry(parent), "cost": parent_row["cost"]}, "task": spec.to_json(),
+        "subset": {"params": options.params, "order": options.order, "features": subset.describe()["features"],
+                   "with_basis": options.with_basis},
         "method": options.method, "seed": options.seed, "solver": options.solver,
-        "rollouts": result.n_rollouts, "budget": options.rollouts, "updates": result.updates,
+        "rollouts": result.n_rollouts, "backend": chosen.description,
+    }
+    provenance = {   # the search's outcome (the lineage is the model file's own `lineage`)
+        "parent_cost": parent_row["cost"], "task_kind": spec.kind, "budget": options.rollouts,
+        "rollouts": result.n_rollouts, "updates": result.updates,
         "cancelled": result.cancelled, "first_solved": result.first_solved,
         "best_cost": best_row["cost"], "best_terms": {k: v for k, v in best_row.items()
                                                       if isinstance(v, (int, float, bool, str)) or v is None},
@@ -156,9 +173,70 @@ def improve_primitive(prim: Any, task: Any, robot: Any, options: ImproveOptions,
             f"{', with basis' if options.with_basis else ''}) against a {spec.kind} task, seed {options.seed}, "
             f"{result.n_rollouts} rollouts: cost {_fmt(parent_row['cost'])} → {_fmt(best_row['cost'])}")
     best.metrics = {**kept, "improvement": provenance}
+    best.lineage = validate_lineage(lineage, best.n_features)
     best.notes = [*prim.notes, note]
     return ImproveResult(primitive=best, search=result, subset=subset, problem=problem, parent_row=parent_row,
-                         best_row=best_row, seconds=time.perf_counter() - start)
+                         best_row=best_row, seconds=time.perf_counter() - start,
+                         backend=chosen.description)
+
+
+#: In a worker process (loky, Dask): the (problem, subset) of the search being run, loaded once.
+_LOADED: dict[str, tuple[TaskProblem, ParameterSubset]] = {}
+
+
+def _costs(problem: TaskProblem, subset: ParameterSubset, Z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Costs (B,) and solved flags (B,) of the search points Z (B, P): one vectorised batch."""
+    costs = problem.run(*subset.trajectories(Z))
+    return costs.total, problem.task.solved(costs) & np.isfinite(costs.total)
+
+
+def _remote_costs(key: str, blob: bytes, Z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_costs` in a worker; the pickled problem is unpickled once per process and search."""
+    got = _LOADED.get(key)
+    if got is None:
+        import pickle
+
+        got = pickle.loads(blob)  # noqa: S301 - our own bytes, made by _cost_fn
+        _LOADED.clear()
+        _LOADED[key] = got
+    return _costs(got[0], got[1], Z)
+
+
+def _cost_fn(problem: TaskProblem, subset: ParameterSubset, chosen: Backend,
+             ) -> Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]:
+    """The search's cost function on the chosen backend.
+
+    Sequential: one batch in this process. loky / Dask: an update's rollouts
+    split into one chunk per worker, each a batch; the bound problem and the
+    subset travel once per search as cloudpickle bytes (a worker keeps the last
+    one it loaded), the chunk's search points with every call. The costs are
+    the same on every backend.
+    """
+    if chosen.sequential:
+        return lambda Z: _costs(problem, subset, Z)
+    import cloudpickle
+    from joblib import Parallel, delayed
+
+    try:
+        blob = cloudpickle.dumps((problem, subset))
+    except Exception as exc:  # e.g. a simulator that cannot be sent to another process
+        raise TaskError(f"the {problem.spec.kind} task with this solver cannot be sent to worker processes "
+                        f"({type(exc).__name__}: {exc}); run it with --jobs 1") from None
+    key = hashlib.sha256(blob).hexdigest()
+    parallel = Parallel(**chosen.kwargs)
+
+    def cost_fn(Z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        parts = parallel(delayed(_remote_costs)(key, blob, chunk)
+                         for chunk in np.array_split(Z, min(chosen.workers, Z.shape[0])))
+        return np.concatenate([c for c, _ in parts]), np.concatenate([s for _, s in parts])
+
+    return cost_fn
+
+
+def _parent_entry(parent: dict[str, Any] | None) -> dict[str, Any]:
+    """The lineage's ``parent`` from what the caller knows of it (path, sha256, run_id, primitive_id)."""
+    out = {k: v for k, v in (parent or {}).items() if k in ("path", "sha256", "run_id", "primitive_id")}
+    return out or {"path": "(in memory)"}
 
 
 def _fmt(v: Any) -> str:

@@ -27,7 +27,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["PARAM_MODES", "parse_params", "feature_order", "select_features", "ParameterSubset"]
+__all__ = ["PARAM_MODES", "parse_params", "feature_order", "select_features", "ParameterSubset",
+           "primitive_with"]
 
 FloatArray = NDArray[np.float64]
 
@@ -202,20 +203,39 @@ class ParameterSubset:
 
     def primitive_of(self, z: FloatArray) -> Any:
         """The parent with the subset's entries set from z (P,); every other number is the parent's."""
-        p = self.primitive
-        theta, mu, s = self._split(self.x_of(np.asarray(z, float))[None])
-        th = p.theta.copy()
-        if self._joint:
-            th[self._idx] = theta[0]
-        else:
-            th[self._idx, self.demo] = theta[0]
-        centers, widths = p.centers.copy(), p.widths.copy()
-        if mu is not None and s is not None:
-            centers[:, self._idx] = mu[0]
-            widths[:, self._idx] = s[0]
-        return replace(p, theta=th, centers=centers, widths=widths)
+        return primitive_with(self.primitive, self.features, self.x_of(np.asarray(z, float)), demo=self.demo,
+                              with_basis=self.with_basis)
 
     def describe(self) -> dict[str, Any]:
         return {"features": [int(i) for i in self._idx], "with_basis": self.with_basis, "n_parameters": self.size,
                 "demo": self.demo, "theta_scale": self.theta_scale, "center_scale": self.center_scale,
                 "log_width_scale": self.log_width_scale}
+
+
+def primitive_with(parent: Any, features: list[int], x: FloatArray, *, demo: int = 0,
+                   with_basis: bool = False) -> Any:
+    """The parent with the searched entries set to the parameters x (P,) of :class:`ParameterSubset`.
+
+    x is θ of the K features (K × n for coupling "joint", K for "demo", the
+    demonstration column ``demo``), then with ``with_basis`` their centres
+    (n × K) [s] and log widths log σ² (n × K); every other number is the
+    parent's. What the Improve tab plays from a search's progress.
+    """
+    idx = np.asarray(features, dtype=np.intp)
+    n, K = parent.n_joints, idx.size
+    joint = parent.coupling == "joint"
+    m = K * n if joint else K
+    x = np.asarray(x, float).ravel()
+    if x.size != m + (2 * n * K if with_basis else 0):
+        raise ValueError(f"x: expected {m + (2 * n * K if with_basis else 0)} parameters for {K} features, "
+                         f"got {x.size}")
+    th = parent.theta.copy()
+    if joint:
+        th[idx] = x[:m].reshape(K, n)
+    else:
+        th[idx, demo] = x[:m]
+    centers, widths = parent.centers.copy(), parent.widths.copy()
+    if with_basis:
+        centers[:, idx] = x[m:m + n * K].reshape(n, K)
+        widths[:, idx] = np.exp(x[m + n * K:].reshape(n, K))
+    return replace(parent, theta=th, centers=centers, widths=widths, lineage=None)

@@ -4,19 +4,25 @@ An improve run is a run of method ``"improve"`` whose option
 ``warm_start_run`` names the run whose primitive is improved (the parent);
 its demonstrations are the parent's. Its history is one entry per search
 update (``iteration`` = update, ``progress``, ``cost`` = best cost so far,
-``rollouts``), a cancel stops after the current update, and its primitive
-is the improved one, with the lineage in ``metrics.improvement.parent``
-(``run_id``) — a new primitive version beside the parent, which the store
-keeps unchanged.
+``rollouts``, and ``detail``: ``first_rollout`` and ``costs``, the update's
+rollouts one by one (null: failed), and — when the best changed —
+``best_x``, ``features``, ``with_basis``, ``demo``, the best parameters so far,
+which :func:`best_so_far` turns into a primitive), a cancel stops after the current update, and its primitive
+is the improved one, with its ``lineage`` (the model file's field: parent
+``run_id``, task, subset, method, seed) — a new primitive version beside the
+parent, which the store keeps unchanged.
 
 Run options: ``task`` (the task file's object), ``params`` ("top:5"),
 ``order`` ("entry"), ``with_basis`` (false), ``search_method`` ("cma" |
 "pibb"), ``rollouts`` (300), ``seed`` (0), ``solver`` ("kinematic"),
-``robot`` ("wam7"), ``mount`` ("lab").
+``robot`` ("wam7"), ``mount`` ("lab"), ``n_jobs`` (1: the rollouts in the
+worker; more: loky processes) and ``dask`` (a scheduler address or None), as
+the sweeps (:func:`app.parallel.backend`).
 """
 
 from __future__ import annotations
 
+import math
 import time
 from typing import TYPE_CHECKING, Any
 
@@ -24,12 +30,12 @@ if TYPE_CHECKING:
     from app.core import Primitive
     from app.jobs.spec import Callback, JobSpec
 
-__all__ = ["METHOD", "fit_improve", "submit_improve", "ranked_features", "chosen_features"]
+__all__ = ["METHOD", "fit_improve", "submit_improve", "ranked_features", "chosen_features", "best_so_far"]
 
 #: The job method's name (``BUILTIN_METHODS`` of :mod:`app.jobs.spec`).
 METHOD = "improve"
 _OPTIONS = ("task", "params", "order", "with_basis", "search_method", "rollouts", "seed", "solver", "robot",
-            "mount")
+            "mount", "n_jobs", "dask")
 
 
 def fit_improve(spec: JobSpec, callback: Callback) -> Primitive:
@@ -51,13 +57,21 @@ def fit_improve(spec: JobSpec, callback: Callback) -> Primitive:
     opts = ImproveOptions(params=str(o.get("params", "top:5")), order=str(o.get("order", "entry")),
                           with_basis=bool(o.get("with_basis", False)), method=str(o.get("search_method", "cma")),
                           rollouts=int(o.get("rollouts", 300)), seed=int(o.get("seed", 0)),
-                          solver=str(o.get("solver", "kinematic")))
+                          solver=str(o.get("solver", "kinematic")), n_jobs=int(o.get("n_jobs", 1)),
+                          dask=None if o.get("dask") is None else str(o["dask"]))
     start = time.perf_counter()
 
+    seen = {"best": math.inf}
+
     def progress(info: dict[str, Any]) -> bool:
+        costs = [float(c) if math.isfinite(c) else None for c in info["costs"]]
+        detail: dict[str, Any] = {"first_rollout": info["rollouts"] - len(costs) + 1, "costs": costs}
+        if info["best_cost"] < seen["best"]:   # the best parameters only when they changed
+            seen["best"] = info["best_cost"]
+            detail.update(best_x=[float(x) for x in info["best_x"]], **info["subset"])
         entry = {"iteration": info["update"], "progress": min(99.0, info["progress"]), "cost": info["best_cost"],
                  "rollouts": info["rollouts"], "seconds": time.perf_counter() - start,
-                 "n_features": prim.n_features, "kind_of_entry": "improve update"}
+                 "n_features": prim.n_features, "kind_of_entry": "improve update", "detail": detail}
         return callback(entry) is not False
 
     res = improve_primitive(prim, o["task"], robot, opts, parent={"run_id": spec.warm_start_run},
@@ -72,12 +86,13 @@ def fit_improve(spec: JobSpec, callback: Callback) -> Primitive:
 def submit_improve(manager: Any, run_id: int, task: dict[str, Any], *, params: str = "top:5",
                    order: str = "entry", with_basis: bool = False, method: str = "cma", rollouts: int = 300,
                    seed: int = 0, solver: str = "kinematic", robot: str = "wam7", mount: str = "lab",
-                   label: str | None = None) -> int:
+                   n_jobs: int = 1, dask: str | None = None, label: str | None = None) -> int:
     """Queue the improvement of run ``run_id``'s primitive on a JobManager; returns the new run's id."""
     run = manager.store.get_run(run_id)
     options: dict[str, Any] = {"warm_start_run": int(run_id), "task": dict(task), "params": params, "order": order,
                                "with_basis": bool(with_basis), "search_method": method, "rollouts": int(rollouts),
-                               "seed": int(seed), "solver": solver, "robot": robot, "mount": mount}
+                               "seed": int(seed), "solver": solver, "robot": robot, "mount": mount,
+                               "n_jobs": int(n_jobs), "dask": dask}
     options["label"] = label if label is not None else f"improve run {run_id} ({method}, {params})"
     return int(manager.train(METHOD, float(run.lambda1), float(run.lambda2), list(run.demo_ids), options))
 
@@ -94,3 +109,13 @@ def chosen_features(prim: Any, params: str, order: str = "entry", seed: int = 0)
     from app.improve.subset import select_features
 
     return select_features(prim, params, order, seed)
+
+
+def best_so_far(parent: Any, detail: dict[str, Any] | None) -> Any:
+    """The primitive a progress entry's ``detail`` says is the best so far (None if it says nothing new)."""
+    if not detail or detail.get("best_x") is None:
+        return None
+    from app.improve.subset import primitive_with
+
+    return primitive_with(parent, list(detail["features"]), detail["best_x"], demo=int(detail.get("demo", 0)),
+                          with_basis=bool(detail.get("with_basis", False)))

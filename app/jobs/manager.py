@@ -34,8 +34,10 @@ Ctrl-C held off while one starts, from any thread).
 Event dicts passed to subscribers always have the keys ``run_id``, ``kind``
 (``"started" | "progress" | "done" | "failed" | "cancelled"``), ``progress``
 (0..100), ``iteration``, ``cost``, ``residual``, ``n_features``, ``seconds``,
-``message``, ``status`` (the run's status after the event) and ``primitive_id``
-(``done`` only); values that do not apply are None.
+``message``, ``status`` (the run's status after the event), ``primitive_id``
+(``done`` only) and ``detail`` (``progress`` only: the history entry's
+``detail``, a method's own extra, e.g. the improve job's per-rollout costs);
+values that do not apply are None.
 """
 
 from __future__ import annotations

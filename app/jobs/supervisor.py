@@ -82,7 +82,7 @@ class Supervisor:
         event: Event = {
             "run_id": run_id, "kind": kind, "progress": None, "iteration": None, "cost": None,
             "residual": None, "n_features": None, "seconds": None, "message": None,
-            "status": None, "primitive_id": None,
+            "status": None, "primitive_id": None, "detail": None,
         }
         event.update(fields)
         with self._lock:
@@ -242,7 +242,7 @@ class Supervisor:
                 job.last_write = now
                 self._safe_update(run_id, progress=progress, history=job.history)
             self._emit(run_id, "progress", **self._info_fields(info), status="running",
-                       message=self._live_line(info))
+                       message=self._live_line(info), detail=info.get("detail"))
             return
         history = msg.get("history") or job.history
         job.history = history

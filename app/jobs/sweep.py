@@ -1,9 +1,9 @@
 """λ sweeps in parallel: joblib processes on one machine, the same code on a Dask cluster.
 
 :func:`run_sweep` hands the tasks of :func:`app.core.evaluate.crossval.plan` to
-:class:`joblib.Parallel` — its ``loky`` process backend with ``n_jobs``
-workers, or, given a scheduler address, joblib's ``dask`` backend on a
-:class:`distributed.Client` connected to it (every worker of the cluster; no
+:class:`joblib.Parallel` on the backend :func:`app.parallel.backend` chooses — its ``loky``
+process backend with ``n_jobs`` workers, or, given a scheduler address, joblib's ``dask``
+backend on a :class:`distributed.Client` connected to it (every worker of the cluster; no
 scheduling of our own). Rows come back as fits finish (``on_row``), so
 progress is live and a stop request (``should_stop``) abandons the tasks not
 yet done. Tasks are handed out in a fixed shuffled order (:func:`_spread`), so that a sweep stopped
@@ -31,10 +31,12 @@ import os
 import tempfile
 import time
 import warnings
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
+
+from app.parallel import ParallelError, backend
 
 if TYPE_CHECKING:
     from app.core.evaluate.crossval import Task
@@ -47,7 +49,7 @@ __all__ = ["SweepResult", "run_sweep", "choices", "at_edge", "write_csv", "read_
 Row = dict[str, Any]
 
 
-class SweepError(RuntimeError):
+class SweepError(ParallelError):
     """A sweep could not run (e.g. the Dask scheduler cannot be reached)."""
 
 
@@ -86,30 +88,6 @@ def _run(task: Task, demos: dict[int, Any]) -> Row:
     from app.core.evaluate.crossval import run_task
 
     return run_task(task, demos)
-
-
-@contextlib.contextmanager
-def _backend(n_jobs: int, dask: str | None, timeout: float) -> Iterator[tuple[dict[str, Any], str]]:
-    """Parallel keyword arguments for loky or Dask, and a description."""
-    if dask is None:
-        if n_jobs == 1:
-            yield {"n_jobs": 1, "backend": "sequential"}, "sequential"
-        else:
-            yield {"n_jobs": n_jobs, "backend": "loky"}, f"loky ({n_jobs} processes)"
-        return
-    import joblib
-    from distributed import Client
-
-    try:
-        client = Client(dask, timeout=f"{timeout}s", set_as_default=True)
-    except (OSError, TimeoutError, ValueError) as exc:
-        raise SweepError(f"cannot reach the Dask scheduler at {dask}: {exc}") from None
-    try:
-        workers = len(client.scheduler_info().get("workers", {}))
-        with joblib.parallel_config(backend="dask"):
-            yield {"n_jobs": -1}, f"dask ({dask}, {workers} workers)"
-    finally:
-        client.close()
 
 
 def run_sweep(
@@ -156,8 +134,9 @@ def run_sweep(
     rows: list[Row] = []
     cancelled = False
     total = len(tasks)
-    with _backend(int(n_jobs), dask, float(connect_timeout)) as (kwargs, described):
-        parallel = joblib.Parallel(return_as="generator_unordered", **kwargs)
+    with backend(int(n_jobs), dask, float(connect_timeout), error=SweepError) as chosen:
+        described = chosen.description
+        parallel = joblib.Parallel(return_as="generator_unordered", **chosen.kwargs)
         gen = parallel(joblib.delayed(_run)(tasks[i], _needed(tasks[i], demos)) for i in _spread(total))
         try:
             for row in gen:

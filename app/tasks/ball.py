@@ -7,7 +7,8 @@ grid's), with the ball's centre P and velocity V:
 
 1. **On the holder** the ball's centre is the holder frame's origin. It leaves
    when the contact can no longer push: ``(a_h − g)·n < 0``, with a_h the
-   holder's acceleration (central differences on the grid), g = (0, 0, −g)
+   holder's acceleration (given: from the joints' q, q̇, q̈, see
+   :mod:`app.tasks.solver`; else central differences on the grid), g = (0, 0, −g)
    and n the holder's support normal (the holder-frame direction that points
    up at the primitive's start, where the ball rests; for an upward normal
    this is "a_h·n falls below −g"). It leaves with the holder's velocity.
@@ -106,7 +107,8 @@ class BallOutcome:
 
 
 def simulate_serve(t: FloatArray, holder_pos: FloatArray, holder_normal: FloatArray, racket_pos: FloatArray,
-                   racket_normal: FloatArray, params: BallParams, *, record: bool = False) -> BallOutcome:
+                   racket_normal: FloatArray, params: BallParams, *, record: bool = False,
+                   holder_motion: tuple[FloatArray, FloatArray] | None = None) -> BallOutcome:
     """Simulate the ball of B serves (module docstring).
 
     Parameters
@@ -123,6 +125,9 @@ def simulate_serve(t: FloatArray, holder_pos: FloatArray, holder_normal: FloatAr
     params : BallParams
     record : bool
         Keep the ball's path (for drawing).
+    holder_motion : (vel (B, N, 3), acc (B, N, 3)), optional
+        The holder's velocity [m/s] and acceleration [m/s²] (table frame);
+        without it, central differences of ``holder_pos`` on the grid.
 
     Returns
     -------
@@ -131,8 +136,11 @@ def simulate_serve(t: FloatArray, holder_pos: FloatArray, holder_normal: FloatAr
     B, N = holder_pos.shape[:2]
     dt = float(t[1] - t[0])
     g = np.array([0.0, 0.0, -params.gravity])
-    vel_h = np.gradient(holder_pos, dt, axis=1)
-    acc_h = np.gradient(vel_h, dt, axis=1)
+    if holder_motion is None:
+        vel_h = np.gradient(holder_pos, dt, axis=1)
+        acc_h = np.gradient(vel_h, dt, axis=1)
+    else:
+        vel_h, acc_h = holder_motion
     push = np.einsum("bni,bni->bn", acc_h - g, holder_normal)
     leaves = push < 0
     released = leaves.any(axis=1)

@@ -84,7 +84,7 @@ class TaskProblem:
         o = self.order
         stride = max(1, -(-self.t.size // 100))
         return self.solver.run(self.t, q[..., o], qd[..., o], qdd[..., o], self.task.frames,
-                               self.task.scene.frames, stride)
+                               self.task.scene.frames, stride, getattr(self.task, "moving", ()))
 
     def evaluate_primitive(self, prim: Any, *, record: bool = False) -> Costs:
         """Costs of one primitive (a batch of one)."""

@@ -143,6 +143,8 @@ class ServeTask:
             table_length=table.length, table_width=table.width, net_height=table.net_height,
             net_overhang=table.net_overhang, flight_time=spec.flight_time)
         self.frames = tuple(dict.fromkeys((spec.holder_frame, spec.racket_frame)))
+        #: frames whose velocity and acceleration the solver computes from q, q̇, q̈: the holder's
+        self.moving = (spec.holder_frame,)
 
     @property
     def kind(self) -> str:
@@ -157,9 +159,13 @@ class ServeTask:
         n_holder = h_rot[:, 0, 2, :]                                         # R0ᵀ ẑ (B, 3)
         normal = (h_rot * n_holder[:, None, None, :]).sum(axis=-1) @ R.T     # (B, N, 3), table frame
         out = [h_pos @ R.T + c, normal, r_pos @ R.T + c, r_rot[..., 2] @ R.T]
+        motion = r.motion.get(self.spec.holder_frame)
+        if motion is not None:
+            out += [motion[0] @ R.T, motion[1] @ R.T]
         if r.failed.any():
             out = [np.nan_to_num(a) for a in out]
-        return simulate_serve(self.t, out[0], out[1], out[2], out[3], self.params, record=record)
+        return simulate_serve(self.t, out[0], out[1], out[2], out[3], self.params, record=record,
+                              holder_motion=(out[4], out[5]) if motion is not None else None)
 
     def to_world(self, local: FloatArray) -> FloatArray:
         """Table-frame points (..., 3) → world [m]."""

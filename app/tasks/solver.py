@@ -13,6 +13,19 @@ the frames a task needs, batched over the B rollouts.
 
 A rollout whose joint values are not finite (a failed one) keeps NaN frame
 poses, so its task cost is NaN and the search never chooses it.
+
+Frame velocities and accelerations (``moving`` frames, e.g. the serve's
+holder) come from the joint trajectory's q, q̇, q̈, not from differences of the
+frame positions on the grid (which amplify a recording's noise and are
+one-sided at the ends): with the path ``q(s) = q + s q̇ + ½ s² q̈``, whose first
+and second derivatives at s = 0 are q̇ and q̈, the frame origin p(q(s)) has
+``d/ds p = J q̇`` and ``d²/ds² p = J q̈ + J̇ q̇`` at s = 0 — exactly the frame's
+velocity and acceleration — and two more forward-kinematics passes at
+s = ±h (:data:`MOTION_STEP`) give both by central differences in s, with an
+error O(h²) of the smooth kinematics only. The kinematic solver's q̇, q̈ are the
+primitive's analytic ones; the simulated robot's measured q is differentiated
+by a Savitzky–Golay filter (:func:`smooth_derivatives`: a local cubic over
+:data:`SMOOTH_WINDOW_S`), well conditioned where plain differences are not.
 """
 
 from __future__ import annotations
@@ -26,12 +39,17 @@ from numpy.typing import NDArray
 from app.robots.kinematics import FrameChain, compile_chain
 from app.tasks.spec import TaskError
 
-__all__ = ["Rollout", "Solver", "KinematicSolver", "SimSolver", "make_solver", "SOLVERS"]
+__all__ = ["Rollout", "Solver", "KinematicSolver", "SimSolver", "make_solver", "SOLVERS", "MOTION_STEP",
+           "SMOOTH_WINDOW_S", "smooth_derivatives"]
 
 FloatArray = NDArray[np.float64]
 
 #: Names of ``--solver``.
 SOLVERS = ("kinematic", "sim")
+#: The step h [s] along ``q + s q̇ + ½ s² q̈`` of the frame velocity / acceleration (module docstring).
+MOTION_STEP = 1e-3
+#: The Savitzky–Golay window [s] of a measured trajectory's q̇, q̈ (a cubic fitted over it).
+SMOOTH_WINDOW_S = 0.05
 
 
 @dataclass
@@ -51,6 +69,9 @@ class Rollout:
         World rotations and origins [m] of the frames asked for.
     failed : ndarray of bool, shape (B,)
         Rollouts with non-finite joint values (their poses are NaN).
+    motion : dict of str to (vel (B, N, 3), acc (B, N, 3))
+        World velocity [m/s] and acceleration [m/s²] of the origins of the
+        ``moving`` frames asked for (module docstring).
     """
 
     t: FloatArray
@@ -60,6 +81,7 @@ class Rollout:
     commanded: FloatArray
     frames: dict[str, tuple[FloatArray, FloatArray]] = field(default_factory=dict)
     failed: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, bool))
+    motion: dict[str, tuple[FloatArray, FloatArray]] = field(default_factory=dict)
 
     @property
     def batch(self) -> int:
@@ -76,7 +98,8 @@ class Solver(Protocol):
     name: str
 
     def run(self, t: FloatArray, q: FloatArray, qd: FloatArray, qdd: FloatArray,
-            frames: tuple[str, ...], coarse: tuple[str, ...] = (), stride: int = 1) -> Rollout: ...
+            frames: tuple[str, ...], coarse: tuple[str, ...] = (), stride: int = 1,
+            moving: tuple[str, ...] = ()) -> Rollout: ...
 
 
 class _FrameKinematics:
@@ -122,6 +145,46 @@ class _FrameKinematics:
             out.update({f: self.chain(f).rotations_positions(sub) for f in rest})
         return out
 
+    def motion(self, q: FloatArray, qd: FloatArray, qdd: FloatArray, frames: tuple[str, ...],
+               h: float = MOTION_STEP, here: dict[str, tuple[FloatArray, FloatArray]] | None = None,
+               ) -> dict[str, tuple[FloatArray, FloatArray]]:
+        """Velocity [m/s] and acceleration [m/s²] (…, 3) of the frames' origins along q, q̇, q̈ (…, n).
+
+        Central differences in s of p(q + s q̇ + ½ s² q̈) at s = ±h (module docstring); ``here``:
+        the frames' poses at q when already known.
+        """
+        if not frames:
+            return {}
+        bend = 0.5 * h * h * qdd
+        plus = self.poses(q + h * qd + bend, frames)
+        minus = self.poses(q - h * qd + bend, frames)
+        if here is None or any(f not in here for f in frames):
+            here = self.poses(q, frames)
+        return {f: ((plus[f][1] - minus[f][1]) / (2 * h), (plus[f][1] - 2 * here[f][1] + minus[f][1]) / (h * h))
+                for f in frames}
+
+
+def smooth_derivatives(t: FloatArray, q: FloatArray, window_s: float = SMOOTH_WINDOW_S,
+                       ) -> tuple[FloatArray, FloatArray]:
+    """q̇, q̈ of a measured trajectory q (…, N, n) on a uniform grid t (N,) [s], Savitzky–Golay smoothed.
+
+    A cubic fitted over ``window_s`` seconds around each sample (at least 5
+    samples, at most N; the ends by a fit over the first / last window), so
+    a recording's sample noise is not amplified by 1/Δt² as plain
+    differences amplify it.
+    """
+    from scipy.signal import savgol_filter
+
+    n = t.size
+    dt = float(t[1] - t[0])
+    w = int(round(window_s / dt)) | 1
+    w = max(5, min(w, n if n % 2 else n - 1))
+    if n < 5:
+        qd = np.gradient(q, dt, axis=-2)
+        return qd, np.gradient(qd, dt, axis=-2)
+    return (savgol_filter(q, w, 3, deriv=1, delta=dt, axis=-2, mode="interp"),
+            savgol_filter(q, w, 3, deriv=2, delta=dt, axis=-2, mode="interp"))
+
 
 def _finite_rows(q: FloatArray) -> NDArray[np.bool_]:
     return ~np.all(np.isfinite(q.reshape(q.shape[0], -1)), axis=1)
@@ -136,15 +199,18 @@ class KinematicSolver:
         self.kin = _FrameKinematics(robot)
 
     def run(self, t: FloatArray, q: FloatArray, qd: FloatArray, qdd: FloatArray,
-            frames: tuple[str, ...], coarse: tuple[str, ...] = (), stride: int = 1) -> Rollout:
+            frames: tuple[str, ...], coarse: tuple[str, ...] = (), stride: int = 1,
+            moving: tuple[str, ...] = ()) -> Rollout:
         """Rollouts of commanded (B, N, n) trajectories; see :class:`Rollout`.
 
         ``coarse`` frames (the clearance checks') are posed at every
-        ``stride``-th sample only.
+        ``stride``-th sample only; ``moving`` frames also get their velocity
+        and acceleration from the commanded q, q̇, q̈.
         """
         failed = _finite_rows(q) | _finite_rows(qd) | _finite_rows(qdd)
-        return Rollout(t=t, q=q, qd=qd, qdd=qdd, commanded=q, frames=self.kin.poses(q, frames, coarse, stride),
-                       failed=failed)
+        poses = self.kin.poses(q, frames, coarse, stride)
+        return Rollout(t=t, q=q, qd=qd, qdd=qdd, commanded=q, frames=poses, failed=failed,
+                       motion=self.kin.motion(q, qd, qdd, moving, here=poses))
 
 
 class SimSolver:
@@ -174,7 +240,8 @@ class SimSolver:
         self.kin = _FrameKinematics(robot)
 
     def run(self, t: FloatArray, q: FloatArray, qd: FloatArray, qdd: FloatArray,
-            frames: tuple[str, ...], coarse: tuple[str, ...] = (), stride: int = 1) -> Rollout:
+            frames: tuple[str, ...], coarse: tuple[str, ...] = (), stride: int = 1,
+            moving: tuple[str, ...] = ()) -> Rollout:
         failed = _finite_rows(q) | _finite_rows(qd) | _finite_rows(qdd)
         measured = np.full_like(q, np.nan)
         for b in np.flatnonzero(~failed):
@@ -192,11 +259,11 @@ class SimSolver:
                 failed[b] = True
                 continue
             measured[b] = qm
-        dt = np.gradient(t)
-        qdm = np.gradient(measured, axis=1) / dt[None, :, None]
-        qddm = np.gradient(qdm, axis=1) / dt[None, :, None]
-        return Rollout(t=t, q=measured, qd=qdm, qdd=qddm, commanded=q,
-                       frames=self.kin.poses(np.nan_to_num(measured), frames, coarse, stride), failed=failed)
+        qm = np.nan_to_num(measured)
+        qdm, qddm = smooth_derivatives(t, qm)
+        poses = self.kin.poses(qm, frames, coarse, stride)
+        return Rollout(t=t, q=measured, qd=qdm, qdd=qddm, commanded=q, frames=poses, failed=failed,
+                       motion=self.kin.motion(qm, qdm, qddm, moving, here=poses))
 
 
 def make_solver(name: str, robot: Any, plant: Any = None) -> KinematicSolver | SimSolver:

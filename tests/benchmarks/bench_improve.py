@@ -94,6 +94,37 @@ def test_rollout_speed() -> None:
           f"{full_cpu:.2f} s CPU, {full:.2f} s wall")
 
 
+def test_rollout_backends() -> None:
+    """The same search on each backend of app.parallel (the sweeps'): sequential, loky processes, Dask."""
+    import distributed
+
+    from app.improve import ImproveOptions, improve_primitive
+
+    prim, robot = _serve_primitive(15)
+    task = {"kind": "serve"}
+    opts = dict(params="top:5", method="pibb", rollouts=300, popsize=50, seed=0)
+    rows = []
+    base = improve_primitive(prim, task, robot, ImproveOptions(**opts))
+    problem = base.problem
+    for name, extra in (("sequential", {}), ("loky, 2 processes (first: spawns them)", {"n_jobs": 2}),
+                        ("loky, 2 processes (again)", {"n_jobs": 2})):
+        t0 = time.perf_counter()
+        res = improve_primitive(prim, task, robot, ImproveOptions(**opts, **extra), problem=problem)
+        rows.append((name, time.perf_counter() - t0))
+        np.testing.assert_array_equal(res.search.costs, base.search.costs)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                  dashboard_address=None) as cluster:
+        t0 = time.perf_counter()
+        res = improve_primitive(prim, task, robot, ImproveOptions(**opts, dask=cluster.scheduler_address),
+                                problem=problem)
+        rows.append(("dask LocalCluster, 2 worker processes", time.perf_counter() - t0))
+        np.testing.assert_array_equal(res.search.costs, base.search.costs)
+    print(f"\n300-rollout PI^BB serve search (serve 15, top:5, 50 rollouts per update; load average "
+          f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores), same costs on every backend:")
+    for name, sec in rows:
+        print(f"  {name:42s} {sec:.2f} s wall")
+
+
 def test_drag_fit() -> None:
     from app.tasks.drag import fit_drag
 

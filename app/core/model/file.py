@@ -47,6 +47,9 @@ key                   value
                       +1): n values, each +1 or −1, joint i's sign in the model
                       above (cLSDP's canonical joint signs, which make the fit
                       invariant to flipping a joint; see ``CoupledLSDP``)
+``lineage``           optional (absent in files not made by policy search): the
+                      parent, task, subset, method and seed of an improved
+                      primitive, validated on load (:mod:`app.core.model.lineage`)
 ====================  ==========================================================
 
 For ``"dmp"`` the RBF arrays are empty (k = 0: ``centers`` and ``widths`` are

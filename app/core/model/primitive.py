@@ -117,45 +117,15 @@ METHODS = ("lsdp", "clsdp", "ridge", "dmp")
 COUPLINGS = ("joint", "demo")
 
 from app.core.model.limits import (  # noqa: F401 (the bounds are part of this module's API)
-    MAX_MODEL_BYTES,
-    MAX_CONTAINERS,
-    MAX_VALUES,
-    MAX_DEPTH,
-    MAX_JOINTS,
-    MAX_NAME_CHARS,
-    MAX_FEATURES,
-    MAX_DEMOS,
-    MAX_DURATION,
-    MAX_ABS_TIME,
-    MIN_DT,
-    MAX_DT,
-    MIN_TAU,
-    MAX_SUBSTEPS,
-    MAX_DMP_BASIS,
-    MAX_DMP_GAIN,
-    REFERENCE_RATE,
-    REFERENCE_SAMPLES,
-    MAX_REFERENCE_SAMPLES,
-    COST_BUDGET_SECONDS,
-    COST_BUDGET_BYTES,
-    _RBF_SECONDS_PER_VALUE,
-    _DMP_SECONDS_PER_STEP,
-    _DMP_SECONDS_PER_FEATURE,
-    _DMP_BYTES_PER_FEATURE,
-    _DMP_BYTES_PER_STEP_JOINT,
-    _CHUNK_VALUES,
-    PrimitiveError,
-    _validate_penalties,
-    EvaluationCost,
-    _BUDGET_TEXT,
-    _jsonable,
-    _check_finite_tree,
-    _scalar,
-    _integer,
-    _short,
-    _array,
+    MAX_MODEL_BYTES, MAX_CONTAINERS, MAX_VALUES, MAX_DEPTH, MAX_JOINTS, MAX_NAME_CHARS, MAX_FEATURES,
+    MAX_DEMOS, MAX_DURATION, MAX_ABS_TIME, MIN_DT, MAX_DT, MIN_TAU, MAX_SUBSTEPS, MAX_DMP_BASIS,
+    MAX_DMP_GAIN, REFERENCE_RATE, REFERENCE_SAMPLES, MAX_REFERENCE_SAMPLES, COST_BUDGET_SECONDS,
+    COST_BUDGET_BYTES, _RBF_SECONDS_PER_VALUE, _DMP_SECONDS_PER_STEP, _DMP_SECONDS_PER_FEATURE,
+    _DMP_BYTES_PER_FEATURE, _DMP_BYTES_PER_STEP_JOINT, _CHUNK_VALUES, PrimitiveError, _validate_penalties,
+    EvaluationCost, _BUDGET_TEXT, _jsonable, _check_finite_tree, _scalar, _integer, _short, _array,
     validate_dmp,
 )
+from app.core.model.lineage import validate_lineage
 
 
 # --------------------------------------------------------------------------- the type
@@ -201,6 +171,8 @@ class Primitive:
     signs : ndarray, shape (n,), or None
         Coupling "demo" only: each joint's sign (+1 or −1) in the model; None
         means all +1 (see :attr:`joint_signs`).
+    lineage : dict or None
+        Where an improved primitive came from (:mod:`app.core.model.lineage`).
     schema_version : int
         Always :data:`SCHEMA_VERSION` for objects built here.
 
@@ -227,6 +199,7 @@ class Primitive:
     schema_version: int = SCHEMA_VERSION
     penalties: dict | None = None
     signs: FloatArray | None = None
+    lineage: dict | None = None
 
     def __post_init__(self) -> None:
         self._validate()
@@ -310,6 +283,7 @@ class Primitive:
             raise PrimitiveError("field 'notes': expected a list of strings")
         self.notes = list(self.notes)
         self.penalties = _validate_penalties(self.penalties)
+        self.lineage = validate_lineage(self.lineage, k)
         if self.signs is not None:
             if self.coupling != "demo":
                 raise PrimitiveError(f"field 'signs': only coupling 'demo' has joint signs, "
@@ -549,6 +523,7 @@ class Primitive:
             "notes": list(self.notes),
             "penalties": None if self.penalties is None else dict(self.penalties),
             **({} if self.signs is None else {"signs": self.signs.tolist()}),
+            **({} if self.lineage is None else {"lineage": _jsonable(self.lineage, "lineage")}),
         }
 
     def to_json(self, indent: int | None = None) -> str:
@@ -579,6 +554,7 @@ class Primitive:
             schema_version=version,
             penalties=data.get("penalties"),
             signs=data.get("signs"),
+            lineage=data.get("lineage"),
         )
 
     @classmethod

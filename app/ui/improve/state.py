@@ -65,7 +65,7 @@ def result_line(prov: dict[str, Any]) -> str:
 
     terms = prov.get("best_terms") or {}
     extra = ""
-    if prov.get("task", {}).get("kind") == "serve":
+    if prov.get("task_kind") == "serve":
         extra = f"; ball: {terms.get('outcome', '?')}"
         if prov.get("landing") is not None:
             extra += f", landing {', '.join(f'{x:.2f}' for x in prov['landing'][:2])} m"
