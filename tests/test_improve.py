@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import hashlib
 import json
+import re
 
 import numpy as np
 import pytest
@@ -217,3 +218,56 @@ def test_cli_improve_refuses_an_unreachable_dask_scheduler(tmp_path, capsys, rob
     err = capsys.readouterr().err
     assert "cannot reach the Dask scheduler at tcp://127.0.0.1:9" in err and "Traceback" not in err
     assert not out.exists()
+
+
+def _lineage(**change):
+    lin = {"parent": {"path": "parent.json", "sha256": "ab" * 32, "cost": 0.03},
+           "task": {"kind": "viapoint", "time": 0.5, "point": [0.1, 0.2, 0.3], "tolerance": 0.01},
+           "subset": {"params": "top:2", "order": "entry", "features": [3, 1], "with_basis": False},
+           "method": "cma", "seed": 4}
+    for key, value in change.items():
+        where, _, sub = key.partition("__")
+        if sub:
+            lin[where] = {**lin[where], sub: value}
+        elif value is None:
+            lin.pop(where)
+        else:
+            lin[where] = value
+    return lin
+
+
+def test_lineage_round_trips_and_older_files_load_unchanged():
+    p = wam_primitive(k=6, seed=1)
+    text = p.to_json()
+    assert "lineage" not in json.loads(text) and Primitive.from_json(text).lineage is None   # older files
+    from dataclasses import replace
+
+    q = replace(p, lineage=_lineage(rollouts=40, solver="kinematic", accepted={"run_id": 3, "time": 1.7e9}))
+    again = Primitive.from_json(q.to_json())
+    assert again.lineage == q.lineage and again.lineage["subset"]["features"] == [3, 1]
+
+
+@pytest.mark.parametrize("change, field", [
+    ({"seed": None}, "lineage.seed"),
+    ({"seed": -1}, "lineage.seed"),
+    ({"colour": "red"}, "lineage"),
+    ({"parent": {"cost": 1.0}}, "lineage.parent"),
+    ({"parent__sha256": "xyz"}, "lineage.parent.sha256"),
+    ({"parent__run_id": True}, "lineage.parent.run_id"),
+    ({"subset__features": [3, 6]}, "lineage.subset.features[1]"),
+    ({"subset__features": [1, 1]}, "lineage.subset.features"),
+    ({"subset__order": "random"}, "lineage.subset.order"),
+    ({"subset__with_basis": None}, "lineage.subset.with_basis"),
+    ({"task": {"point": [0, 0, 0]}}, "lineage.task"),
+    ({"task": {"kind": "viapoint", "pad": "x" * 70_000}}, "lineage.task"),
+    ({"method": ""}, "lineage.method"),
+    ({"accepted": {"time": -5}}, "lineage.accepted.time"),
+])
+def test_a_bad_lineage_is_refused_on_load_naming_the_field(change, field):
+    data = json.loads(wam_primitive(k=6, seed=1).to_json())
+    data["lineage"] = _lineage(**change)
+    with pytest.raises(ValueError, match=re.escape(f"field '{field}'")):
+        Primitive.from_json(json.dumps(data))
+    data["lineage"] = [1, 2]
+    with pytest.raises(ValueError, match="field 'lineage': expected an object or null"):
+        Primitive.from_json(json.dumps(data))

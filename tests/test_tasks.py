@@ -216,3 +216,71 @@ def test_viapoint_normal_error(robot, prim):
     assert same.terms["normal_error"][0] == pytest.approx(0.0, abs=1e-6)
     assert side.terms["normal_error"][0] == pytest.approx(np.pi / 2, abs=1e-6)
     assert side.total[0] - same.total[0] == pytest.approx(0.05 * np.pi / 2, abs=1e-6)
+
+
+def test_frame_motion_from_q_qd_qdd_matches_differences_of_the_positions(robot, prim):
+    """The holder's velocity/acceleration (FK along q + s q̇ + ½ s² q̈) against finite differences."""
+    t = np.linspace(0.0, 1.0, 4001)                                    # Δt = 0.25 ms: FD error ~1e-4
+    q, qd, qdd = (prim.evaluate(t, derivative=d)[None] for d in (0, 1, 2))
+    r = KinematicSolver(robot).run(t, q, qd, qdd, ("holder",), moving=("holder",))
+    vel, acc = r.motion["holder"]
+    dt = t[1] - t[0]
+    fd_v = np.gradient(r.pos("holder"), dt, axis=1)
+    fd_a = np.gradient(fd_v, dt, axis=1)
+    inner = slice(10, -10)
+    scale_v, scale_a = np.abs(vel).max(), np.abs(acc).max()
+    assert scale_a > 5.0                                               # a real motion, not a still arm
+    np.testing.assert_allclose(vel[:, inner], fd_v[:, inner], atol=1e-5 * scale_v)
+    np.testing.assert_allclose(acc[:, inner], fd_a[:, inner], atol=1e-4 * scale_a)
+
+
+def _wam_serve(i):
+    from pathlib import Path
+
+    path = Path("/work/shared/data/wam-serves") / f"robot_{i}.txt"
+    if not path.is_file():
+        pytest.skip(f"real WAM serves not found at {path.parent}")
+    q = np.loadtxt(path)[:500, 1:8]
+    return 0.002 * np.arange(q.shape[0]), q
+
+
+@pytest.mark.parametrize("serve", [16, 19])
+def test_a_recorded_serve_releases_the_ball_at_the_top_of_the_toss(robot, serve):
+    """Release on a real serve: after the holder's fastest rise, before its top, for the primitive and the raw recording.
+
+    Grid differences of the raw recording's holder positions amplify its sample noise by 1/Δt² and
+    fire far too early (serve 16: at 0.08 s instead of ~0.9 s, while the holder still speeds up); the
+    release is computed from q, q̇, q̈ (the primitive's, the recording's smoothed ones).
+    """
+    from dataclasses import replace
+
+    from app.core import LSDP
+    from app.tasks.solver import Rollout, smooth_derivatives
+
+    t, q = _wam_serve(serve)
+    prim = replace(LSDP().fit(t, q).primitive_, joint_names=robot.joint_names)
+    problem = bind_task(load_task({"kind": "serve"}), prim, robot)
+    task, kin = problem.task, problem.solver.kin
+    fitted = float(problem.parent_costs.info["release_time"][0])
+    qd, qdd = smooth_derivatives(t, q)                                  # the raw recording, as measured
+    frames = kin.poses(q[None], task.frames)
+    raw = Rollout(t=t, q=q[None], qd=qd[None], qdd=qdd[None], commanded=q[None], frames=frames,
+                  failed=np.zeros(1, bool), motion=kin.motion(q[None], qd[None], qdd[None], task.moving))
+    task_t = task.t
+    task.t = t                                                          # the recording's own grid
+    try:
+        recorded = float(task.ball(raw).release_time[0])
+    finally:
+        task.t = task_t
+    rot, pos = frames["holder"]
+    normal = rot[0, :, :, :] @ rot[0, 0, 2, :]                          # the holder's up at the start
+    height = np.einsum("ni,ni->n", pos[0] - pos[0, 0], normal)
+    vel = raw.motion["holder"][0][0]
+    rise = np.einsum("ni,ni->n", vel, normal)                           # the holder's speed along its up [m/s]
+    apex = np.argmax(height)
+    fastest = np.argmax(rise[:apex])
+    for when in (fitted, recorded):
+        k = int(round(when / 0.002))
+        # the contact pushes while the holder speeds up: the ball leaves after its fastest rise, before its top
+        assert fastest <= k < apex and rise[k] > 0, (serve, when, t[fastest], t[apex])
+    assert abs(fitted - recorded) <= 0.04

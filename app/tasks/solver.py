@@ -47,7 +47,7 @@ FloatArray = NDArray[np.float64]
 #: Names of ``--solver``.
 SOLVERS = ("kinematic", "sim")
 #: The step h [s] along ``q + s q̇ + ½ s² q̈`` of the frame velocity / acceleration (module docstring).
-MOTION_STEP = 1e-3
+MOTION_STEP = 1e-4
 #: The Savitzky–Golay window [s] of a measured trajectory's q̇, q̈ (a cubic fitted over it).
 SMOOTH_WINDOW_S = 0.05
 
