@@ -45,7 +45,20 @@ def test_improve_tab_searches_shows_and_accepts(shown: Any) -> None:
     tab.rollouts.value = 30
     new = tab.start_search()
     assert wait_for(lambda: tab.result is not None, RUN_TIMEOUT), ds.store.get_run(new)
-    assert len(tab.points) >= 2 and all(b <= a for (_, a), (_, b) in zip(tab.points, tab.points[1:]))
+    assert [r for r, _, _ in tab.points] == list(range(1, 31))       # the curve per rollout
+    best = [b for _, _, b in tab.points]
+    assert all(b2 <= b1 for b1, b2 in zip(best, best[1:]))
+    assert best[-1] == pytest.approx(tab.result.metrics["improvement"]["best_cost"])
+    from app.jobs.improve import best_so_far
+
+    history = ds.store.get_run(new).history
+    assert [c for _, c, _ in tab.points] == pytest.approx(
+        [np.nan if c is None else c for h in history for c in h["detail"]["costs"]], nan_ok=True)
+    assert tab.live_ghosts, "no ghost during the search"          # played while it ran, not only at the end
+    done, live = tab.live_ghosts[0]
+    first = next(h for h in history if h["detail"].get("best_x") is not None)
+    assert done == first["rollouts"]
+    np.testing.assert_array_equal(live.theta, best_so_far(prim, first["detail"]).theta)
     lin = tab.result.lineage
     assert lin["parent"]["run_id"] == run_id and lin["task"]["point"] == pytest.approx(point)
     ghost, ghost_run = ds.dash._pinned
@@ -54,6 +67,11 @@ def test_improve_tab_searches_shows_and_accepts(shown: Any) -> None:
     assert tab.accept_result() == new
     info = ds.store.get_run(new, history=False)
     assert info.pinned and "accepted" in (info.name or "")
+    kept = ds.store.primitive_for_run(new)                           # Accept wrote the lineage
+    assert kept.lineage["accepted"]["run_id"] == new and kept.lineage["parent"]["run_id"] == run_id
+    assert kept.lineage["parent"]["primitive_id"] in [p.id for p in ds.store.list_primitives() if p.run_id == run_id]
+    assert kept.lineage["subset"]["params"] == "all" and kept.lineage["method"] == "cma"
+    np.testing.assert_array_equal(kept.theta, tab.result.theta)
     assert np.array_equal(ds.store.primitive_for_run(run_id).theta, prim.theta)   # the parent unchanged
 
 

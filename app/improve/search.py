@@ -192,7 +192,7 @@ def run_search(cost_fn: CostFn, size: int, options: SearchOptions, *, parent_cos
         if progress is not None:
             info = {"rollouts": len(costs), "budget": opts.rollouts, "update": updates, "best_cost": best_cost,
                     "progress": 100.0 * len(costs) / opts.rollouts, "best_z": best_z,
-                    "costs": c, "first_solved": first_solved}
+                    "costs": c, "best_curve": curve[-take:], "first_solved": first_solved}
             if progress(info) is False:
                 cancelled = True
         if opts.stop_when_solved and first_solved is not None:

@@ -4,8 +4,9 @@ An improve run is a run of method ``"improve"`` whose option
 ``warm_start_run`` names the run whose primitive is improved (the parent);
 its demonstrations are the parent's. Its history is one entry per search
 update (``iteration`` = update, ``progress``, ``cost`` = best cost so far,
-``rollouts``, and ``detail``: ``first_rollout`` and ``costs``, the update's
-rollouts one by one (null: failed), and — when the best changed —
+``rollouts``, and ``detail``: ``first_rollout``, ``costs`` and
+``best_costs``, the update's rollouts one by one (the CSV's ``cost`` and
+``best_cost``; null: failed or none yet), and — when the best changed —
 ``best_x``, ``features``, ``with_basis``, ``demo``, the best parameters so far,
 which :func:`best_so_far` turns into a primitive), a cancel stops after the current update, and its primitive
 is the improved one, with its ``lineage`` (the model file's field: parent
@@ -65,7 +66,9 @@ def fit_improve(spec: JobSpec, callback: Callback) -> Primitive:
 
     def progress(info: dict[str, Any]) -> bool:
         costs = [float(c) if math.isfinite(c) else None for c in info["costs"]]
-        detail: dict[str, Any] = {"first_rollout": info["rollouts"] - len(costs) + 1, "costs": costs}
+        best = [float(c) if math.isfinite(c) else None for c in info["best_curve"]]
+        detail: dict[str, Any] = {"first_rollout": info["rollouts"] - len(costs) + 1, "costs": costs,
+                                  "best_costs": best}
         if info["best_cost"] < seen["best"]:   # the best parameters only when they changed
             seen["best"] = info["best_cost"]
             detail.update(best_x=[float(x) for x in info["best_x"]], **info["subset"])

@@ -4,9 +4,12 @@
 the task (a via-point placed with viser's transform controls in 3D, or the
 serve), the subset (K from the ranking, shown on the ranked list), the
 budget, runs the ``improve`` job in the worker (:mod:`app.jobs.improve`),
-draws the live learning curve, shows the result as the ghost (for the serve
-with its ball flight and landing) and **Accept** pins the new primitive
-version (its lineage is in ``metrics.improvement.parent``).
+draws the live learning curve per rollout (cost and best cost), plays the
+best rollout so far as the ghost while the search runs (at most every
+:data:`~app.ui.improve.panel.GHOST_INTERVAL_S`), shows the result as the ghost
+(for the serve with its ball flight and landing) and **Accept** keeps the new
+primitive version with its ``lineage`` (parent, task, subset, method, seed;
+the accepting run and time).
 """
 
 from __future__ import annotations

@@ -3,14 +3,18 @@
 from __future__ import annotations
 
 import threading
+import time
 from typing import Any
 
 import numpy as np
 
-from app.ui.improve.state import TaskChoice, curve_arrays, ranked_lines, result_line
+from app.ui.improve.state import TaskChoice, curve_arrays, curve_rows, ranked_lines, result_line
 from app.ui.common.plots import PLOT_PADDING
 
-__all__ = ["ImprovePanel"]
+__all__ = ["ImprovePanel", "GHOST_INTERVAL_S"]
+
+#: At most one live ghost (the best rollout so far) per this many seconds while a search runs [s].
+GHOST_INTERVAL_S = 0.5
 
 _KINDS = {"Via-point (drag it in 3D)": "viapoint", "Serve (ball flight)": "serve"}
 _MODES = ("top", "bottom", "random", "all")
@@ -26,7 +30,11 @@ class ImprovePanel:
         self.run_id: int | None = None          # the running / last improve run
         self.parent_run: int | None = None
         self.result: Any = None
-        self.points: list[tuple[int, float]] = []
+        self.points: list[tuple[int, float, float]] = []   # (rollout, cost, best cost), the CSV's rows
+        self.live_ghosts: list[tuple[int, Any]] = []       # (rollouts done, primitive) shown while searching
+        self._parent_prim: Any = None
+        self._pending: tuple[int, Any] | None = None       # the newest best, not yet shown (throttled)
+        self._ghost_at = 0.0
         self._control: Any = None
         self._drawn: list[Any] = []
         gui, guard = view.gui, view.guard
@@ -53,10 +61,13 @@ class ImprovePanel:
             self.cancel = gui.add_button("Cancel", disabled=True)
             self.progress = gui.add_progress_bar(0.0, animated=False, visible=False)
             self.curve = gui.add_uplot(
-                data=(np.array([0.0, 1.0]), np.array([np.nan, np.nan])),
-                series=({"label": "update"}, {"label": "best cost", "stroke": "rgb(40,120,255)", "width": 2}),
+                data=(np.array([0.0, 1.0]), np.array([np.nan, np.nan]), np.array([np.nan, np.nan])),
+                series=({"label": "rollout"},
+                        {"label": "cost", "stroke": "rgba(130,130,130,0.7)", "width": 0.5,
+                         "points": {"show": True, "size": 3}},
+                        {"label": "best cost", "stroke": "rgb(40,120,255)", "width": 2}),
                 title="learning curve", legend={"show": False}, aspect=1.8, visible=False, padding=PLOT_PADDING,
-                scales={"x": {"time": False}}, axes=({"label": "update"}, {"label": "best cost"}))
+                scales={"x": {"time": False}}, axes=({"label": "rollout"}, {"label": "cost"}))
             self.result_md = gui.add_markdown("")
             self.accept = gui.add_button("Accept", disabled=True,
                                          hint="Keep the improved primitive as a new version (pinned, "
@@ -171,12 +182,13 @@ class ImprovePanel:
             if self.choice.kind == "viapoint" and self._control is None:
                 self.place_viapoint()
             task = self.choice.to_task()
-        new = submit_improve(self.view.jobs, int(run_id), task, params=self.params(prim),
-                             order=str(self.order.value), with_basis=bool(self.with_basis.value),
-                             method=str(self.method.value), rollouts=int(self.rollouts.value),
-                             seed=int(self.seed.value), robot=self.view.robot.name)
-        with self._lock:
+        with self._lock:   # held while queueing: the job's first events wait until they are known as ours
+            new = submit_improve(self.view.jobs, int(run_id), task, params=self.params(prim),
+                                 order=str(self.order.value), with_basis=bool(self.with_basis.value),
+                                 method=str(self.method.value), rollouts=int(self.rollouts.value),
+                                 seed=int(self.seed.value), robot=self.view.robot.name)
             self.run_id, self.parent_run, self.result, self.points = new, int(run_id), None, []
+            self._parent_prim, self._pending, self._ghost_at, self.live_ghosts = prim, None, 0.0, []
         with self.view.atomic():
             self.start.disabled, self.cancel.disabled, self.accept.disabled = True, False, True
             self.progress.value, self.progress.visible = 0.0, True
@@ -191,9 +203,29 @@ class ImprovePanel:
             self.view.jobs.cancel(run_id)
 
     def _draw_curve(self) -> None:
-        xs, ys = curve_arrays(self.points)
-        self.curve.data = (np.array(xs), np.array(ys))  # type: ignore[assignment]
+        with self._lock:
+            xs, cs, bs = curve_arrays(self.points)
+        self.curve.data = (np.array(xs), np.array(cs), np.array(bs))  # type: ignore[assignment]
         self.curve.visible = True
+
+    def _live_ghost(self, event: dict[str, Any]) -> None:
+        """Play the best rollout so far as the ghost, at most every GHOST_INTERVAL_S (the newest waits)."""
+        from app.jobs.improve import best_so_far
+
+        with self._lock:
+            parent = self._parent_prim
+            detail = event.get("detail")
+            if parent is not None and detail and detail.get("best_x") is not None:
+                self._pending = (int(detail["first_rollout"]) + len(detail.get("costs") or []) - 1, detail)
+            now = time.monotonic()
+            if self._pending is None or now - self._ghost_at < GHOST_INTERVAL_S:
+                return
+            done, detail = self._pending
+            self._pending, self._ghost_at = None, now
+        prim = best_so_far(parent, detail)
+        self.view.show_primitive(prim, self.parent_run)
+        with self._lock:
+            self.live_ghosts = [*self.live_ghosts[-4:], (done, prim)]
 
     def _on_event(self, event: dict[str, Any]) -> None:
         with self._lock:
@@ -203,12 +235,12 @@ class ImprovePanel:
         kind = event.get("kind")
         if kind == "progress":
             with self._lock:
-                if event.get("iteration") is not None and event.get("cost") is not None:
-                    self.points.append((int(event["iteration"]), float(event["cost"])))
+                self.points.extend(curve_rows(event.get("detail")))
             with self.view.atomic():
                 if event.get("progress") is not None:
                     self.progress.value = float(np.clip(event["progress"], 0.0, 100.0))
                 self._draw_curve()
+            self._live_ghost(event)
             return
         if kind not in ("done", "failed", "cancelled"):
             return
@@ -252,16 +284,29 @@ class ImprovePanel:
                                                    position=tuple(float(x) for x in prov["landing"])))
 
     def accept_result(self) -> int:
-        """Keep the improved primitive: pin its run and name it after its parent; returns the run id."""
+        """Keep the improved primitive: a new version of its run whose ``lineage`` says it was accepted
+        (and names the parent's stored primitive), pinned and named after its parent; returns the run id."""
+        from dataclasses import replace
+
         with self._lock:
             run_id, parent, prim = self.run_id, self.parent_run, self.result
         if run_id is None or prim is None:
             raise ValueError("nothing to accept: run a search first")
         store = self.view.store
+        lineage = dict(prim.lineage or {})
+        lineage["parent"] = {**lineage.get("parent", {}), "run_id": int(parent)}
+        ids = [p.id for p in store.list_primitives() if p.run_id == parent]
+        if ids:
+            lineage["parent"]["primitive_id"] = int(max(ids))
+        lineage["accepted"] = {"run_id": int(run_id), "time": time.time()}
+        accepted = replace(prim, lineage=lineage)     # validated by the primitive (app.core.model.lineage)
+        store.save_primitive(run_id, accepted)
         store.rename_run(run_id, f"improved from #{parent} (accepted)")
         store.note_run(run_id, f"accepted improvement of run #{parent}: "
                                + result_line(prim.metrics.get("improvement", {})).replace("**", ""))
         store.pin_run(run_id, True)
+        with self._lock:
+            self.result = accepted
         self.accept.disabled = True
         self.view.notify("Accepted", f"Run #{run_id}: a new version of run #{parent}", color="green")
         return int(run_id)

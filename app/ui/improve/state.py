@@ -1,11 +1,15 @@
-"""What the Improve tab shows, as plain data (no GUI, no numerics): the task, the ranked list, the curve."""
+"""What the Improve tab shows, as plain data (no GUI, no numerics): the task, the ranked list, the curve.
+
+The curve is per rollout — the ``rollout, cost, best_cost`` rows of ``lsdp improve --log`` — from
+the ``detail`` of the job's progress entries (:mod:`app.jobs.improve`).
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["TaskChoice", "ranked_lines", "curve_arrays", "result_line"]
+__all__ = ["TaskChoice", "ranked_lines", "curve_rows", "curve_arrays", "result_line"]
 
 
 @dataclass
@@ -47,15 +51,27 @@ def ranked_lines(order: list[int], chosen: set[int], centers: list[float], limit
     return "\n".join(rows)
 
 
-def curve_arrays(points: list[tuple[int, float]]) -> tuple[list[float], list[float]]:
-    """(update, best cost) of the live curve; at least two points for uPlot."""
+def curve_rows(detail: dict[str, Any] | None) -> list[tuple[int, float, float]]:
+    """(rollout, cost, best cost) of one progress entry's ``detail`` (the CSV's rows; NaN: failed / none)."""
+    if not detail:
+        return []
+    first = int(detail.get("first_rollout", 1))
+    nan = float("nan")
+    costs, best = detail.get("costs") or [], detail.get("best_costs") or []
+    return [(first + i, nan if c is None else float(c), nan if b is None else float(b))
+            for i, (c, b) in enumerate(zip(costs, best, strict=False))]
+
+
+def curve_arrays(points: list[tuple[int, float, float]]) -> tuple[list[float], list[float], list[float]]:
+    """(rollout, cost, best cost) columns of the live curve; at least two points for uPlot."""
     if not points:
-        return [0.0, 1.0], [float("nan"), float("nan")]
-    xs = [float(u) for u, _ in points]
-    ys = [float(c) for _, c in points]
+        return [0.0, 1.0], [float("nan")] * 2, [float("nan")] * 2
+    xs = [float(r) for r, _, _ in points]
+    cs = [float(c) for _, c, _ in points]
+    bs = [float(b) for _, _, b in points]
     if len(xs) == 1:
-        xs, ys = [xs[0] - 1, xs[0]], [ys[0], ys[0]]
-    return xs, ys
+        xs, cs, bs = [xs[0] - 1, xs[0]], [float("nan"), cs[0]], [bs[0], bs[0]]
+    return xs, cs, bs
 
 
 def result_line(prov: dict[str, Any]) -> str:
