@@ -30,6 +30,8 @@ import viser
 from app.ui.common.playback import Player
 from app.ui.common.state import Clip, empty_clip
 from app.ui.common.view_clip import ClipBuilding
+from app.ui.common.view_files import Downloads
+from app.ui.common.view_player import PlayerControls
 
 if TYPE_CHECKING:  # pragma: no cover
     from app.ui.common.context import AppContext, PanelSpec
@@ -66,7 +68,8 @@ class Selection:
 #: meshes are sent (s; a tab that has not answered by then gets the rest anyway).
 FIRST_PAINT_S = 5.0
 
-class ClientView(ClipBuilding):
+
+class ClientView(ClipBuilding, PlayerControls, Downloads):
     """The dashboard as one browser tab sees it.
 
     Parameters
@@ -111,8 +114,10 @@ class ClientView(ClipBuilding):
         start_player: bool = True,
     ) -> None:
         from app.ui.common.plots import JointPlots
-        from app.ui.recordings.panel import RecordingsPanel
         from app.ui.common.scene import RobotScene
+
+        if ctx.recordings_tab is None:
+            raise ValueError("AppContext(recordings_tab=...) is needed to build a view (app.ui.server gives it)")
 
         self.ctx = ctx
         self.target = target
@@ -173,7 +178,7 @@ class ClientView(ClipBuilding):
         self.tabs = gui.add_tab_group()
         self.recordings_tab = self.tabs.add_tab("Recordings", viser.Icon.DATABASE)
         with self.recordings_tab:
-            self.recordings = RecordingsPanel(self)
+            self.recordings = ctx.recordings_tab.panel(self)
             self.curation: Any = None  # built below, once the selection exists
         with self.tabs.add_tab("Plots", viser.Icon.CHART_LINE):
             self.plots = JointPlots(gui, tuple(robot.joint_names))
@@ -199,31 +204,14 @@ class ClientView(ClipBuilding):
 
         self._seen_version = ctx.data_version()
         self.refresh(reselect=True)
-        from app.ui.recordings.curation import CurationPanel
-
         with self.recordings_tab:
-            self.curation = CurationPanel(self)
+            self.curation = ctx.recordings_tab.curation(self)
         self.panels["curation"] = self.curation
         for spec in sorted(ctx.panels, key=lambda p: p.order):
             self.build_panel(spec)
         if start_player:
             self.player.start()
         self._finish_build()
-
-    def _finish_build(self) -> None:
-        """The view is whole: a Play click that came before is played now."""
-        with self.lock:
-            self._built = True
-            if self._early_play:
-                self._early_play = False
-                self.player.toggle()
-
-    def _on_play_click(self, _event: Any) -> None:
-        with self.lock:
-            if not self._built:  # (the page shows Play before the rest of the view is built)
-                self._early_play = not self._early_play
-                return
-        self.player.toggle()
 
     def _first_paint(self) -> None:
         """Wait (at most :data:`FIRST_PAINT_S`) until this tab has taken the messages sent so
@@ -567,139 +555,6 @@ class ClientView(ClipBuilding):
         if not self.closed:
             self.plots.set_shading(key, spans, color=color)
 
-    def download(self, name: str, data: bytes, *, client: Any = None) -> None:
-        """Send a file to ``client`` (default: this tab) to download."""
-        self.downloads.append((name, bytes(data)))
-        target = client if client is not None else self.client
-        if target is not None and not (target is self.client and self.closed):
-            target.send_file_download(name, bytes(data), save_immediately=True)
-
-    def joint_figure(self) -> Any:
-        """The joint plots as shown, as an :class:`app.export.figures.Plot`."""
-        from app.export.figures import joint_plot
-        from app.ui.common.plots import DEMO_STROKE, GHOST_STROKES
-        from app.ui.compare.tradeoff import _hex
-
-        c = self.plots.curves()
-        colors = [DEMO_STROKE, *GHOST_STROKES]
-        series = [(label, arr.T, _hex(colors[k]) if k < len(colors) else None)
-                  for k, (label, arr) in enumerate(c["series"].items())]
-        with self.lock:
-            label = self._clip.label
-        return joint_plot(c["t"], self.robot.joint_names, series, derivative=c["quantity"], title=label or None)
-
-    def _on_plots_download(self, event: Any) -> None:
-        from app.ui.compare.panel import FORMATS, _clicked
-
-        self.download_joint_plots(FORMATS[_clicked(event, self.plots_download)], client=event.client)
-
-    def download_figure(self, stem: str, fig: Any, fmt: str, *, client: Any = None) -> None:
-        """Send ``fig`` (an :class:`app.export.figures.Plot`) as ``<stem>.<fmt>``,
-        ``fmt`` "csv" (its numbers), "svg" or "png"."""
-        from app.export import figures
-
-        data = figures.to_csv(fig).encode() if fmt == "csv" else figures.to_image(fig, fmt)
-        self.download(f"{stem}.{fmt}", data, client=client)
-
-    def download_joint_plots(self, fmt: str, client: Any = None) -> None:
-        """Send the joint plots as ``fmt`` ("csv", "svg", "png")."""
-        self.download_figure("joint-plots", self.joint_figure(), fmt, client=client)
-
-    def playback_time(self) -> float:
-        """Current playback time in seconds."""
-        return self.player.time
-
-    # ------------------------------------------------------------ player
-    def _render(self, time_s: float) -> None:
-        """Draw the frame at ``time_s`` (player thread)."""
-        if self.closed:
-            return
-        clip = self._clip
-        i = clip.index_at(time_s)
-        tracks = clip.extras.get("tracks")
-        marker = None if clip.path is None else clip.path[i]
-        ghost_marker = None if clip.ghost_path is None else clip.ghost_path[i]
-        if tracks is None:
-            self.scene.set_pose(
-                clip.q[i], None if clip.q_ghost is None else clip.q_ghost[i],
-                marker=marker, ghost_marker=ghost_marker, ball=clip.ball_at(time_s),
-            )
-            return
-        self.scene.set_frame(
-            tracks, i,  # type: ignore[arg-type]
-            marker=marker, ghost_marker=ghost_marker, ball=clip.ball_at(time_s),
-        )
-
-    def _on_tick(self, time_s: float, playing: bool) -> None:
-        if self.closed:
-            return
-        value = round(time_s, 2)
-        if self.time_slider.value != value:
-            self.time_slider.value = min(value, self.time_slider.max)
-        now = time.monotonic()
-        if not playing or now - self._last_plot >= self.plots.cursor_period:
-            self._last_plot = now
-            self.plots.set_cursor(time_s)
-
-    def _on_play_state(self, playing: bool) -> None:
-        if self.closed:
-            return
-        self.play_button.label = "Pause" if playing else "Play"
-        self.play_button.icon = viser.Icon.PLAYER_PAUSE if playing else viser.Icon.PLAYER_PLAY
-
-    def _on_time_slider(self, event: Any) -> None:
-        if event.client is None:  # our own update from the player
-            return
-        self.player.seek(float(self.time_slider.value))
-
-    def _set_speed(self, event: Any) -> None:
-        self.player.speed = float(self.speed.value)  # ValueError: a notification (guard)
-
-    # ------------------------------------------------------------ keyboard
-    def _add_keys(self) -> dict[str, Any]:
-        """Playback keys as viser command-palette hotkeys of this tab: Space
-        plays/pauses, ←/→ step one sample, Shift+←/→ 0.1 s, Home/End jump.
-
-        Arrow keys on a focused slider move the slider only, and no key
-        pressed on a panel control moves the camera: the page's key guard
-        (:mod:`app.ui.common.page`, installed with the tab-strip style in one HTML
-        element) stops them before viser's camera sees them; ←/→ stay the
-        step keys everywhere.
-        """
-        keys: list[tuple[str, str, Any, Callable[[], Any]]] = [
-            ("Play / pause", "space", None, self.player.toggle),
-            ("Step back one sample", "arrowleft", None, lambda: self.step_samples(-1)),
-            ("Step forward one sample", "arrowright", None, lambda: self.step_samples(1)),
-            ("Back 0.1 s", "arrowleft", "shift", lambda: self.nudge(-0.1)),
-            ("Forward 0.1 s", "arrowright", "shift", lambda: self.nudge(0.1)),
-            ("Go to the start", "home", None, lambda: self.player.seek(0.0)),
-            ("Go to the end", "end", None, lambda: self.player.seek(self.player.duration)),
-        ]
-        out: dict[str, Any] = {}
-        for label, key, mod, fn in keys:
-            try:
-                cmd = self.gui.add_command(label, hotkey=key, modifier=mod)
-            except (AttributeError, TypeError, ValueError):  # a viser without the command palette
-                return out
-            cmd.on_trigger(lambda e, fn=fn: self.run_guarded(fn, getattr(e, "client", None)))
-            out[label] = cmd
-        from app.ui.common.page import page_extras_html
-
-        self.gui.add_html(page_extras_html())
-        return out
-
-    def step_samples(self, k: int) -> None:
-        """Pause and move ``k`` samples of the playing clip (negative: back)."""
-        self.player.pause()
-        clip = self._clip
-        i = min(max(clip.index_at(self.player.time + 1e-9) + int(k), 0), clip.t.size - 1)
-        self.player.seek(float(clip.t[i] - clip.t[0]))
-
-    def nudge(self, seconds: float) -> None:
-        """Pause and move the playback clock by ``seconds``."""
-        self.player.pause()
-        self.player.seek(self.player.time + float(seconds))
-
     # ------------------------------------------------------------ close
     def close(self) -> None:
         """Stop the player thread and close the panels (the tab is gone): from
@@ -725,6 +580,6 @@ class ClientView(ClipBuilding):
 
 
 def _md(text: str) -> str:
-    from app.ui.recordings.panel import escape_md
+    from app.ui.common.text import escape_md
 
     return escape_md(text)
