@@ -56,9 +56,8 @@ def test_improve_tab_searches_shows_and_accepts(shown: Any) -> None:
         [np.nan if c is None else c for h in history for c in h["detail"]["costs"]], nan_ok=True)
     assert tab.live_ghosts, "no ghost during the search"          # played while it ran, not only at the end
     done, live = tab.live_ghosts[0]
-    first = next(h for h in history if h["detail"].get("best_x") is not None)
-    assert done == first["rollouts"]
-    np.testing.assert_array_equal(live.theta, best_so_far(prim, first["detail"]).theta)
+    entry = next(h for h in history if h["rollouts"] == done)
+    np.testing.assert_array_equal(live.theta, best_so_far(prim, entry["detail"]).theta)
     lin = tab.result.lineage
     assert lin["parent"]["run_id"] == run_id and lin["task"]["point"] == pytest.approx(point)
     ghost, ghost_run = ds.dash._pinned

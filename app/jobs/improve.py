@@ -6,9 +6,10 @@ its demonstrations are the parent's. Its history is one entry per search
 update (``iteration`` = update, ``progress``, ``cost`` = best cost so far,
 ``rollouts``, and ``detail``: ``first_rollout``, ``costs`` and
 ``best_costs``, the update's rollouts one by one (the CSV's ``cost`` and
-``best_cost``; null: failed or none yet), and — when the best changed —
-``best_x``, ``features``, ``with_basis``, ``demo``, the best parameters so far,
-which :func:`best_so_far` turns into a primitive), a cancel stops after the current update, and its primitive
+``best_cost``; null: failed or none yet), and ``best_x``, ``features``,
+``with_basis``, ``demo``: the best parameters so far, which
+:func:`best_so_far` turns into a primitive — in every entry, as the worker
+sends at most a few progress messages a second and skips the rest), a cancel stops after the current update, and its primitive
 is the improved one, with its ``lineage`` (the model file's field: parent
 ``run_id``, task, subset, method, seed) — a new primitive version beside the
 parent, which the store keeps unchanged.
@@ -62,16 +63,13 @@ def fit_improve(spec: JobSpec, callback: Callback) -> Primitive:
                           dask=None if o.get("dask") is None else str(o["dask"]))
     start = time.perf_counter()
 
-    seen = {"best": math.inf}
-
     def progress(info: dict[str, Any]) -> bool:
         costs = [float(c) if math.isfinite(c) else None for c in info["costs"]]
         best = [float(c) if math.isfinite(c) else None for c in info["best_curve"]]
         detail: dict[str, Any] = {"first_rollout": info["rollouts"] - len(costs) + 1, "costs": costs,
                                   "best_costs": best}
-        if info["best_cost"] < seen["best"]:   # the best parameters only when they changed
-            seen["best"] = info["best_cost"]
-            detail.update(best_x=[float(x) for x in info["best_x"]], **info["subset"])
+        # the best parameters in every entry: the worker sends at most ~20 entries a second, any may be skipped
+        detail.update(best_x=[float(x) for x in info["best_x"]], **info["subset"])
         entry = {"iteration": info["update"], "progress": min(99.0, info["progress"]), "cost": info["best_cost"],
                  "rollouts": info["rollouts"], "seconds": time.perf_counter() - start,
                  "n_features": prim.n_features, "kind_of_entry": "improve update", "detail": detail}

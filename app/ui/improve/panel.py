@@ -35,6 +35,7 @@ class ImprovePanel:
         self._parent_prim: Any = None
         self._pending: tuple[int, Any] | None = None       # the newest best, not yet shown (throttled)
         self._ghost_at = 0.0
+        self._ghost_cost = float("inf")
         self._control: Any = None
         self._drawn: list[Any] = []
         gui, guard = view.gui, view.guard
@@ -189,6 +190,7 @@ class ImprovePanel:
                                  seed=int(self.seed.value), robot=self.view.robot.name)
             self.run_id, self.parent_run, self.result, self.points = new, int(run_id), None, []
             self._parent_prim, self._pending, self._ghost_at, self.live_ghosts = prim, None, 0.0, []
+            self._ghost_cost = float("inf")
         with self.view.atomic():
             self.start.disabled, self.cancel.disabled, self.accept.disabled = True, False, True
             self.progress.value, self.progress.visible = 0.0, True
@@ -214,8 +216,10 @@ class ImprovePanel:
 
         with self._lock:
             parent = self._parent_prim
-            detail = event.get("detail")
-            if parent is not None and detail and detail.get("best_x") is not None:
+            detail, best = event.get("detail"), event.get("cost")
+            if (parent is not None and detail and detail.get("best_x") is not None and best is not None
+                    and best < self._ghost_cost):        # a better rollout than the ghost shown or waiting
+                self._ghost_cost = float(best)
                 self._pending = (int(detail["first_rollout"]) + len(detail.get("costs") or []) - 1, detail)
             now = time.monotonic()
             if self._pending is None or now - self._ghost_at < GHOST_INTERVAL_S:
@@ -253,6 +257,12 @@ class ImprovePanel:
             with self._lock:
                 self.run_id = None
             return
+        # the live events skip some updates (the worker sends a few a second): the whole curve from the run
+        history = self.view.store.get_run(int(self.run_id)).history  # type: ignore[arg-type]
+        with self._lock:
+            self.points = [row for h in history for row in curve_rows(h.get("detail"))]
+        with self.view.atomic():
+            self._draw_curve()
         self.show_result(int(self.run_id))  # type: ignore[arg-type]
 
     def show_result(self, run_id: int) -> None:
