@@ -50,7 +50,9 @@ _TABS_JS = """() => { const tabs = Array.from(document.querySelectorAll('[data-d
           rows: new Set(tabs.map(t => Math.round(t.getBoundingClientRect().top))).size,
           cut: tabs.filter(t => { const s = t.querySelector('span'); return s.scrollWidth > s.clientWidth + 0.5; })
                    .map(t => t.textContent.trim()),
-          inside: tabs.every(t => t.getBoundingClientRect().right <= strip.right + 0.5)}; }"""
+          inside: tabs.every(t => t.getBoundingClientRect().right <= strip.right + 0.5),
+          first_row: tabs.filter(t => Math.round(t.getBoundingClientRect().top) === Math.round(tabs[0].getBoundingClientRect().top))
+                         .map(t => t.textContent.trim())}; }"""
 
 
 def _axis_ink(page: Any) -> list[dict[str, Any]]:
@@ -125,16 +127,18 @@ def test_page_keys_layout_and_ranking_figures_at_1400px(tmp_path: Path, recwarn:
             view = ds.dash
             page.get_by_role("tab", name="Live").first.wait_for(timeout=30_000)
 
-            # --- the tab strip: one row, every label whole (defect 9)
+            # --- the tab strip: every label whole (defect 9), the teach-in tabs on the first row
             tabs: dict[str, Any] = {}
+            expected = {"Recordings", "Plots", "Live", "Train", "Ranking", "Export", "Compare", "Tuning",
+                        "Improve", "Generalise"}  # Execute only with a target (lsdp serve --sim-robot)
 
             def laid_out() -> bool:  # the dock places a tab one render after it is registered
                 tabs.update(page.evaluate(_TABS_JS))
-                return len(tabs["labels"]) == 8
+                return expected <= set(tabs["labels"])
 
-            assert wait_for(laid_out, 20, period=0.3), tabs
-            assert "Export" in tabs["labels"], tabs
-            assert tabs["rows"] == 1 and not tabs["cut"] and tabs["inside"], tabs
+            assert wait_for(laid_out, 30, period=0.3), tabs
+            assert tabs["rows"] <= 2 and not tabs["cut"] and tabs["inside"], tabs
+            assert tabs["first_row"][:3] == ["Recordings", "Plots", "Live"] and "Export" in tabs["first_row"], tabs
 
             # --- keys on panel controls leave the camera alone
             cam = _settle(page, view)

@@ -18,11 +18,11 @@ The key guard
     as viser intends.
 
 The tab strip
-    Eight tabs (Recordings … Live) do not fit the panel's width with viser's
-    padding and icons: at 1400 px they wrapped into two rows (defect 9). The
-    style drops the tab icons, tightens the padding and keeps one row; a
-    narrower panel shortens labels with an ellipsis (the full label is the
-    tab's tooltip) instead of wrapping.
+    Eleven tabs (Recordings … Generalise) do not fit one row of the panel:
+    squeezed into one, every label was cut to two or three letters. The
+    style drops the tab icons and tightens the padding, so the teach-in tabs
+    (Recordings … Tuning) keep one row at 1400 px, and the rest wraps onto a
+    second row with every label whole; a label never shrinks to an ellipsis.
 """
 
 from __future__ import annotations
@@ -53,10 +53,10 @@ if (!window.__lsdpKeys) {
 }
 """
 
-#: One row of tabs (see the module docstring).
+#: Whole tab labels, wrapping onto a second row (see the module docstring).
 TAB_STRIP_CSS = (
-    "[data-dock-strip]{flex-wrap:nowrap!important}"
-    "[data-dock-strip]>[data-dock-tab]{padding:0 0.36em!important;flex:0 1 auto;min-width:0}"
+    "[data-dock-strip]{flex-wrap:wrap!important;row-gap:0.15em}"
+    "[data-dock-strip]>[data-dock-tab]{padding:0 0.36em!important;flex:0 0 auto}"
     "[data-dock-strip]>[data-dock-tab]>div:first-child{display:none!important}"
     "[data-dock-strip]>[data-dock-tab]>span{font-size:0.9em}"
 )

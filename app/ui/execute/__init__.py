@@ -62,5 +62,5 @@ def start_for(dashboard: Any, args: argparse.Namespace, *, plant: str = "pd") ->
         target = ExecuteTarget("robot", host, port)
     controller = ExecutionController(ctx.store, ctx.robot, target)
     ctx.register_panel("execute", "Execute", lambda view: ExecutePanel(view, controller), icon="ROBOT",
-                       order=38)
+                       order=46)
     return ExecuteHandle(controller)

@@ -354,7 +354,9 @@ class TrainingPanel(LambdaControls, RefitOnRelease, TrainingResults):
         """:meth:`train` after the settings are read (under ``_train_lock``)."""
         twin = self._twin(s, demo_ids, warm_start_run) if join else None
         if twin is not None:  # a second identical request while one runs (issue 24 #7): joined
-            self.dashboard.notify("Already running", f"run #{twin} has these settings and is not finished; "
+            queued = getattr(self.dashboard.store.get_run(twin), "status", "") == "queued"
+            self.dashboard.notify("Already queued" if queued else "Already running",
+                                  f"run #{twin} has these settings and is not finished; "
                                   "this request joins it", color="yellow", client=client)
             with self._lock:
                 self.follow_run = twin
