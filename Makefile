@@ -3,6 +3,8 @@ PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
+# make test runs the suite on this many worker processes (pytest-xdist; 1 = in one process).
+PYTEST_WORKERS ?= 2
 
 .PHONY: venv run test bench clean
 
@@ -20,7 +22,7 @@ run: venv
 	$(VENV)/bin/lsdp serve
 
 test: venv
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n $(PYTEST_WORKERS)
 
 bench: venv
 	HYPOTHESIS_PROFILE=bench $(PY) -m pytest -q -s tests/benchmarks -o python_files='bench_*.py test_*.py' -p no:cacheprovider

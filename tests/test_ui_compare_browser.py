@@ -80,14 +80,14 @@ def _decades_only(page, compare) -> None:
     assert frontier_cache(compare.ctx).wait_idle(60)
     assert wait_for(lambda: compare.tradeoff.frontier is not None, 30)
     compare.redraw()
-    want = [v for v in compare.tradeoff.plot.axes[1]["values"]]
-    uuid = compare.tradeoff.plot._impl.uuid
 
-    def drawn() -> dict | None:
-        axis = page.evaluate(_AXIS, uuid)
-        return axis if axis is not None and axis["values"] == want else None
+    def drawn() -> dict | None:  # the plot handle is read each time: a late frontier update replaces it
+        plot = compare.tradeoff.plot
+        axis = page.evaluate(_AXIS, plot._impl.uuid)
+        return axis if axis is not None and axis["values"] == list(plot.axes[1]["values"]) else None
 
-    assert wait_for(lambda: drawn() is not None, 20), (page.evaluate(_AXIS, uuid), want)
+    assert wait_for(lambda: drawn() is not None, 40), (page.evaluate(_AXIS, compare.tradeoff.plot._impl.uuid),
+                                                       compare.tradeoff.plot.axes[1]["values"])
     axis = drawn()
     shown = [v for v in axis["values"] if v is not None]
     decades = round(math.log10(axis["max"] / axis["min"]))
