@@ -1,8 +1,12 @@
 """A fixed-rate loop clock: accurate ticks with little CPU (sleep, then a short spin).
 
 ``time.sleep`` on Linux wakes within ~0.1 ms when the machine is idle but
-later under load; sleeping to ``spin_s`` before the tick and spinning the
-rest keeps the tick close to its time at ~``spin_s / period`` of a core.
+later under load; sleeping to a spin margin before the tick and spinning the
+rest keeps the tick close to its time at ~``margin / period`` of a core. The
+margin follows the wake-ups' measured lateness (a decaying maximum with a
+half-life of ``SPIN_HALF_LIFE`` ticks, 1.5× plus 50 µs, between
+``MIN_SPIN_S`` and the ticker's ``spin_s``): an idle machine spins ~0.1 ms a
+tick, a loaded one up to ``spin_s``.
 Ticks are on the absolute grid start + k · period (no drift); a late tick
 is not caught up by a burst: the ticks missed are skipped and counted.
 """
@@ -11,10 +15,15 @@ from __future__ import annotations
 
 import time
 
-__all__ = ["Ticker", "request_realtime", "REALTIME_SPIN_S"]
+__all__ = ["Ticker", "request_realtime", "REALTIME_SPIN_S", "MIN_SPIN_S"]
 
 #: the spin a ticker needs when it runs at real-time priority (wake-ups within ~0.1 ms), s
 REALTIME_SPIN_S = 6e-5
+#: the smallest adaptive spin margin, s
+MIN_SPIN_S = 6e-5
+#: ticks over which a measured wake-up lateness decays to half in the adaptive margin
+SPIN_HALF_LIFE = 250
+_DECAY = 0.5 ** (1.0 / SPIN_HALF_LIFE)
 
 
 def request_realtime(priority: int = 10) -> bool:
@@ -38,7 +47,8 @@ class Ticker:
     rate_hz : float
         Tick rate, Hz.
     spin_s : float
-        How long before a tick to stop sleeping and spin, s.
+        The most a tick spins: how long before it the sleep ends at the
+        latest, s. The margin used adapts below it (module docstring).
 
     Attributes
     ----------
@@ -46,6 +56,8 @@ class Ticker:
         The current tick's number k (0 at the first :meth:`wait`).
     skipped : int
         Ticks passed over because the loop came back too late.
+    margin : float
+        The current spin margin, s.
     """
 
     def __init__(self, rate_hz: float = 500.0, *, spin_s: float = 5e-4) -> None:
@@ -53,6 +65,8 @@ class Ticker:
             raise ValueError(f"rate_hz is {rate_hz}; expected > 0")
         self.period = 1.0 / float(rate_hz)
         self.spin_s = float(spin_s)
+        self.margin = self.spin_s  # starts cautious; measured wake-ups bring it down
+        self._late = self.spin_s
         self.start: float | None = None
         self.index = -1
         self.skipped = 0
@@ -71,9 +85,12 @@ class Ticker:
             self.skipped += late
             k += late
             due = self.start + k * self.period
-        rest = due - now - self.spin_s
+        rest = due - now - self.margin
         if rest > 0:
             time.sleep(rest)
+            late = time.perf_counter() - (now + rest)  # how much later than asked the sleep woke
+            self._late = max(late, self._late * _DECAY)
+            self.margin = min(self.spin_s, max(MIN_SPIN_S, 1.5 * self._late + 5e-5))
         while time.perf_counter() < due:
             time.sleep(0)  # releases the GIL: a spinning ticker never stalls the process's other threads
         self.index = k
