@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import time
 
-__all__ = ["Ticker", "request_realtime", "REALTIME_SPIN_S", "MIN_SPIN_S"]
+__all__ = ["Ticker", "request_realtime", "spin_margin", "REALTIME_SPIN_S", "MIN_SPIN_S", "SPIN_HALF_LIFE"]
 
 #: the spin a ticker needs when it runs at real-time priority (wake-ups within ~0.1 ms), s
 REALTIME_SPIN_S = 6e-5
@@ -37,6 +37,29 @@ def request_realtime(priority: int = 10) -> bool:
     except (AttributeError, OSError, PermissionError):
         return False
     return True
+
+
+def spin_margin(worst_late: float, late: float, spin_s: float) -> tuple[float, float]:
+    """One step of the adaptive spin margin.
+
+    Parameters
+    ----------
+    worst_late : float
+        The decaying worst wake-up lateness so far, s.
+    late : float
+        How much later than asked this tick's sleep woke, s.
+    spin_s : float
+        The largest margin, s.
+
+    Returns
+    -------
+    worst_late : float
+        ``max(late, worst_late · decay)`` (half-life ``SPIN_HALF_LIFE`` ticks), s.
+    margin : float
+        ``1.5 · worst_late + 50 µs`` within [``MIN_SPIN_S``, ``spin_s``], s.
+    """
+    worst = max(float(late), float(worst_late) * _DECAY)
+    return worst, min(float(spin_s), max(MIN_SPIN_S, 1.5 * worst + 5e-5))
 
 
 class Ticker:
@@ -81,16 +104,15 @@ class Ticker:
         k = self.index + 1
         due = self.start + k * self.period
         if now > due + self.period:  # more than a whole tick late: skip to the current one
-            late = int((now - due) / self.period)
-            self.skipped += late
-            k += late
+            missed = int((now - due) / self.period)
+            self.skipped += missed
+            k += missed
             due = self.start + k * self.period
         rest = due - now - self.margin
         if rest > 0:
             time.sleep(rest)
-            late = time.perf_counter() - (now + rest)  # how much later than asked the sleep woke
-            self._late = max(late, self._late * _DECAY)
-            self.margin = min(self.spin_s, max(MIN_SPIN_S, 1.5 * self._late + 5e-5))
+            woke_late = time.perf_counter() - (now + rest)  # how much later than asked the sleep woke
+            self._late, self.margin = spin_margin(self._late, woke_late, self.spin_s)
         while time.perf_counter() < due:
             time.sleep(0)  # releases the GIL: a spinning ticker never stalls the process's other threads
         self.index = k
