@@ -33,7 +33,7 @@ APP = REPO / "app"
 #: package not listed here has no declared floors (its circles are still checked).
 LAYERS: dict[str, list[set[str]]] = {
     "app": [
-        {"core", "io", "parallel"},
+        {"core", "io", "parallel", "lazy"},
         {"data", "robots"},
         {"store", "export"},
         {"live"},

@@ -5,8 +5,7 @@ Submodules load on first use (trimesh / FCL are not needed to import the package
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from app.lazy import lazy_getattr
 
 _LAZY = {
     "CollisionReport": "app.export.collision",
@@ -19,13 +18,7 @@ _LAZY = {
 }
 
 
-def __getattr__(name: str) -> Any:
-    module = _LAZY.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
+__getattr__ = lazy_getattr(__name__, _LAZY, globals())
 
 
 __all__ = sorted(_LAZY)

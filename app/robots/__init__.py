@@ -17,8 +17,9 @@ of its names; :mod:`app.robots.meta` (robot folders, ``robot.json``) is cheap.
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from app.lazy import lazy_getattr
 
 from app.robots.meta import ROBOTS_DIR, available_robots, robot_joint_names
 
@@ -37,15 +38,8 @@ _LAZY = {
 }
 
 
-def __getattr__(name: str) -> Any:
-    if name in ("registry", "table", "kinematics", "robot", "urdf_file", "joint_map", "add", "meta"):
-        return importlib.import_module(f"{__name__}.{name}")
-    module = _LAZY.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
+__getattr__ = lazy_getattr(__name__, _LAZY, globals(), submodules=(
+    "registry", "table", "kinematics", "robot", "urdf_file", "joint_map", "add", "meta"))
 
 
 __all__ = [
