@@ -104,7 +104,10 @@ class RefitOnRelease:
             runs = self.store.list_runs("done", history=False, kind="training")
         except Exception:
             return None
+        with self._lock:
+            dropped = set(self.superseded)  # a drag's pauses leave the store: never a warm start
         for r in reversed(runs):  # newest first
-            if r.method == s.method and list(r.demo_ids) == ids and r.primitive_id is not None:
+            if (r.method == s.method and list(r.demo_ids) == ids and r.primitive_id is not None
+                    and int(r.id) not in dropped):
                 return int(r.id)
         return None
